@@ -1,0 +1,1 @@
+"""Problem files (maneuvers); installed as the package ``qpsteer.problems``."""

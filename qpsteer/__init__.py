@@ -1,0 +1,34 @@
+"""qpsteer: steering laws for redundant single-gimbal control moment gyroscope arrays.
+
+The public API:
+
+- :class:`CMGArray`, :func:`pyramid`: array geometry and kinematics (``qpsteer.array``);
+- ``qpsteer.singularity``: the measure m, null vector, gradient, singular direction;
+- ``qpsteer.laws``: the steering laws and their registry (``qpsteer.laws.get("sr+null")``);
+- :func:`simulate`, :class:`Trajectory`: integrate a maneuver under a law (``qpsteer.simulate``);
+- :class:`Maneuver`, :func:`load_maneuver`: the paper's maneuvers from ``problems/*.toml``;
+- ``qpsteer.plots``: the figures; ``qpsteer.qp``: the per-step QP; ``qpsteer.offline``: CasADi.
+"""
+
+from __future__ import annotations
+
+from qpsteer import laws
+from qpsteer.array import CMGArray, pyramid
+from qpsteer.errors import QpsteerError
+from qpsteer.maneuvers import Maneuver, builtin_maneuvers, load_maneuver
+from qpsteer.simulate import Trajectory, simulate
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "CMGArray",
+    "Maneuver",
+    "QpsteerError",
+    "Trajectory",
+    "__version__",
+    "builtin_maneuvers",
+    "laws",
+    "load_maneuver",
+    "pyramid",
+    "simulate",
+]

@@ -1,0 +1,190 @@
+r"""Geometry and kinematics of an array of single-gimbal control moment gyroscopes.
+
+CMG ``i`` has a unit gimbal axis :math:`g_i`, a unit rotor direction :math:`r_i` at zero gimbal
+angle (perpendicular to :math:`g_i`) and a rotor momentum :math:`h_{0,i}` (N m s). With the torque
+direction :math:`t_i = g_i \times r_i`, its momentum at gimbal angle :math:`\theta_i` (rad) is
+
+.. math:: h_i(\theta_i) = h_{0,i} (\cos\theta_i \, r_i + \sin\theta_i \, t_i),
+
+the array momentum is :math:`h = f(\theta) = \sum_i h_i` (eq. (1) of Bedrossian et al.) and the
+Jacobian :math:`J = \partial f / \partial \theta` has columns
+:math:`h_{0,i} (-\sin\theta_i \, r_i + \cos\theta_i \, t_i)` (N m s / rad), eq. (2).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from qpsteer._validate import FloatArray
+from qpsteer.errors import GeometryError, NonFiniteError, ShapeError
+
+__all__ = ["CMGArray", "pyramid"]
+
+_AXIS_TOL = 1e-9
+
+
+class CMGArray:
+    """An array of ``n`` single-gimbal CMGs.
+
+    Args:
+        gimbal_axes: Unit gimbal axes in the spacecraft frame, shape (n, 3).
+        rotor_axes: Unit rotor directions at zero gimbal angle, shape (n, 3), each perpendicular to
+            its gimbal axis.
+        h0: Rotor angular momentum magnitude, N m s: a positive scalar or shape (n,).
+
+    Raises:
+        ShapeError: ``gimbal_axes`` or ``rotor_axes`` is not of shape (n, 3) with the same n >= 3,
+            or ``h0`` is neither a scalar nor of shape (n,).
+        NonFiniteError: Any value is NaN or infinite.
+        GeometryError: An axis is not of unit length (within 1e-9), a rotor axis is not perpendicular
+            to (or is parallel to) its gimbal axis, or ``h0 <= 0``.
+    """
+
+    def __init__(self, gimbal_axes: ArrayLike, rotor_axes: ArrayLike, h0: ArrayLike = 1.0) -> None:
+        g = np.array(gimbal_axes, dtype=float)
+        r = np.array(rotor_axes, dtype=float)
+        if g.ndim != 2 or g.shape[1] != 3 or g.shape[0] < 3:
+            raise ShapeError(f"gimbal_axes must have shape (n, 3) with n >= 3, got {g.shape}")
+        if r.shape != g.shape:
+            raise ShapeError(f"rotor_axes must have shape {g.shape} like gimbal_axes, got {r.shape}")
+        n = g.shape[0]
+        h = np.array(h0, dtype=float)
+        if h.ndim == 0:
+            h = np.full(n, float(h))
+        if h.shape != (n,):
+            raise ShapeError(f"h0 must be a scalar or have shape ({n},), got {h.shape}")
+        for name, arr in (("gimbal_axes", g), ("rotor_axes", r), ("h0", h)):
+            if not np.all(np.isfinite(arr)):
+                raise NonFiniteError(f"{name} must be finite, got {arr.tolist()}")
+        if np.any(h <= 0):
+            raise GeometryError(f"h0 must be > 0 N m s for every CMG, got {h.tolist()}")
+        for name, arr in (("gimbal_axes", g), ("rotor_axes", r)):
+            norms = np.linalg.norm(arr, axis=1)
+            bad = np.flatnonzero(np.abs(norms - 1.0) > _AXIS_TOL)
+            if bad.size:
+                raise GeometryError(
+                    f"{name}[{bad[0]}] must be a unit vector (|v| = 1 within {_AXIS_TOL}), "
+                    f"got |v| = {norms[bad[0]]:.12g}"
+                )
+        dots = np.einsum("ij,ij->i", g, r)
+        bad = np.flatnonzero(np.abs(dots) > _AXIS_TOL)
+        if bad.size:
+            raise GeometryError(
+                f"rotor_axes[{bad[0]}] must be perpendicular to gimbal_axes[{bad[0]}] "
+                f"(dot = 0 within {_AXIS_TOL}), got dot = {dots[bad[0]]:.12g}"
+            )
+        self._g = g
+        self._r = r
+        self._h0 = h
+        t = np.cross(g, r)
+        # Scaled columns (3, n): momentum = R cos(theta) + T sin(theta).
+        self._R = np.ascontiguousarray((r * h[:, None]).T)
+        self._T = np.ascontiguousarray((t * h[:, None]).T)
+        for arr in (self._g, self._r, self._h0, self._R, self._T):
+            arr.setflags(write=False)
+        # Plain-float rows of R and T for the per-step kernels (numpy is slow on 3 x 4 arrays).
+        self._Rrows: tuple[list[float], ...] = tuple(self._R.tolist())
+        self._Trows: tuple[list[float], ...] = tuple(self._T.tolist())
+        self.n = n
+
+    @property
+    def gimbal_axes(self) -> FloatArray:
+        """Unit gimbal axes, shape (n, 3) (read-only)."""
+        return self._g
+
+    @property
+    def rotor_axes(self) -> FloatArray:
+        """Unit rotor directions at zero gimbal angle, shape (n, 3) (read-only)."""
+        return self._r
+
+    @property
+    def torque_axes(self) -> FloatArray:
+        """Unit output-torque directions at zero gimbal angle ``g_i x r_i``, shape (n, 3)."""
+        return np.cross(self._g, self._r)
+
+    @property
+    def h0(self) -> FloatArray:
+        """Rotor momentum magnitudes, N m s, shape (n,) (read-only)."""
+        return self._h0
+
+    def __repr__(self) -> str:
+        return f"CMGArray(n={self.n}, h0={self._h0.tolist()})"
+
+    def _angles(self, theta: ArrayLike) -> FloatArray:
+        th = np.asarray(theta, dtype=float)
+        if th.ndim not in (1, 2) or th.shape[-1] != self.n:
+            raise ShapeError(f"theta must have shape ({self.n},) or (N, {self.n}) in rad, got {th.shape}")
+        if not math.isfinite(float(th.sum())):
+            raise NonFiniteError("theta must be finite (no NaN or inf)")
+        return th
+
+    def momentum(self, theta: ArrayLike) -> FloatArray:
+        """Total array momentum ``h = f(theta)``, N m s.
+
+        Args:
+            theta: Gimbal angles, rad, shape (n,) or (N, n).
+
+        Returns:
+            Shape (3,), or (N, 3) for a batch.
+        """
+        th = self._angles(theta)
+        return np.cos(th) @ self._R.T + np.sin(th) @ self._T.T
+
+    def jacobian(self, theta: ArrayLike) -> FloatArray:
+        """Jacobian ``J = df/dtheta``, N m s / rad.
+
+        Args:
+            theta: Gimbal angles, rad, shape (n,) or (N, n).
+
+        Returns:
+            Shape (3, n), or (N, 3, n) for a batch.
+        """
+        th = self._angles(theta)
+        c = np.cos(th)[..., None, :]
+        s = np.sin(th)[..., None, :]
+        return self._T * c - self._R * s
+
+    def momentum_and_jacobian(self, theta: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Both ``f(theta)`` (3,) and ``J(theta)`` (3, n) for one validated angle vector (hot path)."""
+        c = np.cos(theta)
+        s = np.sin(theta)
+        return self._R @ c + self._T @ s, self._T * c - self._R * s
+
+    def envelope_radius(self, direction: ArrayLike) -> float:
+        """Largest momentum magnitude reachable along a unit ``direction``, N m s.
+
+        Each CMG contributes at most the length of its rotor circle's projection on the direction,
+        ``h0_i * |d - (d . g_i) g_i|``; the sum is the momentum envelope along ``direction``
+        (``2 + 2 cos(beta)`` along X for the unit pyramid).
+        """
+        d = np.asarray(direction, dtype=float)
+        if d.shape != (3,) or not np.all(np.isfinite(d)) or np.linalg.norm(d) == 0:
+            raise ShapeError(f"direction must be a finite non-zero vector of shape (3,), got {d!r}")
+        d = d / np.linalg.norm(d)
+        perp = d[None, :] - (self._g @ d)[:, None] * self._g
+        return float(np.sum(self._h0 * np.linalg.norm(perp, axis=1)))
+
+
+def pyramid(beta_deg: float = 54.73, h0: float = 1.0) -> CMGArray:
+    """The standard four-CMG pyramid of Bedrossian et al., Fig. 1.
+
+    Gimbal axes ``g1 = (sb, 0, cb)``, ``g2 = (0, sb, cb)``, ``g3 = (-sb, 0, cb)``,
+    ``g4 = (0, -sb, cb)`` with ``sb = sin(beta)``, ``cb = cos(beta)``; rotor directions at zero
+    gimbal angle ``+y, -x, -y, +x``, so that ``h1 = h0 (-cb sin t1, cos t1, sb sin t1)`` and the
+    momentum at zero gimbal angles is zero.
+
+    Args:
+        beta_deg: Skew angle of the pyramid faces, degrees, in (0, 90).
+        h0: Rotor momentum of each CMG, N m s, > 0.
+    """
+    if not (isinstance(beta_deg, (int, float)) and math.isfinite(beta_deg) and 0 < beta_deg < 90):
+        raise GeometryError(f"beta_deg must be a finite angle in (0, 90) degrees, got {beta_deg!r}")
+    b = math.radians(beta_deg)
+    sb, cb = math.sin(b), math.cos(b)
+    gimbal = [(sb, 0.0, cb), (0.0, sb, cb), (-sb, 0.0, cb), (0.0, -sb, cb)]
+    rotor = [(0.0, 1.0, 0.0), (-1.0, 0.0, 0.0), (0.0, -1.0, 0.0), (1.0, 0.0, 0.0)]
+    return CMGArray(gimbal, rotor, h0)

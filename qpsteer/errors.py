@@ -1,0 +1,77 @@
+"""Exceptions raised by qpsteer.
+
+Every error is a :class:`QpsteerError` and also an instance of the matching built-in exception, so
+``except ValueError`` (or ``RuntimeError``, ``ImportError``, ``TypeError``) in user code still works,
+as in python-control.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "ExtendedJacobianSingularError",
+    "GeometryError",
+    "InfeasibleError",
+    "NonFiniteError",
+    "ParameterError",
+    "ProblemFileError",
+    "QpsteerError",
+    "ShapeError",
+    "SolverError",
+    "SolverUnavailableError",
+    "UnknownKeywordError",
+    "UnknownNameError",
+]
+
+
+class QpsteerError(Exception):
+    """Base class of every error qpsteer raises on purpose."""
+
+
+class ShapeError(QpsteerError, ValueError):
+    """An array argument has the wrong shape; the message says which shape was expected."""
+
+
+class NonFiniteError(QpsteerError, ValueError):
+    """An input contains NaN or infinity (gimbal angles, torque request, limits)."""
+
+
+class GeometryError(QpsteerError, ValueError):
+    """A CMG array definition is invalid: non-unit or non-orthogonal axes, ``h0 <= 0``, too few CMGs."""
+
+
+class ParameterError(QpsteerError, ValueError):
+    """A steering-law, simulation or solver parameter is out of its valid range."""
+
+
+class UnknownKeywordError(QpsteerError, TypeError):
+    """A keyword argument is not one the function accepts (a misspelled parameter name)."""
+
+
+class UnknownNameError(QpsteerError, ValueError):
+    """An unknown law, solver, method or maneuver name; the message lists the valid names."""
+
+
+class SolverUnavailableError(QpsteerError, ImportError):
+    """A known QP solver whose Python package is not installed; the message lists installed ones."""
+
+
+class InfeasibleError(QpsteerError, ValueError):
+    """The constraints admit no solution (for instance a lower rate bound above the upper bound)."""
+
+
+class ProblemFileError(QpsteerError, ValueError):
+    """A problem (maneuver) TOML file is malformed; the message names the file and the key."""
+
+
+class SolverError(QpsteerError, RuntimeError):
+    """A numerical solver failed. ``status`` carries the solver's own status string."""
+
+    def __init__(self, message: str, status: str = "", result: object | None = None) -> None:
+        super().__init__(message)
+        self.status = status
+        #: Whatever the solver had when it stopped (for instance the best IPOPT iterate), or None.
+        self.result = result
+
+
+class ExtendedJacobianSingularError(SolverError):
+    """The extended Jacobian ``[J; Dc]`` became singular, so the extended-Jacobian law has no solution."""

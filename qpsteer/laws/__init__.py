@@ -1,0 +1,130 @@
+"""Steering laws: one module per law, a common protocol (:class:`SteeringLaw`), a registry by name.
+
+>>> import qpsteer
+>>> law = qpsteer.laws.get("sr+null")
+>>> step = law.rates(qpsteer.pyramid(), [0.0, 0.0, 0.0, 0.0], [1.0, 0.0, 0.0])
+
+Registered names (see :func:`available`):
+
+=====================  ===========================================================================
+``"mp"``               Moore-Penrose pseudoinverse, :class:`PseudoInverse`
+``"sr"``               singularity-robust inverse, :class:`SRInverse`
+``"null"``             pseudoinverse plus nondirectional null motion, the paper's eq. (5)
+``"sr+null"``          SR inverse plus nondirectional null motion
+``"qp-sr"``            SR inverse as a rate-limited QP, :class:`QPSteering` (qpsteer.qp)
+``"qp-sr+null"``       the same with the null-motion preference
+``"extended-jacobian"``  extended-Jacobian method with CasADi derivatives (qpsteer.offline)
+=====================  ===========================================================================
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+from collections.abc import Callable
+from typing import Any
+
+from qpsteer.errors import UnknownKeywordError, UnknownNameError
+from qpsteer.laws.base import NullMotion, SteeringLaw, Step, sr_gain
+from qpsteer.laws.null import NondirectionalNull
+from qpsteer.laws.pseudoinverse import PseudoInverse
+from qpsteer.laws.sr import SRInverse
+
+__all__ = [
+    "NondirectionalNull",
+    "NullMotion",
+    "PseudoInverse",
+    "QPSteering",
+    "SRInverse",
+    "SteeringLaw",
+    "Step",
+    "available",
+    "get",
+    "register",
+    "sr_gain",
+]
+
+
+def _null_law(lam_max: float = 3.0) -> SteeringLaw:
+    return PseudoInverse(null=NondirectionalNull(lam_max))
+
+
+def _sr_null_law(k0: float = 0.1, k_max: float = 0.2, m_cr: float = 1.0, lam_max: float = 3.0) -> SteeringLaw:
+    return SRInverse(k0, k_max, m_cr, null=NondirectionalNull(lam_max))
+
+
+def _mp_law() -> SteeringLaw:
+    return PseudoInverse()
+
+
+def _lazy(module: str, factory: str) -> Callable[..., SteeringLaw]:
+    """A factory imported on first use (keeps ``import qpsteer`` free of osqp and casadi)."""
+
+    def make(**params: Any) -> SteeringLaw:
+        fn: Callable[..., SteeringLaw] = getattr(importlib.import_module(module), factory)
+        return fn(**params)
+
+    make.__qualname__ = f"{module}.{factory}"
+    make._target = (module, factory)  # type: ignore[attr-defined]
+    return make
+
+
+_REGISTRY: dict[str, Callable[..., SteeringLaw]] = {
+    "mp": _mp_law,
+    "sr": SRInverse,
+    "null": _null_law,
+    "sr+null": _sr_null_law,
+    "qp-sr": _lazy("qpsteer.qp", "make_qp_sr"),
+    "qp-sr+null": _lazy("qpsteer.qp", "make_qp_sr_null"),
+    "extended-jacobian": _lazy("qpsteer.offline.extended_jacobian", "ExtendedJacobian"),
+}
+
+#: The paper's four laws, in the order of its figures.
+PAPER_LAWS = ("mp", "sr", "null", "sr+null")
+
+
+def register(name: str, factory: Callable[..., SteeringLaw]) -> None:
+    """Register a law factory under ``name`` (it receives the keyword parameters of :func:`get`)."""
+    _REGISTRY[name] = factory
+
+
+def available() -> list[str]:
+    """The registered law names."""
+    return list(_REGISTRY)
+
+
+def _factory_signature(factory: Callable[..., SteeringLaw]) -> inspect.Signature:
+    target = getattr(factory, "_target", None)
+    if target is not None:
+        factory = getattr(importlib.import_module(target[0]), target[1])
+    return inspect.signature(factory)
+
+
+def get(name: str, **params: Any) -> SteeringLaw:
+    """A new instance of the law registered as ``name``, with keyword ``params``.
+
+    Raises:
+        UnknownNameError: ``name`` is not registered; the message lists the valid names.
+        UnknownKeywordError: A parameter the law does not take; the message lists the valid ones.
+    """
+    try:
+        factory = _REGISTRY[name]
+    except (KeyError, TypeError):
+        raise UnknownNameError(f"unknown steering law {name!r}; valid: {', '.join(_REGISTRY)}") from None
+    sig = _factory_signature(factory)
+    accepts_any = any(p.kind is inspect.Parameter.VAR_KEYWORD for p in sig.parameters.values())
+    if not accepts_any:
+        bad = sorted(set(params) - set(sig.parameters))
+        if bad:
+            raise UnknownKeywordError(
+                f"law {name!r} got unknown parameter(s) {', '.join(bad)}; valid: {', '.join(sig.parameters)}"
+            )
+    law = factory(**params)
+    law.name = name
+    return law
+
+
+def __getattr__(attr: str) -> Any:
+    if attr == "QPSteering":
+        return importlib.import_module("qpsteer.qp").QPSteering
+    raise AttributeError(f"module 'qpsteer.laws' has no attribute {attr!r}")

@@ -1,0 +1,48 @@
+r"""The Moore-Penrose pseudoinverse law :math:`\dot\theta = J^+ \dot h + \dot\theta_N`.
+
+:math:`J^+ = J^T (J J^T)^{-1}` gives the minimum-norm exact solution of eq. (2). It is computed from
+the 3 x 3 system :math:`J J^T y = \dot h` while :math:`m \ge 10^{-3}` and from the SVD of J below
+that (no explicit inverse of a near-singular :math:`J J^T`). At an exact singular state the
+truncated SVD gives finite rates, and the step is flagged ``singular``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from qpsteer._validate import FloatArray
+from qpsteer.array import CMGArray
+from qpsteer.laws.base import Geometry, NullMotion, SteeringLaw, Step, check_null, finish_step
+
+__all__ = ["PseudoInverse"]
+
+
+class PseudoInverse(SteeringLaw):
+    """Moore-Penrose pseudoinverse steering, optionally with a null-motion term.
+
+    Args:
+        null: A null-motion term (for instance :class:`NondirectionalNull`), or None. With
+            ``NondirectionalNull()`` this is the paper's eq. (5), registered as ``"null"``.
+    """
+
+    exact = True
+
+    def __init__(self, null: NullMotion | None = None) -> None:
+        self.null = check_null(null)
+        self.name = "mp" if null is None else "null"
+
+    def _step(self, array: CMGArray, theta: FloatArray, hdot: FloatArray) -> Step:
+        geo = Geometry(array, theta)
+        b = hdot.tolist()
+        particular = geo.solve_damped(b, 0.0)
+        singular = False
+        if particular is None:
+            particular, singular = geo.pinv_svd(b)
+        if self.null is None:
+            null, lam = [0.0] * array.n, 0.0
+        else:
+            null, lam = self.null.compute(geo)
+        return finish_step(geo, hdot, particular, null, 0.0, lam, singular)
+
+    def params(self) -> dict[str, Any]:
+        return {"null": self.null}

@@ -1,0 +1,304 @@
+"""Torque profiles (maneuvers) as data: ``problems/*.toml`` loaded into :class:`Maneuver`.
+
+A problem file names the array, the initial gimbal angles, the output interval ``dt``, the final
+time ``t_end``, the torque request as piecewise-constant segments, and the law parameters::
+
+    name = "x_axis"
+    description = "Constant unit torque along +X through the elliptic singularity."
+    t_end = 3.0            # s
+    dt = 0.01              # s, output / control interval
+    theta0 = [0.0, 0.0, 0.0, 0.0]   # rad
+
+    [array]
+    type = "pyramid"       # or "general" with gimbal_axes, rotor_axes (n x 3)
+    beta_deg = 54.73
+    h0 = 1.0               # N m s
+
+    [[segments]]
+    t_start = 0.0          # s
+    t_end = 3.0            # s
+    hdot = [1.0, 0.0, 0.0] # N m; or direction = [...] and magnitude = ... (normalised)
+
+    [laws.sr]              # keyword parameters per registered law name
+    k0 = 0.1
+
+Between segments (and after the last one) the request is zero.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from qpsteer._validate import FloatArray
+from qpsteer.array import CMGArray, pyramid
+from qpsteer.errors import ProblemFileError, QpsteerError, UnknownNameError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on Python 3.10 only
+    import tomli as tomllib
+
+__all__ = ["Maneuver", "Segment", "builtin_maneuvers", "load_maneuver", "maneuver_path"]
+
+
+@dataclass(frozen=True)
+class Segment:
+    """A constant torque request ``hdot`` (N m, shape (3,)) over ``t_start <= t < t_end`` (s)."""
+
+    t_start: float
+    t_end: float
+    hdot: FloatArray
+
+
+@dataclass(frozen=True)
+class Maneuver:
+    """A torque profile with the array and settings it is run on.
+
+    Attributes:
+        name: Short identifier (the file stem for built-in problems).
+        array: The CMG array.
+        theta0: Initial gimbal angles, rad, shape (n,).
+        t_end: Final time, s.
+        dt: Output (continuous method) or control (sampled method) interval, s.
+        segments: Piecewise-constant torque requests, in time order, not overlapping.
+        law_params: Keyword parameters per registered law name, from the ``[laws.NAME]`` tables.
+        description: What the maneuver tests.
+        source: The file it was loaded from, if any.
+    """
+
+    name: str
+    array: CMGArray
+    theta0: FloatArray
+    t_end: float
+    dt: float
+    segments: tuple[Segment, ...]
+    law_params: dict[str, dict[str, Any]] = field(default_factory=dict)
+    description: str = ""
+    source: Path | None = None
+
+    def hdot(self, t: float) -> FloatArray:
+        """Requested momentum rate at time ``t`` (s), N m, shape (3,)."""
+        for seg in self.segments:
+            if seg.t_start <= t < seg.t_end:
+                return seg.hdot
+        last = self.segments[-1] if self.segments else None
+        if last is not None and t == last.t_end == self.t_end:
+            return last.hdot
+        return np.zeros(3)
+
+    def breakpoints(self) -> list[float]:
+        """Times in ``(0, t_end)`` where the request jumps (integrate across them separately)."""
+        pts = {s.t_start for s in self.segments} | {s.t_end for s in self.segments}
+        return sorted(p for p in pts if 0.0 < p < self.t_end)
+
+    def params_for(self, law: str) -> dict[str, Any]:
+        """Keyword parameters the problem file gives for the law registered as ``law``."""
+        return dict(self.law_params.get(law, {}))
+
+    @classmethod
+    def constant(
+        cls,
+        hdot: ArrayLike,
+        t_end: float,
+        array: CMGArray | None = None,
+        theta0: ArrayLike | None = None,
+        dt: float = 0.01,
+        name: str = "constant",
+    ) -> Maneuver:
+        """A constant request ``hdot`` (N m) from 0 to ``t_end`` (s)."""
+        arr = array if array is not None else pyramid()
+        th = np.zeros(arr.n) if theta0 is None else np.asarray(theta0, dtype=float)
+        seg = Segment(0.0, float(t_end), np.asarray(hdot, dtype=float))
+        return cls(name, arr, th, float(t_end), float(dt), (seg,))
+
+
+class _Reader:
+    """Typed access to a parsed TOML table with errors that name the file and the key."""
+
+    def __init__(self, path: str, data: dict[str, Any], prefix: str = "") -> None:
+        self.path = path
+        self.data = data
+        self.prefix = prefix
+
+    def fail(self, key: str, expected: str, got: Any = None) -> ProblemFileError:
+        got_txt = "" if got is None else f", got {got!r}"
+        return ProblemFileError(f"{self.path}: key '{self.prefix}{key}': expected {expected}{got_txt}")
+
+    def number(self, key: str, default: float | None = None, positive: bool = False) -> float:
+        if key not in self.data:
+            if default is None:
+                raise self.fail(key, "a number (missing)")
+            return default
+        v = self.data[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise self.fail(key, "a finite number", v)
+        if positive and v <= 0:
+            raise self.fail(key, "a number > 0", v)
+        return float(v)
+
+    def vector(self, key: str, size: int | None = None, default: Any = None) -> FloatArray:
+        if key not in self.data:
+            if default is None:
+                raise self.fail(key, f"an array of {size or 'n'} numbers (missing)")
+            return np.asarray(default, dtype=float)
+        v = self.data[key]
+        ok = isinstance(v, list) and all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v
+        )
+        if not ok or (size is not None and len(v) != size):
+            raise self.fail(key, f"an array of {size or 'n'} finite numbers", v)
+        return np.asarray(v, dtype=float)
+
+    def matrix(self, key: str) -> FloatArray:
+        v = self.data.get(key)
+        if not isinstance(v, list) or not v or not all(isinstance(r, list) and len(r) == 3 for r in v):
+            raise self.fail(key, "an array of [x, y, z] rows", v)
+        try:
+            arr = np.asarray(v, dtype=float)
+        except (TypeError, ValueError):
+            raise self.fail(key, "numeric [x, y, z] rows", v) from None
+        return arr
+
+    def string(self, key: str, default: str | None = None) -> str:
+        v = self.data.get(key, default)
+        if not isinstance(v, str):
+            raise self.fail(key, "a string", v)
+        return v
+
+    def table(self, key: str, required: bool = True) -> _Reader:
+        v = self.data.get(key, None if required else {})
+        if not isinstance(v, dict):
+            raise self.fail(key, "a table", v)
+        return _Reader(self.path, v, f"{self.prefix}{key}.")
+
+
+_TOP_KEYS = {"name", "description", "t_end", "dt", "theta0", "array", "segments", "laws", "note"}
+
+
+def _parse(path: str, data: dict[str, Any], default_name: str) -> Maneuver:
+    top = _Reader(path, data)
+    unknown = sorted(set(data) - _TOP_KEYS)
+    if unknown:
+        raise top.fail(unknown[0], f"one of the keys {', '.join(sorted(_TOP_KEYS))} (unknown key)")
+    name = top.string("name", default_name)
+    t_end = top.number("t_end", positive=True)
+    dt = top.number("dt", 0.01, positive=True)
+    if dt > t_end:
+        raise top.fail("dt", f"a number <= t_end = {t_end}", dt)
+    arr_t = top.table("array")
+    kind = arr_t.string("type", "pyramid")
+    try:
+        if kind == "pyramid":
+            array = pyramid(arr_t.number("beta_deg", 54.73), arr_t.number("h0", 1.0, positive=True))
+        elif kind == "general":
+            h0 = arr_t.data.get("h0", 1.0)
+            array = CMGArray(arr_t.matrix("gimbal_axes"), arr_t.matrix("rotor_axes"), h0)
+        else:
+            raise arr_t.fail("type", "'pyramid' or 'general'", kind)
+    except ProblemFileError:
+        raise
+    except QpsteerError as exc:
+        raise ProblemFileError(f"{path}: table 'array': {exc}") from exc
+    theta0 = top.vector("theta0", array.n, default=np.zeros(array.n))
+    raw_segments = data.get("segments")
+    if not isinstance(raw_segments, list) or not raw_segments:
+        raise top.fail("segments", "a non-empty array of [[segments]] tables", raw_segments)
+    segments: list[Segment] = []
+    for i, raw in enumerate(raw_segments):
+        if not isinstance(raw, dict):
+            raise top.fail(f"segments[{i}]", "a table", raw)
+        seg = _Reader(path, raw, f"segments[{i}].")
+        t0 = seg.number("t_start")
+        t1 = seg.number("t_end")
+        if not 0 <= t0 < t1 <= t_end:
+            raise seg.fail("t_end", f"0 <= t_start < t_end <= {t_end} (t_start = {t0})", t1)
+        if segments and t0 < segments[-1].t_end:
+            raise seg.fail("t_start", f"a time >= the previous segment's end {segments[-1].t_end}", t0)
+        if "hdot" in raw:
+            hdot = seg.vector("hdot", 3)
+        else:
+            direction = seg.vector("direction", 3)
+            norm = float(np.linalg.norm(direction))
+            if norm == 0:
+                raise seg.fail("direction", "a non-zero vector", raw["direction"])
+            hdot = seg.number("magnitude", 1.0) * direction / norm
+        hdot.setflags(write=False)
+        segments.append(Segment(t0, t1, hdot))
+    laws_t = top.table("laws", required=False)
+    law_params: dict[str, dict[str, Any]] = {}
+    for law, params in laws_t.data.items():
+        if not isinstance(params, dict):
+            raise laws_t.fail(law, "a table of keyword parameters", params)
+        law_params[law] = dict(params)
+    theta0.setflags(write=False)
+    return Maneuver(
+        name=name,
+        array=array,
+        theta0=theta0,
+        t_end=t_end,
+        dt=dt,
+        segments=tuple(segments),
+        law_params=law_params,
+        description=top.string("description", ""),
+        source=Path(path) if Path(path).exists() else None,
+    )
+
+
+def load_maneuver(path: str | Path) -> Maneuver:
+    """Load a problem file (TOML) into a :class:`Maneuver`.
+
+    Args:
+        path: A file path, or the name of a built-in problem (``"x_axis"``, ``"xy_axis"``,
+            ``"corner"``; see :func:`builtin_maneuvers`).
+
+    Raises:
+        ProblemFileError: The file is missing, is not valid TOML, or a key is missing or malformed;
+            the message names the file, the key and what was expected.
+        UnknownNameError: ``path`` is neither a file nor a built-in problem name.
+    """
+    p = Path(path)
+    if not p.suffix and not p.exists():
+        p = maneuver_path(str(path))
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ProblemFileError(f"{p}: cannot read problem file: {exc.strerror or exc}") from exc
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ProblemFileError(f"{p}: not valid TOML: {exc}") from exc
+    return _parse(str(p), data, p.stem)
+
+
+def _problem_dir() -> Iterator[Path]:
+    root = resources.files("qpsteer.problems")
+    for entry in sorted(root.iterdir(), key=lambda e: e.name):
+        if entry.name.endswith(".toml"):
+            yield Path(str(entry))
+
+
+def maneuver_path(name: str) -> Path:
+    """Path of the built-in problem file ``name`` (``problems/NAME.toml``)."""
+    for p in _problem_dir():
+        if p.stem == name:
+            return p
+    names = ", ".join(p.stem for p in _problem_dir())
+    raise UnknownNameError(f"unknown built-in maneuver {name!r}; valid: {names}")
+
+
+#: The paper's maneuvers, in the order of its figures.
+PAPER_MANEUVERS = ("x_axis", "xy_axis", "corner")
+
+
+def builtin_maneuvers() -> dict[str, Maneuver]:
+    """The paper's three maneuvers, loaded from the shipped problem files, by name."""
+    return {name: load_maneuver(maneuver_path(name)) for name in PAPER_MANEUVERS}

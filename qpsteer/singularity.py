@@ -1,0 +1,161 @@
+r"""Singularity tools: the measure :math:`m`, the Jacobian null vector, the gradient of :math:`m`,
+the singular direction, and the projections the paper plots.
+
+All functions take a Jacobian ``J`` of shape (3, n) (N m s / rad) and accept a batch (..., 3, n)
+where noted. For the four-CMG pyramid at zero gimbal angles :math:`m = 4 \cos^2\beta \sin\beta`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from qpsteer._validate import FloatArray
+from qpsteer.array import CMGArray
+from qpsteer.errors import ShapeError
+
+__all__ = [
+    "adjugate3",
+    "det_gradient",
+    "measure_gradient",
+    "null_projection",
+    "null_vector",
+    "singular_direction",
+    "singularity_measure",
+    "torque_projection",
+]
+
+#: Below this m, :func:`measure_gradient` returns 0: m is not differentiable where it vanishes.
+M_GRADIENT_FLOOR = 1e-12
+
+
+def _jac(J: ArrayLike) -> FloatArray:
+    arr = np.asarray(J, dtype=float)
+    if arr.ndim < 2 or arr.shape[-2] != 3 or arr.shape[-1] < 3:
+        raise ShapeError(f"J must have shape (3, n) or (..., 3, n) with n >= 3, got {arr.shape}")
+    return arr
+
+
+def singularity_measure(J: ArrayLike) -> FloatArray | float:
+    r"""Singularity measure :math:`m = \sqrt{\det(J J^T)}` (0 at a singular state).
+
+    Args:
+        J: Jacobian, shape (3, n) or a batch (..., 3, n).
+
+    Returns:
+        A float, or an array of shape (...) for a batch. Never NaN: a round-off negative
+        determinant is clipped to 0.
+    """
+    arr = _jac(J)
+    d = np.linalg.det(arr @ np.swapaxes(arr, -1, -2))
+    m = np.sqrt(np.maximum(d, 0.0))
+    return float(m) if arr.ndim == 2 else m
+
+
+def null_vector(J: ArrayLike) -> FloatArray:
+    r"""Jacobian null vector (n = 4) or an orthonormal null-space basis (n > 4).
+
+    For n = 4 this is the cofactor vector of eq. (5), :math:`C_i = (-1)^{i+1} \det(J_i)` with
+    :math:`J_i` the Jacobian without column i (1-based), the generalised cross product of the rows
+    of J. It satisfies :math:`J C = 0` and :math:`\langle C, C \rangle = \det(J J^T) = m^2`
+    (Binet-Cauchy, eq. (6)), so it vanishes at a singular state and must be normalised before use.
+
+    For n > 4 the null space has dimension n - 3 (away from singular states) and no cofactor vector
+    exists; an orthonormal basis of shape (n, n - 3) is returned, from the SVD. For n = 3 the
+    result has shape (3, 0).
+
+    Args:
+        J: Jacobian, shape (3, n); for n = 4 also a batch (..., 3, 4).
+    """
+    arr = _jac(J)
+    n = arr.shape[-1]
+    if n == 4:
+        minors = np.stack(
+            [np.linalg.det(np.delete(arr, i, axis=-1)) for i in range(4)], axis=-1
+        )
+        return minors * np.array([1.0, -1.0, 1.0, -1.0])
+    if arr.ndim != 2:
+        raise ShapeError(f"a batched J is supported for n = 4 only, got shape {arr.shape}")
+    _, _, vt = np.linalg.svd(arr)
+    return np.ascontiguousarray(vt[3:].T)
+
+
+def adjugate3(A: FloatArray) -> FloatArray:
+    """Adjugate of a 3 x 3 matrix (``adj(A) A = det(A) I``), defined also where A is singular."""
+    a = np.asarray(A, dtype=float)
+    c0 = np.cross(a[..., 1, :], a[..., 2, :])
+    c1 = np.cross(a[..., 2, :], a[..., 0, :])
+    c2 = np.cross(a[..., 0, :], a[..., 1, :])
+    return np.swapaxes(np.stack([c0, c1, c2], axis=-2), -1, -2)
+
+
+def det_gradient(array: CMGArray, theta: ArrayLike) -> FloatArray:
+    r"""Gradient of :math:`m^2 = \det(J J^T)` with respect to the gimbal angles, shape (n,).
+
+    With :math:`\partial J / \partial \theta_j = -h_j e_j^T` (the second derivative of a rotor's
+    momentum is minus itself), Jacobi's formula gives
+    :math:`\partial \det(A) / \partial \theta_j = -2\, J_j^T \operatorname{adj}(A)\, h_j`, with
+    :math:`A = J J^T`. This is smooth everywhere, including at singular states.
+    """
+    th = np.asarray(theta, dtype=float)
+    J = array.jacobian(th)
+    H = _individual_momenta(array, th)
+    adj = adjugate3(J @ J.T)
+    return -2.0 * np.einsum("ij,ik,kj->j", J, adj, H)
+
+
+def _individual_momenta(array: CMGArray, theta: FloatArray) -> FloatArray:
+    """Each CMG's momentum as a column, shape (3, n)."""
+    return array._R * np.cos(theta) + array._T * np.sin(theta)
+
+
+def measure_gradient(array: CMGArray, theta: ArrayLike) -> FloatArray:
+    r"""Gradient :math:`\partial m / \partial \theta` of the singularity measure, 1/rad, shape (n,).
+
+    Computed as :func:`det_gradient` divided by :math:`2m`. Where :math:`m <` ``M_GRADIENT_FLOOR``
+    the measure is not differentiable (it behaves like a distance to the singular surface) and
+    zeros are returned, so the output is always finite.
+    """
+    th = np.asarray(theta, dtype=float)
+    m = singularity_measure(array.jacobian(th))
+    if m < M_GRADIENT_FLOOR:
+        return np.zeros(array.n)
+    return det_gradient(array, th) / (2.0 * m)
+
+
+def singular_direction(J: ArrayLike) -> FloatArray:
+    """Unit momentum direction of least gain: the left singular vector of the smallest singular value.
+
+    At a singular state no gimbal rate produces torque along it. The sign is fixed so that the
+    component of largest magnitude is positive. Shape (3,).
+    """
+    arr = _jac(J)
+    if arr.ndim != 2:
+        raise ShapeError(f"J must have shape (3, n), got {arr.shape}")
+    u, _, _ = np.linalg.svd(arr)
+    d = u[:, -1]
+    return d if d[np.argmax(np.abs(d))] >= 0 else -d
+
+
+def null_projection(grad_m: ArrayLike, J: ArrayLike) -> float:
+    r"""Null projection :math:`\nabla m \cdot n` plotted in Figs. 2-7 (MAG = abs, DIR = sign).
+
+    For n = 4, ``n`` is the cofactor null vector of :func:`null_vector` (as in the paper, not
+    normalised). For n > 4 there is no single null direction: the norm of the projection of
+    :math:`\nabla m` onto the null space is returned instead (non-negative). Zero means the gimbals
+    are not locally redistributable, eq. (7).
+    """
+    g = np.asarray(grad_m, dtype=float)
+    nv = null_vector(J)
+    if nv.ndim == 1:
+        return float(g @ nv)
+    return float(np.linalg.norm(g @ nv))
+
+
+def torque_projection(grad_m: ArrayLike, particular: ArrayLike) -> float:
+    r"""Torque projection :math:`\nabla m \cdot \dot\theta_P` of the torque-producing rates, eq. (8).
+
+    Negative values mean the particular solution itself is driving the array towards a singular
+    state (the mechanism by which the pseudoinverse becomes singular).
+    """
+    return float(np.asarray(grad_m, dtype=float) @ np.asarray(particular, dtype=float))
