@@ -21,7 +21,7 @@ def as_vector(value: Any, size: int, name: str, unit: str = "") -> FloatArray:
         raise ShapeError(f"{name} must be a numeric array of shape ({size},), got {value!r}") from exc
     if arr.shape != (size,):
         raise ShapeError(f"{name} must have shape ({size},){unit}, got shape {arr.shape}")
-    if not math.isfinite(float(arr.sum())):
+    if not math.isfinite(sum(arr.tolist())):
         raise NonFiniteError(f"{name} must be finite, got {arr.tolist()}")
     return arr
 

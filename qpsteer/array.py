@@ -89,6 +89,7 @@ class CMGArray:
         # Plain-float rows of R and T for the per-step kernels (numpy is slow on 3 x 4 arrays).
         self._Rrows: tuple[list[float], ...] = tuple(self._R.tolist())
         self._Trows: tuple[list[float], ...] = tuple(self._T.tolist())
+        self._h0_max3 = float(np.max(h)) ** 3
         self.n = n
 
     @property

@@ -11,6 +11,7 @@ __all__ = [
     "ExtendedJacobianSingularError",
     "GeometryError",
     "InfeasibleError",
+    "InfeasibleProblemError",
     "NonFiniteError",
     "ParameterError",
     "ProblemFileError",
@@ -75,3 +76,13 @@ class SolverError(QpsteerError, RuntimeError):
 
 class ExtendedJacobianSingularError(SolverError):
     """The extended Jacobian ``[J; Dc]`` became singular, so the extended-Jacobian law has no solution."""
+
+
+class InfeasibleProblemError(SolverError, InfeasibleError):
+    """An optimisation problem has no feasible point; ``status`` and ``result`` as for SolverError.
+
+    Raised by the offline IKP for a momentum path outside the envelope (``status`` =
+    ``"Outside_Envelope"``, no solve) or when IPOPT reports infeasibility (for instance
+    ``"Infeasible_Problem_Detected"`` for a rate limit too small for the path; ``result`` holds the
+    best iterate).
+    """

@@ -174,6 +174,11 @@ class _Reader:
             raise self.fail(key, "a string", v)
         return v
 
+    def only(self, allowed: set[str]) -> None:
+        unknown = sorted(set(self.data) - allowed)
+        if unknown:
+            raise self.fail(unknown[0], f"one of the keys {', '.join(sorted(allowed))} (unknown key)")
+
     def table(self, key: str, required: bool = True) -> _Reader:
         v = self.data.get(key, None if required else {})
         if not isinstance(v, dict):
@@ -186,15 +191,14 @@ _TOP_KEYS = {"name", "description", "t_end", "dt", "theta0", "array", "segments"
 
 def _parse(path: str, data: dict[str, Any], default_name: str) -> Maneuver:
     top = _Reader(path, data)
-    unknown = sorted(set(data) - _TOP_KEYS)
-    if unknown:
-        raise top.fail(unknown[0], f"one of the keys {', '.join(sorted(_TOP_KEYS))} (unknown key)")
+    top.only(_TOP_KEYS)
     name = top.string("name", default_name)
     t_end = top.number("t_end", positive=True)
     dt = top.number("dt", 0.01, positive=True)
     if dt > t_end:
         raise top.fail("dt", f"a number <= t_end = {t_end}", dt)
     arr_t = top.table("array")
+    arr_t.only({"type", "beta_deg", "h0", "gimbal_axes", "rotor_axes"})
     kind = arr_t.string("type", "pyramid")
     try:
         if kind == "pyramid":
@@ -217,6 +221,7 @@ def _parse(path: str, data: dict[str, Any], default_name: str) -> Maneuver:
         if not isinstance(raw, dict):
             raise top.fail(f"segments[{i}]", "a table", raw)
         seg = _Reader(path, raw, f"segments[{i}].")
+        seg.only({"t_start", "t_end", "hdot", "direction", "magnitude"})
         t0 = seg.number("t_start")
         t1 = seg.number("t_end")
         if not 0 <= t0 < t1 <= t_end:

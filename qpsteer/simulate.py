@@ -47,6 +47,17 @@ METHODS = {"continuous": "continuous", "dop853": "continuous", "sampled": "sampl
 
 ProgressFn = Callable[[float, float], None]
 
+#: Law evaluations allowed per output interval, on average, before a continuous run is "failed".
+EVALUATIONS_PER_DT = 500
+
+
+class _Stalled(Exception):
+    """The integrator used up its evaluation budget (chattering or discontinuous rates)."""
+
+    def __init__(self, t: float) -> None:
+        super().__init__(t)
+        self.t = t
+
 
 @dataclass
 class Trajectory:
@@ -328,6 +339,8 @@ def _run_continuous(
     ts: list[float] = []
     thetas: list[FloatArray] = []
     y = theta0.copy()
+    # DOP853 needs 12 evaluations a step and takes at least one step per dt; allow 40 steps per dt.
+    budget = [EVALUATIONS_PER_DT * (len(grid) + len(edges))]
     for a, b in zip(edges[:-1], edges[1:]):
         # A maneuver's request is constant on each segment [a, b); a callable is sampled at t.
         seg_hd = request(a) if breaks is not None else None
@@ -336,6 +349,9 @@ def _run_continuous(
             return seg_hd if seg_hd is not None else request(t)
 
         def rhs(t: float, th: FloatArray) -> FloatArray:
+            budget[0] -= 1
+            if budget[0] < 0:
+                raise _Stalled(t)
             return law.rates(array, th, hd_at(t)).theta_dot
 
         def margin(t: float, th: FloatArray) -> float:
@@ -354,6 +370,11 @@ def _run_continuous(
                 rhs, (a, b), y, method="DOP853", t_eval=seg_grid, rtol=rtol, atol=atol,
                 max_step=dt, events=margin, dense_output=True,
             )
+        except _Stalled as stall:
+            return ts or [a], thetas or [y], "failed", (
+                f"{law.name}: integrator stalled near t = {stall.t:.4f} s (more than "
+                f"{EVALUATIONS_PER_DT} law evaluations per dt on average: discontinuous or chattering rates)"
+            )
         except (ArithmeticError, np.linalg.LinAlgError) as exc:
             return ts or [a], thetas or [y], "failed", f"{law.name}: law failed after t = {a:g} s: {exc}"
         ts.extend(sol.t.tolist())
@@ -365,7 +386,9 @@ def _run_continuous(
                 ts.append(t_stop)
                 thetas.append(y_stop)
             step = law.rates(array, y_stop, hd_at(t_stop))
-            why = _blocked(step, law, 0.999 * max_rate) or "the law blocked"
+            why = _blocked(step, law, max_rate) or (
+                f"|theta_dot| reached max_rate = {max_rate:g} rad/s (m = {step.m:.3g})"
+            )
             return ts, thetas, "singular", f"{law.name}: stopped at t = {t_stop:.4f} s: {why}"
         if sol.status != 0:
             return ts or [a], thetas or [y], "failed", f"{law.name}: integrator failed: {sol.message}"

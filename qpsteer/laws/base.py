@@ -105,53 +105,61 @@ class Geometry:
 
     Attributes:
         rows: The three rows of J, each a list of n floats.
-        A: ``J J^T`` as a 3 x 3 nested list.
+        A: ``J J^T`` as nested tuples (3 x 3, symmetric).
         m: ``sqrt(det(J J^T))``.
+        scale3: ``max(h0)**3``, the scale of m.
         cofactor: For n = 4 the cofactor null vector (list of 4 floats), else None.
     """
 
-    __slots__ = ("A", "cofactor", "m", "n", "rows", "theta")
+    __slots__ = ("A", "cofactor", "m", "n", "rows", "scale3", "theta")
 
     def __init__(self, array: CMGArray, theta: FloatArray) -> None:
         n = array.n
         th = theta.tolist()
-        c = [math.cos(v) for v in th]
-        s = [math.sin(v) for v in th]
+        c = list(map(math.cos, th))
+        s = list(map(math.sin, th))
         R0, R1, R2 = array._Rrows
         T0, T1, T2 = array._Trows
-        r0 = [T0[i] * c[i] - R0[i] * s[i] for i in range(n)]
-        r1 = [T1[i] * c[i] - R1[i] * s[i] for i in range(n)]
-        r2 = [T2[i] * c[i] - R2[i] * s[i] for i in range(n)]
+        r0 = [tt * cc - rr * ss for tt, rr, cc, ss in zip(T0, R0, c, s)]
+        r1 = [tt * cc - rr * ss for tt, rr, cc, ss in zip(T1, R1, c, s)]
+        r2 = [tt * cc - rr * ss for tt, rr, cc, ss in zip(T2, R2, c, s)]
         self.rows = (r0, r1, r2)
         self.theta = theta
         self.n = n
-        a00 = _dot(r0, r0)
-        a01 = _dot(r0, r1)
-        a02 = _dot(r0, r2)
-        a11 = _dot(r1, r1)
-        a12 = _dot(r1, r2)
-        a22 = _dot(r2, r2)
-        self.A = ((a00, a01, a02), (a01, a11, a12), (a02, a12, a22))
+        #: The cube of the largest rotor momentum: the scale of m (N^3 m^3 s^3).
+        self.scale3 = array._h0_max3
         if n == 4:
             a0, a1, a2, a3 = r0
             b0, b1, b2, b3 = r1
             c0, c1, c2, c3 = r2
+            a01 = a0 * b0 + a1 * b1 + a2 * b2 + a3 * b3
+            a02 = a0 * c0 + a1 * c1 + a2 * c2 + a3 * c3
+            a12 = b0 * c0 + b1 * c1 + b2 * c2 + b3 * c3
+            self.A = (
+                (a0 * a0 + a1 * a1 + a2 * a2 + a3 * a3, a01, a02),
+                (a01, b0 * b0 + b1 * b1 + b2 * b2 + b3 * b3, a12),
+                (a02, a12, c0 * c0 + c1 * c1 + c2 * c2 + c3 * c3),
+            )
             p01 = b0 * c1 - b1 * c0
             p02 = b0 * c2 - b2 * c0
             p03 = b0 * c3 - b3 * c0
             p12 = b1 * c2 - b2 * c1
             p13 = b1 * c3 - b3 * c1
             p23 = b2 * c3 - b3 * c2
-            cof = [
-                a1 * p23 - a2 * p13 + a3 * p12,
-                -(a0 * p23 - a2 * p03 + a3 * p02),
-                a0 * p13 - a1 * p03 + a3 * p01,
-                -(a0 * p12 - a1 * p02 + a2 * p01),
-            ]
-            self.cofactor: list[float] | None = cof
+            k0 = a1 * p23 - a2 * p13 + a3 * p12
+            k1 = a2 * p03 - a0 * p23 - a3 * p02
+            k2 = a0 * p13 - a1 * p03 + a3 * p01
+            k3 = a1 * p02 - a0 * p12 - a2 * p01
+            self.cofactor: list[float] | None = [k0, k1, k2, k3]
             # Binet-Cauchy: det(J J^T) = sum of squared 3 x 3 minors, never negative.
-            self.m = math.sqrt(_dot(cof, cof))
+            self.m = math.sqrt(k0 * k0 + k1 * k1 + k2 * k2 + k3 * k3)
         else:
+            a01, a02, a12 = _dot(r0, r1), _dot(r0, r2), _dot(r1, r2)
+            self.A = (
+                (_dot(r0, r0), a01, a02),
+                (a01, _dot(r1, r1), a12),
+                (a02, a12, _dot(r2, r2)),
+            )
             self.cofactor = None
             self.m = math.sqrt(max(_det3(self.A, 0.0), 0.0))
 
@@ -214,11 +222,12 @@ def _dot(a: list[float], b: list[float]) -> float:
 
 
 def _det3(A: tuple[tuple[float, ...], ...], k: float) -> float:
-    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = A
+    """Determinant of the symmetric ``A + k I``."""
+    (a00, a01, a02), (_, a11, a12), (_, _, a22) = A
     a00 += k
     a11 += k
     a22 += k
-    return a00 * (a11 * a22 - a12 * a21) - a01 * (a10 * a22 - a12 * a20) + a02 * (a10 * a21 - a11 * a20)
+    return a00 * (a11 * a22 - a12 * a12) - a01 * (a01 * a22 - a12 * a02) + a02 * (a01 * a12 - a11 * a02)
 
 
 class NullMotion(ABC):
@@ -309,15 +318,21 @@ def finish_step(
 ) -> Step:
     """Assemble a :class:`Step` (sums the parts, computes the torque error)."""
     total = [p + q for p, q in zip(particular, null)]
-    produced = geometry.apply(total)
-    h = hdot.tolist()
+    r0, r1, r2 = geometry.rows
+    h0, h1, h2 = hdot.tolist()
+    error = [
+        h0 - sum([a * b for a, b in zip(r0, total)]),
+        h1 - sum([a * b for a, b in zip(r1, total)]),
+        h2 - sum([a * b for a, b in zip(r2, total)]),
+    ]
+    parts = np.array((total, particular, null))
     return Step._fast(
-        theta_dot=np.array(total),
-        particular=np.array(particular),
-        null=np.array(null),
+        theta_dot=parts[0],
+        particular=parts[1],
+        null=parts[2],
         m=geometry.m,
         k=k,
-        torque_error=np.array([h[0] - produced[0], h[1] - produced[1], h[2] - produced[2]]),
+        torque_error=np.array(error),
         singular=singular,
         lam=lam,
     )

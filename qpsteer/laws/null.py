@@ -13,10 +13,15 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from qpsteer.errors import ParameterError
 from qpsteer.laws.base import Geometry, NullMotion, check_positive
 
-__all__ = ["NondirectionalNull"]
+__all__ = ["M_FLOOR", "NondirectionalNull"]
+
+#: Relative measure (times h0^3) below which the null direction is taken from the SVD of J.
+M_FLOOR = 1e-6
 
 
 class NondirectionalNull(NullMotion):
@@ -24,6 +29,11 @@ class NondirectionalNull(NullMotion):
 
     Args:
         lam_max: Cap on the gain lambda, rad/s (the paper uses 3).
+
+    Within ``M_FLOOR * h0^3`` of a singular state (m below it) the cofactor vector's direction is
+    dominated by round-off (``J n / m`` would be of order ``1e-16 / m``), so the unit null vector is
+    taken from the SVD of J there (the right singular vector of the zero singular value, signed like
+    the cofactor vector): the same direction to round-off, so the law stays continuous in m.
 
     Only defined for arrays with one degree of redundancy (n = 4), where the cofactor null vector
     exists; other arrays raise :class:`~qpsteer.errors.ParameterError` at the first step.
@@ -45,7 +55,7 @@ class NondirectionalNull(NullMotion):
         return min(lam, self.lam_max)
 
     def compute(self, geometry: Geometry) -> tuple[list[float], float]:
-        """Null rates ``lambda(m) n / m`` (zero at an exact singularity, where n vanishes)."""
+        """Null rates ``lambda(m) n / m``, rad/s, and lambda."""
         cof = geometry.cofactor
         if cof is None:
             raise ParameterError(
@@ -54,8 +64,11 @@ class NondirectionalNull(NullMotion):
             )
         lam = self.gain(geometry.m)
         m = geometry.m
-        if m == 0.0:
-            return [0.0] * 4, lam
+        if m <= M_FLOOR * geometry.scale3:
+            v = np.linalg.svd(geometry.jacobian())[2][-1]
+            if float(v @ cof) < 0.0:
+                v = -v
+            return (lam * v).tolist(), lam
         scale = lam / m
         return [scale * c for c in cof], lam
 

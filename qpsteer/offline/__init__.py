@@ -1,0 +1,35 @@
+"""Offline steering with CasADi: the global and pointwise IKP, and the extended-Jacobian law.
+
+``import qpsteer.offline`` needs CasADi (``import qpsteer`` does not):
+
+- :func:`solve_ikp`, :func:`ikp_for_maneuver`, :class:`OfflineResult`: the global inverse
+  kinematic problem over a whole momentum path, with exact momentum and a rate limit (IPOPT);
+- :func:`solve_pointwise_ikp`, :class:`PointwiseResult`: the paper's Lagrange-multiplier IKP
+  (maximise m subject to ``f(theta) = h``) per sample, by continuation, with its branch jumps;
+- :class:`ExtendedJacobian`: the extended-Jacobian law of eqs. (3)-(4), registered as
+  ``"extended-jacobian"``;
+- :func:`optimize_maneuver`: the offline plan against the local laws (figures and tables);
+- :func:`kinematics`: the array kinematics as CasADi functions, from a CMGArray's geometry.
+"""
+
+from __future__ import annotations
+
+from qpsteer.offline.compare import optimize_maneuver
+from qpsteer.offline.extended_jacobian import ExtendedJacobian, project_to_constraint
+from qpsteer.offline.ikp import OfflineResult, ikp_for_maneuver, maneuver_path, solve_ikp
+from qpsteer.offline.pointwise import PointwiseResult, solve_pointwise_ikp
+from qpsteer.offline.symbolic import SymbolicKinematics, kinematics
+
+__all__ = [
+    "ExtendedJacobian",
+    "OfflineResult",
+    "PointwiseResult",
+    "SymbolicKinematics",
+    "ikp_for_maneuver",
+    "kinematics",
+    "maneuver_path",
+    "optimize_maneuver",
+    "project_to_constraint",
+    "solve_ikp",
+    "solve_pointwise_ikp",
+]

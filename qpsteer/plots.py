@@ -1,0 +1,369 @@
+r"""Paper-style figures of simulated runs (Bedrossian et al., Figs. 2-7).
+
+:func:`plot_trajectory` draws one run; :func:`plot_comparison` overlays several laws on one
+maneuver. Both build a :class:`matplotlib.figure.Figure` directly (no ``pyplot`` state), so they work
+headless and in notebooks alike (a Jupyter cell displays a returned Figure)::
+
+    import qpsteer
+    from qpsteer.plots import plot_trajectory
+
+    man = qpsteer.load_maneuver("x_axis")
+    traj = qpsteer.simulate(man.array, qpsteer.laws.get("null", **man.params_for("null")), man)
+    fig = plot_trajectory(traj)
+    fig.savefig("x_axis_null.png", dpi=100)
+
+Units: time s, gimbal rates rad/s, momentum N m s, torque N m. The singularity measure
+:math:`m = \sqrt{\det(J J^T)}` and its gradient are in the library's units (``J`` in N m s/rad, so m
+is dimensionless for unit rotor momentum ``h0 = 1 N m s``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+
+from qpsteer._validate import FloatArray
+from qpsteer.errors import ParameterError
+from qpsteer.simulate import Trajectory
+
+__all__ = ["plot_comparison", "plot_trajectory", "trajectory_title"]
+
+_COMPONENT_COLORS = ("tab:blue", "tab:orange", "tab:green")
+_LIMIT_COLOR = "tab:red"
+_MINUS = "\N{MINUS SIGN}"
+_END_COLOR = "0.35"
+#: Use a log rate axis when the largest rate exceeds this multiple of the rate limit.
+_LOG_RATE_FACTOR = 10.0
+#: Smallest magnitude drawn on the logarithmic projection panels.
+_MAG_FLOOR = 1e-10
+#: Torque errors below this, N m, are drawn as zero (round-off, solver tolerance).
+_EXACT_TORQUE = 1e-6
+
+
+def _check(traj: Any, rate_limit: float) -> None:
+    if not isinstance(traj, Trajectory):
+        raise ParameterError(f"expected a qpsteer Trajectory, got {type(traj).__name__}")
+    if not (isinstance(rate_limit, (int, float)) and np.isfinite(rate_limit) and rate_limit > 0):
+        raise ParameterError(f"rate_limit must be a finite number > 0 rad/s, got {rate_limit!r}")
+
+
+def _law_label(traj: Trajectory) -> str:
+    return traj.law or "law"
+
+
+def trajectory_title(traj: Trajectory) -> str:
+    """The default title of :func:`plot_trajectory`: law, maneuver and how the run ended."""
+    maneuver = traj.maneuver or "custom request"
+    t_last = float(traj.t[-1])
+    if traj.status == "success":
+        how = f"success (t = 0 to {t_last:.3g} s)"
+    else:
+        how = f"{traj.status} at t = {t_last:.4g} s"
+    return f"{_law_label(traj)} — {maneuver}: {how}"
+
+
+def _limit_line(ax: Axes, rate_limit: float) -> None:
+    ax.axhline(rate_limit, color=_LIMIT_COLOR, ls="--", lw=1.2, label=f"{rate_limit:g} rad/s limit")
+
+
+def _style_line(n: int) -> dict[str, Any]:
+    """Markers for very short trajectories, where a line would not show."""
+    return {"marker": "o", "ms": 4} if n < 3 else {}
+
+
+def _rate_scale(ax: Axes, peak: float, rate_limit: float) -> None:
+    if peak > _LOG_RATE_FACTOR * rate_limit:
+        ax.set_yscale("log")
+    else:
+        ax.set_ylim(0.0, max(1.15 * peak, 1.6 * rate_limit))  # headroom for the legend
+
+
+def _mark_end(axes: Sequence[Axes], traj: Trajectory, annotate: Axes | None) -> None:
+    """A vertical line where a run ended early, with a note on ``annotate``."""
+    if traj.status == "success":
+        return
+    t_last = float(traj.t[-1])
+    for ax in axes:
+        ax.axvline(t_last, color=_END_COLOR, ls=":", lw=1.5)
+    if annotate is not None:
+        annotate.annotate(
+            f"{traj.status}: run ended\nat t = {t_last:.4g} s",
+            xy=(t_last, 0.8),
+            xycoords=("data", "axes fraction"),
+            xytext=(6, 0),
+            textcoords="offset points",
+            ha="left",
+            va="center",
+            fontsize=8,
+            color=_END_COLOR,
+            bbox={"boxstyle": "round,pad=0.25", "fc": "white", "ec": _END_COLOR, "alpha": 0.9},
+        )
+
+
+def _magnitude(values: FloatArray) -> FloatArray:
+    mag = np.abs(np.asarray(values, dtype=float))
+    return np.where(mag > _MAG_FLOOR, mag, np.nan)
+
+
+def _plot_magnitude(ax: Axes, t: FloatArray, values: FloatArray, color: str, label: str) -> None:
+    mag = _magnitude(values)
+    ax.plot(t, mag, color=color, lw=1.4, label=label, **_style_line(t.size))
+    if np.any(np.isfinite(mag)):
+        ax.set_yscale("log")
+    else:
+        ax.set_ylim(0.0, 1.0)
+        ax.text(
+            0.5, 0.5, f"below {_MAG_FLOOR:g} throughout (zero)", transform=ax.transAxes,
+            ha="center", va="center", color="0.4",
+        )  # fmt: skip
+
+
+def _plot_direction(ax: Axes, t: FloatArray, values: FloatArray, color: str) -> None:
+    vals = np.asarray(values, dtype=float)
+    sign = np.where(np.abs(vals) > _MAG_FLOOR, np.sign(vals), 0.0)
+    if t.size > 1:
+        ax.step(t, sign, where="post", color=color, lw=1.4)
+    else:
+        ax.plot(t, sign, "o", color=color)
+    ax.axhline(0.0, color="0.6", lw=0.8)
+    ax.set_ylim(-1.4, 1.4)
+    ax.set_yticks([-1, 0, 1])
+    ax.set_yticklabels([f"{_MINUS}1", "0", "+1"])
+
+
+def plot_trajectory(
+    traj: Trajectory,
+    rate_limit: float = 2.0,
+    title: str | None = None,
+    fig: Figure | None = None,
+) -> Figure:
+    r"""A paper-style multi-panel figure of one run (the layout of Bedrossian et al., Figs. 2-7).
+
+    Panels, left to right and top to bottom:
+
+    1. singularity measure :math:`m = \sqrt{\det(J J^T)}` vs t, with its minimum marked;
+    2. largest absolute gimbal rate vs t, rad/s: solid the total :math:`\|\dot\theta\|_\infty`,
+       dotted the particular (torque-producing) part :math:`\|\dot\theta_P\|_\infty`, dashed the
+       rate limit (the axis turns logarithmic when the peak exceeds ten times the limit);
+    3. momentum components :math:`h_x, h_y, h_z`, N m s;
+    4. torque error components :math:`\Delta T = \dot h_{des} - J\dot\theta`, N m;
+    5. null projection MAG :math:`|\nabla m \cdot n|` (log scale) and torque projection MAG
+       :math:`|\nabla m \cdot \dot\theta_P|` (log scale);
+    6. their DIR (sign, -1/0/+1).
+
+    A run that ended early (status ``"singular"`` or ``"failed"``) gets a dotted vertical line at
+    its last sample on every panel and a note; the time axis always spans 0 to the planned final
+    time, so the early end is visible.
+
+    Args:
+        traj: A simulated run.
+        rate_limit: Hardware gimbal rate limit, rad/s (drawn as a dashed line).
+        title: Figure title; default ``"<law> — <maneuver>: <status>"`` (:func:`trajectory_title`).
+        fig: Draw into this Figure (it is cleared); default a new 11 x 11.5 in Figure.
+
+    Returns:
+        The Figure (save it with ``fig.savefig(path, dpi=100)``).
+
+    Raises:
+        ParameterError: ``traj`` is not a Trajectory, or ``rate_limit`` is not a positive number.
+    """
+    _check(traj, rate_limit)
+    if fig is None:
+        fig = Figure(figsize=(11.0, 11.5), layout="constrained")
+    else:
+        fig.clear()
+    grid = fig.add_gridspec(4, 2, height_ratios=[1.0, 1.0, 1.0, 0.55])
+    ax_m = fig.add_subplot(grid[0, 0])
+    ax_rate = fig.add_subplot(grid[0, 1], sharex=ax_m)
+    ax_h = fig.add_subplot(grid[1, 0], sharex=ax_m)
+    ax_err = fig.add_subplot(grid[1, 1], sharex=ax_m)
+    ax_nmag = fig.add_subplot(grid[2, 0], sharex=ax_m)
+    ax_tmag = fig.add_subplot(grid[2, 1], sharex=ax_m)
+    ax_ndir = fig.add_subplot(grid[3, 0], sharex=ax_m)
+    ax_tdir = fig.add_subplot(grid[3, 1], sharex=ax_m)
+    axes = [ax_m, ax_rate, ax_h, ax_err, ax_nmag, ax_tmag, ax_ndir, ax_tdir]
+
+    t = np.asarray(traj.t, dtype=float)
+    style = _style_line(t.size)
+
+    # 1. Singularity measure.
+    ax_m.plot(t, traj.m, color="k", lw=1.5, **style)
+    i_min = int(np.argmin(traj.m))
+    ax_m.plot(t[i_min], traj.m[i_min], "v", color=_LIMIT_COLOR, ms=7, label="minimum")
+    t_stop = max(float(traj.t_end), float(t[-1]))
+    on_left = t[i_min] > 0.7 * t_stop
+    ax_m.annotate(
+        f"min m = {traj.m[i_min]:.3g}\nat t = {t[i_min]:.3g} s",
+        xy=(t[i_min], traj.m[i_min]),
+        xytext=(-8 if on_left else 8, 10),
+        textcoords="offset points",
+        ha="right" if on_left else "left",
+        fontsize=8,
+    )
+    ax_m.set_ylim(bottom=0.0, top=max(1.18 * float(np.max(traj.m)), 1e-6))
+    ax_m.set_ylabel("singularity measure m (-)")
+    ax_m.set_title("Singularity measure m = √det(J Jᵀ)", fontsize=10)
+
+    # 2. Maximum absolute gimbal rate.
+    total = traj.max_rate
+    part = traj.max_rate_particular
+    ax_rate.plot(t, total, color="k", lw=1.5, label="total ‖θ̇‖∞", **style)
+    ax_rate.plot(t, part, color="tab:blue", lw=1.5, ls=":", label="particular ‖θ̇ₚ‖∞", **style)
+    _limit_line(ax_rate, rate_limit)
+    _rate_scale(ax_rate, float(max(np.max(total), np.max(part))), rate_limit)
+    above = traj.time_above(rate_limit)
+    ax_rate.set_ylabel("max |θ̇| (rad/s)")
+    ax_rate.set_title(
+        f"Max absolute gimbal rate (peak {np.max(total):.3g} rad/s, {above:.2f} s > {rate_limit:g} rad/s)",
+        fontsize=10,
+    )
+    ax_rate.legend(loc="best", fontsize=8)
+
+    # 3. Momentum.
+    for j, axis in enumerate("xyz"):
+        ax_h.plot(t, traj.h[:, j], color=_COMPONENT_COLORS[j], lw=1.5, label=f"h_{axis}", **style)
+    ax_h.set_ylabel("momentum h (N m s)")
+    ax_h.set_title("Array momentum components", fontsize=10)
+    ax_h.legend(loc="best", fontsize=8)
+
+    # 4. Torque error.
+    for j, axis in enumerate("xyz"):
+        ax_err.plot(
+            t, traj.torque_error[:, j], color=_COMPONENT_COLORS[j], lw=1.5, label=f"ΔT_{axis}", **style
+        )
+    ax_err.axhline(0.0, color="0.6", lw=0.8)
+    ax_err.set_ylabel("torque error ΔT (N m)")
+    integral = traj.integrated_torque_error()
+    integral_txt = f"{integral:.3g}" if integral > 1e-9 else "0"
+    ax_err.set_title(f"Torque error ΔT = ḣ_des {_MINUS} J θ̇ (∫‖ΔT‖dt = {integral_txt} N m s)", fontsize=10)
+    ax_err.legend(loc="upper left", fontsize=8)
+    err_peak = float(np.max(np.abs(traj.torque_error)))
+    if err_peak < _EXACT_TORQUE:  # an exact law: keep round-off from filling the panel
+        ax_err.set_ylim(-1.0, 1.0)
+        ax_err.text(
+            0.5, 0.3, f"|ΔT| < {_EXACT_TORQUE:g} N m throughout (exact to round-off)",
+            transform=ax_err.transAxes, ha="center", va="center", color="0.4",
+        )  # fmt: skip
+
+    # 5./6. Projections onto grad m.
+    _plot_magnitude(ax_nmag, t, traj.null_projection, "tab:purple", "|∇m·n|")
+    ax_nmag.set_ylabel("MAG |∇m · n| (1/rad)")
+    ax_nmag.set_title("Null projection ∇m · n (n: cofactor null vector)", fontsize=10)
+    _plot_magnitude(ax_tmag, t, traj.torque_projection, "tab:brown", "|∇m·θ̇ₚ|")
+    ax_tmag.set_ylabel("MAG |∇m · θ̇ₚ| (1/s)")
+    ax_tmag.set_title("Torque projection ∇m · θ̇ₚ", fontsize=10)
+    _plot_direction(ax_ndir, t, traj.null_projection, "tab:purple")
+    ax_ndir.set_ylabel("DIR sign(∇m · n)")
+    _plot_direction(ax_tdir, t, traj.torque_projection, "tab:brown")
+    ax_tdir.set_ylabel("DIR sign(∇m · θ̇ₚ)")
+
+    ax_m.set_xlim(0.0, t_stop if t_stop > 0 else 1.0)
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        ax.tick_params(labelsize=8)
+        ax.yaxis.label.set_fontsize(9)
+    for ax in (ax_ndir, ax_tdir):
+        ax.set_xlabel("time t (s)")
+    for ax in axes[:6]:
+        ax.tick_params(labelbottom=False)
+    _mark_end(axes, traj, annotate=ax_m)
+
+    heading = title if title is not None else trajectory_title(traj)
+    foot = f"integration method: {traj.method}"
+    if traj.fallbacks:
+        foot += f"; fallbacks: {traj.fallbacks} samples"
+    if traj.message:
+        foot += f"  —  {traj.message}"
+    fig.suptitle(heading, fontsize=13, fontweight="bold")
+    fig.supxlabel(foot, fontsize=8, color="0.3")
+    return fig
+
+
+def plot_comparison(
+    trajs: Sequence[Trajectory],
+    rate_limit: float = 2.0,
+    title: str | None = None,
+) -> Figure:
+    r"""Several laws on one maneuver, overlaid: a per-maneuver overview.
+
+    Runs are drawn in order, each a little thinner than the one before, so a law that retraces
+    another (``qp-sr`` and ``sr`` far from the rate limit) shows as a thin line inside a wide one.
+
+    Panels: singularity measure m vs t; largest absolute gimbal rate vs t with the rate limit
+    (dashed); torque-error norm :math:`\|\Delta T\|`, N m; momentum components, N m s (one colour
+    per law, :math:`h_x` solid, :math:`h_y` dashed, :math:`h_z` dotted). A run that ended early ends
+    with a cross marker. The legend gives each law's status.
+
+    Args:
+        trajs: The runs (normally one maneuver under several laws).
+        rate_limit: Hardware gimbal rate limit, rad/s.
+        title: Figure title; default ``"<maneuver> — law comparison"``.
+
+    Returns:
+        The Figure.
+
+    Raises:
+        ParameterError: ``trajs`` is empty or holds something other than Trajectories.
+    """
+    runs = list(trajs)
+    if not runs:
+        raise ParameterError("plot_comparison() needs at least one Trajectory")
+    for tr in runs:
+        _check(tr, rate_limit)
+    fig = Figure(figsize=(12.0, 8.5), layout="constrained")
+    axs = fig.subplots(2, 2, sharex=True)
+    ax_m, ax_rate, ax_err, ax_h = axs[0, 0], axs[0, 1], axs[1, 0], axs[1, 1]
+    colors = [f"C{i % 10}" for i in range(len(runs))]
+    peak = 0.0
+    n_runs = len(runs)
+    for i, (tr, color) in enumerate(zip(runs, colors, strict=True)):
+        t = np.asarray(tr.t, dtype=float)
+        # Earlier runs drawn wider, so a law that retraces another (qp-sr and sr) stays visible.
+        lw = 1.2 + 1.8 * (n_runs - 1 - i) / max(n_runs - 1, 1)
+        style = {"lw": lw, **_style_line(t.size)}
+        ended = tr.status != "success"
+        label = f"{_law_label(tr)} ({tr.status}" + (f" at {t[-1]:.3g} s)" if ended else ")")
+        ax_m.plot(t, tr.m, color=color, label=label, **style)
+        ax_rate.plot(t, tr.max_rate, color=color, **style)
+        err = np.linalg.norm(tr.torque_error, axis=1)
+        ax_err.plot(t, err, color=color, **style)
+        for j, ls in enumerate(("-", "--", ":")):
+            ax_h.plot(t, tr.h[:, j], color=color, ls=ls, **style)
+        if ended:
+            for ax, y in ((ax_m, tr.m[-1]), (ax_rate, tr.max_rate[-1]), (ax_err, err[-1])):
+                ax.plot(t[-1], y, "x", color=color, ms=9, mew=2)
+        peak = max(peak, float(np.max(tr.max_rate)))
+    _limit_line(ax_rate, rate_limit)
+    _rate_scale(ax_rate, peak, rate_limit)
+    ax_rate.legend(loc="upper left", fontsize=8)
+    ax_m.set_ylim(bottom=0.0)
+    ax_m.set_ylabel("singularity measure m (-)")
+    ax_m.set_title("Singularity measure m = √det(J Jᵀ)", fontsize=10)
+    ax_rate.set_ylabel("max |θ̇| (rad/s)")
+    ax_rate.set_title("Maximum absolute gimbal rate ‖θ̇‖∞", fontsize=10)
+    ax_err.set_ylabel("torque error ‖ΔT‖ (N m)")
+    ax_err.set_title(f"Torque error norm ‖ḣ_des {_MINUS} J θ̇‖", fontsize=10)
+    ax_h.set_ylabel("momentum h (N m s)")
+    ax_h.set_title("Momentum: h_x solid, h_y dashed, h_z dotted", fontsize=10)
+    t_stop = max(max(float(tr.t_end), float(tr.t[-1])) for tr in runs)
+    ax_m.set_xlim(0.0, t_stop if t_stop > 0 else 1.0)
+    for ax in axs.flat:
+        ax.grid(True, alpha=0.3)
+        ax.tick_params(labelsize=8)
+    for ax in (ax_err, ax_h):
+        ax.set_xlabel("time t (s)")
+    fig.legend(
+        *ax_m.get_legend_handles_labels(),
+        loc="outside lower center",
+        ncol=n_runs if n_runs <= 7 else 4,
+        fontsize=9,
+        title="law (status)",
+    )
+    maneuvers = sorted({tr.maneuver for tr in runs if tr.maneuver})
+    default = f"{', '.join(maneuvers) or 'custom request'} — law comparison"
+    fig.suptitle(title if title is not None else default, fontsize=13, fontweight="bold")
+    return fig

@@ -1,0 +1,292 @@
+"""The qpsteer command line: in-process through main(argv), plus the installed entry points."""
+
+import csv
+import math
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import qpsteer
+from qpsteer import cli
+from qpsteer.laws.pseudoinverse import PseudoInverse
+
+X_AXIS_SINGULAR_T = 2 * math.cos(math.radians(54.73))  # h_x at the elliptic singularity, 1.155 s
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="", encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _summary(law: str, maneuver: str = "x_axis") -> dict:
+    man = qpsteer.load_maneuver(maneuver)
+    return qpsteer.simulate(man.array, qpsteer.laws.get(law, **man.params_for(law)), man).summary()
+
+
+class _Broken(PseudoInverse):
+    """A law whose arithmetic fails part way through a maneuver (the run ends "failed")."""
+
+    def _step(self, array, theta, hdot):
+        if abs(float(theta[0])) > 0.2:
+            raise FloatingPointError("overflow in the test law")
+        return super()._step(array, theta, hdot)
+
+
+class _Buggy(PseudoInverse):
+    """A law with a programming error (an unexpected exception)."""
+
+    def _step(self, array, theta, hdot):
+        if abs(float(theta[0])) > 0.2:
+            raise RuntimeError("bug in the test law")
+        return super()._step(array, theta, hdot)
+
+
+class _Slow(PseudoInverse):
+    """A law that never finishes in time (a stuck integrator)."""
+
+    def _step(self, array, theta, hdot):
+        time.sleep(0.01)
+        return super()._step(array, theta, hdot)
+
+
+def _missing_module(**params):
+    raise ImportError("No module named 'qpsteer.not_yet'")
+
+
+@pytest.fixture
+def test_laws(monkeypatch):
+    monkeypatch.setitem(qpsteer.laws._REGISTRY, "broken", lambda: _Broken())
+    monkeypatch.setitem(qpsteer.laws._REGISTRY, "buggy", lambda: _Buggy())
+    monkeypatch.setitem(qpsteer.laws._REGISTRY, "not-yet", _missing_module)
+    monkeypatch.setitem(qpsteer.laws._REGISTRY, "slow", lambda: _Slow())
+
+
+def test_help_and_version(capsys):
+    assert cli.main(["--help"]) == 0
+    out = capsys.readouterr().out
+    for word in ("reproduce", "run", "optimize", "laws", "exit status", "_plus_"):
+        assert word in out
+    for sub in ("reproduce", "run", "optimize", "laws"):
+        assert cli.main([sub, "--help"]) == 0
+    sub_help = capsys.readouterr().out
+    for option in ("--no-ikp", "--laws", "--maneuvers", "--method", "--format", "--law", "--samples"):
+        assert option in sub_help
+    assert cli.main(["--version"]) == 0
+    assert qpsteer.__version__ in capsys.readouterr().out
+
+
+def test_no_command_is_a_usage_error(capsys):
+    assert cli.main([]) == 2
+    assert "usage" in capsys.readouterr().err
+
+
+def test_laws_lists_the_registry(capsys):
+    assert cli.main(["laws"]) == 0
+    names = [line.split()[0] for line in capsys.readouterr().out.splitlines()]
+    assert names[: len(qpsteer.laws.available())] == qpsteer.laws.available()
+    assert "ikp" in names
+
+
+def test_safe_name():
+    assert cli.safe_name("sr+null") == "sr_plus_null"
+    assert cli.safe_name("qp-sr+null") == "qp-sr_plus_null"
+    assert cli.safe_name("x_axis") == "x_axis"
+    assert cli.safe_name("a/b c") == "a_b_c"
+
+
+def test_run_writes_figure_trajectory_and_summary(tmp_path, capsys):
+    out = tmp_path / "res"
+    assert cli.main(["run", "x_axis", "--law", "sr", "--out", str(out), "--dpi", "40"]) == 0
+    for name in ("x_axis_sr.png", "x_axis_sr.csv", "summary.csv", "summary.md"):
+        assert (out / name).stat().st_size > 0, name
+    err = capsys.readouterr().err
+    assert "[1/1] x_axis / sr ... success" in err
+    (row,) = _rows(out / "summary.csv")
+    assert row["status"] == "success" and row["law"] == "sr" and row["maneuver"] == "x_axis"
+    assert row["figure"] == "x_axis_sr.png"
+    assert float(row["t_final"]) == pytest.approx(3.0)
+    traj = np.genfromtxt(out / "x_axis_sr.csv", delimiter=",", names=True, skip_header=1)
+    assert traj["t"][-1] == pytest.approx(3.0) and traj.size == 301
+    assert "| x_axis | sr | success |" in (out / "summary.md").read_text(encoding="utf-8")
+
+
+def test_run_singular_exits_3(tmp_path):
+    assert cli.main(["run", "x_axis", "--law", "mp", "--out", str(tmp_path), "--dpi", "40"]) == 3
+    (row,) = _rows(tmp_path / "summary.csv")
+    assert row["status"] == "singular"
+
+
+def test_run_failed_exits_1(tmp_path, test_laws, capsys):
+    assert cli.main(["run", "x_axis", "--law", "broken", "--out", str(tmp_path), "--dpi", "40"]) == 1
+    (row,) = _rows(tmp_path / "summary.csv")
+    assert row["status"] == "failed"
+    assert (tmp_path / "x_axis_broken.png").exists()  # the part that ran is still drawn
+    assert "failed" in capsys.readouterr().err
+
+
+def test_run_unknown_law_exits_2_with_valid_names(tmp_path, capsys):
+    assert cli.main(["run", "x_axis", "--law", "sr-null", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("qpsteer: error:")
+    assert "'sr-null'" in err
+    for name in ("mp", "sr", "null", "sr+null", "qp-sr"):
+        assert name in err
+    assert "Traceback" not in err
+    assert not list(tmp_path.iterdir())
+
+
+def test_run_unavailable_law_exits_2(tmp_path, test_laws, capsys):
+    assert cli.main(["run", "x_axis", "--law", "not-yet", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "qpsteer: error:" in err and "not available" in err
+
+
+@pytest.mark.parametrize(
+    ("text", "key"),
+    [
+        (
+            't_end = "three"\n[array]\n[[segments]]\nt_start = 0.0\nt_end = 1.0\nhdot = [1.0, 0.0, 0.0]\n',
+            "t_end",
+        ),
+        ("t_end = 3.0\n[array]\n", "segments"),
+        (
+            "t_end = 3.0\n[array]\n[[segments]]\nt_start = 0.0\nt_end = 1.0\nhdot = [1.0, 0.0]\n",
+            "segments[0].hdot",
+        ),
+        ("t_end = 3.0\nspeling = 1\n", "speling"),
+        ("t_end = = 3\n", "TOML"),
+    ],
+)
+def test_run_malformed_problem_exits_2_naming_the_key(tmp_path, capsys, text, key):
+    problem = tmp_path / "bad.toml"
+    problem.write_text(text, encoding="utf-8")
+    assert cli.main(["run", str(problem), "--law", "sr", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("qpsteer: error:") and "Traceback" not in err
+    assert key in err and "bad.toml" in err
+
+
+def test_run_missing_problem_exits_2(tmp_path, capsys):
+    assert cli.main(["run", str(tmp_path / "nope.toml"), "--law", "sr"]) == 2
+    assert "nope.toml" in capsys.readouterr().err
+    assert cli.main(["run", "no_such_maneuver", "--law", "sr"]) == 2
+    err = capsys.readouterr().err
+    assert "x_axis" in err  # the valid built-in names
+
+
+def test_bad_options_exit_2(tmp_path, capsys):
+    assert cli.main(["run", "x_axis", "--law", "sr", "--method", "euler"]) == 2
+    assert "euler" in capsys.readouterr().err
+    blocker = tmp_path / "file"
+    blocker.write_text("", encoding="utf-8")
+    assert cli.main(["run", "x_axis", "--law", "sr", "--out", str(blocker / "sub")]) == 2
+    assert "cannot create output directory" in capsys.readouterr().err
+    assert cli.main(["reproduce", "--laws", "mp,nope", "--out", str(tmp_path)]) == 2
+    assert "'nope'" in capsys.readouterr().err
+    assert cli.main(["reproduce", "--maneuvers", "x_axis,nowhere", "--out", str(tmp_path)]) == 2
+    assert "nowhere" in capsys.readouterr().err
+
+
+def test_reproduce_writes_figures_and_a_summary_that_matches(tmp_path, capsys):
+    out = tmp_path / "results"
+    argv = ["reproduce", "--maneuvers", "x_axis", "--laws", "mp,sr,sr+null", "--no-ikp"]
+    assert cli.main([*argv, "--out", str(out), "--dpi", "40", "--save-data"]) == 0
+    expected = [
+        "x_axis_mp.png", "x_axis_sr.png", "x_axis_sr_plus_null.png", "x_axis_overview.png",
+        "summary.csv", "summary.md", "data/x_axis_mp.npz", "data/x_axis_sr_plus_null.npz",
+    ]  # fmt: skip
+    for name in expected:
+        assert (out / name).stat().st_size > 0, name
+    err = capsys.readouterr().err
+    assert "[1/3] x_axis / mp ... singular at t = 1.155 s" in err
+    assert "[3/3] x_axis / sr+null ... success" in err
+    rows = {r["law"]: r for r in _rows(out / "summary.csv")}
+    assert list(rows) == ["mp", "sr", "sr+null"]
+    mp = rows["mp"]
+    assert mp["status"] == "singular"
+    assert float(mp["t_final"]) == pytest.approx(X_AXIS_SINGULAR_T, abs=0.01)
+    assert float(mp["h_final_x"]) == pytest.approx(X_AXIS_SINGULAR_T, abs=0.01)
+    for law, row in rows.items():
+        fresh = _summary(law)
+        assert row["status"] == fresh["status"]
+        for key in ("t_final", "min_m", "t_min_m", "max_rate", "time_above_limit", "torque_error_integral"):
+            assert float(row[key]) == pytest.approx(fresh[key], rel=1e-6, abs=1e-9), (law, key)
+        assert int(row["fallbacks"]) == fresh["fallbacks"]
+    assert rows["sr"]["status"] == "success" and float(rows["sr"]["torque_error_integral"]) > 0.5
+    md = (out / "summary.md").read_text(encoding="utf-8")
+    assert "| x_axis | mp | singular at t = 1.155 s |" in md
+    assert "x_axis_overview.png" in md and "x_axis_sr_plus_null.png" in md
+    data = np.load(out / "data" / "x_axis_mp.npz")
+    assert str(data["status"]) == "singular"
+
+
+def test_reproduce_failed_run_exits_1_and_keeps_going(tmp_path, test_laws, capsys):
+    argv = ["reproduce", "--maneuvers", "x_axis", "--laws", "broken,buggy,not-yet,mp", "--no-ikp"]
+    assert cli.main([*argv, "--out", str(tmp_path), "--dpi", "30"]) == 1
+    err = capsys.readouterr().err
+    assert "warning: skipping law 'not-yet'" in err
+    assert "Traceback" not in err
+    rows = {r["law"]: r for r in _rows(tmp_path / "summary.csv")}
+    assert rows["broken"]["status"] == "failed"
+    assert rows["buggy"]["status"] == "error" and "bug in the test law" in rows["buggy"]["message"]
+    assert rows["mp"]["status"] == "singular"
+    assert "not-yet" not in rows
+    assert "`not-yet` skipped" in (tmp_path / "summary.md").read_text(encoding="utf-8")
+    assert (tmp_path / "x_axis_mp.png").exists()
+
+
+def test_timeout_stops_a_stuck_run(tmp_path, test_laws, capsys):
+    t0 = time.perf_counter()
+    argv = ["reproduce", "--maneuvers", "x_axis", "--laws", "slow,mp", "--no-ikp", "--timeout", "0.5"]
+    assert cli.main([*argv, "--out", str(tmp_path), "--dpi", "30"]) == 1
+    assert time.perf_counter() - t0 < 20
+    rows = {r["law"]: r for r in _rows(tmp_path / "summary.csv")}
+    assert rows["slow"]["status"] == "error" and "--timeout" in rows["slow"]["message"]
+    assert rows["mp"]["status"] == "singular"
+    assert "timeout" in capsys.readouterr().err
+    argv = ["run", "x_axis", "--law", "slow", "--timeout", "0.3", "--out", str(tmp_path / "run")]
+    assert cli.main(argv) == 1
+
+
+def test_reproduce_skipping_an_unavailable_law_still_succeeds(tmp_path, test_laws, capsys):
+    argv = ["reproduce", "--maneuvers", "x_axis", "--laws", "not-yet,mp", "--no-ikp", "--format", "svg"]
+    assert cli.main([*argv, "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "x_axis_mp.svg").exists() and (tmp_path / "x_axis_overview.svg").exists()
+    assert "skipping law 'not-yet'" in capsys.readouterr().err
+
+
+def test_optimize_bad_problem_exits_2(tmp_path, capsys):
+    assert cli.main(["optimize", str(tmp_path / "missing.toml"), "--out", str(tmp_path)]) == 2
+    assert "missing.toml" in capsys.readouterr().err
+
+
+def test_python_dash_m_and_entry_point():
+    proc = subprocess.run(
+        [sys.executable, "-m", "qpsteer", "--help"], capture_output=True, text=True, timeout=60, check=False
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "reproduce" in proc.stdout and "exit status" in proc.stdout
+    script = Path(sys.executable).with_name("qpsteer")
+    exe = str(script) if script.exists() else shutil.which("qpsteer")
+    if exe is None:
+        pytest.skip("the qpsteer console script is not installed")
+    proc = subprocess.run([exe, "run", "x_axis", "--law", "nope"], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert proc.stderr.startswith("qpsteer: error: unknown steering law 'nope'")
+    assert "Traceback" not in proc.stderr
+
+
+def test_optimize_delegates_to_offline(tmp_path, capsys):
+    offline = pytest.importorskip("qpsteer.offline")
+    if not hasattr(offline, "optimize_maneuver"):
+        pytest.skip("qpsteer.offline.optimize_maneuver not written yet")
+    assert cli.main(["optimize", "x_axis", "--out", str(tmp_path), "--samples", "31"]) == 0
+    assert (tmp_path / "optimize_summary.md").exists()
+    out = capsys.readouterr().out
+    assert "ikp" in out and "status=success" in out
+    assert cli.main(["optimize", "x_axis", "--out", str(tmp_path), "--samples", "1"]) == 2

@@ -1,0 +1,108 @@
+import math
+
+import numpy as np
+import pytest
+
+import qpsteer
+from qpsteer.errors import ProblemFileError, UnknownNameError
+from qpsteer.maneuvers import PAPER_MANEUVERS, Maneuver, maneuver_path
+
+BASE = """
+name = "m"
+t_end = 2.0
+dt = 0.01
+[array]
+type = "pyramid"
+[[segments]]
+t_start = 0.0
+t_end = 2.0
+hdot = [1.0, 0.0, 0.0]
+"""
+
+
+def test_builtin_maneuvers():
+    mans = qpsteer.builtin_maneuvers()
+    assert tuple(mans) == PAPER_MANEUVERS
+    x = mans["x_axis"]
+    assert x.t_end == 3.0 and x.dt == 0.01
+    np.testing.assert_array_equal(x.theta0, np.zeros(4))
+    np.testing.assert_array_equal(x.hdot(1.0), [1.0, 0.0, 0.0])
+    assert x.params_for("sr") == {"k0": 0.1, "k_max": 0.2, "m_cr": 1.0}
+    assert x.params_for("null") == {"lam_max": 3.0}
+    xy = mans["xy_axis"]
+    np.testing.assert_allclose(xy.hdot(0.5), [1 / math.sqrt(2), 1 / math.sqrt(2), 0.0])
+    corner = mans["corner"]
+    np.testing.assert_array_equal(corner.hdot(0.99), [1.0, 0, 0])
+    np.testing.assert_array_equal(corner.hdot(1.0), [0, 1.0, 0])
+    np.testing.assert_array_equal(corner.hdot(3.0), [0, 1.0, 0])
+    assert corner.breakpoints() == [1.0]
+    assert "reconstruction" in maneuver_path("corner").read_text().lower()
+
+
+def test_every_builtin_law_param_is_accepted():
+    for man in qpsteer.builtin_maneuvers().values():
+        for law in ("mp", "sr", "null", "sr+null"):
+            qpsteer.laws.get(law, **man.params_for(law))
+
+
+def test_gap_between_segments_is_zero(tmp_path):
+    text = BASE.replace("t_end = 2.0\nhdot", "t_end = 1.0\nhdot")
+    p = tmp_path / "gap.toml"
+    p.write_text(text)
+    man = qpsteer.load_maneuver(p)
+    np.testing.assert_array_equal(man.hdot(1.5), np.zeros(3))
+
+
+def test_general_array(tmp_path):
+    text = BASE.replace(
+        'type = "pyramid"',
+        'type = "general"\ngimbal_axes = [[0,0,1],[0,0,1],[1,0,0],[0,1,0]]\n'
+        "rotor_axes = [[1,0,0],[0,1,0],[0,1,0],[0,0,1]]\nh0 = 2.0",
+    )
+    p = tmp_path / "g.toml"
+    p.write_text(text)
+    man = qpsteer.load_maneuver(p)
+    np.testing.assert_allclose(man.array.h0, 2.0)
+
+
+@pytest.mark.parametrize(
+    ("edit", "key"),
+    [
+        (lambda s: s.replace("t_end = 2.0\ndt", 't_end = "2"\ndt'), "'t_end'"),
+        (lambda s: s.replace("dt = 0.01", "dt = -1.0"), "'dt'"),
+        (lambda s: s.replace("hdot = [1.0, 0.0, 0.0]", "hdot = [1.0, 0.0]"), "'segments[0].hdot'"),
+        (lambda s: s.replace("t_start = 0.0", "t_start = 3.0"), "'segments[0].t_end'"),
+        (lambda s: s.replace('type = "pyramid"', 'type = "cube"'), "'array.type'"),
+        (lambda s: s.replace('type = "pyramid"', 'type = "pyramid"\nbeta_deg = 95.0'), "array"),
+        (lambda s: "colour = 3\n" + s, "'colour'"),
+        (lambda s: s + "\ncolour = 3\n", "'segments[0].colour'"),
+        (lambda s: s.replace('type = "pyramid"', 'type = "pyramid"\nskew = 3'), "'array.skew'"),
+        (lambda s: s.replace("[[segments]]", "[[segmentz]]"), "'segmentz'"),
+        (lambda s: s.replace("hdot = [1.0, 0.0, 0.0]", "direction = [0.0, 0.0, 0.0]"), "direction"),
+        (lambda s: s + "\n[laws]\nsr = 3\n", "'laws.sr'"),
+        (lambda s: s.replace("dt = 0.01", "dt = 0.01\ntheta0 = [0.0, 0.0]"), "'theta0'"),
+        (lambda s: s + "\n[[[", "not valid TOML"),
+    ],
+)
+def test_malformed_files_name_file_and_key(tmp_path, edit, key):
+    p = tmp_path / "bad.toml"
+    p.write_text(edit(BASE))
+    with pytest.raises(ProblemFileError) as info:
+        qpsteer.load_maneuver(p)
+    msg = str(info.value)
+    assert str(p) in msg
+    assert key in msg
+    assert isinstance(info.value, ValueError)
+
+
+def test_missing_file_and_unknown_name(tmp_path):
+    with pytest.raises(ProblemFileError, match="cannot read"):
+        qpsteer.load_maneuver(tmp_path / "none.toml")
+    with pytest.raises(UnknownNameError, match="x_axis"):
+        qpsteer.load_maneuver("y_axis")
+
+
+def test_constant_maneuver():
+    man = Maneuver.constant([0, 0, 1.0], 2.0)
+    np.testing.assert_array_equal(man.hdot(1.0), [0, 0, 1.0])
+    assert man.array.n == 4 and man.breakpoints() == []

@@ -1,0 +1,162 @@
+"""qpsteer.plots: the paper-style figures (rendered headless, inspected through the Figure API)."""
+
+import dataclasses
+import io
+import math
+
+import numpy as np
+import pytest
+from matplotlib.figure import Figure
+
+import qpsteer
+from qpsteer.errors import ParameterError, QpsteerError
+from qpsteer.plots import plot_comparison, plot_trajectory, trajectory_title
+
+
+def _simulate(law: str, maneuver: str = "x_axis") -> qpsteer.Trajectory:
+    man = qpsteer.load_maneuver(maneuver)
+    return qpsteer.simulate(man.array, qpsteer.laws.get(law, **man.params_for(law)), man)
+
+
+@pytest.fixture(scope="module")
+def sr_traj() -> qpsteer.Trajectory:
+    return _simulate("sr")
+
+
+@pytest.fixture(scope="module")
+def mp_traj() -> qpsteer.Trajectory:
+    return _simulate("mp")
+
+
+def _truncate(traj: qpsteer.Trajectory, n: int) -> qpsteer.Trajectory:
+    arrays = {name: np.asarray(getattr(traj, name))[:n].copy() for name in traj._ARRAYS}
+    return dataclasses.replace(traj, **arrays, status="failed", message="truncated for the test")
+
+
+def _render(fig: Figure) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=40)
+    data = buf.getvalue()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    return data
+
+
+def _axis_by_ylabel(fig: Figure, text: str):
+    found = [ax for ax in fig.axes if text in ax.get_ylabel()]
+    assert found, f"no axes with a y label containing {text!r}: {[a.get_ylabel() for a in fig.axes]}"
+    return found[0]
+
+
+def _hlines_at(ax, y: float) -> list:
+    return [
+        ln
+        for ln in ax.get_lines()
+        if len(ln.get_ydata()) == 2
+        and np.allclose(ln.get_ydata(), y)
+        and ln.get_xdata()[0] != ln.get_xdata()[1]
+    ]
+
+
+def _vlines_at(ax, x: float) -> list:
+    return [ln for ln in ax.get_lines() if len(ln.get_xdata()) == 2 and np.allclose(ln.get_xdata(), x)]
+
+
+def test_plot_trajectory_panels_have_units_and_rate_limit(sr_traj):
+    fig = plot_trajectory(sr_traj)
+    assert isinstance(fig, Figure)
+    labels = [ax.get_ylabel() for ax in fig.axes]
+    assert len(fig.axes) == 8
+    for unit in ("(rad/s)", "(N m s)", "(N m)", "(1/s)"):
+        assert any(unit in lab for lab in labels), (unit, labels)
+    assert all(lab for lab in labels), "every panel has a y label"
+    assert all(ax.get_xlabel() == "time t (s)" for ax in fig.axes[-2:])
+    rate_ax = _axis_by_ylabel(fig, "max |θ̇| (rad/s)")
+    limit = _hlines_at(rate_ax, 2.0)
+    assert limit and limit[0].get_label() == "2 rad/s limit"
+    assert limit[0].get_linestyle() == "--"
+    legend = [t.get_text() for t in rate_ax.get_legend().get_texts()]
+    assert "2 rad/s limit" in legend
+    # solid total and dotted particular rate curves
+    styles = {ln.get_label(): ln.get_linestyle() for ln in rate_ax.get_lines()}
+    assert styles["total ‖θ̇‖∞"] == "-" and styles["particular ‖θ̇ₚ‖∞"] == ":"
+    # a momentum curve per axis
+    h_ax = _axis_by_ylabel(fig, "(N m s)")
+    assert {ln.get_label() for ln in h_ax.get_lines()} >= {"h_x", "h_y", "h_z"}
+    np.testing.assert_allclose(h_ax.get_lines()[0].get_ydata(), sr_traj.h[:, 0])
+    title = fig._suptitle.get_text()
+    assert "sr" in title and "x_axis" in title and "success" in title
+    assert title == trajectory_title(sr_traj)
+    # a successful run has no early-end marker
+    assert not _vlines_at(fig.axes[0], float(sr_traj.t[-1]))
+    _render(fig)
+
+
+def test_plot_trajectory_marks_early_end(mp_traj):
+    assert mp_traj.status == "singular"
+    t_last = float(mp_traj.t[-1])
+    fig = plot_trajectory(mp_traj)
+    title = fig._suptitle.get_text()
+    assert "mp" in title and "x_axis" in title and "singular" in title
+    assert f"{t_last:.4g}" in title
+    for ax in fig.axes:
+        assert _vlines_at(ax, t_last), ax.get_ylabel()
+        assert ax.get_xlim()[1] == pytest.approx(3.0)  # the planned span, so the early end shows
+    notes = [t.get_text() for t in fig.axes[0].texts]
+    assert any("singular" in n and "ended" in n for n in notes), notes
+    # the pseudoinverse's rates blow up: the rate axis turns logarithmic, the limit is still drawn
+    rate_ax = _axis_by_ylabel(fig, "(rad/s)")
+    assert rate_ax.get_yscale() == "log"
+    assert _hlines_at(rate_ax, 2.0)
+    _render(fig)
+
+
+def test_plot_trajectory_options(sr_traj):
+    fig = Figure()
+    out = plot_trajectory(sr_traj, rate_limit=1.5, title="custom title", fig=fig)
+    assert out is fig
+    assert fig._suptitle.get_text() == "custom title"
+    rate_ax = _axis_by_ylabel(fig, "(rad/s)")
+    assert _hlines_at(rate_ax, 1.5)[0].get_label() == "1.5 rad/s limit"
+    # drawing again into the same figure replaces, not stacks, the panels
+    plot_trajectory(sr_traj, fig=fig)
+    assert len(fig.axes) == 8
+
+
+@pytest.mark.parametrize("n", [1, 2])
+def test_plot_trajectory_short(mp_traj, n):
+    short = _truncate(mp_traj, n)
+    fig = plot_trajectory(short)
+    assert "failed" in fig._suptitle.get_text()
+    _render(fig)
+    _render(plot_comparison([short, mp_traj]))
+
+
+def test_plot_rejects_bad_input(sr_traj):
+    with pytest.raises(ParameterError):
+        plot_trajectory("not a trajectory")  # type: ignore[arg-type]
+    with pytest.raises(ParameterError):
+        plot_trajectory(sr_traj, rate_limit=-1.0)
+    with pytest.raises(ParameterError):
+        plot_trajectory(sr_traj, rate_limit=math.nan)
+    with pytest.raises(QpsteerError):
+        plot_comparison([])
+
+
+def test_plot_comparison(sr_traj, mp_traj):
+    null = _simulate("null")
+    fig = plot_comparison([mp_traj, sr_traj, null])
+    assert isinstance(fig, Figure)
+    assert "x_axis" in fig._suptitle.get_text()
+    labels = [ax.get_ylabel() for ax in fig.axes]
+    for unit in ("(rad/s)", "(N m)", "(N m s)"):
+        assert any(unit in lab for lab in labels), (unit, labels)
+    rate_ax = _axis_by_ylabel(fig, "(rad/s)")
+    assert _hlines_at(rate_ax, 2.0)[0].get_label() == "2 rad/s limit"
+    legend_texts = [t.get_text() for lg in fig.legends for t in lg.get_texts()]
+    assert any(t.startswith("mp (singular") for t in legend_texts), legend_texts
+    assert "sr (success)" in legend_texts and "null (success)" in legend_texts
+    # one m curve per law
+    m_ax = _axis_by_ylabel(fig, "singularity measure")
+    assert len([ln for ln in m_ax.get_lines() if ln.get_label() and not ln.get_label().startswith("_")]) == 3
+    _render(fig)
+    assert plot_comparison([sr_traj], title="one").get_suptitle() == "one"

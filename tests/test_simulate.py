@@ -1,0 +1,216 @@
+import math
+
+import numpy as np
+import pytest
+
+import qpsteer
+from qpsteer import simulate
+from qpsteer.errors import NonFiniteError, ParameterError, ShapeError, UnknownKeywordError, UnknownNameError
+from tests.conftest import BETA
+
+H_ELLIPTIC = 2 * math.cos(BETA)  # 1.1547...
+
+
+@pytest.fixture(scope="module")
+def x_axis():
+    return qpsteer.load_maneuver("x_axis")
+
+
+@pytest.fixture(scope="module")
+def x_runs(x_axis):
+    return {
+        name: simulate(x_axis.array, qpsteer.laws.get(name, **x_axis.params_for(name)), x_axis)
+        for name in ("mp", "sr", "null", "sr+null")
+    }
+
+
+def _finite(traj):
+    for name in traj._ARRAYS:
+        arr = np.asarray(getattr(traj, name))
+        if arr.dtype.kind == "f":
+            assert np.all(np.isfinite(arr)), name
+
+
+def test_pseudoinverse_reaches_elliptic_singularity(x_runs):
+    traj = x_runs["mp"]
+    assert traj.status == "singular"
+    assert "stopped at t = 1.15" in traj.message
+    # Unit torque along X: h_x = t, and the run stops where h_x = 2 cos(beta).
+    assert traj.t[-1] == pytest.approx(H_ELLIPTIC, abs=5e-3)
+    assert traj.h[-1, 0] == pytest.approx(H_ELLIPTIC, abs=5e-3)
+    assert traj.m[-1] < 0.05
+    np.testing.assert_allclose(traj.h[:, 0], traj.t, atol=1e-6)  # exact torque until the stop
+    _finite(traj)
+
+
+def test_sr_alone_is_trapped(x_runs):
+    traj = x_runs["sr"]
+    assert traj.status == "success"
+    assert traj.h[:, 0].max() < H_ELLIPTIC + 1e-3  # never passes the elliptic singularity
+    assert traj.h[-1, 0] == pytest.approx(H_ELLIPTIC, abs=2e-3)
+    late = traj.t > 1.5
+    assert np.all(np.diff(traj.m[late]) < 0)  # m decays towards 0 ...
+    assert traj.m[-1] < 0.02
+    assert np.all(np.diff(traj.max_rate[late]) < 0)  # ... and the rates fall
+    assert traj.max_rate[-1] < 0.1
+    # All SR torque error is in the commanded direction (paper, Fig. 3 discussion).
+    err = traj.torque_error[traj.t > 1.2]
+    assert np.abs(err[:, 1:]).max() < 0.05 * np.abs(err[:, 0]).max()
+    _finite(traj)
+
+
+def test_null_law_avoids_singularity_but_exceeds_limit(x_runs):
+    traj = x_runs["null"]
+    assert traj.status == "success"
+    assert traj.m.min() > 0.3  # well away from 0 for the whole 3 s
+    assert traj.h[-1, 0] == pytest.approx(3.0, abs=1e-6)  # exact torque
+    assert traj.max_rate.max() > 2.0  # ... but above the 2 rad/s limit (the paper: about 3)
+    assert 2.5 < traj.max_rate.max() < 3.5
+    assert traj.time_above(2.0) > 0.0
+    _finite(traj)
+
+
+def test_sr_null_keeps_m_away_with_less_rate(x_runs):
+    traj = x_runs["sr+null"]
+    assert traj.status == "success"
+    assert traj.m.min() > 0.3
+    assert traj.max_rate.max() < x_runs["null"].max_rate.max()
+    assert traj.h[-1, 0] > 2.5  # passes the elliptic singularity, with some torque error
+    assert traj.integrated_torque_error() > 0.0
+
+
+def test_trajectory_consistency(x_runs, x_axis):
+    for traj in x_runs.values():
+        J = x_axis.array.jacobian(traj.theta)
+        produced = np.einsum("nij,nj->ni", J, traj.theta_dot)
+        np.testing.assert_allclose(traj.torque_error, traj.hdot - produced, atol=1e-10)
+        np.testing.assert_allclose(traj.theta_dot, traj.theta_dot_particular + traj.theta_dot_null, atol=1e-12)
+        np.testing.assert_allclose(np.einsum("nij,nj->ni", J, traj.theta_dot_null), 0.0, atol=1e-10)
+        np.testing.assert_allclose(traj.h, x_axis.array.momentum(traj.theta), atol=1e-12)
+        dt = np.diff(traj.t)
+        assert np.all(dt > 0) and np.all(dt <= 0.01 + 1e-12)
+
+
+def test_sampled_method_matches_continuous_for_sr_null(x_axis, x_runs):
+    traj = simulate(x_axis.array, "sr+null", x_axis, method="sampled", dt=0.001)
+    ref = x_runs["sr+null"]
+    assert traj.method == "sampled"
+    assert traj.status == "success"
+    assert traj.m.min() == pytest.approx(ref.m.min(), abs=0.02)
+    assert traj.max_rate.max() == pytest.approx(ref.max_rate.max(), abs=0.05)
+
+
+def test_sampled_pseudoinverse_also_stops(x_axis):
+    traj = simulate(x_axis.array, "mp", x_axis, method="zoh")
+    assert traj.status == "singular"
+    assert traj.h[:, 0].max() < H_ELLIPTIC + 0.01
+    _finite(traj)
+
+
+def test_corner_switch_is_exact():
+    man = qpsteer.load_maneuver("corner")
+    traj = simulate(man.array, "null", man)
+    i = np.searchsorted(traj.t, 1.0)
+    assert traj.t[i] == pytest.approx(1.0)
+    assert np.all(traj.hdot[traj.t < 1.0 - 1e-9] == [1.0, 0, 0])
+    assert np.all(traj.hdot[traj.t >= 1.0] == [0, 1.0, 0])
+    # Exact torque while the run lasts: h follows the corner path.
+    expected = np.where(traj.t[:, None] < 1.0, traj.t[:, None] * [1, 0, 0], [1, 0, 0] + (traj.t[:, None] - 1) * [0, 1, 0])
+    np.testing.assert_allclose(traj.h, expected, atol=1e-6)
+
+
+def test_xy_singularity_orthogonal_to_request_keeps_rates_bounded():
+    # Fig. 5's point: a singular state whose singular direction is orthogonal to the request is
+    # passed with well-behaved rates. In our reproduction the pseudoinverse shows it along XY
+    # (the paper shows it under the null law at t = 0.8 s; see the README on this difference).
+    from qpsteer.singularity import singular_direction
+
+    man = qpsteer.load_maneuver("xy_axis")
+    traj = simulate(man.array, "mp", man)
+    assert traj.status == "success"
+    i = int(np.argmin(traj.m))
+    assert traj.m[i] < 0.01
+    assert traj.max_rate.max() < 2.0
+    d = singular_direction(man.array.jacobian(traj.theta[i]))
+    assert abs(d @ traj.hdot[i]) < 0.1
+    np.testing.assert_allclose(traj.h[-1], 3.0 * np.array([1, 1, 0]) / math.sqrt(2), atol=1e-6)
+
+
+def test_xy_null_law_diverges_at_a_singular_state():
+    # Our reproduction's difference from Fig. 5 (see the README): the null motion carries the array
+    # into a singular state (m -> 0) where the request is nearly, not exactly, orthogonal to the
+    # singular direction, so the pseudoinverse part diverges while the null part stays <= lam_max.
+    from qpsteer.singularity import singular_direction
+
+    man = qpsteer.load_maneuver("xy_axis")
+    traj = simulate(man.array, "null", man)
+    assert traj.status == "singular"
+    assert traj.m[-1] < 1e-3
+    assert np.abs(traj.theta_dot_null).max() <= 3.0 + 1e-12
+    assert traj.max_rate_particular[-1] > 10.0
+    d = singular_direction(man.array.jacobian(traj.theta[-1]))
+    assert 0.0 < abs(d @ traj.hdot[-1]) < 0.1
+    _finite(traj)
+
+
+def test_callable_and_constant_requests(pyr):
+    a = simulate(pyr, "sr", [0.0, 0.5, 0.0], t_end=0.5)
+    b = simulate(pyr, "sr", lambda t: np.array([0.0, 0.5, 0.0]), t_end=0.5)
+    np.testing.assert_allclose(a.theta, b.theta, atol=1e-8)
+    np.testing.assert_allclose(a.h[-1], [0, 0.25, 0], atol=1e-8)
+
+
+def test_outputs(tmp_path, x_runs):
+    traj = x_runs["mp"]
+    csv_path = traj.to_csv(tmp_path / "mp.csv")
+    lines = csv_path.read_text().splitlines()
+    assert lines[0].startswith("# law=mp")
+    assert lines[1].split(",")[:2] == ["t", "theta_1"]
+    assert len(lines) == traj.t.size + 2
+    data = np.load(traj.to_npz(tmp_path / "mp.npz"))
+    np.testing.assert_array_equal(data["theta"], traj.theta)
+    assert str(data["status"]) == "singular"
+    s = traj.summary()
+    assert s["status"] == "singular" and s["min_m"] == pytest.approx(traj.m.min())
+
+
+def test_bad_simulation_inputs(pyr):
+    with pytest.raises(UnknownNameError, match="continuous"):
+        simulate(pyr, "sr", [1.0, 0, 0], t_end=1.0, method="euler")
+    with pytest.raises(ParameterError):
+        simulate(pyr, "sr", [1.0, 0, 0], t_end=-1.0)
+    with pytest.raises(ParameterError):
+        simulate(pyr, "sr", [1.0, 0, 0])
+    with pytest.raises(ParameterError):
+        simulate(pyr, "sr", [1.0, 0, 0], t_end=1.0, dt=0.0)
+    with pytest.raises(ShapeError):
+        simulate(pyr, "sr", [1.0, 0, 0], t_end=1.0, theta0=[0.0, 0.0])
+    with pytest.raises(NonFiniteError):
+        simulate(pyr, "sr", [np.nan, 0, 0], t_end=1.0)
+    with pytest.raises(UnknownKeywordError, match="max_rate"):
+        simulate(pyr, "sr", [1.0, 0, 0], t_end=1.0, max_rat=3.0)
+    with pytest.raises(UnknownNameError):
+        simulate(pyr, "nope", [1.0, 0, 0], t_end=1.0)
+    with pytest.raises(NonFiniteError):
+        simulate(pyr, "sr", lambda t: np.array([np.inf, 0, 0]), t_end=1.0)
+
+
+class _Chatter(qpsteer.laws.SteeringLaw):
+    """Bang-bang rates about theta_1 = 0: a sliding mode no adaptive integrator can step over."""
+
+    name = "chatter"
+
+    def _step(self, array, theta, hdot):
+        from qpsteer.laws.base import Step
+
+        x = np.zeros(array.n)
+        x[0] = -1.0 if theta[0] > 0 else 1.0
+        return Step(x, x, np.zeros(array.n), 1.0, 0.0, np.zeros(3))
+
+
+def test_chattering_law_ends_as_failed_not_hang(pyr):
+    traj = simulate(pyr, _Chatter(), [0.0, 0.0, 0.0], t_end=1.0, theta0=[0.05, 0, 0, 0])
+    assert traj.status == "failed"
+    assert "stalled" in traj.message
+    assert traj.t[-1] < 1.0
+    _finite(traj)
