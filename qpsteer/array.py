@@ -14,7 +14,6 @@ Jacobian :math:`J = \partial f / \partial \theta` has columns
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike

@@ -21,6 +21,7 @@ that blocks the request. No NaN or inf is ever stored in a Trajectory.
 from __future__ import annotations
 
 import csv
+import itertools
 import math
 import time
 from collections.abc import Callable
@@ -178,8 +179,10 @@ class Trajectory:
         p = Path(path)
         cols = self.columns()
         with p.open("w", newline="", encoding="utf-8") as fh:
-            fh.write(f"# law={self.law} maneuver={self.maneuver} method={self.method} "
-                     f"status={self.status} message={self.message}\n")
+            fh.write(
+                f"# law={self.law} maneuver={self.maneuver} method={self.method} "
+                f"status={self.status} message={self.message}\n"
+            )
             w = csv.writer(fh)
             w.writerow(cols)
             for row in zip(*(c.tolist() for c in cols.values())):
@@ -250,8 +253,10 @@ def simulate(
         method: ``"continuous"`` (the paper's adaptive DOP853) or ``"sampled"`` (zero-order hold).
         max_rate: Rates above this (rad/s) end the run as ``"singular"``: an unbounded
             pseudoinverse solution; 50 times the 2 rad/s hardware limit by default.
-        rtol, atol: Integrator tolerances (continuous method).
+        rtol: Relative tolerance of the integrator (continuous method).
+        atol: Absolute tolerance of the integrator, rad (continuous method).
         progress: Called as ``progress(t, t_end)`` as the run advances.
+        **unknown: Rejected with :class:`~qpsteer.errors.UnknownKeywordError` (misspelled keywords).
 
     Returns:
         A :class:`Trajectory`; check ``status`` (it never raises for numerical trouble).
@@ -331,7 +336,7 @@ def _run_continuous(
     atol: float,
     progress: ProgressFn | None,
 ) -> tuple[list[float], list[FloatArray], str, str]:
-    n_out = int(math.floor(t_end / dt + 1e-9))
+    n_out = math.floor(t_end / dt + 1e-9)
     grid = [i * dt for i in range(n_out + 1)]
     if grid[-1] < t_end - 1e-12:
         grid.append(t_end)
@@ -341,7 +346,7 @@ def _run_continuous(
     y = theta0.copy()
     # DOP853 needs 12 evaluations a step and takes at least one step per dt; allow 40 steps per dt.
     budget = [EVALUATIONS_PER_DT * (len(grid) + len(edges))]
-    for a, b in zip(edges[:-1], edges[1:]):
+    for a, b in itertools.pairwise(edges):
         # A maneuver's request is constant on each segment [a, b); a callable is sampled at t.
         seg_hd = request(a) if breaks is not None else None
 
@@ -367,13 +372,27 @@ def _run_continuous(
         seg_grid = [t for t in grid if a <= t <= b and (not ts or t > ts[-1])]
         try:
             sol = solve_ivp(
-                rhs, (a, b), y, method="DOP853", t_eval=seg_grid, rtol=rtol, atol=atol,
-                max_step=dt, events=margin, dense_output=True,
+                rhs,
+                (a, b),
+                y,
+                method="DOP853",
+                t_eval=seg_grid,
+                rtol=rtol,
+                atol=atol,
+                max_step=dt,
+                events=margin,
+                dense_output=True,
             )
         except _Stalled as stall:
-            return ts or [a], thetas or [y], "failed", (
-                f"{law.name}: integrator stalled near t = {stall.t:.4f} s (more than "
-                f"{EVALUATIONS_PER_DT} law evaluations per dt on average: discontinuous or chattering rates)"
+            return (
+                ts or [a],
+                thetas or [y],
+                "failed",
+                (
+                    f"{law.name}: integrator stalled near t = {stall.t:.4f} s (more than "
+                    f"{EVALUATIONS_PER_DT} law evaluations per dt on average: "
+                    "discontinuous or chattering rates)"
+                ),
             )
         except (ArithmeticError, np.linalg.LinAlgError) as exc:
             return ts or [a], thetas or [y], "failed", f"{law.name}: law failed after t = {a:g} s: {exc}"
@@ -408,7 +427,7 @@ def _run_sampled(
     max_rate: float,
     progress: ProgressFn | None,
 ) -> tuple[list[float], list[FloatArray], str, str]:
-    n_steps = int(math.floor(t_end / dt + 1e-9))
+    n_steps = math.floor(t_end / dt + 1e-9)
     ts = [0.0]
     thetas = [theta0.copy()]
     th = theta0.copy()

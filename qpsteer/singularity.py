@@ -1,5 +1,4 @@
-r"""Singularity tools: the measure :math:`m`, the Jacobian null vector, the gradient of :math:`m`,
-the singular direction, and the projections the paper plots.
+r"""Singularity tools: the measure m, null vector, gradient of m, singular direction, projections.
 
 All functions take a Jacobian ``J`` of shape (3, n) (N m s / rad) and accept a batch (..., 3, n)
 where noted. For the four-CMG pyramid at zero gimbal angles :math:`m = 4 \cos^2\beta \sin\beta`.
@@ -70,9 +69,7 @@ def null_vector(J: ArrayLike) -> FloatArray:
     arr = _jac(J)
     n = arr.shape[-1]
     if n == 4:
-        minors = np.stack(
-            [np.linalg.det(np.delete(arr, i, axis=-1)) for i in range(4)], axis=-1
-        )
+        minors = np.stack([np.linalg.det(np.delete(arr, i, axis=-1)) for i in range(4)], axis=-1)
         return minors * np.array([1.0, -1.0, 1.0, -1.0])
     if arr.ndim != 2:
         raise ShapeError(f"a batched J is supported for n = 4 only, got shape {arr.shape}")

@@ -16,7 +16,7 @@ def test_single_cmg_momentum_formula(pyr):
     for t1 in (-2.0, 0.3, 1.9):
         th = np.array([t1, 0.0, 0.0, 0.0])
         # The other three rotors at zero angle point -x, -y, +x: together -y.
-        expected = np.array([-cb * math.sin(t1), math.cos(t1), sb * math.sin(t1)]) + [0.0, -1.0, 0.0]
+        expected = np.array([-cb * math.sin(t1), math.cos(t1) - 1.0, sb * math.sin(t1)])
         np.testing.assert_allclose(pyr.momentum(th), expected, atol=1e-12)
 
 

@@ -162,7 +162,7 @@ def test_sr_at_singularity_trapped_along_singular_direction(pyr):
     # Eq. (11): with the request along the singular direction the SR rates are sigma/(sigma^2+k) v, ~0.
     th = elliptic_angles(pyr)
     J = pyr.jacobian(th)
-    u, s, vt = np.linalg.svd(J)
+    u, s, _ = np.linalg.svd(J)
     step = SRInverse().rates(pyr, th, u[:, -1])
     assert np.linalg.norm(step.theta_dot) == pytest.approx(s[-1] / (s[-1] ** 2 + 0.2), rel=1e-6)
     assert np.linalg.norm(step.theta_dot) < 1e-3

@@ -26,7 +26,9 @@ def _check(array, law, th, hd):
     J = array.jacobian(th)
     assert np.all(np.isfinite(step.theta_dot))
     assert np.all(np.isfinite(step.torque_error))
-    np.testing.assert_allclose(step.torque_error, hd - J @ step.theta_dot, atol=1e-9 * (1 + np.abs(step.theta_dot).max()))
+    np.testing.assert_allclose(
+        step.torque_error, hd - J @ step.theta_dot, atol=1e-9 * (1 + np.abs(step.theta_dot).max())
+    )
     np.testing.assert_allclose(J @ step.null, 0.0, atol=1e-9)
     np.testing.assert_allclose(step.theta_dot, step.particular + step.null, atol=1e-12)
     assert step.m >= 0.0 and np.isfinite(step.m)

@@ -84,7 +84,9 @@ def test_trajectory_consistency(x_runs, x_axis):
         J = x_axis.array.jacobian(traj.theta)
         produced = np.einsum("nij,nj->ni", J, traj.theta_dot)
         np.testing.assert_allclose(traj.torque_error, traj.hdot - produced, atol=1e-10)
-        np.testing.assert_allclose(traj.theta_dot, traj.theta_dot_particular + traj.theta_dot_null, atol=1e-12)
+        np.testing.assert_allclose(
+            traj.theta_dot, traj.theta_dot_particular + traj.theta_dot_null, atol=1e-12
+        )
         np.testing.assert_allclose(np.einsum("nij,nj->ni", J, traj.theta_dot_null), 0.0, atol=1e-10)
         np.testing.assert_allclose(traj.h, x_axis.array.momentum(traj.theta), atol=1e-12)
         dt = np.diff(traj.t)
@@ -115,7 +117,9 @@ def test_corner_switch_is_exact():
     assert np.all(traj.hdot[traj.t < 1.0 - 1e-9] == [1.0, 0, 0])
     assert np.all(traj.hdot[traj.t >= 1.0] == [0, 1.0, 0])
     # Exact torque while the run lasts: h follows the corner path.
-    expected = np.where(traj.t[:, None] < 1.0, traj.t[:, None] * [1, 0, 0], [1, 0, 0] + (traj.t[:, None] - 1) * [0, 1, 0])
+    expected = np.where(
+        traj.t[:, None] < 1.0, traj.t[:, None] * [1, 0, 0], [1, 0, 0] + (traj.t[:, None] - 1) * [0, 1, 0]
+    )
     np.testing.assert_allclose(traj.h, expected, atol=1e-6)
 
 

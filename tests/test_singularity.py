@@ -144,9 +144,9 @@ def test_projections(pyr, rng):
     # The null projection is the rate of change of m along n.
     eps = 1e-6
     n = null_vector(J)
-    dm = (singularity_measure(pyr.jacobian(th + eps * n)) - singularity_measure(pyr.jacobian(th - eps * n))) / (
-        2 * eps
-    )
+    dm = (
+        singularity_measure(pyr.jacobian(th + eps * n)) - singularity_measure(pyr.jacobian(th - eps * n))
+    ) / (2 * eps)
     assert null_projection(g, J) == pytest.approx(dm, abs=1e-7)
 
 

@@ -1,5 +1,4 @@
-r"""The steering-law protocol, the per-step result :class:`Step`, and the small kernels the
-closed-form laws share.
+r"""The steering-law protocol, the per-step result :class:`Step`, and the shared kernels.
 
 A steering law maps the gimbal angles :math:`\theta` (rad, shape (n,)) and the torque request
 :math:`\dot h` (N m = N m s / s, shape (3,)) to gimbal rates :math:`\dot\theta` (rad/s, shape (n,)):

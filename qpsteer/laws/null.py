@@ -73,6 +73,7 @@ class NondirectionalNull(NullMotion):
         return [scale * c for c in cof], lam
 
     def params(self) -> dict[str, Any]:
+        """The parameters, for summaries and reprs."""
         return {"lam_max": self.lam_max}
 
     def __repr__(self) -> str:

@@ -45,4 +45,5 @@ class PseudoInverse(SteeringLaw):
         return finish_step(geo, hdot, particular, null, 0.0, lam, singular)
 
     def params(self) -> dict[str, Any]:
+        """The parameters, for summaries and reprs."""
         return {"null": self.null}

@@ -50,7 +50,6 @@ class SRInverse(SteeringLaw):
     is allowed (the paper's values give ``k = 0.1`` just below ``m_cr = 1``).
     """
 
-
     def __init__(
         self,
         k0: float = 0.1,
@@ -81,4 +80,5 @@ class SRInverse(SteeringLaw):
         return finish_step(geo, hdot, particular, null, k, lam, singular)
 
     def params(self) -> dict[str, Any]:
+        """The parameters, for summaries and reprs."""
         return {"k0": self.k0, "k_max": self.k_max, "m_cr": self.m_cr, "null": self.null}
