@@ -68,7 +68,7 @@ binding object ``OSQP._solver`` directly, because ``OSQP.solve()`` copies its in
 called directly (qpsolvers' per-call checks cost 7-8 us, twice DAQP's own solve at n = 4), with
 ``"qpsolvers:daqp"``, ``"qpsolvers:quadprog"`` and ``"qpsolvers:osqp"`` (OSQP through qpsolvers'
 one-shot call, which builds a new workspace every step) going through qpsolvers. See
-:func:`available_solvers`; the per-step costs are in ``docs/qp.md``.
+:func:`available_solvers`; the per-step costs are in the README (Per-step QP steering).
 """
 
 from __future__ import annotations

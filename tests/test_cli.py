@@ -273,8 +273,7 @@ def test_python_dash_m_and_entry_point():
     assert "reproduce" in proc.stdout and "exit status" in proc.stdout
     script = Path(sys.executable).with_name("qpsteer")
     exe = str(script) if script.exists() else shutil.which("qpsteer")
-    if exe is None:
-        pytest.skip("the qpsteer console script is not installed")
+    assert exe is not None, "the qpsteer console script is not installed (pip install -e .)"
     proc = subprocess.run([exe, "run", "x_axis", "--law", "nope"], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     assert proc.stderr.startswith("qpsteer: error: unknown steering law 'nope'")
@@ -282,9 +281,6 @@ def test_python_dash_m_and_entry_point():
 
 
 def test_optimize_delegates_to_offline(tmp_path, capsys):
-    offline = pytest.importorskip("qpsteer.offline")
-    if not hasattr(offline, "optimize_maneuver"):
-        pytest.skip("qpsteer.offline.optimize_maneuver not written yet")
     assert cli.main(["optimize", "x_axis", "--out", str(tmp_path), "--samples", "31"]) == 0
     assert (tmp_path / "optimize_summary.md").exists()
     out = capsys.readouterr().out

@@ -299,6 +299,7 @@ def test_optimize_skips_unavailable_laws(
 
 
 def test_ikp_trajectory_works_with_the_core_plots(ikp61: OfflineResult, x_axis: qpsteer.Maneuver) -> None:
-    plots = pytest.importorskip("qpsteer.plots")
+    from qpsteer import plots
+
     fig = plots.plot_trajectory(ikp61.to_trajectory(x_axis.array))
     assert fig is not None

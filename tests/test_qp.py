@@ -275,8 +275,7 @@ def test_x_axis_continuous_qp_sr_respects_limit(x_axis):
     ],
 )
 def test_forced_failure_takes_fallback(solver, settings):
-    if solver not in SOLVERS:
-        pytest.skip(f"{solver} not installed")
+    assert solver in SOLVERS, f"{solver} is part of the test extra and must be installed"
     law = make_qp_sr_null(rate_limit=1.0, solver=solver, **settings)
     theta, hdot = np.array([0.1, 0.7, -0.4, 0.2]), np.array([3.0, -1.0, 0.5])
     step = law.rates(ARRAY, theta, hdot)
@@ -398,11 +397,10 @@ def test_bad_inputs_raise_named_errors():
         QPSteering(locked=[7]).rates(ARRAY, np.zeros(4), [1.0, 0.0, 0.0])
 
 
-def test_unavailable_known_solver():
-    missing = [
-        s for s in ("mosek", "gurobi", "cvxopt", "ecos", "scs") if s not in qpsolvers.available_solvers
-    ]
-    if not missing:
-        pytest.skip("every known solver is installed")
-    with pytest.raises(SolverUnavailableError, match="installed: osqp"):
-        QPSteering(solver=missing[0])
+def test_unavailable_known_solver(monkeypatch):
+    # Pretend a known backend is not installed (whatever this machine has).
+    others = [s for s in qpsolvers.available_solvers if s != "piqp"]
+    monkeypatch.setattr(qpsolvers, "available_solvers", others)
+    with pytest.raises(SolverUnavailableError, match="installed: osqp") as info:
+        QPSteering(solver="piqp")
+    assert isinstance(info.value, ImportError)

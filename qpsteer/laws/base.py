@@ -71,11 +71,11 @@ class Step:
     @classmethod
     def _fast(cls, **values: Any) -> Step:
         """Build a Step without the frozen dataclass' per-field ``__setattr__`` (hot path)."""
-        obj = object.__new__(cls)
-        d = obj.__dict__
-        d.update(_STEP_DEFAULTS)
+        d = dict(_STEP_DEFAULTS)
         d["extras"] = {}
         d.update(values)
+        obj = object.__new__(cls)
+        object.__setattr__(obj, "__dict__", d)
         return obj
 
 
@@ -115,13 +115,36 @@ class Geometry:
     def __init__(self, array: CMGArray, theta: FloatArray) -> None:
         n = array.n
         th = theta.tolist()
-        c = list(map(math.cos, th))
-        s = list(map(math.sin, th))
         R0, R1, R2 = array._Rrows
         T0, T1, T2 = array._Trows
-        r0 = [tt * cc - rr * ss for tt, rr, cc, ss in zip(T0, R0, c, s)]
-        r1 = [tt * cc - rr * ss for tt, rr, cc, ss in zip(T1, R1, c, s)]
-        r2 = [tt * cc - rr * ss for tt, rr, cc, ss in zip(T2, R2, c, s)]
+        if n == 4:
+            t0, t1, t2, t3 = th
+            c0, c1, c2, c3 = math.cos(t0), math.cos(t1), math.cos(t2), math.cos(t3)
+            s0, s1, s2, s3 = math.sin(t0), math.sin(t1), math.sin(t2), math.sin(t3)
+            r0 = [
+                T0[0] * c0 - R0[0] * s0,
+                T0[1] * c1 - R0[1] * s1,
+                T0[2] * c2 - R0[2] * s2,
+                T0[3] * c3 - R0[3] * s3,
+            ]
+            r1 = [
+                T1[0] * c0 - R1[0] * s0,
+                T1[1] * c1 - R1[1] * s1,
+                T1[2] * c2 - R1[2] * s2,
+                T1[3] * c3 - R1[3] * s3,
+            ]
+            r2 = [
+                T2[0] * c0 - R2[0] * s0,
+                T2[1] * c1 - R2[1] * s1,
+                T2[2] * c2 - R2[2] * s2,
+                T2[3] * c3 - R2[3] * s3,
+            ]
+        else:
+            c = list(map(math.cos, th))
+            s = list(map(math.sin, th))
+            r0 = [tt * cc - rr * ss for tt, rr, cc, ss in zip(T0, R0, c, s)]
+            r1 = [tt * cc - rr * ss for tt, rr, cc, ss in zip(T1, R1, c, s)]
+            r2 = [tt * cc - rr * ss for tt, rr, cc, ss in zip(T2, R2, c, s)]
         self.rows = (r0, r1, r2)
         self.theta = theta
         self.n = n
@@ -174,7 +197,7 @@ class Geometry:
         """``J^T y`` for a list of 3 floats."""
         r0, r1, r2 = self.rows
         y0, y1, y2 = y
-        return [r0[i] * y0 + r1[i] * y1 + r2[i] * y2 for i in range(self.n)]
+        return [a * y0 + b * y1 + c * y2 for a, b, c in zip(r0, r1, r2)]
 
     def solve_damped(self, b: list[float], k: float) -> list[float] | None:
         """``J^T (J J^T + k I)^{-1} b`` by Cramer's rule on the 3 x 3 system.
@@ -315,23 +338,29 @@ def finish_step(
     lam: float,
     singular: bool,
 ) -> Step:
-    """Assemble a :class:`Step` (sums the parts, computes the torque error)."""
+    """Assemble a :class:`Step` (sums the parts, computes the torque error ``hdot - J theta_dot``)."""
+    n = geometry.n
     total = [p + q for p, q in zip(particular, null)]
     r0, r1, r2 = geometry.rows
     h0, h1, h2 = hdot.tolist()
-    error = [
-        h0 - sum([a * b for a, b in zip(r0, total)]),
-        h1 - sum([a * b for a, b in zip(r1, total)]),
-        h2 - sum([a * b for a, b in zip(r2, total)]),
-    ]
-    parts = np.array((total, particular, null))
+    if n == 4:
+        x0, x1, x2, x3 = total
+        error = [
+            h0 - (r0[0] * x0 + r0[1] * x1 + r0[2] * x2 + r0[3] * x3),
+            h1 - (r1[0] * x0 + r1[1] * x1 + r1[2] * x2 + r1[3] * x3),
+            h2 - (r2[0] * x0 + r2[1] * x1 + r2[2] * x2 + r2[3] * x3),
+        ]
+    else:
+        error = [h0 - _dot(r0, total), h1 - _dot(r1, total), h2 - _dot(r2, total)]
+    # One allocation for all four vectors; each field is its own non-overlapping slice.
+    flat = np.array(total + particular + null + error)
     return Step._fast(
-        theta_dot=parts[0],
-        particular=parts[1],
-        null=parts[2],
+        theta_dot=flat[:n],
+        particular=flat[n : 2 * n],
+        null=flat[2 * n : 3 * n],
         m=geometry.m,
         k=k,
-        torque_error=np.array(error),
+        torque_error=flat[3 * n :],
         singular=singular,
         lam=lam,
     )
