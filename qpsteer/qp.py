@@ -83,7 +83,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.linalg.lapack import dposv as _dposv
 
 from qpsteer._validate import FloatArray, as_vector
 from qpsteer.array import CMGArray
@@ -321,65 +320,102 @@ def _weight_matrix(weights: ArrayLike | None) -> FloatArray | None:
     return 0.5 * (w + w.T)
 
 
-def _refine(
-    P: FloatArray, q: FloatArray, lb: FloatArray, ub: FloatArray, x0: FloatArray, cap: int, scale: float
-) -> tuple[FloatArray, FloatArray, int, bool]:
-    """The active-set method of :func:`refine_active_set`; ``scale`` bounds ``|lb|``, ``|ub|``.
+def _cholesky_solve(A: list[list[float]], b: list[float]) -> list[float] | None:
+    """Solve ``A x = b`` for a small symmetric positive-definite A by Cholesky, or None if not SPD."""
+    k = len(b)
+    L = [[0.0] * k for _ in range(k)]
+    for i in range(k):
+        Li = L[i]
+        for j in range(i + 1):
+            Lj = L[j]
+            v = A[i][j] - sum([Li[p] * Lj[p] for p in range(j)])
+            if i == j:
+                if not v > 0.0:
+                    return None
+                Li[i] = math.sqrt(v)
+            else:
+                Li[j] = v / Lj[j]
+    y = [0.0] * k
+    for i in range(k):
+        y[i] = (b[i] - sum([L[i][p] * y[p] for p in range(i)])) / L[i][i]
+    x = [0.0] * k
+    for i in range(k - 1, -1, -1):
+        x[i] = (y[i] - sum([L[p][i] * x[p] for p in range(i + 1, k)])) / L[i][i]
+    return x
 
-    Written for n = 4, where each numpy call costs about as much as its arithmetic: the common
-    path (the guess has the right active set) is about 15 numpy calls and one LAPACK ``dposv``.
+
+def _refine(
+    P: list[list[float]],
+    q: list[float],
+    lb: list[float],
+    ub: list[float],
+    x0: list[float],
+    cap: int,
+    scale: float,
+) -> tuple[list[float], list[float], int, bool]:
+    """The active-set method of :func:`refine_active_set` on plain lists; ``scale`` bounds ``|lb|, |ub|``.
+
+    Written in plain floats for the small n of CMG arrays, where each numpy call would cost as much
+    as its arithmetic: the common path (the guess has the right active set) is one Cholesky solve of
+    the free subsystem and one multiplier check.
     """
+    n = len(q)
+    rng = range(n)
     near = 1e-7 * (1.0 + scale)
-    x = np.minimum(np.maximum(x0, lb), ub)
-    fixed = lb == ub
-    at_lb = (x <= lb + near) | fixed
-    act = (x >= ub - near) & ~at_lb
-    act = act * 1.0 - at_lb
+    x = [min(max(v, lo), hi) for v, lo, hi in zip(x0, lb, ub)]
+    fixed = [lo == hi for lo, hi in zip(lb, ub)]
+    act = [0.0] * n
+    for i in rng:
+        if x[i] <= lb[i] + near or fixed[i]:
+            act[i] = -1.0
+        elif x[i] >= ub[i] - near:
+            act[i] = 1.0
     # Multipliers below this count as zero (|P_ij| <= trace P for positive-definite P).
-    gtol = 1e-12 * (float(P.trace()) * (1.0 + 2.0 * scale) + math.sqrt(float(q @ q)))
+    gtol = 1e-12 * (sum([P[i][i] for i in rng]) * (1.0 + 2.0 * scale) + math.sqrt(sum([v * v for v in q])))
     for it in range(1, cap + 1):
-        free = act == 0.0
-        idx = np.flatnonzero(free)
-        xb = np.where(act < 0.0, lb, ub)
-        xb[idx] = 0.0
-        if idx.size:
-            _, sol, info = _dposv(P[idx[:, None], idx], -(q + P @ xb)[idx])
-            if info != 0:
-                return np.minimum(np.maximum(x, lb), ub), act, it, False
+        free = [i for i in rng if act[i] == 0.0]
+        xb = [0.0 if a == 0.0 else (lo if a < 0.0 else hi) for a, lo, hi in zip(act, lb, ub)]
+        if free:
+            rhs = [-(q[i] + sum([pij * v for pij, v in zip(P[i], xb)])) for i in free]
+            sol = _cholesky_solve([[P[i][j] for j in free] for i in free], rhs)
+            if sol is None:
+                return [min(max(v, lo), hi) for v, lo, hi in zip(x, lb, ub)], act, it, False
             xs = xb
-            xs[idx] = sol
-            below = xs < lb
-            above = xs > ub
-            if below.any() or above.any():
+            for i, v in zip(free, sol):
+                xs[i] = v
+            alpha, jb, side = 1.0, -1, 0.0
+            for i in free:
+                if xs[i] < lb[i]:
+                    t, sd = (lb[i] - x[i]) / (xs[i] - x[i]), -1.0
+                elif xs[i] > ub[i]:
+                    t, sd = (ub[i] - x[i]) / (xs[i] - x[i]), 1.0
+                else:
+                    continue
+                if jb < 0 or t < alpha:
+                    alpha, jb, side = t, i, sd
+            if jb >= 0:
                 # Step from x towards xs up to the first bound it meets, and add that bound.
-                xl, xsl, lbl, ubl = x.tolist(), xs.tolist(), lb.tolist(), ub.tolist()
-                alpha, jb, side = 1.0, 0, 0.0
-                for i in idx.tolist():
-                    if xsl[i] < lbl[i]:
-                        t, sd = (lbl[i] - xl[i]) / (xsl[i] - xl[i]), -1.0
-                    elif xsl[i] > ubl[i]:
-                        t, sd = (ubl[i] - xl[i]) / (xsl[i] - xl[i]), 1.0
-                    else:
-                        continue
-                    if t < alpha:
-                        alpha, jb, side = t, i, sd
-                x = np.minimum(np.maximum(x + max(alpha, 0.0) * (xs - x), lb), ub)
+                step = max(alpha, 0.0)
+                x = [min(max(v + step * (w - v), lo), hi) for v, w, lo, hi in zip(x, xs, lb, ub)]
                 act[jb] = side
                 x[jb] = lb[jb] if side < 0 else ub[jb]
                 continue
             x = xs
-            if idx.size == act.size:
+            if len(free) == n:
                 return x, act, it, True
         else:
             x = xb
         # KKT: at the lower bound the gradient must be >= 0, at the upper bound <= 0.
-        viol = act * (P @ x + q)
-        viol[fixed] = 0.0
-        j = int(np.argmax(viol))
-        if viol[j] <= gtol:
+        j, worst = -1, gtol
+        for i in rng:
+            if act[i] != 0.0 and not fixed[i]:
+                v = act[i] * (sum([pij * xv for pij, xv in zip(P[i], x)]) + q[i])
+                if v > worst:
+                    j, worst = i, v
+        if j < 0:
             return x, act, it, True
         act[j] = 0.0
-    return np.minimum(np.maximum(x, lb), ub), act, cap, False
+    return [min(max(v, lo), hi) for v, lo, hi in zip(x, lb, ub)], act, cap, False
 
 
 def refine_active_set(
@@ -394,7 +430,7 @@ def refine_active_set(
 
     A primal active-set method for a strictly convex box QP. The guess is clipped onto the box and
     the bounds it touches (within 1e-7 relative) form the first working set; each iteration solves
-    the equality-constrained subproblem on the free variables exactly (LAPACK ``dposv``), then either steps
+    the equality-constrained subproblem on the free variables exactly (Cholesky), then either steps
     to the first blocking bound (adding it) or, at a feasible subspace minimiser, releases the bound
     with the most violated multiplier, until the KKT conditions hold (multipliers to 1e-12
     relative). From the active set of an iterative solver it ends after one solve (about 10 us
@@ -418,7 +454,10 @@ def refine_active_set(
     cap = 4 * qa.shape[0] + 10 if max_iter is None else max_iter
     lba, uba = np.asarray(lb, dtype=float), np.asarray(ub, dtype=float)
     scale = max(float(np.max(np.abs(lba))), float(np.max(np.abs(uba))))
-    return _refine(Pa, qa, lba, uba, np.asarray(x0, dtype=float), cap, scale)
+    x, act, it, ok = _refine(
+        Pa.tolist(), qa.tolist(), lba.tolist(), uba.tolist(), np.asarray(x0, dtype=float).tolist(), cap, scale
+    )
+    return np.array(x), np.array(act), it, ok
 
 
 def solve_exact(problem: Any) -> FloatArray:
@@ -578,6 +617,7 @@ class QPSteering(SteeringLaw):
         self._ws: Any = None
         self._accel: FloatArray | None = None
         self._slack = BOX_SLACK
+        self._active_tol = 1e-9
         # Static box (rate limit, bounds, locks), for the array size in use.
         self._lb0 = np.zeros(0)
         self._ub0 = np.zeros(0)
@@ -628,6 +668,7 @@ class QPSteering(SteeringLaw):
         self._lb0, self._ub0, self._n = lb, ub, n
         self._scale = float(np.max(np.abs(np.concatenate([lb, ub]))))
         self._slack = BOX_SLACK * (1.0 + self._scale)
+        self._active_tol = 1e-9 * (1.0 + self._scale)
         # Upper-triangle CSC pattern of a dense n x n P: column j holds rows 0..j.
         cols = [j for j in range(n) for _ in range(j + 1)]
         rows = [i for j in range(n) for i in range(j + 1)]
@@ -665,21 +706,22 @@ class QPSteering(SteeringLaw):
         k = sr_gain(geo.m, self.k0, self.k_max, self.m_cr)
         c = k + K_FLOOR
         J = np.array(geo.rows)
+        if self.null is None:
+            xr_list, lam = [0.0] * n, 0.0
+        else:
+            xr_list, lam = self.null.compute(geo)
         if self.weights is None:
             P = J.T @ J
-            q = -(J.T @ hdot)
+            # q = -J^T hdot - c x_ref, in plain floats (three numpy calls would cost more).
+            r0, r1, r2 = geo.rows
+            h0, h1, h2 = hdot.tolist()
+            q = np.array([-(a * h0 + b * h1 + d * h2) - c * x for a, b, d, x in zip(r0, r1, r2, xr_list)])
         else:
             WJ = self.weights @ J
             P = J.T @ WJ
-            q = -(WJ.T @ hdot)
+            q = -(WJ.T @ hdot) - c * np.array(xr_list)
         P.flat[:: n + 1] += c
-        if self.null is None:
-            xr = np.zeros(n)
-            lam = 0.0
-        else:
-            xr_list, lam = self.null.compute(geo)
-            xr = np.array(xr_list)
-            q -= c * xr
+        xr = np.array(xr_list)
         lb, ub = self._box(n)
         return J, P, q, lb, ub, k, lam, xr
 
@@ -762,6 +804,35 @@ class QPSteering(SteeringLaw):
 
     # -- the step -----------------------------------------------------------------------------
 
+    def _exact(
+        self,
+        geo: Geometry,
+        hdot: FloatArray,
+        k: float,
+        xr: FloatArray,
+        P: FloatArray,
+        q: FloatArray,
+        lbl: list[float],
+        ubl: list[float],
+        xl: list[float],
+    ) -> tuple[list[float], int]:
+        """The exact QP solution from an iterative solver's answer ``xl``, and the refinement iterations.
+
+        When the answer touches no bound and W = I, the candidate is the unconstrained optimum
+        ``x_ref + J^T (J J^T + (k + eps) I)^{-1} hdot`` (``J x_ref = 0``): if it lies in the box it is
+        the solution (strict convexity), at the cost of one 3 x 3 solve. Otherwise, or if it leaves
+        the box, :func:`refine_active_set`'s active-set method runs from ``xl``.
+        """
+        near = 1e-7 * (1.0 + self._scale)
+        if self.weights is None and min([min(v - lo, hi - v) for lo, v, hi in zip(lbl, xl, ubl)]) > near:
+            part = geo.solve_damped(hdot.tolist(), k + K_FLOOR)
+            if part is not None:
+                cand = [p + r for p, r in zip(part, xr.tolist())]
+                if all([lo <= v <= hi for lo, v, hi in zip(lbl, cand, ubl)]):
+                    return cand, 0
+        x, _, iters, _ = _refine(P.tolist(), q.tolist(), lbl, ubl, xl, 4 * len(xl) + 10, self._scale)
+        return x, iters
+
     def _fallback(
         self, geo: Geometry, hdot: FloatArray, k: float, xr: FloatArray, lb: list[float], ub: list[float]
     ) -> list[float]:
@@ -803,51 +874,56 @@ class QPSteering(SteeringLaw):
             x, status, iters, ok = None, f"error: {type(exc).__name__}: {exc}", 0, False
         refine_iters = 0
         xl: list[float] = []
-        if ok and x is not None and np.shape(x) == (n,):
-            xl = np.asarray(x, dtype=float).tolist()
+        if ok and x is not None and len(x) == n:
+            xl = x.tolist() if isinstance(x, np.ndarray) else [float(v) for v in x]
             if not math.isfinite(sum(xl)):
                 ok, status = False, f"{status} (non-finite rates)"
             else:
-                out = max(max(lbl[i] - xl[i], xl[i] - ubl[i]) for i in range(n))
+                out = -min([min(v - lo, hi - v) for lo, v, hi in zip(lbl, xl, ubl)])
                 if out > self._slack:
                     ok, status = False, f"{status} (leaves the box by {out:.3g} rad/s)"
+                elif out > 0.0:  # within the slack: clip onto the box
+                    xl = [min(max(v, lo), hi) for lo, v, hi in zip(lbl, xl, ubl)]
         else:
             ok = False
         if ok and self.refine:
-            xr_, _, refine_iters, _ = _refine(P, q, lb, ub, np.array(xl), 4 * n + 10, self._scale)
-            xl = xr_.tolist()
-        elif ok:
-            xl = [min(max(xl[i], lbl[i]), ubl[i]) for i in range(n)]
-        else:
+            xl, refine_iters = self._exact(geo, hdot, k, xr, P, q, lbl, ubl, xl)
+        elif not ok:
             xl = self._fallback(geo, hdot, k, xr, lbl, ubl)
         solve_time = time.perf_counter() - t0
-        xa = np.array(xl)
-        self._x_prev = xa
         # The null part is x projected onto the null space of J (J null = 0 up to rounding);
         # the particular (torque-producing) part is the rest.
         cof = geo.cofactor
-        m2 = geo.m * geo.m
         if cof is not None:
+            m2 = geo.m * geo.m
             if m2 > 1e-24:
-                s = sum([c * v for c, v in zip(cof, xl, strict=True)]) / m2
-                null = np.array([s * c for c in cof])
+                s = sum([c * v for c, v in zip(cof, xl)]) / m2
+                null = [s * c for c in cof]
             else:
-                null = np.zeros(n)
+                null = [0.0] * n
         else:
-            null = xa - np.linalg.pinv(J) @ (J @ xa)
-        produced = geo.apply(xl)
-        h = hdot.tolist()
-        bound_active = any(
-            xl[i] - lbl[i] <= 1e-9 * (1.0 + abs(lbl[i])) or ubl[i] - xl[i] <= 1e-9 * (1.0 + abs(ubl[i]))
-            for i in range(n)
-        )
+            xa = np.array(xl)
+            null = (xa - np.linalg.pinv(J) @ (J @ xa)).tolist()
+        part = [v - w for v, w in zip(xl, null)]
+        r0, r1, r2 = geo.rows
+        h0, h1, h2 = hdot.tolist()
+        err = [
+            h0 - sum([a * v for a, v in zip(r0, xl)]),
+            h1 - sum([a * v for a, v in zip(r1, xl)]),
+            h2 - sum([a * v for a, v in zip(r2, xl)]),
+        ]
+        # A bound is active when some rate is within 1e-9 (relative to the box size) of it.
+        bound_active = min([min(v - lo, hi - v) for lo, v, hi in zip(lbl, xl, ubl)]) <= self._active_tol
+        flat = np.array(xl + part + null + err)
+        xa = flat[:n]
+        self._x_prev = xa.copy()
         return Step._fast(
             theta_dot=xa,
-            particular=xa - null,
-            null=null,
+            particular=flat[n : 2 * n],
+            null=flat[2 * n : 3 * n],
             m=geo.m,
             k=k,
-            torque_error=np.array([h[0] - produced[0], h[1] - produced[1], h[2] - produced[2]]),
+            torque_error=flat[3 * n :],
             lam=lam,
             fallback=not ok,
             status=status,

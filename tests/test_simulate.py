@@ -140,6 +140,22 @@ def test_xy_singularity_orthogonal_to_request_keeps_rates_bounded():
     np.testing.assert_allclose(traj.h[-1], 3.0 * np.array([1, 1, 0]) / math.sqrt(2), atol=1e-6)
 
 
+def test_xy_null_law_passes_orthogonal_singularity_like_fig5():
+    # Fig. 5: the null law meets a singular state whose singular direction is orthogonal to the
+    # request (here exactly, by symmetry), and the torque-producing rates stay well behaved.
+    # The paper reports it at t = 0.8 s; our run meets it at t = 0.47 s (see the README).
+    from qpsteer.singularity import singular_direction
+
+    man = qpsteer.load_maneuver("xy_axis")
+    traj = simulate(man.array, "null", man)
+    early = traj.t < 1.0
+    i = int(np.argmin(np.where(early, traj.m, np.inf)))
+    assert traj.m[i] < 0.02
+    d = singular_direction(man.array.jacobian(traj.theta[i]))
+    assert abs(d @ traj.hdot[i]) < 1e-9
+    assert traj.max_rate_particular[early].max() < 1.0
+
+
 def test_xy_null_law_diverges_at_a_singular_state():
     # Our reproduction's difference from Fig. 5 (see the README): the null motion carries the array
     # into a singular state (m -> 0) where the request is nearly, not exactly, orthogonal to the
