@@ -303,3 +303,23 @@ def test_ikp_trajectory_works_with_the_core_plots(ikp61: OfflineResult, x_axis: 
 
     fig = plots.plot_trajectory(ikp61.to_trajectory(x_axis.array))
     assert fig is not None
+
+
+def test_default_warm_starts_are_tried_in_turn() -> None:
+    # From the sr+null trajectory IPOPT reports local infeasibility on xy_axis; the default list
+    # goes on to the next local law and solves.
+    man = qpsteer.load_maneuver("xy_axis")
+    with pytest.raises(SolverError) as info:
+        ikp_for_maneuver(man, warm_start="sr+null", n_samples=61)
+    assert "Infeasible" in info.value.status
+    res = ikp_for_maneuver(man, n_samples=61)
+    assert res.success and res.info["warm_start"] != "sr+null"
+    assert res.constraint_violation < 1e-6
+    assert res.max_rate <= 2.0 + 1e-6
+
+
+def test_outside_envelope_is_not_retried() -> None:
+    man = qpsteer.Maneuver.constant([2.0, 0.0, 0.0], 2.0, dt=0.05)  # h_x reaches 4 > 3.155
+    with pytest.raises(InfeasibleProblemError) as info:
+        ikp_for_maneuver(man, warm_start=("sr+null", "sr"))
+    assert info.value.status == "Outside_Envelope"

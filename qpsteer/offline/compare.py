@@ -17,7 +17,7 @@ import numpy as np
 
 from qpsteer.errors import SolverError, UnknownNameError
 from qpsteer.maneuvers import Maneuver
-from qpsteer.offline.ikp import OfflineResult, ikp_for_maneuver, maneuver_path
+from qpsteer.offline.ikp import DEFAULT_WARM_STARTS, OfflineResult, ikp_for_maneuver, maneuver_path
 from qpsteer.simulate import Trajectory
 
 __all__ = ["DEFAULT_LAWS", "TABLE_COLUMNS", "compare_table", "optimize_maneuver", "write_figure"]
@@ -58,7 +58,7 @@ def optimize_maneuver(
     *,
     n_samples: int | None = None,
     rate_limit: float = 2.0,
-    warm_start: str = "sr+null",
+    warm_start: str | Sequence[str] = DEFAULT_WARM_STARTS,
     extended_jacobian: bool = True,
     pointwise: bool = True,
     figure: bool = True,
@@ -79,7 +79,8 @@ def optimize_maneuver(
         n_samples: IKP samples (default the maneuver's ``dt`` grid). The local laws always run on
             the maneuver's own ``dt``.
         rate_limit: Gimbal rate limit, rad/s (IKP constraint; the table's ``time_above_limit``).
-        warm_start: Local law whose simulated trajectory is the IKP's initial guess.
+        warm_start: Local law(s) whose simulated trajectory is the IKP's initial guess, tried in
+            turn (see :func:`~qpsteer.offline.ikp_for_maneuver`).
         extended_jacobian: Also run the ``"extended-jacobian"`` law.
         pointwise: Also run the pointwise IKP (its branch jumps appear as huge rates).
         figure: Write the figure.
@@ -116,7 +117,8 @@ def optimize_maneuver(
         )
         ikp_note = (
             f"IPOPT {ikp.status}, {ikp.iterations} iterations, solve {ikp.solve_time:.2f} s, "
-            f"constraint violation {ikp.constraint_violation:.1e} N m s, warm start {warm_start}"
+            f"constraint violation {ikp.constraint_violation:.1e} N m s, "
+            f"warm start {ikp.info.get('warm_start')}"
         )
     except SolverError as exc:
         if not isinstance(exc.result, OfflineResult):

@@ -26,8 +26,8 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping
-from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import casadi as ca
@@ -504,9 +504,16 @@ def maneuver_path(maneuver: Maneuver, n_samples: int | None = None) -> tuple[Flo
     return t, h, dt
 
 
+#: Statuses of the checks made before solving: no initial guess can help with these.
+_PRECHECK_STATUSES = ("Outside_Envelope", "Inconsistent_Theta0")
+
+#: The local laws whose trajectories :func:`ikp_for_maneuver` tries as initial guesses, in order.
+DEFAULT_WARM_STARTS = ("sr+null", "sr", "null")
+
+
 def ikp_for_maneuver(
     maneuver: Maneuver,
-    warm_start: str | None = "sr+null",
+    warm_start: str | Sequence[str] | None = DEFAULT_WARM_STARTS,
     n_samples: int | None = None,
     **kw: Any,
 ) -> OfflineResult:
@@ -515,21 +522,43 @@ def ikp_for_maneuver(
     Args:
         maneuver: The maneuver; its array, ``theta0`` (fixed) and ``dt`` grid are used.
         warm_start: A registered local law simulated on the same path for the initial guess (its
-            parameters from the problem file), or None / ``"zeros"`` for zero angles.
+            parameters from the problem file), a sequence of them tried in turn until IPOPT
+            succeeds (default ``("sr+null", "sr", "null")``: from ``sr+null`` IPOPT reports local
+            infeasibility on xy_axis and corner, from ``sr`` it solves), or None / ``"zeros"`` for
+            zero angles. ``result.info["warm_start"]`` names the one that worked.
         n_samples: Number of samples (default ``t_end / dt + 1``, 301 for x_axis).
         **kw: Further :func:`solve_ikp` keywords (``rate_limit``, ``objective``, ...).
+
+    Raises:
+        SolverError: Every warm start failed; the error of the last one (``status``, ``result``).
     """
     _, h, dt = maneuver_path(maneuver, n_samples)
     kw.setdefault("theta0", maneuver.theta0)
-    if warm_start is not None and warm_start != "zeros":
-        kw.setdefault("warm_start_params", maneuver.params_for(warm_start))
-    try:
-        res = solve_ikp(maneuver.array, h, dt, initial_guess=warm_start, **kw)
-    except SolverError as exc:
-        if isinstance(exc.result, OfflineResult):
-            exc.result = _with_maneuver(exc.result, maneuver.name)
-        raise
-    return _with_maneuver(res, maneuver.name)
+    starts: list[str | None] = (
+        [warm_start] if warm_start is None or isinstance(warm_start, str) else list(warm_start)
+    )
+    if not starts:
+        raise ParameterError("warm_start must name at least one law")
+    last: SolverError | None = None
+    for start in starts:
+        opts = dict(kw)
+        if start is not None and start != "zeros":
+            opts.setdefault("warm_start_params", maneuver.params_for(start))
+        try:
+            res = solve_ikp(maneuver.array, h, dt, initial_guess=start, **opts)
+        except InfeasibleProblemError as exc:
+            if exc.status in _PRECHECK_STATUSES:
+                raise  # the path itself is infeasible: no initial guess helps
+            last = exc
+        except SolverError as exc:
+            last = exc
+        else:
+            return replace(res, maneuver=maneuver.name, info={**res.info, "warm_start": start})
+    if last is None:  # pragma: no cover - the loop runs at least once
+        raise SolverError("no IKP solve was attempted")
+    if isinstance(last.result, OfflineResult):
+        last.result = _with_maneuver(last.result, maneuver.name)
+    raise last
 
 
 def _with_maneuver(res: OfflineResult, name: str) -> OfflineResult:
