@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -327,6 +328,32 @@ def check_null(null: NullMotion | None) -> NullMotion | None:
     if null is not None and not isinstance(null, NullMotion):
         raise ParameterError(f"null must be a NullMotion (e.g. NondirectionalNull()) or None, got {null!r}")
     return null
+
+
+def damped_step(
+    array: CMGArray,
+    theta: FloatArray,
+    hdot: FloatArray,
+    null: NullMotion | None,
+    gain: Callable[[float], float] | None = None,
+) -> Step:
+    r"""One closed-form step :math:`J^T (J J^T + k I)^{-1} \dot h` plus null motion.
+
+    ``gain`` maps m to k (the SR schedule); None means k = 0, the pseudoinverse, which switches to
+    the truncated SVD of J near singular states (``Step.singular`` at an exact one).
+    """
+    geo = Geometry(array, theta)
+    k = 0.0 if gain is None else gain(geo.m)
+    b = hdot.tolist()
+    particular = geo.solve_damped(b, k)
+    singular = False
+    if particular is None:
+        particular, singular = geo.pinv_svd(b)
+    if null is None:
+        null_rates, lam = [0.0] * array.n, 0.0
+    else:
+        null_rates, lam = null.compute(geo)
+    return finish_step(geo, hdot, particular, null_rates, k, lam, singular)
 
 
 def finish_step(

@@ -12,7 +12,7 @@ from typing import Any
 
 from qpsteer._validate import FloatArray
 from qpsteer.array import CMGArray
-from qpsteer.laws.base import Geometry, NullMotion, SteeringLaw, Step, check_null, finish_step
+from qpsteer.laws.base import NullMotion, SteeringLaw, Step, check_null, damped_step
 
 __all__ = ["PseudoInverse"]
 
@@ -32,17 +32,7 @@ class PseudoInverse(SteeringLaw):
         self.name = "mp" if null is None else "null"
 
     def _step(self, array: CMGArray, theta: FloatArray, hdot: FloatArray) -> Step:
-        geo = Geometry(array, theta)
-        b = hdot.tolist()
-        particular = geo.solve_damped(b, 0.0)
-        singular = False
-        if particular is None:
-            particular, singular = geo.pinv_svd(b)
-        if self.null is None:
-            null, lam = [0.0] * array.n, 0.0
-        else:
-            null, lam = self.null.compute(geo)
-        return finish_step(geo, hdot, particular, null, 0.0, lam, singular)
+        return damped_step(array, theta, hdot, self.null)
 
     def params(self) -> dict[str, Any]:
         """The parameters, for summaries and reprs."""

@@ -15,16 +15,7 @@ from typing import Any
 
 from qpsteer._validate import FloatArray
 from qpsteer.array import CMGArray
-from qpsteer.laws.base import (
-    Geometry,
-    NullMotion,
-    SteeringLaw,
-    Step,
-    check_null,
-    check_positive,
-    finish_step,
-    sr_gain,
-)
+from qpsteer.laws.base import NullMotion, SteeringLaw, Step, check_null, check_positive, damped_step, sr_gain
 
 __all__ = ["SRInverse", "check_sr_schedule"]
 
@@ -66,18 +57,7 @@ class SRInverse(SteeringLaw):
         return sr_gain(m, self.k0, self.k_max, self.m_cr)
 
     def _step(self, array: CMGArray, theta: FloatArray, hdot: FloatArray) -> Step:
-        geo = Geometry(array, theta)
-        k = sr_gain(geo.m, self.k0, self.k_max, self.m_cr)
-        b = hdot.tolist()
-        particular = geo.solve_damped(b, k)
-        singular = False
-        if particular is None:
-            particular, singular = geo.pinv_svd(b)
-        if self.null is None:
-            null, lam = [0.0] * array.n, 0.0
-        else:
-            null, lam = self.null.compute(geo)
-        return finish_step(geo, hdot, particular, null, k, lam, singular)
+        return damped_step(array, theta, hdot, self.null, self.gain)
 
     def params(self) -> dict[str, Any]:
         """The parameters, for summaries and reprs."""
