@@ -59,7 +59,7 @@ def _missing_module(**params):
 
 
 @pytest.fixture
-def test_laws(monkeypatch):
+def extra_laws(monkeypatch):
     monkeypatch.setitem(qpsteer.laws._REGISTRY, "broken", lambda: _Broken())
     monkeypatch.setitem(qpsteer.laws._REGISTRY, "buggy", lambda: _Buggy())
     monkeypatch.setitem(qpsteer.laws._REGISTRY, "not-yet", _missing_module)
@@ -121,7 +121,7 @@ def test_run_singular_exits_3(tmp_path):
     assert row["status"] == "singular"
 
 
-def test_run_failed_exits_1(tmp_path, test_laws, capsys):
+def test_run_failed_exits_1(tmp_path, extra_laws, capsys):
     assert cli.main(["run", "x_axis", "--law", "broken", "--out", str(tmp_path), "--dpi", "40"]) == 1
     (row,) = _rows(tmp_path / "summary.csv")
     assert row["status"] == "failed"
@@ -140,7 +140,7 @@ def test_run_unknown_law_exits_2_with_valid_names(tmp_path, capsys):
     assert not list(tmp_path.iterdir())
 
 
-def test_run_unavailable_law_exits_2(tmp_path, test_laws, capsys):
+def test_run_unavailable_law_exits_2(tmp_path, extra_laws, capsys):
     assert cli.main(["run", "x_axis", "--law", "not-yet", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "qpsteer: error:" in err and "not available" in err
@@ -225,7 +225,7 @@ def test_reproduce_writes_figures_and_a_summary_that_matches(tmp_path, capsys):
     assert str(data["status"]) == "singular"
 
 
-def test_reproduce_failed_run_exits_1_and_keeps_going(tmp_path, test_laws, capsys):
+def test_reproduce_failed_run_exits_1_and_keeps_going(tmp_path, extra_laws, capsys):
     argv = ["reproduce", "--maneuvers", "x_axis", "--laws", "broken,buggy,not-yet,mp", "--no-ikp"]
     assert cli.main([*argv, "--out", str(tmp_path), "--dpi", "30"]) == 1
     err = capsys.readouterr().err
@@ -240,7 +240,7 @@ def test_reproduce_failed_run_exits_1_and_keeps_going(tmp_path, test_laws, capsy
     assert (tmp_path / "x_axis_mp.png").exists()
 
 
-def test_timeout_stops_a_stuck_run(tmp_path, test_laws, capsys):
+def test_timeout_stops_a_stuck_run(tmp_path, extra_laws, capsys):
     t0 = time.perf_counter()
     argv = ["reproduce", "--maneuvers", "x_axis", "--laws", "slow,mp", "--no-ikp", "--timeout", "0.5"]
     assert cli.main([*argv, "--out", str(tmp_path), "--dpi", "30"]) == 1
@@ -253,7 +253,7 @@ def test_timeout_stops_a_stuck_run(tmp_path, test_laws, capsys):
     assert cli.main(argv) == 1
 
 
-def test_reproduce_skipping_an_unavailable_law_still_succeeds(tmp_path, test_laws, capsys):
+def test_reproduce_skipping_an_unavailable_law_still_succeeds(tmp_path, extra_laws, capsys):
     argv = ["reproduce", "--maneuvers", "x_axis", "--laws", "not-yet,mp", "--no-ikp", "--format", "svg"]
     assert cli.main([*argv, "--out", str(tmp_path)]) == 0
     assert (tmp_path / "x_axis_mp.svg").exists() and (tmp_path / "x_axis_overview.svg").exists()

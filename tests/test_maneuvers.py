@@ -40,9 +40,14 @@ def test_builtin_maneuvers():
 
 
 def test_every_builtin_law_param_is_accepted():
+    # Every [laws.NAME] table of the shipped files builds its law with exactly those parameters.
     for man in qpsteer.builtin_maneuvers().values():
-        for law in ("mp", "sr", "null", "sr+null"):
-            qpsteer.laws.get(law, **man.params_for(law))
+        assert set(man.law_params) <= set(qpsteer.laws.available())
+        for name, params in man.law_params.items():
+            law = qpsteer.laws.get(name, **params)
+            given = {**law.params(), **(law.null.params() if getattr(law, "null", None) else {})}
+            for key, value in params.items():
+                assert given[key] == pytest.approx(value), (man.name, name, key)
 
 
 def test_gap_between_segments_is_zero(tmp_path):
