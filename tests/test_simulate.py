@@ -43,6 +43,16 @@ def test_pseudoinverse_reaches_elliptic_singularity(x_runs):
     _finite(traj)
 
 
+def test_pseudoinverse_drives_m_down_eq8(x_runs):
+    # Eq. (8): the projection of the pseudoinverse solution on grad m is negative, so m falls;
+    # and along this symmetric path null motion cannot change m (grad m . n = 0, eq. (7)).
+    traj = x_runs["mp"]
+    inner = (traj.t > 0.05) & (traj.t < traj.t[-1] - 0.01)
+    assert np.all(traj.torque_projection[inner] < 0)
+    assert np.all(np.diff(traj.m) <= 1e-12)
+    np.testing.assert_allclose(traj.null_projection, 0.0, atol=1e-9)
+
+
 def test_sr_alone_is_trapped(x_runs):
     traj = x_runs["sr"]
     assert traj.status == "success"
