@@ -95,7 +95,16 @@ from qpsteer.errors import (
     UnknownKeywordError,
     UnknownNameError,
 )
-from qpsteer.laws.base import Geometry, NullMotion, SteeringLaw, Step, check_null, check_positive, sr_gain
+from qpsteer.laws.base import (
+    Geometry,
+    NullMotion,
+    SteeringLaw,
+    Step,
+    check_null,
+    check_positive,
+    finish_step,
+    sr_gain,
+)
 from qpsteer.laws.null import NondirectionalNull
 from qpsteer.laws.sr import check_sr_schedule
 
@@ -905,26 +914,17 @@ class QPSteering(SteeringLaw):
             xa = np.array(xl)
             null = (xa - np.linalg.pinv(J) @ (J @ xa)).tolist()
         part = [v - w for v, w in zip(xl, null)]
-        r0, r1, r2 = geo.rows
-        h0, h1, h2 = hdot.tolist()
-        err = [
-            h0 - sum([a * v for a, v in zip(r0, xl)]),
-            h1 - sum([a * v for a, v in zip(r1, xl)]),
-            h2 - sum([a * v for a, v in zip(r2, xl)]),
-        ]
         # A bound is active when some rate is within 1e-9 (relative to the box size) of it.
         bound_active = min([min(v - lo, hi - v) for lo, v, hi in zip(lbl, xl, ubl)]) <= self._active_tol
-        flat = np.array(xl + part + null + err)
-        xa = flat[:n]
-        self._x_prev = xa.copy()
-        return Step._fast(
-            theta_dot=xa,
-            particular=flat[n : 2 * n],
-            null=flat[2 * n : 3 * n],
-            m=geo.m,
-            k=k,
-            torque_error=flat[3 * n :],
-            lam=lam,
+        step = finish_step(
+            geo,
+            hdot,
+            part,
+            null,
+            k,
+            lam,
+            False,
+            total=xl,
             fallback=not ok,
             status=status,
             iterations=iters,
@@ -932,6 +932,8 @@ class QPSteering(SteeringLaw):
             bound_active=bound_active,
             extras={"refine_iterations": refine_iters},
         )
+        self._x_prev = step.theta_dot.copy()
+        return step
 
     def params(self) -> dict[str, Any]:
         """The law's parameters, for summaries and reprs."""

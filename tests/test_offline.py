@@ -240,7 +240,8 @@ def test_extended_jacobian_stops_cleanly_at_a_singular_extended_jacobian(x_axis:
     for method in ("continuous", "sampled"):
         traj = simulate(x_axis.array, law, x_axis, method=method)
         assert traj.status == "singular", traj.message
-        assert 1.0 < traj.t[-1] < 2.0
+        assert traj.t[-1] > 1.0
+        assert traj.t[-1] < 2.0
         for name in traj._ARRAYS:
             assert np.all(np.isfinite(np.asarray(getattr(traj, name), dtype=float))), name
         last = law.rates(x_axis.array, traj.theta[-1], [1.0, 0.0, 0.0])

@@ -364,10 +364,17 @@ def finish_step(
     k: float,
     lam: float,
     singular: bool,
+    total: list[float] | None = None,
+    **fields: Any,
 ) -> Step:
-    """Assemble a :class:`Step` (sums the parts, computes the torque error ``hdot - J theta_dot``)."""
+    """Assemble a :class:`Step`: the rates, the torque error ``hdot - J theta_dot``, the diagnostics.
+
+    ``total`` is ``particular + null`` unless given (a QP law passes its solution, exactly as
+    clipped onto the box); ``fields`` are further :class:`Step` fields (``status``, ``fallback``, ...).
+    """
     n = geometry.n
-    total = [p + q for p, q in zip(particular, null)]
+    if total is None:
+        total = [p + q for p, q in zip(particular, null)]
     r0, r1, r2 = geometry.rows
     h0, h1, h2 = hdot.tolist()
     if n == 4:
@@ -390,4 +397,5 @@ def finish_step(
         torque_error=flat[3 * n :],
         singular=singular,
         lam=lam,
+        **fields,
     )
