@@ -20,6 +20,7 @@ that blocks the request. No NaN or inf is ever stored in a Trajectory.
 
 from __future__ import annotations
 
+import collections
 import csv
 import itertools
 import math
@@ -295,12 +296,15 @@ def simulate(
         ts, thetas, status, message = _run_continuous(
             array, steer, request, breaks, float(t_end), float(dt), th0, max_rate, rtol, atol, progress
         )
+        # The outputs are interpolated states: the diagnostics are evaluated on them afresh.
+        steer.reset()
+        applied: list[Step | None] | None = None
     else:
-        ts, thetas, status, message = _run_sampled(
+        ts, thetas, status, message, applied = _run_sampled(
             array, steer, request, float(t_end), float(dt), th0, max_rate, progress
         )
+    traj = _assemble(array, steer, request, ts, thetas, status, message, applied)
     steer.reset()
-    traj = _assemble(array, steer, request, ts, thetas, status, message)
     traj.law = steer.name
     traj.maneuver = man.name if man is not None else ""
     traj.method = kind
@@ -346,6 +350,8 @@ def _run_continuous(
     y = theta0.copy()
     # DOP853 needs 12 evaluations a step and takes at least one step per dt; allow 40 steps per dt.
     budget = [EVALUATIONS_PER_DT * (len(grid) + len(edges))]
+    # (t, theta, Step) of the latest right-hand-side evaluations (a step's last stages).
+    recent: collections.deque[tuple[float, FloatArray, Step]] = collections.deque(maxlen=4)
     for a, b in itertools.pairwise(edges):
         # A maneuver's request is constant on each segment [a, b); a callable is sampled at t.
         seg_hd = request(a) if breaks is not None else None
@@ -357,10 +363,16 @@ def _run_continuous(
             budget[0] -= 1
             if budget[0] < 0:
                 raise _Stalled(t)
-            return law.rates(array, th, hd_at(t)).theta_dot
+            step = law.rates(array, th, hd_at(t))
+            recent.append((t, th.copy(), step))
+            return step.theta_dot
 
         def margin(t: float, th: FloatArray) -> float:
-            step = law.rates(array, th, hd_at(t))
+            # DOP853 evaluates the law at the step's end (before its dense-output stages), where
+            # the event is checked: reuse that evaluation rather than running the law twice.
+            step = next((st for tr, yr, st in recent if tr == t and np.array_equal(yr, th)), None)
+            if step is None:
+                step = law.rates(array, th, hd_at(t))
             return 1.0 if _blocked(step, law, max_rate) is None else -1.0
 
         margin.terminal = True  # type: ignore[attr-defined]
@@ -426,24 +438,28 @@ def _run_sampled(
     theta0: FloatArray,
     max_rate: float,
     progress: ProgressFn | None,
-) -> tuple[list[float], list[FloatArray], str, str]:
+) -> tuple[list[float], list[FloatArray], str, str, list[Step | None]]:
+    """Zero-order hold; also returns the Step applied at each sample (None for the final one)."""
     n_steps = math.floor(t_end / dt + 1e-9)
     ts = [0.0]
     thetas = [theta0.copy()]
+    steps: list[Step | None] = []
     th = theta0.copy()
     every = max(1, n_steps // 20)
     for i in range(n_steps):
         t = i * dt
         step = law.rates(array, th, request(t))
+        steps.append(step)
         reason = _blocked(step, law, max_rate)
         if reason is not None:
-            return ts, thetas, "singular", f"{law.name}: stopped at t = {t:.4f} s: {reason}"
+            return ts, thetas, "singular", f"{law.name}: stopped at t = {t:.4f} s: {reason}", steps
         th = th + dt * step.theta_dot
         ts.append((i + 1) * dt)
         thetas.append(th.copy())
         if progress is not None and i % every == 0:
             progress(t, t_end)
-    return ts, thetas, "success", f"{law.name}: reached t_end = {t_end:g} s"
+    steps.append(None)
+    return ts, thetas, "success", f"{law.name}: reached t_end = {t_end:g} s", steps
 
 
 def _assemble(
@@ -454,15 +470,21 @@ def _assemble(
     thetas: list[FloatArray],
     status: str,
     message: str,
+    applied: list[Step | None] | None = None,
 ) -> Trajectory:
-    """Evaluate the law's diagnostics at each sample and pack them (dropping non-finite samples)."""
+    """Pack the samples with the law's diagnostics (dropping non-finite samples).
+
+    ``applied`` holds the Steps the sampled method commanded; other samples (the continuous
+    method's interpolated outputs) are evaluated here.
+    """
     rows: list[tuple[float, FloatArray, Step, FloatArray]] = []
-    for t, th in zip(ts, thetas):
+    for i, (t, th) in enumerate(zip(ts, thetas)):
         if not np.all(np.isfinite(th)):
             status, message = "failed", f"{law.name}: non-finite gimbal angles at t = {t:.4f} s"
             break
         hd = np.asarray(request(t), dtype=float)
-        step = law.rates(array, th, hd)
+        known = applied[i] if applied is not None and i < len(applied) else None
+        step = known if known is not None else law.rates(array, th, hd)
         if not np.all(np.isfinite(step.theta_dot)):
             status, message = "failed", f"{law.name}: non-finite rates at t = {t:.4f} s"
             break

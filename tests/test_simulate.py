@@ -244,3 +244,30 @@ def test_chattering_law_ends_as_failed_not_hang(pyr):
     assert "stalled" in traj.message
     assert traj.t[-1] < 1.0
     _finite(traj)
+
+
+def test_sampled_trajectory_records_the_applied_rates(pyr):
+    # Zero-order hold: theta_{k+1} = theta_k + dt * theta_dot_k with the rates that were commanded,
+    # also for a stateful law (an acceleration-limited QP law remembers its previous rates).
+    from qpsteer.qp import QPSteering
+
+    law = QPSteering(rate_limit=2.0, accel_limit=5.0, dt=0.01)
+    traj = simulate(pyr, law, [1.0, 0.5, 0.0], t_end=0.5, method="sampled")
+    np.testing.assert_allclose(traj.theta[1:], traj.theta[:-1] + 0.01 * traj.theta_dot[:-1], atol=1e-14)
+    assert np.abs(np.diff(traj.theta_dot[:-1], axis=0)).max() <= 5.0 * 0.01 + 1e-9
+
+
+def test_continuous_run_does_not_evaluate_a_state_twice(pyr):
+    # The stop event is checked at each step's end, where DOP853 has already evaluated the law:
+    # the simulator reuses that Step instead of calling the law again on the same state.
+    seen: list[bytes] = []
+
+    class Recording(qpsteer.laws.SRInverse):
+        def _step(self, array, theta, hdot):
+            seen.append(theta.tobytes())
+            return super()._step(array, theta, hdot)
+
+    simulate(pyr, Recording(), [1.0, 0.0, 0.0], t_end=0.5)
+    assert len(seen) > 500
+    # Only the initial state repeats (the start check, the integrator, the t = 0 output).
+    assert len(seen) - len(set(seen)) <= 5
