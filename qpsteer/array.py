@@ -18,8 +18,9 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
-from qpsteer._validate import FloatArray
+from qpsteer._validate import FloatArray, as_vector
 from qpsteer.errors import GeometryError, NonFiniteError, ShapeError
+from qpsteer.kinematics import ArrayState
 
 __all__ = ["CMGArray", "pyramid"]
 
@@ -86,10 +87,18 @@ class CMGArray:
         for arr in (self._g, self._r, self._h0, self._R, self._T):
             arr.setflags(write=False)
         # Plain-float rows of R and T for the per-step kernels (numpy is slow on 3 x 4 arrays).
-        self._Rrows: tuple[list[float], ...] = tuple(self._R.tolist())
-        self._Trows: tuple[list[float], ...] = tuple(self._T.tolist())
-        self._h0_max3 = float(np.max(h)) ** 3
+        self._float_rows = (tuple(self._R.tolist()), tuple(self._T.tolist()))
+        self._h_ref = float(np.max(h))
         self.n = n
+
+    def state(self, theta: ArrayLike) -> ArrayState:
+        """The kinematics at gimbal angles ``theta`` (rad, shape (n,)): J, J J^T, m, null vector, solves.
+
+        Raises:
+            ShapeError: ``theta`` is not of shape (n,).
+            NonFiniteError: ``theta`` has NaN or inf.
+        """
+        return ArrayState(self, as_vector(theta, self.n, "theta", " rad"))
 
     @property
     def gimbal_axes(self) -> FloatArray:
@@ -105,6 +114,26 @@ class CMGArray:
     def torque_axes(self) -> FloatArray:
         """Unit output-torque directions at zero gimbal angle ``g_i x r_i``, shape (n, 3)."""
         return np.cross(self._g, self._r)
+
+    @property
+    def R(self) -> FloatArray:
+        """Rotor momenta at zero gimbal angle as columns, ``h0_i r_i``, N m s, shape (3, n) (read-only)."""
+        return self._R
+
+    @property
+    def T(self) -> FloatArray:
+        """Torque axes scaled by the rotor momenta as columns, ``h0_i t_i``, N m s, shape (3, n)."""
+        return self._T
+
+    @property
+    def float_rows(self) -> tuple[tuple[list[float], ...], tuple[list[float], ...]]:
+        """The rows of :attr:`R` and :attr:`T` as plain floats, for the per-step kernels."""
+        return self._float_rows
+
+    @property
+    def h_ref(self) -> float:
+        """The largest rotor momentum, N m s: the scale of J (m scales as ``h_ref**3``)."""
+        return self._h_ref
 
     @property
     def h0(self) -> FloatArray:
@@ -147,6 +176,11 @@ class CMGArray:
         c = np.cos(th)[..., None, :]
         s = np.sin(th)[..., None, :]
         return self._T * c - self._R * s
+
+    def rotor_momenta(self, theta: ArrayLike) -> FloatArray:
+        """Each CMG's momentum ``h_i(theta_i)`` as a column, N m s: shape (3, n), or (N, 3, n) for a batch."""
+        th = self._angles(theta)
+        return self._R * np.cos(th)[..., None, :] + self._T * np.sin(th)[..., None, :]
 
     def momentum_and_jacobian(self, theta: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Both ``f(theta)`` (3,) and ``J(theta)`` (3, n) for one validated angle vector (hot path)."""

@@ -2,6 +2,8 @@ r"""Singularity tools: the measure m, null vector, gradient of m, singular direc
 
 All functions take a Jacobian ``J`` of shape (3, n) (N m s / rad) and accept a batch (..., 3, n)
 where noted. For the four-CMG pyramid at zero gimbal angles :math:`m = 4 \cos^2\beta \sin\beta`.
+The measure and the null vector are those of :mod:`qpsteer.kinematics` (one definition, used by
+every law as well).
 """
 
 from __future__ import annotations
@@ -12,12 +14,14 @@ from numpy.typing import ArrayLike
 from qpsteer._validate import FloatArray
 from qpsteer.array import CMGArray
 from qpsteer.errors import ShapeError
+from qpsteer.kinematics import as_jacobian, cofactor, measure, null_basis
 
 __all__ = [
     "adjugate3",
     "det_gradient",
     "measure_gradient",
     "null_projection",
+    "null_projections",
     "null_vector",
     "singular_direction",
     "singularity_measure",
@@ -26,13 +30,6 @@ __all__ = [
 
 #: Below this m, :func:`measure_gradient` returns 0: m is not differentiable where it vanishes.
 M_GRADIENT_FLOOR = 1e-12
-
-
-def _jac(J: ArrayLike) -> FloatArray:
-    arr = np.asarray(J, dtype=float)
-    if arr.ndim < 2 or arr.shape[-2] != 3 or arr.shape[-1] < 3:
-        raise ShapeError(f"J must have shape (3, n) or (..., 3, n) with n >= 3, got {arr.shape}")
-    return arr
 
 
 def singularity_measure(J: ArrayLike) -> FloatArray | float:
@@ -45,9 +42,8 @@ def singularity_measure(J: ArrayLike) -> FloatArray | float:
         A float, or an array of shape (...) for a batch. Never NaN: a round-off negative
         determinant is clipped to 0.
     """
-    arr = _jac(J)
-    d = np.linalg.det(arr @ np.swapaxes(arr, -1, -2))
-    m = np.sqrt(np.maximum(d, 0.0))
+    arr = as_jacobian(J)
+    m = measure(arr)
     return float(m) if arr.ndim == 2 else m
 
 
@@ -66,15 +62,12 @@ def null_vector(J: ArrayLike) -> FloatArray:
     Args:
         J: Jacobian, shape (3, n); for n = 4 also a batch (..., 3, 4).
     """
-    arr = _jac(J)
-    n = arr.shape[-1]
-    if n == 4:
-        minors = np.stack([np.linalg.det(np.delete(arr, i, axis=-1)) for i in range(4)], axis=-1)
-        return minors * np.array([1.0, -1.0, 1.0, -1.0])
+    arr = as_jacobian(J)
+    if arr.shape[-1] == 4:
+        return cofactor(arr)
     if arr.ndim != 2:
         raise ShapeError(f"a batched J is supported for n = 4 only, got shape {arr.shape}")
-    _, _, vt = np.linalg.svd(arr)
-    return np.ascontiguousarray(vt[3:].T)
+    return null_basis(arr)
 
 
 def adjugate3(A: FloatArray) -> FloatArray:
@@ -93,17 +86,16 @@ def det_gradient(array: CMGArray, theta: ArrayLike) -> FloatArray:
     momentum is minus itself), Jacobi's formula gives
     :math:`\partial \det(A) / \partial \theta_j = -2\, J_j^T \operatorname{adj}(A)\, h_j`, with
     :math:`A = J J^T`. This is smooth everywhere, including at singular states.
+
+    Args:
+        array: The CMG array.
+        theta: Gimbal angles, rad, shape (n,) or a batch (N, n) (then the result is (N, n)).
     """
     th = np.asarray(theta, dtype=float)
     J = array.jacobian(th)
-    H = _individual_momenta(array, th)
-    adj = adjugate3(J @ J.T)
-    return -2.0 * np.einsum("ij,ik,kj->j", J, adj, H)
-
-
-def _individual_momenta(array: CMGArray, theta: FloatArray) -> FloatArray:
-    """Each CMG's momentum as a column, shape (3, n)."""
-    return array._R * np.cos(theta) + array._T * np.sin(theta)
+    H = array.rotor_momenta(th)
+    adj = adjugate3(J @ np.swapaxes(J, -1, -2))
+    return -2.0 * np.einsum("...ij,...ik,...kj->...j", J, adj, H)
 
 
 def measure_gradient(array: CMGArray, theta: ArrayLike) -> FloatArray:
@@ -111,13 +103,13 @@ def measure_gradient(array: CMGArray, theta: ArrayLike) -> FloatArray:
 
     Computed as :func:`det_gradient` divided by :math:`2m`. Where :math:`m <` ``M_GRADIENT_FLOOR``
     the measure is not differentiable (it behaves like a distance to the singular surface) and
-    zeros are returned, so the output is always finite.
+    zeros are returned, so the output is always finite. ``theta`` may be a batch (N, n).
     """
     th = np.asarray(theta, dtype=float)
-    m = singularity_measure(array.jacobian(th))
-    if m < M_GRADIENT_FLOOR:
-        return np.zeros(array.n)
-    return det_gradient(array, th) / (2.0 * m)
+    m = np.asarray(measure(array.jacobian(th)))
+    ok = m >= M_GRADIENT_FLOOR
+    grad = det_gradient(array, th) / (2.0 * np.where(ok, m, 1.0))[..., None]
+    return np.where(ok[..., None], grad, 0.0)
 
 
 def singular_direction(J: ArrayLike) -> FloatArray:
@@ -126,7 +118,7 @@ def singular_direction(J: ArrayLike) -> FloatArray:
     At a singular state no gimbal rate produces torque along it. The sign is fixed so that the
     component of largest magnitude is positive. Shape (3,).
     """
-    arr = _jac(J)
+    arr = as_jacobian(J)
     if arr.ndim != 2:
         raise ShapeError(f"J must have shape (3, n), got {arr.shape}")
     u, _, _ = np.linalg.svd(arr)
@@ -147,6 +139,15 @@ def null_projection(grad_m: ArrayLike, J: ArrayLike) -> float:
     if nv.ndim == 1:
         return float(g @ nv)
     return float(np.linalg.norm(g @ nv))
+
+
+def null_projections(grad_m: ArrayLike, J: ArrayLike) -> FloatArray:
+    """:func:`null_projection` for a batch: ``grad_m`` (N, n) and ``J`` (N, 3, n), shape (N,)."""
+    g = np.asarray(grad_m, dtype=float)
+    arr = as_jacobian(J)
+    if arr.shape[-1] == 4:
+        return np.einsum("...i,...i->...", g, cofactor(arr))
+    return np.array([null_projection(gi, Ji) for gi, Ji in zip(g, arr)])
 
 
 def torque_projection(grad_m: ArrayLike, particular: ArrayLike) -> float:

@@ -11,26 +11,35 @@ Registered names (see :func:`available`):
 ``"sr"``               singularity-robust inverse, :class:`SRInverse`
 ``"null"``             pseudoinverse plus nondirectional null motion, the paper's eq. (5)
 ``"sr+null"``          SR inverse plus nondirectional null motion
-``"qp-sr"``            SR inverse as a rate-limited QP, :class:`QPSteering` (qpsteer.qp)
+``"qp-sr"``            SR inverse as a rate-limited QP, :class:`QPSteering` (``laws/qp.py``)
 ``"qp-sr+null"``       the same with the null-motion preference
-``"extended-jacobian"``  extended-Jacobian method with CasADi derivatives (qpsteer.offline)
+``"extended-jacobian"``  extended-Jacobian method with CasADi derivatives, :class:`ExtendedJacobian`
 =====================  ===========================================================================
+
+Every law lives in a module of this package; the registry names only those modules. Importing it
+imports neither OSQP nor CasADi: the QP backends and the symbolic kinematics are imported by the
+law instance that needs them.
 """
 
 from __future__ import annotations
 
-import importlib
 import inspect
 from collections.abc import Callable
 from typing import Any
 
 from qpsteer.errors import UnknownKeywordError, UnknownNameError
 from qpsteer.laws.base import NullMotion, SteeringLaw, Step, sr_gain
+from qpsteer.laws.extended_jacobian import ExtendedJacobian
 from qpsteer.laws.null import NondirectionalNull
 from qpsteer.laws.pseudoinverse import PseudoInverse
+from qpsteer.laws.qp import QPSteering, make_qp_sr, make_qp_sr_null
 from qpsteer.laws.sr import SRInverse
 
 __all__ = [
+    "COMPARISON_LAWS",
+    "DESCRIPTIONS",
+    "PAPER_LAWS",
+    "ExtendedJacobian",
     "NondirectionalNull",
     "NullMotion",
     "PseudoInverse",
@@ -57,30 +66,33 @@ def _mp_law() -> SteeringLaw:
     return PseudoInverse()
 
 
-def _lazy(module: str, factory: str) -> Callable[..., SteeringLaw]:
-    """A factory imported on first use (keeps ``import qpsteer`` free of osqp and casadi)."""
-
-    def make(**params: Any) -> SteeringLaw:
-        fn: Callable[..., SteeringLaw] = getattr(importlib.import_module(module), factory)
-        return fn(**params)
-
-    make.__qualname__ = f"{module}.{factory}"
-    make._target = (module, factory)  # type: ignore[attr-defined]
-    return make
-
-
 _REGISTRY: dict[str, Callable[..., SteeringLaw]] = {
     "mp": _mp_law,
     "sr": SRInverse,
     "null": _null_law,
     "sr+null": _sr_null_law,
-    "qp-sr": _lazy("qpsteer.qp", "make_qp_sr"),
-    "qp-sr+null": _lazy("qpsteer.qp", "make_qp_sr_null"),
-    "extended-jacobian": _lazy("qpsteer.offline.extended_jacobian", "ExtendedJacobian"),
+    "qp-sr": make_qp_sr,
+    "qp-sr+null": make_qp_sr_null,
+    "extended-jacobian": ExtendedJacobian,
 }
 
 #: The paper's four laws, in the order of its figures.
 PAPER_LAWS = ("mp", "sr", "null", "sr+null")
+
+#: The laws ``qpsteer reproduce`` and ``qpsteer optimize`` compare by default: the paper's four,
+#: then the rate-limited QP laws.
+COMPARISON_LAWS = (*PAPER_LAWS, "qp-sr", "qp-sr+null")
+
+#: One line per registered law, for ``qpsteer laws`` and the docs.
+DESCRIPTIONS = {
+    "mp": "Moore-Penrose pseudoinverse",
+    "sr": "singularity-robust (SR) inverse",
+    "null": "pseudoinverse + nondirectional null motion, eq. (5)",
+    "sr+null": "SR inverse + nondirectional null motion",
+    "qp-sr": "SR inverse as a rate-limited QP (OSQP)",
+    "qp-sr+null": "rate-limited QP with the null-motion preference",
+    "extended-jacobian": "extended-Jacobian method (CasADi derivatives)",
+}
 
 
 def register(name: str, factory: Callable[..., SteeringLaw]) -> None:
@@ -94,9 +106,6 @@ def available() -> list[str]:
 
 
 def _factory_signature(factory: Callable[..., SteeringLaw]) -> inspect.Signature:
-    target = getattr(factory, "_target", None)
-    if target is not None:
-        factory = getattr(importlib.import_module(target[0]), target[1])
     return inspect.signature(factory)
 
 
@@ -122,9 +131,3 @@ def get(name: str, **params: Any) -> SteeringLaw:
     law = factory(**params)
     law.name = name
     return law
-
-
-def __getattr__(attr: str) -> Any:
-    if attr == "QPSteering":
-        return importlib.import_module("qpsteer.qp").QPSteering
-    raise AttributeError(f"module 'qpsteer.laws' has no attribute {attr!r}")

@@ -5,8 +5,8 @@ A steering law maps the gimbal angles :math:`\theta` (rad, shape (n,)) and the t
 
 .. math:: \dot\theta = \dot\theta_P + \dot\theta_N, \qquad J \dot\theta_N = 0 .
 
-Per-step work for n = 4 is a few dozen flops, so the kernels below use plain Python floats:
-numpy's per-call overhead (about 1 us) would dominate a 3 x 4 problem.
+The per-state kinematics (J, m, the null vector, the damped solves) come from
+:class:`qpsteer.kinematics.ArrayState`; this module assembles them into a :class:`Step`.
 """
 
 from __future__ import annotations
@@ -23,13 +23,9 @@ from numpy.typing import ArrayLike
 from qpsteer._validate import FloatArray, as_vector
 from qpsteer.array import CMGArray
 from qpsteer.errors import ParameterError
+from qpsteer.kinematics import PINV_SVD_SWITCH, SINGULAR_RCOND, ArrayState
 
-__all__ = ["Geometry", "NullMotion", "SteeringLaw", "Step", "sr_gain"]
-
-#: Singular values below ``SINGULAR_RCOND * sigma_max`` count as zero: the Jacobian is singular.
-SINGULAR_RCOND = 1e-12
-#: Below this m the pseudoinverse is computed from the SVD of J rather than from J J^T.
-PINV_SVD_SWITCH = 1e-3
+__all__ = ["PINV_SVD_SWITCH", "SINGULAR_RCOND", "Geometry", "NullMotion", "SteeringLaw", "Step", "sr_gain"]
 
 
 @dataclass(frozen=True)
@@ -100,165 +96,17 @@ def sr_gain(m: float, k0: float = 0.1, k_max: float = 0.2, m_cr: float = 1.0) ->
     return k0 / m
 
 
-class Geometry:
-    """Per-step quantities of the array at ``theta``, as plain floats.
-
-    Attributes:
-        rows: The three rows of J, each a list of n floats.
-        A: ``J J^T`` as nested tuples (3 x 3, symmetric).
-        m: ``sqrt(det(J J^T))``.
-        scale3: ``max(h0)**3``, the scale of m.
-        cofactor: For n = 4 the cofactor null vector (list of 4 floats), else None.
-    """
-
-    __slots__ = ("A", "cofactor", "m", "n", "rows", "scale3", "theta")
-
-    def __init__(self, array: CMGArray, theta: FloatArray) -> None:
-        n = array.n
-        th = theta.tolist()
-        R0, R1, R2 = array._Rrows
-        T0, T1, T2 = array._Trows
-        if n == 4:
-            t0, t1, t2, t3 = th
-            c0, c1, c2, c3 = math.cos(t0), math.cos(t1), math.cos(t2), math.cos(t3)
-            s0, s1, s2, s3 = math.sin(t0), math.sin(t1), math.sin(t2), math.sin(t3)
-            r0 = [
-                T0[0] * c0 - R0[0] * s0,
-                T0[1] * c1 - R0[1] * s1,
-                T0[2] * c2 - R0[2] * s2,
-                T0[3] * c3 - R0[3] * s3,
-            ]
-            r1 = [
-                T1[0] * c0 - R1[0] * s0,
-                T1[1] * c1 - R1[1] * s1,
-                T1[2] * c2 - R1[2] * s2,
-                T1[3] * c3 - R1[3] * s3,
-            ]
-            r2 = [
-                T2[0] * c0 - R2[0] * s0,
-                T2[1] * c1 - R2[1] * s1,
-                T2[2] * c2 - R2[2] * s2,
-                T2[3] * c3 - R2[3] * s3,
-            ]
-        else:
-            c = list(map(math.cos, th))
-            s = list(map(math.sin, th))
-            r0 = [tt * cc - rr * ss for tt, rr, cc, ss in zip(T0, R0, c, s)]
-            r1 = [tt * cc - rr * ss for tt, rr, cc, ss in zip(T1, R1, c, s)]
-            r2 = [tt * cc - rr * ss for tt, rr, cc, ss in zip(T2, R2, c, s)]
-        self.rows = (r0, r1, r2)
-        self.theta = theta
-        self.n = n
-        #: The cube of the largest rotor momentum: the scale of m (N^3 m^3 s^3).
-        self.scale3 = array._h0_max3
-        if n == 4:
-            a0, a1, a2, a3 = r0
-            b0, b1, b2, b3 = r1
-            c0, c1, c2, c3 = r2
-            a01 = a0 * b0 + a1 * b1 + a2 * b2 + a3 * b3
-            a02 = a0 * c0 + a1 * c1 + a2 * c2 + a3 * c3
-            a12 = b0 * c0 + b1 * c1 + b2 * c2 + b3 * c3
-            self.A = (
-                (a0 * a0 + a1 * a1 + a2 * a2 + a3 * a3, a01, a02),
-                (a01, b0 * b0 + b1 * b1 + b2 * b2 + b3 * b3, a12),
-                (a02, a12, c0 * c0 + c1 * c1 + c2 * c2 + c3 * c3),
-            )
-            p01 = b0 * c1 - b1 * c0
-            p02 = b0 * c2 - b2 * c0
-            p03 = b0 * c3 - b3 * c0
-            p12 = b1 * c2 - b2 * c1
-            p13 = b1 * c3 - b3 * c1
-            p23 = b2 * c3 - b3 * c2
-            k0 = a1 * p23 - a2 * p13 + a3 * p12
-            k1 = a2 * p03 - a0 * p23 - a3 * p02
-            k2 = a0 * p13 - a1 * p03 + a3 * p01
-            k3 = a1 * p02 - a0 * p12 - a2 * p01
-            self.cofactor: list[float] | None = [k0, k1, k2, k3]
-            # Binet-Cauchy: det(J J^T) = sum of squared 3 x 3 minors, never negative.
-            self.m = math.sqrt(k0 * k0 + k1 * k1 + k2 * k2 + k3 * k3)
-        else:
-            a01, a02, a12 = _dot(r0, r1), _dot(r0, r2), _dot(r1, r2)
-            self.A = (
-                (_dot(r0, r0), a01, a02),
-                (a01, _dot(r1, r1), a12),
-                (a02, a12, _dot(r2, r2)),
-            )
-            self.cofactor = None
-            self.m = math.sqrt(max(_det3(self.A, 0.0), 0.0))
-
-    def jacobian(self) -> FloatArray:
-        """J as a numpy array, shape (3, n)."""
-        return np.array(self.rows)
-
-    def apply(self, x: list[float]) -> list[float]:
-        """``J x`` for a list of n floats."""
-        return [_dot(r, x) for r in self.rows]
-
-    def apply_transpose(self, y: list[float]) -> list[float]:
-        """``J^T y`` for a list of 3 floats."""
-        r0, r1, r2 = self.rows
-        y0, y1, y2 = y
-        return [a * y0 + b * y1 + c * y2 for a, b, c in zip(r0, r1, r2)]
-
-    def solve_damped(self, b: list[float], k: float) -> list[float] | None:
-        """``J^T (J J^T + k I)^{-1} b`` by Cramer's rule on the 3 x 3 system.
-
-        Returns None when the system is too ill-conditioned for it (k = 0 and m below
-        ``PINV_SVD_SWITCH``); the caller then uses :func:`pinv_svd`.
-        """
-        if k == 0.0 and self.m < PINV_SVD_SWITCH:
-            return None
-        (a00, a01, a02), (_, a11, a12), (_, _, a22) = self.A
-        a00 += k
-        a11 += k
-        a22 += k
-        c00 = a11 * a22 - a12 * a12
-        c01 = a02 * a12 - a01 * a22
-        c02 = a01 * a12 - a02 * a11
-        c11 = a00 * a22 - a02 * a02
-        c12 = a01 * a02 - a00 * a12
-        c22 = a00 * a11 - a01 * a01
-        det = a00 * c00 + a01 * c01 + a02 * c02
-        b0, b1, b2 = b
-        inv = 1.0 / det
-        y = [
-            (c00 * b0 + c01 * b1 + c02 * b2) * inv,
-            (c01 * b0 + c11 * b1 + c12 * b2) * inv,
-            (c02 * b0 + c12 * b1 + c22 * b2) * inv,
-        ]
-        return self.apply_transpose(y)
-
-    def pinv_svd(self, b: list[float]) -> tuple[list[float], bool]:
-        """Minimum-norm least-squares ``J^+ b`` from the SVD, truncated at ``SINGULAR_RCOND``.
-
-        Returns the rates and whether J is singular to working precision.
-        """
-        u, sv, vt = np.linalg.svd(self.jacobian(), full_matrices=False)
-        cutoff = SINGULAR_RCOND * sv[0]
-        keep = sv > cutoff
-        coeff = np.where(keep, (u.T @ np.asarray(b)) / np.where(keep, sv, 1.0), 0.0)
-        return (vt.T @ coeff).tolist(), not bool(keep.all())
-
-
-def _dot(a: list[float], b: list[float]) -> float:
-    return sum([x * y for x, y in zip(a, b)])
-
-
-def _det3(A: tuple[tuple[float, ...], ...], k: float) -> float:
-    """Determinant of the symmetric ``A + k I``."""
-    (a00, a01, a02), (_, a11, a12), (_, _, a22) = A
-    a00 += k
-    a11 += k
-    a22 += k
-    return a00 * (a11 * a22 - a12 * a12) - a01 * (a01 * a22 - a12 * a02) + a02 * (a01 * a12 - a11 * a02)
+#: The per-step kinematics were called ``Geometry`` here; :class:`qpsteer.kinematics.ArrayState`
+#: is the one type (kept under this name for code written against it).
+Geometry = ArrayState
 
 
 class NullMotion(ABC):
     """A null-motion term added to a law's torque-producing rates (``J null = 0``)."""
 
     @abstractmethod
-    def compute(self, geometry: Geometry) -> tuple[list[float], float]:
-        """Null rates (n floats, rad/s) and the gain used, for the state in ``geometry``."""
+    def compute(self, state: ArrayState) -> tuple[list[float], float]:
+        """Null rates (n floats, rad/s) and the gain used, for the state ``state``."""
 
     def params(self) -> dict[str, Any]:
         """The parameters, for summaries and reprs."""
@@ -278,6 +126,9 @@ class SteeringLaw(ABC):
     #: True when the law solves ``J theta_dot = hdot`` exactly and so cannot leave a singular
     #: state that blocks the requested torque (the simulator then ends the run).
     exact: ClassVar[bool] = False
+    #: True when the rates depend on the previous step's (an acceleration limit): such a law is
+    #: meant for sampled (zero-order-hold) control, where one evaluation is one control step.
+    stateful: bool = False
 
     def rates(self, array: CMGArray, theta: ArrayLike, hdot: ArrayLike) -> Step:
         """Gimbal rates for torque request ``hdot`` at gimbal angles ``theta``.
@@ -342,22 +193,18 @@ def damped_step(
     ``gain`` maps m to k (the SR schedule); None means k = 0, the pseudoinverse, which switches to
     the truncated SVD of J near singular states (``Step.singular`` at an exact one).
     """
-    geo = Geometry(array, theta)
-    k = 0.0 if gain is None else gain(geo.m)
-    b = hdot.tolist()
-    particular = geo.solve_damped(b, k)
-    singular = False
-    if particular is None:
-        particular, singular = geo.pinv_svd(b)
+    state = ArrayState(array, theta)
+    k = 0.0 if gain is None else gain(state.m)
+    particular, singular = state.solve(hdot.tolist(), k)
     if null is None:
         null_rates, lam = [0.0] * array.n, 0.0
     else:
-        null_rates, lam = null.compute(geo)
-    return finish_step(geo, hdot, particular, null_rates, k, lam, singular)
+        null_rates, lam = null.compute(state)
+    return finish_step(state, hdot, particular, null_rates, k, lam, singular)
 
 
 def finish_step(
-    geometry: Geometry,
+    geometry: ArrayState,
     hdot: FloatArray,
     particular: list[float],
     null: list[float],
@@ -385,7 +232,11 @@ def finish_step(
             h2 - (r2[0] * x0 + r2[1] * x1 + r2[2] * x2 + r2[3] * x3),
         ]
     else:
-        error = [h0 - _dot(r0, total), h1 - _dot(r1, total), h2 - _dot(r2, total)]
+        error = [
+            h0 - sum([a * x for a, x in zip(r0, total)]),
+            h1 - sum([a * x for a, x in zip(r1, total)]),
+            h2 - sum([a * x for a, x in zip(r2, total)]),
+        ]
     # One allocation for all four vectors; each field is its own non-overlapping slice.
     flat = np.array(total + particular + null + error)
     return Step._fast(

@@ -16,7 +16,8 @@ from typing import Any
 import numpy as np
 
 from qpsteer.errors import ParameterError
-from qpsteer.laws.base import Geometry, NullMotion, check_positive
+from qpsteer.kinematics import ArrayState
+from qpsteer.laws.base import NullMotion, check_positive
 
 __all__ = ["M_FLOOR", "NondirectionalNull"]
 
@@ -54,7 +55,7 @@ class NondirectionalNull(NullMotion):
             lam = m**-6
         return min(lam, self.lam_max)
 
-    def compute(self, geometry: Geometry) -> tuple[list[float], float]:
+    def compute(self, geometry: ArrayState) -> tuple[list[float], float]:
         """Null rates ``lambda(m) n / m``, rad/s, and lambda."""
         cof = geometry.cofactor
         if cof is None:

@@ -34,9 +34,9 @@ from qpsteer._validate import FloatArray, as_vector
 from qpsteer.array import CMGArray
 from qpsteer.errors import ParameterError, ShapeError, SolverError
 from qpsteer.offline.ikp import OfflineResult
-from qpsteer.offline.symbolic import SymbolicKinematics, kinematics
+from qpsteer.symbolic import SymbolicKinematics, kinematics
 
-__all__ = ["PointwiseResult", "solve_pointwise_ikp"]
+__all__ = ["PointwiseResult", "project_to_constraint", "solve_pointwise_ikp"]
 
 
 @dataclass(frozen=True)
@@ -153,7 +153,7 @@ def solve_pointwise_ikp(
         SolverError: A sample did not converge (``status`` its IPOPT status, ``result`` the
             :class:`PointwiseResult` up to and including that sample).
     """
-    from qpsteer.offline.symbolic import _geometry_key
+    from qpsteer.symbolic import geometry_key
 
     wall = time.perf_counter()
     h = np.asarray(h_path, dtype=float)
@@ -165,7 +165,7 @@ def solve_pointwise_ikp(
         raise ParameterError(f"dt and jump_tol must be finite and > 0, got {dt!r}, {jump_tol!r}")
     n = array.n
     kin = kinematics(array)
-    solve = _solver(kin, _geometry_key(array), tol)
+    solve = _solver(kin, geometry_key(array), tol)
     x = np.zeros(n) if theta0 is None else as_vector(theta0, n, "theta0", " rad")
     lam = np.zeros(3)
     thetas, lams, statuses, iters = [], [], [], []
@@ -223,3 +223,17 @@ def solve_pointwise_ikp(
             result=res,
         )
     return res
+
+
+def project_to_constraint(array: CMGArray, theta: ArrayLike, tol: float = 1e-10) -> FloatArray:
+    """Gimbal angles with the same momentum as ``theta`` on the constraint ``c = 0`` (eq. (7)).
+
+    Solves the pointwise IKP (maximise m subject to ``f = f(theta)``) from ``theta``; the
+    maximiser is a stationary point of m on the fibre, so ``c = 0`` there.
+
+    Raises:
+        SolverError: IPOPT does not converge.
+    """
+    th = as_vector(theta, array.n, "theta", " rad")
+    res = solve_pointwise_ikp(array, array.momentum(th)[None, :], theta0=th, tol=tol)
+    return np.asarray(res.theta[0])

@@ -1,0 +1,120 @@
+r"""The extended-Jacobian steering law of eqs. (3)-(4) of Bedrossian et al., with CasADi derivatives.
+
+For four CMGs (one degree of redundancy) one constraint :math:`c(\theta) = 0` resolves the
+redundancy; with the paper's choice, eq. (7), the gimbals stay where m is stationary along the
+fibre :math:`f^{-1}(h)`. Differentiating gives the square system
+
+.. math:: \begin{bmatrix} J \\ Dc \end{bmatrix} \dot\theta = \begin{bmatrix} \dot h \\ -\kappa c \end{bmatrix}
+
+with :math:`\kappa = 0` in the paper (eq. (4)). Here :math:`c = \nabla(m^2) \cdot n`, n the cofactor
+null vector: it equals :math:`2 m\,(\nabla m \cdot n)`, so it has the zero set of eq. (7) wherever
+:math:`m > 0`, and is smooth everywhere. :math:`Dc` comes from CasADi's automatic differentiation
+of that expression (the third derivatives of f), built once per array geometry.
+
+The law is exact (``exact = True``): where the extended Jacobian :math:`E = [J; Dc]` is singular it
+has no solution. It then returns the finite truncated-SVD least-squares rates with
+``singular = True``, and :func:`qpsteer.simulate` ends the run with ``status = "singular"``; in
+practice the rates grow like :math:`1/\sigma_{min}(E)` on the approach and the simulator's
+``max_rate`` check stops the run first. Neither path ever produces NaN.
+
+The start must lie on :math:`c = 0`. For the pyramid at zero gimbal angles the gradient of m
+vanishes altogether (a symmetric stationary point), so :math:`c(0) = 0`. Elsewhere use
+:func:`qpsteer.offline.project_to_constraint` (the pointwise IKP: the nearest maximiser of m on
+the same fibre), or
+``correction > 0`` to pull c back to zero at rate :math:`\kappa` (then it is no longer the paper's
+eq. (4) until c has decayed).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from qpsteer._validate import FloatArray
+from qpsteer.array import CMGArray
+from qpsteer.errors import ParameterError
+from qpsteer.laws.base import SteeringLaw, Step
+
+if TYPE_CHECKING:
+    from qpsteer.symbolic import SymbolicKinematics
+
+__all__ = ["ExtendedJacobian"]
+
+
+class ExtendedJacobian(SteeringLaw):
+    r"""Extended-Jacobian law: solve :math:`[J; Dc]\,\dot\theta = [\dot h; -\kappa c]` (eq. (4)).
+
+    Args:
+        rcond: The extended Jacobian counts as singular when its smallest singular value is below
+            ``rcond`` times its largest.
+        correction: Constraint-stabilisation gain :math:`\kappa`, 1/s (0: the paper's eq. (4)).
+
+    Each :class:`~qpsteer.laws.Step` has ``null`` = the solution's component along the null space
+    of J (the part the constraint chose), ``particular`` = the rest (so
+    ``theta_dot == particular + null``), ``k = 0`` and
+    ``extras = {"c": c(theta), "det_extended": det E, "sigma_min": ...}``. Four CMGs only.
+    """
+
+    exact = True
+
+    def __init__(self, rcond: float = 1e-9, correction: float = 0.0) -> None:
+        for name, value in (("rcond", rcond), ("correction", correction)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ParameterError(f"{name} must be a finite number >= 0, got {value!r}")
+        self.rcond = float(rcond)
+        self.correction = float(correction)
+        self.name = "extended-jacobian"
+        self._kin: SymbolicKinematics | None = None
+        self._kin_array: CMGArray | None = None
+
+    def _kinematics(self, array: CMGArray) -> SymbolicKinematics:
+        if self._kin_array is not array:
+            if array.n != 4:
+                raise ParameterError(
+                    f"the extended-Jacobian law needs 4 CMGs (one constraint for one degree of "
+                    f"redundancy), got n = {array.n}"
+                )
+            from qpsteer.symbolic import kinematics  # CasADi, imported on first use
+
+            self._kin = kinematics(array)
+            self._kin_array = array
+        assert self._kin is not None
+        return self._kin
+
+    def _step(self, array: CMGArray, theta: FloatArray, hdot: FloatArray) -> Step:
+        kin = self._kinematics(array)
+        assert kin.extended is not None
+        J_dm, Dc_dm, c_dm, m2_dm = kin.extended(theta)
+        J = np.asarray(J_dm).reshape(3, 4)
+        E = np.vstack([J, np.asarray(Dc_dm).reshape(1, 4)])
+        c = float(c_dm)
+        m = math.sqrt(max(float(m2_dm), 0.0))
+        rhs = np.append(hdot, -self.correction * c)
+        u, sv, vt = np.linalg.svd(E)
+        singular = not (sv[-1] > self.rcond * sv[0])
+        if singular:
+            keep = sv > self.rcond * sv[0]
+            coeff = np.where(keep, (u.T @ rhs) / np.where(keep, sv, 1.0), 0.0)
+            rates = vt.T @ coeff
+        else:
+            rates = vt.T @ ((u.T @ rhs) / sv)
+        # The null part is the rates' projection onto the null space of J (the part the constraint
+        # chose); the particular part is the rest, so theta_dot == particular + null.
+        null = np.array(array.state(theta).null_part(rates.tolist()))
+        return Step(
+            theta_dot=rates,
+            particular=rates - null,
+            null=null,
+            m=m,
+            k=0.0,
+            torque_error=hdot - J @ rates,
+            singular=singular,
+            status="singular-extended-jacobian" if singular else "solved",
+            extras={"c": c, "det_extended": float(np.prod(sv)), "sigma_min": float(sv[-1])},
+        )
+
+    def params(self) -> dict[str, Any]:
+        """The law's parameters."""
+        return {"rcond": self.rcond, "correction": self.correction}
