@@ -6,31 +6,39 @@ The step sequence is the x_axis maneuver from zero gimbal angles, simulated once
 (sampled, dt = 0.01 s, so the rate box is active on part of it). Every row then evaluates the same
 sequence of (theta, hdot) in order, after a reset, R times; the rows are interleaved per
 repetition so background load hits them alike. Law rows time ``law.rates(...)`` (input checks,
-Jacobian, QP set-up, solve, refinement, Step); solver rows time the solver call alone on the QP of
-each step. Prints a markdown table of median and p99 microseconds per step, the accuracy against
-the exact solution (``qpsteer.qp.solve_exact``), and the two target ratios.
+kinematics, the closed-form check, QP set-up, solve, refinement, Step); backend rows time
+``backend.solve(P, q, lb, ub)`` alone (``qpsteer.qp.backends``) on the QP of the box-active steps.
+
+Prints a markdown table of median and p99 microseconds per step, over all steps and split by
+whether the box is active (the closed-form ``sr+null`` rates exceed 2 rad/s) or inactive (they stay
+within it), the accuracy against the exact solution (``qpsteer.qp.solve_exact``), and the target
+ratios, each measured in this one run against the closed-form ``sr+null`` step on the same states:
+box inactive, ``qp-sr+null`` within 1.5x; box active, the OSQP law within 6x and the DAQP law
+within 3x.
 """
 
 from __future__ import annotations
 
 import argparse
 import gc
+import os
 import platform
 import subprocess
 import sys
 import time
 import warnings
-from collections.abc import Callable
-from ctypes import c_int
 from typing import Any
 
 import numpy as np
 
 import qpsteer
 from qpsteer.laws import NondirectionalNull, SRInverse
-from qpsteer.qp import QPSteering, available_solvers, solve_exact
+from qpsteer.laws.qp import BOX_INACTIVE, QPSteering
+from qpsteer.qp import available_solvers, make_backend, solve_exact
 
 warnings.filterwarnings("ignore")
+
+CLOSED = "closed-form SR + null (`sr+null`)"
 
 
 def machine() -> str:
@@ -41,9 +49,14 @@ def machine() -> str:
         )
     except OSError:
         model = platform.processor() or "?"
-    import os
-
     return f"{model}, {os.cpu_count()} CPUs, Python {platform.python_version()}, numpy {np.__version__}"
+
+
+def us(times: np.ndarray) -> tuple[float, float]:
+    """Median and p99 of times in ns, in us."""
+    if times.size == 0:
+        return float("nan"), float("nan")
+    return float(np.median(times)) / 1e3, float(np.quantile(times, 0.99)) / 1e3
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -59,73 +72,38 @@ def main(argv: list[str] | None = None) -> int:
     thetas = [np.array(th) for th in traj.theta[:n_steps]]
     hdots = [np.array(hd) for hd in traj.hdot[:n_steps]]
 
+    closed_law = SRInverse(null=NondirectionalNull())
+    active = np.array([np.max(np.abs(closed_law.rates(array, th, hd).theta_dot)) > 2.0
+                       for th, hd in zip(thetas, hdots, strict=True)])  # fmt: skip
     ref_law = QPSteering(null=NondirectionalNull())
-    problems = [ref_law.problem(array, th, hd) for th, hd in zip(thetas, hdots, strict=True)]
+    problems = [ref_law.box_qp(array, th, hd) for th, hd in zip(thetas, hdots, strict=True)]
     exact = [solve_exact(p) for p in problems]
-    active = sum(bool(np.any(np.abs(np.abs(x) - 2.0) <= 1e-9)) for x in exact)
+    active_problems = [p for p, a in zip(problems, active, strict=True) if a]
 
     rows: dict[str, dict[str, Any]] = {}
-
-    def law_row(label: str, law: Any, kind: str) -> None:
-        rows[label] = {"kind": kind, "law": law, "times": []}
-
-    law_row("closed-form SR + null (`sr+null`)", SRInverse(null=NondirectionalNull()), "closed")
-    law_row("closed-form SR (`sr`)", SRInverse(), "closed")
+    rows[CLOSED] = {"kind": "closed", "law": closed_law}
+    rows["closed-form SR (`sr`)"] = {"kind": "closed", "law": SRInverse()}
     for name in available_solvers():
-        law_row(f"qp-sr+null, solver={name!r}", QPSteering(null=NondirectionalNull(), solver=name), "law")
-    law_row("qp-sr+null, 'osqp', refine=False", QPSteering(null=NondirectionalNull(), refine=False), "law")
-
-    # Solver-only rows on the same problems.
-    import osqp
-    import qpsolvers
-    from scipy import sparse
-
-    n = 4
-    tri = ref_law._tri
-    indptr = ref_law._indptr
-    P0 = sparse.csc_matrix((np.where(tri[0] == tri[1], 4.0, 0.5), tri[0], indptr), shape=(n, n))
-    ws = osqp.OSQP()
-    ws.setup(P0, np.zeros(n), sparse.identity(n, format="csc"), -2 * np.ones(n), 2 * np.ones(n),
-             **{"eps_abs": 1e-8, "eps_rel": 1e-8, "check_dualgap": False, "max_iter": 10000,
-                "polishing": False, "warm_starting": True, "verbose": False})  # fmt: skip
-
-    def osqp_persistent(p: Any) -> Any:
-        ws.update(Px=p.P[tri], q=p.q, l=p.lb, u=p.ub)
-        return ws.solve(raise_error=False).x
-
-    solver_calls: dict[str, Callable[[Any], Any]] = {
-        "solver only: persistent OSQP update + solve": osqp_persistent,
-        "solver only: qpsolvers solve_problem(osqp)": lambda p: (
-            qpsolvers.solve_problem(
-                p, "osqp", eps_abs=1e-8, eps_rel=1e-8, check_dualgap=False, max_iter=10000, polishing=False
-            ).x
-        ),
+        rows[f"qp-sr+null, solver={name!r}"] = {
+            "kind": "law",
+            "law": QPSteering(null=NondirectionalNull(), solver=name),
+        }
+    rows["qp-sr+null, 'osqp', refine=False"] = {
+        "kind": "law",
+        "law": QPSteering(null=NondirectionalNull(), refine=False),
     }
-    if "daqp" in qpsolvers.available_solvers:
-        import daqp
-
-        A0, sense = np.zeros((0, n)), np.zeros(n, dtype=c_int)
-        solver_calls["solver only: daqp.solve"] = lambda p: daqp.solve(p.P, p.q, A0, p.ub, p.lb, sense)[0]
-        solver_calls["solver only: qpsolvers solve_problem(daqp)"] = lambda p: (
-            qpsolvers.solve_problem(p, "daqp").x
-        )
-    if "quadprog" in qpsolvers.available_solvers:
-        import quadprog
-
-        C = np.hstack((np.eye(n), -np.eye(n)))
-        solver_calls["solver only: quadprog.solve_qp"] = lambda p: quadprog.solve_qp(
-            p.P, -p.q, C, np.concatenate((p.lb, -p.ub)), 0
-        )[0]
-    for label, fn in solver_calls.items():
-        rows[label] = {"kind": "solver", "fn": fn, "times": []}
-
-    # Per-row accuracy, fallbacks and iterations from one untimed pass.
+    for name in available_solvers():
+        rows[f"backend only: {name}"] = {"kind": "backend", "backend": make_backend(name)}
     for row in rows.values():
-        errs, fallbacks, iters = [], 0, []
-        if row["kind"] == "solver":
-            for p, xe in zip(problems, exact, strict=True):
-                x = np.asarray(row["fn"](p), dtype=float)
-                errs.append(float(np.max(np.abs(x - xe))))
+        row["times"] = []
+
+    # Per-row accuracy, fallbacks, iterations and closed-form (solver-free) steps from one untimed pass.
+    for row in rows.values():
+        errs, fallbacks, iters, fast = [], 0, [], 0
+        if row["kind"] == "backend":
+            for p in active_problems:
+                res = row["backend"].solve(p.P, p.q, p.lb, p.ub)
+                errs.append(float(np.max(np.abs(np.asarray(res.x) - solve_exact(p)))))
         else:
             law = row["law"]
             law.reset()
@@ -133,10 +111,11 @@ def main(argv: list[str] | None = None) -> int:
                 s = law.rates(array, th, hd)
                 errs.append(float(np.max(np.abs(s.theta_dot - xe))))
                 fallbacks += s.fallback
-                iters.append(s.iterations)
-        row["err"] = max(errs)
-        row["fallbacks"] = fallbacks
-        row["iters"] = float(np.median(iters)) if iters else float("nan")
+                fast += s.status == BOX_INACTIVE
+                if s.status != BOX_INACTIVE:
+                    iters.append(s.iterations)
+        row.update(err=max(errs), fallbacks=fallbacks, fast=fast,
+                   iters=float(np.median(iters)) if iters else float("nan"))  # fmt: skip
 
     clock = time.perf_counter_ns
     gc.collect()
@@ -144,57 +123,64 @@ def main(argv: list[str] | None = None) -> int:
     for _ in range(args.repeat):
         for row in rows.values():
             times = row["times"]
-            if row["kind"] == "solver":
-                fn = row["fn"]
-                for p in problems:
+            if row["kind"] == "backend":
+                backend = row["backend"]
+                backend.reset()
+                for p in active_problems:
                     t0 = clock()
-                    fn(p)
+                    backend.solve(p.P, p.q, p.lb, p.ub)
                     times.append(clock() - t0)
             else:
                 law = row["law"]
                 law.reset()
                 law.rates(array, thetas[0], hdots[0])  # the workspace set-up is not a step
+                law.reset()
                 for th, hd in zip(thetas, hdots, strict=True):
                     t0 = clock()
                     law.rates(array, th, hd)
                     times.append(clock() - t0)
-
     gc.enable()
-    print(f"Machine: {machine()}")
-    print(f"Steps: {n_steps} of the x_axis maneuver (qp-sr+null, sampled, dt = 0.01 s), box active on "
-          f"{active}; {args.repeat} passes per row.\n")  # fmt: skip
-    print("| step | median us | p99 us | max abs error vs exact, rad/s | fallbacks | median iterations |")
-    print("|---|---:|---:|---:|---:|---:|")
-    med = {}
-    for label, row in rows.items():
-        t = np.array(row["times"]) / 1e3
-        med[label] = float(np.median(t))
-        err = "exact (reference law)" if row["kind"] == "closed" else f"{row['err']:.1e}"
-        fb = "" if row["kind"] == "solver" else str(row["fallbacks"])
-        it = "" if row["kind"] != "law" else f"{row['iters']:g}"
-        print(f"| {label} | {med[label]:.1f} | {np.quantile(t, 0.99):.1f} | {err} | {fb} | {it} |")
 
-    persistent = med["qp-sr+null, solver='osqp'"]
-    oneshot = med.get("qp-sr+null, solver='qpsolvers:osqp'")
-    closed = med["closed-form SR + null (`sr+null`)"]
-    exact_rows = {
-        lb: m for lb, m in med.items()
-        if rows[lb]["kind"] == "law" and rows[lb]["err"] <= 1e-5 and rows[lb]["fallbacks"] == 0
-    }  # fmt: skip
-    fastest = min(exact_rows, key=exact_rows.__getitem__)
+    mask = np.tile(active, args.repeat)
+    print(f"Machine: {machine()}")
+    print(
+        f"Steps: {n_steps} of the x_axis maneuver (qp-sr+null, sampled, dt = 0.01 s); the closed-form "
+        f"sr+null rates exceed 2 rad/s (box active) on {int(active.sum())}; {args.repeat} passes per row.\n"
+    )
+    print(
+        "| step | all: median us | p99 us | box inactive: median | p99 | box active: median | p99 "
+        "| max abs error vs exact, rad/s | fallbacks | solver-free steps | median iterations |"
+    )
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    med: dict[str, tuple[float, float, float]] = {}
+    for label, row in rows.items():
+        t = np.array(row["times"], dtype=float)
+        if row["kind"] == "backend":
+            cells = ["", "", "", "", *(f"{v:.1f}" for v in us(t))]
+            extra = ["", "", ""]
+        else:
+            cells = [f"{v:.1f}" for v in (*us(t), *us(t[~mask]), *us(t[mask]))]
+            med[label] = (us(t)[0], us(t[~mask])[0], us(t[mask])[0])
+            extra = [str(row["fallbacks"]), str(row["fast"]),
+                     "" if row["kind"] == "closed" else f"{row['iters']:g}"]  # fmt: skip
+        err = "(reference law)" if row["kind"] == "closed" else f"{row['err']:.1e}"
+        print(f"| {label} | {' | '.join(cells)} | {err} | {' | '.join(extra)} |")
+
+    closed_in, closed_act = med[CLOSED][1], med[CLOSED][2]
+    targets = [
+        ("box inactive", "qp-sr+null, solver='osqp'", 1, closed_in, 1.5),
+        ("box active", "qp-sr+null, solver='osqp'", 2, closed_act, 6.0),
+        ("box active", "qp-sr+null, solver='daqp'", 2, closed_act, 3.0),
+    ]
     print()
-    if oneshot is not None:
-        ratio = oneshot / persistent
-        verdict = "met" if ratio >= 8 else "NOT met"
-        print(f"Target 1: persistent OSQP law step {persistent:.1f} us vs qpsolvers one-shot OSQP law step "
-              f"{oneshot:.1f} us: {ratio:.1f}x faster (target >= 8x) -> {verdict}")  # fmt: skip
-        s1 = med["solver only: persistent OSQP update + solve"]
-        s2 = med["solver only: qpsolvers solve_problem(osqp)"]
-        print(f"          solver calls alone: {s1:.1f} us vs {s2:.1f} us: {s2 / s1:.1f}x")
-    ratio2 = exact_rows[fastest] / closed
-    verdict = "met" if ratio2 <= 3 else "NOT met"
-    print(f"Target 2: fastest exact backend law step ({fastest}) {exact_rows[fastest]:.1f} us vs closed-form "
-          f"SR + null step {closed:.1f} us: {ratio2:.2f}x (target <= 3x) -> {verdict}")  # fmt: skip
+    for what, label, col, ref, limit in targets:
+        if label not in med:
+            print(f"{what}: {label} not installed")
+            continue
+        ratio = med[label][col] / ref
+        verdict = "met" if ratio <= limit else "NOT met"
+        print(f"{what}: {label} median {med[label][col]:.1f} us vs closed-form sr+null {ref:.1f} us: "
+              f"{ratio:.2f}x (target <= {limit:g}x) -> {verdict}")  # fmt: skip
     return 0
 
 

@@ -1,4 +1,4 @@
-"""Tests of the per-step QP law (qpsteer.qp): accuracy per backend, box, fallback, inputs."""
+"""Tests of the per-step QP law (qpsteer.laws.qp): accuracy per backend, box, fallback, inputs."""
 
 from __future__ import annotations
 
@@ -8,6 +8,8 @@ import warnings
 import numpy as np
 import pytest
 import qpsolvers
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from scipy.optimize import lsq_linear
 
 import qpsteer
@@ -21,9 +23,10 @@ from qpsteer.errors import (
     UnknownKeywordError,
     UnknownNameError,
 )
+from qpsteer.kinematics import ArrayState
 from qpsteer.laws import NondirectionalNull, SRInverse
-from qpsteer.laws.base import Geometry
-from qpsteer.qp import K_FLOOR, QPSteering, available_solvers, make_qp_sr, make_qp_sr_null, solve_exact
+from qpsteer.laws.qp import QPSteering, make_qp_sr, make_qp_sr_null
+from qpsteer.qp import K_FLOOR, available_solvers, solve_exact
 
 ARRAY = qpsteer.pyramid()
 SOLVERS = available_solvers()
@@ -64,7 +67,7 @@ def random_states(seed: int, count: int, min_m: float = 0.0):
     while len(out) < count:
         theta = rng.uniform(-np.pi, np.pi, 4) if len(out) % 3 else rng.normal(0.0, 0.4, 4)
         hdot = rng.normal(size=3) * rng.choice([0.2, 1.0, 3.0])
-        if Geometry(ARRAY, theta).m > min_m:
+        if ArrayState(ARRAY, theta).m > min_m:
             out.append((theta, hdot))
     return out
 
@@ -139,7 +142,7 @@ def test_box_active_equals_exact_solution(solver, with_null):
         step = law.rates(ARRAY, theta, 3.0 * hdot)
         assert not step.fallback, step.status
         ub = np.broadcast_to(np.asarray(rate_limit, dtype=float), (4,))
-        x_ref = np.zeros(4) if null is None else np.array(null.compute(Geometry(ARRAY, theta))[0])
+        x_ref = np.zeros(4) if null is None else np.array(null.compute(ArrayState(ARRAY, theta))[0])
         ref = stacked_reference(theta, 3.0 * hdot, step.k, x_ref, -ub, ub)
         assert np.max(np.abs(step.theta_dot - ref)) <= tol, (solver, i, step.theta_dot, ref)
         assert np.all(np.abs(step.theta_dot) <= ub + BOX_TOL)
@@ -155,7 +158,7 @@ def test_solve_exact_matches_lsq_linear(with_null):
         prob = law.problem(ARRAY, theta, 2.0 * hdot)
         assert isinstance(prob, qpsolvers.Problem)
         x = solve_exact(prob)
-        geo = Geometry(ARRAY, theta)
+        geo = ArrayState(ARRAY, theta)
         x_ref = np.zeros(4) if null is None else np.array(null.compute(geo)[0])
         k = law.gain(geo.m)
         ref = stacked_reference(theta, 2.0 * hdot, k, x_ref, prob.lb, prob.ub)
@@ -167,7 +170,7 @@ def test_problem_matches_formulation():
     law = make_qp_sr_null(rate_limit=1.5)
     theta, hdot = np.array([0.3, -0.2, 0.5, 0.1]), np.array([1.0, 0.2, 0.0])
     prob = law.problem(ARRAY, theta, hdot)
-    geo = Geometry(ARRAY, theta)
+    geo = ArrayState(ARRAY, theta)
     J = geo.jacobian()
     c = law.gain(geo.m) + K_FLOOR
     x_ref = np.array(NondirectionalNull().compute(geo)[0])
@@ -183,7 +186,7 @@ def test_weights_give_weighted_least_squares():
     law = QPSteering(rate_limit=1e3, weights=[1.0, 4.0, 0.25], null=NondirectionalNull())
     for theta, hdot in random_states(4, 6, min_m=0.3):
         step = law.rates(ARRAY, theta, hdot)
-        geo = Geometry(ARRAY, theta)
+        geo = ArrayState(ARRAY, theta)
         J = geo.jacobian()
         c = law.gain(geo.m) + K_FLOOR
         x_ref = np.array(NondirectionalNull().compute(geo)[0])
@@ -204,7 +207,7 @@ def test_step_fields_and_null_split():
     np.testing.assert_allclose(step.torque_error, hdot - J @ step.theta_dot, atol=1e-14)
     assert step.bound_active and not step.fallback
     assert step.status == "solved" and step.iterations > 0 and step.solve_time > 0
-    assert step.lam > 0 and step.m == pytest.approx(Geometry(ARRAY, theta).m)
+    assert step.lam > 0 and step.m == pytest.approx(ArrayState(ARRAY, theta).m)
     assert np.linalg.norm(step.torque_error) > 1e-3  # 3 N m is more than the box allows here
 
 
@@ -294,8 +297,9 @@ def test_non_finite_solver_output_takes_fallback(monkeypatch):
     def broken(P, q, lb, ub):
         return np.full(4, np.nan), "solved", 1, True
 
+    # A request the box cannot meet, so the solver is called (inside the box the closed form is used).
     monkeypatch.setattr(law, "_solve", broken)
-    step = law.rates(ARRAY, [0.0, 0.0, 0.0, 0.0], [1.0, 0.0, 0.0])
+    step = law.rates(ARRAY, [0.0, 0.0, 0.0, 0.0], [10.0, 0.0, 0.0])
     assert step.fallback and "non-finite" in step.status
     assert np.all(np.isfinite(step.theta_dot)) and np.all(np.abs(step.theta_dot) <= 2.0)
 
@@ -303,13 +307,14 @@ def test_non_finite_solver_output_takes_fallback(monkeypatch):
         raise RuntimeError("boom")
 
     monkeypatch.setattr(law, "_solve", raises)
-    step = law.rates(ARRAY, [0.0, 0.0, 0.0, 0.0], [1.0, 0.0, 0.0])
+    step = law.rates(ARRAY, [0.0, 0.0, 0.0, 0.0], [10.0, 0.0, 0.0])
     assert step.fallback and "boom" in step.status
 
 
 def test_fallbacks_counted_in_trajectory(x_axis):
     law = make_qp_sr_null(max_iter=1)
-    traj = qpsteer.simulate(ARRAY, law, x_axis, method="sampled", t_end=0.5)
+    # The box is first active (so OSQP is called, and fails) at t = 0.59 s.
+    traj = qpsteer.simulate(ARRAY, law, x_axis, method="sampled", t_end=0.8)
     assert traj.fallbacks == int(np.count_nonzero(traj.fallback)) > 0
     assert traj.summary()["fallbacks"] == traj.fallbacks
     assert float(np.max(traj.max_rate)) <= 2.0 + BOX_TOL
@@ -404,3 +409,147 @@ def test_unavailable_known_solver(monkeypatch):
     with pytest.raises(SolverUnavailableError, match="installed: osqp") as info:
         QPSteering(solver="piqp")
     assert isinstance(info.value, ImportError)
+
+
+# -- backends qpsolvers offers that qpsteer has no row for ------------------------------------------------
+
+
+def test_any_installed_qpsolvers_backend_is_usable(monkeypatch):
+    # qtqp is a qpsolvers 4.13 backend that qpsteer has no profile for. Pretend it is installed,
+    # backed by a fake solve function in qpsolvers' own table: the law must construct and step.
+    from qpsolvers.solvers import solve_function
+
+    calls = []
+
+    def fake_solve_problem(problem, initvals=None, verbose=False, **settings):
+        calls.append(settings)
+        P = problem.P.toarray() if hasattr(problem.P, "toarray") else problem.P
+        x = solve_exact(qpsolvers.Problem(P, problem.q, lb=problem.lb, ub=problem.ub))
+        return qpsolvers.Solution(problem, x=x, found=True)
+
+    monkeypatch.setattr(qpsolvers, "available_solvers", [*qpsolvers.available_solvers, "qtqp"])
+    monkeypatch.setitem(solve_function, "qtqp", fake_solve_problem)
+    assert "qtqp" in available_solvers()
+    law = laws.get("qp-sr", solver="qtqp", some_setting=1)
+    assert law.solver == "qtqp" and law.refine
+    theta, hdot = np.array([0.1, 0.7, -0.4, 0.2]), np.array([9.0, -3.0, 1.5])  # beyond the box
+    step = law.rates(ARRAY, theta, hdot)
+    assert calls == [{"some_setting": 1}]
+    assert not step.fallback and step.status == "solved" and step.bound_active
+    np.testing.assert_allclose(step.theta_dot, solve_exact(law.problem(ARRAY, theta, hdot)), atol=1e-9)
+
+
+def test_every_qpsolvers_backend_is_offered():
+    names = available_solvers()
+    assert set(qpsolvers.available_solvers) <= set(names)
+    assert len(names) == len(set(names))
+
+
+# -- the closed-form fast path ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_box_inactive_skips_the_solver(solver, monkeypatch):
+    from qpsteer.laws.qp import BOX_INACTIVE
+
+    law = make_qp_sr_null(solver=solver)
+    calls = []
+    solve = law._backend.solve
+
+    def counting(*args, **kwargs):
+        calls.append(1)
+        return solve(*args, **kwargs)
+
+    monkeypatch.setattr(law._backend, "solve", counting)
+    theta, small = np.array([0.3, -0.2, 0.5, 0.1]), np.array([0.2, 0.1, 0.0])
+    step = law.rates(ARRAY, theta, small)
+    assert calls == []
+    assert step.status == BOX_INACTIVE and step.iterations == 0 and not step.fallback
+    assert step.solve_time == 0.0 and not step.bound_active
+    exact = solve_exact(law.problem(ARRAY, theta, small))
+    assert np.max(np.abs(step.theta_dot - exact)) <= TOL[solver][0] * np.max(np.abs(exact))
+    np.testing.assert_array_equal(step.theta_dot, step.particular + step.null)
+    # A request the box cannot meet goes to the solver, once.
+    step = law.rates(ARRAY, theta, 10.0 * small)
+    assert calls == [1] and step.status != BOX_INACTIVE and step.bound_active
+
+
+def test_weighted_law_always_solves(monkeypatch):
+    law = QPSteering(weights=[1.0, 2.0, 1.0], solver="daqp")
+    calls = []
+    solve = law._backend.solve
+    monkeypatch.setattr(law._backend, "solve", lambda *a: calls.append(1) or solve(*a))
+    law.rates(ARRAY, np.array([0.3, -0.2, 0.5, 0.1]), [0.2, 0.1, 0.0])
+    assert calls == [1]
+
+
+def test_stateful_only_with_accel_limit():
+    assert not make_qp_sr().stateful
+    assert make_qp_sr(accel_limit=10.0).stateful
+    assert QPSteering(accel_limit=[1.0, 2.0, 3.0, 4.0], dt=0.02).stateful
+
+
+def test_qp_package_aliases_the_law():
+    import qpsteer.laws.qp
+    import qpsteer.qp
+
+    assert qpsteer.qp.QPSteering is qpsteer.laws.qp.QPSteering is laws.QPSteering
+    assert qpsteer.qp.make_qp_sr is qpsteer.laws.qp.make_qp_sr
+    assert qpsteer.qp.make_qp_sr_null is qpsteer.laws.qp.make_qp_sr_null
+    with pytest.raises(AttributeError, match="no_such_name"):
+        _ = qpsteer.qp.no_such_name
+
+
+# -- property test: every backend, random and exactly singular states ----------------------------------------
+
+#: Exactly singular states of the pyramid (m = 0 to round-off): the elliptic (-pi/2, 0, pi/2, 0) and
+#: its images, and the all-pi/2 state.
+SINGULAR = [
+    (-np.pi / 2, 0.0, np.pi / 2, 0.0),
+    (np.pi / 2, 0.0, -np.pi / 2, 0.0),
+    (0.0, -np.pi / 2, 0.0, np.pi / 2),
+    (np.pi / 2, np.pi / 2, np.pi / 2, np.pi / 2),
+]
+_LAWS: dict[tuple[str, bool, float], QPSteering] = {}
+
+
+def _law(solver: str, with_null: bool, limit: float) -> QPSteering:
+    key = (solver, with_null, limit)
+    if key not in _LAWS:
+        _LAWS[key] = QPSteering(
+            rate_limit=limit, null=NondirectionalNull() if with_null else None, solver=solver
+        )
+    return _LAWS[key]
+
+
+_angles = st.lists(st.floats(-np.pi, np.pi, allow_nan=False), min_size=4, max_size=4)
+_states = st.one_of(
+    _angles,
+    st.sampled_from(SINGULAR),
+    st.tuples(st.sampled_from(SINGULAR), st.floats(-1e-6, 1e-6)).map(lambda p: [a + p[1] for a in p[0]]),
+)
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    theta=_states,
+    hdot=st.lists(st.floats(-4.0, 4.0, allow_nan=False), min_size=3, max_size=3),
+    limit=st.sampled_from([0.5, 1.0, 2.0]),
+    with_null=st.booleans(),
+)
+def test_property_rates_are_the_exact_qp_solution(solver, theta, hdot, limit, with_null):
+    law = _law(solver, with_null, limit)
+    th, hd = np.array(theta, dtype=float), np.array(hdot)
+    exact = solve_exact(law.problem(ARRAY, th, hd))
+    step = law.rates(ARRAY, th, hd)
+    x = step.theta_dot
+    assert np.all(np.isfinite(x)) and np.all(np.isfinite(step.particular)) and np.all(np.isfinite(step.null))
+    assert np.all(np.abs(x) <= limit + BOX_TOL)
+    assert not step.fallback, step.status
+    inactive_rel, active_abs = TOL[solver]
+    tol = active_abs if step.bound_active else inactive_rel * max(1.0, float(np.max(np.abs(exact))))
+    assert np.max(np.abs(x - exact)) <= tol, (step.status, x, exact)
+    np.testing.assert_allclose(x, step.particular + step.null, rtol=0.0, atol=1e-14)
+    J = ARRAY.jacobian(th)
+    assert np.max(np.abs(J @ step.null)) <= 1e-9 * (1.0 + np.max(np.abs(step.null)))

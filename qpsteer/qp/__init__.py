@@ -1,0 +1,69 @@
+r"""A generic box-QP toolkit for per-step steering: problem, limits, exact active set, backends.
+
+=============================  =====================================================================
+:mod:`qpsteer.qp.problem`      :class:`BoxQP` (P, q, lb, ub) and :func:`sr_qp`, the SR inverse as a
+                               box QP (the formulation and its accuracy are explained there)
+:mod:`qpsteer.qp.limits`       :class:`RateLimit`, :class:`Bounds`, :class:`Locked`,
+                               :class:`AccelerationLimit`: each gives a :class:`Box`; :func:`intersect`
+:mod:`qpsteer.qp.active_set`   :func:`refine_active_set` (exact refinement of a solver's answer) and
+                               :func:`solve_exact` (reference solution by active-set enumeration)
+:mod:`qpsteer.qp.backends`     one module per solver (persistent OSQP, DAQP, quadprog, any qpsolvers
+                               backend) and the table of ``solver=`` names, :func:`available_solvers`
+=============================  =====================================================================
+
+The steering law built from these pieces, :class:`~qpsteer.laws.qp.QPSteering` (``"qp-sr"``,
+``"qp-sr+null"``), lives with the other laws in :mod:`qpsteer.laws.qp`. Importing this package
+imports no solver package (osqp, daqp, quadprog, qpsolvers): a backend imports its solver when it
+is created.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from qpsteer.qp.active_set import ActiveSetResult, refine_active_set, solve_exact
+from qpsteer.qp.backends import OSQP_DEFAULTS, BackendResult, available_solvers, make_backend
+from qpsteer.qp.limits import AccelerationLimit, Bounds, Box, Limit, Locked, RateLimit, intersect
+from qpsteer.qp.problem import BOX_SLACK, K_FLOOR, BoxQP, sr_qp
+
+__all__ = [
+    "BOX_SLACK",
+    "K_FLOOR",
+    "OSQP_DEFAULTS",
+    "AccelerationLimit",
+    "ActiveSetResult",
+    "BackendResult",
+    "Bounds",
+    "Box",
+    "BoxQP",
+    "Limit",
+    "Locked",
+    "QPSteering",
+    "RateLimit",
+    "available_solvers",
+    "intersect",
+    "make_backend",
+    "make_qp_sr",
+    "make_qp_sr_null",
+    "refine_active_set",
+    "solve_exact",
+    "sr_qp",
+]
+
+_LAW_NAMES = ("QPSteering", "make_qp_sr", "make_qp_sr_null")
+
+
+def __getattr__(name: str) -> Any:
+    """``qpsteer.qp.QPSteering``, ``make_qp_sr``, ``make_qp_sr_null``: aliases of :mod:`qpsteer.laws.qp`.
+
+    The law lives in :mod:`qpsteer.laws.qp`; these names are kept for code written against
+    ``qpsteer.qp``. This is the package's one upward reference (the toolkit itself imports no law),
+    resolved on first access so that importing the toolkit never imports the laws.
+    """
+    if name in _LAW_NAMES:
+        from qpsteer.laws.qp import QPSteering, make_qp_sr, make_qp_sr_null
+
+        aliases = {"QPSteering": QPSteering, "make_qp_sr": make_qp_sr, "make_qp_sr_null": make_qp_sr_null}
+        globals().update(aliases)
+        return aliases[name]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

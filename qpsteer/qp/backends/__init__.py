@@ -1,0 +1,116 @@
+"""QP backends: one module per solver, one table from ``solver=`` names to backends.
+
+======================  ==========================================================================
+``"osqp"``              :class:`~qpsteer.qp.backends.osqp.OSQPBackend`: one persistent workspace
+``"daqp"``              :class:`~qpsteer.qp.backends.daqp.DAQPBackend`: DAQP called directly
+``"quadprog"``          :class:`~qpsteer.qp.backends.quadprog.QuadprogBackend`: quadprog directly
+any other name          :class:`~qpsteer.qp.backends.qpsolvers.QpsolversBackend`: every backend in
+                        :data:`qpsolvers.available_solvers` (``"proxqp"``, ``"piqp"``, ...)
+``"qpsolvers:NAME"``    NAME through qpsolvers, for the backends above that also have a direct path
+======================  ==========================================================================
+
+The direct backends are registered when their package is installed (:func:`importlib.util.find_spec`,
+which does not import it); the qpsolvers names are read from :data:`qpsolvers.available_solvers`
+when a table is asked for. No solver package is imported by importing this package: a backend
+imports its solver when it is created.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable, Mapping
+from importlib.util import find_spec
+from typing import Any
+
+from qpsteer.errors import SolverUnavailableError, UnknownNameError
+from qpsteer.qp.backends.base import Backend, BackendResult, check_settings
+from qpsteer.qp.backends.daqp import DAQPBackend
+from qpsteer.qp.backends.osqp import OSQP_DEFAULTS, OSQPBackend
+from qpsteer.qp.backends.qpsolvers import QpsolversBackend
+from qpsteer.qp.backends.quadprog import QuadprogBackend
+
+__all__ = [
+    "DIRECT",
+    "OSQP_DEFAULTS",
+    "Backend",
+    "BackendResult",
+    "available_solvers",
+    "check_settings",
+    "make_backend",
+    "solver_table",
+]
+
+#: The backends called without qpsolvers, by solver name, for the solver packages installed here.
+DIRECT: dict[str, type[Backend]] = {}
+for _backend in (OSQPBackend, DAQPBackend, QuadprogBackend):
+    if find_spec(_backend.name) is not None:
+        DIRECT[_backend.name] = _backend
+
+#: A backend factory: called with the settings, returns the backend.
+Factory = Callable[[Mapping[str, Any]], Backend]
+
+
+def _qpsolvers_installed() -> list[str]:
+    if find_spec("qpsolvers") is None:
+        return []
+    import qpsolvers
+
+    return list(qpsolvers.available_solvers)
+
+
+def solver_table() -> dict[str, Factory]:
+    """Every ``solver=`` name usable here and its backend factory, in :func:`available_solvers` order.
+
+    ``"osqp"`` first (the default), then the installed qpsolvers backends and direct backends under
+    their plain names (the direct path where there is one), then ``"qpsolvers:NAME"`` for the
+    direct backends qpsolvers also offers.
+    """
+    installed = _qpsolvers_installed()
+    table: dict[str, Factory] = {}
+    if "osqp" in DIRECT:
+        table["osqp"] = DIRECT["osqp"]
+    for name in sorted({*installed, *DIRECT}):
+        if name not in table:
+            table[name] = DIRECT.get(name) or functools.partial(QpsolversBackend, name)
+    for name in sorted(set(installed) & set(DIRECT)):
+        table[f"qpsolvers:{name}"] = functools.partial(QpsolversBackend, name, name=f"qpsolvers:{name}")
+    return table
+
+
+def available_solvers() -> list[str]:
+    """The ``solver=`` names usable here (see :func:`solver_table`)."""
+    return list(solver_table())
+
+
+def _qpsolvers_knows(name: str) -> bool:
+    """Whether qpsolvers has a wrapper for ``name`` (installed here or not)."""
+    return (
+        name.isidentifier()
+        and find_spec("qpsolvers") is not None
+        and (find_spec(f"qpsolvers.solvers.{name}_") is not None)
+    )
+
+
+def make_backend(solver: str, settings: Mapping[str, Any] | None = None) -> Backend:
+    """A new backend for ``solver`` with ``settings`` (validated against the solver's names).
+
+    Raises:
+        UnknownNameError: A name that is neither installed nor a qpsolvers backend; the message
+            lists the installed ones.
+        SolverUnavailableError: A qpsolvers backend whose package is not installed here.
+        UnknownKeywordError: A setting the solver does not take (the message lists them).
+    """
+    table = solver_table()
+    installed = ", ".join(table)
+    if not isinstance(solver, str):
+        raise UnknownNameError(f"solver must be a name, got {solver!r}; installed: {installed}")
+    factory = table.get(solver)
+    if factory is None:
+        backend = solver.removeprefix("qpsolvers:")
+        if _qpsolvers_knows(backend):
+            raise SolverUnavailableError(
+                f"QP solver {solver!r} is not installed (pip install 'qpsteer[{backend}]' or "
+                f"'qpsolvers[{backend}]'); installed: {installed}"
+            )
+        raise UnknownNameError(f"unknown QP solver {solver!r}; installed: {installed}")
+    return factory(settings or {})
