@@ -1,8 +1,15 @@
-"""Per-step cost of the closed-form steering laws and simulated-seconds-per-wall-second of reproduce.
+"""Per-step cost of the closed-form steering laws, and what the simulator adds on top of them.
 
-Usage: ``python benchmarks/bench_laws.py [--steps N] [--repeat R]``. Prints markdown tables:
-median and p99 microseconds per ``law.rates`` call on the state sequence of a real x_axis run, and
-simulated seconds per wall second for each paper law and maneuver (continuous and sampled methods).
+Usage: ``python benchmarks/bench_laws.py [--steps N] [--repeat R] [--no-table]``. Prints markdown:
+
+- median and p99 microseconds per ``law.rates`` call, on the state sequence of a real x_axis run,
+  for each closed-form law (mp, sr, null, sr+null, extended-jacobian);
+- the simulator's overhead, as ratios measured in this one run on an x_axis ``sr+null`` run:
+  a sampled run's wall time over the wall time of the law's own ``rates()`` calls for the same
+  states (one call per sample), and a continuous run's wall time over (law evaluations made by
+  the integrator x the law's mean ``rates()`` cost on those same states); the evaluations are
+  counted by wrapping the law;
+- simulated seconds per wall second for each paper law and maneuver (both methods).
 """
 
 from __future__ import annotations
@@ -10,14 +17,40 @@ from __future__ import annotations
 import argparse
 import platform
 import time
+from typing import Any
 
 import numpy as np
 
 import qpsteer
-from qpsteer.laws import PAPER_LAWS
+from qpsteer.laws import PAPER_LAWS, SteeringLaw
+
+#: The closed-form laws timed per step.
+CLOSED_FORM_LAWS = (*PAPER_LAWS, "extended-jacobian")
 
 
-def step_times(law: qpsteer.laws.SteeringLaw, array, thetas, hdots, repeat: int) -> np.ndarray:
+class Counting(SteeringLaw):
+    """A law that forwards to ``inner`` and records every evaluation's (theta, hdot)."""
+
+    def __init__(self, inner: SteeringLaw) -> None:
+        self.inner = inner
+        self.name = inner.name
+        self.stateful = getattr(inner, "stateful", False)
+        self.calls: list[tuple[np.ndarray, np.ndarray]] = []
+
+    @property
+    def exact(self) -> bool:  # type: ignore[override]
+        return self.inner.exact
+
+    def _step(self, array, theta, hdot):
+        self.calls.append((np.array(theta, copy=True), np.array(hdot, copy=True)))
+        return self.inner._step(array, theta, hdot)
+
+    def reset(self) -> None:
+        self.inner.reset()
+
+
+def step_times(law: SteeringLaw, array, thetas, hdots, repeat: int) -> np.ndarray:
+    """Microseconds per ``law.rates`` call at each state, the fastest of ``repeat``."""
     per_step = []
     for th, hd in zip(thetas, hdots):
         best = np.inf
@@ -29,6 +62,48 @@ def step_times(law: qpsteer.laws.SteeringLaw, array, thetas, hdots, repeat: int)
     return np.array(per_step)
 
 
+def rates_loop_time(law: SteeringLaw, array, calls: list[tuple[np.ndarray, np.ndarray]]) -> float:
+    """Wall time, s, of ``law.rates`` over ``calls`` in sequence (after a reset)."""
+    law.reset()
+    t0 = time.perf_counter()
+    for th, hd in calls:
+        law.rates(array, th, hd)
+    return time.perf_counter() - t0
+
+
+def simulator_ratios(man: qpsteer.Maneuver, name: str, repeat: int) -> dict[str, dict[str, Any]]:
+    """The sampled and continuous overhead ratios of one law on one maneuver (medians of ``repeat``).
+
+    Sampled: simulate's wall time over (samples x the law's mean ``rates()`` time on the run's own
+    states). Continuous: simulate's wall time over (the integrator's right-hand-side evaluations,
+    ``traj.meta["integrator_evaluations"]``, x the mean ``rates()`` time on the states it visited).
+    """
+    params = man.params_for(name)
+    out: dict[str, dict[str, Any]] = {}
+    for method in ("sampled", "continuous"):
+        counter = Counting(qpsteer.laws.get(name, **params))
+        traj = qpsteer.simulate(man.array, counter, man, method=method)
+        law = qpsteer.laws.get(name, **params)
+        sim, calls = [], []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            qpsteer.simulate(man.array, law, man, method=method)
+            sim.append(time.perf_counter() - t0)
+            calls.append(rates_loop_time(law, man.array, counter.calls))
+        per_call = float(np.median(calls)) / len(counter.calls)
+        integrator = traj.meta.get("integrator_evaluations")
+        denominator = traj.t.size if method == "sampled" else integrator
+        out[method] = {
+            "samples": traj.t.size,
+            "law_evaluations": len(counter.calls),
+            "integrator_evaluations": integrator,
+            "sim_ms": 1e3 * float(np.median(sim)),
+            "per_call_us": 1e6 * per_call,
+            "ratio": float(np.median(sim)) / (denominator * per_call),
+        }
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -37,7 +112,10 @@ def main(argv: list[str] | None = None) -> int:
         "--steps", type=int, default=300, help="steps sampled from the x_axis run (default 300)"
     )
     parser.add_argument(
-        "--repeat", type=int, default=5, help="timings per step, the fastest kept (default 5)"
+        "--repeat", type=int, default=5, help="timings per step or run, fastest/median kept (default 5)"
+    )
+    parser.add_argument(
+        "--no-table", action="store_true", help="skip the simulated-seconds-per-wall-second table"
     )
     args = parser.parse_args(argv)
     man = qpsteer.load_maneuver("x_axis")
@@ -52,23 +130,41 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\n### Closed-form law step, {len(idx)} states from x_axis (sr+null run), best of {args.repeat}\n")
     print("| law | median us | p99 us |")
     print("|---|---:|---:|")
-    for name in PAPER_LAWS:
+    for name in CLOSED_FORM_LAWS:
         law = qpsteer.laws.get(name, **man.params_for(name))
-        for th, hd in zip(thetas[:20], hdots[:20]):  # warm-up
+        for th, hd in zip(thetas[:20], hdots[:20]):  # warm-up (CasADi builds its functions here)
             law.rates(man.array, th, hd)
         us = step_times(law, man.array, thetas, hdots, args.repeat)
         print(f"| {name} | {np.median(us):.1f} | {np.percentile(us, 99):.1f} |")
-    print("\n### Simulated seconds per wall second\n")
-    print("| maneuver | law | method | status | sim s / wall s |")
-    print("|---|---|---|---|---:|")
-    for mname, m in qpsteer.builtin_maneuvers().items():
-        for name in PAPER_LAWS:
-            for method in ("continuous", "sampled"):
-                law = qpsteer.laws.get(name, **m.params_for(name))
-                t0 = time.perf_counter()
-                traj = qpsteer.simulate(m.array, law, m, method=method)
-                wall = time.perf_counter() - t0
-                print(f"| {mname} | {name} | {method} | {traj.status} | {traj.t[-1] / wall:.1f} |")
+
+    print(f"\n### Simulator overhead, x_axis sr+null, median of {args.repeat} runs\n")
+    print(
+        "Sampled: simulate wall / (samples x rates() per call). Continuous: simulate wall / "
+        "(integrator evaluations x rates() per call).\n"
+    )
+    print(
+        "| method | samples | law evaluations | integrator evaluations | simulate ms | rates() us | ratio |"
+    )
+    print("|---|---:|---:|---:|---:|---:|---:|")
+    for method, r in simulator_ratios(man, "sr+null", args.repeat).items():
+        integ = r["integrator_evaluations"] if r["integrator_evaluations"] is not None else "-"
+        print(
+            f"| {method} | {r['samples']} | {r['law_evaluations']} | {integ} | {r['sim_ms']:.2f} | "
+            f"{r['per_call_us']:.2f} | {r['ratio']:.2f} |"
+        )
+
+    if not args.no_table:
+        print("\n### Simulated seconds per wall second\n")
+        print("| maneuver | law | method | status | sim s / wall s |")
+        print("|---|---|---|---|---:|")
+        for mname, m in qpsteer.builtin_maneuvers().items():
+            for name in PAPER_LAWS:
+                for method in ("continuous", "sampled"):
+                    law = qpsteer.laws.get(name, **m.params_for(name))
+                    t0 = time.perf_counter()
+                    traj = qpsteer.simulate(m.array, law, m, method=method)
+                    wall = time.perf_counter() - t0
+                    print(f"| {mname} | {name} | {method} | {traj.status} | {traj.t[-1] / wall:.1f} |")
     return 0
 
 

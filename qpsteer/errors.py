@@ -12,6 +12,7 @@ __all__ = [
     "GeometryError",
     "InfeasibleError",
     "InfeasibleProblemError",
+    "MethodError",
     "NonFiniteError",
     "ParameterError",
     "ProblemFileError",
@@ -54,6 +55,10 @@ class UnknownNameError(QpsteerError, ValueError):
 
 class SolverUnavailableError(QpsteerError, ImportError):
     """A known QP solver whose Python package is not installed; the message lists installed ones."""
+
+
+class MethodError(QpsteerError, ValueError):
+    """A simulation method that cannot run the given law (a stateful law under ``"continuous"``)."""
 
 
 class InfeasibleError(QpsteerError, ValueError):

@@ -4,53 +4,75 @@ Two methods (``method=``):
 
 ``"continuous"`` (alias ``"dop853"``)
     The paper's set-up: the law is evaluated continuously inside an adaptive high-order
-    Runge-Kutta integrator (scipy's DOP853 standing in for IMSL's Runge-Kutta-Verner 5(6) DIVPRK),
-    with output every ``dt`` and steps no longer than ``dt``. Each constant-torque segment of a
-    :class:`~qpsteer.maneuvers.Maneuver` is integrated separately, so the switch is exact.
+    Runge-Kutta integrator (scipy's DOP853 standing in for IMSL's Runge-Kutta-Verner 5(6) DIVPRK).
+    A step ends at every output time (every ``dt``), so no step is longer than ``dt`` and each
+    output sample is a step's end, where the integrator has already evaluated the law (its last
+    stage): the recorded rates are that evaluation, not a second one at an interpolated state.
+    Each constant-torque segment of a :class:`~qpsteer.maneuvers.Maneuver` is integrated
+    separately, so the switch is exact. A law whose rates depend on the previous step
+    (``law.stateful``, e.g. an acceleration limit) is refused: inside Runge-Kutta stages its
+    "previous step" would be another stage.
 ``"sampled"`` (alias ``"zoh"``)
     A flight computer's set-up: the law is evaluated once per ``dt`` and its rates are held
-    (zero-order hold), so :math:`\theta_{k+1} = \theta_k + \dt\, \dot\theta_k` exactly.
+    (zero-order hold), so :math:`\theta_{k+1} = \theta_k + \Delta t\, \dot\theta_k` exactly.
 
 Like ``scipy.integrate.solve_ivp``, numerical trouble does not raise: the :class:`Trajectory` ends
 early with ``status`` and ``message``. A run ends with ``status = "singular"`` when the law reaches a
 state it cannot leave: the rates exceed ``max_rate`` (the pseudoinverse approaching a singular state
 whose singular direction is along the request) or an exact law meets an exactly singular Jacobian
 that blocks the request. No NaN or inf is ever stored in a Trajectory.
+
+The inputs (``theta0``, the request) are checked once per call, and the law is called on its
+validated path (its ``_step``, what :meth:`~qpsteer.laws.SteeringLaw.rates` calls after checking
+its inputs). The diagnostics (:math:`\nabla m`, the null and torque projections) are computed for
+all samples at once, after the run.
 """
 
 from __future__ import annotations
 
-import collections
-import csv
 import itertools
 import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from pathlib import Path
+from functools import partial
+from operator import attrgetter
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.integrate import solve_ivp
+from scipy.integrate import DOP853
 
 from qpsteer import laws as _laws
 from qpsteer._validate import FloatArray, as_vector, reject_unknown
 from qpsteer.array import CMGArray
-from qpsteer.errors import ParameterError, ShapeError, UnknownNameError
+from qpsteer.errors import MethodError, ParameterError, ShapeError, UnknownNameError
 from qpsteer.laws.base import SteeringLaw, Step
 from qpsteer.maneuvers import Maneuver
-from qpsteer.singularity import measure_gradient, null_projection, torque_projection
+from qpsteer.singularity import measure_gradient, null_projections
+from qpsteer.trajectory import Trajectory
 
-__all__ = ["METHODS", "Trajectory", "simulate"]
+__all__ = ["EVALUATIONS_PER_DT", "METHODS", "Trajectory", "simulate"]
 
 #: Method names and their aliases.
 METHODS = {"continuous": "continuous", "dop853": "continuous", "sampled": "sampled", "zoh": "sampled"}
 
 ProgressFn = Callable[[float, float], None]
+#: A law evaluation on checked inputs: ``(theta (n,) rad, hdot (3,) N m) -> Step``.
+Evaluate = Callable[[FloatArray, FloatArray], Step]
 
 #: Law evaluations allowed per output interval, on average, before a continuous run is "failed".
 EVALUATIONS_PER_DT = 500
+
+#: Output times closer than this fraction of ``dt`` to a segment's ends count as those ends.
+_TIME_TOL = 1e-9
+#: Machine epsilon: a stop time is located to ``4 eps`` relative, as scipy locates events.
+_EPS = float(np.finfo(float).eps)
+
+#: The :class:`Step` fields a Trajectory stores, fetched from every Step in one pass.
+_STEP_FIELDS = attrgetter(
+    "theta_dot", "particular", "null", "torque_error", "m", "k", "lam", "singular", "fallback"
+)
 
 
 class _Stalled(Exception):
@@ -62,145 +84,26 @@ class _Stalled(Exception):
 
 
 @dataclass
-class Trajectory:
-    """A simulated run, sampled every ``dt`` (plus the final instant of a run that ended early).
+class _Run:
+    """What a method hands to :func:`_assemble`: one (t, theta, hdot, Step) per sample."""
 
-    Arrays (N samples): ``t`` (N,) s; ``theta`` (N, n) rad; ``theta_dot``, ``theta_dot_particular``,
-    ``theta_dot_null`` (N, n) rad/s; ``h`` (N, 3) N m s; ``hdot`` (N, 3) requested, N m; ``m`` (N,);
-    ``k`` (N,); ``lam`` (N,); ``torque_error`` (N, 3) N m (``hdot - J theta_dot``);
-    ``null_projection`` (N,) (``grad m . n``, cofactor n); ``torque_projection`` (N,)
-    (``grad m . theta_dot_particular``); ``singular`` and ``fallback`` (N,) booleans.
-
-    ``status`` is ``"success"``, ``"singular"`` (ended early at a state the law cannot leave) or
-    ``"failed"`` (the integrator or the law failed); ``message`` says what happened and when.
-    """
-
-    t: FloatArray
-    theta: FloatArray
-    theta_dot: FloatArray
-    theta_dot_particular: FloatArray
-    theta_dot_null: FloatArray
-    h: FloatArray
-    hdot: FloatArray
-    m: FloatArray
-    k: FloatArray
-    lam: FloatArray
-    torque_error: FloatArray
-    null_projection: FloatArray
-    torque_projection: FloatArray
-    singular: NDArrayBool
-    fallback: NDArrayBool
-    status: str
-    message: str
-    law: str = ""
-    maneuver: str = ""
-    method: str = "continuous"
-    t_end: float = 0.0
-    wall_time: float = 0.0
+    ts: list[float] = field(default_factory=list)
+    thetas: list[FloatArray] = field(default_factory=list)
+    hdots: list[FloatArray] = field(default_factory=list)
+    steps: list[Step] = field(default_factory=list)
+    status: str = "success"
+    message: str = ""
     meta: dict[str, Any] = field(default_factory=dict)
 
-    _ARRAYS = (
-        "t", "theta", "theta_dot", "theta_dot_particular", "theta_dot_null", "h", "hdot", "m", "k",
-        "lam", "torque_error", "null_projection", "torque_projection", "singular", "fallback",
-    )  # fmt: skip
+    def add(self, t: float, theta: FloatArray, hdot: FloatArray, step: Step) -> None:
+        self.ts.append(t)
+        self.thetas.append(theta)
+        self.hdots.append(hdot)
+        self.steps.append(step)
 
-    @property
-    def success(self) -> bool:
-        """True when the run reached ``t_end``."""
-        return self.status == "success"
-
-    @property
-    def fallbacks(self) -> int:
-        """Number of samples where the law fell back from its primary method (QP laws)."""
-        return int(np.count_nonzero(self.fallback))
-
-    @property
-    def max_rate(self) -> FloatArray:
-        """Largest gimbal rate magnitude at each sample, rad/s, shape (N,)."""
-        return np.max(np.abs(self.theta_dot), axis=1)
-
-    @property
-    def max_rate_particular(self) -> FloatArray:
-        """Largest magnitude of the torque-producing part, rad/s, shape (N,)."""
-        return np.max(np.abs(self.theta_dot_particular), axis=1)
-
-    def time_above(self, limit: float = 2.0) -> float:
-        """Time, s, the largest gimbal rate spends above ``limit`` rad/s (sample-and-hold)."""
-        if self.t.size < 2:
-            return 0.0
-        widths = np.diff(self.t)
-        return float(np.sum(widths[self.max_rate[:-1] > limit]))
-
-    def integrated_torque_error(self) -> float:
-        """Integral of ``|torque_error|`` over the run, N m s (trapezoidal)."""
-        err = np.linalg.norm(self.torque_error, axis=1)
-        if self.t.size < 2:
-            return 0.0
-        return float(np.sum(0.5 * (err[1:] + err[:-1]) * np.diff(self.t)))
-
-    def summary(self, rate_limit: float = 2.0) -> dict[str, Any]:
-        """The per-run figures of ``summary.csv``."""
-        i = int(np.argmin(self.m))
-        return {
-            "maneuver": self.maneuver,
-            "law": self.law,
-            "method": self.method,
-            "status": self.status,
-            "t_final": float(self.t[-1]),
-            "min_m": float(self.m[i]),
-            "t_min_m": float(self.t[i]),
-            "max_rate": float(np.max(self.max_rate)),
-            "time_above_limit": self.time_above(rate_limit),
-            "h_final_x": float(self.h[-1, 0]),
-            "h_final_y": float(self.h[-1, 1]),
-            "h_final_z": float(self.h[-1, 2]),
-            "torque_error_integral": self.integrated_torque_error(),
-            "max_torque_error": float(np.max(np.linalg.norm(self.torque_error, axis=1))),
-            "fallbacks": self.fallbacks,
-            "wall_time": self.wall_time,
-            "message": self.message,
-        }
-
-    def columns(self) -> dict[str, FloatArray]:
-        """Flat columns (``theta_1`` ... ``h_z``) for tables and CSV."""
-        cols: dict[str, FloatArray] = {}
-        for name in self._ARRAYS:
-            arr = np.asarray(getattr(self, name))
-            if arr.ndim == 1:
-                cols[name] = arr
-            else:
-                suffixes = "xyz" if arr.shape[1] == 3 and name in ("h", "hdot", "torque_error") else None
-                for j in range(arr.shape[1]):
-                    tag = suffixes[j] if suffixes else str(j + 1)
-                    cols[f"{name}_{tag}"] = arr[:, j]
-        return cols
-
-    def to_csv(self, path: str | Path) -> Path:
-        """Write one row per sample (header = :meth:`columns` names); returns the path."""
-        p = Path(path)
-        cols = self.columns()
-        with p.open("w", newline="", encoding="utf-8") as fh:
-            fh.write(
-                f"# law={self.law} maneuver={self.maneuver} method={self.method} "
-                f"status={self.status} message={self.message}\n"
-            )
-            w = csv.writer(fh)
-            w.writerow(cols)
-            for row in zip(*(c.tolist() for c in cols.values())):
-                w.writerow(row)
-        return p
-
-    def to_npz(self, path: str | Path) -> Path:
-        """Write all arrays and the status to a compressed ``.npz``; returns the path."""
-        p = Path(path)
-        data: dict[str, Any] = {name: np.asarray(getattr(self, name)) for name in self._ARRAYS}
-        for name in ("status", "message", "law", "maneuver", "method"):
-            data[name] = np.asarray(getattr(self, name))
-        np.savez_compressed(p, **data)
-        return p
-
-
-NDArrayBool = np.ndarray  # boolean arrays (kept loose for older numpy typing)
+    def end(self, status: str, message: str) -> _Run:
+        self.status, self.message = status, message
+        return self
 
 
 def _resolve_law(law: SteeringLaw | str) -> SteeringLaw:
@@ -211,14 +114,36 @@ def _resolve_law(law: SteeringLaw | str) -> SteeringLaw:
     raise ParameterError(f"law must be a SteeringLaw or a registered name, got {law!r}")
 
 
+def _evaluator(law: SteeringLaw, array: CMGArray) -> Evaluate:
+    """The law as ``(theta, hdot) -> Step`` for inputs the simulator has checked.
+
+    :meth:`SteeringLaw.rates` checks shapes and finiteness on every call; the simulator checks
+    ``theta0`` and the request once, and its gimbal angles stay finite (finite rates, finite steps),
+    so it calls the law's validated internal path ``_step`` directly. A law that overrides
+    ``rates`` itself is called through it.
+    """
+    if type(law).rates is SteeringLaw.rates:
+        return partial(law._step, array)
+    return partial(law.rates, array)
+
+
 def _resolve_hdot(hdot: Any) -> tuple[Callable[[float], FloatArray], list[float] | None]:
-    """The request as a function of time, and the breakpoints when it is piecewise constant."""
+    """The request as a function of time, and the breakpoints when it is piecewise constant.
+
+    A callable is checked in full at t = 0; later outputs get a cheap shape-and-finite check that
+    falls back to the full check (and its named error) only when it fails.
+    """
     if isinstance(hdot, Maneuver):
         return hdot.hdot, hdot.breakpoints()
     if callable(hdot):
+        as_vector(hdot(0.0), 3, "hdot(0)", " N m")
 
         def call(t: float) -> FloatArray:
-            return as_vector(hdot(t), 3, f"hdot({t:g})", " N m")
+            value = hdot(t)
+            if isinstance(value, np.ndarray) and value.shape == (3,) and value.dtype == np.float64:
+                if math.isfinite(sum(value.tolist())):
+                    return value
+            return as_vector(value, 3, f"hdot({t:g})", " N m")
 
         return call, None
     const = as_vector(hdot, 3, "hdot", " N m")
@@ -241,6 +166,10 @@ def simulate(
     **unknown: Any,
 ) -> Trajectory:
     r"""Simulate the gimbal angles under ``law`` for a torque request ``hdot``.
+
+    A stateful law (``law.stateful`` is True: its rates depend on the previous step's, as with
+    the QP law's ``accel_limit``) runs only under ``method="sampled"``, where one evaluation is one
+    control step; under ``"continuous"`` it raises :class:`~qpsteer.errors.MethodError`.
 
     Args:
         array: The CMG array.
@@ -266,6 +195,7 @@ def simulate(
         ShapeError, NonFiniteError: Bad ``theta0`` or ``hdot``.
         ParameterError: Non-positive ``t_end``, ``dt`` or ``max_rate``.
         UnknownNameError: Unknown ``method`` or law name.
+        MethodError: A stateful law under ``method="continuous"`` (use ``method="sampled"``).
         UnknownKeywordError: A misspelled keyword.
     """
     reject_unknown(unknown, ["max_rate", "rtol", "atol", "progress"], "simulate()")
@@ -275,6 +205,12 @@ def simulate(
         raise UnknownNameError(f"unknown method {method!r}; valid: {', '.join(METHODS)}")
     kind = METHODS[method]
     steer = _resolve_law(law)
+    if kind == "continuous" and getattr(steer, "stateful", False):
+        raise MethodError(
+            f"law {steer.name!r} is stateful (its rates depend on the previous step, e.g. an "
+            "acceleration limit), so the continuous method would apply that to Runge-Kutta stages; "
+            'use method="sampled"'
+        )
     man = hdot if isinstance(hdot, Maneuver) else None
     if man is not None:
         if man.array.n != array.n:
@@ -290,20 +226,16 @@ def simulate(
             raise ParameterError(f"{name} must be a finite number > 0, got {value!r}")
     th0 = np.zeros(array.n) if theta0 is None else as_vector(theta0, array.n, "theta0", " rad")
     request, breaks = _resolve_hdot(hdot)
+    evaluate = _evaluator(steer, array)
     steer.reset()
     wall = time.perf_counter()
     if kind == "continuous":
-        ts, thetas, status, message = _run_continuous(
-            array, steer, request, breaks, float(t_end), float(dt), th0, max_rate, rtol, atol, progress
+        run = _run_continuous(
+            evaluate, steer, request, breaks, float(t_end), float(dt), th0, max_rate, rtol, atol, progress
         )
-        # The outputs are interpolated states: the diagnostics are evaluated on them afresh.
-        steer.reset()
-        applied: list[Step | None] | None = None
     else:
-        ts, thetas, status, message, applied = _run_sampled(
-            array, steer, request, float(t_end), float(dt), th0, max_rate, progress
-        )
-    traj = _assemble(array, steer, request, ts, thetas, status, message, applied)
+        run = _run_sampled(evaluate, steer, request, float(t_end), float(dt), th0, max_rate, progress)
+    traj = _assemble(array, steer.name, run)
     steer.reset()
     traj.law = steer.name
     traj.maneuver = man.name if man is not None else ""
@@ -317,9 +249,10 @@ def simulate(
 
 def _blocked(step: Step, law: SteeringLaw, max_rate: float) -> str | None:
     """Why the run must stop at this step, or None."""
-    rate = float(np.max(np.abs(step.theta_dot)))
-    if not math.isfinite(rate):
+    rates = step.theta_dot.tolist()
+    if not math.isfinite(sum(rates)):
         return "the law returned non-finite rates"
+    rate = max(map(abs, rates))
     if rate > max_rate:
         return f"|theta_dot| = {rate:.3g} rad/s exceeds max_rate = {max_rate:g} rad/s (m = {step.m:.3g})"
     if step.singular and law.exact and float(np.linalg.norm(step.torque_error)) > 1e-9:
@@ -327,8 +260,53 @@ def _blocked(step: Step, law: SteeringLaw, max_rate: float) -> str | None:
     return None
 
 
+def _run_sampled(
+    evaluate: Evaluate,
+    law: SteeringLaw,
+    request: Callable[[float], FloatArray],
+    t_end: float,
+    dt: float,
+    theta0: FloatArray,
+    max_rate: float,
+    progress: ProgressFn | None,
+) -> _Run:
+    """Zero-order hold: one law evaluation per sample, the Step applied over the next ``dt``.
+
+    The last sample's Step is the law at the final state (the command the next step would apply).
+    """
+    n_steps = math.floor(t_end / dt + 1e-9)
+    run = _Run()
+    th = theta0
+    every = max(1, n_steps // 20)
+    for i in range(n_steps):
+        t = i * dt
+        hd = request(t)
+        step = evaluate(th, hd)
+        run.add(t, th, hd, step)
+        reason = _blocked(step, law, max_rate)
+        if reason is not None:
+            return run.end("singular", f"{law.name}: stopped at t = {t:.4f} s: {reason}")
+        th = th + dt * step.theta_dot
+        if progress is not None and i % every == 0:
+            progress(t, t_end)
+    t = n_steps * dt
+    hd = request(t)
+    run.add(t, th, hd, evaluate(th, hd))
+    return run.end("success", f"{law.name}: reached t_end = {t_end:g} s")
+
+
+def _advance_to(solver: DOP853, t_stop: float) -> None:
+    """Let ``solver`` step on until ``t_stop``; its last step is then shortened to end there.
+
+    scipy's Runge-Kutta solvers shorten the step that would pass ``t_bound`` so that it ends exactly
+    on it, and then report ``"finished"``; moving ``t_bound`` on makes every output time a step end.
+    """
+    solver.t_bound = t_stop
+    solver.status = "running"
+
+
 def _run_continuous(
-    array: CMGArray,
+    evaluate: Evaluate,
     law: SteeringLaw,
     request: Callable[[float], FloatArray],
     breaks: list[float] | None,
@@ -339,66 +317,83 @@ def _run_continuous(
     rtol: float,
     atol: float,
     progress: ProgressFn | None,
-) -> tuple[list[float], list[FloatArray], str, str]:
+) -> _Run:
+    """DOP853 with a step end at every output time; each sample is its step end's evaluation."""
     n_out = math.floor(t_end / dt + 1e-9)
     grid = [i * dt for i in range(n_out + 1)]
     if grid[-1] < t_end - 1e-12:
         grid.append(t_end)
     edges = [0.0, *(breaks or []), t_end]
-    ts: list[float] = []
-    thetas: list[FloatArray] = []
-    y = theta0.copy()
+    tol = _TIME_TOL * dt
+    run = _Run()
+    counts = run.meta
+    counts["integrator_evaluations"] = counts["integrator_steps"] = 0
     # DOP853 needs 12 evaluations a step and takes at least one step per dt; allow 40 steps per dt.
     budget = [EVALUATIONS_PER_DT * (len(grid) + len(edges))]
-    # (t, theta, Step) of the latest right-hand-side evaluations (a step's last stages).
-    recent: collections.deque[tuple[float, FloatArray, Step]] = collections.deque(maxlen=4)
+    every = max(1, len(grid) // 20)
+    y = theta0
     for a, b in itertools.pairwise(edges):
+        hd_a = request(a)
         # A maneuver's request is constant on each segment [a, b); a callable is sampled at t.
-        seg_hd = request(a) if breaks is not None else None
+        seg_hd = hd_a if breaks is not None else None
+        start = evaluate(y, hd_a)
+        reason = _blocked(start, law, max_rate)
+        # An output at a segment's start (t = 0 or a breakpoint on the grid) is this evaluation.
+        if reason is not None or any(abs(t - a) <= tol for t in grid):
+            run.add(a, y, hd_a, start)
+        if reason is not None:
+            return run.end("singular", f"{law.name}: stopped at t = {a:.4f} s: {reason}")
+        # (theta, hdot, Step) of the latest evaluation; DOP853's first one, at (a, y), is ``start``.
+        last: list[tuple[FloatArray, FloatArray, Step]] = [(y, hd_a, start)]
 
-        def hd_at(t: float, seg_hd: FloatArray | None = seg_hd) -> FloatArray:
-            return seg_hd if seg_hd is not None else request(t)
-
-        def rhs(t: float, th: FloatArray) -> FloatArray:
+        def rhs(
+            t: float,
+            th: FloatArray,
+            seg_hd: FloatArray | None = seg_hd,
+            last: list[tuple[FloatArray, FloatArray, Step]] = last,
+        ) -> FloatArray:
+            hd = seg_hd if seg_hd is not None else request(t)
+            prev_th, prev_hd, prev = last[0]
+            if th is prev_th and (hd is prev_hd or np.array_equal(hd, prev_hd)):
+                return prev.theta_dot
             budget[0] -= 1
             if budget[0] < 0:
                 raise _Stalled(t)
-            step = law.rates(array, th, hd_at(t))
-            recent.append((t, th.copy(), step))
+            step = evaluate(th, hd)
+            last[0] = (th, hd, step)
             return step.theta_dot
 
-        def margin(t: float, th: FloatArray) -> float:
-            # DOP853 evaluates the law at the step's end (before its dense-output stages), where
-            # the event is checked: reuse that evaluation rather than running the law twice.
-            step = next((st for tr, yr, st in recent if tr == t and np.array_equal(yr, th)), None)
-            if step is None:
-                step = law.rates(array, th, hd_at(t))
-            return 1.0 if _blocked(step, law, max_rate) is None else -1.0
-
-        margin.terminal = True  # type: ignore[attr-defined]
-        reason = _blocked(law.rates(array, y, hd_at(a)), law, max_rate)
-        if reason is not None:
-            ts.append(a)
-            thetas.append(y.copy())
-            return ts, thetas, "singular", f"{law.name}: stopped at t = {a:.4f} s: {reason}"
-        seg_grid = [t for t in grid if a <= t <= b and (not ts or t > ts[-1])]
+        targets = [t for t in grid if a + tol < t < b - tol]
+        targets.append(b)
+        solver: DOP853 | None = None
         try:
-            sol = solve_ivp(
-                rhs,
-                (a, b),
-                y,
-                method="DOP853",
-                t_eval=seg_grid,
-                rtol=rtol,
-                atol=atol,
-                max_step=dt,
-                events=margin,
-                dense_output=True,
-            )
+            solver = DOP853(rhs, a, y, targets[0], rtol=rtol, atol=atol)
+            for target in targets:
+                _advance_to(solver, target)
+                while solver.status == "running" and target - solver.t > tol:
+                    message = solver.step()
+                    counts["integrator_steps"] += 1
+                    if solver.status == "failed":
+                        return run.end("failed", f"{law.name}: integrator failed: {message}")
+                    th, hd, step = last[0]
+                    if th is not solver.y:
+                        # DOP853 evaluates f(t_new, y_new) last (its first-same-as-last stage).
+                        hd = seg_hd if seg_hd is not None else request(solver.t)
+                        step = evaluate(solver.y, hd)
+                        last[0] = (solver.y, hd, step)
+                    if _blocked(step, law, max_rate) is not None:
+                        return _stop(run, evaluate, law, solver, step, seg_hd, request, max_rate)
+                # An output at b < t_end is the next segment's start, under the next request.
+                if target < b or b == t_end:
+                    th, hd, step = last[0]
+                    hd_out = request(solver.t)
+                    if hd_out is not hd and not np.array_equal(hd_out, hd):
+                        step = evaluate(th, hd_out)
+                    run.add(solver.t, th, hd_out, step)
+                    if progress is not None and len(run.ts) % every == 0:
+                        progress(solver.t, t_end)
         except _Stalled as stall:
-            return (
-                ts or [a],
-                thetas or [y],
+            return run.end(
                 "failed",
                 (
                     f"{law.name}: integrator stalled near t = {stall.t:.4f} s (more than "
@@ -407,116 +402,95 @@ def _run_continuous(
                 ),
             )
         except (ArithmeticError, np.linalg.LinAlgError) as exc:
-            return ts or [a], thetas or [y], "failed", f"{law.name}: law failed after t = {a:g} s: {exc}"
-        ts.extend(sol.t.tolist())
-        thetas.extend(sol.y.T.copy())
-        if sol.status == 1:
-            t_stop = float(sol.t_events[0][0])
-            y_stop = np.asarray(sol.y_events[0][0])
-            if not ts or t_stop > ts[-1]:
-                ts.append(t_stop)
-                thetas.append(y_stop)
-            step = law.rates(array, y_stop, hd_at(t_stop))
-            why = _blocked(step, law, max_rate) or (
-                f"|theta_dot| reached max_rate = {max_rate:g} rad/s (m = {step.m:.3g})"
-            )
-            return ts, thetas, "singular", f"{law.name}: stopped at t = {t_stop:.4f} s: {why}"
-        if sol.status != 0:
-            return ts or [a], thetas or [y], "failed", f"{law.name}: integrator failed: {sol.message}"
-        y = np.asarray(sol.sol(b))
-        if progress is not None:
-            progress(b, t_end)
-    return ts, thetas, "success", f"{law.name}: reached t_end = {t_end:g} s"
+            return run.end("failed", f"{law.name}: law failed after t = {a:g} s: {exc}")
+        finally:
+            if solver is not None:
+                counts["integrator_evaluations"] += solver.nfev
+        y = solver.y
+    return run.end("success", f"{law.name}: reached t_end = {t_end:g} s")
 
 
-def _run_sampled(
-    array: CMGArray,
+def _stop(
+    run: _Run,
+    evaluate: Evaluate,
     law: SteeringLaw,
+    solver: DOP853,
+    blocked: Step,
+    seg_hd: FloatArray | None,
     request: Callable[[float], FloatArray],
-    t_end: float,
-    dt: float,
-    theta0: FloatArray,
     max_rate: float,
-    progress: ProgressFn | None,
-) -> tuple[list[float], list[FloatArray], str, str, list[Step | None]]:
-    """Zero-order hold; also returns the Step applied at each sample (None for the final one)."""
-    n_steps = math.floor(t_end / dt + 1e-9)
-    ts = [0.0]
-    thetas = [theta0.copy()]
-    steps: list[Step | None] = []
-    th = theta0.copy()
-    every = max(1, n_steps // 20)
-    for i in range(n_steps):
-        t = i * dt
-        step = law.rates(array, th, request(t))
-        steps.append(step)
-        reason = _blocked(step, law, max_rate)
-        if reason is not None:
-            return ts, thetas, "singular", f"{law.name}: stopped at t = {t:.4f} s: {reason}", steps
-        th = th + dt * step.theta_dot
-        ts.append((i + 1) * dt)
-        thetas.append(th.copy())
-        if progress is not None and i % every == 0:
-            progress(t, t_end)
-    steps.append(None)
-    return ts, thetas, "success", f"{law.name}: reached t_end = {t_end:g} s", steps
+) -> _Run:
+    """End a continuous run at the first blocked state of the solver's last step.
 
-
-def _assemble(
-    array: CMGArray,
-    law: SteeringLaw,
-    request: Callable[[float], FloatArray],
-    ts: list[float],
-    thetas: list[FloatArray],
-    status: str,
-    message: str,
-    applied: list[Step | None] | None = None,
-) -> Trajectory:
-    """Pack the samples with the law's diagnostics (dropping non-finite samples).
-
-    ``applied`` holds the Steps the sampled method commanded; other samples (the continuous
-    method's interpolated outputs) are evaluated here.
+    The law was not blocked at the step's start and is at its end (``blocked``): bisect on the
+    step's dense output, to the resolution of scipy's event location (``4 eps`` relative).
     """
-    rows: list[tuple[float, FloatArray, Step, FloatArray]] = []
-    for i, (t, th) in enumerate(zip(ts, thetas)):
-        if not np.all(np.isfinite(th)):
-            status, message = "failed", f"{law.name}: non-finite gimbal angles at t = {t:.4f} s"
+    dense = solver.dense_output()
+    lo, hi = solver.t_old, solver.t
+    th_hi, step_hi = solver.y, blocked
+    hd_hi = seg_hd if seg_hd is not None else request(hi)
+    while hi - lo > 4.0 * _EPS * (1.0 + abs(hi)):
+        mid = 0.5 * (lo + hi)
+        if not lo < mid < hi:
             break
-        hd = np.asarray(request(t), dtype=float)
-        known = applied[i] if applied is not None and i < len(applied) else None
-        step = known if known is not None else law.rates(array, th, hd)
-        if not np.all(np.isfinite(step.theta_dot)):
-            status, message = "failed", f"{law.name}: non-finite rates at t = {t:.4f} s"
-            break
-        rows.append((t, th, step, hd))
-    if not rows:
-        th = np.asarray(thetas[0])
-        hd = np.asarray(request(0.0), dtype=float)
-        rows.append((0.0, th, law.rates(array, th, hd), hd))
-    t_arr = np.array([r[0] for r in rows])
-    theta = np.array([r[1] for r in rows])
-    steps = [r[2] for r in rows]
-    J = array.jacobian(theta)
-    grads = np.array([measure_gradient(array, th) for th in theta])
-    null_proj = np.array([null_projection(g, j) for g, j in zip(grads, J)])
-    torque_proj = np.array([torque_projection(g, s.particular) for g, s in zip(grads, steps)])
-    traj = Trajectory(
-        t=t_arr,
+        th = np.asarray(dense(mid))
+        hd = seg_hd if seg_hd is not None else request(mid)
+        step = evaluate(th, hd)
+        if _blocked(step, law, max_rate) is None:
+            lo = mid
+        else:
+            hi, th_hi, hd_hi, step_hi = mid, th, hd, step
+    run.add(hi, th_hi, hd_hi, step_hi)
+    why = _blocked(step_hi, law, max_rate)
+    return run.end("singular", f"{law.name}: stopped at t = {hi:.4f} s: {why}")
+
+
+def _assemble(array: CMGArray, name: str, run: _Run) -> Trajectory:
+    """Pack the samples and their Steps, with the diagnostics computed for all samples at once.
+
+    Samples from the first non-finite gimbal angle or rate on are dropped (the run is then
+    ``"failed"``); a first sample with non-finite rates keeps zeros in their place.
+    """
+    status, message = run.status, run.message
+    t = np.array(run.ts)
+    theta = np.array(run.thetas)
+    hdot = np.array(run.hdots)
+    theta_dot, particular, null, error, m, k, lam, singular, fallback = (
+        np.array(column) for column in zip(*map(_STEP_FIELDS, run.steps))
+    )
+    good = np.isfinite(theta).all(axis=1) & np.isfinite(theta_dot).all(axis=1)
+    if not good.all():
+        bad = int(np.argmin(good))
+        what = "gimbal angles" if not np.isfinite(theta[bad]).all() else "rates"
+        status, message = "failed", f"{name}: non-finite {what} at t = {t[bad]:.4f} s"
+        keep = max(bad, 1)
+        t, theta, hdot, theta_dot, particular, null, error, m, k, lam, singular, fallback = (
+            arr[:keep]
+            for arr in (t, theta, hdot, theta_dot, particular, null, error, m, k, lam, singular, fallback)
+        )
+        if bad == 0:
+            theta_dot, particular, null, error, m, k, lam = (
+                np.nan_to_num(arr, nan=0.0, posinf=0.0, neginf=0.0)
+                for arr in (theta_dot, particular, null, error, m, k, lam)
+            )
+    grads = measure_gradient(array, theta)
+    return Trajectory(
+        t=t,
         theta=theta,
-        theta_dot=np.array([s.theta_dot for s in steps]),
-        theta_dot_particular=np.array([s.particular for s in steps]),
-        theta_dot_null=np.array([s.null for s in steps]),
+        theta_dot=theta_dot,
+        theta_dot_particular=particular,
+        theta_dot_null=null,
         h=array.momentum(theta),
-        hdot=np.array([r[3] for r in rows]),
-        m=np.array([s.m for s in steps]),
-        k=np.array([s.k for s in steps]),
-        lam=np.array([s.lam for s in steps]),
-        torque_error=np.array([s.torque_error for s in steps]),
-        null_projection=null_proj,
-        torque_projection=torque_proj,
-        singular=np.array([s.singular for s in steps], dtype=bool),
-        fallback=np.array([s.fallback for s in steps], dtype=bool),
+        hdot=hdot,
+        m=m.astype(float),
+        k=k.astype(float),
+        lam=lam.astype(float),
+        torque_error=error,
+        null_projection=null_projections(grads, array.jacobian(theta)),
+        torque_projection=np.einsum("ij,ij->i", grads, particular),
+        singular=singular.astype(bool),
+        fallback=fallback.astype(bool),
         status=status,
         message=message,
+        meta=dict(run.meta),
     )
-    return traj

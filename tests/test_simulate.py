@@ -5,7 +5,14 @@ import pytest
 
 import qpsteer
 from qpsteer import simulate
-from qpsteer.errors import NonFiniteError, ParameterError, ShapeError, UnknownKeywordError, UnknownNameError
+from qpsteer.errors import (
+    MethodError,
+    NonFiniteError,
+    ParameterError,
+    ShapeError,
+    UnknownKeywordError,
+    UnknownNameError,
+)
 from tests.conftest import BETA
 
 H_ELLIPTIC = 2 * math.cos(BETA)  # 1.1547...
@@ -271,3 +278,122 @@ def test_continuous_run_does_not_evaluate_a_state_twice(pyr):
     assert len(seen) > 500
     # Only the initial state repeats (the start check, the integrator, the t = 0 output).
     assert len(seen) - len(set(seen)) <= 5
+
+
+class _Counting(qpsteer.laws.SRInverse):
+    """The SR law, recording the state of every evaluation."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.seen: list[np.ndarray] = []
+
+    def _step(self, array, theta, hdot):
+        self.seen.append(np.array(theta, copy=True))
+        return super()._step(array, theta, hdot)
+
+
+@pytest.mark.parametrize("method", ["continuous", "sampled"])
+def test_batched_diagnostics_equal_the_per_sample_definitions(x_axis, method):
+    from qpsteer.singularity import measure_gradient, null_vector
+
+    traj = simulate(
+        x_axis.array, qpsteer.laws.get("sr+null", **x_axis.params_for("sr+null")), x_axis, method=method
+    )
+    for i in range(0, traj.t.size, 7):
+        grad = measure_gradient(x_axis.array, traj.theta[i])
+        cof = null_vector(x_axis.array.jacobian(traj.theta[i]))
+        assert traj.null_projection[i] == pytest.approx(float(grad @ cof), rel=1e-12, abs=1e-15)
+        assert traj.torque_projection[i] == pytest.approx(
+            float(grad @ traj.theta_dot_particular[i]), rel=1e-12, abs=1e-15
+        )
+    # The recorded diagnostics are the law's own Steps at the recorded states.
+    law = qpsteer.laws.get("sr+null", **x_axis.params_for("sr+null"))
+    for i in range(0, traj.t.size, 29):
+        step = law.rates(x_axis.array, traj.theta[i], traj.hdot[i])
+        np.testing.assert_array_equal(traj.theta_dot[i], step.theta_dot)
+        assert traj.m[i] == step.m and traj.k[i] == step.k and traj.lam[i] == step.lam
+
+
+@pytest.mark.parametrize("request_", [[1.0, 0.0, 0.0], "maneuver"])
+def test_sampled_run_evaluates_the_law_once_per_sample(x_axis, request_):
+    law = _Counting(**x_axis.params_for("sr"))
+    traj = simulate(
+        x_axis.array, law, x_axis if request_ == "maneuver" else request_, t_end=3.0, method="sampled"
+    )
+    assert traj.t.size == 301
+    assert len(law.seen) == traj.t.size
+    np.testing.assert_array_equal(np.array(law.seen), traj.theta)
+
+
+def test_sampled_run_that_stops_evaluates_the_law_once_per_sample(x_axis):
+    class CountingMP(qpsteer.laws.PseudoInverse):
+        calls = 0
+
+        def _step(self, array, theta, hdot):
+            CountingMP.calls += 1
+            return super()._step(array, theta, hdot)
+
+    traj = simulate(x_axis.array, CountingMP(), x_axis, method="sampled")
+    assert traj.status == "singular"
+    assert CountingMP.calls == traj.t.size
+
+
+def test_continuous_run_reuses_the_integrator_evaluations(x_axis):
+    # Every output sample is a step end, where the integrator has evaluated the law already.
+    law = _Counting(**x_axis.params_for("sr"))
+    traj = simulate(x_axis.array, law, x_axis)
+    assert traj.status == "success"
+    evaluations = traj.meta["integrator_evaluations"]
+    assert evaluations > 10 * traj.t.size
+    assert len(law.seen) <= evaluations + 2
+    seen = {th.tobytes() for th in law.seen}
+    assert all(th.tobytes() in seen for th in traj.theta)
+
+
+def test_continuous_run_over_segments_reuses_the_integrator_evaluations():
+    man = qpsteer.load_maneuver("corner")
+    law = _Counting()
+    traj = simulate(man.array, law, man)
+    assert traj.status == "success"
+    assert len(law.seen) <= traj.meta["integrator_evaluations"] + 2 * (len(man.breakpoints()) + 1)
+
+
+def test_callable_request_is_checked_at_every_sample(pyr):
+    def request(t):
+        return np.zeros(3) if t < 0.2 else np.zeros(2)
+
+    for method in ("continuous", "sampled"):
+        with pytest.raises(ShapeError, match=r"hdot\(0\.2"):
+            simulate(pyr, "sr", request, t_end=0.5, method=method)
+
+
+def test_law_overriding_rates_is_called_through_rates(pyr):
+    class Scaled(qpsteer.laws.PseudoInverse):
+        def rates(self, array, theta, hdot):
+            return super().rates(array, theta, 0.5 * np.asarray(hdot))
+
+    for method in ("continuous", "sampled"):
+        traj = simulate(pyr, Scaled(), [1.0, 0.0, 0.0], t_end=0.5, method=method)
+        np.testing.assert_allclose(traj.h[-1], [0.25, 0.0, 0.0], atol=1e-4)
+
+
+def test_stateful_qp_law_is_refused_under_the_continuous_method(pyr):
+    # An acceleration limit is a limit between control steps; inside Runge-Kutta stages it would
+    # limit one stage against another.
+    law = qpsteer.laws.get("qp-sr", accel_limit=10.0)
+    with pytest.raises(MethodError, match='method="sampled"'):
+        qpsteer.simulate(pyr, law, [1, 0, 0], 1.0, method="continuous")
+    with pytest.raises(ValueError):
+        qpsteer.simulate(pyr, law, [1, 0, 0], 1.0, method="dop853")
+    traj = qpsteer.simulate(pyr, law, [1, 0, 0], 1.0, method="sampled")
+    assert traj.status == "success"
+    assert 0.5 < traj.h[-1, 0] < 1.0  # the acceleration limit delays the spin-up
+
+
+def test_any_stateful_law_is_refused_under_the_continuous_method(pyr):
+    class Remembering(qpsteer.laws.SRInverse):
+        stateful = True
+
+    with pytest.raises(MethodError, match="stateful"):
+        simulate(pyr, Remembering(), [1.0, 0.0, 0.0], t_end=0.5)
+    assert simulate(pyr, Remembering(), [1.0, 0.0, 0.0], t_end=0.5, method="sampled").success

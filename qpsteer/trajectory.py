@@ -1,0 +1,163 @@
+"""The result of a simulation: :class:`Trajectory`, one run's samples and its status.
+
+:func:`qpsteer.simulate` fills it; the reports, the figures and the offline IKP read it. Every array
+has one row per sample; the methods compute the per-run figures of ``summary.csv``.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from qpsteer._validate import FloatArray
+
+__all__ = ["BoolArray", "Trajectory"]
+
+#: A boolean array (the per-sample flags ``singular`` and ``fallback``).
+BoolArray = NDArray[np.bool_]
+
+
+@dataclass
+class Trajectory:
+    """A simulated run, sampled every ``dt`` (plus the final instant of a run that ended early).
+
+    Arrays (N samples): ``t`` (N,) s; ``theta`` (N, n) rad; ``theta_dot``, ``theta_dot_particular``,
+    ``theta_dot_null`` (N, n) rad/s; ``h`` (N, 3) N m s; ``hdot`` (N, 3) requested, N m; ``m`` (N,);
+    ``k`` (N,); ``lam`` (N,); ``torque_error`` (N, 3) N m (``hdot - J theta_dot``);
+    ``null_projection`` (N,) (``grad m . n``, cofactor n); ``torque_projection`` (N,)
+    (``grad m . theta_dot_particular``); ``singular`` and ``fallback`` (N,) booleans.
+
+    ``status`` is ``"success"``, ``"singular"`` (ended early at a state the law cannot leave) or
+    ``"failed"`` (the integrator or the law failed); ``message`` says what happened and when.
+    ``meta`` holds further figures of the run: for the continuous method ``integrator_evaluations``
+    (right-hand-side calls of the integrator) and ``integrator_steps``.
+    """
+
+    t: FloatArray
+    theta: FloatArray
+    theta_dot: FloatArray
+    theta_dot_particular: FloatArray
+    theta_dot_null: FloatArray
+    h: FloatArray
+    hdot: FloatArray
+    m: FloatArray
+    k: FloatArray
+    lam: FloatArray
+    torque_error: FloatArray
+    null_projection: FloatArray
+    torque_projection: FloatArray
+    singular: BoolArray
+    fallback: BoolArray
+    status: str
+    message: str
+    law: str = ""
+    maneuver: str = ""
+    method: str = "continuous"
+    t_end: float = 0.0
+    wall_time: float = 0.0
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    _ARRAYS = (
+        "t", "theta", "theta_dot", "theta_dot_particular", "theta_dot_null", "h", "hdot", "m", "k",
+        "lam", "torque_error", "null_projection", "torque_projection", "singular", "fallback",
+    )  # fmt: skip
+
+    @property
+    def success(self) -> bool:
+        """True when the run reached ``t_end``."""
+        return self.status == "success"
+
+    @property
+    def fallbacks(self) -> int:
+        """Number of samples where the law fell back from its primary method (QP laws)."""
+        return int(np.count_nonzero(self.fallback))
+
+    @property
+    def max_rate(self) -> FloatArray:
+        """Largest gimbal rate magnitude at each sample, rad/s, shape (N,)."""
+        return np.max(np.abs(self.theta_dot), axis=1)
+
+    @property
+    def max_rate_particular(self) -> FloatArray:
+        """Largest magnitude of the torque-producing part, rad/s, shape (N,)."""
+        return np.max(np.abs(self.theta_dot_particular), axis=1)
+
+    def time_above(self, limit: float = 2.0) -> float:
+        """Time, s, the largest gimbal rate spends above ``limit`` rad/s (sample-and-hold)."""
+        if self.t.size < 2:
+            return 0.0
+        widths = np.diff(self.t)
+        return float(np.sum(widths[self.max_rate[:-1] > limit]))
+
+    def integrated_torque_error(self) -> float:
+        """Integral of ``|torque_error|`` over the run, N m s (trapezoidal)."""
+        err = np.linalg.norm(self.torque_error, axis=1)
+        if self.t.size < 2:
+            return 0.0
+        return float(np.sum(0.5 * (err[1:] + err[:-1]) * np.diff(self.t)))
+
+    def summary(self, rate_limit: float = 2.0) -> dict[str, Any]:
+        """The per-run figures of ``summary.csv``."""
+        i = int(np.argmin(self.m))
+        return {
+            "maneuver": self.maneuver,
+            "law": self.law,
+            "method": self.method,
+            "status": self.status,
+            "t_final": float(self.t[-1]),
+            "min_m": float(self.m[i]),
+            "t_min_m": float(self.t[i]),
+            "max_rate": float(np.max(self.max_rate)),
+            "time_above_limit": self.time_above(rate_limit),
+            "h_final_x": float(self.h[-1, 0]),
+            "h_final_y": float(self.h[-1, 1]),
+            "h_final_z": float(self.h[-1, 2]),
+            "torque_error_integral": self.integrated_torque_error(),
+            "max_torque_error": float(np.max(np.linalg.norm(self.torque_error, axis=1))),
+            "fallbacks": self.fallbacks,
+            "wall_time": self.wall_time,
+            "message": self.message,
+        }
+
+    def columns(self) -> dict[str, FloatArray]:
+        """Flat columns (``theta_1`` ... ``h_z``) for tables and CSV."""
+        cols: dict[str, FloatArray] = {}
+        for name in self._ARRAYS:
+            arr = np.asarray(getattr(self, name))
+            if arr.ndim == 1:
+                cols[name] = arr
+            else:
+                suffixes = "xyz" if arr.shape[1] == 3 and name in ("h", "hdot", "torque_error") else None
+                for j in range(arr.shape[1]):
+                    tag = suffixes[j] if suffixes else str(j + 1)
+                    cols[f"{name}_{tag}"] = arr[:, j]
+        return cols
+
+    def to_csv(self, path: str | Path) -> Path:
+        """Write one row per sample (header = :meth:`columns` names); returns the path."""
+        p = Path(path)
+        cols = self.columns()
+        with p.open("w", newline="", encoding="utf-8") as fh:
+            fh.write(
+                f"# law={self.law} maneuver={self.maneuver} method={self.method} "
+                f"status={self.status} message={self.message}\n"
+            )
+            w = csv.writer(fh)
+            w.writerow(cols)
+            for row in zip(*(c.tolist() for c in cols.values())):
+                w.writerow(row)
+        return p
+
+    def to_npz(self, path: str | Path) -> Path:
+        """Write all arrays and the status to a compressed ``.npz``; returns the path."""
+        p = Path(path)
+        data: dict[str, Any] = {name: np.asarray(getattr(self, name)) for name in self._ARRAYS}
+        for name in ("status", "message", "law", "maneuver", "method"):
+            data[name] = np.asarray(getattr(self, name))
+        np.savez_compressed(p, **data)
+        return p
