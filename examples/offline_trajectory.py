@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 from qpsteer import load_maneuver
+from qpsteer.laws import COMPARISON_LAWS
 from qpsteer.offline import optimize_maneuver
 
 
@@ -32,11 +33,16 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="IKP samples (default: the maneuver's dt grid, 301 for x_axis)",
     )
-    parser.add_argument("--rate-limit", type=float, default=2.0, help="gimbal rate limit, rad/s (default 2)")
+    parser.add_argument(
+        "--rate-limit",
+        type=float,
+        default=None,
+        help="gimbal rate limit, rad/s (default: the problem file's rate_limit, 2 for the built-in ones)",
+    )
     parser.add_argument(
         "--laws",
         default=None,
-        help="comma-separated local laws (default mp,sr,null,sr+null,qp-sr,qp-sr+null)",
+        help=f"comma-separated local laws (default {','.join(COMPARISON_LAWS)})",
     )
     parser.add_argument("--quiet", action="store_true", help="no progress messages")
     args = parser.parse_args(argv)

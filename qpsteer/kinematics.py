@@ -21,7 +21,7 @@ the plain-float path to them.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -29,12 +29,10 @@ from numpy.typing import ArrayLike
 from qpsteer._validate import FloatArray
 from qpsteer.errors import ShapeError
 
-if TYPE_CHECKING:
-    from qpsteer.array import CMGArray
-
 __all__ = [
     "PINV_SVD_SWITCH",
     "SINGULAR_RCOND",
+    "ArrayGeometry",
     "ArrayState",
     "as_jacobian",
     "cofactor",
@@ -120,6 +118,25 @@ def null_basis(J: ArrayLike) -> FloatArray:
     return np.ascontiguousarray(vt[3:].T)
 
 
+class ArrayGeometry(Protocol):
+    """What an :class:`ArrayState` reads of its array (a :class:`qpsteer.CMGArray`)."""
+
+    @property
+    def n(self) -> int:
+        """Number of CMGs."""
+
+    @property
+    def float_rows(self) -> tuple[tuple[list[float], ...], tuple[list[float], ...]]:
+        """The rows of the scaled rotor and torque columns R and T (3 x n each), as plain floats."""
+
+    @property
+    def h_ref(self) -> float:
+        """The largest rotor momentum, N m s."""
+
+    def momentum(self, theta: ArrayLike) -> FloatArray:
+        """The array momentum at ``theta``, N m s."""
+
+
 class ArrayState:
     r"""The kinematics of one CMG array at one gimbal state (build with :meth:`CMGArray.state`).
 
@@ -137,7 +154,7 @@ class ArrayState:
 
     __slots__ = ("A", "array", "cofactor", "m", "n", "rows", "scale3", "theta")
 
-    def __init__(self, array: CMGArray, theta: FloatArray) -> None:
+    def __init__(self, array: ArrayGeometry, theta: FloatArray) -> None:
         self.array = array
         n = array.n
         th = theta.tolist()

@@ -1,13 +1,15 @@
 """Torque profiles (maneuvers) as data: ``problems/*.toml`` loaded into :class:`Maneuver`.
 
 A problem file names the array, the initial gimbal angles, the output interval ``dt``, the final
-time ``t_end``, the torque request as piecewise-constant segments, and the law parameters::
+time ``t_end``, the gimbal rate limit, the torque request as piecewise-constant segments, and the law
+parameters::
 
     name = "x_axis"
     description = "Constant unit torque along +X through the elliptic singularity."
     t_end = 3.0            # s
     dt = 0.01              # s, output / control interval
     theta0 = [0.0, 0.0, 0.0, 0.0]   # rad
+    rate_limit = 2.0       # rad/s, optional (default 2.0)
 
     [array]
     type = "pyramid"       # or "general" with gimbal_axes, rotor_axes (n x 3)
@@ -22,7 +24,13 @@ time ``t_end``, the torque request as piecewise-constant segments, and the law p
     [laws.sr]              # keyword parameters per registered law name
     k0 = 0.1
 
-Between segments (and after the last one) the request is zero.
+Top-level keys: ``name``, ``description``, ``note``, ``t_end``, ``dt``, ``theta0``, ``rate_limit``,
+``array``, ``segments``, ``laws``. Between segments (and after the last one) the request is zero.
+
+``rate_limit`` is the hardware gimbal rate limit, rad/s (a finite number > 0). The figures draw it,
+the summaries measure ``time_above_limit`` against it, and a law whose factory takes a
+``rate_limit`` parameter (the QP laws' box) receives it from :meth:`Maneuver.params_for` unless its
+``[laws.NAME]`` table sets its own.
 """
 
 from __future__ import annotations
@@ -38,16 +46,29 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from qpsteer import laws
 from qpsteer._validate import FloatArray
 from qpsteer.array import CMGArray, pyramid
-from qpsteer.errors import ProblemFileError, QpsteerError, UnknownNameError
+from qpsteer.errors import ParameterError, ProblemFileError, QpsteerError, UnknownNameError
 
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
-__all__ = ["Maneuver", "Segment", "builtin_maneuvers", "load_maneuver", "maneuver_path"]
+__all__ = [
+    "DEFAULT_RATE_LIMIT",
+    "PAPER_MANEUVERS",
+    "Maneuver",
+    "Segment",
+    "builtin_maneuvers",
+    "load_maneuver",
+    "maneuver_path",
+]
+
+#: Gimbal rate limit, rad/s, of a problem file without a ``rate_limit`` key: the paper's hardware
+#: limit (Bedrossian et al., Sec. IV, "a gimbal rate limit of 2 rad/s as in Ref. 8").
+DEFAULT_RATE_LIMIT = 2.0
 
 
 @dataclass(frozen=True)
@@ -73,6 +94,8 @@ class Maneuver:
         law_params: Keyword parameters per registered law name, from the ``[laws.NAME]`` tables.
         description: What the maneuver tests.
         source: The file it was loaded from, if any.
+        rate_limit: Gimbal rate limit, rad/s, > 0: the limit drawn in the figures, the threshold of
+            the summaries' ``time_above_limit`` and the default box of laws that take one.
     """
 
     name: str
@@ -84,6 +107,11 @@ class Maneuver:
     law_params: dict[str, dict[str, Any]] = field(default_factory=dict)
     description: str = ""
     source: Path | None = None
+    rate_limit: float = DEFAULT_RATE_LIMIT
+
+    def __post_init__(self) -> None:
+        if not _positive_number(self.rate_limit):
+            raise ParameterError(f"rate_limit must be a finite number > 0 rad/s, got {self.rate_limit!r}")
 
     def hdot(self, t: float) -> FloatArray:
         """Requested momentum rate at time ``t`` (s), N m, shape (3,)."""
@@ -101,8 +129,16 @@ class Maneuver:
         return sorted(p for p in pts if 0.0 < p < self.t_end)
 
     def params_for(self, law: str) -> dict[str, Any]:
-        """Keyword parameters the problem file gives for the law registered as ``law``."""
-        return dict(self.law_params.get(law, {}))
+        """Keyword parameters for the law registered as ``law``: its ``[laws.NAME]`` table.
+
+        A law whose factory takes a ``rate_limit`` parameter also gets ``rate_limit =``
+        :attr:`rate_limit` (rad/s) unless its table sets one, so the QP laws' box is the problem's
+        limit.
+        """
+        params = dict(self.law_params.get(law, {}))
+        if "rate_limit" not in params and law in laws.available() and "rate_limit" in laws.parameters(law):
+            params["rate_limit"] = self.rate_limit
+        return params
 
     @classmethod
     def constant(
@@ -113,12 +149,30 @@ class Maneuver:
         theta0: ArrayLike | None = None,
         dt: float = 0.01,
         name: str = "constant",
+        *,
+        rate_limit: float = DEFAULT_RATE_LIMIT,
     ) -> Maneuver:
-        """A constant request ``hdot`` (N m) from 0 to ``t_end`` (s)."""
+        """A constant request ``hdot`` (N m, shape (3,)) from 0 to ``t_end`` (s).
+
+        Args:
+            hdot: Requested momentum rate, N m, shape (3,).
+            t_end: Final time, s.
+            array: The CMG array; default :func:`~qpsteer.pyramid`.
+            theta0: Initial gimbal angles, rad, shape (n,); default zeros.
+            dt: Output / control interval, s.
+            name: The maneuver's name.
+            rate_limit: Gimbal rate limit, rad/s (see :attr:`rate_limit`).
+        """
         arr = array if array is not None else pyramid()
         th = np.zeros(arr.n) if theta0 is None else np.asarray(theta0, dtype=float)
         seg = Segment(0.0, float(t_end), np.asarray(hdot, dtype=float))
-        return cls(name, arr, th, float(t_end), float(dt), (seg,))
+        return cls(name, arr, th, float(t_end), float(dt), (seg,), rate_limit=rate_limit)
+
+
+def _positive_number(value: Any) -> bool:
+    return (
+        isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0
+    )
 
 
 class _Reader:
@@ -186,7 +240,9 @@ class _Reader:
         return _Reader(self.path, v, f"{self.prefix}{key}.")
 
 
-_TOP_KEYS = {"name", "description", "t_end", "dt", "theta0", "array", "segments", "laws", "note"}
+_TOP_KEYS = {
+    "name", "description", "note", "t_end", "dt", "theta0", "rate_limit", "array", "segments", "laws",
+}  # fmt: skip
 
 
 def _parse(path: str, data: dict[str, Any], default_name: str) -> Maneuver:
@@ -197,6 +253,7 @@ def _parse(path: str, data: dict[str, Any], default_name: str) -> Maneuver:
     dt = top.number("dt", 0.01, positive=True)
     if dt > t_end:
         raise top.fail("dt", f"a number <= t_end = {t_end}", dt)
+    rate_limit = top.number("rate_limit", DEFAULT_RATE_LIMIT, positive=True)
     arr_t = top.table("array")
     arr_t.only({"type", "beta_deg", "h0", "gimbal_axes", "rotor_axes"})
     kind = arr_t.string("type", "pyramid")
@@ -255,6 +312,7 @@ def _parse(path: str, data: dict[str, Any], default_name: str) -> Maneuver:
         law_params=law_params,
         description=top.string("description", ""),
         source=Path(path) if Path(path).exists() else None,
+        rate_limit=rate_limit,
     )
 
 

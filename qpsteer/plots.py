@@ -1,15 +1,16 @@
 r"""Paper-style figures of simulated runs (Bedrossian et al., Figs. 2-7).
 
 :func:`plot_trajectory` draws one run; :func:`plot_comparison` overlays several laws on one
-maneuver. Both build a :class:`matplotlib.figure.Figure` directly (no ``pyplot`` state), so they work
-headless and in notebooks alike (a Jupyter cell displays a returned Figure)::
+maneuver; :func:`plot_offline_comparison` overlays the offline IKP and the local laws
+(``qpsteer optimize``). Each builds a :class:`matplotlib.figure.Figure` directly (no ``pyplot``
+state), so they work headless and in notebooks alike (a Jupyter cell displays a returned Figure)::
 
     import qpsteer
     from qpsteer.plots import plot_trajectory
 
     man = qpsteer.load_maneuver("x_axis")
     traj = qpsteer.simulate(man.array, qpsteer.laws.get("null", **man.params_for("null")), man)
-    fig = plot_trajectory(traj)
+    fig = plot_trajectory(traj, rate_limit=man.rate_limit)
     fig.savefig("x_axis_null.png", dpi=100)
 
 Units: time s, gimbal rates rad/s, momentum N m s, torque N m. The singularity measure
@@ -20,6 +21,7 @@ is dimensionless for unit rotor momentum ``h0 = 1 N m s``).
 from __future__ import annotations
 
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -28,9 +30,16 @@ from matplotlib.figure import Figure
 
 from qpsteer._validate import FloatArray
 from qpsteer.errors import ParameterError
+from qpsteer.maneuvers import DEFAULT_RATE_LIMIT
 from qpsteer.simulate import Trajectory
 
-__all__ = ["plot_comparison", "plot_trajectory", "trajectory_title"]
+__all__ = [
+    "plot_comparison",
+    "plot_offline_comparison",
+    "plot_trajectory",
+    "trajectory_title",
+    "write_figure",
+]
 
 _COMPONENT_COLORS = ("tab:blue", "tab:orange", "tab:green")
 _LIMIT_COLOR = "tab:red"
@@ -137,7 +146,7 @@ def _plot_direction(ax: Axes, t: FloatArray, values: FloatArray, color: str) -> 
 
 def plot_trajectory(
     traj: Trajectory,
-    rate_limit: float = 2.0,
+    rate_limit: float = DEFAULT_RATE_LIMIT,
     title: str | None = None,
     fig: Figure | None = None,
 ) -> Figure:
@@ -161,7 +170,8 @@ def plot_trajectory(
 
     Args:
         traj: A simulated run.
-        rate_limit: Hardware gimbal rate limit, rad/s (drawn as a dashed line).
+        rate_limit: Hardware gimbal rate limit, rad/s, drawn as a dashed line (pass the run's
+            ``Maneuver.rate_limit``; default 2 rad/s).
         title: Figure title; default ``"<law> — <maneuver>: <status>"`` (:func:`trajectory_title`).
         fig: Draw into this Figure (it is cleared); default a new 11 x 11.5 in Figure.
 
@@ -285,7 +295,7 @@ def plot_trajectory(
 
 def plot_comparison(
     trajs: Sequence[Trajectory],
-    rate_limit: float = 2.0,
+    rate_limit: float = DEFAULT_RATE_LIMIT,
     title: str | None = None,
 ) -> Figure:
     r"""Several laws on one maneuver, overlaid: a per-maneuver overview.
@@ -300,7 +310,7 @@ def plot_comparison(
 
     Args:
         trajs: The runs (normally one maneuver under several laws).
-        rate_limit: Hardware gimbal rate limit, rad/s.
+        rate_limit: Hardware gimbal rate limit, rad/s (the maneuver's ``rate_limit``; default 2 rad/s).
         title: Figure title; default ``"<maneuver> — law comparison"``.
 
     Returns:
@@ -367,3 +377,89 @@ def plot_comparison(
     default = f"{', '.join(maneuvers) or 'custom request'} — law comparison"
     fig.suptitle(title if title is not None else default, fontsize=13, fontweight="bold")
     return fig
+
+
+#: Rates above this multiple of the limit are clipped in :func:`plot_offline_comparison`.
+_OFFLINE_RATE_CLIP = 5.0
+
+
+def plot_offline_comparison(
+    trajs: Sequence[Trajectory],
+    title: str,
+    rate_limit: float = DEFAULT_RATE_LIMIT,
+) -> Figure:
+    r"""The offline IKP against the local laws on one maneuver (``optimize_<name>.png``).
+
+    Panels: singularity measure m vs t; largest absolute gimbal rate vs t, rad/s, clipped at five
+    times the limit (the pointwise IKP's branch jumps reach hundreds of rad/s), with the rate limit
+    dashed; one panel per gimbal angle, rad (up to four). The global IKP (law ``"ikp"``) is drawn
+    thick and black, every other run thin in its own colour; the legend gives each run's status.
+
+    Args:
+        trajs: The runs, IKP first (an empty sequence gives empty panels).
+        title: The maneuver name, for the title ``"Maneuver <title>: global IKP (black) vs local laws"``.
+        rate_limit: Gimbal rate limit, rad/s.
+
+    Returns:
+        The Figure.
+
+    Raises:
+        ParameterError: An element of ``trajs`` is not a Trajectory, or ``rate_limit`` is not a
+            positive number.
+    """
+    runs = list(trajs)
+    for tr in runs:
+        _check(tr, rate_limit)
+    fig = Figure(figsize=(13, 8), layout="constrained")
+    axes = fig.subplots(2, 3)
+    ax_m, ax_r = axes[0, 0], axes[0, 1]
+    ang_axes = [axes[0, 2], axes[1, 0], axes[1, 1], axes[1, 2]]
+    n = runs[0].theta.shape[1] if runs else 0
+    clip = _OFFLINE_RATE_CLIP * rate_limit
+    for tr in runs:
+        style = {"lw": 2.2, "color": "k"} if tr.law == "ikp" else {"lw": 1.1}
+        (line,) = ax_m.plot(tr.t, tr.m, label=f"{_law_label(tr)} ({tr.status})", **style)
+        ax_r.plot(tr.t, np.clip(tr.max_rate, 0, clip), color=line.get_color(), lw=style["lw"])
+        for j in range(min(n, len(ang_axes))):
+            ang_axes[j].plot(tr.t, tr.theta[:, j], color=line.get_color(), lw=style["lw"])
+    _limit_line(ax_r, rate_limit)
+    ax_m.set(xlabel="time t (s)", ylabel="singularity measure m (-)", title="Singularity measure m")
+    ax_r.set(
+        xlabel="time t (s)",
+        ylabel="max |θ̇| (rad/s)",
+        title=f"Largest gimbal rate (clipped at {clip:g} rad/s)",
+    )
+    for j, ax in enumerate(ang_axes[:n]):
+        ax.set(xlabel="time t (s)", ylabel=f"θ_{j + 1} (rad)", title=f"Gimbal {j + 1} angle")
+    for ax in ang_axes[n:]:
+        ax.set_visible(False)
+    for ax in axes.flat:
+        ax.grid(True, alpha=0.3)
+    ax_m.legend(fontsize=7)
+    ax_r.legend(fontsize=7)
+    fig.suptitle(f"Maneuver {title}: global IKP (black) vs local laws", fontsize=13, fontweight="bold")
+    return fig
+
+
+def write_figure(
+    trajs: Sequence[Trajectory],
+    path: str | Path,
+    title: str,
+    rate_limit: float = DEFAULT_RATE_LIMIT,
+    dpi: int = 110,
+) -> Path:
+    """Save :func:`plot_offline_comparison` of ``trajs`` to ``path`` (format from its suffix).
+
+    Args:
+        trajs: The runs, IKP first.
+        path: The image file.
+        title: The maneuver name.
+        rate_limit: Gimbal rate limit, rad/s.
+        dpi: Resolution of raster formats.
+
+    Returns:
+        ``path`` as a :class:`~pathlib.Path`.
+    """
+    p = Path(path)
+    plot_offline_comparison(trajs, title, rate_limit).savefig(p, dpi=dpi)
+    return p

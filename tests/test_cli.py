@@ -13,6 +13,7 @@ import pytest
 
 import qpsteer
 from qpsteer import cli
+from qpsteer.errors import SolverUnavailableError
 from qpsteer.laws.pseudoinverse import PseudoInverse
 
 X_AXIS_SINGULAR_T = 2 * math.cos(math.radians(54.73))  # h_x at the elliptic singularity, 1.155 s
@@ -54,15 +55,15 @@ class _Slow(PseudoInverse):
         return super()._step(array, theta, hdot)
 
 
-def _missing_module(**params):
-    raise ImportError("No module named 'qpsteer.not_yet'")
+def _solver_missing(**params):
+    raise SolverUnavailableError("QP solver 'gurobi' is not installed; installed: osqp")
 
 
 @pytest.fixture
 def extra_laws(monkeypatch):
     monkeypatch.setitem(qpsteer.laws._REGISTRY, "broken", lambda: _Broken())
     monkeypatch.setitem(qpsteer.laws._REGISTRY, "buggy", lambda: _Buggy())
-    monkeypatch.setitem(qpsteer.laws._REGISTRY, "not-yet", _missing_module)
+    monkeypatch.setitem(qpsteer.laws._REGISTRY, "no-solver", _solver_missing)
     monkeypatch.setitem(qpsteer.laws._REGISTRY, "slow", lambda: _Slow())
 
 
@@ -99,6 +100,7 @@ def test_safe_name():
     assert cli.safe_name("a/b c") == "a_b_c"
 
 
+@pytest.mark.slow
 def test_run_writes_figure_trajectory_and_summary(tmp_path, capsys):
     out = tmp_path / "res"
     assert cli.main(["run", "x_axis", "--law", "sr", "--out", str(out), "--dpi", "40"]) == 0
@@ -115,12 +117,14 @@ def test_run_writes_figure_trajectory_and_summary(tmp_path, capsys):
     assert "| x_axis | sr | success |" in (out / "summary.md").read_text(encoding="utf-8")
 
 
+@pytest.mark.slow
 def test_run_singular_exits_3(tmp_path):
     assert cli.main(["run", "x_axis", "--law", "mp", "--out", str(tmp_path), "--dpi", "40"]) == 3
     (row,) = _rows(tmp_path / "summary.csv")
     assert row["status"] == "singular"
 
 
+@pytest.mark.slow
 def test_run_failed_exits_1(tmp_path, extra_laws, capsys):
     assert cli.main(["run", "x_axis", "--law", "broken", "--out", str(tmp_path), "--dpi", "40"]) == 1
     (row,) = _rows(tmp_path / "summary.csv")
@@ -141,9 +145,107 @@ def test_run_unknown_law_exits_2_with_valid_names(tmp_path, capsys):
 
 
 def test_run_unavailable_law_exits_2(tmp_path, extra_laws, capsys):
-    assert cli.main(["run", "x_axis", "--law", "not-yet", "--out", str(tmp_path)]) == 2
+    assert cli.main(["run", "x_axis", "--law", "no-solver", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
-    assert "qpsteer: error:" in err and "not available" in err
+    assert "qpsteer: error:" in err and "not available" in err and "gurobi" in err
+
+
+def test_law_with_a_bug_is_not_skipped(tmp_path, monkeypatch, capsys):
+    # Only SolverUnavailableError means "skip"; an AttributeError in a law factory is a bug.
+    def buggy_factory(**params):
+        raise AttributeError("'NoneType' object has no attribute 'rates'")
+
+    monkeypatch.setitem(qpsteer.laws._REGISTRY, "attr-bug", buggy_factory)
+    argv = ["reproduce", "--maneuvers", "x_axis", "--laws", "attr-bug,mp", "--no-ikp", "--out", str(tmp_path)]
+    with pytest.raises(AttributeError):
+        cli.main(argv)
+    assert "skipping" not in capsys.readouterr().err
+
+
+def test_public_names_and_one_law_list():
+    assert cli.DEFAULT_LAWS is qpsteer.laws.COMPARISON_LAWS
+    assert cli.RunTimeoutError is qpsteer.campaign.RunTimeoutError
+    assert issubclass(cli.RunTimeoutError, TimeoutError)
+    assert (cli.EXIT_OK, cli.EXIT_FAILED, cli.EXIT_USAGE, cli.EXIT_SINGULAR) == (0, 1, 2, 3)
+    assert callable(cli.build_parser) and callable(cli.main) and callable(cli.safe_name)
+
+
+def test_laws_check_reports_a_missing_solver(extra_laws, capsys):
+    assert cli.main(["laws", "--check"]) == 0
+    line = next(ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("no-solver"))
+    assert "[unavailable:" in line and "gurobi" in line
+
+
+def test_import_cli_does_not_import_casadi():
+    code = "import sys, qpsteer.cli; sys.exit(1 if 'casadi' in sys.modules else 0)"
+    assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
+
+
+RATE_LIMIT_15 = """\
+name = "x_axis_15"
+description = "x_axis with a 1.5 rad/s gimbal rate limit"
+t_end = 3.0
+dt = 0.01
+rate_limit = 1.5
+
+[array]
+type = "pyramid"
+
+[[segments]]
+t_start = 0.0
+t_end = 3.0
+hdot = [1.0, 0.0, 0.0]
+
+[laws."sr+null"]
+k0 = 0.1
+k_max = 0.2
+m_cr = 1.0
+lam_max = 3.0
+
+[laws."qp-sr+null"]
+k0 = 0.1
+k_max = 0.2
+m_cr = 1.0
+"""
+
+
+@pytest.mark.slow
+def test_problem_rate_limit_scores_draws_and_boxes_every_run(tmp_path, monkeypatch):
+    # The problem file's rate_limit (1.5 rad/s), not a hard-coded 2 rad/s, is the summary's
+    # threshold, the figures' limit line and the QP law's box.
+    from qpsteer import plots
+
+    problem = tmp_path / "x_axis_15.toml"
+    problem.write_text(RATE_LIMIT_15, encoding="utf-8")
+    drawn: dict[str, float] = {}
+    real_trajectory, real_comparison = plots.plot_trajectory, plots.plot_comparison
+
+    def spy_trajectory(traj, rate_limit=2.0, **kw):
+        drawn[traj.law] = rate_limit
+        return real_trajectory(traj, rate_limit=rate_limit, **kw)
+
+    def spy_comparison(trajs, rate_limit=2.0, **kw):
+        drawn["overview"] = rate_limit
+        return real_comparison(trajs, rate_limit=rate_limit, **kw)
+
+    monkeypatch.setattr(plots, "plot_trajectory", spy_trajectory)
+    monkeypatch.setattr(plots, "plot_comparison", spy_comparison)
+    out = tmp_path / "out"
+    argv = ["reproduce", "--maneuvers", str(problem), "--laws", "sr+null,qp-sr+null", "--no-ikp"]
+    assert cli.main([*argv, "--out", str(out), "--dpi", "30"]) == 0
+    assert drawn == {"sr+null": 1.5, "qp-sr+null": 1.5, "overview": 1.5}
+    rows = {r["law"]: r for r in _rows(out / "summary.csv")}
+    man = qpsteer.load_maneuver(problem)
+    sr_null = qpsteer.simulate(man.array, qpsteer.laws.get("sr+null", **man.params_for("sr+null")), man)
+    assert sr_null.time_above(1.5) > sr_null.time_above(2.0) + 0.5  # the two limits differ here
+    assert float(rows["sr+null"]["time_above_limit"]) == pytest.approx(sr_null.time_above(1.5))
+    assert float(rows["sr+null"]["rate_limit"]) == 1.5
+    # the QP law's box is +-1.5 rad/s: it never exceeds it (and sr+null does, up to 2.6 rad/s)
+    assert float(rows["qp-sr+null"]["max_rate"]) <= 1.5 + 1e-9
+    assert float(rows["qp-sr+null"]["max_rate"]) == pytest.approx(1.5, abs=1e-6)
+    assert float(rows["qp-sr+null"]["time_above_limit"]) == 0.0
+    md = (out / "summary.md").read_text(encoding="utf-8")
+    assert "rate limit 1.5 rad/s" in md and "time > 1.5 rad/s (s)" in md
 
 
 @pytest.mark.parametrize(
@@ -192,6 +294,7 @@ def test_bad_options_exit_2(tmp_path, capsys):
     assert "nowhere" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_reproduce_writes_figures_and_a_summary_that_matches(tmp_path, capsys):
     out = tmp_path / "results"
     argv = ["reproduce", "--maneuvers", "x_axis", "--laws", "mp,sr,sr+null", "--no-ikp"]
@@ -225,21 +328,23 @@ def test_reproduce_writes_figures_and_a_summary_that_matches(tmp_path, capsys):
     assert str(data["status"]) == "singular"
 
 
+@pytest.mark.slow
 def test_reproduce_failed_run_exits_1_and_keeps_going(tmp_path, extra_laws, capsys):
-    argv = ["reproduce", "--maneuvers", "x_axis", "--laws", "broken,buggy,not-yet,mp", "--no-ikp"]
+    argv = ["reproduce", "--maneuvers", "x_axis", "--laws", "broken,buggy,no-solver,mp", "--no-ikp"]
     assert cli.main([*argv, "--out", str(tmp_path), "--dpi", "30"]) == 1
     err = capsys.readouterr().err
-    assert "warning: skipping law 'not-yet'" in err
+    assert "warning: skipping law 'no-solver'" in err
     assert "Traceback" not in err
     rows = {r["law"]: r for r in _rows(tmp_path / "summary.csv")}
     assert rows["broken"]["status"] == "failed"
     assert rows["buggy"]["status"] == "error" and "bug in the test law" in rows["buggy"]["message"]
     assert rows["mp"]["status"] == "singular"
-    assert "not-yet" not in rows
-    assert "`not-yet` skipped" in (tmp_path / "summary.md").read_text(encoding="utf-8")
+    assert "no-solver" not in rows
+    assert "`no-solver` skipped" in (tmp_path / "summary.md").read_text(encoding="utf-8")
     assert (tmp_path / "x_axis_mp.png").exists()
 
 
+@pytest.mark.slow
 def test_timeout_stops_a_stuck_run(tmp_path, extra_laws, capsys):
     t0 = time.perf_counter()
     argv = ["reproduce", "--maneuvers", "x_axis", "--laws", "slow,mp", "--no-ikp", "--timeout", "0.5"]
@@ -253,11 +358,12 @@ def test_timeout_stops_a_stuck_run(tmp_path, extra_laws, capsys):
     assert cli.main(argv) == 1
 
 
+@pytest.mark.slow
 def test_reproduce_skipping_an_unavailable_law_still_succeeds(tmp_path, extra_laws, capsys):
-    argv = ["reproduce", "--maneuvers", "x_axis", "--laws", "not-yet,mp", "--no-ikp", "--format", "svg"]
+    argv = ["reproduce", "--maneuvers", "x_axis", "--laws", "no-solver,mp", "--no-ikp", "--format", "svg"]
     assert cli.main([*argv, "--out", str(tmp_path)]) == 0
     assert (tmp_path / "x_axis_mp.svg").exists() and (tmp_path / "x_axis_overview.svg").exists()
-    assert "skipping law 'not-yet'" in capsys.readouterr().err
+    assert "skipping law 'no-solver'" in capsys.readouterr().err
 
 
 def test_optimize_bad_problem_exits_2(tmp_path, capsys):
@@ -280,6 +386,7 @@ def test_python_dash_m_and_entry_point():
     assert "Traceback" not in proc.stderr
 
 
+@pytest.mark.slow
 def test_optimize_delegates_to_offline(tmp_path, capsys):
     assert cli.main(["optimize", "x_axis", "--out", str(tmp_path), "--samples", "31"]) == 0
     assert (tmp_path / "optimize_summary.md").exists()

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import qpsteer
-from qpsteer.errors import ProblemFileError, UnknownNameError
+from qpsteer.errors import ParameterError, ProblemFileError, UnknownNameError
 from qpsteer.maneuvers import PAPER_MANEUVERS, Maneuver, maneuver_path
 
 BASE = """
@@ -111,3 +111,45 @@ def test_constant_maneuver():
     man = Maneuver.constant([0, 0, 1.0], 2.0)
     np.testing.assert_array_equal(man.hdot(1.0), [0, 0, 1.0])
     assert man.array.n == 4 and man.breakpoints() == []
+
+
+def test_rate_limit_key(tmp_path):
+    p = tmp_path / "limit.toml"
+    p.write_text("rate_limit = 1.5\n" + BASE)
+    man = qpsteer.load_maneuver(p)
+    assert man.rate_limit == 1.5
+    # the QP laws' box comes from it; laws without a rate_limit parameter get nothing new
+    assert man.params_for("qp-sr") == {"rate_limit": 1.5}
+    assert man.params_for("qp-sr+null") == {"rate_limit": 1.5}
+    assert man.params_for("sr") == {} and man.params_for("sr+null") == {}
+    assert qpsteer.laws.get("qp-sr", **man.params_for("qp-sr")).params()["rate_limit"] == 1.5
+    # a [laws.NAME] table that sets its own limit wins
+    p.write_text("rate_limit = 1.5\n" + BASE + '\n[laws."qp-sr"]\nrate_limit = 1.8\n')
+    assert qpsteer.load_maneuver(p).params_for("qp-sr") == {"rate_limit": 1.8}
+
+
+def test_rate_limit_defaults_to_2_rad_s(tmp_path):
+    p = tmp_path / "plain.toml"
+    p.write_text(BASE)
+    assert qpsteer.load_maneuver(p).rate_limit == 2.0
+    for man in qpsteer.builtin_maneuvers().values():
+        assert man.rate_limit == 2.0
+        assert man.params_for("qp-sr")["rate_limit"] == 2.0
+        assert "rate_limit" not in man.law_params.get("qp-sr", {})  # one fact, one place
+
+
+@pytest.mark.parametrize("value", ["0.0", "-2.0", "inf", "nan", '"fast"', "true", "[2.0]"])
+def test_bad_rate_limit_names_file_and_key(tmp_path, value):
+    p = tmp_path / "bad.toml"
+    p.write_text(f"rate_limit = {value}\n" + BASE)
+    with pytest.raises(ProblemFileError) as info:
+        qpsteer.load_maneuver(p)
+    assert str(p) in str(info.value) and "'rate_limit'" in str(info.value)
+
+
+def test_constant_maneuver_rate_limit():
+    man = Maneuver.constant([1.0, 0, 0], 1.0, rate_limit=1.2)
+    assert man.rate_limit == 1.2 and man.params_for("qp-sr") == {"rate_limit": 1.2}
+    assert Maneuver.constant([1.0, 0, 0], 1.0).rate_limit == 2.0
+    with pytest.raises(ParameterError):
+        Maneuver.constant([1.0, 0, 0], 1.0, rate_limit=0.0)

@@ -12,7 +12,13 @@ import pytest
 
 import qpsteer
 from qpsteer import laws, load_maneuver, simulate
-from qpsteer.errors import InfeasibleProblemError, SolverError, UnknownKeywordError, UnknownNameError
+from qpsteer.errors import (
+    InfeasibleProblemError,
+    SolverError,
+    SolverUnavailableError,
+    UnknownKeywordError,
+    UnknownNameError,
+)
 from qpsteer.offline import (
     ExtendedJacobian,
     OfflineResult,
@@ -277,26 +283,89 @@ def test_example_script_runs(
     assert "optimize_summary.md" in capsys.readouterr().out
 
 
-def test_optimize_skips_unavailable_laws(
+def test_optimize_skips_a_law_whose_solver_is_missing(
     tmp_path: Path, x_axis: qpsteer.Maneuver, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     from qpsteer.offline import compare
 
-    real = compare._local_law
+    def missing(**params: object) -> object:
+        raise SolverUnavailableError("QP solver 'gurobi' is not installed; installed: osqp")
 
-    def fake(name: str, maneuver: qpsteer.Maneuver) -> object:
-        if name.startswith("qp-"):
-            raise ImportError("No module named 'qpsteer.qp'")
-        return real(name, maneuver)
-
-    monkeypatch.setattr(compare, "_local_law", fake)
+    monkeypatch.setitem(laws._REGISTRY, "qp-gurobi", missing)
     msgs: list[str] = []
     rows = compare.optimize_maneuver(
-        x_axis, tmp_path, laws=["sr", "qp-sr"], progress=msgs.append, n_samples=31,
+        x_axis, tmp_path, laws=["sr", "qp-gurobi"], progress=msgs.append, n_samples=31,
         extended_jacobian=False, pointwise=False, figure=False,
     )  # fmt: skip
     assert [r["method"] for r in rows] == ["ikp", "sr"]
-    assert "qp-sr" in (tmp_path / "optimize_summary.md").read_text() and msgs
+    md = (tmp_path / "optimize_summary.md").read_text()
+    assert "Law 'qp-gurobi' skipped" in md and "gurobi" in md and msgs
+
+
+def test_optimize_does_not_hide_a_bug_in_a_law(
+    tmp_path: Path, x_axis: qpsteer.Maneuver, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from qpsteer.offline import compare
+
+    def buggy(**params: object) -> object:
+        raise AttributeError("'NoneType' object has no attribute 'rates'")
+
+    monkeypatch.setitem(laws._REGISTRY, "buggy", buggy)
+    with pytest.raises(AttributeError):
+        compare.optimize_maneuver(
+            x_axis, tmp_path, laws=["buggy"], n_samples=31, extended_jacobian=False, pointwise=False,
+            figure=False,
+        )  # fmt: skip
+
+
+def test_offline_names_stay_importable() -> None:
+    from qpsteer import offline, plots, report
+    from qpsteer.offline import compare, ikp, result, warm_start
+
+    assert ikp.OfflineResult is offline.OfflineResult is result.OfflineResult
+    assert ikp.warm_start_guess is warm_start.warm_start_guess
+    assert ikp.DEFAULT_WARM_STARTS is warm_start.DEFAULT_WARM_STARTS == ("sr+null", "sr", "null")
+    for name in ("solve_ikp", "ikp_for_maneuver", "maneuver_path", "OBJECTIVES", "DEFAULT_IPOPT_OPTIONS"):
+        assert hasattr(ikp, name) and name in ikp.__all__
+    assert compare.DEFAULT_LAWS is laws.COMPARISON_LAWS
+    assert compare.write_figure is plots.write_figure
+    assert compare.TABLE_COLUMNS is report.OPTIMIZE_FIELDS
+    assert compare.compare_table is report.optimize_markdown
+
+
+def test_warm_starts_stop_at_the_first_success_and_at_a_precheck_failure() -> None:
+    from qpsteer.offline.warm_start import solve_in_turn
+
+    calls: list[str | None] = []
+    good = object()
+
+    def solve(start: str | None) -> OfflineResult:
+        calls.append(start)
+        if start == "a":
+            raise SolverError("failed from a", status="Infeasible_Problem_Detected")
+        return good  # type: ignore[return-value]
+
+    assert solve_in_turn(("a", "b", "c"), solve) == (good, "b") and calls == ["a", "b"]
+
+    def outside(start: str | None) -> OfflineResult:
+        calls.append(start)
+        raise InfeasibleProblemError("outside", status="Outside_Envelope")
+
+    calls.clear()
+    with pytest.raises(InfeasibleProblemError):
+        solve_in_turn(("a", "b"), outside)
+    assert calls == ["a"]
+    with pytest.raises(qpsteer.errors.ParameterError):
+        solve_in_turn((), solve)
+
+
+def test_ikp_for_maneuver_uses_the_maneuver_rate_limit(x_axis: qpsteer.Maneuver) -> None:
+    import dataclasses
+
+    fast = dataclasses.replace(x_axis, rate_limit=2.5)
+    res = ikp_for_maneuver(fast, n_samples=31)
+    assert res.rate_limit == 2.5
+    assert ikp_for_maneuver(fast, n_samples=31, rate_limit=2.2).rate_limit == 2.2
 
 
 def test_ikp_trajectory_works_with_the_core_plots(ikp61: OfflineResult, x_axis: qpsteer.Maneuver) -> None:

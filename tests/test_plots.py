@@ -160,3 +160,24 @@ def test_plot_comparison(sr_traj, mp_traj):
     assert len([ln for ln in m_ax.get_lines() if ln.get_label() and not ln.get_label().startswith("_")]) == 3
     _render(fig)
     assert plot_comparison([sr_traj], title="one").get_suptitle() == "one"
+
+
+def test_plot_offline_comparison(sr_traj, mp_traj, tmp_path):
+    from qpsteer.plots import plot_offline_comparison, write_figure
+
+    ikp_like = dataclasses.replace(sr_traj, law="ikp")
+    fig = plot_offline_comparison([ikp_like, mp_traj], "x_axis", rate_limit=1.5)
+    assert "x_axis" in fig._suptitle.get_text() and "IKP" in fig._suptitle.get_text()
+    rate_ax = _axis_by_ylabel(fig, "(rad/s)")
+    limit = _hlines_at(rate_ax, 1.5)
+    assert limit and limit[0].get_label() == "1.5 rad/s limit"
+    # mp's rates near the singularity are clipped at five times the limit
+    assert max(float(np.max(ln.get_ydata())) for ln in rate_ax.get_lines()) <= 7.5
+    labels = [ax.get_ylabel() for ax in fig.axes if ax.get_visible()]
+    assert "singularity measure m (-)" in labels and sum("(rad)" in lab for lab in labels) == 4
+    assert all(ax.get_xlabel() == "time t (s)" for ax in fig.axes if ax.get_visible())
+    _render(fig)
+    path = write_figure([ikp_like], tmp_path / "offline.png", "x_axis")
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with pytest.raises(ParameterError):
+        plot_offline_comparison([sr_traj], "x_axis", rate_limit=0.0)

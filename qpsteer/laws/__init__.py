@@ -49,6 +49,7 @@ __all__ = [
     "Step",
     "available",
     "get",
+    "parameters",
     "register",
     "sr_gain",
 ]
@@ -105,8 +106,24 @@ def available() -> list[str]:
     return list(_REGISTRY)
 
 
-def _factory_signature(factory: Callable[..., SteeringLaw]) -> inspect.Signature:
-    return inspect.signature(factory)
+def _factory(name: str) -> Callable[..., SteeringLaw]:
+    try:
+        return _REGISTRY[name]
+    except (KeyError, TypeError):
+        raise UnknownNameError(f"unknown steering law {name!r}; valid: {', '.join(_REGISTRY)}") from None
+
+
+def parameters(name: str) -> list[str]:
+    """The keyword parameters of the law registered as ``name``, in order (what :func:`get` takes).
+
+    A law whose factory also passes on solver settings (the QP laws) accepts more keywords than
+    these; the law itself validates them.
+
+    Raises:
+        UnknownNameError: ``name`` is not registered; the message lists the valid names.
+    """
+    named = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+    return [p.name for p in inspect.signature(_factory(name)).parameters.values() if p.kind in named]
 
 
 def get(name: str, **params: Any) -> SteeringLaw:
@@ -116,11 +133,8 @@ def get(name: str, **params: Any) -> SteeringLaw:
         UnknownNameError: ``name`` is not registered; the message lists the valid names.
         UnknownKeywordError: A parameter the law does not take; the message lists the valid ones.
     """
-    try:
-        factory = _REGISTRY[name]
-    except (KeyError, TypeError):
-        raise UnknownNameError(f"unknown steering law {name!r}; valid: {', '.join(_REGISTRY)}") from None
-    sig = _factory_signature(factory)
+    factory = _factory(name)
+    sig = inspect.signature(factory)
     accepts_any = any(p.kind is inspect.Parameter.VAR_KEYWORD for p in sig.parameters.values())
     if not accepts_any:
         bad = sorted(set(params) - set(sig.parameters))

@@ -14,11 +14,11 @@
 
 from __future__ import annotations
 
+from qpsteer.laws.extended_jacobian import ExtendedJacobian
 from qpsteer.offline.compare import optimize_maneuver
-from qpsteer.offline.extended_jacobian import ExtendedJacobian, project_to_constraint
 from qpsteer.offline.ikp import OfflineResult, ikp_for_maneuver, maneuver_path, solve_ikp
-from qpsteer.offline.pointwise import PointwiseResult, solve_pointwise_ikp
-from qpsteer.offline.symbolic import SymbolicKinematics, kinematics
+from qpsteer.offline.pointwise import PointwiseResult, project_to_constraint, solve_pointwise_ikp
+from qpsteer.symbolic import SymbolicKinematics, kinematics
 
 __all__ = [
     "ExtendedJacobian",

@@ -19,7 +19,9 @@ that keep the array away from singular states. Two objectives (``objective=``):
 
 IPOPT needs a good initial guess: started from zero gimbal angles it tends to follow the
 pseudoinverse's path into the elliptic singularity. The default initial guess is therefore the
-trajectory of a local law (``"sr+null"``) simulated on the same path.
+trajectory of a local law (``"sr+null"``) simulated on the same path
+(:mod:`qpsteer.offline.warm_start`); the solution is an :class:`OfflineResult`
+(:mod:`qpsteer.offline.result`).
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from typing import Any
 
 import casadi as ca
@@ -37,12 +39,22 @@ from numpy.typing import ArrayLike
 from qpsteer._validate import FloatArray, as_vector
 from qpsteer.array import CMGArray
 from qpsteer.errors import InfeasibleProblemError, ParameterError, ShapeError, SolverError, UnknownNameError
-from qpsteer.maneuvers import Maneuver
-from qpsteer.offline.symbolic import kinematics
+from qpsteer.maneuvers import DEFAULT_RATE_LIMIT, Maneuver
+from qpsteer.offline.result import OfflineResult
+from qpsteer.offline.warm_start import (
+    DEFAULT_WARM_STARTS,
+    resolve_initial_guess,
+    sample_times,
+    solve_in_turn,
+    warm_start_guess,
+)
 from qpsteer.simulate import Trajectory
+from qpsteer.symbolic import kinematics
 
 __all__ = [
     "DEFAULT_IPOPT_OPTIONS",
+    "DEFAULT_WARM_STARTS",
+    "INFEASIBLE_STATUSES",
     "OBJECTIVES",
     "OfflineResult",
     "ikp_for_maneuver",
@@ -72,141 +84,6 @@ INFEASIBLE_STATUSES = frozenset(
 )
 
 
-@dataclass(frozen=True)
-class OfflineResult:
-    """An offline (IKP) gimbal-angle trajectory and how the solve went.
-
-    Attributes:
-        t: Sample times, s, shape (N,).
-        theta: Gimbal angles, rad, shape (N, n).
-        theta_dot: Forward-difference gimbal rates ``(theta_{k+1} - theta_k) / dt``, rad/s, shape
-            (N, n), the last row repeated. With the gimbals moving linearly between samples these
-            are the rates actually flown, and the rate constraint bounds them exactly.
-        h: Momentum achieved ``f(theta_k)``, N m s, shape (N, 3).
-        h_ref: Momentum requested ``h_k``, N m s, shape (N, 3).
-        m: Singularity measure at each sample, shape (N,).
-        constraint_violation: ``max_k |f(theta_k) - h_k|_inf``, N m s.
-        status: IPOPT's return status (``"Solve_Succeeded"``), or a qpsteer status for a request
-            rejected before solving (``"Outside_Envelope"``).
-        success: IPOPT reported success.
-        iterations: IPOPT iterations.
-        solve_time: IPOPT wall time, s.
-        objective: Final objective value.
-        dt: Sample interval, s.
-        rate_limit: The gimbal rate limit imposed, rad/s.
-        build_time: Time to build the problem and the initial guess (including simulating a local
-            law for the warm start), s.
-        method: ``"ikp"`` (global) or ``"pointwise"``.
-        maneuver: The maneuver name, if built from one.
-        info: Other details (objective name, weights, initial guess used).
-    """
-
-    t: FloatArray
-    theta: FloatArray
-    theta_dot: FloatArray
-    h: FloatArray
-    h_ref: FloatArray
-    m: FloatArray
-    constraint_violation: float
-    status: str
-    success: bool
-    iterations: int
-    solve_time: float
-    objective: float
-    dt: float
-    rate_limit: float
-    build_time: float = 0.0
-    method: str = "ikp"
-    maneuver: str = ""
-    info: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def min_m(self) -> float:
-        """Smallest singularity measure along the path."""
-        return float(np.min(self.m))
-
-    @property
-    def max_rate(self) -> float:
-        """Largest gimbal rate magnitude, rad/s."""
-        return float(np.max(np.abs(self.theta_dot)))
-
-    @property
-    def total_time(self) -> float:
-        """Build (including warm start) plus solve time, s."""
-        return self.build_time + self.solve_time
-
-    def torque_error(self) -> FloatArray:
-        r"""Torque error per sample interval, N m, shape (N, 3), the last row repeated.
-
-        ``(h_ref[k+1] - h_ref[k]) / dt - (h[k+1] - h[k]) / dt``: the requested minus the delivered
-        mean torque over each interval. It is of the order of ``constraint_violation / dt``: the
-        momentum is exact at the samples, which is what attitude control integrates.
-        """
-        if self.t.size < 2:
-            return np.zeros((self.t.size, 3))
-        err = (np.diff(self.h_ref, axis=0) - np.diff(self.h, axis=0)) / self.dt
-        return np.vstack([err, err[-1:]])
-
-    def to_trajectory(self, array: CMGArray, hdot: ArrayLike | None = None, name: str = "ikp") -> Trajectory:
-        """This result as a core :class:`~qpsteer.Trajectory` (for the plots and summary tables).
-
-        Args:
-            array: The CMG array it was solved for.
-            hdot: Requested torque per sample, N m, shape (N, 3); default the forward differences of
-                ``h_ref``. The trajectory's ``torque_error`` is ``hdot`` minus the delivered mean
-                torque ``(h[k+1] - h[k]) / dt`` (see :meth:`torque_error`).
-            name: The ``law`` label.
-
-        The rates are split as a local law's would be: ``theta_dot_particular = J^+ J theta_dot``
-        (row space of J) and ``theta_dot_null`` the rest.
-        """
-        from qpsteer.singularity import measure_gradient, null_projection, torque_projection
-
-        N = self.t.size
-        if hdot is None:
-            ref = np.diff(self.h_ref, axis=0) / self.dt if N > 1 else np.zeros((0, 3))
-            hd = np.vstack([ref, ref[-1:] if N > 1 else np.zeros((1, 3))])
-        else:
-            hd = np.asarray(hdot, dtype=float)
-            if hd.shape != (N, 3):
-                raise ShapeError(f"hdot must have shape ({N}, 3) N m, got {hd.shape}")
-        delivered = np.diff(self.h, axis=0) / self.dt if N > 1 else np.zeros((0, 3))
-        delivered = np.vstack([delivered, delivered[-1:] if N > 1 else np.zeros((1, 3))])
-        J = array.jacobian(self.theta)
-        particular = np.array([np.linalg.pinv(j) @ (j @ r) for j, r in zip(J, self.theta_dot, strict=True)])
-        null = self.theta_dot - particular
-        grads = np.array([measure_gradient(array, th) for th in self.theta])
-        ok = self.success
-        return Trajectory(
-            t=self.t.copy(),
-            theta=self.theta.copy(),
-            theta_dot=self.theta_dot.copy(),
-            theta_dot_particular=particular,
-            theta_dot_null=null,
-            h=self.h.copy(),
-            hdot=hd,
-            m=self.m.copy(),
-            k=np.zeros(N),
-            lam=np.zeros(N),
-            torque_error=hd - delivered,
-            null_projection=np.array([null_projection(g, j) for g, j in zip(grads, J, strict=True)]),
-            torque_projection=np.array(
-                [torque_projection(g, p) for g, p in zip(grads, particular, strict=True)]
-            ),
-            singular=self.m < 1e-9,
-            fallback=np.zeros(N, dtype=bool),
-            status="success" if ok else "failed",
-            message=f"{name}: IPOPT {self.status} after {self.iterations} iterations, "
-            f"constraint violation {self.constraint_violation:.2e} N m s",
-            law=name,
-            maneuver=self.maneuver,
-            method="offline",
-            t_end=float(self.t[-1]),
-            wall_time=self.total_time,
-            meta={"offline": self.method, "ipopt_status": self.status, "solve_time": self.solve_time},
-        )
-
-
 def _check_path(array: CMGArray, h_path: ArrayLike, dt: float) -> tuple[FloatArray, float]:
     h = np.asarray(h_path, dtype=float)
     if h.ndim != 2 or h.shape[1] != 3 or h.shape[0] < 2:
@@ -231,51 +108,12 @@ def _envelope_check(array: CMGArray, h: FloatArray, dt: float) -> None:
             )
 
 
-def _times(N: int, dt: float) -> FloatArray:
-    """Sample times ``k dt``, k = 0 ... N - 1, s."""
-    return np.asarray(np.arange(N) * dt, dtype=np.float64)
-
-
-def _resample(t_src: FloatArray, theta_src: FloatArray, t: FloatArray) -> FloatArray:
-    """Linear interpolation per gimbal (held constant beyond the source's end)."""
-    return np.column_stack([np.interp(t, t_src, theta_src[:, j]) for j in range(theta_src.shape[1])])
-
-
-def warm_start_guess(
-    array: CMGArray,
-    h_path: FloatArray,
-    dt: float,
-    law: str,
-    theta0: FloatArray | None = None,
-    params: Mapping[str, Any] | None = None,
-) -> tuple[FloatArray, Trajectory]:
-    """Gimbal angles (N, n) from simulating local law ``law`` on the torque of ``h_path``.
-
-    The torque is the piecewise-constant ``(h[k+1] - h[k]) / dt``; the run uses the continuous
-    method with output every ``dt``. A run that ends early (``"mp"`` at a singular state) is held
-    at its last angles for the remaining samples.
-    """
-    from qpsteer import laws
-    from qpsteer.simulate import simulate
-
-    N = h_path.shape[0]
-    hdot = np.diff(h_path, axis=0) / dt
-    t_end = (N - 1) * dt
-
-    def request(t: float) -> FloatArray:
-        return hdot[min(math.floor(t / dt + 1e-9), N - 2)]
-
-    th0 = np.zeros(array.n) if theta0 is None else theta0
-    traj = simulate(array, laws.get(law, **dict(params or {})), request, t_end=t_end, dt=dt, theta0=th0)
-    return _resample(traj.t, traj.theta, _times(N, dt)), traj
-
-
 def solve_ikp(
     array: CMGArray,
     h_path: ArrayLike,
     dt: float,
     theta0: ArrayLike | None = None,
-    rate_limit: float = 2.0,
+    rate_limit: float = DEFAULT_RATE_LIMIT,
     objective: str = "maxmin",
     initial_guess: ArrayLike | Trajectory | str | None = "sr+null",
     solver_options: Mapping[str, Any] | None = None,
@@ -343,12 +181,12 @@ def solve_ikp(
                 "path's first momentum sample",
                 status="Inconsistent_Theta0",
             )
-    guess, guess_label = _initial_guess(array, h, dt, th0, initial_guess, warm_start_params)
+    guess, guess_label = resolve_initial_guess(array, h, dt, th0, initial_guess, warm_start_params)
 
     opts = dict(DEFAULT_IPOPT_OPTIONS)
     for key, value in (solver_options or {}).items():
         opts[key.removeprefix("ipopt.")] = value
-    t = _times(N, dt)
+    t = sample_times(N, dt)
 
     opti = ca.Opti()
     free0 = th0 is None
@@ -456,33 +294,6 @@ def _result(
     )
 
 
-def _initial_guess(
-    array: CMGArray,
-    h: FloatArray,
-    dt: float,
-    th0: FloatArray | None,
-    guess: ArrayLike | Trajectory | str | None,
-    params: Mapping[str, Any] | None,
-) -> tuple[FloatArray, str]:
-    N, n = h.shape[0], array.n
-    if guess is None or (isinstance(guess, str) and guess == "zeros"):
-        base = np.zeros((N, n)) if th0 is None else np.tile(th0, (N, 1))
-        return base, "zeros" if th0 is None or not np.any(th0) else "theta0 held"
-    if isinstance(guess, str):
-        theta, _ = warm_start_guess(array, h, dt, guess, th0, params)
-        return theta, f"law {guess}"
-    if isinstance(guess, Trajectory):
-        return _resample(guess.t, guess.theta, _times(N, dt)), f"trajectory {guess.law}"
-    arr = np.asarray(guess, dtype=float)
-    if arr.shape == (n,):
-        return np.tile(arr, (N, 1)), "constant angles"
-    if arr.shape != (N, n) or not np.all(np.isfinite(arr)):
-        raise ShapeError(
-            f"initial_guess angles must be finite with shape ({N}, {n}) or ({n},), got {arr.shape}"
-        )
-    return arr, "given angles"
-
-
 def maneuver_path(maneuver: Maneuver, n_samples: int | None = None) -> tuple[FloatArray, FloatArray, float]:
     """Sample times (N,), momentum path (N, 3) and dt of a maneuver.
 
@@ -496,19 +307,12 @@ def maneuver_path(maneuver: Maneuver, n_samples: int | None = None) -> tuple[Flo
             raise ParameterError(f"n_samples must be an integer >= 2, got {n_samples!r}")
         steps = n_samples - 1
     dt = maneuver.t_end / steps
-    t = _times(steps + 1, dt)
+    t = sample_times(steps + 1, dt)
     h = np.tile(maneuver.array.momentum(maneuver.theta0), (t.size, 1))
     for seg in maneuver.segments:
         overlap = np.clip(t, seg.t_start, seg.t_end) - seg.t_start
         h += overlap[:, None] * np.asarray(seg.hdot)[None, :]
     return t, h, dt
-
-
-#: Statuses of the checks made before solving: no initial guess can help with these.
-_PRECHECK_STATUSES = ("Outside_Envelope", "Inconsistent_Theta0")
-
-#: The local laws whose trajectories :func:`ikp_for_maneuver` tries as initial guesses, in order.
-DEFAULT_WARM_STARTS = ("sr+null", "sr", "null")
 
 
 def ikp_for_maneuver(
@@ -520,48 +324,37 @@ def ikp_for_maneuver(
     """Solve the global IKP for a maneuver's momentum path (see :func:`solve_ikp`).
 
     Args:
-        maneuver: The maneuver; its array, ``theta0`` (fixed) and ``dt`` grid are used.
+        maneuver: The maneuver; its array, ``theta0`` (fixed), ``dt`` grid and ``rate_limit``
+            (unless ``rate_limit=`` is given) are used.
         warm_start: A registered local law simulated on the same path for the initial guess (its
             parameters from the problem file), a sequence of them tried in turn until IPOPT
-            succeeds (default ``("sr+null", "sr", "null")``: from ``sr+null`` IPOPT reports local
-            infeasibility on xy_axis and corner, from ``sr`` it solves), or None / ``"zeros"`` for
-            zero angles. ``result.info["warm_start"]`` names the one that worked.
+            succeeds (default :data:`~qpsteer.offline.warm_start.DEFAULT_WARM_STARTS`, ``("sr+null",
+            "sr", "null")``), or None / ``"zeros"`` for zero angles. ``result.info["warm_start"]``
+            names the one that worked.
         n_samples: Number of samples (default ``t_end / dt + 1``, 301 for x_axis).
         **kw: Further :func:`solve_ikp` keywords (``rate_limit``, ``objective``, ...).
 
+    Returns:
+        The first successful result, with ``maneuver`` set.
+
     Raises:
+        InfeasibleProblemError: The path leaves the envelope (not retried with other warm starts).
         SolverError: Every warm start failed; the error of the last one (``status``, ``result``).
     """
     _, h, dt = maneuver_path(maneuver, n_samples)
     kw.setdefault("theta0", maneuver.theta0)
-    starts: list[str | None] = (
-        [warm_start] if warm_start is None or isinstance(warm_start, str) else list(warm_start)
-    )
-    if not starts:
-        raise ParameterError("warm_start must name at least one law")
-    last: SolverError | None = None
-    for start in starts:
+    kw.setdefault("rate_limit", maneuver.rate_limit)
+
+    def solve(start: str | None) -> OfflineResult:
         opts = dict(kw)
         if start is not None and start != "zeros":
             opts.setdefault("warm_start_params", maneuver.params_for(start))
-        try:
-            res = solve_ikp(maneuver.array, h, dt, initial_guess=start, **opts)
-        except InfeasibleProblemError as exc:
-            if exc.status in _PRECHECK_STATUSES:
-                raise  # the path itself is infeasible: no initial guess helps
-            last = exc
-        except SolverError as exc:
-            last = exc
-        else:
-            return replace(res, maneuver=maneuver.name, info={**res.info, "warm_start": start})
-    if last is None:  # pragma: no cover - the loop runs at least once
-        raise SolverError("no IKP solve was attempted")
-    if isinstance(last.result, OfflineResult):
-        last.result = _with_maneuver(last.result, maneuver.name)
-    raise last
+        return solve_ikp(maneuver.array, h, dt, initial_guess=start, **opts)
 
-
-def _with_maneuver(res: OfflineResult, name: str) -> OfflineResult:
-    from dataclasses import replace
-
-    return replace(res, maneuver=name)
+    try:
+        res, start = solve_in_turn(warm_start, solve)
+    except SolverError as exc:
+        if isinstance(exc.result, OfflineResult):
+            exc.result = replace(exc.result, maneuver=maneuver.name)
+        raise
+    return replace(res, maneuver=maneuver.name, info={**res.info, "warm_start": start})

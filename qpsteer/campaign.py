@@ -1,0 +1,492 @@
+"""Campaigns: a grid of maneuvers x laws run one by one, each into a :class:`RunResult`.
+
+What ``qpsteer reproduce`` and ``qpsteer run`` do, as functions a notebook can call::
+
+    import qpsteer
+    from qpsteer import campaign
+
+    plan = campaign.plan_runs([qpsteer.load_maneuver("x_axis")], ["sr", "sr+null"], ikp=False)
+    result = campaign.run_campaign(plan, "results", timeout=60.0)
+    [(r.law, r.status, r.figure) for r in result.runs]
+
+:func:`plan_runs` builds the laws (skipping one whose solver is not installed); :func:`execute`
+runs one under a time limit and turns any outcome into a :class:`RunResult`; :func:`save_run`
+draws it; :func:`run_campaign` does that for a whole plan and writes ``summary.csv`` and
+``summary.md`` (:mod:`qpsteer.report`). Every run is scored and drawn against its maneuver's
+:attr:`~qpsteer.Maneuver.rate_limit`. The offline IKP takes part as the pseudo-law :data:`IKP`
+(CasADi is imported only when it runs).
+"""
+
+from __future__ import annotations
+
+import re
+import signal
+import threading
+import time
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+from qpsteer import laws
+from qpsteer.errors import ParameterError, QpsteerError, SolverError, SolverUnavailableError, UnknownNameError
+from qpsteer.maneuvers import Maneuver
+from qpsteer.report import summary_row, write_summary
+from qpsteer.simulate import METHODS, Trajectory, simulate
+
+__all__ = [
+    "DEFAULT_TIMEOUT", "IKP", "IKP_MANEUVER", "CampaignResult", "Plan", "PlannedRun", "Progress",
+    "RunResult", "RunTimeoutError", "check_law_names", "execute", "make_law", "output_dir", "plan_runs",
+    "run_campaign", "run_ikp", "run_single", "safe_name", "save_run", "time_limit",
+]  # fmt: skip
+
+#: The pseudo-law name of the offline inverse-kinematics (IKP) solution.
+IKP = "ikp"
+#: The maneuver :func:`plan_runs` adds the IKP to.
+IKP_MANEUVER = "x_axis"
+#: Default time limit per run, s (a simulation takes well under a second, the IKP a few).
+DEFAULT_TIMEOUT = 120.0
+_IKP_NOTE = "running the offline IKP (CasADi/IPOPT), this takes a while"
+_IKP_NOTE_SINGLE = "running the offline IKP (CasADi/IPOPT)"
+
+
+class RunTimeoutError(QpsteerError, TimeoutError):
+    """A run took longer than its time limit (reported as an error row, ``qpsteer`` exit status 1)."""
+
+
+def safe_name(name: str) -> str:
+    """A law or maneuver name as a file-name part: ``'+'`` becomes ``'_plus_'``, odd characters ``'_'``.
+
+    >>> safe_name("qp-sr+null")
+    'qp-sr_plus_null'
+    """
+    return re.sub(r"[^A-Za-z0-9._-]", "_", name.replace("+", "_plus_"))
+
+
+@contextmanager
+def time_limit(seconds: float) -> Iterator[None]:
+    """Raise :class:`RunTimeoutError` inside the block once ``seconds`` (s) have passed.
+
+    Uses ``SIGALRM``, so it limits only on Unix and in the main thread; elsewhere, or with
+    ``seconds <= 0``, the block runs without a limit.
+    """
+    usable = (
+        seconds > 0 and hasattr(signal, "SIGALRM") and threading.current_thread() is threading.main_thread()
+    )
+    if not usable:
+        yield
+        return
+
+    def expire(signum: int, frame: Any) -> None:
+        raise RunTimeoutError(f"stopped after the time limit of {seconds:g} s (--timeout)")
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+class Progress:
+    """One line per run on ``stream``; on a terminal, the line also counts up the run's percentage.
+
+    Args:
+        total: Number of runs (for the ``[ i/total]`` counter).
+        stream: Where the lines go (``sys.stderr`` for the command line), or None for none.
+    """
+
+    def __init__(self, total: int, stream: TextIO | None) -> None:
+        self.total = total
+        self.stream = stream
+        self.index = 0
+        self.width = len(str(max(total, 1)))
+        self.tty = bool(stream is not None and getattr(stream, "isatty", lambda: False)())
+        self.prefix = ""
+        self._last = -1
+
+    def _write(self, text: str) -> None:
+        if self.stream is not None:
+            self.stream.write(text)
+            self.stream.flush()
+
+    def start(self, maneuver: str, law: str, note: str = "") -> None:
+        """Begin the next run's line: ``[ i/n] maneuver / law ...`` and an optional note."""
+        self.index += 1
+        self.prefix = f"[{self.index:>{self.width}}/{self.total}] {maneuver} / {law} ..."
+        self._last = -1
+        if note:
+            self._write(f"{self.prefix} {note}\n")
+        elif self.tty:
+            self._write(self.prefix)
+
+    def update(self, t: float, t_end: float) -> None:
+        """The simulator's progress callback: the run has reached ``t`` of ``t_end`` s."""
+        if not self.tty or t_end <= 0:
+            return
+        pct = int(100 * min(max(t / t_end, 0.0), 1.0))
+        if pct != self._last:
+            self._last = pct
+            self._write(f"\r{self.prefix} {pct:3d}%")
+
+    def done(self, outcome: str, seconds: float) -> None:
+        """End the run's line with its outcome and wall time, s."""
+        clear = "\r\033[K" if self.tty else ""
+        self._write(f"{clear}{self.prefix} {outcome} ({seconds:.2f} s)\n")
+
+
+@dataclass(frozen=True)
+class PlannedRun:
+    """One run to make: a maneuver under a constructed law, or the offline IKP (``law`` None)."""
+
+    maneuver: Maneuver
+    law_name: str
+    law: laws.SteeringLaw | None
+
+
+@dataclass
+class Plan:
+    """The runs of a campaign, in order, and the laws left out.
+
+    Attributes:
+        runs: The runs to make.
+        skipped: Law name -> why it cannot be constructed (its solver is not installed).
+    """
+
+    runs: list[PlannedRun]
+    skipped: dict[str, str] = field(default_factory=dict)
+
+
+@dataclass
+class RunResult:
+    """How one run went: its trajectory, or the error that prevented one.
+
+    Attributes:
+        maneuver: The maneuver name.
+        law: The law name (:data:`IKP` for the offline solution).
+        method: The integration method asked for.
+        rate_limit: The maneuver's gimbal rate limit, rad/s, the run is scored and drawn against.
+        trajectory: The run, or None when it raised or timed out.
+        error: What prevented a trajectory, or what failed after it (drawing the figure).
+        figure: The figure's file name, relative to the output directory ("" if none).
+        wall_time: Wall time of the run (simulation or IKP solve), s.
+    """
+
+    maneuver: str
+    law: str
+    method: str
+    rate_limit: float
+    trajectory: Trajectory | None = None
+    error: str = ""
+    figure: str = ""
+    wall_time: float = 0.0
+
+    @property
+    def status(self) -> str:
+        """The trajectory's status (``success``, ``singular``, ``failed``), or ``error``."""
+        return self.trajectory.status if self.trajectory is not None else "error"
+
+    @property
+    def failed(self) -> bool:
+        """It raised, failed or lost its figure (``singular`` is a result, as ``mp`` on x_axis)."""
+        return bool(self.error) or self.status not in ("success", "singular")
+
+    @property
+    def outcome(self) -> str:
+        """The run's progress-line ending: ``success``, ``singular at t = ... s``, ``error: ...``."""
+        if self.trajectory is None:
+            return f"error: {self.error}"
+        if self.trajectory.status == "success":
+            return "success"
+        return f"{self.trajectory.status} at t = {self.trajectory.t[-1]:.4g} s"
+
+    @property
+    def stem(self) -> str:
+        """The run's output file stem, ``<maneuver>_<law>`` through :func:`safe_name`."""
+        return f"{safe_name(self.maneuver)}_{safe_name(self.law)}"
+
+    def row(self) -> dict[str, Any]:
+        """The run's ``summary.csv`` row (:func:`qpsteer.report.summary_row`)."""
+        return summary_row(
+            self.maneuver, self.law, self.method, self.trajectory, self.rate_limit,
+            figure=self.figure, error=self.error,
+        )  # fmt: skip
+
+
+@dataclass
+class CampaignResult:
+    """The outcome of :func:`run_campaign`.
+
+    Attributes:
+        runs: One result per planned run, in order.
+        notes: The notes written to ``summary.md`` (skipped laws).
+        overviews: The overview figure file names, one per maneuver with a trajectory.
+        elapsed: Wall time of the whole campaign, s.
+        out: The output directory.
+    """
+
+    runs: list[RunResult]
+    notes: list[str]
+    overviews: list[str]
+    elapsed: float
+    out: Path
+
+    @property
+    def failed(self) -> list[RunResult]:
+        """The runs that count as failed (:attr:`RunResult.failed`)."""
+        return [r for r in self.runs if r.failed]
+
+
+def _check_method(method: str) -> None:
+    if method not in METHODS:
+        raise UnknownNameError(f"unknown method {method!r}; valid: {', '.join(METHODS)}")
+
+
+def check_law_names(names: Sequence[str]) -> None:
+    """Raise :class:`~qpsteer.errors.UnknownNameError` for a name not registered and not :data:`IKP`."""
+    valid = [*laws.available(), IKP]
+    bad = [n for n in names if n not in valid]
+    if bad:
+        raise UnknownNameError(f"unknown steering law {bad[0]!r}; valid: {', '.join(valid)}")
+
+
+def output_dir(path: str | Path) -> Path:
+    """``path`` as a directory, created with its parents if needed.
+
+    Raises:
+        ParameterError: It cannot be created; the message says why.
+    """
+    out = Path(path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ParameterError(f"cannot create output directory {out}: {exc.strerror or exc}") from exc
+    return out
+
+
+def make_law(maneuver: Maneuver, name: str) -> laws.SteeringLaw:
+    """The law registered as ``name`` with the maneuver's parameters (:meth:`~qpsteer.Maneuver.params_for`).
+
+    Raises:
+        UnknownNameError: ``name`` is not registered.
+        SolverUnavailableError: The law's QP solver is not installed.
+        QpsteerError: A problem-file parameter is out of range or unknown.
+    """
+    return laws.get(name, **maneuver.params_for(name))
+
+
+def plan_runs(maneuvers: Sequence[Maneuver], law_names: Sequence[str], ikp: bool = True) -> Plan:
+    """Every maneuver under every law, with each law built from its problem file's parameters.
+
+    Args:
+        maneuvers: The maneuvers, in order.
+        law_names: Registered law names; :data:`IKP` in the list is ignored (see ``ikp``).
+        ikp: Add the offline IKP on :data:`IKP_MANEUVER`, after the laws.
+
+    Returns:
+        The plan; a law raising :class:`~qpsteer.errors.SolverUnavailableError` is in ``skipped``.
+
+    Raises:
+        UnknownNameError: A name is not registered (the message lists the valid ones).
+        QpsteerError: A law rejects its problem-file parameters.
+    """
+    check_law_names(law_names)
+    plan = Plan(runs=[])
+    for man in maneuvers:
+        for name in law_names:
+            if name == IKP or name in plan.skipped:
+                continue
+            try:
+                plan.runs.append(PlannedRun(man, name, make_law(man, name)))
+            except SolverUnavailableError as exc:
+                plan.skipped[name] = f"{type(exc).__name__}: {exc}"
+    plan.runs = [p for p in plan.runs if p.law_name not in plan.skipped]
+    if ikp:
+        plan.runs += [PlannedRun(man, IKP, None) for man in maneuvers if man.name == IKP_MANEUVER]
+    return plan
+
+
+def run_ikp(maneuver: Maneuver) -> Trajectory:
+    """The offline IKP of ``maneuver`` as a Trajectory; a failed solve gives its best iterate, ``"failed"``.
+
+    Raises:
+        SolverError: The IKP failed without an iterate (the path leaves the envelope).
+    """
+    from qpsteer.offline import OfflineResult, ikp_for_maneuver
+
+    try:
+        traj = ikp_for_maneuver(maneuver).to_trajectory(maneuver.array)
+    except SolverError as exc:
+        if not isinstance(exc.result, OfflineResult):
+            raise
+        traj = exc.result.to_trajectory(maneuver.array)
+        traj.status = "failed"
+        traj.message = f"ikp: {exc}"
+    traj.maneuver = traj.maneuver or maneuver.name
+    traj.t_end = maneuver.t_end
+    return traj
+
+
+def execute(
+    planned: PlannedRun,
+    method: str = "continuous",
+    *,
+    timeout: float = 0.0,
+    progress: Progress | None = None,
+) -> RunResult:
+    """Run one planned run under a time limit; never raises for a failing law or solver.
+
+    Args:
+        planned: The run.
+        method: Integration method (see :func:`qpsteer.simulate`); the IKP ignores it.
+        timeout: Time limit, s (0: none); see :func:`time_limit`.
+        progress: Receives the simulator's progress callbacks.
+
+    Returns:
+        A trajectory, or an error naming the exception ("unexpected ..." for a bug).
+    """
+    man = planned.maneuver
+    result = RunResult(man.name, planned.law_name, method, man.rate_limit)
+    t0 = time.perf_counter()
+    try:
+        with time_limit(timeout):
+            if planned.law is None:
+                result.trajectory = run_ikp(man)
+            else:
+                update = progress.update if progress is not None else None
+                traj = simulate(man.array, planned.law, man, method=method, progress=update)
+                traj.law = planned.law_name
+                result.trajectory = traj
+    except QpsteerError as exc:
+        result.error = f"{type(exc).__name__}: {exc}"
+    except Exception as exc:  # a bug in a law or solver: report it and go on with the other runs
+        result.error = f"unexpected {type(exc).__name__}: {exc}"
+    result.wall_time = time.perf_counter() - t0
+    return result
+
+
+def save_run(
+    result: RunResult,
+    out: Path,
+    *,
+    fmt: str = "png",
+    dpi: int = 100,
+    data_dir: Path | None = None,
+    trajectory_csv: bool = False,
+) -> None:
+    """Write a run's figure ``<stem>.<fmt>`` into ``out`` and set ``result.figure``.
+
+    A figure that cannot be drawn sets ``result.error`` instead of raising.
+
+    Args:
+        result: The run (nothing is written without a trajectory).
+        out: Output directory.
+        fmt: Figure format (``png``, ``pdf``, ``svg``).
+        dpi: Figure resolution, for ``png``.
+        data_dir: Also write the trajectory as ``<stem>.npz`` here.
+        trajectory_csv: Also write the trajectory as ``<stem>.csv`` into ``out``.
+    """
+    from qpsteer.plots import plot_trajectory
+
+    traj = result.trajectory
+    if traj is None:
+        return
+    name = f"{result.stem}.{fmt}"
+    try:
+        plot_trajectory(traj, rate_limit=result.rate_limit).savefig(out / name, dpi=dpi)
+        result.figure = name
+    except Exception as exc:  # a plotting bug must not lose the other runs
+        result.error = f"figure failed: {type(exc).__name__}: {exc}"
+    if trajectory_csv:
+        traj.to_csv(out / f"{result.stem}.csv")
+    if data_dir is not None:
+        traj.to_npz(data_dir / f"{result.stem}.npz")
+
+
+def run_campaign(
+    plan: Plan,
+    out: str | Path,
+    *,
+    method: str = "continuous",
+    fmt: str = "png",
+    dpi: int = 100,
+    save_data: bool = False,
+    timeout: float = DEFAULT_TIMEOUT,
+    stream: TextIO | None = None,
+) -> CampaignResult:
+    """Run a plan: one figure per run, one overview per maneuver, ``summary.csv`` and ``summary.md``.
+
+    Args:
+        plan: From :func:`plan_runs`.
+        out: Output directory (created).
+        method: Integration method.
+        fmt: Figure format.
+        dpi: Figure resolution, for ``png``.
+        save_data: Also write each trajectory as ``data/<stem>.npz``.
+        timeout: Time limit per run, s (0: none).
+        stream: Where the progress lines go (None: nowhere).
+
+    Raises:
+        UnknownNameError: An unknown ``method``.
+        ParameterError: ``out`` cannot be created.
+    """
+    from qpsteer.plots import plot_comparison
+
+    _check_method(method)
+    folder = output_dir(out)
+    t_start = time.perf_counter()
+    data_dir = folder / "data" if save_data else None
+    if data_dir is not None:
+        data_dir.mkdir(exist_ok=True)
+    progress = Progress(len(plan.runs), stream)
+    runs: list[RunResult] = []
+    for planned in plan.runs:
+        progress.start(planned.maneuver.name, planned.law_name, _IKP_NOTE if planned.law is None else "")
+        t0 = time.perf_counter()
+        result = execute(planned, method, timeout=timeout, progress=progress)
+        save_run(result, folder, fmt=fmt, dpi=dpi, data_dir=data_dir)
+        progress.done(result.outcome, time.perf_counter() - t0)
+        runs.append(result)
+
+    overviews: list[str] = []
+    maneuvers = {p.maneuver.name: p.maneuver for p in plan.runs}
+    for name, man in maneuvers.items():
+        trajs = [r.trajectory for r in runs if r.maneuver == name and r.trajectory is not None]
+        if not trajs:
+            continue
+        overview = f"{safe_name(name)}_overview.{fmt}"
+        fig = plot_comparison(trajs, rate_limit=man.rate_limit, title=f"{name} — law comparison")
+        fig.savefig(folder / overview, dpi=dpi)
+        overviews.append(overview)
+    notes = [f"law `{name}` skipped: {why}" for name, why in plan.skipped.items()]
+    write_summary(folder, [r.row() for r in runs], method, notes, overviews)
+    return CampaignResult(runs, notes, overviews, time.perf_counter() - t_start, folder)
+
+
+def run_single(
+    planned: PlannedRun,
+    out: str | Path,
+    *,
+    method: str = "continuous",
+    fmt: str = "png",
+    dpi: int = 100,
+    save_data: bool = False,
+    timeout: float = DEFAULT_TIMEOUT,
+    stream: TextIO | None = None,
+) -> RunResult:
+    """One run (``qpsteer run``): its figure, its trajectory as CSV, ``summary.csv``, ``summary.md``.
+
+    Arguments as for :func:`run_campaign`; ``save_data`` writes ``<stem>.npz`` next to the CSV.
+    """
+    _check_method(method)
+    folder = output_dir(out)
+    progress = Progress(1, stream)
+    progress.start(planned.maneuver.name, planned.law_name, _IKP_NOTE_SINGLE if planned.law is None else "")
+    t0 = time.perf_counter()
+    result = execute(planned, method, timeout=timeout, progress=progress)
+    save_run(result, folder, fmt=fmt, dpi=dpi, data_dir=folder if save_data else None, trajectory_csv=True)
+    progress.done(result.outcome, time.perf_counter() - t0)
+    write_summary(folder, [result.row()], method)
+    return result

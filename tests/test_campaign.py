@@ -1,0 +1,126 @@
+"""qpsteer.campaign: planning, running and saving a grid of maneuvers x laws (without the CLI)."""
+
+import io
+import time
+
+import pytest
+
+import qpsteer
+from qpsteer import campaign
+from qpsteer.errors import SolverUnavailableError, UnknownNameError
+from qpsteer.laws.pseudoinverse import PseudoInverse
+
+
+class _Buggy(PseudoInverse):
+    def _step(self, array, theta, hdot):
+        raise RuntimeError("bug in the test law")
+
+
+class _Slow(PseudoInverse):
+    def _step(self, array, theta, hdot):
+        time.sleep(0.01)
+        return super()._step(array, theta, hdot)
+
+
+def _solver_missing(**params):
+    raise SolverUnavailableError("QP solver 'gurobi' is not installed; installed: osqp")
+
+
+@pytest.fixture
+def extra_laws(monkeypatch):
+    monkeypatch.setitem(qpsteer.laws._REGISTRY, "buggy", lambda: _Buggy())
+    monkeypatch.setitem(qpsteer.laws._REGISTRY, "slow", lambda: _Slow())
+    monkeypatch.setitem(qpsteer.laws._REGISTRY, "no-solver", _solver_missing)
+
+
+@pytest.fixture
+def short() -> qpsteer.Maneuver:
+    return qpsteer.Maneuver.constant([0.0, 1.0, 0.0], 0.5, dt=0.05, name="short", rate_limit=1.5)
+
+
+def test_plan_skips_only_a_missing_solver(extra_laws, short):
+    x_axis = qpsteer.load_maneuver("x_axis")
+    plan = campaign.plan_runs([short, x_axis], ["mp", "no-solver", "qp-sr", campaign.IKP])
+    assert [(p.maneuver.name, p.law_name) for p in plan.runs] == [
+        ("short", "mp"), ("short", "qp-sr"), ("x_axis", "mp"), ("x_axis", "qp-sr"), ("x_axis", "ikp"),
+    ]  # fmt: skip
+    assert list(plan.skipped) == ["no-solver"] and "gurobi" in plan.skipped["no-solver"]
+    assert plan.runs[1].law.params()["rate_limit"] == 1.5  # the maneuver's limit is the QP box
+    assert plan.runs[-1].law is None
+    assert all(p.law_name != "ikp" for p in campaign.plan_runs([x_axis], ["mp"], ikp=False).runs)
+    with pytest.raises(UnknownNameError, match=r"'nope'.*sr\+null"):
+        campaign.plan_runs([short], ["mp", "nope"])
+
+
+def test_plan_does_not_hide_a_bug(monkeypatch, short):
+    def buggy_factory():
+        raise AttributeError("'NoneType' object has no attribute 'rates'")
+
+    monkeypatch.setitem(qpsteer.laws._REGISTRY, "attr-bug", buggy_factory)
+    with pytest.raises(AttributeError):
+        campaign.plan_runs([short], ["attr-bug"])
+
+
+def test_time_limit():
+    with pytest.raises(campaign.RunTimeoutError, match=r"0\.05 s"), campaign.time_limit(0.05):
+        time.sleep(1.0)
+    with campaign.time_limit(0.0):
+        time.sleep(0.01)
+
+
+def test_execute_turns_every_outcome_into_a_result(extra_laws, short):
+    ok = campaign.execute(campaign.PlannedRun(short, "sr", qpsteer.laws.get("sr")))
+    assert ok.status == "success" and not ok.failed and ok.outcome == "success"
+    assert ok.rate_limit == 1.5 and ok.trajectory is not None and ok.trajectory.law == "sr"
+    assert ok.row()["time_above_limit"] == pytest.approx(ok.trajectory.time_above(1.5))
+    bug = campaign.execute(campaign.PlannedRun(short, "buggy", qpsteer.laws.get("buggy")))
+    assert bug.status == "error" and bug.failed and "unexpected RuntimeError" in bug.error
+    assert bug.row()["status"] == "error" and "bug in the test law" in bug.row()["message"]
+    slow = campaign.execute(campaign.PlannedRun(short, "slow", qpsteer.laws.get("slow")), timeout=0.2)
+    assert slow.status == "error" and "RunTimeoutError" in slow.error and "--timeout" in slow.error
+
+
+def test_save_run_draws_the_maneuver_limit(tmp_path, short, monkeypatch):
+    from qpsteer import plots
+
+    seen = []
+    real = plots.plot_trajectory
+    monkeypatch.setattr(
+        plots,
+        "plot_trajectory",
+        lambda traj, rate_limit=2.0: seen.append(rate_limit) or real(traj, rate_limit),
+    )
+    result = campaign.execute(campaign.PlannedRun(short, "sr+null", qpsteer.laws.get("sr+null")))
+    campaign.save_run(result, tmp_path, dpi=30, data_dir=tmp_path, trajectory_csv=True)
+    assert seen == [1.5]
+    assert result.figure == "short_sr_plus_null.png"
+    for name in ("short_sr_plus_null.png", "short_sr_plus_null.csv", "short_sr_plus_null.npz"):
+        assert (tmp_path / name).stat().st_size > 0
+
+
+def test_run_campaign(tmp_path, short, extra_laws):
+    plan = campaign.plan_runs([short], ["mp", "sr", "no-solver", "buggy"])
+    stream = io.StringIO()
+    result = campaign.run_campaign(plan, tmp_path / "out", dpi=30, stream=stream, save_data=True)
+    assert [r.law for r in result.runs] == ["mp", "sr", "buggy"]
+    assert [r.law for r in result.failed] == ["buggy"]
+    assert result.overviews == ["short_overview.png"]
+    assert result.notes and "`no-solver` skipped" in result.notes[0]
+    lines = stream.getvalue().splitlines()
+    assert lines[0].startswith("[1/3] short / mp ... success") and "error: unexpected" in lines[2]
+    for name in (
+        "short_mp.png",
+        "short_sr.png",
+        "short_overview.png",
+        "summary.csv",
+        "summary.md",
+        "data/short_sr.npz",
+    ):
+        assert (tmp_path / "out" / name).stat().st_size > 0, name
+    assert "rate limit 1.5 rad/s" in (tmp_path / "out" / "summary.md").read_text(encoding="utf-8")
+    with pytest.raises(UnknownNameError):
+        campaign.run_campaign(plan, tmp_path / "out", method="euler")
+
+
+def test_safe_name():
+    assert campaign.safe_name("qp-sr+null") == "qp-sr_plus_null"
