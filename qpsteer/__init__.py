@@ -2,12 +2,16 @@
 
 The public API:
 
-- :class:`CMGArray`, :func:`pyramid`: array geometry and kinematics (``qpsteer.array``);
-- ``qpsteer.singularity``: the measure m, null vector, gradient, singular direction;
-- ``qpsteer.laws``: the steering laws and their registry (``qpsteer.laws.get("sr+null")``);
+- :class:`CMGArray`, :func:`pyramid`: array geometry (``qpsteer.array``); ``array.state(theta)``
+  is one state's kinematics, :class:`qpsteer.kinematics.ArrayState` (J, J J^T, m, null vector);
+- ``qpsteer.singularity``: the measure m, null vector, gradient, singular direction (batched);
+- ``qpsteer.laws``: the steering laws and their registry (``qpsteer.laws.get("sr+null")``), the
+  rate-limited QP law among them;
+- ``qpsteer.qp``: a generic box-QP toolkit (problem, limits, exact active set, solver backends);
 - :func:`simulate`, :class:`Trajectory`: integrate a maneuver under a law (``qpsteer.simulate``);
 - :class:`Maneuver`, :func:`load_maneuver`: the paper's maneuvers from ``problems/*.toml``;
-- ``qpsteer.plots``: the figures; ``qpsteer.qp``: the per-step QP; ``qpsteer.offline``: CasADi.
+- ``qpsteer.plots``: every figure; ``qpsteer.report``: the summary tables; ``qpsteer.campaign``:
+  the runs behind ``qpsteer reproduce``; ``qpsteer.offline``: CasADi (imported only when used).
 """
 
 from __future__ import annotations

@@ -20,11 +20,8 @@ draws it; :func:`run_campaign` does that for a whole plan and writes ``summary.c
 from __future__ import annotations
 
 import re
-import signal
-import threading
 import time
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -32,6 +29,7 @@ from typing import Any, TextIO
 from qpsteer import laws
 from qpsteer.errors import ParameterError, QpsteerError, SolverError, SolverUnavailableError, UnknownNameError
 from qpsteer.maneuvers import Maneuver
+from qpsteer.progress import Progress, RunTimeoutError, time_limit
 from qpsteer.report import summary_row, write_summary
 from qpsteer.simulate import METHODS, Trajectory, simulate
 
@@ -51,10 +49,6 @@ _IKP_NOTE = "running the offline IKP (CasADi/IPOPT), this takes a while"
 _IKP_NOTE_SINGLE = "running the offline IKP (CasADi/IPOPT)"
 
 
-class RunTimeoutError(QpsteerError, TimeoutError):
-    """A run took longer than its time limit (reported as an error row, ``qpsteer`` exit status 1)."""
-
-
 def safe_name(name: str) -> str:
     """A law or maneuver name as a file-name part: ``'+'`` becomes ``'_plus_'``, odd characters ``'_'``.
 
@@ -62,79 +56,6 @@ def safe_name(name: str) -> str:
     'qp-sr_plus_null'
     """
     return re.sub(r"[^A-Za-z0-9._-]", "_", name.replace("+", "_plus_"))
-
-
-@contextmanager
-def time_limit(seconds: float) -> Iterator[None]:
-    """Raise :class:`RunTimeoutError` inside the block once ``seconds`` (s) have passed.
-
-    Uses ``SIGALRM``, so it limits only on Unix and in the main thread; elsewhere, or with
-    ``seconds <= 0``, the block runs without a limit.
-    """
-    usable = (
-        seconds > 0 and hasattr(signal, "SIGALRM") and threading.current_thread() is threading.main_thread()
-    )
-    if not usable:
-        yield
-        return
-
-    def expire(signum: int, frame: Any) -> None:
-        raise RunTimeoutError(f"stopped after the time limit of {seconds:g} s (--timeout)")
-
-    previous = signal.signal(signal.SIGALRM, expire)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
-    try:
-        yield
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0.0)
-        signal.signal(signal.SIGALRM, previous)
-
-
-class Progress:
-    """One line per run on ``stream``; on a terminal, the line also counts up the run's percentage.
-
-    Args:
-        total: Number of runs (for the ``[ i/total]`` counter).
-        stream: Where the lines go (``sys.stderr`` for the command line), or None for none.
-    """
-
-    def __init__(self, total: int, stream: TextIO | None) -> None:
-        self.total = total
-        self.stream = stream
-        self.index = 0
-        self.width = len(str(max(total, 1)))
-        self.tty = bool(stream is not None and getattr(stream, "isatty", lambda: False)())
-        self.prefix = ""
-        self._last = -1
-
-    def _write(self, text: str) -> None:
-        if self.stream is not None:
-            self.stream.write(text)
-            self.stream.flush()
-
-    def start(self, maneuver: str, law: str, note: str = "") -> None:
-        """Begin the next run's line: ``[ i/n] maneuver / law ...`` and an optional note."""
-        self.index += 1
-        self.prefix = f"[{self.index:>{self.width}}/{self.total}] {maneuver} / {law} ..."
-        self._last = -1
-        if note:
-            self._write(f"{self.prefix} {note}\n")
-        elif self.tty:
-            self._write(self.prefix)
-
-    def update(self, t: float, t_end: float) -> None:
-        """The simulator's progress callback: the run has reached ``t`` of ``t_end`` s."""
-        if not self.tty or t_end <= 0:
-            return
-        pct = int(100 * min(max(t / t_end, 0.0), 1.0))
-        if pct != self._last:
-            self._last = pct
-            self._write(f"\r{self.prefix} {pct:3d}%")
-
-    def done(self, outcome: str, seconds: float) -> None:
-        """End the run's line with its outcome and wall time, s."""
-        clear = "\r\033[K" if self.tty else ""
-        self._write(f"{clear}{self.prefix} {outcome} ({seconds:.2f} s)\n")
 
 
 @dataclass(frozen=True)
@@ -405,6 +326,24 @@ def save_run(
         traj.to_npz(data_dir / f"{result.stem}.npz")
 
 
+def _run_and_save(
+    planned: PlannedRun,
+    folder: Path,
+    progress: Progress,
+    ikp_note: str,
+    method: str,
+    timeout: float,
+    **save: Any,
+) -> RunResult:
+    """One run between its progress lines, saved with :func:`save_run` (``save``: its keywords)."""
+    progress.start(planned.maneuver.name, planned.law_name, ikp_note if planned.law is None else "")
+    t0 = time.perf_counter()
+    result = execute(planned, method, timeout=timeout, progress=progress)
+    save_run(result, folder, **save)
+    progress.done(result.outcome, time.perf_counter() - t0)
+    return result
+
+
 def run_campaign(
     plan: Plan,
     out: str | Path,
@@ -441,14 +380,12 @@ def run_campaign(
     if data_dir is not None:
         data_dir.mkdir(exist_ok=True)
     progress = Progress(len(plan.runs), stream)
-    runs: list[RunResult] = []
-    for planned in plan.runs:
-        progress.start(planned.maneuver.name, planned.law_name, _IKP_NOTE if planned.law is None else "")
-        t0 = time.perf_counter()
-        result = execute(planned, method, timeout=timeout, progress=progress)
-        save_run(result, folder, fmt=fmt, dpi=dpi, data_dir=data_dir)
-        progress.done(result.outcome, time.perf_counter() - t0)
-        runs.append(result)
+    runs = [
+        _run_and_save(
+            planned, folder, progress, _IKP_NOTE, method, timeout, fmt=fmt, dpi=dpi, data_dir=data_dir
+        )
+        for planned in plan.runs
+    ]
 
     overviews: list[str] = []
     maneuvers = {p.maneuver.name: p.maneuver for p in plan.runs}
@@ -482,11 +419,11 @@ def run_single(
     """
     _check_method(method)
     folder = output_dir(out)
+    data_dir = folder if save_data else None
     progress = Progress(1, stream)
-    progress.start(planned.maneuver.name, planned.law_name, _IKP_NOTE_SINGLE if planned.law is None else "")
-    t0 = time.perf_counter()
-    result = execute(planned, method, timeout=timeout, progress=progress)
-    save_run(result, folder, fmt=fmt, dpi=dpi, data_dir=folder if save_data else None, trajectory_csv=True)
-    progress.done(result.outcome, time.perf_counter() - t0)
+    result = _run_and_save(
+        planned, folder, progress, _IKP_NOTE_SINGLE, method, timeout,
+        fmt=fmt, dpi=dpi, data_dir=data_dir, trajectory_csv=True,
+    )  # fmt: skip
     write_summary(folder, [result.row()], method)
     return result

@@ -79,7 +79,14 @@ def per_gimbal(arr: FloatArray, n: int, name: str) -> FloatArray:
     return arr.astype(float, copy=True)
 
 
-def _positive(value: ArrayLike, name: str, unit: str) -> FloatArray:
+def _per_gimbal_values(value: ArrayLike, name: str, unit: str | None = None) -> FloatArray:
+    """``value`` as a finite scalar or vector (one value per gimbal); positive when ``unit`` is given.
+
+    Raises:
+        ParameterError: Not numeric, or (with ``unit``) not all finite and > 0.
+        ShapeError: More than one dimension.
+        NonFiniteError: (without ``unit``) a NaN or infinite value.
+    """
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:
@@ -88,21 +95,10 @@ def _positive(value: ArrayLike, name: str, unit: str) -> FloatArray:
         raise ShapeError(
             f"{name} must be a scalar or a vector of one value per gimbal, got shape {arr.shape}"
         )
-    if arr.size == 0 or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-        raise ParameterError(f"{name} must be finite and > 0 ({unit}), got {arr.tolist()}")
-    return arr
-
-
-def _finite(value: ArrayLike, name: str) -> FloatArray:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ParameterError(f"{name} must be a number or a vector of numbers, got {value!r}") from exc
-    if arr.ndim > 1:
-        raise ShapeError(
-            f"{name} must be a scalar or a vector of one value per gimbal, got shape {arr.shape}"
-        )
-    if not np.all(np.isfinite(arr)):
+    if unit is not None:
+        if arr.size == 0 or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+            raise ParameterError(f"{name} must be finite and > 0 ({unit}), got {arr.tolist()}")
+    elif not np.all(np.isfinite(arr)):
         raise NonFiniteError(f"{name} must be finite, got {arr.tolist()}")
     return arr
 
@@ -124,7 +120,7 @@ class RateLimit(Limit):
     """
 
     def __init__(self, limit: ArrayLike = 2.0) -> None:
-        self.limit = _positive(limit, "rate_limit", "rad/s")
+        self.limit = _per_gimbal_values(limit, "rate_limit", "rad/s")
 
     @property
     def size(self) -> int | None:
@@ -154,8 +150,8 @@ class Bounds(Limit):
     """
 
     def __init__(self, lower: ArrayLike, upper: ArrayLike) -> None:
-        self.lower = _finite(lower, "bounds[0]")
-        self.upper = _finite(upper, "bounds[1]")
+        self.lower = _per_gimbal_values(lower, "bounds[0]")
+        self.upper = _per_gimbal_values(upper, "bounds[1]")
         if self.lower.ndim and self.upper.ndim and self.lower.shape != self.upper.shape:
             raise ShapeError(f"bounds: lower has shape {self.lower.shape}, upper {self.upper.shape}")
         lo, hi = np.broadcast_arrays(self.lower, self.upper)
@@ -229,8 +225,8 @@ class AccelerationLimit(Limit):
     stateful = True
 
     def __init__(self, limit: ArrayLike, dt: float) -> None:
-        self.limit = _positive(limit, "accel_limit", "rad/s^2")
-        self.dt = float(_positive(dt, "dt", "s").reshape(-1)[0])
+        self.limit = _per_gimbal_values(limit, "accel_limit", "rad/s^2")
+        self.dt = float(_per_gimbal_values(dt, "dt", "s").reshape(-1)[0])
 
     @property
     def size(self) -> int | None:
