@@ -1,9 +1,12 @@
 import math
+import time
 
 import numpy as np
 import pytest
 
 import qpsteer
+from qpsteer.errors import SolverUnavailableError
+from qpsteer.laws.pseudoinverse import PseudoInverse
 
 BETA = math.radians(54.73)
 
@@ -38,3 +41,40 @@ def six_cmg_array() -> qpsteer.CMGArray:
         gimbal.append(g)
         rotor.append(r)
     return qpsteer.CMGArray(gimbal, rotor, 1.0)
+
+
+class _Broken(PseudoInverse):
+    """A law whose arithmetic fails part way through a maneuver (the run ends "failed")."""
+
+    def _step(self, array, theta, hdot):
+        if abs(float(theta[0])) > 0.2:
+            raise FloatingPointError("overflow in the test law")
+        return super()._step(array, theta, hdot)
+
+
+class _Buggy(PseudoInverse):
+    """A law with a programming error (an unexpected exception at its first step)."""
+
+    def _step(self, array, theta, hdot):
+        raise RuntimeError("bug in the test law")
+
+
+class _Slow(PseudoInverse):
+    """A law that never finishes in time (a stuck integrator)."""
+
+    def _step(self, array, theta, hdot):
+        time.sleep(0.01)
+        return super()._step(array, theta, hdot)
+
+
+def _solver_missing(**params):
+    raise SolverUnavailableError("QP solver 'gurobi' is not installed; installed: osqp")
+
+
+@pytest.fixture
+def extra_laws(monkeypatch):
+    """Registers the test laws "broken", "buggy", "slow" and "no-solver" (a missing QP solver)."""
+    monkeypatch.setitem(qpsteer.laws._REGISTRY, "broken", lambda: _Broken())
+    monkeypatch.setitem(qpsteer.laws._REGISTRY, "buggy", lambda: _Buggy())
+    monkeypatch.setitem(qpsteer.laws._REGISTRY, "no-solver", _solver_missing)
+    monkeypatch.setitem(qpsteer.laws._REGISTRY, "slow", lambda: _Slow())

@@ -7,30 +7,7 @@ import pytest
 
 import qpsteer
 from qpsteer import campaign
-from qpsteer.errors import SolverUnavailableError, UnknownNameError
-from qpsteer.laws.pseudoinverse import PseudoInverse
-
-
-class _Buggy(PseudoInverse):
-    def _step(self, array, theta, hdot):
-        raise RuntimeError("bug in the test law")
-
-
-class _Slow(PseudoInverse):
-    def _step(self, array, theta, hdot):
-        time.sleep(0.01)
-        return super()._step(array, theta, hdot)
-
-
-def _solver_missing(**params):
-    raise SolverUnavailableError("QP solver 'gurobi' is not installed; installed: osqp")
-
-
-@pytest.fixture
-def extra_laws(monkeypatch):
-    monkeypatch.setitem(qpsteer.laws._REGISTRY, "buggy", lambda: _Buggy())
-    monkeypatch.setitem(qpsteer.laws._REGISTRY, "slow", lambda: _Slow())
-    monkeypatch.setitem(qpsteer.laws._REGISTRY, "no-solver", _solver_missing)
+from qpsteer.errors import UnknownNameError
 
 
 @pytest.fixture

@@ -13,8 +13,6 @@ import pytest
 
 import qpsteer
 from qpsteer import cli
-from qpsteer.errors import SolverUnavailableError
-from qpsteer.laws.pseudoinverse import PseudoInverse
 
 X_AXIS_SINGULAR_T = 2 * math.cos(math.radians(54.73))  # h_x at the elliptic singularity, 1.155 s
 
@@ -27,44 +25,6 @@ def _rows(path: Path) -> list[dict[str, str]]:
 def _summary(law: str, maneuver: str = "x_axis") -> dict:
     man = qpsteer.load_maneuver(maneuver)
     return qpsteer.simulate(man.array, qpsteer.laws.get(law, **man.params_for(law)), man).summary()
-
-
-class _Broken(PseudoInverse):
-    """A law whose arithmetic fails part way through a maneuver (the run ends "failed")."""
-
-    def _step(self, array, theta, hdot):
-        if abs(float(theta[0])) > 0.2:
-            raise FloatingPointError("overflow in the test law")
-        return super()._step(array, theta, hdot)
-
-
-class _Buggy(PseudoInverse):
-    """A law with a programming error (an unexpected exception)."""
-
-    def _step(self, array, theta, hdot):
-        if abs(float(theta[0])) > 0.2:
-            raise RuntimeError("bug in the test law")
-        return super()._step(array, theta, hdot)
-
-
-class _Slow(PseudoInverse):
-    """A law that never finishes in time (a stuck integrator)."""
-
-    def _step(self, array, theta, hdot):
-        time.sleep(0.01)
-        return super()._step(array, theta, hdot)
-
-
-def _solver_missing(**params):
-    raise SolverUnavailableError("QP solver 'gurobi' is not installed; installed: osqp")
-
-
-@pytest.fixture
-def extra_laws(monkeypatch):
-    monkeypatch.setitem(qpsteer.laws._REGISTRY, "broken", lambda: _Broken())
-    monkeypatch.setitem(qpsteer.laws._REGISTRY, "buggy", lambda: _Buggy())
-    monkeypatch.setitem(qpsteer.laws._REGISTRY, "no-solver", _solver_missing)
-    monkeypatch.setitem(qpsteer.laws._REGISTRY, "slow", lambda: _Slow())
 
 
 def test_help_and_version(capsys):
