@@ -24,9 +24,8 @@ other exit codes.
 from __future__ import annotations
 
 import argparse
-import math
+import importlib
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -34,6 +33,20 @@ from typing import Any
 
 import qpsteer
 from qpsteer import laws
+from qpsteer._cli_common import (
+    DPI_RANGE,
+    EXIT_FAILED,
+    EXIT_OK,
+    EXIT_SINGULAR,
+    EXIT_USAGE,
+    QpsteerParser,
+    add_format,
+    dpi_option,
+    out_option,
+    split_list,
+    timeout_option,
+    writable_dir,
+)
 from qpsteer.campaign import (
     DEFAULT_TIMEOUT,
     IKP,
@@ -45,7 +58,6 @@ from qpsteer.campaign import (
     check_first_steps,
     check_law_names,
     make_law,
-    output_dir,
     plan_runs,
     run_campaign,
     run_single,
@@ -61,20 +73,12 @@ __all__ = [
     "build_parser", "main", "safe_name",
 ]  # fmt: skip
 
+#: Modules that add subcommands: each has ``register(subparsers)``, which adds its parsers (built
+#: with :mod:`qpsteer._cli_common`) and sets ``func`` on them. Imported when the parser is built.
+PLUGINS: tuple[str, ...] = ()
+
 #: Laws run by ``qpsteer reproduce`` by default: :data:`qpsteer.campaign.REPRODUCE_LAWS`.
 DEFAULT_LAWS = REPRODUCE_LAWS
-
-#: Figure formats of every command that draws.
-FORMATS = ("png", "pdf", "svg")
-
-EXIT_OK = 0
-EXIT_FAILED = 1
-EXIT_USAGE = 2
-EXIT_SINGULAR = 3
-
-#: The accepted ``--dpi`` range: below it a figure has no legible text, above it a png of the
-#: default figure size needs gigabytes.
-DPI_RANGE = (10, 600)
 
 EPILOG = """\
 exit status:
@@ -95,68 +99,14 @@ Each run is scored and drawn against its problem file's rate_limit (default 2 ra
 """
 
 
-def _split(text: str, what: str) -> list[str]:
-    items = [s.strip() for s in text.split(",") if s.strip()]
-    if not items:
-        raise ParameterError(f"--{what} needs at least one name, got {text!r}")
-    return items
-
-
 def _output_options(args: argparse.Namespace) -> dict[str, Any]:
     return {"fmt": args.format, "dpi": args.dpi, "save_data": args.save_data, "timeout": args.timeout}
 
 
-def _dpi(text: str) -> int:
-    """``--dpi``: an integer in :data:`DPI_RANGE`."""
-    lo, hi = DPI_RANGE
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer in {lo}..{hi}, got {text!r}") from None
-    if not lo <= value <= hi:
-        raise argparse.ArgumentTypeError(f"expected an integer in {lo}..{hi}, got {value}")
-    return value
-
-
-def _timeout(text: str) -> float:
-    """``--timeout``: a finite number of seconds >= 0 (``nan`` and ``inf`` are refused)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of seconds >= 0, got {text!r}") from None
-    if not math.isfinite(value) or value < 0:
-        raise argparse.ArgumentTypeError(
-            f"expected a finite number of seconds >= 0 (0: no limit), got {text!r}"
-        )
-    return value
-
-
-def _out(text: str) -> str:
-    """``--out``: a non-empty directory path (``""`` would write into the current directory)."""
-    if not text.strip():
-        raise argparse.ArgumentTypeError("expected a directory path, got an empty string")
-    return text
-
-
-def _writable_dir(path: str) -> Path:
-    """``path`` created if needed and checked writable (a file is created and removed there).
-
-    Raises:
-        ParameterError: It cannot be created or written; the message says why.
-    """
-    out = output_dir(path)
-    try:
-        with tempfile.TemporaryFile(dir=out):
-            pass
-    except OSError as exc:
-        raise ParameterError(f"cannot write to output directory {out}: {exc.strerror or exc}") from exc
-    return out
-
-
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """``qpsteer reproduce``: every maneuver under every law; figures and the summary."""
-    law_names = _split(args.laws, "laws")
-    maneuvers = [load_maneuver(m) for m in _split(args.maneuvers, "maneuvers")]
+    law_names = split_list(args.laws, "laws")
+    maneuvers = [load_maneuver(m) for m in split_list(args.maneuvers, "maneuvers")]
     plan = plan_runs(maneuvers, law_names, ikp=not args.no_ikp)
     nothing = (
         f"--laws {args.laws} on --maneuvers {args.maneuvers} gives 0 runs "
@@ -188,7 +138,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
                 f"qpsteer: note: law {name!r} is stateful and runs only with --method sampled; left out\n"
             )
     else:
-        law_names = _split(args.laws, "laws")
+        law_names = split_list(args.laws, "laws")
     plan = plan_runs([man], law_names, ikp=IKP in law_names, ikp_maneuvers=(man.name,))
     return _run_plan(plan, args, f"--laws {args.laws} on {man.name} gives 0 runs")
 
@@ -200,7 +150,7 @@ def _run_plan(plan: Plan, args: argparse.Namespace, nothing: str) -> int:
     if not plan.runs:
         raise ParameterError(f"nothing to run: {nothing}")
     check_first_steps(plan.runs)
-    _writable_dir(args.out)
+    writable_dir(args.out)
     result = run_campaign(plan, args.out, method=args.method, stream=sys.stderr, **_output_options(args))
     failed = result.failed
     sys.stderr.write(
@@ -225,7 +175,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             raise ParameterError(f"law {args.law!r} is not available: {exc}") from exc
     planned = PlannedRun(man, args.law, law)
     check_first_steps([planned])
-    _writable_dir(args.out)
+    writable_dir(args.out)
     run = run_single(
         planned, args.out, method=args.method, stream=sys.stderr,
         **_output_options(args),
@@ -244,7 +194,7 @@ def cmd_optimize(args: argparse.Namespace) -> int:
     man = load_maneuver(args.problem)
     if args.samples is not None and args.samples < 2:
         raise ParameterError(f"--samples must be an integer >= 2, got {args.samples}")
-    out = _writable_dir(args.out)
+    out = writable_dir(args.out)
     from qpsteer.offline import optimize_maneuver
 
     def report(message: str) -> None:
@@ -275,7 +225,7 @@ def cmd_atlas(args: argparse.Namespace) -> int:
     else:
         man = load_maneuver(args.target)
         array, label = man.array, f"the array of {man.name}"
-    out = _writable_dir(args.out)
+    out = writable_dir(args.out)
     sys.stderr.write(f"qpsteer: atlas of {label}, {args.directions} directions, writing to {out}\n")
     t0 = time.perf_counter()
     files = run_atlas(array, out, args.directions, args.format, args.dpi, label=label)
@@ -303,33 +253,25 @@ def cmd_laws(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse, with the usage error message in the ``qpsteer: error:`` form."""
-
-    def error(self, message: str) -> Any:  # type: ignore[override]
-        self.print_usage(sys.stderr)
-        self.exit(EXIT_USAGE, f"qpsteer: error: {message}\n")
-
-
-def _add_format(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--format", default="png", choices=FORMATS, help="figure format (default: png)")
-
-
 def _add_output(p: argparse.ArgumentParser, default: str) -> None:
     p.add_argument(
-        "--out", type=_out, default=default, metavar="DIR", help=f"output directory (default: {default})"
+        "--out",
+        type=out_option,
+        default=default,
+        metavar="DIR",
+        help=f"output directory (default: {default})",
     )
-    _add_format(p)
+    add_format(p)
     p.add_argument(
         "--dpi",
-        type=_dpi,
+        type=dpi_option,
         default=100,
         help=f"figure resolution for png, {DPI_RANGE[0]}..{DPI_RANGE[1]} (default: 100)",
     )
     p.add_argument("--save-data", action="store_true", help="also write the trajectories as .npz")
     p.add_argument(
         "--timeout",
-        type=_timeout,
+        type=timeout_option,
         default=DEFAULT_TIMEOUT,
         metavar="S",
         help=f"stop a run that takes longer than S seconds and report it failed; 0: no limit "
@@ -344,14 +286,14 @@ def _add_output(p: argparse.ArgumentParser, default: str) -> None:
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``qpsteer`` command."""
     fmt = argparse.RawDescriptionHelpFormatter
-    parser = _Parser(
+    parser = QpsteerParser(
         prog="qpsteer",
         description="Steering laws for redundant single-gimbal CMG arrays (Bedrossian et al.).",
         epilog=EPILOG,
         formatter_class=fmt,
     )
     parser.add_argument("--version", action="version", version=f"qpsteer {qpsteer.__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=QpsteerParser)
 
     p = sub.add_parser(
         "reproduce",
@@ -420,7 +362,9 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=fmt,
     )
     p.add_argument("problem", metavar="PROBLEM", help="problem .toml file or built-in maneuver name")
-    p.add_argument("--out", type=_out, default="results/offline", metavar="DIR", help="output directory")
+    p.add_argument(
+        "--out", type=out_option, default="results/offline", metavar="DIR", help="output directory"
+    )
     p.add_argument("--samples", type=int, default=None, metavar="N", help="number of time samples")
     p.set_defaults(func=cmd_optimize)
 
@@ -441,15 +385,19 @@ def build_parser() -> argparse.ArgumentParser:
         help="'pyramid' (default: the 54.73 deg pyramid, h0 = 1) or a problem .toml file / built-in "
         "maneuver name, whose array is used",
     )
-    p.add_argument("--out", type=_out, default="results/atlas", metavar="DIR", help="output directory")
+    p.add_argument("--out", type=out_option, default="results/atlas", metavar="DIR", help="output directory")
     p.add_argument("--directions", type=int, default=20_000, metavar="N", help="directions (default 20000)")
-    _add_format(p)
-    p.add_argument("--dpi", type=_dpi, default=100, help=f"png resolution, {DPI_RANGE[0]}..{DPI_RANGE[1]}")
+    add_format(p)
+    p.add_argument(
+        "--dpi", type=dpi_option, default=100, help=f"png resolution, {DPI_RANGE[0]}..{DPI_RANGE[1]}"
+    )
     p.set_defaults(func=cmd_atlas)
 
     p = sub.add_parser("laws", help="list the registered steering laws", formatter_class=fmt)
     p.add_argument("--check", action="store_true", help="also try to construct each law")
     p.set_defaults(func=cmd_laws)
+    for module in PLUGINS:
+        importlib.import_module(module).register(sub)
     return parser
 
 

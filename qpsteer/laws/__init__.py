@@ -35,6 +35,7 @@ from typing import Any
 
 from qpsteer.errors import UnknownKeywordError, UnknownNameError
 from qpsteer.laws.base import NullMotion, SteeringLaw, Step, sr_gain
+from qpsteer.laws.batch import StepBatch
 from qpsteer.laws.dsea import DSEA
 from qpsteer.laws.extended_jacobian import ExtendedJacobian
 from qpsteer.laws.gradient import GradientNull
@@ -63,6 +64,7 @@ __all__ = [
     "SingularDirectionAvoidance",
     "SteeringLaw",
     "Step",
+    "StepBatch",
     "available",
     "get",
     "parameters",

@@ -33,10 +33,11 @@ from qpsteer._validate import HDOT_MAX_RATIO, FloatArray, as_vector, check_reque
 from qpsteer.array import CMGArray, check_array
 from qpsteer.errors import ParameterError
 from qpsteer.kinematics import PINV_SVD_SWITCH, SINGULAR_RCOND, ArrayState
+from qpsteer.laws.batch import StepBatch, as_batch
 
 __all__ = [
     "HDOT_MAX_RATIO", "PINV_SVD_SWITCH", "SINGULAR_RCOND", "Geometry", "NullMotion", "SteeringLaw", "Step",
-    "check_array", "sr_gain",
+    "StepBatch", "check_array", "sr_gain",
 ]  # fmt: skip
 
 
@@ -170,6 +171,31 @@ class SteeringLaw(ABC):
         th = as_vector(theta, array.n, "theta", " rad")
         hd = as_vector(hdot, 3, "hdot", " N m")
         return self._step_at(array, th, hd, real_number(t, "t", unit="s"))
+
+    def rates_batch(self, array: CMGArray, theta: ArrayLike, hdot: ArrayLike, t: float = 0.0) -> StepBatch:
+        """Gimbal rates at N states at once: row i equals ``rates(array, theta[i], hdot[i], t)``.
+
+        Args:
+            array: The CMG array.
+            theta: Gimbal angles, rad, shape (N, n).
+            hdot: Requested momentum rates, N m, shape (N, 3), or (3,) for one request at every state.
+            t: Time, s; only the ``timed`` laws read it.
+
+        Returns:
+            A :class:`~qpsteer.laws.batch.StepBatch`. This default loops over the rows
+            (``vectorized=False``); laws with a vectorised form override :meth:`_step_batch`.
+
+        Raises:
+            The errors of :meth:`rates`, for the whole batch (a MagnitudeError names no row).
+        """
+        check_array(array)
+        th, hd = as_batch(theta, hdot, array.n)
+        return self._step_batch(array, th, hd, real_number(t, "t", unit="s"))
+
+    def _step_batch(self, array: CMGArray, theta: FloatArray, hdot: FloatArray, t: float) -> StepBatch:
+        """N steps from validated (N, n) and (N, 3) inputs: a loop over :meth:`_step_at` unless overridden."""
+        steps = [self._step_at(array, theta[i], np.ascontiguousarray(hdot[i]), t) for i in range(len(theta))]
+        return StepBatch.from_steps(steps, array.n, vectorized=False)
 
     @abstractmethod
     def _step(self, array: CMGArray, theta: FloatArray, hdot: FloatArray) -> Step:

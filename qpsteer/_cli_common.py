@@ -1,0 +1,102 @@
+"""What every ``qpsteer`` subcommand shares: exit codes, option types, the parser class.
+
+The subcommands of :mod:`qpsteer.cli` and of the packages that add their own (``sweep``, ``slew``,
+``codegen``: each a module with ``register(subparsers)``, listed in :data:`qpsteer.cli.PLUGINS`)
+use these so that every command validates ``--out``, ``--dpi`` and ``--timeout`` the same way and
+exits with the same codes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from qpsteer.campaign import output_dir
+from qpsteer.errors import ParameterError
+
+__all__ = [
+    "DPI_RANGE", "EXIT_FAILED", "EXIT_OK", "EXIT_SINGULAR", "EXIT_USAGE", "FORMATS", "QpsteerParser",
+    "add_format", "dpi_option", "out_option", "split_list", "timeout_option", "writable_dir",
+]  # fmt: skip
+
+#: Figure formats of every command that draws.
+FORMATS = ("png", "pdf", "svg")
+
+EXIT_OK = 0
+EXIT_FAILED = 1
+EXIT_USAGE = 2
+EXIT_SINGULAR = 3
+
+#: The accepted ``--dpi`` range: below it a figure has no legible text, above it a png of the
+#: default figure size needs gigabytes.
+DPI_RANGE = (10, 600)
+
+
+class QpsteerParser(argparse.ArgumentParser):
+    """argparse, with the usage error message in the ``qpsteer: error:`` form."""
+
+    def error(self, message: str) -> Any:  # type: ignore[override]
+        self.print_usage(sys.stderr)
+        self.exit(EXIT_USAGE, f"qpsteer: error: {message}\n")
+
+
+def add_format(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--format", default="png", choices=FORMATS, help="figure format (default: png)")
+
+
+def split_list(text: str, what: str) -> list[str]:
+    items = [s.strip() for s in text.split(",") if s.strip()]
+    if not items:
+        raise ParameterError(f"--{what} needs at least one name, got {text!r}")
+    return items
+
+
+def dpi_option(text: str) -> int:
+    """``--dpi``: an integer in :data:`DPI_RANGE`."""
+    lo, hi = DPI_RANGE
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer in {lo}..{hi}, got {text!r}") from None
+    if not lo <= value <= hi:
+        raise argparse.ArgumentTypeError(f"expected an integer in {lo}..{hi}, got {value}")
+    return value
+
+
+def timeout_option(text: str) -> float:
+    """``--timeout``: a finite number of seconds >= 0 (``nan`` and ``inf`` are refused)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds >= 0, got {text!r}") from None
+    if not math.isfinite(value) or value < 0:
+        raise argparse.ArgumentTypeError(
+            f"expected a finite number of seconds >= 0 (0: no limit), got {text!r}"
+        )
+    return value
+
+
+def out_option(text: str) -> str:
+    """``--out``: a non-empty directory path (``""`` would write into the current directory)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("expected a directory path, got an empty string")
+    return text
+
+
+def writable_dir(path: str) -> Path:
+    """``path`` created if needed and checked writable (a file is created and removed there).
+
+    Raises:
+        ParameterError: It cannot be created or written; the message says why.
+    """
+    out = output_dir(path)
+    try:
+        with tempfile.TemporaryFile(dir=out):
+            pass
+    except OSError as exc:
+        raise ParameterError(f"cannot write to output directory {out}: {exc.strerror or exc}") from exc
+    return out
