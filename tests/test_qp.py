@@ -336,8 +336,9 @@ def test_accel_limit_respected(x_axis):
 
 
 @pytest.mark.parametrize("solver", SOLVERS)
-def test_locked_gimbal(solver):
-    law = make_qp_sr_null(solver=solver, locked=[2])
+def test_held_gimbal(solver):
+    # hold=: the rates boxed at 0, the schedule and null motion of the whole array (the old locked=).
+    law = make_qp_sr_null(solver=solver, hold=[2])
     for theta, hdot in random_states(6, 5):
         step = law.rates(ARRAY, theta, hdot)
         assert step.theta_dot[2] == 0.0

@@ -59,6 +59,7 @@ from qpsteer.errors import ParameterError, ShapeError, UnknownKeywordError
 from qpsteer.kinematics import ArrayState
 from qpsteer.laws.base import NullMotion, SteeringLaw, Step, check_null, check_positive, finish_step, sr_gain
 from qpsteer.laws.null import NondirectionalNull
+from qpsteer.laws.qp_locked import FreeGimbals
 from qpsteer.laws.qp_solve import BackendSolving
 from qpsteer.laws.sr import check_sr_schedule, weighted_solve
 from qpsteer.qp.active_set import box_scale
@@ -106,7 +107,13 @@ class QPSteering(BackendSolving, SteeringLaw):
         dt: Control interval for ``accel_limit``, s.
         bounds: Explicit ``(lower, upper)`` rate bounds, rad/s (scalars or per gimbal), intersected
             with ``+-rate_limit``.
-        locked: Indices of locked gimbals (their rates are held at 0: ``lb = ub = 0``).
+        locked: Indices of failed gimbals: the law steers the free gimbals of
+            ``array.with_locked(locked, theta[locked])`` (their m for the SR schedule, their null
+            motion; the locked rates are 0). ``"qp-sr+null"`` then needs four free gimbals.
+            :mod:`qpsteer.laws.qp_locked` has the details.
+        hold: Indices of gimbals held still (``lb = ub = 0``) while the schedule and the null motion
+            see the whole array; the pre-``with_locked`` meaning of ``locked``, which also allows
+            fewer than three free gimbals.
         refine: Run the exact active-set refinement on the solver's answer; default (None) on for
             iterative backends, off for the exact ones (``"daqp"``, ``"quadprog"``), whose answers
             are refined only when they fail the KKT check (:func:`qpsteer.qp.verify.kkt_ok`).
@@ -146,6 +153,7 @@ class QPSteering(BackendSolving, SteeringLaw):
         dt: float = 0.01,
         bounds: tuple[ArrayLike, ArrayLike] | None = None,
         locked: Iterable[int] = (),
+        hold: Iterable[int] = (),
         refine: bool | None = None,
         step_budget: float = DEFAULT_STEP_BUDGET,
         gimbal_weights: ArrayLike | None = None,
@@ -170,15 +178,17 @@ class QPSteering(BackendSolving, SteeringLaw):
                 raise ParameterError(f"bounds must be a pair (lower, upper), got {bounds!r}") from None
             self._bounds = Bounds(lo, hi)
         self.bounds = None if self._bounds is None else (self._bounds.lower, self._bounds.upper)
-        self._locked = Locked(locked)
-        self.locked = self._locked.indices
+        self.locked = Locked(locked).indices
+        self.hold = Locked(hold).indices
+        self._locked = Locked(self.locked + self.hold)  # the box: both are 0
+        self._free_gimbals = FreeGimbals(self.locked) if self.locked else None
         self.solver = solver
         self.step_budget = check_positive(step_budget, "step_budget")
         try:
             self._backend = make_backend(solver, solver_settings, budget=self.step_budget)
         except UnknownKeywordError as exc:
             raise UnknownKeywordError(
-                f"{exc}; law parameters: dt, bounds, locked, refine, step_budget, gimbal_weights"
+                f"{exc}; law parameters: dt, bounds, locked, hold, refine, step_budget, gimbal_weights"
             ) from None
         self.solver_settings = dict(solver_settings)
         if refine is not None and not isinstance(refine, (bool, np.bool_)):
@@ -197,11 +207,11 @@ class QPSteering(BackendSolving, SteeringLaw):
         if len(sizes) > 1:
             raise ShapeError(f"per-gimbal parameters have different lengths {sorted(sizes)}")
         if sizes or self._bounds is not None:
-            self._static_box(sizes.pop() if sizes else max(self.locked, default=0) + 1)
+            self._static_box(sizes.pop() if sizes else max(self._locked.indices, default=0) + 1)
 
     def _static_box(self, n: int) -> None:
         """Set up the box without the acceleration limit for n gimbals, and its tolerances."""
-        limits = (self._rate, self._bounds, self._locked if self.locked else None, self._accel)
+        limits = (self._rate, self._bounds, self._locked if self._locked.indices else None, self._accel)
         box = intersect(*[lim.box(n) for lim in limits if lim is not None])
         self._lb0, self._ub0 = box
         self._lbl, self._ubl = box.lb.tolist(), box.ub.tolist()
@@ -250,8 +260,11 @@ class QPSteering(BackendSolving, SteeringLaw):
         hd = as_vector(hdot, 3, "hdot", " N m")
         with self._lock:
             lb, ub, _, _ = self._box(state.n)
-        xr = [0.0] * state.n if self.null is None else self.null.compute(state)[0]
-        k = self.gain(state.m / state.scale3) * array.h_ref**2  # the schedule on J / h_ref
+            sched = state if self._free_gimbals is None else self._free_gimbals.state(array, state.theta)
+        xr = [0.0] * state.n if self.null is None else self.null.compute(sched)[0]
+        if self._free_gimbals is not None:
+            xr = self._free_gimbals.embed(xr, state.n)
+        k = self.gain(sched.m / sched.scale3) * sched.array.h_ref**2  # the schedule on J / h_ref
         gw = self._gimbal_weights_for(state.n)
         return sr_qp(state, hd, k, xr, self.weights, lb.copy(), ub.copy(), gimbal_weights=gw)
 
@@ -277,6 +290,9 @@ class QPSteering(BackendSolving, SteeringLaw):
     def _gimbal_weights_for(self, n: int) -> FloatArray | None:
         """The per-gimbal weights, checked against the array's n (None: all 1)."""
         gw = self.gimbal_weights
+        free = self._free_gimbals
+        if gw is not None and free is not None and gw.shape[0] == n + len(self.locked):
+            return gw[list(free.free)]  # the free gimbals' weights
         if gw is not None and gw.shape[0] != n:
             raise ShapeError(f"gimbal_weights has {gw.shape[0]} entries, the array has {n} CMGs")
         return gw
@@ -289,21 +305,28 @@ class QPSteering(BackendSolving, SteeringLaw):
         state = ArrayState(array, theta)
         n = state.n
         _, _, lbl, ubl = self._box(n)
+        free = self._free_gimbals  # locked=: the schedule, null motion and split from the free gimbals
+        sched = state if free is None else free.state(array, theta)
         d = self._d0 if self._accel is None or self._prev is None else 0.0  # [-d, d]^n: margins from |x|
         # The SR schedule on the normalised Jacobian J / h_ref (Step.k is that k_n); on J J^T it is
         # k_n h_ref^2, so the published k0, k_max, m_cr hold for any rotor momentum.
-        h2 = array.h_ref**2
-        k_n = sr_gain(state.m / state.scale3, self.k0, self.k_max, self.m_cr)
+        h2 = sched.array.h_ref**2
+        k_n = sr_gain(sched.m / sched.scale3, self.k0, self.k_max, self.m_cr)
         k = k_n * h2
-        xr, lam = ([0.0] * n, 0.0) if self.null is None else self.null.compute(state)
+        xr, lam = ([0.0] * sched.n, 0.0) if self.null is None else self.null.compute(sched)
+        if free is not None:
+            xr = free.embed(xr, n)
         b, t = split_request(hdot)
         closed = None  # the closed-form rates, whose bound violations seed a refinement
         gw = self._gimbal_weights_for(n)
         if self.weights is None:
             if gw is None:
-                part = state.solve_damped(b, k + K_FLOOR * h2)
+                part = sched.solve_damped(b, k + K_FLOOR * h2)
             else:  # the weighted minimum-norm SR inverse (J x_ref = 0 for null motion)
-                part = weighted_solve(state, b, k + K_FLOOR * h2, tuple(gw.tolist()))[0]
+                sgw = self._gimbal_weights_for(sched.n)
+                part = weighted_solve(sched, b, k + K_FLOOR * h2, tuple(sgw.tolist()))[0]  # type: ignore[union-attr]
+            if part is not None and free is not None:
+                part = free.embed(part, n)
             if part is not None:
                 if t != 1.0:
                     part = [t * p for p in part]
@@ -315,7 +338,7 @@ class QPSteering(BackendSolving, SteeringLaw):
                         bound_active=inside <= self._active_tol, extras={"refine_iterations": 0},
                     )  # fmt: skip
                     self._prev = x
-                    return step
+                    return step if free is None else _with_m(step, sched.m)
                 closed = x
         t0 = time.perf_counter()
         if t == 1.0 and d and n == 4 and self.weights is None and gw is None:
@@ -338,12 +361,15 @@ class QPSteering(BackendSolving, SteeringLaw):
         else:
             yl, status, iters, ok, extras = self._solve_scaled(sq, closed)
             xl = unscale(sq, yl) if ok else []
-        if not ok:
+        if not ok and free is None:
             xl = self._fallback(state, hdot, k, xr, lbl, ubl)
+        elif not ok and free is not None:
+            pick = free.pick
+            xl = free.embed(self._fallback(sched, hdot, k, pick(xr), pick(lbl), pick(ubl)), n)
         inside = d - max(map(abs, xl)) if d else margin(lbl, xl, ubl)
         solve_time = time.perf_counter() - t0
         # The null part is x projected onto the null space of J; the particular part is the rest.
-        null = state.null_part(xl)
+        null = state.null_part(xl) if free is None else free.embed(sched.null_part(free.pick(xl)), n)
         part = [v - w for v, w in zip(xl, null)]
         step = finish_step(
             state, hdot, part, null, k_n, lam, False, total=xl, fallback=not ok, status=status,
@@ -351,7 +377,7 @@ class QPSteering(BackendSolving, SteeringLaw):
             extras=extras,
         )  # fmt: skip
         self._prev = xl
-        return step
+        return step if free is None else _with_m(step, sched.m)
 
     def _zeros(self, n: int) -> list[float]:
         if len(self._zero) != n:
@@ -390,6 +416,8 @@ class QPSteering(BackendSolving, SteeringLaw):
             out["bounds"] = (self.bounds[0].tolist(), self.bounds[1].tolist())
         if self.locked:
             out["locked"] = list(self.locked)
+        if self.hold:
+            out["hold"] = list(self.hold)
         out.update(self.solver_settings)
         return out
 
@@ -432,6 +460,11 @@ def make_qp_sr_null(
     """
     null = NondirectionalNull(lam_max, normalize)
     return QPSteering(rate_limit, k0, k_max, m_cr, null, solver, weights, accel_limit, **solver_settings)
+
+
+def _with_m(step: Step, m: float) -> Step:
+    """``step`` with the singularity measure ``m`` (the free gimbals' under ``locked=``)."""
+    return Step._fast(**{**step.__dict__, "m": m})
 
 
 #: ``Step.status`` of a step whose box is a single point (every gimbal fixed; no solver call).
