@@ -5,23 +5,39 @@ r"""Many states at once: :class:`StepBatch` and the input checks of ``law.rates_
 fields of :class:`~qpsteer.laws.Step`, each with a leading N axis, and row i equals
 ``law.rates(array, theta[i], hdot[i], t)``. A law without a vectorised form loops over the rows
 (:attr:`StepBatch.vectorized` is then False); the laws that have one say so in their docstrings.
+
+The vectorised laws share the kernels here: :func:`damped_step_batch` (the batched
+:func:`~qpsteer.laws.base.damped_step`: the SR or pseudoinverse solve plus null motion),
+:func:`finish_batch` (the torque error and the :class:`StepBatch`), :func:`sr_gain_batch` (the SR
+schedule), :func:`check_request_batch` (the MagnitudeError check) and :class:`BatchedNull` (a
+null-motion term with a vectorised form). They read the kinematics from
+:class:`qpsteer.kinematics_batch.BatchState`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import os
+import threading
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from qpsteer._validate import FloatArray, check_finite, real_array
-from qpsteer.errors import ShapeError
+from qpsteer._validate import HDOT_MAX_RATIO, FloatArray, check_finite, check_request, real_array
+from qpsteer.errors import ParameterError, ShapeError
+from qpsteer.kinematics_batch import BatchState
 
 if TYPE_CHECKING:
-    from qpsteer.laws.base import Step
+    from qpsteer.array import CMGArray
+    from qpsteer.laws.base import NullMotion, Step
 
-__all__ = ["StepBatch", "as_batch"]
+__all__ = [
+    "BatchState", "BatchedNull", "StepBatch", "as_batch", "check_request_batch", "damped_step_batch",
+    "chunked", "finish_batch", "sr_gain_batch", "status_array",
+]  # fmt: skip
 
 #: The Step fields that become (N, n) or (N, 3) arrays, and the scalar ones that become (N,).
 VECTOR_FIELDS = ("theta_dot", "particular", "null", "torque_error")
@@ -126,3 +142,189 @@ def as_batch(theta: Any, hdot: Any, n: int) -> tuple[FloatArray, FloatArray]:
     check_finite(th, "theta")
     check_finite(hd, "hdot")
     return th, hd
+
+
+class BatchedNull(ABC):
+    """Mixin of a :class:`~qpsteer.laws.base.NullMotion` with a vectorised form (:meth:`compute_batch`).
+
+    A law whose null term is not a BatchedNull (a user's own NullMotion) loops over the rows.
+    """
+
+    @abstractmethod
+    def compute_batch(self, state: BatchState) -> tuple[FloatArray, FloatArray]:
+        """Null rates (shape (n, N), rad/s) and the gain used (N,), for N states; row j equals ``compute``."""
+
+
+def check_request_batch(hdot: FloatArray, h_ref: float) -> None:
+    """Raise :class:`~qpsteer.errors.MagnitudeError` when some ``|hdot[j, i]| > HDOT_MAX_RATIO * h_ref``.
+
+    The error is the one :func:`qpsteer._validate.check_request` raises for the largest request.
+
+    Args:
+        hdot: The torque requests, N m, shape (N, 3), finite.
+        h_ref: The array's largest rotor momentum, N m s.
+    """
+    if max(float(np.max(hdot)), -float(np.min(hdot))) > HDOT_MAX_RATIO * h_ref:
+        check_request(hdot[int(np.argmax(np.max(np.abs(hdot), axis=1)))].tolist(), h_ref)
+
+
+def sr_gain_batch(m: FloatArray, k0: float, k_max: float, m_cr: float) -> FloatArray:
+    """:func:`~qpsteer.laws.base.sr_gain` for measures m (N,): 0 above m_cr, else min(k0/m, k_max)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        low = (m <= 0.0) | (k0 >= k_max * m)
+        return np.where(m > m_cr, 0.0, np.where(low, k_max, k0 / m))
+
+
+#: Rows per pass of a vectorised law: (4, CHUNK) float arrays (256 kB) stay in the CPU cache, which
+#: makes a pass over N = 100,000 states about 1.3 times faster than one pass over all of them.
+CHUNK = 8192
+
+
+def chunked(
+    fn: Callable[[CMGArray, FloatArray, FloatArray, float], StepBatch],
+    array: CMGArray,
+    theta: FloatArray,
+    hdot: FloatArray,
+    t: float,
+) -> StepBatch:
+    """``fn(array, theta, hdot, t)`` over blocks of :data:`CHUNK` rows, the results stacked in order.
+
+    ``fn`` must be a pure function of its arguments (it reads no law state that it changes): the
+    blocks run on :data:`WORKERS` threads (numpy releases the GIL in its loops). Every row is
+    computed from its own inputs only, so neither the blocks nor the threads change a number.
+    """
+    N = theta.shape[0]
+    if N <= CHUNK:
+        one = fn(array, theta, hdot, t)
+        return StepBatch(
+            **{f: np.ascontiguousarray(getattr(one, f)) for f in one.field_names()}, vectorized=one.vectorized
+        )
+    starts = range(0, N, CHUNK)
+
+    def block(i: int) -> StepBatch:
+        return fn(array, theta[i : i + CHUNK], hdot[i : i + CHUNK], t)
+
+    parts = list(_pool().map(block, starts)) if WORKERS > 1 else [block(i) for i in starts]
+    names = parts[0].field_names()
+    out = {f: np.empty((N, *getattr(parts[0], f).shape[1:]), dtype=getattr(parts[0], f).dtype) for f in names}
+    for i, part in zip(starts, parts):
+        for f in names:
+            out[f][i : i + CHUNK] = getattr(part, f)
+    return StepBatch(**out, vectorized=all(p.vectorized for p in parts))
+
+
+def _workers() -> int:
+    """``QPSTEER_BATCH_THREADS`` if set (an integer >= 1), else the CPUs this process may use, at most 4."""
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    value = os.environ.get("QPSTEER_BATCH_THREADS", "")
+    return max(1, int(value)) if value.strip().isdigit() else max(1, min(4, cpus))
+
+
+#: Threads :func:`chunked` runs its blocks on: ``QPSTEER_BATCH_THREADS`` or the usable CPUs (at most
+#: 4). Set it to 1 (the variable, or this attribute) in each process of a process pool or Dask
+#: worker that already uses every core.
+WORKERS = _workers()
+_POOL: list[ThreadPoolExecutor] = []
+_POOL_LOCK = threading.Lock()
+
+
+def _pool() -> ThreadPoolExecutor:
+    """The shared thread pool of :func:`chunked`, created on first use."""
+    with _POOL_LOCK:
+        if not _POOL:
+            _POOL.append(ThreadPoolExecutor(WORKERS, thread_name_prefix="qpsteer-batch"))
+        return _POOL[0]
+
+
+def status_array(size: int, status: str) -> np.ndarray:
+    """An object array of ``size`` copies of ``status`` (``fill`` is ten times faster than ``np.full``)."""
+    out = np.empty(size, dtype=object)
+    out.fill(status)
+    return out
+
+
+def finish_batch(
+    state: BatchState,
+    hdot: FloatArray,
+    particular: FloatArray,
+    null: FloatArray,
+    k: FloatArray | float,
+    lam: FloatArray | float,
+    singular: np.ndarray | bool,
+    total: FloatArray | None = None,
+    **values: Any,
+) -> StepBatch:
+    """Assemble a :class:`StepBatch` (the batched :func:`~qpsteer.laws.base.finish_step`).
+
+    Args:
+        state: The kinematics of the N states.
+        hdot: The requests, N m, shape (N, 3).
+        particular: Torque-producing rates, rad/s, shape (n, N).
+        null: Null rates, rad/s, shape (n, N).
+        k: The normalised weighting factor, per state (N,) or one value for all.
+        lam: The null-motion gain, (N,) or one value.
+        singular: Exactly singular Jacobian, bool (N,) or one value.
+        total: The rates if not ``particular + null`` (a QP law's clipped solution), (n, N).
+        **values: Further per-state fields (``status``, ``fallback``, ``iterations``, ...), (N,) each.
+
+    The (N, n) fields are transposed views of the (n, N) inputs; :func:`chunked` makes them contiguous.
+    """
+    N = state.size
+    x = particular + null if total is None else total
+    j0, j1, j2 = state.apply(x)
+    error = np.empty((N, 3))
+    error[:, 0] = hdot[:, 0] - j0
+    error[:, 1] = hdot[:, 1] - j1
+    error[:, 2] = hdot[:, 2] - j2
+    out: dict[str, Any] = {
+        "theta_dot": x.T,
+        "particular": particular.T,
+        "null": null.T,
+        "m": state.m,
+        "k": np.broadcast_to(np.asarray(k, dtype=float), (N,)).copy(),
+        "torque_error": error,
+        "singular": np.broadcast_to(np.asarray(singular, dtype=bool), (N,)).copy(),
+        "lam": np.broadcast_to(np.asarray(lam, dtype=float), (N,)).copy(),
+        "fallback": np.zeros(N, dtype=bool),
+        "status": status_array(N, "closed-form"),
+        "iterations": np.zeros(N, dtype=np.int64),
+        "solve_time": np.zeros(N),
+        "bound_active": np.zeros(N, dtype=bool),
+    }
+    out.update(values)
+    return StepBatch(**out, vectorized=True)
+
+
+def damped_step_batch(
+    array: CMGArray,
+    theta: FloatArray,
+    hdot: FloatArray,
+    null: NullMotion | None,
+    gain: Callable[[FloatArray], FloatArray] | None = None,
+) -> StepBatch:
+    r""":func:`~qpsteer.laws.base.damped_step` for N states: :math:`J^T (J J^T + k I)^{-1} \dot h` + null.
+
+    Args:
+        array: The CMG array.
+        theta: Gimbal angles, rad, (N, n), validated.
+        hdot: Requests, N m, (N, 3), validated.
+        null: A :class:`BatchedNull` null term or None.
+        gain: Maps the normalised measures (N,) to k (N,) (the SR schedule); None: k = 0, the
+            pseudoinverse (the truncated SVD below ``PINV_SVD_SWITCH``, ``singular`` at exact ones).
+
+    Raises:
+        MagnitudeError: ``max |hdot_ji| > HDOT_MAX_RATIO * max(h0)`` for some state.
+    """
+    check_request_batch(hdot, array.h_ref)
+    state = BatchState(array, theta)
+    k = np.zeros(state.size) if gain is None else gain(state.m / state.scale3)
+    h_ref = array.h_ref
+    b = (hdot[:, 0], hdot[:, 1], hdot[:, 2])
+    particular, singular = state.solve(b, k * (h_ref * h_ref))
+    if null is None:
+        null_rates, lam = np.zeros_like(particular), np.zeros(state.size)
+    else:
+        if not isinstance(null, BatchedNull):
+            raise ParameterError(f"{null!r} has no vectorised form (not a BatchedNull)")
+        null_rates, lam = null.compute_batch(state)
+    return finish_batch(state, hdot, particular, null_rates, k, lam, singular)

@@ -83,6 +83,7 @@ from qpsteer.array import CMGArray
 from qpsteer.errors import ParameterError
 from qpsteer.kinematics import SINGULAR_RCOND, ArrayState
 from qpsteer.laws.base import SteeringLaw, Step, check_positive, finish_step
+from qpsteer.laws.batch import StepBatch
 
 __all__ = ["DSEA", "MAX_SEARCH_GIMBALS"]
 
@@ -144,6 +145,11 @@ class DSEA(SteeringLaw):
 
     A request beyond ``max_i |hdot_i| <= 1e12 * max(h0)`` N m raises
     :class:`~qpsteer.errors.MagnitudeError`, as for the other closed-form laws.
+
+    ``rates_batch`` loops over the states (Algorithm 1's sign search has no vectorised form here).
+    The law being stateful, every row is evaluated from the same prior state (the signs and rates
+    of the last :meth:`rates` call, or none after :meth:`reset`), so row i never changes row j,
+    and the state is left as it was: row i equals ``rates`` called right after that prior state.
     """
 
     stateful = True
@@ -178,6 +184,18 @@ class DSEA(SteeringLaw):
         """Forget the previous perturbation signs and rates (Algorithm 2's memory)."""
         self._signs = None
         self._previous = None
+
+    def _step_batch(self, array: CMGArray, theta: FloatArray, hdot: FloatArray, t: float) -> StepBatch:
+        """Each row from the same prior state (Algorithm 2's memory), which is then restored."""
+        prior = (self._signs, self._previous)
+        steps = []
+        try:
+            for i in range(theta.shape[0]):
+                self._signs, self._previous = prior
+                steps.append(self._step(array, theta[i], np.ascontiguousarray(hdot[i]), t))
+        finally:
+            self._signs, self._previous = prior
+        return StepBatch.from_steps(steps, array.n, vectorized=False)
 
     def alpha(self, sigma_m: float) -> float:
         r"""The damping :math:`\alpha = \sigma_{min}^2 \exp(\beta(\sigma_{min}^2 - \sigma_m^2))`."""

@@ -55,6 +55,9 @@ class ExtendedJacobian(SteeringLaw):
     of J (the part the constraint chose), ``particular`` = the rest (so
     ``theta_dot == particular + null``), ``k = 0`` and
     ``extras = {"c": c(theta), "det_extended": det E, "sigma_min": ...}``. Four CMGs only.
+
+    ``rates_batch`` loops over the states (one CasADi evaluation each; the law keeps no state
+    between steps).
     """
 
     exact = True

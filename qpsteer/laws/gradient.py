@@ -23,8 +23,13 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
+from qpsteer._validate import FloatArray
 from qpsteer.kinematics import ArrayState
+from qpsteer.kinematics_batch import BatchState
 from qpsteer.laws.base import NullMotion, check_positive
+from qpsteer.laws.batch import BatchedNull
 from qpsteer.singularity import det_gradient
 
 __all__ = ["M_FLOOR", "GradientNull"]
@@ -33,8 +38,12 @@ __all__ = ["M_FLOOR", "GradientNull"]
 M_FLOOR = 1e-6
 
 
-class GradientNull(NullMotion):
+class GradientNull(NullMotion, BatchedNull):
     """Local gradient null motion, ``gamma (I - J^+ J) grad m_n``, for any n >= 4.
+
+    Batched (:meth:`compute_batch`): the gradient of every state in one
+    :func:`~qpsteer.singularity.det_gradient` call, projected with the cofactor (n = 4) or a stacked
+    pseudoinverse (n > 4).
 
     Args:
         gamma: The gain gamma, rad^2/s, > 0 (default 1.0: a null rate of at most |grad m_n| rad/s).
@@ -54,6 +63,14 @@ class GradientNull(NullMotion):
         """Null rates ``gamma (I - J^+ J) grad m_n``, rad/s, and gamma."""
         proj = state.null_part(self.gradient(state))
         return [self.gamma * p for p in proj], self.gamma
+
+    def compute_batch(self, state: BatchState) -> tuple[FloatArray, FloatArray]:
+        """:meth:`compute` for N states: null rates (n, N), rad/s, and gamma (N,)."""
+        scale3 = state.scale3
+        g2 = det_gradient(state.array, state.theta).T  # type: ignore[arg-type]
+        denom = 2.0 * np.maximum(state.m / scale3, M_FLOOR) * scale3 * scale3
+        proj = state.null_part(g2 / denom)
+        return self.gamma * proj, np.full(state.size, self.gamma)
 
     def params(self) -> dict[str, Any]:
         """The parameters, for summaries and reprs."""

@@ -37,7 +37,9 @@ from qpsteer._validate import FloatArray, check_request, real_number
 from qpsteer.array import CMGArray
 from qpsteer.errors import ParameterError
 from qpsteer.kinematics import ArrayState
+from qpsteer.kinematics_batch import BatchState, solve_sym3
 from qpsteer.laws.base import SteeringLaw, Step, check_positive, finish_step
+from qpsteer.laws.batch import StepBatch, check_request_batch, chunked, finish_batch
 
 __all__ = ["GeneralizedSR", "check_dither", "dither_matrix", "wie_lambda"]
 
@@ -82,6 +84,9 @@ class GeneralizedSR(SteeringLaw):
     ``Step.k`` is lambda; ``Step.extras["epsilon"]`` the three epsilon_i. The law is never exact
     (``singular`` is False), and never falls back: the 3 x 3 system is positive definite.
 
+    ``rates_batch`` is batched (Cramer's rule on the N systems, one t, so one E, for every state;
+    the per-state path's LU solve agrees to round-off times the system's condition number).
+
     Raises:
         ParameterError: A parameter outside the ranges above.
     """
@@ -112,6 +117,28 @@ class GeneralizedSR(SteeringLaw):
         rates = state.apply_transpose(y.tolist())
         epsilon = (float(E[1, 2]), float(E[0, 2]), float(E[0, 1]))
         return finish_step(state, hdot, rates, [0.0] * state.n, lam, 0.0, False, extras={"epsilon": epsilon})
+
+    def _step_batch(self, array: CMGArray, theta: FloatArray, hdot: FloatArray, t: float) -> StepBatch:
+        return chunked(self._block, array, theta, hdot, t)
+
+    def _block(self, array: CMGArray, theta: FloatArray, hdot: FloatArray, t: float) -> StepBatch:
+        check_request_batch(hdot, array.h_ref)
+        state = BatchState(array, theta)
+        m_n = state.m / state.scale3
+        lam = self.lam0 * np.exp(-self.mu * m_n * m_n)
+        E = dither_matrix(t, self.eps0, self.omega, self.phases)
+        w = lam * array.h_ref**2
+        a00, a01, a02, a11, a12, a22 = state.A
+        M = (
+            a00 + w * E[0, 0],
+            a01 + w * E[0, 1],
+            a02 + w * E[0, 2],
+            a11 + w * E[1, 1],
+            a12 + w * E[1, 2],
+            a22 + w * E[2, 2],
+        )
+        rates = state.apply_transpose(solve_sym3(M, (hdot[:, 0], hdot[:, 1], hdot[:, 2])))
+        return finish_batch(state, hdot, rates, np.zeros_like(rates), lam, 0.0, False)
 
     def params(self) -> dict[str, Any]:
         """The parameters, for summaries and reprs."""

@@ -19,13 +19,16 @@ state. The direction is the cofactor's own sign: nondirectional, it is not chose
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 
+from qpsteer._validate import FloatArray
 from qpsteer.errors import ParameterError
 from qpsteer.kinematics import ArrayState
+from qpsteer.kinematics_batch import BatchState
 from qpsteer.laws.base import NullMotion, check_positive
+from qpsteer.laws.batch import BatchedNull
 
 __all__ = ["M_FLOOR", "NondirectionalNull"]
 
@@ -33,7 +36,7 @@ __all__ = ["M_FLOOR", "NondirectionalNull"]
 M_FLOOR = 1e-6
 
 
-class NondirectionalNull(NullMotion):
+class NondirectionalNull(NullMotion, BatchedNull):
     """Nondirectional null motion, eq. (5): ``lambda(m) n`` (or ``lambda(m) n / m``, ``normalize=True``).
 
     Args:
@@ -48,6 +51,9 @@ class NondirectionalNull(NullMotion):
 
     Only defined for arrays with one degree of redundancy (n = 4), where the cofactor null vector
     exists; other arrays raise :class:`~qpsteer.errors.ParameterError` at the first step.
+
+    Batched (:meth:`compute_batch`): the same formulas over N states, the SVD only at the states
+    below ``M_FLOOR``.
     """
 
     def __init__(self, lam_max: float = 3.0, normalize: bool = False) -> None:
@@ -57,6 +63,15 @@ class NondirectionalNull(NullMotion):
         self.normalize = bool(normalize)
         # m below this gives m^-6 > lam_max (and avoids overflow of m ** -6 near 0).
         self._m_low = self.lam_max ** (-1.0 / 6.0)
+
+    @staticmethod
+    def _need_cofactor(n: int) -> NoReturn:
+        """Raise the ParameterError of an array without a cofactor null vector (n != 4)."""
+        raise ParameterError(
+            f"NondirectionalNull needs an array of 4 CMGs (one degree of redundancy), "
+            f"got n = {n}; for other arrays use the local-gradient null motion "
+            f'"lg" or "sr+lg" (GradientNull)'
+        )
 
     def gain(self, m: float) -> float:
         """lambda(m): m^6 for m >= 1, m^-6 for m < 1, capped at ``lam_max``."""
@@ -68,15 +83,25 @@ class NondirectionalNull(NullMotion):
             lam = m**-6
         return min(lam, self.lam_max)
 
+    def gain_batch(self, m: FloatArray) -> FloatArray:
+        """:meth:`gain` for N normalised measures m, shape (N,)."""
+        # The power only where it can be below the cap (m^6 and m^-6 exceed lam_max well outside
+        # (m_low, lam_max^(1/6)); the margins are generous), lam_max elsewhere.
+        lam = np.full(m.shape, self.lam_max)
+        mid = np.flatnonzero(
+            (m > 0.99 * min(self._m_low, 1.0)) & (m < 1.01 * max(self.lam_max ** (1.0 / 6.0), 1.0))
+        )
+        mm = m[mid]
+        p = np.power(mm, np.where(mm >= 1.0, 6.0, -6.0))
+        p[(mm < 1.0) & (mm <= self._m_low)] = self.lam_max
+        lam[mid] = np.minimum(p, self.lam_max)
+        return lam
+
     def compute(self, geometry: ArrayState) -> tuple[list[float], float]:
         """Null rates ``lambda(m) n`` (``lambda(m) n / m`` when normalized), rad/s, and lambda."""
         cof = geometry.cofactor
         if cof is None:
-            raise ParameterError(
-                f"NondirectionalNull needs an array of 4 CMGs (one degree of redundancy), "
-                f"got n = {geometry.n}; for other arrays use the local-gradient null motion "
-                f'"lg" or "sr+lg" (GradientNull)'
-            )
+            self._need_cofactor(geometry.n)
         scale3 = geometry.scale3
         m = geometry.m / scale3
         lam = self.gain(m)
@@ -88,6 +113,25 @@ class NondirectionalNull(NullMotion):
             return ((lam if self.normalize else lam * m) * v).tolist(), lam
         scale = lam / geometry.m if self.normalize else lam / scale3
         return [scale * c for c in cof], lam
+
+    def compute_batch(self, state: BatchState) -> tuple[FloatArray, FloatArray]:
+        """:meth:`compute` for N states: null rates (n, N), rad/s, and lambda (N,)."""
+        cof = state.cofactor
+        if cof is None:
+            self._need_cofactor(state.n)
+        scale3 = state.scale3
+        m = state.m / scale3
+        lam = self.gain_batch(m)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            scale = lam / state.m if self.normalize else lam / scale3
+        out = scale * cof
+        low = np.flatnonzero(m <= M_FLOOR)
+        if low.size:
+            v = np.linalg.svd(state.jacobian(low))[2][:, -1, :]  # (M, 4)
+            v = np.where((np.einsum("mi,im->m", v, cof[:, low]) < 0.0)[:, None], -v, v)
+            gain = lam[low] if self.normalize else lam[low] * m[low]
+            out[:, low] = (gain[:, None] * v).T
+        return out, lam
 
     def params(self) -> dict[str, Any]:
         """The parameters, for summaries and reprs."""

@@ -37,7 +37,9 @@ from qpsteer._validate import FloatArray, check_request
 from qpsteer.array import CMGArray
 from qpsteer.errors import ShapeError
 from qpsteer.kinematics import ArrayState
+from qpsteer.kinematics_batch import BatchState
 from qpsteer.laws.base import SteeringLaw, Step, finish_step
+from qpsteer.laws.batch import StepBatch, check_request_batch, chunked, finish_batch
 from qpsteer.laws.gsr import check_dither, dither_matrix, wie_lambda
 from qpsteer.laws.sr import check_weights
 
@@ -56,6 +58,9 @@ class OffDiagonalSR(SteeringLaw):
             the first step (:class:`~qpsteer.errors.ShapeError`).
 
     ``Step.k`` is lambda; ``Step.extras["epsilon"]`` the three epsilon_i.
+
+    ``rates_batch`` is batched: the per-state matrix products, eigenvalues and solves stacked over
+    the N states (one t, so one E, for every state), the GSR fallback where the test fails.
     """
 
     timed = True
@@ -106,6 +111,39 @@ class OffDiagonalSR(SteeringLaw):
             state, hdot, rates.tolist(), [0.0] * state.n, lam, 0.0, False, fallback=bool(fallback),
             extras={"epsilon": epsilon},
         )  # fmt: skip
+
+    def _step_batch(self, array: CMGArray, theta: FloatArray, hdot: FloatArray, t: float) -> StepBatch:
+        return chunked(self._block, array, theta, hdot, t)
+
+    def _block(self, array: CMGArray, theta: FloatArray, hdot: FloatArray, t: float) -> StepBatch:
+        check_request_batch(hdot, array.h_ref)
+        state = BatchState(array, theta)
+        n, N = state.n, state.size
+        lam = self.lam0 * np.exp(-self.mu * (state.m / state.scale3) * (state.m / state.scale3))
+        E = dither_matrix(t, self.eps0, self.omega, self.phases)
+        V = (lam * array.h_ref**2)[:, None, None] * E
+        J = state.jacobian()
+        w = np.ones(n) if self.weights is None else np.array(self.weights)
+        if w.shape != (n,):
+            raise ShapeError(f"weights has {w.size} entries, the array has {n} CMGs")
+        W = np.broadcast_to(lam[:, None, None], (N, n, n)).copy()
+        W[:, np.arange(n), np.arange(n)] = w
+        Jt = np.swapaxes(J, 1, 2)
+        WJt = W @ Jt
+        M = J @ WJt + V
+        eig = np.abs(np.linalg.eigvalsh(M))
+        fallback = ~(eig.min(axis=1) > RCOND_FALLBACK * eig.max(axis=1))
+        rhs = hdot[:, :, None]
+        rates = np.empty((N, n))
+        good = np.flatnonzero(~fallback)
+        if good.size:
+            rates[good] = (WJt[good] @ np.linalg.solve(M[good], rhs[good]))[:, :, 0]
+        bad = np.flatnonzero(fallback)
+        if bad.size:
+            gram = J[bad] @ Jt[bad]
+            rates[bad] = (Jt[bad] @ np.linalg.solve(gram + V[bad], rhs[bad]))[:, :, 0]
+        part = np.ascontiguousarray(rates.T)
+        return finish_batch(state, hdot, part, np.zeros_like(part), lam, 0.0, False, fallback=fallback)
 
     def params(self) -> dict[str, Any]:
         """The parameters, for summaries and reprs."""

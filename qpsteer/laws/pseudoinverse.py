@@ -13,6 +13,7 @@ from typing import Any
 from qpsteer._validate import FloatArray
 from qpsteer.array import CMGArray
 from qpsteer.laws.base import NullMotion, SteeringLaw, Step, check_null, damped_step
+from qpsteer.laws.batch import BatchedNull, StepBatch, chunked, damped_step_batch
 
 __all__ = ["PseudoInverse"]
 
@@ -27,6 +28,9 @@ class PseudoInverse(SteeringLaw):
     A request beyond ``max_i |hdot_i| <= 1e12 * max(h0)`` N m (``HDOT_MAX_RATIO``) raises
     :class:`~qpsteer.errors.MagnitudeError`: within it the rates and the torque error are finite
     at every state, the exactly singular ones included.
+
+    ``rates_batch`` is batched (vectorised over the states, :func:`~qpsteer.laws.batch.damped_step_batch`)
+    with no null term or a :class:`~qpsteer.laws.batch.BatchedNull` one; it loops with another null term.
     """
 
     exact = True
@@ -37,6 +41,14 @@ class PseudoInverse(SteeringLaw):
 
     def _step(self, array: CMGArray, theta: FloatArray, hdot: FloatArray) -> Step:
         return damped_step(array, theta, hdot, self.null)
+
+    def _step_batch(self, array: CMGArray, theta: FloatArray, hdot: FloatArray, t: float) -> StepBatch:
+        if self.null is not None and not isinstance(self.null, BatchedNull):
+            return super()._step_batch(array, theta, hdot, t)
+        return chunked(self._block, array, theta, hdot, t)
+
+    def _block(self, array: CMGArray, theta: FloatArray, hdot: FloatArray, t: float) -> StepBatch:
+        return damped_step_batch(array, theta, hdot, self.null)
 
     def params(self) -> dict[str, Any]:
         """The parameters, for summaries and reprs."""

@@ -301,6 +301,18 @@ class QPSteering(BackendSolving, SteeringLaw):
         with self._lock:
             return self._locked_step(array, theta, hdot)
 
+    def _step_batch(self, array: CMGArray, theta: FloatArray, hdot: FloatArray, t: float) -> Any:
+        """N steps at once: a :class:`~qpsteer.laws.batch.StepBatch` (:mod:`qpsteer.laws.qp_batch`).
+
+        Batched: the closed-form rows vectorised, the box-active rows by one batched exact
+        active-set solve (status ``"exact (batched active set)"``), every row from the law's
+        current state (with ``accel_limit``, the previous rates of the last :meth:`rates` call),
+        which is left unchanged.
+        """
+        from qpsteer.laws.qp_batch import qp_step_batch  # qp_batch reads this module's law, not its names
+
+        return qp_step_batch(self, array, theta, hdot, BOX_INACTIVE, ZERO_WIDTH_BOX)
+
     def _locked_step(self, array: CMGArray, theta: FloatArray, hdot: FloatArray) -> Step:
         state = ArrayState(array, theta)
         n = state.n

@@ -28,7 +28,9 @@ import numpy as np
 from qpsteer._validate import FloatArray, check_request
 from qpsteer.array import CMGArray
 from qpsteer.kinematics import SINGULAR_RCOND, ArrayState
+from qpsteer.kinematics_batch import BatchState
 from qpsteer.laws.base import SteeringLaw, Step, check_positive, finish_step
+from qpsteer.laws.batch import StepBatch, check_request_batch, chunked, finish_batch
 
 __all__ = ["SingularDirectionAvoidance"]
 
@@ -40,6 +42,9 @@ class SingularDirectionAvoidance(SteeringLaw):
         lam: The damping lambda on the normalised squared singular value, > 0 (default 0.01).
 
     ``Step.k`` is lambda; ``Step.extras["sigma"]`` the normalised singular values (s1, s2, s3).
+
+    ``rates_batch`` is batched: one stacked ``np.linalg.svd`` of the N Jacobians (the routine the
+    per-state path calls on each), the rest elementwise.
     """
 
     def __init__(self, lam: float = 0.01) -> None:
@@ -61,6 +66,24 @@ class SingularDirectionAvoidance(SteeringLaw):
             state, hdot, rates.tolist(), [0.0] * state.n, self.lam, 0.0, not bool(keep.all()),
             extras={"sigma": sigma},
         )  # fmt: skip
+
+    def _step_batch(self, array: CMGArray, theta: FloatArray, hdot: FloatArray, t: float) -> StepBatch:
+        return chunked(self._block, array, theta, hdot, t)
+
+    def _block(self, array: CMGArray, theta: FloatArray, hdot: FloatArray, t: float) -> StepBatch:
+        check_request_batch(hdot, array.h_ref)
+        state = BatchState(array, theta)
+        h_ref = array.h_ref
+        u, s, vt = np.linalg.svd(state.jacobian(), full_matrices=False)
+        inv = np.empty_like(s)
+        keep = s[:, :2] > SINGULAR_RCOND * s[:, :1]
+        inv[:, :2] = np.where(keep, 1.0 / np.where(keep, s[:, :2], 1.0), 0.0)
+        inv[:, 2] = s[:, 2] / (s[:, 2] * s[:, 2] + self.lam * h_ref * h_ref)
+        coeff = inv * np.einsum("nji,nj->ni", u, hdot)
+        rates = np.einsum("nji,nj->in", vt, coeff)
+        return finish_batch(
+            state, hdot, rates, np.zeros_like(rates), self.lam, 0.0, np.asarray(~keep.all(axis=1))
+        )
 
     def params(self) -> dict[str, Any]:
         """The parameters, for summaries and reprs."""

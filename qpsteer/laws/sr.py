@@ -31,6 +31,7 @@ from qpsteer._validate import FloatArray, check_request
 from qpsteer.array import CMGArray
 from qpsteer.errors import ParameterError, ShapeError
 from qpsteer.kinematics import PINV_SVD_SWITCH, SINGULAR_RCOND, ArrayState
+from qpsteer.kinematics_batch import BatchState, solve_sym3
 from qpsteer.laws.base import (
     NullMotion,
     SteeringLaw,
@@ -41,8 +42,17 @@ from qpsteer.laws.base import (
     finish_step,
     sr_gain,
 )
+from qpsteer.laws.batch import (
+    BatchedNull,
+    StepBatch,
+    check_request_batch,
+    chunked,
+    damped_step_batch,
+    finish_batch,
+    sr_gain_batch,
+)
 
-__all__ = ["SRInverse", "check_sr_schedule", "check_weights", "weighted_solve"]
+__all__ = ["SRInverse", "check_sr_schedule", "check_weights", "weighted_solve", "weighted_solve_batch"]
 
 
 def check_sr_schedule(k0: float, k_max: float, m_cr: float) -> tuple[float, float, float]:
@@ -90,6 +100,42 @@ def weighted_solve(
     return (root * (Jw.T @ y)).tolist(), False
 
 
+def weighted_solve_batch(
+    state: BatchState, b: tuple[FloatArray, FloatArray, FloatArray], k: FloatArray, weights: tuple[float, ...]
+) -> tuple[FloatArray, np.ndarray]:
+    r""":func:`weighted_solve` for N states: rates (n, N) and ``singular`` (N,); k (N,) on :math:`J J^T`.
+
+    Cramer's rule on :math:`J_w J_w^T + k I` (the per-state path uses an LU solve: the two agree to
+    round-off times its condition number, small wherever the SR schedule gives k = 0 above m_cr);
+    the truncated SVD of :math:`J_w` at the states with k = 0 below ``PINV_SVD_SWITCH``.
+
+    Raises:
+        ShapeError: ``len(weights) != n``.
+    """
+    if len(weights) != state.n:
+        raise ShapeError(f"weights has {len(weights)} entries, the array has {state.n} CMGs")
+    root = np.sqrt(np.array(weights))[:, None]
+    w0, w1, w2 = (r * root for r in state.rows)
+    A = (
+        np.einsum("in,in->n", w0, w0), np.einsum("in,in->n", w0, w1), np.einsum("in,in->n", w0, w2),
+        np.einsum("in,in->n", w1, w1), np.einsum("in,in->n", w1, w2), np.einsum("in,in->n", w2, w2),
+    )  # fmt: skip
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        y0, y1, y2 = solve_sym3((A[0] + k, A[1], A[2], A[3] + k, A[4], A[5] + k), b)
+        x = root * (w0 * y0 + w1 * y1 + w2 * y2)
+    singular = np.zeros(state.size, dtype=bool)
+    rows = np.flatnonzero((k == 0.0) & (state.m < PINV_SVD_SWITCH * state.scale3))
+    if rows.size:
+        Jw = state.jacobian(rows) * root[:, 0]
+        u, sv, vt = np.linalg.svd(Jw, full_matrices=False)
+        keep = sv > SINGULAR_RCOND * sv[:, :1]
+        rhs = np.stack([bi[rows] for bi in b], axis=1)
+        coeff = np.where(keep, np.einsum("mji,mj->mi", u, rhs) / np.where(keep, sv, 1.0), 0.0)
+        x[:, rows] = root * np.einsum("mji,mj->im", vt, coeff)
+        singular[rows] = ~keep.all(axis=1)
+    return x, singular
+
+
 class SRInverse(SteeringLaw):
     """Singularity-robust inverse with the paper's schedule for k, optionally with null motion.
 
@@ -107,6 +153,9 @@ class SRInverse(SteeringLaw):
 
     A request beyond ``max_i |hdot_i| <= 1e12 * max(h0)`` N m (``HDOT_MAX_RATIO``) raises
     :class:`~qpsteer.errors.MagnitudeError`, as for :class:`~qpsteer.laws.PseudoInverse`.
+
+    ``rates_batch`` is batched (vectorised over the states, with or without weights) with no null
+    term or a :class:`~qpsteer.laws.batch.BatchedNull` one; it loops with another null term.
     """
 
     def __init__(
@@ -136,6 +185,29 @@ class SRInverse(SteeringLaw):
         particular, singular = weighted_solve(state, b, k * array.h_ref**2, self.weights)
         null_rates, lam = ([0.0] * array.n, 0.0) if self.null is None else self.null.compute(state)
         return finish_step(state, hdot, particular, null_rates, k, lam, singular)
+
+    def gain_batch(self, m: FloatArray) -> FloatArray:
+        """The SR weighting factor k for N normalised measures m, shape (N,)."""
+        return sr_gain_batch(m, self.k0, self.k_max, self.m_cr)
+
+    def _step_batch(self, array: CMGArray, theta: FloatArray, hdot: FloatArray, t: float) -> StepBatch:
+        if self.null is not None and not isinstance(self.null, BatchedNull):
+            return super()._step_batch(array, theta, hdot, t)
+        return chunked(self._block, array, theta, hdot, t)
+
+    def _block(self, array: CMGArray, theta: FloatArray, hdot: FloatArray, t: float) -> StepBatch:
+        if self.weights is None:
+            return damped_step_batch(array, theta, hdot, self.null, self.gain_batch)
+        check_request_batch(hdot, array.h_ref)
+        state = BatchState(array, theta)
+        k = self.gain_batch(state.m / state.scale3)
+        b = (hdot[:, 0], hdot[:, 1], hdot[:, 2])
+        particular, singular = weighted_solve_batch(state, b, k * array.h_ref**2, self.weights)
+        if self.null is None:
+            null_rates, lam = np.zeros_like(particular), np.zeros(state.size)
+        else:
+            null_rates, lam = self.null.compute_batch(state)  # type: ignore[attr-defined]
+        return finish_batch(state, hdot, particular, null_rates, k, lam, singular)
 
     def params(self) -> dict[str, Any]:
         """The parameters, for summaries and reprs."""

@@ -1,0 +1,120 @@
+"""Batched steering laws: state evaluations per second of ``law.rates_batch`` against a per-call loop.
+
+Usage: ``python benchmarks/bench_batch.py [--quick] [--sizes 1000,10000,100000] [--loop 3000]``.
+Prints a markdown table, one row per registered law, all measured in this one run:
+
+- ``loop us``: the mean cost of one ``law.rates(array, theta, hdot)`` call over ``--loop`` states
+  (a user's Python loop over states), and the evaluations per second it gives;
+- ``batch N``: evaluations per second of one ``law.rates_batch`` call on N states (best of
+  ``--repeat``); the laws that loop (``vectorized`` False: dsea, extended-jacobian) are timed at
+  the smallest N only;
+- ``ratio``: batched evaluations per second at the largest N over the loop's.
+
+States: gimbal angles uniform in [-pi, pi), torque requests of 1 N m in uniformly random
+directions, on the unit pyramid (the timed laws at t = 0.3 s); the QP laws get a second row at
+``--qp-torque`` N m (default 4), where their rate box is active on most states. ``--quick`` is a smoke run
+(N = 1000 and 10000, 300 loop steps): its numbers are not measurements.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+
+import numpy as np
+
+import qpsteer
+
+QUICK_SIZES = (1000, 10000)
+SIZES = (1000, 10000, 100000)
+
+
+def states(n: int, N: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """N random gimbal states (rad) and unit torque requests (N m)."""
+    rng = np.random.default_rng(seed)
+    theta = rng.uniform(-np.pi, np.pi, (N, n))
+    hdot = rng.normal(size=(N, 3))
+    return theta, hdot / np.linalg.norm(hdot, axis=1, keepdims=True)
+
+
+def loop_rate(law, array, theta, hdot, t: float) -> float:
+    """Per-call evaluations per second: one ``law.rates`` per state, in a Python loop."""
+    law.reset()
+    t0 = time.perf_counter()
+    for i in range(theta.shape[0]):
+        law.rates(array, theta[i], hdot[i], t)
+    return theta.shape[0] / (time.perf_counter() - t0)
+
+
+def batch_rate(law, array, theta, hdot, t: float, repeat: int) -> tuple[float, object]:
+    """Batched evaluations per second (best of ``repeat`` calls) and the last StepBatch."""
+    best, out = np.inf, None
+    for _ in range(repeat):
+        law.reset()
+        t0 = time.perf_counter()
+        out = law.rates_batch(array, theta, hdot, t)
+        best = min(best, time.perf_counter() - t0)
+    return theta.shape[0] / best, out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="small smoke run (not a measurement)")
+    parser.add_argument("--sizes", default=None, help="comma-separated batch sizes N")
+    parser.add_argument("--loop", type=int, default=None, help="per-call steps timed per law")
+    parser.add_argument("--repeat", type=int, default=3, help="batched calls per size (best taken)")
+    parser.add_argument(
+        "--laws", default=None, help="comma-separated law names (default: every registered law)"
+    )
+    parser.add_argument("--qp-torque", type=float, default=4.0, help="N m of the QP laws' second row")
+    args = parser.parse_args()
+    sizes = (
+        tuple(int(s) for s in args.sizes.split(",")) if args.sizes else (QUICK_SIZES if args.quick else SIZES)
+    )
+    n_loop = args.loop or (300 if args.quick else 3000)
+    names = args.laws.split(",") if args.laws else qpsteer.laws.available()
+    array = qpsteer.pyramid()
+    t = 0.3
+    theta, unit = states(array.n, max(sizes))
+    print(
+        f"Machine: {platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}, "
+        f"numpy {np.__version__}; load average {os.getloadavg()[0]:.2f} at start"
+    )
+    print(
+        f"States: unit pyramid, uniform angles, 1 N m requests; loop {n_loop} steps; best of {args.repeat}\n"
+    )
+    head = " | ".join(f"batch N={N:,} /s" for N in sizes)
+    print(f"| law | vectorized | loop us | loop /s | {head} | ratio | note |")
+    print("|---|---|---:|---:|" + "---:|" * len(sizes) + "---:|---|")
+    rows = [(name, 1.0) for name in names]
+    rows += [(name, args.qp_torque) for name in names if name.startswith("qp")]
+    for name, torque in rows:
+        law = qpsteer.laws.get(name)
+        hdot = unit * torque
+        slow = name in ("dsea", "extended-jacobian")
+        loop_n = min(n_loop, 300) if slow else n_loop
+        per_s = loop_rate(law, array, theta[:loop_n], hdot[:loop_n], t)
+        cells, last, note = [], np.nan, ""
+        for N in sizes:
+            if slow and N > sizes[0]:
+                cells.append("-")
+                continue
+            rate, out = batch_rate(law, array, theta[:N], hdot[:N], t, args.repeat)
+            vectorized = out.vectorized
+            cells.append(f"{rate:,.0f}")
+            last = rate
+            if name.startswith("qp"):
+                active = np.mean(out.status != "closed-form (box inactive)")
+                note = f"box active on {100 * active:.0f} % of the states"
+        label = name if torque == 1.0 else f"{name} ({torque:g} N m)"
+        loop = f"{1e6 / per_s:.1f} | {per_s:,.0f}"
+        print(
+            f"| {label} | {vectorized} | {loop} | " + " | ".join(cells) + f" | {last / per_s:.1f} | {note} |"
+        )
+    print(f"\nload average {os.getloadavg()[0]:.2f} at the end")
+
+
+if __name__ == "__main__":
+    main()

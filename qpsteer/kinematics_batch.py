@@ -1,0 +1,217 @@
+r"""The kinematics of one array at N gimbal states at once: :class:`BatchState`.
+
+The batched counterpart of :class:`qpsteer.kinematics.ArrayState`, for ``law.rates_batch``: the same
+quantities, from the same scaled columns ``array.R``, ``array.T``
+(:math:`J_{:,i} = T_{:,i} \cos\theta_i - R_{:,i} \sin\theta_i`), written with the same explicit
+component formulas in the same order of operations, each over a trailing batch axis of N states:
+
+- J as three row blocks of shape (n, N) (row r, column i, state j is ``rows[r][i, j]``);
+- :math:`A = J J^T` as its six distinct entries, each (N,);
+- :math:`m = \sqrt{\det(J J^T)}` (N,): for n = 4 the norm of the cofactor null vector (4, N), else the
+  3 x 3 determinant clipped at 0;
+- the damped solve :math:`J^T (J J^T + k I)^{-1} b` by Cramer's rule (the closed-form 3 x 3 inverse,
+  no ``np.linalg`` per row), the truncated-SVD solve (``np.linalg.svd`` on the few rows below
+  ``PINV_SVD_SWITCH`` only) and the projection onto the null space.
+
+Elementwise numpy arithmetic is IEEE arithmetic, so each row equals the per-state path to round-off
+(bitwise where the operations are the same; the tests hold them to 1e-12 relative). Work per state
+is a few dozen flops, so the batch costs about as much as a few dozen passes over N floats.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from qpsteer._validate import FloatArray
+from qpsteer.kinematics import PINV_SVD_SWITCH, SINGULAR_RCOND, ArrayGeometry
+
+__all__ = ["BatchState", "solve_sym3"]
+
+#: The six distinct entries of a symmetric 3 x 3 matrix per state: (a00, a01, a02, a11, a12, a22).
+Sym3 = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]
+
+
+def solve_sym3(A: Sym3, b: tuple[FloatArray, FloatArray, FloatArray]) -> tuple[FloatArray, ...]:
+    r""":math:`A^{-1} b` for N symmetric 3 x 3 systems by Cramer's rule (the adjugate over the determinant).
+
+    Args:
+        A: The six entries ``(a00, a01, a02, a11, a12, a22)``, each shape (N,) (or scalars).
+        b: The right-hand side, three arrays of shape (N,).
+
+    Returns:
+        ``(y0, y1, y2)``, each (N,). The arithmetic is that of
+        :meth:`qpsteer.kinematics.ArrayState.solve_damped`; a singular A gives inf or NaN rows
+        (the caller masks them).
+    """
+    a00, a01, a02, a11, a12, a22 = A
+    b0, b1, b2 = b
+    c00 = a11 * a22 - a12 * a12
+    c01 = a02 * a12 - a01 * a22
+    c02 = a01 * a12 - a02 * a11
+    c11 = a00 * a22 - a02 * a02
+    c12 = a01 * a02 - a00 * a12
+    c22 = a00 * a11 - a01 * a01
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / det
+    return (
+        (c00 * b0 + c01 * b1 + c02 * b2) * inv,
+        (c01 * b0 + c11 * b1 + c12 * b2) * inv,
+        (c02 * b0 + c12 * b1 + c22 * b2) * inv,
+    )
+
+
+def _sum_products(x: FloatArray, y: FloatArray) -> FloatArray:
+    """``sum_i x[i] * y[i]`` over the leading axis, left to right (the order of the per-state sums)."""
+    acc = x[0] * y[0]
+    for i in range(1, x.shape[0]):
+        acc += x[i] * y[i]
+    return acc
+
+
+class BatchState:
+    r"""The kinematics of one CMG array at N gimbal states: the batched ArrayState.
+
+    Args:
+        array: The CMG array (a :class:`qpsteer.CMGArray`).
+        theta: Gimbal angles, rad, shape (N, n), finite (validated by the caller).
+
+    Attributes:
+        array: The CMG array.
+        theta: Gimbal angles, rad, shape (N, n).
+        n: Number of CMGs.
+        size: Number of states N.
+        rows: The three rows of J, each shape (n, N), N m s / rad.
+        A: ``J J^T`` as ``(a00, a01, a02, a11, a12, a22)``, each (N,).
+        m: ``sqrt(det(J J^T))``, (N,).
+        scale3: ``h_ref**3``, the scale of m.
+        cofactor: For n = 4 the cofactor null vectors, shape (4, N) (``|cofactor| = m``), else None.
+    """
+
+    __slots__ = ("A", "array", "cofactor", "m", "n", "rows", "scale3", "size", "theta")
+
+    def __init__(self, array: ArrayGeometry, theta: FloatArray) -> None:
+        self.array = array
+        self.theta = theta
+        n = array.n
+        self.n = n
+        self.size = int(theta.shape[0])
+        th = np.ascontiguousarray(theta.T)
+        c, s = np.cos(th), np.sin(th)
+        (R0, R1, R2), (T0, T1, T2) = array.float_rows
+        rows = np.empty((3, n, self.size))
+        for r, (Tr, Rr) in enumerate(((T0, R0), (T1, R1), (T2, R2))):
+            for i in range(n):  # a column at a time: a float times (N,) is faster than broadcasting
+                np.subtract(Tr[i] * c[i], Rr[i] * s[i], out=rows[r, i])
+        self.rows = (rows[0], rows[1], rows[2])
+        r0, r1, r2 = self.rows
+        self.A: Sym3 = (
+            _sum_products(r0, r0),
+            _sum_products(r0, r1),
+            _sum_products(r0, r2),
+            _sum_products(r1, r1),
+            _sum_products(r1, r2),
+            _sum_products(r2, r2),
+        )
+        self.scale3 = array.h_ref**3
+        if n == 4:
+            a0, a1, a2, a3 = r0
+            b0, b1, b2, b3 = r1
+            c0, c1, c2, c3 = r2
+            p01 = b0 * c1 - b1 * c0
+            p02 = b0 * c2 - b2 * c0
+            p03 = b0 * c3 - b3 * c0
+            p12 = b1 * c2 - b2 * c1
+            p13 = b1 * c3 - b3 * c1
+            p23 = b2 * c3 - b3 * c2
+            cof = np.empty((4, self.size))
+            cof[0] = a1 * p23 - a2 * p13 + a3 * p12
+            cof[1] = a2 * p03 - a0 * p23 - a3 * p02
+            cof[2] = a0 * p13 - a1 * p03 + a3 * p01
+            cof[3] = a1 * p02 - a0 * p12 - a2 * p01
+            self.cofactor: FloatArray | None = cof
+            self.m = np.sqrt(_sum_products(cof, cof))
+        else:
+            self.cofactor = None
+            a00, a01, a02, a11, a12, a22 = self.A
+            det = (
+                a00 * (a11 * a22 - a12 * a12) - a01 * (a01 * a22 - a12 * a02) + a02 * (a01 * a12 - a11 * a02)
+            )
+            self.m = np.sqrt(np.maximum(det, 0.0))
+
+    def jacobian(self, rows: np.ndarray | slice | None = None) -> FloatArray:
+        """J of every state (or of the states ``rows``, an index array), shape (N, 3, n)."""
+        stacked = np.stack(self.rows)  # (3, n, N)
+        if rows is not None:
+            stacked = stacked[:, :, rows]
+        return np.ascontiguousarray(stacked.transpose(2, 0, 1))
+
+    def apply(self, x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``J x`` for rates ``x`` of shape (n, N): three arrays (N,), summed left to right."""
+        r0, r1, r2 = self.rows
+        return _sum_products(r0, x), _sum_products(r1, x), _sum_products(r2, x)
+
+    def apply_transpose(self, y: tuple[FloatArray, ...]) -> FloatArray:
+        """``J^T y`` for ``y`` three arrays (N,): shape (n, N)."""
+        r0, r1, r2 = self.rows
+        y0, y1, y2 = y
+        return r0 * y0 + r1 * y1 + r2 * y2
+
+    def svd_rows(self, k: FloatArray | float) -> np.ndarray:
+        """The states (indices) where the damped solve with weight ``k`` switches to the truncated SVD.
+
+        That is ``k == 0`` and ``m < PINV_SVD_SWITCH * h_ref**3``, as in
+        :meth:`~qpsteer.kinematics.ArrayState.solve_damped`.
+        """
+        return np.flatnonzero((np.asarray(k) == 0.0) & (self.m < PINV_SVD_SWITCH * self.scale3))
+
+    def solve_damped(self, b: tuple[FloatArray, FloatArray, FloatArray], k: FloatArray | float) -> FloatArray:
+        r""":math:`J^T (J J^T + k I)^{-1} b` by Cramer's rule, shape (n, N); k (N,) or a scalar, on J J^T.
+
+        The rows of :meth:`svd_rows` are not meaningful here (inf or NaN); :meth:`solve` replaces them.
+        """
+        a00, a01, a02, a11, a12, a22 = self.A
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            y = solve_sym3((a00 + k, a01, a02, a11 + k, a12, a22 + k), b)
+            return self.apply_transpose(y)
+
+    def pinv_svd(
+        self, b: tuple[FloatArray, FloatArray, FloatArray], rows: np.ndarray
+    ) -> tuple[FloatArray, np.ndarray]:
+        """Minimum-norm least squares ``J^+ b`` at the states ``rows`` (SVD truncated at ``SINGULAR_RCOND``).
+
+        Returns:
+            The rates, shape (n, len(rows)), and whether each J is singular to working precision.
+        """
+        u, sv, vt = np.linalg.svd(self.jacobian(rows), full_matrices=False)
+        keep = sv > SINGULAR_RCOND * sv[:, :1]
+        rhs = np.stack([bi[rows] for bi in b], axis=1)  # (M, 3)
+        proj = np.einsum("mji,mj->mi", u, rhs)
+        coeff = np.where(keep, proj / np.where(keep, sv, 1.0), 0.0)
+        x = np.einsum("mji,mj->im", vt, coeff)
+        return x, np.asarray(~keep.all(axis=1))
+
+    def solve(
+        self, b: tuple[FloatArray, FloatArray, FloatArray], k: FloatArray | float
+    ) -> tuple[FloatArray, np.ndarray]:
+        """The damped solve, or the truncated SVD where it is too ill-conditioned; and ``singular`` (N,)."""
+        x = self.solve_damped(b, k)
+        singular = np.zeros(self.size, dtype=bool)
+        rows = self.svd_rows(k)
+        if rows.size:
+            x[:, rows], singular[rows] = self.pinv_svd(b, rows)
+        return x, singular
+
+    def null_part(self, x: FloatArray) -> FloatArray:
+        """The projection of rates ``x`` (n, N) onto the null space of J, shape (n, N)."""
+        cof = self.cofactor
+        if cof is not None:
+            m2 = self.m * self.m
+            tiny = m2 <= 1e-24 * self.scale3 * self.scale3
+            with np.errstate(divide="ignore", invalid="ignore"):
+                s = _sum_products(cof, x) / m2
+            s[tiny] = 0.0
+            return s * cof
+        J = self.jacobian()
+        jx = np.einsum("nri,in->nr", J, x)
+        return x - np.einsum("nir,nr->in", np.linalg.pinv(J), jx)

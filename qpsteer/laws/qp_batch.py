@@ -1,0 +1,194 @@
+r"""The QP laws at N states at once: :func:`qp_step_batch`, what ``QPSteering.rates_batch`` runs.
+
+Each row poses the box QP of :func:`qpsteer.qp.sr_qp` that :class:`~qpsteer.laws.QPSteering` poses
+at one state (:math:`P = J^T J + (k + \varepsilon) I`, :math:`q = -J^T \dot h - (k + \varepsilon)
+x_{ref}`, the law's box), and answers it as the per-call law does, vectorised over the rows:
+
+1. **Box inactive.** The closed-form SR (+ null) rates with :math:`k + \varepsilon`, from
+   :class:`~qpsteer.kinematics_batch.BatchState`; where they lie in the box they are the optimum:
+   ``status`` is the law's ``BOX_INACTIVE``, ``iterations`` 0, as per call.
+2. **Box active.** The other rows' QPs are solved exactly together by
+   :func:`qpsteer.qp.batch_exact.solve_exact_batch` (the bounds the closed form violates are the
+   first working set): ``status`` is :data:`BATCH_EXACT`, ``iterations`` the active-set
+   iterations of the row, ``solve_time`` the batched solve's wall time divided by the number of
+   rows it solved, ``fallback`` False (the exact solve does not fail on these positive-definite
+   QPs), ``bound_active`` as per call. A box with no free gimbal is answered as per call
+   (the law's ``ZERO_WIDTH_BOX``). The per-call law's backend answer is refined to this same exact
+   minimiser, so the rates agree to round-off times the QP's conditioning.
+3. **Per call.** Rows whose request lies outside 1e-3..1e3 N m (the per-call law divides those by a
+   power of two and may take its nearly-linear-program path) are passed to the per-call step; so
+   is the whole batch for a law with a torque-error weight ``weights=``, ``gimbal_weights=``,
+   failed gimbals ``locked=`` (the schedule on the free gimbals) or a null term without a
+   vectorised form (``StepBatch.vectorized`` is then False). The box, its tolerances and the
+   previous rates are always the law's own (its ``_box``), so ``hold=`` and ``bounds=`` are
+   vectorised.
+
+**State.** The rows are evaluated from the law's current state and leave it as it was: with
+``accel_limit`` every row's box is the one around the previous rates of the last :meth:`rates`
+call (the same for every row), and no row's rates become another row's previous rates. (A per-call
+row may warm-start or reset the backend's workspace, which changes no answer: the backends'
+answers are verified or refined to the exact minimiser.)
+"""
+
+from __future__ import annotations
+
+import time
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from qpsteer._validate import FloatArray
+from qpsteer.kinematics_batch import BatchState
+from qpsteer.laws.batch import BatchedNull, StepBatch, finish_batch, sr_gain_batch, status_array
+from qpsteer.qp.batch_exact import solve_exact_columns
+from qpsteer.qp.problem import K_FLOOR
+
+if TYPE_CHECKING:
+    from qpsteer.array import CMGArray
+    from qpsteer.laws.qp import QPSteering
+
+__all__ = ["BATCH_EXACT", "qp_step_batch"]
+
+#: ``StepBatch.status`` of a row whose box is active, solved by the batched exact active set.
+BATCH_EXACT = "exact (batched active set)"
+
+#: The law's attributes a batch leaves alone: the lock, the backend (solver memory only) and its warm flag.
+_KEEP = ("_lock", "_backend", "_warm_n")
+
+
+def _per_call(
+    law: QPSteering, array: CMGArray, theta: FloatArray, hdot: FloatArray, prior: list[float] | None
+) -> list[Any]:
+    """The per-call steps of the rows, each from the same previous rates ``prior``."""
+    steps = []
+    for i in range(theta.shape[0]):
+        law._prev = None if prior is None else list(prior)
+        steps.append(law._locked_step(array, theta[i], np.ascontiguousarray(hdot[i])))
+    return steps
+
+
+def qp_step_batch(
+    law: QPSteering,
+    array: CMGArray,
+    theta: FloatArray,
+    hdot: FloatArray,
+    box_inactive: str,
+    zero_width: str,
+) -> StepBatch:
+    """N steps of the QP law ``law`` from validated inputs (see the module docstring).
+
+    Args:
+        law: The :class:`~qpsteer.laws.QPSteering` law.
+        array: The CMG array.
+        theta: Gimbal angles, rad, (N, n).
+        hdot: Requests, N m, (N, 3).
+        box_inactive: The law's status of a closed-form row (``qpsteer.laws.qp.BOX_INACTIVE``).
+        zero_width: The law's status of a box of zero width (``qpsteer.laws.qp.ZERO_WIDTH_BOX``).
+    """
+    with law._lock:
+        saved = {k: v for k, v in law.__dict__.items() if k not in _KEEP}
+        try:
+            return _batch(law, array, theta, hdot, box_inactive, zero_width)
+        finally:
+            law.__dict__.update(saved)
+
+
+def _batch(
+    law: QPSteering, array: CMGArray, theta: FloatArray, hdot: FloatArray, box_inactive: str, zero_width: str
+) -> StepBatch:
+    n, N = array.n, theta.shape[0]
+    # The law's own box for this step (on an array of another size it starts afresh, as per call).
+    lb0, ub0, _, _ = law._box(n)
+    prev = law._prev
+    plain = law.weights is None and law.gimbal_weights is None and getattr(law, "_free_gimbals", None) is None
+    if not plain or not (law.null is None or isinstance(law.null, BatchedNull)):
+        return StepBatch.from_steps(_per_call(law, array, theta, hdot, prev), n, vectorized=False)
+    d = law._d0 if law._accel is None or prev is None else 0.0
+    active_tol = law._active_tol
+    state = BatchState(array, theta)
+    h2 = array.h_ref**2
+    k_n = sr_gain_batch(state.m / state.scale3, law.k0, law.k_max, law.m_cr)
+    k = k_n * h2
+    if law.null is None:
+        xr, lam = np.zeros((n, N)), np.zeros(N)
+    else:
+        xr, lam = law.null.compute_batch(state)  # type: ignore[attr-defined]
+    peak = np.max(np.abs(hdot), axis=1)
+    moderate = (peak >= 1e-3) & (peak <= 1e3)
+    b = (hdot[:, 0], hdot[:, 1], hdot[:, 2])
+    part = state.solve_damped(b, k + K_FLOOR * h2)
+    x = part + xr
+    lb, ub = lb0[:, None], ub0[:, None]
+    inside = (
+        d - np.max(np.abs(x), axis=0) if d else np.minimum(np.min(x - lb, axis=0), np.min(ub - x, axis=0))
+    )
+    closed = moderate & (inside >= 0.0)
+    total, null = x.copy(), xr.copy()
+    status = status_array(N, box_inactive)
+    iterations = np.zeros(N, dtype=np.int64)
+    solve_time = np.zeros(N)
+    rows = np.flatnonzero(moderate & ~closed)
+    if rows.size:
+        t0 = time.perf_counter()
+        if np.all(lb0 == ub0):
+            xs = np.broadcast_to(lb0, (rows.size, n)).copy()
+            status[rows] = zero_width
+        else:
+            P, q = _qp_columns(state, rows, hdot, k[rows] + K_FLOOR * h2, xr[:, rows])
+            xc = x[:, rows]
+            hint = np.where(xc > ub, 1.0, np.where(xc < lb, -1.0, 0.0))
+            M = rows.size
+            lbc, ubc = np.repeat(lb, M, axis=1), np.repeat(ub, M, axis=1)
+            xs_cols, iterations[rows], _ = solve_exact_columns(P, q, lbc, ubc, hint)
+            xs = xs_cols.T
+            status[rows] = BATCH_EXACT
+        solve_time[rows] = (time.perf_counter() - t0) / rows.size
+        total[:, rows] = xs.T
+        null[:, rows] = _null_part(state, rows, xs.T)
+        part[:, rows] = total[:, rows] - null[:, rows]
+    xa = total
+    inside_all = (
+        d - np.max(np.abs(xa), axis=0) if d else np.minimum(np.min(xa - lb, axis=0), np.min(ub - xa, axis=0))
+    )
+    out = finish_batch(
+        state, hdot, part, null, k_n, lam, False, total=total, status=status, iterations=iterations,
+        solve_time=solve_time, bound_active=inside_all <= active_tol,
+    )  # fmt: skip
+    other = np.flatnonzero(~moderate)
+    if other.size:
+        _fill(out, other, _per_call(law, array, theta[other], hdot[other], prev))
+    return StepBatch(**{f: np.ascontiguousarray(getattr(out, f)) for f in out.field_names()}, vectorized=True)
+
+
+def _qp_columns(
+    state: BatchState, rows: np.ndarray, hdot: FloatArray, c: FloatArray, xr: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`~qpsteer.qp.sr_qp`'s P (n, n, M) and q (n, M) at the states ``rows``, W = I, rows last.
+
+    ``P = J^T J + c I``, ``q = -J^T hdot - c x_ref`` (``c`` (M,), ``xr`` (n, M)), in the per-state order.
+    """
+    r0, r1, r2 = (r[:, rows] for r in state.rows)
+    n = r0.shape[0]
+    P = np.empty((n, n, rows.size))
+    for i in range(n):
+        for j in range(i, n):
+            P[i, j] = r0[i] * r0[j] + r1[i] * r1[j] + r2[i] * r2[j]
+            P[j, i] = P[i, j]
+        P[i, i] += c
+    h0, h1, h2 = hdot[rows, 0], hdot[rows, 1], hdot[rows, 2]
+    q = -(r0 * h0 + r1 * h1 + r2 * h2) - c * xr
+    return P, q
+
+
+def _null_part(state: BatchState, rows: np.ndarray, x: FloatArray) -> FloatArray:
+    """:meth:`BatchState.null_part` of rates ``x`` (n, len(rows)) at the states ``rows``."""
+    sub = BatchState(state.array, state.theta[rows])
+    return sub.null_part(x)
+
+
+def _fill(out: StepBatch, rows: np.ndarray, steps: list[Any]) -> None:
+    """Write per-call :class:`~qpsteer.laws.Step` results into the rows ``rows`` of ``out``."""
+    for f in out.field_names():
+        column = getattr(out, f)
+        for r, s in zip(rows.tolist(), steps):
+            column[r] = getattr(s, f)
