@@ -24,6 +24,7 @@ from qpsteer.arrays import box, cone, custom, roof
 from qpsteer.errors import QpsteerError
 from qpsteer.maneuvers import Maneuver, builtin_maneuvers, load_maneuver
 from qpsteer.simulate import Trajectory, simulate
+from qpsteer.simulate_batch import TrajectoryBatch, simulate_batch
 
 __version__ = "0.1.0"
 
@@ -32,6 +33,7 @@ __all__ = [
     "Maneuver",
     "QpsteerError",
     "Trajectory",
+    "TrajectoryBatch",
     "__version__",
     "box",
     "builtin_maneuvers",
@@ -42,4 +44,5 @@ __all__ = [
     "pyramid",
     "roof",
     "simulate",
+    "simulate_batch",
 ]

@@ -1,0 +1,493 @@
+r"""N sampled runs in lockstep: :func:`simulate_batch`, each run equal to ``simulate(..., method="sampled")``.
+
+Per control interval the law is evaluated once for all live runs (``law.rates_batch``, vectorised
+where the law has a batched form) and its rates are held, :math:`\theta_{k+1} = \theta_k + w_k
+\dot\theta_k` (:math:`w_k = dt`, the last step ends at ``t_end``), exactly as the sampled method of
+:func:`qpsteer.simulate`: the same time grid, stop rule (:func:`qpsteer._samples.blocked`),
+statuses and messages. A run ends (is masked out of later evaluations) when its status becomes
+``"singular"`` or ``"failed"``. Without ``keep_steps`` only the running per-run metrics
+(:mod:`qpsteer._batch_metrics`) are kept, never an (N, steps, n) array.
+
+**Stateful laws** (``law.stateful``: DSEA, a QP law with ``accel_limit``) carry each run's previous
+step, so each run gets its own deep copy of the law (reset before the run), and the copies are
+evaluated run by run: correct, but with no batching gain. Timed laws (GSR, o-DSR) get each sample's
+time t.
+
+**Failures after t = 0** end runs ``"failed"`` as in :func:`qpsteer.simulate`: a law failure
+(``ArithmeticError``, ``LinAlgError``, a qpsteer error) in the batched call is retried run by run,
+and only the runs whose own evaluation fails end; a request callable that raises or returns a
+value of the wrong shape ends every live run, a non-finite row of its value ends that row's run.
+At t = 0 the same failures raise.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from qpsteer._batch_metrics import DEFAULT_M_THRESHOLD, RunningMetrics
+from qpsteer._request import Request, RequestFailed, _call, _check_signature, resolve_request
+from qpsteer._samples import LAW_FAILURES, ProgressFn, blocked
+from qpsteer._validate import FloatArray, as_vector, check_finite, real_array, reject_unknown
+from qpsteer.array import CMGArray
+from qpsteer.errors import MethodError, ParameterError, QpsteerError, ShapeError, UnknownNameError
+from qpsteer.laws.base import SteeringLaw, Step, StepBatch
+from qpsteer.maneuvers import DEFAULT_RATE_LIMIT, Maneuver, check_grid
+from qpsteer.simulate import _TIME_TOL, METHODS, _evaluator, _positive, _resolve_law, time_grid
+from qpsteer.trajectory_batch import TrajectoryBatch
+
+__all__ = ["DEFAULT_M_THRESHOLD", "MAX_KEPT_SAMPLES", "TrajectoryBatch", "simulate_batch"]
+
+#: The most run-samples ``keep_steps=True`` keeps (runs x samples; about 1.4 GB for 4 CMGs).
+MAX_KEPT_SAMPLES = 10_000_000
+
+#: A request for N runs: a constant (N, 3), a callable ``t -> (N, 3)``, or N maneuvers, N m.
+BatchHdot = ArrayLike | Callable[[float], ArrayLike] | Sequence[Maneuver]
+
+
+class _Requests:
+    """The requests of N runs, checked once: ``first`` (N, 3) and ``at(t, idx)`` for the live runs."""
+
+    def __init__(self, hdot: Any, n_runs: int | None, t_end: float | None, n: int) -> None:
+        self.theta0: FloatArray | None = None
+        self.t_end: FloatArray | None = None
+        self.constant: FloatArray | None = None
+        self._fn: Callable[[float], Any] | None = None
+        if isinstance(hdot, Maneuver):
+            raise ParameterError("hdot: pass a list of Maneuvers (one per run), not a single Maneuver")
+        if isinstance(hdot, (list, tuple)) and hdot and any(isinstance(x, Maneuver) for x in hdot):
+            self._maneuvers(hdot, t_end, n)
+        elif callable(hdot):
+            _check_signature(hdot)
+            self._fn = hdot
+            self.first = self._value(_call(hdot, 0.0), 0.0)
+            check_finite(self.first, "hdot(0)")
+        else:
+            value = real_array(hdot, "hdot", "shape (N, 3) N m")
+            if value.shape == (3,) and n_runs is not None:
+                value = np.broadcast_to(value, (n_runs, 3))
+            if value.ndim != 2 or value.shape[1] != 3 or value.shape[0] < 1:
+                raise ShapeError(f"hdot must have shape (N, 3) N m with N >= 1, got shape {value.shape}")
+            check_finite(value, "hdot")
+            self.constant = self.first = np.array(value, dtype=float)
+        self.n_runs = len(self.first)
+
+    def _maneuvers(self, mans: Sequence[Any], t_end: float | None, n: int) -> None:
+        reqs: list[Request] = []
+        keys: dict[tuple[int, float], int] = {}
+        group: list[int] = []
+        ends, theta0 = [], []
+        for i, man in enumerate(mans):
+            if not isinstance(man, Maneuver):
+                raise ParameterError(
+                    f"hdot[{i}] must be a Maneuver like the others, got {type(man).__name__}"
+                )
+            if man.array.n != n:
+                raise ShapeError(f"maneuver {man.name!r} is for {man.array.n} CMGs, the array has {n}")
+            end = man.t_end if t_end is None else t_end
+            key = (id(man), end)
+            if key not in keys:
+                keys[key] = len(reqs)
+                reqs.append(resolve_request(man, end))
+            group.append(keys[key])
+            ends.append(end)
+            theta0.append(man.theta0)
+        self._reqs, self._group = reqs, np.array(group)
+        self.t_end, self.theta0 = np.array(ends, dtype=float), np.array(theta0, dtype=float)
+        self.first = np.array([reqs[g].first for g in group], dtype=float)
+
+    def _value(self, raw: Any, t: float) -> FloatArray:
+        """A callable's value as a real (N, 3) array (N fixed by the value at t = 0)."""
+        value = real_array(raw, f"hdot({t:g})", "shape (N, 3) N m")
+        size = getattr(self, "n_runs", None)
+        if value.ndim != 2 or value.shape[1] != 3 or value.shape[0] < 1 or size not in (None, value.shape[0]):
+            want = "(N, 3) with N >= 1" if size is None else f"({size}, 3)"
+            raise ShapeError(f"hdot({t:g}) must have shape {want} N m, got shape {value.shape}")
+        return np.asarray(value, dtype=float)
+
+    def at(self, t: float, idx: np.ndarray) -> tuple[FloatArray, dict[int, QpsteerError]]:
+        """The request of runs ``idx`` at time ``t`` (s), (K, 3), and the rows it is bad in.
+
+        Raises:
+            RequestFailed: The callable raised or returned a value of the wrong shape (every run).
+        """
+        if self.constant is not None:
+            return self.constant[idx], {}
+        if self._fn is not None:
+            try:
+                rows = self._value(_call(self._fn, t), t)[idx]
+            except TimeoutError:
+                raise
+            except QpsteerError as err:
+                raise RequestFailed(t, err) from err
+            bad: dict[int, QpsteerError] = {}
+            for j in np.flatnonzero(~np.isfinite(rows).all(axis=1)).tolist():
+                try:  # the message simulate gives for this run's value
+                    as_vector(rows[j], 3, f"hdot({t:g})", " N m")
+                except QpsteerError as err:
+                    bad[j] = err
+            return rows, bad
+        group = self._group[idx]
+        out = np.empty((len(idx), 3))
+        for g in np.unique(group):
+            out[group == g] = self._reqs[g].at(t)
+        return out, {}
+
+
+def _subset(mask: np.ndarray, *arrays: Any) -> tuple[Any, ...]:
+    """The rows ``mask`` of each array (the arrays themselves when every row is kept)."""
+    return arrays if mask.all() else tuple(a[mask] for a in arrays)
+
+
+def _theta0(th: FloatArray | None, requests: _Requests, n_runs: int, n: int) -> FloatArray:
+    """The initial angles (N, n) rad from ``theta0`` (as a real array), or the maneuvers', or zeros."""
+    if th is None:
+        return np.zeros((n_runs, n)) if requests.theta0 is None else requests.theta0.copy()
+    if th.shape == (n,):
+        th = np.broadcast_to(th, (n_runs, n))
+    if th.shape != (n_runs, n):
+        raise ShapeError(f"theta0 must have shape ({n},) or ({n_runs}, {n}) rad, got shape {th.shape}")
+    check_finite(th, "theta0")
+    return np.array(th, dtype=float)
+
+
+def _grids(t_end: FloatArray, dt: float) -> tuple[FloatArray, np.ndarray, np.ndarray, FloatArray]:
+    """Per run: the time table row (G, S) s, its index (N,), last sample index (N,), last step (N,) s."""
+    ends, which = np.unique(t_end, return_inverse=True)
+    grids, lasts, finals = [], [], []
+    for end in ends.tolist():
+        grid, _ = time_grid(*check_grid(end, dt))
+        final = grid[-1] - grid[-2]
+        grids.append(grid)
+        lasts.append(len(grid) - 1)
+        finals.append(dt if abs(final - dt) <= _TIME_TOL * dt else final)
+    width = max(lasts) + 1
+    table = np.array([g + [g[-1]] * (width - len(g)) for g in grids])
+    which = which.reshape(-1)
+    return table, which, np.array(lasts)[which], np.array(finals)[which]
+
+
+def simulate_batch(
+    array: CMGArray,
+    law: SteeringLaw | str,
+    hdot: BatchHdot,
+    t_end: float | None = None,
+    dt: float = 0.01,
+    theta0: ArrayLike | None = None,
+    method: str = "sampled",
+    *,
+    keep_steps: bool = False,
+    rate_limit: float = DEFAULT_RATE_LIMIT,
+    m_threshold: float = DEFAULT_M_THRESHOLD,
+    max_rate: float = 100.0,
+    progress: ProgressFn | None = None,
+    **unknown: Any,
+) -> TrajectoryBatch:
+    """Simulate N sampled runs at once; run i equals ``simulate(array, law, hdot_i, ..., method="sampled")``.
+
+    Args:
+        array: The CMG array.
+        law: A :class:`~qpsteer.laws.SteeringLaw` or a registered name (``"sr+null"``).
+        hdot: The requests, N m: a constant of shape (N, 3) (or (3,) with ``theta0`` of shape
+            (N, n): one request from N initial states), a callable ``t -> (N, 3)`` (checked at
+            ``t = 0`` like :func:`qpsteer.simulate`'s), or a list of N
+            :class:`~qpsteer.maneuvers.Maneuver` (each also supplies its run's ``theta0`` unless
+            given, and its ``t_end`` when ``t_end`` is None; past a maneuver's end its request is zero).
+        t_end: Final time, s, for every run; required unless ``hdot`` is a list of maneuvers.
+        dt: Control interval, s (one law evaluation per run per ``dt``), for maneuvers too.
+        theta0: Initial gimbal angles, rad: (n,) for every run or (N, n); default zeros.
+        method: ``"sampled"`` (alias ``"zoh"``), the only method batched.
+        keep_steps: Also keep every run's series (``t``, ``theta``, ``theta_dot``, ``h``, ``m``,
+            ``hdot``, ``torque_error``): N x samples x (2 n + 8) floats, at most
+            :data:`MAX_KEPT_SAMPLES` run-samples.
+        rate_limit: The gimbal rate limit of ``reach_rate`` and ``time_over_limit``, rad/s (default
+            :data:`~qpsteer.maneuvers.DEFAULT_RATE_LIMIT`, 2 rad/s, as in the problem files).
+        m_threshold: The normalised measure ``m / h_ref^3`` below which ``reach_singular`` counts
+            a state as singular (:data:`DEFAULT_M_THRESHOLD`).
+        max_rate: Rates above this (rad/s) end a run ``"singular"``, as in :func:`qpsteer.simulate`.
+        progress: Called as ``progress(t, t_end)`` (s) about 20 times as the runs advance, and at the end.
+        **unknown: Rejected with :class:`~qpsteer.errors.UnknownKeywordError`.
+
+    Returns:
+        A :class:`~qpsteer.trajectory_batch.TrajectoryBatch` (check ``status``: numerical trouble
+        never raises).
+
+    Raises:
+        ShapeError, InputTypeError, NonFiniteError: Bad ``hdot`` or ``theta0`` (N = 0 included, a
+            callable's value at ``t = 0``, mismatched N).
+        SignatureError, TorqueRequestError: A callable ``hdot`` that cannot be called as ``hdot(t)``
+            or raises at ``t = 0``.
+        MagnitudeError: A request beyond the physical range (a maneuver segment's, or the law's
+            check at ``t = 0``).
+        ParameterError: ``t_end``, ``dt``, ``rate_limit``, ``m_threshold`` or ``max_rate`` not a
+            finite number > 0, ``dt > t_end``, too many samples, a missing ``t_end``, a bad
+            ``array``, ``law``, ``keep_steps`` or ``progress``, a single Maneuver as ``hdot``,
+            more than :data:`MAX_KEPT_SAMPLES` run-samples kept.
+        UnknownNameError: Unknown ``method`` or law name.
+        MethodError: ``method="continuous"`` (batched runs are sampled only).
+        UnknownKeywordError: A misspelled keyword.
+    """
+    reject_unknown(
+        unknown, ["keep_steps", "rate_limit", "m_threshold", "max_rate", "progress"], "simulate_batch()"
+    )
+    if not isinstance(array, CMGArray):
+        raise ParameterError(f"array must be a CMGArray, got {type(array).__name__}")
+    if not isinstance(method, str) or method not in METHODS:
+        raise UnknownNameError(f"unknown method {method!r}; valid: sampled, zoh")
+    if METHODS[method] != "sampled":
+        raise MethodError(
+            f'simulate_batch runs the sampled method only, got method={method!r}; use method="sampled"'
+        )
+    steer = _resolve_law(law)
+    if not isinstance(keep_steps, (bool, np.bool_)):
+        raise ParameterError(f"keep_steps must be True or False, got {keep_steps!r}")
+    limit = _positive(rate_limit, "rate_limit", "rad/s")
+    threshold = _positive(m_threshold, "m_threshold", "normalised m")
+    cap = _positive(max_rate, "max_rate", "rad/s")
+    if progress is not None and not callable(progress):
+        raise ParameterError(f"progress must be callable as progress(t, t_end) or None, got {progress!r}")
+    if t_end is not None:
+        t_end, dt = check_grid(t_end, dt)
+    elif not (isinstance(hdot, (list, tuple)) and any(isinstance(x, Maneuver) for x in hdot)):
+        raise ParameterError("t_end is required unless hdot is a list of Maneuvers")
+    th = None if theta0 is None else real_array(theta0, "theta0", f"shape ({array.n},) or (N, {array.n}) rad")
+    requests = _Requests(hdot, th.shape[0] if th is not None and th.ndim == 2 else None, t_end, array.n)
+    n_runs = requests.n_runs
+    th0 = _theta0(th, requests, n_runs, array.n)
+    ends = requests.t_end if requests.t_end is not None else np.full(n_runs, t_end, dtype=float)
+    dt = check_grid(float(ends.min()), dt)[1]
+    wall = time.perf_counter()
+    run = _Lockstep(array, steer, requests, th0, ends, dt, cap, bool(keep_steps))
+    run.metrics = RunningMetrics(array, n_runs, limit, threshold, requests.constant)
+    steer.reset()
+    try:
+        run.loop(progress)
+    finally:
+        steer.reset()
+    return run.result(limit, threshold, time.perf_counter() - wall)
+
+
+class _Lockstep:
+    """The state of N runs advancing together: angles, outcomes, running metrics, optional series."""
+
+    metrics: RunningMetrics
+
+    def __init__(
+        self,
+        array: CMGArray,
+        law: SteeringLaw,
+        requests: _Requests,
+        theta0: FloatArray,
+        ends: FloatArray,
+        dt: float,
+        max_rate: float,
+        keep: bool,
+    ) -> None:
+        n_runs, n = theta0.shape
+        self.array, self.law, self.requests, self.dt, self.max_rate = array, law, requests, dt, max_rate
+        self.ends = ends
+        self.table, self.which, self.last, self.final = _grids(ends, dt)
+        width = self.table.shape[1]
+        if keep and n_runs * width > MAX_KEPT_SAMPLES:
+            raise ParameterError(
+                f"keep_steps=True would keep {n_runs:,} runs x {width:,} samples, more than MAX_KEPT_SAMPLES "
+                f"= {MAX_KEPT_SAMPLES:,}: simulate fewer runs per call, or without keep_steps"
+            )
+        self.theta = theta0.copy()
+        self.final_theta = theta0.copy()
+        self.t_final = np.zeros(n_runs)
+        self.n_samples = np.zeros(n_runs, dtype=np.int64)
+        self.status = np.full(n_runs, "success", dtype=object)
+        self.message = np.full(n_runs, "", dtype=object)
+        self.error = np.full(n_runs, None, dtype=object)
+        self.live = np.ones(n_runs, dtype=bool)
+        self.vectorized = False
+        self.copies: list[SteeringLaw] | None = None
+        if law.stateful:
+            self.copies = [copy.deepcopy(law) for _ in range(n_runs)]
+            for c in self.copies:
+                c.reset()
+        self.series: dict[str, FloatArray] | None = None
+        if keep:
+            shapes = {"t": (), "theta": (n,), "theta_dot": (n,), "m": (), "hdot": (3,), "torque_error": (3,)}
+            self.series = {k: np.zeros((n_runs, width, *v)) for k, v in shapes.items()}
+
+    def end(self, rows: np.ndarray, status: str, messages: list[str], error: Any = None) -> None:
+        """End the runs ``rows`` with ``status`` and one message each."""
+        self.status[rows] = status
+        text = np.empty(len(messages), dtype=object)
+        text[:] = messages
+        self.message[rows] = text
+        if error is not None:
+            self.error[rows] = error
+        self.live[rows] = False
+
+    def evaluate(self, idx: np.ndarray, hdot: FloatArray, t: float, k: int) -> tuple[np.ndarray, StepBatch]:
+        """The law at the runs ``idx``: which of them it succeeded at (bool (K,)), and their steps.
+
+        At ``k = 0`` a failure raises; later the runs whose own evaluation fails end ``"failed"``.
+        """
+        theta, n = self.theta[idx], self.array.n
+        if self.copies is None:
+            try:
+                batch = self.law.rates_batch(self.array, theta, hdot, t)
+                self.vectorized = batch.vectorized
+                return np.ones(len(idx), dtype=bool), batch
+            except TimeoutError:  # a time limit's alarm (qpsteer's RunTimeoutError too) is the caller's
+                raise
+            except LAW_FAILURES:
+                if k == 0:
+                    raise
+            laws = [self.law] * len(idx)
+        else:
+            laws = [self.copies[i] for i in idx.tolist()]
+        ok = np.ones(len(idx), dtype=bool)
+        steps: list[Step] = []
+        for j, steer in enumerate(laws):
+            try:
+                steps.append(_evaluator(steer, self.array)(theta[j], np.ascontiguousarray(hdot[j]), t))
+            except TimeoutError:
+                raise
+            except LAW_FAILURES as exc:
+                if k == 0:
+                    raise
+                ok[j] = False
+                why = f"law failed after t = {self.t_final[idx[j]]:.4f} s: {type(exc).__name__}: {exc}"
+                self.end(idx[j : j + 1], "failed", [f"{self.law.name}: {why}"], exc)
+        return ok, StepBatch.from_steps(steps, n, vectorized=False)
+
+    def sample(self, idx: np.ndarray, t: float, k: int) -> None:
+        """Sample ``k`` at time ``t`` (s) of the live runs ``idx``: evaluate, record, stop or step."""
+        name = self.law.name
+        try:
+            hdot, bad = (self.requests.first[idx], {}) if k == 0 else self.requests.at(t, idx)
+        except RequestFailed as exc:
+            self.end(idx, "failed", [f"{name}: {exc.error}"] * len(idx), exc.error)
+            return
+        for j, err in bad.items():
+            self.end(idx[j : j + 1], "failed", [f"{name}: {err}"], err)
+        if bad:
+            good = ~np.isin(np.arange(len(idx)), list(bad))
+            idx, hdot = idx[good], hdot[good]
+        ok, batch = self.evaluate(idx, hdot, t, k)
+        idx, hdot = _subset(ok, idx, hdot)
+        theta, rates = self.theta[idx], batch.theta_dot
+        peak = np.max(np.abs(rates), axis=1)
+        finite = np.isfinite(peak)
+        if not finite.all():
+            rates, peak = np.where(finite[:, None], rates, 0.0), np.where(finite, peak, 0.0)
+        flagged = peak > self.max_rate
+        if self.law.exact:
+            flagged |= batch.singular
+        reasons = {
+            j: blocked(batch[j], self.law, self.max_rate) for j in np.flatnonzero(flagged & finite).tolist()
+        }
+        stops = np.zeros(len(idx), dtype=bool)
+        stops[[j for j, r in reasons.items() if r is not None]] = True
+        # Non-finite rates end a run "failed" (as Trajectory packing does); a first sample keeps zeros.
+        keep = finite if k > 0 else np.ones(len(idx), dtype=bool)
+        m, error = np.asarray(batch.m, dtype=float), batch.torque_error
+        self._record(t, k, *_subset(keep, idx, theta, hdot, rates, peak, m, error, stops))
+        if not finite.all():
+            bad = idx[~finite]
+            self.end(bad, "failed", [f"{name}: non-finite rates at t = {t:.4f} s"] * len(bad))
+        if stops.any():
+            why = [f"{name}: stopped at t = {t:.4f} s: {r}" for r in reasons.values() if r is not None]
+            self.end(idx[stops], "singular", why)
+        idx, theta, hdot, rates = _subset(finite & ~stops, idx, theta, hdot, rates)
+        done = self.last[idx] == k
+        if done.any():
+            ends = self.t_final[idx[done]].tolist()
+            self.end(idx[done], "success", [f"{name}: reached t_end = {e:g} s" for e in ends])
+            idx, theta, hdot, rates = _subset(~done, idx, theta, hdot, rates)
+        width = np.where(k + 1 < self.last[idx], self.dt, self.final[idx])
+        new = theta + width[:, None] * rates
+        bad = ~np.isfinite(new).all(axis=1)
+        if bad.any():
+            self.end(
+                idx[bad],
+                "failed",
+                [f"{name}: non-finite gimbal angles at t = {t + w:.4f} s" for w in width[bad]],
+            )
+        self.theta[idx] = np.where(bad[:, None], theta, new)
+        self.metrics.advance(idx, width, hdot)
+
+    def _record(
+        self,
+        t: float,
+        k: int,
+        idx: np.ndarray,
+        theta: FloatArray,
+        hdot: FloatArray,
+        rates: FloatArray,
+        peak: FloatArray,
+        m: FloatArray,
+        error: FloatArray,
+        stops: np.ndarray,
+    ) -> None:
+        self.metrics.record(idx, t, theta, hdot, peak, m, error, stops)
+        self.final_theta[idx] = theta
+        self.t_final[idx] = t
+        self.n_samples[idx] = k + 1
+        if self.series is not None:
+            for name, value in (("t", t), ("theta", theta), ("theta_dot", rates), ("m", m), ("hdot", hdot),
+                                ("torque_error", error)):  # fmt: skip
+                self.series[name][idx, k] = value
+
+    def loop(self, progress: ProgressFn | None) -> None:
+        """Advance every run to its end; ``table[which[i]]`` is run i's time grid (s)."""
+        table, which = self.table, self.which
+        steps = table.shape[1]
+        every = max(1, (steps - 1) // 20)
+        t_end = float(self.ends.max())
+        for k in range(steps):
+            live = np.flatnonzero(self.live)
+            if live.size == 0:
+                break
+            times = table[which[live], k]
+            if times.min() == times.max():
+                self.sample(live, float(times[0]), k)
+            else:
+                for t in np.unique(times).tolist():
+                    self.sample(live[times == t], t, k)
+            if progress is not None and k % every == 0:
+                progress(float(times.max()), t_end)
+        if progress is not None:
+            progress(float(self.t_final.max()), t_end)
+
+    def result(self, limit: float, threshold: float, wall: float) -> TrajectoryBatch:
+        """The :class:`TrajectoryBatch` of the finished runs."""
+        final_h = self.array.momentum(self.final_theta)
+        series: dict[str, Any] = {}
+        if self.series is not None:
+            steps = self.series["t"].shape[1]
+            pick = np.minimum(np.arange(steps)[None, :], np.maximum(self.n_samples - 1, 0)[:, None])
+            for name, value in self.series.items():
+                grab = pick.reshape(pick.shape + (1,) * (value.ndim - 2))
+                series[name] = np.take_along_axis(value, grab, axis=1)
+            theta = series["theta"]
+            series["h"] = self.array.momentum(theta.reshape(-1, theta.shape[2])).reshape(*theta.shape[:2], 3)
+        return TrajectoryBatch(
+            status=self.status,
+            message=self.message,
+            final_theta=self.final_theta,
+            final_h=final_h,
+            t_final=self.t_final,
+            final_momentum=np.linalg.norm(final_h, axis=1),
+            n_samples=self.n_samples,
+            error=self.error,
+            law=self.law.name,
+            rate_limit=limit,
+            m_threshold=threshold,
+            dt=self.dt,
+            t_end=self.ends,
+            vectorized=self.vectorized,
+            wall_time=wall,
+            **self.metrics.finish(),
+            **series,
+        )
