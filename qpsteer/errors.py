@@ -8,6 +8,8 @@ as in python-control.
 from __future__ import annotations
 
 __all__ = [
+    "CodegenUnavailableError",
+    "CompileError",
     "ExtendedJacobianSingularError",
     "GeometryError",
     "InfeasibleError",
@@ -24,6 +26,7 @@ __all__ = [
     "SignatureError",
     "SolverError",
     "SolverUnavailableError",
+    "SweepMismatchError",
     "TorqueRequestError",
     "UnknownKeywordError",
     "UnknownNameError",
@@ -116,3 +119,15 @@ class SignatureError(QpsteerError, TypeError):
 
 class TorqueRequestError(QpsteerError, RuntimeError):
     """A torque-request callable raised when the simulator called it; ``__cause__`` is its exception."""
+
+
+class SweepMismatchError(QpsteerError, ValueError):
+    """A sweep's output directory holds the results of a different sweep spec (not resumed, not mixed)."""
+
+
+class CompileError(QpsteerError, RuntimeError):
+    """No C compiler was found, or it failed on generated code; the message carries its output."""
+
+
+class CodegenUnavailableError(QpsteerError, NotImplementedError):
+    """A law that qpsteer cannot (yet) generate as C in this install; the message says which can."""

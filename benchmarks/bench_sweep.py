@@ -1,0 +1,97 @@
+"""Sweep cases per second: in one process, over a local process pool, and on a 2-worker LocalCluster.
+
+Usage: ``python benchmarks/bench_sweep.py [--directions K] [--law NAME] [--t-end S] [--workers N]
+[--batch-size B] [--batch-sizes 500,2000,5000] [--paper-2000]``. Prints markdown: for a sweep of
+``--law`` (default ``sr+null``) over ``K`` Fibonacci directions (default 10,000) of 3 s at 1 N m
+from zero gimbal angles, the wall time and cases per second of each execution (no output
+directory, so no Parquet or figures; the goal of issue 11: 10,000 x 3 s of sr+null in under 30 s
+on the 2-core machine), then the one-process rate at each of ``--batch-sizes`` (cases per
+``simulate_batch`` call). ``--paper-2000`` also times ``problems/sweeps/paper_2000.toml`` (10,000
+cases, five laws) with its files.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import tempfile
+import time
+
+import qpsteer
+import qpsteer.sweep
+from qpsteer.sweep.spec import loads_spec
+
+SPEC = """
+name = "bench"
+torque = 1.0
+t_end = {t_end}
+dt = 0.01
+[array]
+type = "pyramid"
+[directions]
+kind = "fibonacci"
+count = {k}
+[initial]
+kind = "zero"
+[laws."{law}"]
+"""
+
+
+def timed(label: str, spec: qpsteer.sweep.SweepSpec, **kwargs: object) -> tuple[str, float, float]:
+    t0 = time.perf_counter()
+    table = qpsteer.sweep.run(spec, progress=False, **kwargs)  # type: ignore[arg-type]
+    wall = time.perf_counter() - t0
+    assert table.num_rows == spec.n_cases
+    return label, wall, spec.n_cases / wall
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--directions", type=int, default=10_000)
+    parser.add_argument("--law", default="sr+null")
+    parser.add_argument("--t-end", type=float, default=3.0)
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--batch-size", type=int, default=None)
+    parser.add_argument("--batch-sizes", default="500,2000,5000", help="one-process runs per batch size")
+    parser.add_argument("--paper-2000", action="store_true")
+    args = parser.parse_args()
+    spec = loads_spec(SPEC.format(t_end=args.t_end, k=args.directions, law=args.law), "bench.toml")
+    runs = [
+        timed("one process (workers=1)", spec, workers=1, batch_size=args.batch_size),
+        timed(
+            f"process pool, {args.workers} workers", spec, workers=args.workers, batch_size=args.batch_size
+        ),
+        timed(
+            f"Dask LocalCluster, {args.workers} workers (start included)",
+            spec,
+            scheduler="local",
+            workers=args.workers,
+            batch_size=args.batch_size,
+        ),
+    ]
+    machine = platform.processor() or platform.machine()
+    print(f"{machine}, {os.cpu_count()} cores, Python {platform.python_version()}")
+    print(
+        f"\n{args.law}: {spec.n_cases} directions x {args.t_end:g} s (dt 0.01 s), from zero gimbal angles\n"
+    )
+    print("| execution | wall s | cases/s |")
+    print("|---|---:|---:|")
+    for label, wall, rate in runs:
+        print(f"| {label} | {wall:.1f} | {rate:.0f} |")
+    print("\n| batch size (one process) | wall s | cases/s |")
+    print("|---:|---:|---:|")
+    for size in (int(x) for x in args.batch_sizes.split(",") if x.strip()):
+        _, wall, rate = timed("", spec, workers=1, batch_size=size)
+        print(f"| {size} | {wall:.1f} | {rate:.0f} |")
+    if args.paper_2000:
+        with tempfile.TemporaryDirectory() as out:
+            t0 = time.perf_counter()
+            result = qpsteer.sweep.run_sweep("paper_2000", out=out, workers=args.workers, progress=False)
+            wall = time.perf_counter() - t0
+        what = "five laws, with the table, summaries and figures"
+        print(f"\npaper_2000 ({result.computed} cases, {what}): {wall:.1f} s")
+
+
+if __name__ == "__main__":
+    main()

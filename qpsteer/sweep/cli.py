@@ -1,0 +1,111 @@
+"""``qpsteer sweep SPEC.toml --out DIR``: the command-line form of :func:`qpsteer.sweep.run`.
+
+:func:`register` adds the subcommand to ``qpsteer``'s subparsers (listed in
+:data:`qpsteer.cli.PLUGINS`). A malformed spec, a directory holding another sweep, a bad option or
+an unreachable scheduler print ``qpsteer: error: ...`` and exit with status 2 before any case runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any
+
+from qpsteer._cli_common import (
+    DPI_RANGE,
+    EXIT_FAILED,
+    EXIT_OK,
+    add_format,
+    dpi_option,
+    out_option,
+    writable_dir,
+)
+from qpsteer.sweep.runner import run_sweep
+from qpsteer.sweep.spec import load_spec
+
+__all__ = ["EPILOG", "cmd_sweep", "register"]
+
+EPILOG = """\
+exit status:
+  0  every case ran; statuses "success" and "singular" are results, not failures.
+  1  some case ended with status "failed" (the law or the integration failed).
+  2  bad input: a malformed spec (the message names the file and the key), --out holding another
+     sweep's results, a bad option, an unreachable --scheduler. Checked before any case runs.
+
+output: DIR/sweep.parquet (one row per case), DIR/summary.csv and DIR/summary.md (median and
+worst per law), DIR/map_<law>.<fmt> per law group, DIR/compare.<fmt>, DIR/chunks/ (one Parquet
+file per finished batch: a rerun into DIR computes only the missing cases), DIR/sweep.json.
+
+on a cluster: start 'dask scheduler' on one machine and 'dask worker tcp://HOST:8786' on each
+of the others (each with qpsteer installed), then: qpsteer sweep SPEC --scheduler tcp://HOST:8786
+"""
+
+
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value}")
+    return value
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """``qpsteer sweep``: load the spec, run the missing cases, write the table, summaries, figures."""
+    spec = load_spec(args.spec)
+    out = writable_dir(args.out)
+    scheduler: Any = args.scheduler
+    where = "locally" if scheduler is None else f"on Dask ({scheduler})"
+    sys.stderr.write(
+        f"qpsteer: sweep {spec.name}: {spec.n_cases} cases ({len(spec.groups)} law groups x "
+        f"{len(spec.theta0)} states x {len(spec.directions)} directions) {where}, writing to {out}\n"
+    )
+    result = run_sweep(
+        spec, scheduler, out, workers=args.workers, batch_size=args.batch_size, progress=True,
+        fmt=args.format, dpi=args.dpi,
+    )  # fmt: skip
+    failed = sum(s == "failed" for s in result.table.column("status").to_pylist())
+    rate = result.computed / result.compute_time if result.compute_time > 0 else 0.0
+    sys.stderr.write(
+        f"qpsteer: {result.computed} cases computed ({result.resumed} found in {out / 'chunks'}) in "
+        f"{result.compute_time:.1f} s ({rate:.0f} cases/s; {result.elapsed:.1f} s with the table and "
+        f"figures), {failed} failed; wrote {out / 'summary.md'}\n"
+    )
+    return EXIT_FAILED if failed else EXIT_OK
+
+
+def register(subparsers: Any) -> None:
+    """Add ``qpsteer sweep`` to ``subparsers`` (the ``add_subparsers`` object of ``qpsteer``)."""
+    p = subparsers.add_parser(
+        "sweep",
+        help="many torque directions x initial states x laws: Parquet table, summaries, maps",
+        description="Run the sweep SPEC (a .toml file, format in README 'Sweeps', or a shipped name: "
+        "paper_small, paper_2000, grid_random, hemisphere): every law group of the spec from every "
+        "initial state along every torque direction, in batches of qpsteer.simulate_batch calls, "
+        "locally over the cores or on a Dask cluster. Progress (cases per second, time left) on stderr.",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("spec", metavar="SPEC", help="sweep spec .toml file or shipped spec name")
+    p.add_argument("--out", type=out_option, default="results/sweep", metavar="DIR", help="output directory")
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="'local' (start a dask.distributed.LocalCluster) or the address of a running Dask "
+        "scheduler, e.g. tcp://10.0.0.1:8786 (default: a local process pool)",
+    )
+    p.add_argument(
+        "--workers", type=_positive, default=None, metavar="N",
+        help="processes of the local pool or the LocalCluster (default: one per core)",
+    )  # fmt: skip
+    p.add_argument(
+        "--batch-size", type=_positive, default=None, metavar="B",
+        help="cases per simulate_batch call (default: up to 2000, fewer so each worker gets batches)",
+    )  # fmt: skip
+    add_format(p)
+    p.add_argument(
+        "--dpi", type=dpi_option, default=100, help=f"png resolution, {DPI_RANGE[0]}..{DPI_RANGE[1]}"
+    )
+    p.set_defaults(func=cmd_sweep)

@@ -1,0 +1,195 @@
+"""The figures of a sweep: per law group a map over the torque directions, and a comparison of laws.
+
+:func:`plot_reach_map` draws, on Mollweide (equal-area) maps of the sphere of torque directions,
+the momentum a law group carried the array along the request before its first singular state and
+before its first rate-limit violation, as fractions of the envelope in that direction; each map
+cell shows its nearest swept direction (the median over the initial states), and the paper's X and
+XY directions are marked. With a hemisphere of directions each run is drawn at both directions
+the array's symmetry maps onto each other. :func:`plot_law_comparison` shows the distribution of
+each metric per group. Both build :class:`matplotlib.figure.Figure` objects directly (no
+``pyplot`` state).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+from matplotlib.figure import Figure
+
+from qpsteer._validate import FloatArray
+from qpsteer.campaign import safe_name
+from qpsteer.report import format_number
+from qpsteer.sweep.cases import PAPER_DIRECTIONS
+from qpsteer.sweep.spec import SweepSpec
+
+__all__ = ["MAP_METRICS", "plot_law_comparison", "plot_reach_map", "write_figures"]
+
+#: The mapped metrics: column and panel title.
+MAP_METRICS = (
+    ("reach_singular", "reach before the first singular state"),
+    ("reach_rate", "reach before the first rate-limit violation"),
+)
+
+#: The compared metrics: column, axis label.
+_COMPARED = (
+    ("reach_singular", "reach before singular (fraction of envelope)"),
+    ("reach_rate", "reach before rate limit (fraction of envelope)"),
+    ("min_m", "min m"),
+    ("max_rate", "max |gimbal rate|, rad/s"),
+    ("time_over_limit", "time over the rate limit, s"),
+    ("torque_error_integral", "integrated torque error, N m s"),
+)
+
+_GRID = (181, 91)  # longitude x latitude cell edges of a map: 2 deg cells
+
+
+def _per_direction(spec: SweepSpec, rows: pa.Table, column: str) -> FloatArray:
+    """The median of ``column`` over the initial states, per direction (NaN if none), shape (K,)."""
+    d_idx = rows.column("direction_index").to_numpy()
+    values = rows.column(column).to_numpy().astype(float)
+    order = np.argsort(d_idx, kind="stable")
+    keys, starts = np.unique(d_idx[order], return_index=True)
+    out = np.full(len(spec.directions), np.nan)
+    for key, part in zip(keys, np.split(values[order], starts[1:])):
+        out[key] = np.median(part)
+    return out
+
+
+def _lonlat(d: FloatArray) -> tuple[FloatArray, FloatArray]:
+    return np.arctan2(d[:, 1], d[:, 0]), np.arcsin(np.clip(d[:, 2], -1.0, 1.0))
+
+
+def _nearest_grid(dirs: FloatArray, values: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Cell edges (lon, lat, rad) and each cell's value: that of the nearest direction."""
+    lon_e = np.linspace(-np.pi, np.pi, _GRID[0])
+    lat_e = np.linspace(-np.pi / 2, np.pi / 2, _GRID[1])
+    lon_c = 0.5 * (lon_e[1:] + lon_e[:-1])
+    lat_c = 0.5 * (lat_e[1:] + lat_e[:-1])
+    lon, lat = np.meshgrid(lon_c, lat_c)
+    cells = np.stack([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)], axis=-1)
+    flat = cells.reshape(-1, 3)
+    nearest = np.empty(len(flat), dtype=int)
+    for start in range(0, len(flat), 4096):
+        nearest[start : start + 4096] = np.argmax(flat[start : start + 4096] @ dirs.T, axis=1)
+    return lon_e, lat_e, values[nearest].reshape(lon.shape)
+
+
+def _mapped(spec: SweepSpec, values: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """The swept directions with their values, and their mirror images under the spec's symmetry."""
+    ok = np.isfinite(values)
+    dirs, vals = spec.directions[ok], values[ok]
+    if spec.symmetry is not None:
+        dirs = np.concatenate([dirs, dirs @ spec.symmetry.rotation.T])
+        vals = np.concatenate([vals, vals])
+    return dirs, vals
+
+
+def plot_reach_map(spec: SweepSpec, table: pa.Table, group: str) -> Figure:
+    """Mollweide maps of ``group``'s reach metrics over the torque directions (see the module).
+
+    Args:
+        spec: The sweep.
+        table: Its table (:func:`qpsteer.sweep.run`).
+        group: A law group label (the ``group`` column).
+    """
+    mask = pc.equal(table.column("group"), group)
+    rows = table.filter(mask)
+    fig = Figure(figsize=(13.0, 4.6), layout="constrained")
+    axes = [fig.add_subplot(1, 2, i + 1, projection="mollweide") for i in range(2)]
+    mesh = None
+    for ax, (column, title) in zip(axes, MAP_METRICS):
+        dirs, vals = _mapped(spec, _per_direction(spec, rows, column))
+        lon_e, lat_e, grid = _nearest_grid(dirs, vals)
+        mesh = ax.pcolormesh(
+            lon_e, lat_e, grid, cmap="viridis", vmin=0.0, vmax=1.0, shading="flat", rasterized=True
+        )
+        for name, d in PAPER_DIRECTIONS.items():
+            lon, lat = _lonlat(np.asarray([d]))
+            ax.plot(lon, lat, marker="o", ms=7, mfc="none", mec="red", mew=1.8, ls="none")
+            ax.annotate(
+                name, (lon[0], lat[0]), xytext=(5, -13), textcoords="offset points", color="red",
+                fontweight="bold",
+            )  # fmt: skip
+        med, worst = format_number(float(np.median(vals))), format_number(float(np.min(vals)))
+        ax.set_title(f"{title}\nmedian {med}, worst {worst}")
+        ax.set_xticks(np.radians(np.arange(-120, 121, 60)))
+        ax.grid(True, alpha=0.4)
+        ax.tick_params(labelsize=7, labelcolor="0.25")
+        ax.set_xlabel("azimuth of the torque direction (deg)")
+        ax.set_ylabel("elevation (deg)")
+    if mesh is not None:
+        fig.colorbar(mesh, ax=axes, shrink=0.8, label="momentum along the request / envelope")
+    if len(spec.theta0) > 1:
+        states = f"median over {len(spec.theta0)} initial states"
+    elif not np.any(spec.theta0):
+        states = "from zero gimbal angles"
+    else:
+        states = f"from theta0 = {np.round(spec.theta0[0], 3).tolist()} rad"
+    mirrored = " and their mirror images" if spec.symmetry is not None else ""
+    fig.suptitle(
+        f"{group}: momentum reached along {len(spec.directions)} torque directions{mirrored} ({spec.name}, "
+        f"{format_number(spec.torque)} N m for {format_number(spec.t_end)} s, {states})",
+        fontsize=12,
+        fontweight="bold",
+    )
+    return fig
+
+
+def plot_law_comparison(spec: SweepSpec, table: pa.Table) -> Figure:
+    """Box plots of each metric per law group (the distribution over directions and states)."""
+    labels = list(dict.fromkeys(table.column("group").to_pylist()))
+    groups = np.asarray(table.column("group").to_pylist(), dtype=object)
+    present = [(c, lab) for c, lab in _COMPARED if c in table.column_names]
+    cols = 3
+    rows_n = max(1, -(-len(present) // cols))
+    width = max(10.0, 1.1 * len(labels) * cols)
+    fig = Figure(figsize=(width, 3.4 * rows_n), layout="constrained")
+    for i, (column, label) in enumerate(present):
+        ax = fig.add_subplot(rows_n, cols, i + 1)
+        values = table.column(column).to_numpy().astype(float)
+        data = [values[groups == g] for g in labels]
+        ax.boxplot(data, showfliers=True, flierprops={"markersize": 2})
+        ax.set_xticks(
+            range(1, len(labels) + 1),
+            labels,
+            rotation=30 if len(labels) > 4 else 0,
+            ha="right" if len(labels) > 4 else "center",
+            fontsize=8,
+        )
+        if column == "max_rate":
+            ax.set_yscale("log")
+            ax.axhline(
+                spec.rate_limit,
+                color="tab:red",
+                lw=1,
+                ls="--",
+                label=f"limit {format_number(spec.rate_limit)} rad/s",
+            )
+            ax.legend(fontsize=7)
+        ax.set_ylabel(label, fontsize=8)
+        ax.grid(True, axis="y", alpha=0.3)
+    fig.suptitle(
+        f"Sweep {spec.name}: {spec.n_cases} cases, {len(spec.directions)} directions x "
+        f"{len(spec.theta0)} initial states per law",
+        fontsize=12,
+        fontweight="bold",
+    )
+    return fig
+
+
+def write_figures(
+    root: Path, spec: SweepSpec, table: pa.Table, fmt: str = "png", dpi: int = 100
+) -> list[Path]:
+    """``map_<group>.<fmt>`` per law group and ``compare.<fmt>`` in ``root``; returns the paths."""
+    paths: list[Path] = []
+    for group in dict.fromkeys(table.column("group").to_pylist()):
+        p = root / f"map_{safe_name(group)}.{fmt}"
+        plot_reach_map(spec, table, group).savefig(p, dpi=dpi)
+        paths.append(p)
+    p = root / f"compare.{fmt}"
+    plot_law_comparison(spec, table).savefig(p, dpi=dpi)
+    paths.append(p)
+    return paths
