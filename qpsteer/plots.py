@@ -35,6 +35,7 @@ from qpsteer.maneuvers import DEFAULT_RATE_LIMIT
 from qpsteer.simulate import Trajectory
 
 __all__ = [
+    "plot_attitude",
     "plot_comparison",
     "plot_offline_comparison",
     "plot_trajectory",
@@ -466,3 +467,10 @@ def write_figure(
     p = Path(path)
     plot_offline_comparison(trajs, title, rate_limit).savefig(p, dpi=dpi)
     return p
+
+
+def plot_attitude(traj: Any, rate_limit: float = DEFAULT_RATE_LIMIT, **kwargs: Any) -> Figure:
+    """The closed-loop attitude figure, :func:`qpsteer.attitude.plots.plot_attitude` (imported on use)."""
+    from qpsteer.attitude.plots import plot_attitude as draw
+
+    return draw(traj, rate_limit, **kwargs)

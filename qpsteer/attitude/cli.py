@@ -1,0 +1,207 @@
+"""``qpsteer slew PROBLEM``: closed-loop attitude runs from the command line (:func:`register`).
+
+``qpsteer slew PROBLEM --law NAME`` flies one law and writes its figure ``<problem>_<law>.<fmt>``,
+its trajectory ``<problem>_<law>.csv`` and ``slew_summary.csv`` / ``slew_summary.md``;
+``qpsteer slew PROBLEM --laws a,b,c`` flies several (``--laws all``, or neither option: every
+registered law that applies) and adds ``<problem>_comparison.<fmt>``. ``PROBLEM`` is an attitude
+problem file or a built-in name (``valk_x``, ``valk_xy``, ``slew_60deg``).
+
+Exit status: 0 every run completed (``success``, or ``singular``: a law reaching a state it cannot
+leave, the pseudoinverse's result on ``valk_x``); 1 a run failed (status ``failed``, or it raised);
+2 bad input, before any run: an unknown law, a malformed problem file (the message names the file
+and the key), an option out of range, an output directory that cannot be written, or a law named
+in ``--law`` / ``--laws`` that rejects the problem's first state. With every law (no list) such a
+law is left out and listed with the reason, on stderr and in ``slew_summary.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from qpsteer import laws
+from qpsteer._cli_common import (
+    DPI_RANGE,
+    EXIT_FAILED,
+    EXIT_OK,
+    add_format,
+    dpi_option,
+    out_option,
+    split_list,
+    writable_dir,
+)
+from qpsteer.attitude.plots import plot_attitude, plot_attitude_comparison
+from qpsteer.attitude.problem import AttitudeProblem, load_attitude_problem, run_problem
+from qpsteer.attitude.summary import attitude_summary, error_row, write_attitude_summary
+from qpsteer.attitude.trajectory import AttitudeTrajectory
+from qpsteer.campaign import make_law, safe_name
+from qpsteer.errors import ParameterError, QpsteerError, SolverUnavailableError
+from qpsteer.lawspec import IKP, check_law_names
+
+__all__ = ["SlewPlan", "cmd_slew", "plan_slew", "register"]
+
+_EPILOG = """\
+exit status:
+  0  every run completed ("success", or "singular": a law stopped at a state it cannot leave)
+  1  a run failed (status "failed", or it raised)
+  2  bad input, before any run: unknown law, malformed problem file, bad option, an output
+     directory that cannot be written, or a listed law that rejects the problem's first state
+
+output: <problem>_<law>.<fmt> (one per law, '+' spelt '_plus_'), <problem>_<law>.csv (--law),
+<problem>_comparison.<fmt> (several laws), slew_summary.csv, slew_summary.md.
+"""
+
+
+@dataclass
+class SlewPlan:
+    """The laws to fly on one problem: built and checked at the first state, or left out with a reason."""
+
+    problem: AttitudeProblem
+    laws: list[tuple[str, laws.SteeringLaw]] = field(default_factory=list)
+    skipped: dict[str, str] = field(default_factory=dict)
+
+
+def plan_slew(problem: AttitudeProblem, names: list[str] | None) -> SlewPlan:
+    """Build every law in ``names`` (None: every registered law) and evaluate it at the first state.
+
+    The first state is ``theta0`` with the law's closed-loop request at t = 0
+    (``problem.maneuver.hdot(0)``). A law whose solver is missing, or that rejects that state with
+    an input error (a :class:`~qpsteer.errors.QpsteerError` that is a ``ValueError`` or
+    ``TypeError``: the nondirectional null motion on an array without four free CMGs), does not
+    apply: with ``names`` given this is a :class:`~qpsteer.errors.ParameterError` (exit 2);
+    without, the law is in ``skipped`` with the reason.
+
+    Raises:
+        UnknownNameError: A name is not registered.
+        ParameterError: ``ikp`` was named (no closed-loop form), or a named law does not apply.
+    """
+    explicit = names is not None
+    chosen = list(names) if names is not None else laws.available()
+    check_law_names(chosen)
+    if IKP in chosen:
+        raise ParameterError(f"{IKP!r} is an offline optimum of a momentum path, not a closed-loop law")
+    plan = SlewPlan(problem)
+    for name in chosen:
+        why = _rejects(problem, name)
+        if isinstance(why, str):
+            if explicit:
+                raise ParameterError(f"law {name!r} does not apply to {problem.name!r}: {why}")
+            plan.skipped[name] = why
+        else:
+            plan.laws.append((name, why))
+    return plan
+
+
+def _rejects(problem: AttitudeProblem, name: str) -> laws.SteeringLaw | str:
+    """The law ``name`` built for ``problem``, or why it does not apply (see :func:`plan_slew`)."""
+    try:
+        law = make_law(problem.maneuver, name)
+    except SolverUnavailableError as exc:
+        return f"{type(exc).__name__}: {exc}"
+    try:
+        law.rates(problem.array, problem.theta0, problem.maneuver.hdot(0.0))
+    except QpsteerError as exc:
+        if isinstance(exc, (ValueError, TypeError)):
+            return f"{type(exc).__name__}: {exc}"
+    except Exception:  # not an input error: the run reports it, with its context
+        pass
+    finally:
+        law.reset()
+    return law
+
+
+def _fly(problem: AttitudeProblem, name: str, law: laws.SteeringLaw) -> tuple[AttitudeTrajectory | None, str]:
+    """One run; a law or controller error at t = 0 gives ``(None, message)`` instead of raising."""
+    try:
+        return run_problem(problem, law), ""
+    except (QpsteerError, ArithmeticError, np.linalg.LinAlgError) as exc:
+        return None, f"{type(exc).__name__}: {exc}"
+
+
+def cmd_slew(args: argparse.Namespace) -> int:
+    """``qpsteer slew``: fly the laws, write the figures and the summary; the exit status."""
+    problem = load_attitude_problem(args.problem)
+    if args.law is not None:
+        names: list[str] | None = [args.law]
+    elif args.laws is not None and args.laws.strip() != "all":
+        names = split_list(args.laws, "laws")
+    else:
+        names = None
+    plan = plan_slew(problem, names)
+    for name, why in plan.skipped.items():
+        sys.stderr.write(f"qpsteer: note: law {name!r} does not apply to {problem.name}: {why}\n")
+    if not plan.laws:
+        raise ParameterError(f"nothing to run: no law applies to {problem.name!r}")
+    out = writable_dir(args.out)
+    rows: list[dict[str, Any]] = []
+    trajs: list[AttitudeTrajectory] = []
+    failed = 0
+    h_ref, limit = problem.array.h_ref, problem.rate_limit
+    for i, (name, law) in enumerate(plan.laws, start=1):
+        sys.stderr.write(f"[{i}/{len(plan.laws)}] {problem.name} / {name} ... ")
+        sys.stderr.flush()
+        start = time.perf_counter()
+        traj, error = _fly(problem, name, law)
+        if traj is None:
+            failed += 1
+            rows.append(error_row(problem.name, name, limit, error))
+            sys.stderr.write(f"error: {error}\n")
+            continue
+        stem = f"{problem.name}_{safe_name(name)}"
+        figure = f"{stem}.{args.format}"
+        fig = plot_attitude(traj, limit, h_ref=h_ref, t_end=problem.t_end, problem=problem.name)
+        fig.savefig(out / figure, dpi=args.dpi)
+        if args.law is not None:
+            traj.to_csv(out / f"{stem}.csv")
+        if args.save_data:
+            traj.to_npz(out / f"{stem}.npz")
+        failed += traj.status == "failed"
+        trajs.append(traj)
+        rows.append(attitude_summary(traj, limit, problem=problem.name, h_ref=h_ref, figure=figure))
+        sys.stderr.write(f"{traj.status} ({time.perf_counter() - start:.2f} s)\n")
+    notes = [f"law `{name}` does not apply: {why}" for name, why in plan.skipped.items()]
+    if len(trajs) > 1:
+        comparison = out / f"{problem.name}_comparison.{args.format}"
+        plot_attitude_comparison(trajs, limit, h_ref=h_ref, t_end=problem.t_end, title=problem.name).savefig(
+            comparison, dpi=args.dpi
+        )
+        notes.append(f"comparison figure: [{comparison.name}]({comparison.name})")
+    _, md = write_attitude_summary(out, rows, notes)
+    sys.stderr.write(f"qpsteer: {len(rows)} runs, {failed} failed; wrote {Path(md)}\n")
+    return EXIT_FAILED if failed else EXIT_OK
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``slew`` subcommand to the ``qpsteer`` parser's ``subparsers``."""
+    p = subparsers.add_parser(
+        "slew",
+        help="closed-loop attitude runs: a spacecraft, its CMG array, servos and a controller",
+        description="Fly PROBLEM (an attitude problem .toml or a built-in name: valk_x, valk_xy, "
+        "slew_60deg) in closed loop under one law (--law) or several (--laws; default: every "
+        "registered law that applies), and write one figure per law, slew_summary.csv and "
+        "slew_summary.md (and, for several laws, a comparison figure) into --out.",
+        epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("problem", metavar="PROBLEM", help="attitude problem .toml file or built-in name")
+    which = p.add_mutually_exclusive_group()
+    which.add_argument("--law", default=None, metavar="NAME", help="one law (see 'qpsteer laws')")
+    which.add_argument(
+        "--laws", default=None, metavar="LIST", help="comma-separated law names, or 'all' (the default)"
+    )
+    p.add_argument("--out", type=out_option, default="results/slew", metavar="DIR", help="output directory")
+    add_format(p)
+    p.add_argument(
+        "--dpi",
+        type=dpi_option,
+        default=100,
+        help=f"figure resolution for png, {DPI_RANGE[0]}..{DPI_RANGE[1]} (default: 100)",
+    )
+    p.add_argument("--save-data", action="store_true", help="also write each trajectory as .npz")
+    p.set_defaults(func=cmd_slew)

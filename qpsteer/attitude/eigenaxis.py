@@ -1,0 +1,162 @@
+r"""A rate- and acceleration-limited rest-to-rest eigenaxis slew (Wie), tracked with the quaternion PD.
+
+The reference rotates about one fixed axis :math:`\hat e` (body frame at the start, which is also
+the axis in every reference frame along the way) by the angle :math:`\phi(t)`, a
+bang-coast-bang profile: constant acceleration a up to the rate limit w, a coast at w, a
+deceleration at -a to rest at the final angle :math:`\phi_f` (a triangle, peak rate
+:math:`\sqrt{a \phi_f}`, when :math:`\phi_f < w^2/a`). Wie, Space Vehicle Dynamics and Control
+(2nd ed., 2008), poses rest-to-rest slews of this kind; the reference is
+
+.. math:: q_{ref}(t) = q_{start} \otimes (\cos\tfrac{\phi}{2}, \hat e \sin\tfrac{\phi}{2}),\quad
+          \omega_{ref} = \hat e\,\dot\phi,\quad \dot\omega_{ref} = \hat e\,\ddot\phi ,
+
+tracked with the PD of :class:`~qpsteer.attitude.controllers.QuaternionPD` (the same two forms).
+With ``feedforward=True`` the moment adds :math:`J_B\,C(q_e)^T\dot\omega_{ref} + \omega \times
+J_B \omega`, what a rigid body needs to follow the reference exactly (the internal moment
+already contains the array's gyroscopic term, see :mod:`qpsteer.attitude.spacecraft`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from qpsteer._validate import FloatArray, as_vector, real_number, unit_vector
+from qpsteer.attitude.controllers import Controller, _form, _gain, pd_torque
+from qpsteer.attitude.quaternion import (
+    IDENTITY,
+    as_quaternion,
+    conjugate,
+    error,
+    from_axis_angle,
+    multiply,
+    rotate,
+)
+from qpsteer.attitude.spacecraft import Spacecraft, cross
+from qpsteer.errors import NonFiniteError, ParameterError
+
+__all__ = ["EigenaxisSlew"]
+
+
+def _positive(value: Any, name: str, unit: str) -> float:
+    v = real_number(value, name, unit=unit)
+    if v <= 0.0:
+        raise ParameterError(f"{name} must be > 0 {unit}, got {v!r}")
+    return v
+
+
+class EigenaxisSlew(Controller):
+    """Rest-to-rest slew by ``angle`` about ``axis`` within a rate and an acceleration limit.
+
+    Args:
+        axis: Slew axis (3,), body frame at the start; normalised. A negative ``angle`` turns the
+            other way about it.
+        angle: Slew angle, rad.
+        rate_limit: Peak body rate of the reference, rad/s, > 0.
+        accel_limit: Peak angular acceleration of the reference, rad/s^2, > 0.
+        kp: The tracking PD's attitude gain, as in :class:`~qpsteer.attitude.controllers.QuaternionPD`
+            (Valk's 7 1/s^2 by default).
+        kv: Its rate gain (Valk's 3 1/s by default).
+        form: ``"valk"`` or ``"wie"``, as in QuaternionPD.
+        q_start: Attitude at the start (4,), scalar first, body to inertial (default: identity).
+        t_start: When the slew begins, s (>= 0); the reference holds ``q_start`` until then.
+        feedforward: Add the reference's acceleration and the rigid body's gyroscopic moment.
+
+    Raises:
+        ParameterError: A limit is not > 0, ``t_start`` < 0, or a gain is invalid.
+        ShapeError, NonFiniteError, InputTypeError: ``axis`` or ``q_start`` is malformed or zero.
+    """
+
+    def __init__(
+        self,
+        axis: Any,
+        angle: float,
+        rate_limit: float,
+        accel_limit: float,
+        kp: Any = 7.0,
+        kv: Any = 3.0,
+        q_start: Any = IDENTITY,
+        t_start: float = 0.0,
+        feedforward: bool = False,
+        form: str = "valk",
+    ) -> None:
+        phi = real_number(angle, "angle", unit="rad")
+        e, norm = unit_vector(as_vector(axis, 3, "axis"))
+        if norm == 0.0:
+            raise NonFiniteError(f"axis must be a nonzero vector, got {e.tolist()}")
+        self.axis = -e if phi < 0.0 else e
+        self.angle = abs(phi)
+        self.rate_limit = _positive(rate_limit, "rate_limit", "rad/s")
+        self.accel_limit = _positive(accel_limit, "accel_limit", "rad/s^2")
+        self.kp = _gain(kp, "kp")
+        self.kv = _gain(kv, "kv")
+        self.form = _form(form)
+        self.q_start = as_quaternion(q_start, "q_start")
+        self.t_start = real_number(t_start, "t_start", unit="s")
+        if self.t_start < 0.0:
+            raise ParameterError(f"t_start must be >= 0 s, got {self.t_start!r}")
+        if not isinstance(feedforward, (bool, np.bool_)):
+            raise ParameterError(f"feedforward must be True or False, got {feedforward!r}")
+        self.feedforward = bool(feedforward)
+        a, w = self.accel_limit, self.rate_limit
+        if self.angle < w * w / a:
+            self._t_accel = math.sqrt(self.angle / a)
+            self._t_coast = 0.0
+        else:
+            self._t_accel = w / a
+            self._t_coast = (self.angle - w * w / a) / w
+        self._peak = a * self._t_accel
+
+    @property
+    def duration(self) -> float:
+        """The profile's length, s: two ramps and the coast."""
+        return 2.0 * self._t_accel + self._t_coast
+
+    @property
+    def peak_rate(self) -> float:
+        """The reference's peak rate, rad/s (the rate limit, or less for a short slew)."""
+        return self._peak
+
+    def profile(self, t: float) -> tuple[float, float, float]:
+        """The reference angle (rad), rate (rad/s) and acceleration (rad/s^2) at time ``t`` (s)."""
+        a, ta, tc = self.accel_limit, self._t_accel, self._t_coast
+        s = t - self.t_start
+        total = 2.0 * ta + tc
+        if s <= 0.0:
+            return 0.0, 0.0, 0.0
+        if s < ta:
+            return 0.5 * a * s * s, a * s, a
+        if s < ta + tc:
+            return 0.5 * a * ta * ta + self._peak * (s - ta), self._peak, 0.0
+        if s < total:
+            r = total - s
+            return self.angle - 0.5 * a * r * r, a * r, -a
+        return self.angle, 0.0, 0.0
+
+    def reference(self, t: float) -> FloatArray:
+        """``q_ref(t) = q_start (x) (cos(phi/2), axis sin(phi/2))`` (4,)."""
+        return multiply(self.q_start, from_axis_angle(self.axis, self.profile(t)[0]))
+
+    def torque(
+        self, t: float, q: FloatArray, omega: FloatArray, h: FloatArray, spacecraft: Spacecraft
+    ) -> FloatArray:
+        """The PD on the errors against the reference, plus the feed-forward when asked, N m (3,)."""
+        phi, rate, accel = self.profile(t)
+        q_ref = multiply(self.q_start, from_axis_angle(self.axis, phi))
+        J = spacecraft.inertia
+        tau = pd_torque(self.kp, self.kv, self.form, q, omega, q_ref, self.axis * rate, J)
+        if self.feedforward:
+            alpha = rotate(conjugate(error(q, q_ref)), self.axis * accel)
+            tau = tau + J @ alpha + cross(omega, J @ omega)
+        return tau
+
+    def params(self) -> dict[str, Any]:
+        """The parameters, for reprs and trajectory metadata."""
+        return {
+            "axis": self.axis.tolist(), "angle": self.angle, "rate_limit": self.rate_limit,
+            "accel_limit": self.accel_limit, "kp": self.kp.tolist(), "kv": self.kv.tolist(),
+            "q_start": self.q_start.tolist(), "t_start": self.t_start, "feedforward": self.feedforward,
+            "form": self.form,
+        }  # fmt: skip
