@@ -1,0 +1,23 @@
+# CMake build of the generated steering law "@LAW@" (qpsteer @VERSION@):
+#   cmake -S . -B build && cmake --build build   -> lib@PREFIX@steer.a, @PREFIX@main, @PREFIX@bench
+cmake_minimum_required(VERSION 3.10)
+project(@PREFIX@steer C)
+set(CMAKE_C_STANDARD 99)
+set(CMAKE_C_STANDARD_REQUIRED ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+add_library(@PREFIX@steer STATIC @SOURCES@)
+target_include_directories(@PREFIX@steer PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
+  # No fused multiply-add contraction: the C then rounds as the Python law does.
+  target_compile_options(@PREFIX@steer PRIVATE -ffp-contract=off)
+endif()
+find_library(M_LIBRARY m)
+if(M_LIBRARY)
+  target_link_libraries(@PREFIX@steer PUBLIC ${M_LIBRARY})
+endif()
+add_executable(@PREFIX@main main.c)
+target_link_libraries(@PREFIX@main @PREFIX@steer)
+add_executable(@PREFIX@bench bench.c)
+target_link_libraries(@PREFIX@bench @PREFIX@steer)
