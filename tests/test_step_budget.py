@@ -44,8 +44,8 @@ HARD_STATES: list[tuple[str, dict, list[float], list[float]]] = [
     # Zero-width and near-empty boxes.
     ("qp-sr", {"bounds": (0.5, 0.5)}, [0.1, 0.7, -0.4, 0.2], [3.0, -1.0, 0.5]),
     ("qp-sr", {"bounds": (0.0, 1e-280)}, [0.1, 0.7, -0.4, 0.2], [3.0, -1.0, 0.5]),
-    ("qp-sr+null", {"locked": [0, 1, 2, 3]}, [0.1, 0.7, -0.4, 0.2], [3.0, -1.0, 0.5]),
-    ("qp-sr+null", {"locked": [1, 3]}, [0.1, 0.7, -0.4, 0.2], [3.0, -1.0, 0.5]),
+    ("qp-sr+null", {"hold": [0, 1, 2, 3]}, [0.1, 0.7, -0.4, 0.2], [3.0, -1.0, 0.5]),
+    ("qp-sr+null", {"hold": [1, 3]}, [0.1, 0.7, -0.4, 0.2], [3.0, -1.0, 0.5]),
     ("qp-sr", {"bounds": ([-1.0, -1e-200, -1.0, -1.0], [1.0, 1e-200, 1.0, 1.0])}, [0.3, -0.2, 1.1, 2.0],
      [2.0, 2.0, -1.0]),
     # Exactly singular states (the elliptic singularity along X) with the request along and across it.
