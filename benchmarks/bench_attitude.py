@@ -16,8 +16,8 @@ import argparse
 import time
 
 from qpsteer import laws
-from qpsteer.attitude.cli import plan_slew
 from qpsteer.attitude.problem import load_attitude_problem, run_problem
+from qpsteer.slew_cli import plan_slew
 
 
 def main() -> None:

@@ -15,12 +15,11 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from qpsteer.campaign import output_dir
 from qpsteer.errors import ParameterError
 
 __all__ = [
     "DPI_RANGE", "EXIT_FAILED", "EXIT_OK", "EXIT_SINGULAR", "EXIT_USAGE", "FORMATS", "QpsteerParser",
-    "add_format", "dpi_option", "out_option", "split_list", "timeout_option", "writable_dir",
+    "add_format", "dpi_option", "out_option", "output_dir", "split_list", "timeout_option", "writable_dir",
 ]  # fmt: skip
 
 #: Figure formats of every command that draws.
@@ -85,6 +84,20 @@ def out_option(text: str) -> str:
     if not text.strip():
         raise argparse.ArgumentTypeError("expected a directory path, got an empty string")
     return text
+
+
+def output_dir(path: str | Path) -> Path:
+    """``path`` as a directory, created with its parents if needed.
+
+    Raises:
+        ParameterError: It cannot be created; the message says why.
+    """
+    out = Path(path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ParameterError(f"cannot create output directory {out}: {exc.strerror or exc}") from exc
+    return out
 
 
 def writable_dir(path: str) -> Path:

@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from qpsteer import laws
+from qpsteer._cli_common import output_dir
 from qpsteer._samples import locked_meta, locked_note
 from qpsteer.errors import ParameterError, QpsteerError, SolverError, SolverUnavailableError, UnknownNameError
 from qpsteer.lawspec import IKP, VARIANTS, check_law_names, split_law_spec
@@ -170,20 +171,6 @@ class CampaignResult:
 def _check_method(method: str) -> None:
     if method not in METHODS:
         raise UnknownNameError(f"unknown method {method!r}; valid: {', '.join(METHODS)}")
-
-
-def output_dir(path: str | Path) -> Path:
-    """``path`` as a directory, created with its parents if needed.
-
-    Raises:
-        ParameterError: It cannot be created; the message says why.
-    """
-    out = Path(path)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ParameterError(f"cannot create output directory {out}: {exc.strerror or exc}") from exc
-    return out
 
 
 def make_law(maneuver: Maneuver, name: str) -> laws.SteeringLaw:

@@ -75,7 +75,7 @@ __all__ = [
 
 #: Modules that add subcommands: each has ``register(subparsers)``, which adds its parsers (built
 #: with :mod:`qpsteer._cli_common`) and sets ``func`` on them. Imported when the parser is built.
-PLUGINS: tuple[str, ...] = ("qpsteer.sweep.cli", "qpsteer.attitude.cli", "qpsteer.codegen.cli")
+PLUGINS: tuple[str, ...] = ("qpsteer.sweep.cli", "qpsteer.slew_cli", "qpsteer.codegen.cli")
 
 #: Laws run by ``qpsteer reproduce`` by default: :data:`qpsteer.campaign.REPRODUCE_LAWS`.
 DEFAULT_LAWS = REPRODUCE_LAWS

@@ -16,8 +16,7 @@ import numpy as np
 import pytest
 
 from qpsteer import cli, laws
-from qpsteer.attitude import cli as slew_module
-from qpsteer.attitude.cli import plan_slew, register
+from qpsteer import slew_cli as slew_module
 from qpsteer.attitude.plots import plot_attitude, plot_attitude_comparison
 from qpsteer.attitude.problem import attitude_problem_path, load_attitude_problem, run_problem
 from qpsteer.attitude.summary import (
@@ -30,6 +29,7 @@ from qpsteer.attitude.summary import (
 from qpsteer.attitude.trajectory import AttitudeTrajectory
 from qpsteer.errors import InputTypeError, ParameterError
 from qpsteer.laws.pseudoinverse import PseudoInverse
+from qpsteer.slew_cli import plan_slew, register
 
 
 @pytest.fixture(scope="module")
@@ -154,7 +154,7 @@ def test_figures(slew, slew_runs, tmp_path: Path):
 
 @pytest.fixture
 def slew_cli(monkeypatch):
-    monkeypatch.setattr(cli, "PLUGINS", ("qpsteer.attitude.cli",))
+    monkeypatch.setattr(cli, "PLUGINS", ("qpsteer.slew_cli",))
     return cli.main
 
 
