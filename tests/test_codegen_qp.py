@@ -194,34 +194,16 @@ def test_other_parameters_and_rotors(compiled: Callable[..., CLaw]) -> None:
     )
 
 
-def plain_gram(state: Any, c: float) -> np.ndarray:
-    """``J^T J + c I`` in plain floats: entry (i, j) is ``r0_i r0_j + r1_i r1_j + r2_i r2_j (+ c)``."""
-    r0, r1, r2 = state.rows
-    n = state.n
-    return np.array(
-        [
-            [r0[i] * r0[j] + r1[i] * r1[j] + r2[i] * r2[j] + (c if i == j else 0.0) for j in range(n)]
-            for i in range(n)
-        ]
-    )
-
-
 @pytest.mark.parametrize(
     ("key", "make"), [("cone5", lambda: qpsteer.cone(5)), ("roof6", lambda: qpsteer.roof(3))]
 )
-def test_random_states_other_n(
-    compiled: Callable[..., CLaw], monkeypatch: pytest.MonkeyPatch, key: str, make: Any
-) -> None:
-    """n != 4: "qp-sr" equals the Python law with its Gram matrix summed in the C's (and n = 4's) order.
+def test_random_states_other_n(compiled: Callable[..., CLaw], key: str, make: Any) -> None:
+    """n != 4: "qp-sr" equals the Python law, whose Gram matrix is summed in the C's order.
 
-    At n != 4 the Python law forms ``J^T J`` with numpy, whose BLAS kernels (FMA on this machine) round
-    differently; along the null space the QP's curvature is only ``c = k + 1e-8``, so one rounding of P
-    moves the rates by up to ~6e-8 rad/s (both are the QP's minimiser to the problem's accuracy). With
-    the Gram matrix in plain floats (as the Python law already forms it at n = 4) they agree to 1e-14.
+    With ``J.T @ J`` from a BLAS kernel (FMA) the Python rates moved by up to ~6e-8 rad/s along the
+    null space, where the QP's curvature is only ``c = k + 1e-8``; ``qpsteer.qp.problem._gram`` sums
+    it in plain floats, as the C does, so they agree to 1e-14.
     """
-    import qpsteer.qp.problem as problem
-
-    monkeypatch.setattr(problem, "_gram", plain_gram)
     array = make()
     c_law = compiled("qp-sr", array, key)
     active, inactive = compare(

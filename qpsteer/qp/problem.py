@@ -257,11 +257,21 @@ def sr_terms(
 
 
 def _gram(state: ArrayState, c: float) -> FloatArray:
-    """``J^T J + c I``, shape (n, n)."""
-    J = np.array(state.rows)
-    P = J.T @ J
-    P.flat[:: state.n + 1] += c
-    return P
+    """``J^T J + c I``, shape (n, n), summed in plain floats: ``r0_i r0_j + r1_i r1_j + r2_i r2_j (+ c)``.
+
+    Not ``J.T @ J``: a BLAS kernel (with fused multiply-adds) rounds differently from machine to
+    machine, and along the null space of J the QP's curvature is only ``k + K_FLOOR``, so that one
+    rounding would move the rates by up to ~1e-7 rad/s. Summed in this order (the order of
+    :func:`_gram4_rows` and of the generated C) the law's answer is the same on every machine.
+    """
+    r0, r1, r2 = state.rows
+    n = state.n
+    return np.array(
+        [
+            [r0[i] * r0[j] + r1[i] * r1[j] + r2[i] * r2[j] + (c if i == j else 0.0) for j in range(n)]
+            for i in range(n)
+        ]
+    )
 
 
 def _gram4_rows(
