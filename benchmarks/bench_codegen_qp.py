@@ -34,19 +34,25 @@ from qpsteer.codegen.qp_sources import emit_qp, include_dirs
 
 PREFIX = "bq_"
 
-#: The timing driver: ``driver STATES OUT PASSES``; STATES holds rows of N angles and 3 torques.
-DRIVER = r"""
+#: What both timing drivers start with: the C library headers and a monotonic clock in ns.
+TIMER = r"""
 #define _POSIX_C_SOURCE 199309L
 #include <stdio.h>
 #include <stdlib.h>
 #include <time.h>
-#include "bq_steer.h"
-#define ROW (BQ_N + 3)
 static double now(void) {
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
     return 1e9 * (double)ts.tv_sec + (double)ts.tv_nsec;
 }
+"""
+
+#: The timing driver: ``driver STATES OUT PASSES``; STATES holds rows of N angles and 3 torques.
+DRIVER = (
+    TIMER
+    + r"""
+#include "bq_steer.h"
+#define ROW (BQ_N + 3)
 int main(int argc, char **argv) {
     long count = 0, cap = 1024, p, s, passes = atol(argv[3]);
     double *st = malloc(sizeof(double) * ROW * cap), *times, *rates, *extra, empty = 0.0;
@@ -88,23 +94,17 @@ int main(int argc, char **argv) {
     return 0;
 }
 """
+)
 
 #: The timing driver of OSQP's generated solver: ``osqp_driver QPS OUT PASSES``; QPS holds rows of the
 #: upper triangle of P (column by column) and q of the normalised QP (box [-1, 1]^N).
-OSQP_DRIVER = r"""
-#define _POSIX_C_SOURCE 199309L
-#include <stdio.h>
-#include <stdlib.h>
-#include <time.h>
+OSQP_DRIVER = (
+    TIMER
+    + r"""
 #include "osqp.h"
 #include "qo_workspace.h"
 #define NV @N@
 #define NP (NV * (NV + 1) / 2)
-static double now(void) {
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return 1e9 * (double)ts.tv_sec + (double)ts.tv_nsec;
-}
 int main(int argc, char **argv) {
     long count = 0, cap = 1024, p, s, passes = atol(argv[3]);
     double *st = malloc(sizeof(double) * (NP + NV) * cap), *times, *out;
@@ -135,6 +135,7 @@ int main(int argc, char **argv) {
     return 0;
 }
 """
+)
 
 HEADER = """#define BQ_N {n}
 typedef struct {{ double particular[{n}]; double null[{n}]; double torque_error[3]; double m; double k;

@@ -19,7 +19,8 @@ from qpsteer.errors import ParameterError
 
 __all__ = [
     "DPI_RANGE", "EXIT_FAILED", "EXIT_OK", "EXIT_SINGULAR", "EXIT_USAGE", "FORMATS", "QpsteerParser",
-    "add_format", "dpi_option", "out_option", "output_dir", "split_list", "timeout_option", "writable_dir",
+    "add_figure_options", "add_format", "dpi_option", "out_option", "output_dir", "split_list",
+    "timeout_option", "writable_dir",
 ]  # fmt: skip
 
 #: Figure formats of every command that draws.
@@ -45,6 +46,25 @@ class QpsteerParser(argparse.ArgumentParser):
 
 def add_format(p: argparse.ArgumentParser) -> None:
     p.add_argument("--format", default="png", choices=FORMATS, help="figure format (default: png)")
+
+
+def add_figure_options(p: argparse.ArgumentParser, out: str) -> None:
+    """Add the options of every command that writes figures: ``--out DIR``, ``--format`` and ``--dpi``.
+
+    Args:
+        p: The subcommand's parser.
+        out: The default output directory.
+    """
+    p.add_argument(
+        "--out", type=out_option, default=out, metavar="DIR", help=f"output directory (default: {out})"
+    )
+    add_format(p)
+    p.add_argument(
+        "--dpi",
+        type=dpi_option,
+        default=100,
+        help=f"figure resolution for png, {DPI_RANGE[0]}..{DPI_RANGE[1]} (default: 100)",
+    )
 
 
 def split_list(text: str, what: str) -> list[str]:

@@ -2,14 +2,23 @@
 
 from __future__ import annotations
 
+import sys
+from collections.abc import Callable
+from importlib import resources
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from qpsteer._validate import FloatArray, real_number
-from qpsteer.errors import ParameterError, ProblemFileError
+from qpsteer.errors import InputTypeError, ParameterError, ProblemFileError, UnknownNameError
 
-__all__ = ["Reader", "finite"]
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on Python 3.10 only
+    import tomli as tomllib
+
+__all__ = ["Reader", "finite", "parse_toml", "read_toml", "shipped_files", "shipped_path"]
 
 
 class Reader:
@@ -108,3 +117,78 @@ def finite(value: Any) -> bool:
     except ParameterError:
         return False
     return True
+
+
+def read_toml(
+    path: str | Path, resolve_name: Callable[[str], Path], what: str = "problem file", hint: str = ""
+) -> tuple[dict[str, Any], Path]:
+    """Read and parse a problem file (TOML), or a built-in one by name.
+
+    Args:
+        path: A file path, or a name without a suffix that is not a file (then ``resolve_name(path)``
+            gives the file).
+        resolve_name: Maps a built-in name to its file (and raises ``UnknownNameError`` for an unknown
+            name, if the caller wants that).
+        what: What the file is, in messages (``"problem file"``, ``"sweep spec"``).
+        hint: Appended to the message when the file cannot be read (the built-in names, say).
+
+    Returns:
+        The parsed table and the path of the file read.
+
+    Raises:
+        ProblemFileError: The file cannot be read, is not UTF-8 or is not valid TOML.
+        InputTypeError: ``path`` is neither a str nor a Path.
+    """
+    if not isinstance(path, (str, Path)):
+        raise InputTypeError(f"path must be a str or a Path, got {type(path).__name__}")
+    p = Path(path)
+    if not p.suffix and not p.exists():
+        p = resolve_name(str(path))
+    try:
+        text = p.read_text(encoding="utf-8-sig")
+    except OSError as exc:
+        raise ProblemFileError(f"{p}: cannot read {what}: {exc.strerror or exc}{hint}") from exc
+    except UnicodeDecodeError as exc:
+        raise ProblemFileError(
+            f"{p}: not UTF-8 text (byte {exc.start}: {exc.object[exc.start : exc.start + 1]!r}); "
+            f"save the {what} as UTF-8"
+        ) from exc
+    return parse_toml(text, str(p)), p
+
+
+def parse_toml(text: str, path: str) -> dict[str, Any]:
+    """Parse problem-file ``text`` (TOML, a leading byte-order mark allowed); ``path`` names it in messages.
+
+    Raises:
+        ProblemFileError: Not valid TOML, or arrays or tables nested too deeply.
+        InputTypeError: ``text`` is not a str.
+    """
+    if not isinstance(text, str):
+        raise InputTypeError(f"text must be a str, got {type(text).__name__}")
+    try:
+        return tomllib.loads(text.removeprefix("\ufeff"))
+    except tomllib.TOMLDecodeError as exc:
+        raise ProblemFileError(f"{path}: not valid TOML: {exc}") from exc
+    except RecursionError:
+        raise ProblemFileError(f"{path}: not valid TOML: arrays or tables nested too deeply") from None
+
+
+def shipped_files(folder: str = "") -> list[Path]:
+    """The ``.toml`` files shipped in ``qpsteer.problems`` (or its subfolder ``folder``), sorted by name."""
+    root = resources.files("qpsteer.problems")
+    if folder:
+        root = root.joinpath(folder)
+    return [Path(str(e)) for e in sorted(root.iterdir(), key=lambda e: e.name) if e.name.endswith(".toml")]
+
+
+def shipped_path(name: str, folder: str, what: str) -> Path:
+    """The shipped file ``problems/FOLDER/NAME.toml``; ``what`` names the kind in the error.
+
+    Raises:
+        UnknownNameError: No such file; the message lists the shipped names.
+    """
+    files = shipped_files(folder)
+    for p in files:
+        if p.stem == name:
+            return p
+    raise UnknownNameError(f"unknown built-in {what} {name!r}; valid: {', '.join(p.stem for p in files)}")

@@ -34,14 +34,12 @@ from typing import Any
 import qpsteer
 from qpsteer import laws
 from qpsteer._cli_common import (
-    DPI_RANGE,
     EXIT_FAILED,
     EXIT_OK,
     EXIT_SINGULAR,
     EXIT_USAGE,
     QpsteerParser,
-    add_format,
-    dpi_option,
+    add_figure_options,
     out_option,
     split_list,
     timeout_option,
@@ -254,20 +252,7 @@ def cmd_laws(args: argparse.Namespace) -> int:
 
 
 def _add_output(p: argparse.ArgumentParser, default: str) -> None:
-    p.add_argument(
-        "--out",
-        type=out_option,
-        default=default,
-        metavar="DIR",
-        help=f"output directory (default: {default})",
-    )
-    add_format(p)
-    p.add_argument(
-        "--dpi",
-        type=dpi_option,
-        default=100,
-        help=f"figure resolution for png, {DPI_RANGE[0]}..{DPI_RANGE[1]} (default: 100)",
-    )
+    add_figure_options(p, default)
     p.add_argument("--save-data", action="store_true", help="also write the trajectories as .npz")
     p.add_argument(
         "--timeout",
@@ -385,12 +370,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="'pyramid' (default: the 54.73 deg pyramid, h0 = 1) or a problem .toml file / built-in "
         "maneuver name, whose array is used",
     )
-    p.add_argument("--out", type=out_option, default="results/atlas", metavar="DIR", help="output directory")
+    add_figure_options(p, "results/atlas")
     p.add_argument("--directions", type=int, default=20_000, metavar="N", help="directions (default 20000)")
-    add_format(p)
-    p.add_argument(
-        "--dpi", type=dpi_option, default=100, help=f"png resolution, {DPI_RANGE[0]}..{DPI_RANGE[1]}"
-    )
     p.set_defaults(func=cmd_atlas)
 
     p = sub.add_parser("laws", help="list the registered steering laws", formatter_class=fmt)

@@ -65,10 +65,7 @@ the summaries measure ``time_above_limit`` against it, and a law whose factory t
 
 from __future__ import annotations
 
-import sys
-from collections.abc import Iterator
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -76,16 +73,11 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from qpsteer import laws
-from qpsteer._problem_reader import Reader
+from qpsteer._problem_reader import Reader, parse_toml, read_toml, shipped_path
 from qpsteer._validate import FloatArray, as_vector, check_request, real_number, unit_vector
 from qpsteer.array import CMGArray, check_array, pyramid
 from qpsteer.arrays import box, cone, custom, roof
-from qpsteer.errors import InputTypeError, ParameterError, ProblemFileError, QpsteerError, UnknownNameError
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - exercised on Python 3.10 only
-    import tomli as tomllib
+from qpsteer.errors import ParameterError, ProblemFileError, QpsteerError
 
 __all__ = [
     "DEFAULT_RATE_LIMIT",
@@ -98,6 +90,8 @@ __all__ = [
     "load_maneuver",
     "loads_maneuver",
     "maneuver_path",
+    "parse_array",
+    "parse_maneuver",
 ]
 
 #: Gimbal rate limit, rad/s, of a problem file without a ``rate_limit`` key: the paper's hardware
@@ -260,8 +254,14 @@ _ARRAY_KEYS = {
 }
 
 
-def _array(arr_t: Reader) -> CMGArray:
-    """The ``[array]`` table as a :class:`CMGArray` (with its locked gimbals, if any)."""
+def parse_array(arr_t: Reader) -> CMGArray:
+    """The ``[array]`` table as a :class:`CMGArray` (with its locked gimbals, if any).
+
+    Shared by every problem-file format that names an array (attitude problems, sweep specs).
+
+    Raises:
+        ProblemFileError: A key is unknown, missing or malformed; the message names the file and the key.
+    """
     kind = arr_t.string("type", "pyramid")
     if kind not in _ARRAY_KEYS:
         raise arr_t.fail("type", "one of 'pyramid', 'cone', 'roof', 'box', 'custom' ('general')", kind)
@@ -297,7 +297,12 @@ def _array(arr_t: Reader) -> CMGArray:
         raise arr_t.fail("locked", f"distinct CMG indices leaving >= 3 free ({exc})", locked) from exc
 
 
-def _parse(path: str, data: dict[str, Any], default_name: str) -> Maneuver:
+def parse_maneuver(path: str, data: dict[str, Any], default_name: str) -> Maneuver:
+    """A parsed problem file (TOML table ``data``) as a :class:`Maneuver`; ``path`` names it in messages.
+
+    Raises:
+        ProblemFileError: A key is unknown, missing or malformed; the message names the file and the key.
+    """
     top = Reader(path, data)
     top.only(_TOP_KEYS)
     name = top.string("name", default_name)
@@ -308,7 +313,7 @@ def _parse(path: str, data: dict[str, Any], default_name: str) -> Maneuver:
     if t_end / dt > MAX_SAMPLES:
         raise top.fail("dt", f"t_end / dt <= MAX_SAMPLES = {MAX_SAMPLES:,} samples (t_end = {t_end})", dt)
     rate_limit = top.number("rate_limit", DEFAULT_RATE_LIMIT, positive=True)
-    array = _array(top.table("array"))
+    array = parse_array(top.table("array"))
     theta0 = top.vector("theta0", array.n, default=np.zeros(array.n))
     raw_segments = data.get("segments")
     if not isinstance(raw_segments, list) or not raw_segments:
@@ -376,21 +381,8 @@ def load_maneuver(path: str | Path) -> Maneuver:
         UnknownNameError: ``path`` is neither a file nor a built-in problem name.
         InputTypeError: ``path`` is neither a str nor a Path.
     """
-    if not isinstance(path, (str, Path)):
-        raise InputTypeError(f"path must be a str or a Path, got {type(path).__name__}")
-    p = Path(path)
-    if not p.suffix and not p.exists():
-        p = maneuver_path(str(path))
-    try:
-        text = p.read_text(encoding="utf-8-sig")
-    except OSError as exc:
-        raise ProblemFileError(f"{p}: cannot read problem file: {exc.strerror or exc}") from exc
-    except UnicodeDecodeError as exc:
-        raise ProblemFileError(
-            f"{p}: not UTF-8 text (byte {exc.start}: {exc.object[exc.start : exc.start + 1]!r}); "
-            "save the problem file as UTF-8"
-        ) from exc
-    return loads_maneuver(text, str(p), p.stem)
+    data, p = read_toml(path, maneuver_path)
+    return parse_maneuver(str(p), data, p.stem)
 
 
 def loads_maneuver(text: str, path: str = "<string>", name: str = "problem") -> Maneuver:
@@ -399,31 +391,16 @@ def loads_maneuver(text: str, path: str = "<string>", name: str = "problem") -> 
     Raises:
         ProblemFileError: Not valid TOML, nested too deeply, or a key is missing or malformed.
     """
-    if not isinstance(text, str):
-        raise InputTypeError(f"text must be a str, got {type(text).__name__}")
-    try:
-        data = tomllib.loads(text.removeprefix("\ufeff"))
-    except tomllib.TOMLDecodeError as exc:
-        raise ProblemFileError(f"{path}: not valid TOML: {exc}") from exc
-    except RecursionError:
-        raise ProblemFileError(f"{path}: not valid TOML: arrays or tables nested too deeply") from None
-    return _parse(path, data, name)
-
-
-def _problem_dir() -> Iterator[Path]:
-    root = resources.files("qpsteer.problems")
-    for entry in sorted(root.iterdir(), key=lambda e: e.name):
-        if entry.name.endswith(".toml"):
-            yield Path(str(entry))
+    return parse_maneuver(path, parse_toml(text, path), name)
 
 
 def maneuver_path(name: str) -> Path:
-    """Path of the built-in problem file ``name`` (``problems/NAME.toml``)."""
-    for p in _problem_dir():
-        if p.stem == name:
-            return p
-    names = ", ".join(p.stem for p in _problem_dir())
-    raise UnknownNameError(f"unknown built-in maneuver {name!r}; valid: {names}")
+    """Path of the built-in problem file ``name`` (``problems/NAME.toml``).
+
+    Raises:
+        UnknownNameError: No such file; the message lists the built-in names.
+    """
+    return shipped_path(name, "", "maneuver")
 
 
 #: The paper's maneuvers, in the order of its figures.

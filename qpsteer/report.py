@@ -59,6 +59,7 @@ __all__ = [
     "OPTIMIZE_FIELDS",
     "SUMMARY_FIELDS",
     "format_number",
+    "markdown_sections",
     "optimize_markdown",
     "optimize_row",
     "summary_markdown",
@@ -216,19 +217,39 @@ def summary_markdown(
             f"| {row['t_min_m']:.3f} | {format_number(row['max_rate'])} | {row['time_above_limit']:.2f} "
             f"| {h} | {format_number(err) if err > _EXACT_INTEGRAL else '0'} | {row['fallbacks']} |"
         )
-    ended = [row for row in rows if row["status"] != "success"]
+    lines += markdown_sections(rows, "maneuver", notes, ("Overview figures", list(overviews)))
+    return "\n".join(lines) + "\n"
+
+
+def markdown_sections(
+    rows: Sequence[Mapping[str, Any]], case: str, notes: Sequence[str], *more: tuple[str, Sequence[str]]
+) -> list[str]:
+    """The sections under a summary table: runs that ended early, notes, links to the figures.
+
+    Args:
+        rows: The summary rows; each has ``law``, ``status``, ``message``, ``figure`` (a file name or
+            empty) and the ``case`` key.
+        case: The key that names a row's case (``"maneuver"``, ``"problem"``).
+        notes: One bullet each under "Notes".
+        more: Further ``(heading, file names)`` link sections after "Figures".
+
+    Returns:
+        The Markdown lines (no section for what is empty).
+    """
+    lines: list[str] = []
+    ended = [r for r in rows if r["status"] != "success"]
     if ended:
         lines += ["", "## Runs that did not reach the final time", ""]
-        lines += [f"- **{r['maneuver']} / {r['law']}** ({r['status']}): {r['message']}" for r in ended]
+        lines += [f"- **{r[case]} / {r['law']}** ({r['status']}): {r['message']}" for r in ended]
     if notes:
         lines += ["", "## Notes", ""]
         lines += [f"- {n}" for n in notes]
-    figures = [str(row["figure"]) for row in rows if row["figure"]]
-    for heading, names in (("Figures", figures), ("Overview figures", list(overviews))):
+    figures = [str(r["figure"]) for r in rows if r["figure"]]
+    for heading, names in (("Figures", figures), *more):
         if names:
             lines += ["", f"## {heading}", ""]
             lines += [f"- [{f}]({f})" for f in names]
-    return "\n".join(lines) + "\n"
+    return lines
 
 
 def write_summary(

@@ -27,12 +27,9 @@ import numpy as np
 
 from qpsteer import laws
 from qpsteer._cli_common import (
-    DPI_RANGE,
     EXIT_FAILED,
     EXIT_OK,
-    add_format,
-    dpi_option,
-    out_option,
+    add_figure_options,
     split_list,
     writable_dir,
 )
@@ -195,13 +192,6 @@ def register(subparsers: Any) -> None:
     which.add_argument(
         "--laws", default=None, metavar="LIST", help="comma-separated law names, or 'all' (the default)"
     )
-    p.add_argument("--out", type=out_option, default="results/slew", metavar="DIR", help="output directory")
-    add_format(p)
-    p.add_argument(
-        "--dpi",
-        type=dpi_option,
-        default=100,
-        help=f"figure resolution for png, {DPI_RANGE[0]}..{DPI_RANGE[1]} (default: 100)",
-    )
+    add_figure_options(p, "results/slew")
     p.add_argument("--save-data", action="store_true", help="also write each trajectory as .npz")
     p.set_defaults(func=cmd_slew)

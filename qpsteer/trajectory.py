@@ -7,6 +7,7 @@ has one row per sample; the methods compute the per-run figures of ``summary.csv
 from __future__ import annotations
 
 import csv
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -16,7 +17,7 @@ from numpy.typing import NDArray
 
 from qpsteer._validate import FloatArray
 
-__all__ = ["BoolArray", "Trajectory"]
+__all__ = ["BoolArray", "Trajectory", "write_npz", "write_series_csv"]
 
 #: A boolean array (the per-sample flags ``singular`` and ``fallback``).
 BoolArray = NDArray[np.bool_]
@@ -146,24 +147,39 @@ class Trajectory:
 
     def to_csv(self, path: str | Path) -> Path:
         """Write one row per sample (header = :meth:`columns` names); returns the path."""
-        p = Path(path)
-        cols = self.columns()
-        with p.open("w", newline="", encoding="utf-8") as fh:
-            fh.write(
-                f"# law={self.law} maneuver={self.maneuver} method={self.method} "
-                f"status={self.status} message={self.message}\n"
-            )
-            w = csv.writer(fh)
-            w.writerow(cols)
-            for row in zip(*(c.tolist() for c in cols.values())):
-                w.writerow(row)
-        return p
+        comment = f"law={self.law} maneuver={self.maneuver} method={self.method} status={self.status} "
+        return write_series_csv(path, comment + f"message={self.message}", self.columns())
 
     def to_npz(self, path: str | Path) -> Path:
         """Write all arrays and the status to a compressed ``.npz``; returns the path."""
-        p = Path(path)
-        data: dict[str, Any] = {name: np.asarray(getattr(self, name)) for name in self._ARRAYS}
-        for name in ("status", "message", "law", "maneuver", "method"):
-            data[name] = np.asarray(getattr(self, name))
-        np.savez_compressed(p, **data)
-        return p
+        names = (*self._ARRAYS, "status", "message", "law", "maneuver", "method")
+        return write_npz(path, {name: getattr(self, name) for name in names})
+
+
+def write_series_csv(path: str | Path, comment: str, columns: Mapping[str, NDArray[Any]]) -> Path:
+    """Write sampled columns as CSV: a ``# comment`` line, a header of the column names, one row per sample.
+
+    Args:
+        path: The file to write (overwritten).
+        comment: The text of the first line, after ``# `` (one line: the run's law, status, message).
+        columns: Name -> values, each of shape (N,); the header lists the names in order.
+
+    Returns:
+        The path written.
+    """
+    p = Path(path)
+    with p.open("w", newline="", encoding="utf-8") as fh:
+        fh.write(f"# {comment}\n")
+        w = csv.writer(fh)
+        w.writerow(columns)
+        for row in zip(*(np.asarray(c).tolist() for c in columns.values())):
+            w.writerow(row)
+    return p
+
+
+def write_npz(path: str | Path, data: Mapping[str, Any]) -> Path:
+    """Write ``data`` (name -> array, number or string) to a compressed ``.npz``; returns the path."""
+    p = Path(path)
+    arrays: dict[str, Any] = {name: np.asarray(value) for name, value in data.items()}
+    np.savez_compressed(p, **arrays)
+    return p

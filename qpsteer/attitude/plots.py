@@ -23,29 +23,15 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from qpsteer.attitude.summary import SETTLE_DEG, settling_time
+from qpsteer.attitude.summary import SETTLE_DEG, check_runs, settling_time
 from qpsteer.attitude.trajectory import AttitudeTrajectory
-from qpsteer.errors import InputTypeError, ParameterError
+from qpsteer.errors import ParameterError
 
 __all__ = ["attitude_title", "plot_attitude", "plot_attitude_comparison"]
 
 _COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
 _LIMIT_COLOR = "tab:red"
 _END_COLOR = "0.35"
-
-
-def _check(trajs: Sequence[Any], rate_limit: Any, h_ref: Any) -> None:
-    for traj in trajs:
-        if not isinstance(traj, AttitudeTrajectory):
-            raise InputTypeError(f"expected an AttitudeTrajectory, got {type(traj).__name__}")
-    for name, value in (("rate_limit", rate_limit), ("h_ref", h_ref)):
-        if (
-            isinstance(value, bool)
-            or not isinstance(value, (int, float))
-            or not np.isfinite(value)
-            or value <= 0
-        ):
-            raise ParameterError(f"{name} must be a finite number > 0, got {value!r}")
 
 
 def attitude_title(traj: AttitudeTrajectory, problem: str = "") -> str:
@@ -120,7 +106,7 @@ def plot_attitude(
         InputTypeError: ``traj`` is not an AttitudeTrajectory.
         ParameterError: ``rate_limit`` or ``h_ref`` is not a finite number > 0.
     """
-    _check([traj], rate_limit, h_ref)
+    check_runs([traj], rate_limit, h_ref)
     fig = Figure(figsize=(11.0, 10.0), layout="constrained")
     grid = fig.add_gridspec(3, 2)
     ax_e = fig.add_subplot(grid[0, 0])
@@ -231,7 +217,7 @@ def plot_attitude_comparison(
     """
     if not trajs:
         raise ParameterError("plot_attitude_comparison needs at least one trajectory")
-    _check(trajs, rate_limit, h_ref)
+    check_runs(trajs, rate_limit, h_ref)
     fig = Figure(figsize=(12.0, 8.0), layout="constrained")
     grid = fig.add_gridspec(2, 2)
     ax_e = fig.add_subplot(grid[0, 0])

@@ -43,17 +43,15 @@ key (``'controller.kp'``, ``'array.h0'``, ``'laws.qp_sr'``, ...).
 from __future__ import annotations
 
 import dataclasses
-import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from qpsteer import laws
-from qpsteer._problem_reader import Reader
+from qpsteer._problem_reader import Reader, parse_toml, read_toml, shipped_files, shipped_path
 from qpsteer._validate import FloatArray, check_request
 from qpsteer.array import CMGArray
 from qpsteer.attitude.controllers import Controller, MomentReference, QuaternionPD
@@ -62,13 +60,8 @@ from qpsteer.attitude.servo import GimbalServo, IdealServo, Servo
 from qpsteer.attitude.simulate import simulate_attitude
 from qpsteer.attitude.spacecraft import Spacecraft
 from qpsteer.attitude.trajectory import AttitudeTrajectory
-from qpsteer.errors import InputTypeError, ProblemFileError, QpsteerError, UnknownNameError
-from qpsteer.maneuvers import MAX_SAMPLES, Maneuver, Segment, _parse
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - exercised on Python 3.10 only
-    import tomli as tomllib
+from qpsteer.errors import ProblemFileError, QpsteerError
+from qpsteer.maneuvers import MAX_SAMPLES, Maneuver, Segment, parse_maneuver
 
 __all__ = [
     "CONTROLLER_KEYS",
@@ -302,7 +295,9 @@ def _parse_problem(path: str, data: dict[str, Any], default_name: str) -> Attitu
     keys = ("name", "description", "theta0", "rate_limit", "array", "laws")
     shared: dict[str, Any] = {k: data[k] for k in keys if k in data}
     zero = [{"t_start": 0.0, "t_end": t_end, "hdot": [0.0, 0.0, 0.0]}]
-    maneuver = _parse(path, {**shared, "t_end": t_end, "dt": control_dt, "segments": zero}, default_name)
+    maneuver = parse_maneuver(
+        path, {**shared, "t_end": t_end, "dt": control_dt, "segments": zero}, default_name
+    )
     sc_t = top.table("spacecraft")
     sc_t.only({"inertia"})
     raw = sc_t.data.get("inertia")
@@ -352,18 +347,8 @@ def load_attitude_problem(path: str | Path) -> AttitudeProblem:
         UnknownNameError: ``path`` is neither a file nor a built-in problem name.
         InputTypeError: ``path`` is neither a str nor a Path.
     """
-    if not isinstance(path, (str, Path)):
-        raise InputTypeError(f"path must be a str or a Path, got {type(path).__name__}")
-    p = Path(path)
-    if not p.suffix and not p.exists():
-        p = attitude_problem_path(str(path))
-    try:
-        text = p.read_text(encoding="utf-8-sig")
-    except OSError as exc:
-        raise ProblemFileError(f"{p}: cannot read problem file: {exc.strerror or exc}") from exc
-    except UnicodeDecodeError as exc:
-        raise ProblemFileError(f"{p}: not UTF-8 text (byte {exc.start}); save the file as UTF-8") from exc
-    return loads_attitude_problem(text, str(p), p.stem)
+    data, p = read_toml(path, attitude_problem_path)
+    return _parse_problem(str(p), data, p.stem)
 
 
 def loads_attitude_problem(text: str, path: str = "<string>", name: str = "problem") -> AttitudeProblem:
@@ -372,22 +357,7 @@ def loads_attitude_problem(text: str, path: str = "<string>", name: str = "probl
     Raises:
         ProblemFileError: Not valid TOML, or a key is missing or malformed.
     """
-    if not isinstance(text, str):
-        raise InputTypeError(f"text must be a str, got {type(text).__name__}")
-    try:
-        data = tomllib.loads(text.removeprefix("\ufeff"))
-    except tomllib.TOMLDecodeError as exc:
-        raise ProblemFileError(f"{path}: not valid TOML: {exc}") from exc
-    except RecursionError:
-        raise ProblemFileError(f"{path}: not valid TOML: arrays or tables nested too deeply") from None
-    return _parse_problem(path, data, name)
-
-
-def _problem_files() -> Iterator[Path]:
-    root = resources.files("qpsteer.problems").joinpath("attitude")
-    for entry in sorted(root.iterdir(), key=lambda e: e.name):
-        if entry.name.endswith(".toml"):
-            yield Path(str(entry))
+    return _parse_problem(path, parse_toml(text, path), name)
 
 
 def attitude_problem_path(name: str) -> Path:
@@ -396,13 +366,9 @@ def attitude_problem_path(name: str) -> Path:
     Raises:
         UnknownNameError: No such file; the message lists the built-in names.
     """
-    for p in _problem_files():
-        if p.stem == name:
-            return p
-    names = ", ".join(p.stem for p in _problem_files())
-    raise UnknownNameError(f"unknown built-in attitude problem {name!r}; valid: {names}")
+    return shipped_path(name, "attitude", "attitude problem")
 
 
 def builtin_attitude_problems() -> dict[str, AttitudeProblem]:
     """Every shipped attitude problem, by name."""
-    return {p.stem: load_attitude_problem(p) for p in _problem_files()}
+    return {p.stem: load_attitude_problem(p) for p in shipped_files("attitude")}

@@ -24,13 +24,14 @@ from qpsteer._validate import FloatArray
 from qpsteer.attitude.quaternion import error_angle
 from qpsteer.attitude.trajectory import AttitudeTrajectory
 from qpsteer.errors import InputTypeError, ParameterError
-from qpsteer.report import format_number, write_csv
+from qpsteer.report import format_number, markdown_sections, write_csv
 
 __all__ = [
     "ATTITUDE_FIELDS",
     "SETTLE_DEG",
     "attitude_markdown",
     "attitude_summary",
+    "check_runs",
     "error_row",
     "settling_time",
     "target_error_deg",
@@ -47,6 +48,31 @@ ATTITUDE_FIELDS = (
     "t_min_m", "torque_error_integral", "law_torque_error_integral", "momentum_residual", "wall_time",
     "figure", "message",
 )  # fmt: skip
+
+
+def check_runs(trajs: Sequence[Any], rate_limit: Any, h_ref: Any) -> None:
+    """Check the inputs of a run's summary or figure: attitude trajectories and two positive scales.
+
+    Args:
+        trajs: The runs; each must be an :class:`AttitudeTrajectory`.
+        rate_limit: The gimbal rate limit, rad/s.
+        h_ref: The reference momentum, N m s.
+
+    Raises:
+        InputTypeError: An element of ``trajs`` is not an AttitudeTrajectory.
+        ParameterError: ``rate_limit`` or ``h_ref`` is not a finite number > 0.
+    """
+    for traj in trajs:
+        if not isinstance(traj, AttitudeTrajectory):
+            raise InputTypeError(f"expected an AttitudeTrajectory, got {type(traj).__name__}")
+    for name, value in (("rate_limit", rate_limit), ("h_ref", h_ref)):
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, (int, float))
+            or not np.isfinite(value)
+            or value <= 0
+        ):
+            raise ParameterError(f"{name} must be a finite number > 0, got {value!r}")
 
 
 def _integral(t: np.ndarray, values: np.ndarray) -> float:
@@ -107,16 +133,7 @@ def attitude_summary(
         InputTypeError: ``traj`` is not an AttitudeTrajectory.
         ParameterError: ``rate_limit`` or ``h_ref`` is not a finite number > 0.
     """
-    if not isinstance(traj, AttitudeTrajectory):
-        raise InputTypeError(f"expected an AttitudeTrajectory, got {type(traj).__name__}")
-    for name, value in (("rate_limit", rate_limit), ("h_ref", h_ref)):
-        if (
-            isinstance(value, bool)
-            or not isinstance(value, (int, float))
-            or not np.isfinite(value)
-            or value <= 0
-        ):
-            raise ParameterError(f"{name} must be a finite number > 0, got {value!r}")
+    check_runs([traj], rate_limit, h_ref)
     t = traj.t
     rate_cmd = np.max(np.abs(traj.theta_dot_cmd), axis=1)
     above = (rate_cmd > rate_limit).astype(float)
@@ -187,17 +204,7 @@ def attitude_markdown(rows: Sequence[Mapping[str, Any]], notes: Sequence[str] = 
             _cell(r["law_torque_error_integral"]), _cell(r["momentum_residual"], 2),
         ]  # fmt: skip
         lines.append(f"| {r['problem']} | {r['law']} | {status} | " + " | ".join(cells) + " |")
-    ended = [r for r in rows if r["status"] != "success"]
-    if ended:
-        lines += ["", "## Runs that did not reach the final time", ""]
-        lines += [f"- **{r['problem']} / {r['law']}** ({r['status']}): {r['message']}" for r in ended]
-    if notes:
-        lines += ["", "## Notes", ""]
-        lines += [f"- {n}" for n in notes]
-    figures = [str(r["figure"]) for r in rows if r["figure"]]
-    if figures:
-        lines += ["", "## Figures", ""]
-        lines += [f"- [{f}]({f})" for f in figures]
+    lines += markdown_sections(rows, "problem", notes)
     return "\n".join(lines) + "\n"
 
 

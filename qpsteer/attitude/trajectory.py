@@ -6,7 +6,6 @@ summaries read it.
 
 from __future__ import annotations
 
-import csv
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -16,6 +15,7 @@ from numpy.typing import NDArray
 
 from qpsteer._validate import FloatArray
 from qpsteer.attitude.quaternion import rotate
+from qpsteer.trajectory import write_npz, write_series_csv
 
 __all__ = ["AttitudeTrajectory"]
 
@@ -143,26 +143,10 @@ class AttitudeTrajectory:
 
     def to_csv(self, path: str | Path) -> Path:
         """Write one row per sample (a ``#`` line: law, status, message; then a header); returns the path."""
-        p = Path(path)
-        cols = self.columns()
-        with p.open("w", newline="", encoding="utf-8") as fh:
-            fh.write(
-                f"# law={self.law} controller={self.controller} method={self.method} "
-                f"status={self.status} message={self.message}\n"
-            )
-            w = csv.writer(fh)
-            w.writerow(cols)
-            for row in zip(*(c.tolist() for c in cols.values())):
-                w.writerow(row)
-        return p
+        comment = f"law={self.law} controller={self.controller} method={self.method} status={self.status} "
+        return write_series_csv(path, comment + f"message={self.message}", self.columns())
 
     def to_npz(self, path: str | Path) -> Path:
         """Write every array, the inertia and the status to a compressed ``.npz``; returns the path."""
-        p = Path(path)
-        data: dict[str, Any] = {name: np.asarray(getattr(self, name)) for name in _ARRAYS}
-        data["step_status"] = self.step_status
-        data["inertia"] = self.inertia
-        for name in ("status", "message", "law", "controller", "method"):
-            data[name] = np.asarray(getattr(self, name))
-        np.savez_compressed(p, **data)
-        return p
+        names = (*_ARRAYS, "step_status", "inertia", "status", "message", "law", "controller", "method")
+        return write_npz(path, {name: getattr(self, name) for name in names})

@@ -24,8 +24,8 @@ from qpsteer.array import CMGArray
 from qpsteer.symbolic import momentum_expr
 
 __all__ = [
-    "JACOBI_SWEEPS", "Rows", "SymState", "cramer3", "det3", "gram_svd", "lsum", "pinv_svd",
-    "smallest_eigvec3", "sym_eig3",
+    "JACOBI_SWEEPS", "Rows", "SymState", "cofactor_measure", "cramer3", "det3", "dot", "gram_svd", "lsum",
+    "pinv_svd", "smallest_eigvec3", "sym_eig3",
 ]  # fmt: skip
 
 #: Cyclic Jacobi sweeps on a 3 x 3 symmetric matrix. Jacobi converges quadratically: four sweeps
@@ -48,8 +48,8 @@ class Rows:
     def __init__(self, rows: tuple[list[SX], list[SX], list[SX]]) -> None:
         r0, r1, r2 = self.rows = rows
         self.n = len(r0)
-        a01, a02, a12 = _dot(r0, r1), _dot(r0, r2), _dot(r1, r2)
-        self.A = ((_dot(r0, r0), a01, a02), (a01, _dot(r1, r1), a12), (a02, a12, _dot(r2, r2)))
+        a01, a02, a12 = dot(r0, r1), dot(r0, r2), dot(r1, r2)
+        self.A = ((dot(r0, r0), a01, a02), (a01, dot(r1, r1), a12), (a02, a12, dot(r2, r2)))
 
     def scaled(self, root: list[float]) -> Rows:
         """The matrix with column j multiplied by ``root[j]`` (``J * root`` in numpy)."""
@@ -58,13 +58,17 @@ class Rows:
 
     def apply(self, x: list[SX]) -> list[SX]:
         """``J x`` for n SX scalars."""
-        return [_dot(r, x) for r in self.rows]
+        return [dot(r, x) for r in self.rows]
 
     def apply_transpose(self, y: list[SX]) -> list[SX]:
         """``J^T y`` for 3 SX scalars, in ``ArrayState.apply_transpose``'s order."""
         r0, r1, r2 = self.rows
         y0, y1, y2 = y
         return [a * y0 + b * y1 + c * y2 for a, b, c in zip(r0, r1, r2)]
+
+    def torque_error(self, hdot: SX, total: list[SX]) -> list[SX]:
+        """``hdot - J total``, N m, in :func:`qpsteer.laws.base.finish_step`'s order (left-to-right sums)."""
+        return [hdot[i] - dot(r, total) for i, r in enumerate(self.rows)]
 
 
 class SymState(Rows):
@@ -89,34 +93,32 @@ class SymState(Rows):
         J = ca.jacobian(momentum_expr(array, theta), theta)
         r0, r1, r2 = ([J[i, j] for j in range(n)] for i in range(3))
         super().__init__((r0, r1, r2))
-        if n == 4:
-            a0, a1, a2, a3 = r0
-            b0, b1, b2, b3 = r1
-            c0, c1, c2, c3 = r2
-            p01 = b0 * c1 - b1 * c0
-            p02 = b0 * c2 - b2 * c0
-            p03 = b0 * c3 - b3 * c0
-            p12 = b1 * c2 - b2 * c1
-            p13 = b1 * c3 - b3 * c1
-            p23 = b2 * c3 - b3 * c2
-            k0 = a1 * p23 - a2 * p13 + a3 * p12
-            k1 = a2 * p03 - a0 * p23 - a3 * p02
-            k2 = a0 * p13 - a1 * p03 + a3 * p01
-            k3 = a1 * p02 - a0 * p12 - a2 * p01
-            self.cofactor: list[SX] | None = [k0, k1, k2, k3]
-            self.m2 = k0 * k0 + k1 * k1 + k2 * k2 + k3 * k3
-            self.m = ca.sqrt(self.m2)
-        else:
-            self.cofactor = None
-            self.m2 = det3(self.A)
-            self.m = ca.sqrt(ca.fmax(self.m2, 0.0))
+        self.cofactor, self.m2, self.m = cofactor_measure(self)
 
-    def torque_error(self, hdot: SX, total: list[SX]) -> list[SX]:
-        """``hdot - J total``, N m, in :func:`qpsteer.laws.base.finish_step`'s order."""
-        if self.n == 4:
-            return [hdot[i] - (r[0] * total[0] + r[1] * total[1] + r[2] * total[2] + r[3] * total[3])
-                    for i, r in enumerate(self.rows)]  # fmt: skip
-        return [hdot[i] - _dot(r, total) for i, r in enumerate(self.rows)]
+
+def cofactor_measure(state: Rows) -> tuple[list[SX] | None, SX, SX]:
+    """The cofactor null vector (n = 4, else None), m^2 and m of J, as :class:`ArrayState` computes them.
+
+    Returns:
+        The cofactor vector (4 SX scalars, or None for n != 4), the SX expression whose square root is
+        m (the sum of squared cofactors, or ``det(J J^T)``) and m itself (N^3 m^3 s^3).
+    """
+    if state.n != 4:
+        m2 = det3(state.A)
+        return None, m2, ca.sqrt(ca.fmax(m2, 0.0))
+    (a0, a1, a2, a3), (b0, b1, b2, b3), (c0, c1, c2, c3) = state.rows
+    p01 = b0 * c1 - b1 * c0
+    p02 = b0 * c2 - b2 * c0
+    p03 = b0 * c3 - b3 * c0
+    p12 = b1 * c2 - b2 * c1
+    p13 = b1 * c3 - b3 * c1
+    p23 = b2 * c3 - b3 * c2
+    k0 = a1 * p23 - a2 * p13 + a3 * p12
+    k1 = a2 * p03 - a0 * p23 - a3 * p02
+    k2 = a0 * p13 - a1 * p03 + a3 * p01
+    k3 = a1 * p02 - a0 * p12 - a2 * p01
+    m2 = k0 * k0 + k1 * k1 + k2 * k2 + k3 * k3
+    return [k0, k1, k2, k3], m2, ca.sqrt(m2)
 
 
 def lsum(terms: list[SX]) -> SX:
@@ -127,7 +129,7 @@ def lsum(terms: list[SX]) -> SX:
     return out
 
 
-def _dot(a: list[SX], b: list[SX]) -> SX:
+def dot(a: list[SX], b: list[SX]) -> SX:
     """``sum(x * y)`` from the left, as Python's ``sum([...])``."""
     return lsum([x * y for x, y in zip(a, b)])
 
@@ -152,7 +154,9 @@ def cramer3(A: tuple[tuple[SX, ...], ...], b: list[SX], k: SX = 0.0) -> list[SX]
     c22 = a00 * a11 - a01 * a01
     det = a00 * c00 + a01 * c01 + a02 * c02
     b0, b1, b2 = b
-    inv = 1.0 / det
+    # 2 / (2 det) is 1 / det to the bit; written so, CasADi keeps it a factor instead of turning
+    # ``x * (1 / det)`` into ``x / det`` (a different rounding from the Python's).
+    inv = 2.0 / (2.0 * det)
     return [
         (c00 * b0 + c01 * b1 + c02 * b2) * inv,
         (c01 * b0 + c11 * b1 + c12 * b2) * inv,
@@ -226,8 +230,8 @@ def smallest_eigvec3(A: tuple[tuple[SX, ...], ...]) -> tuple[list[SX], SX]:
     unit, norm = _null_direction(A, l3)
     # One Rayleigh quotient: the eigenvalue to O(angle^2), so the second direction's error is the
     # inherent eps |A| / gap (arccos loses digits of l3 as the gap closes: r -> 1).
-    Au = [_dot(list(row), unit) for row in A]
-    unit, norm = _null_direction(A, _dot(unit, Au))
+    Au = [dot(list(row), unit) for row in A]
+    unit, norm = _null_direction(A, dot(unit, Au))
     gap = ca.if_else(l1 > 0, (l2 - l3) / ca.if_else(l1 > 0, l1, 1.0), 1.0)
     return unit, ca.if_else(norm > 0, gap, 0.0)
 
@@ -237,9 +241,9 @@ def _null_direction(A: tuple[tuple[SX, ...], ...], lam: SX) -> tuple[list[SX], S
     (a00, a01, a02), (_, a11, a12), (_, _, a22) = A
     rows = [[a00 - lam, a01, a02], [a01, a11 - lam, a12], [a02, a12, a22 - lam]]
     crosses = [_cross(rows[0], rows[1]), _cross(rows[0], rows[2]), _cross(rows[1], rows[2])]
-    best, best2 = crosses[0], _dot(crosses[0], crosses[0])
+    best, best2 = crosses[0], dot(crosses[0], crosses[0])
     for c in crosses[1:]:
-        c2 = _dot(c, c)
+        c2 = dot(c, c)
         bigger = c2 > best2
         best = [ca.if_else(bigger, x, y) for x, y in zip(c, best)]
         best2 = ca.if_else(bigger, c2, best2)
@@ -272,7 +276,7 @@ def gram_svd(state: Rows) -> tuple[list[SX], list[list[SX]], list[list[SX]]]:
     swap_if(0, 1)
     u = [vec for _, vec in items]
     Jtu = [state.apply_transpose(vec) for vec in u]
-    sigma = [ca.sqrt(_dot(w, w)) for w in Jtu]
+    sigma = [ca.sqrt(dot(w, w)) for w in Jtu]
     return sigma, u, Jtu
 
 
@@ -291,7 +295,7 @@ def pinv_svd(state: Rows, b: list[SX], rcond: float) -> tuple[list[SX], SX]:
     singular: SX = 0.0
     for s, ui, w in zip(sigma, u, Jtu):
         keep = s > rcond * sigma[0]
-        coeff = ca.if_else(keep, _dot(ui, b) / ca.if_else(keep, s * s, 1.0), 0.0)
+        coeff = ca.if_else(keep, dot(ui, b) / ca.if_else(keep, s * s, 1.0), 0.0)
         out = [o + coeff * x for o, x in zip(out, w)]
         singular = ca.if_else(keep, singular, 1.0)
     return out, singular

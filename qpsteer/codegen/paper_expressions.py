@@ -22,6 +22,8 @@ from typing import Any
 import casadi as ca
 
 from qpsteer.array import CMGArray
+from qpsteer.codegen.canon_linalg import Rows as SymRows
+from qpsteer.codegen.canon_linalg import cofactor_measure, cramer3, dot
 from qpsteer.codegen.expressions import OUTPUTS, register_expression
 from qpsteer.errors import ParameterError
 from qpsteer.kinematics import PINV_SVD_SWITCH, SINGULAR_RCOND
@@ -48,71 +50,10 @@ def _paper_law(law: SteeringLaw) -> bool:
     )
 
 
-def _dot(a: list[Sym], b: list[Sym]) -> Sym:
-    """``a . b`` summed left to right (Python's ``sum`` of the products)."""
-    out = a[0] * b[0]
-    for x, y in zip(a[1:], b[1:]):
-        out = out + x * y
-    return out
-
-
-def _measure(rows: Rows) -> tuple[tuple[tuple[Sym, ...], ...], list[Sym] | None, Sym]:
-    """``J J^T``, the cofactor vector (n = 4, else None) and m, as :class:`ArrayState` computes them."""
-    r0, r1, r2 = rows
-    if len(r0) == 4:
-        a0, a1, a2, a3 = r0
-        b0, b1, b2, b3 = r1
-        c0, c1, c2, c3 = r2
-        a01 = a0 * b0 + a1 * b1 + a2 * b2 + a3 * b3
-        a02 = a0 * c0 + a1 * c1 + a2 * c2 + a3 * c3
-        a12 = b0 * c0 + b1 * c1 + b2 * c2 + b3 * c3
-        A = (
-            (a0 * a0 + a1 * a1 + a2 * a2 + a3 * a3, a01, a02),
-            (a01, b0 * b0 + b1 * b1 + b2 * b2 + b3 * b3, a12),
-            (a02, a12, c0 * c0 + c1 * c1 + c2 * c2 + c3 * c3),
-        )
-        p01 = b0 * c1 - b1 * c0
-        p02 = b0 * c2 - b2 * c0
-        p03 = b0 * c3 - b3 * c0
-        p12 = b1 * c2 - b2 * c1
-        p13 = b1 * c3 - b3 * c1
-        p23 = b2 * c3 - b3 * c2
-        cof = [
-            a1 * p23 - a2 * p13 + a3 * p12,
-            a2 * p03 - a0 * p23 - a3 * p02,
-            a0 * p13 - a1 * p03 + a3 * p01,
-            a1 * p02 - a0 * p12 - a2 * p01,
-        ]
-        k0, k1, k2, k3 = cof
-        return A, cof, ca.sqrt(k0 * k0 + k1 * k1 + k2 * k2 + k3 * k3)
-    gram = _gram(rows)
-    (a00, a01, a02), (_, a11, a12), (_, _, a22) = gram
-    det = a00 * (a11 * a22 - a12 * a12) - a01 * (a01 * a22 - a12 * a02) + a02 * (a01 * a12 - a11 * a02)
-    return gram, None, ca.sqrt(ca.fmax(det, 0.0))
-
-
-def _cramer(rows: Rows, A: tuple[tuple[Sym, ...], ...], b: list[Sym], k: Sym) -> list[Sym]:
-    """``J^T (J J^T + k I)^-1 b`` by Cramer's rule, as :meth:`ArrayState.solve_damped`."""
-    (a00, a01, a02), (_, a11, a12), (_, _, a22) = A
-    a00 = a00 + k
-    a11 = a11 + k
-    a22 = a22 + k
-    c00 = a11 * a22 - a12 * a12
-    c01 = a02 * a12 - a01 * a22
-    c02 = a01 * a12 - a02 * a11
-    c11 = a00 * a22 - a02 * a02
-    c12 = a01 * a02 - a00 * a12
-    c22 = a00 * a11 - a01 * a01
-    det = a00 * c00 + a01 * c01 + a02 * c02
-    b0, b1, b2 = b
-    # 2 / (2 det) is 1 / det to the bit; written so, CasADi keeps it a factor instead of turning
-    # ``x * (1 / det)`` into ``x / det`` (a different rounding from the Python law's).
-    inv = 2.0 / (2.0 * det)
-    y0 = (c00 * b0 + c01 * b1 + c02 * b2) * inv
-    y1 = (c01 * b0 + c11 * b1 + c12 * b2) * inv
-    y2 = (c02 * b0 + c12 * b1 + c22 * b2) * inv
-    r0, r1, r2 = rows
-    return [a * y0 + bb * y1 + c * y2 for a, bb, c in zip(r0, r1, r2)]
+def _state(J: Any, n: int) -> SymRows:
+    """The rows of the SX symbol J (3 x n) and their Gram matrix ``J J^T``."""
+    r0, r1, r2 = ([J[i, j] for j in range(n)] for i in range(3))
+    return SymRows((r0, r1, r2))
 
 
 def jacobi_svd(rows: Rows, sweeps: int = JACOBI_SWEEPS) -> tuple[Rows, Rows]:
@@ -126,7 +67,7 @@ def jacobi_svd(rows: Rows, sweeps: int = JACOBI_SWEEPS) -> tuple[Rows, Rows]:
     v: Rows = [[1.0 if i == j else 0.0 for i in range(3)] for j in range(3)]  # v[j]: column j of V
     for _ in range(sweeps):
         for p, q in ((0, 1), (0, 2), (1, 2)):
-            alpha, beta, gamma = _dot(w[p], w[p]), _dot(w[q], w[q]), _dot(w[p], w[q])
+            alpha, beta, gamma = dot(w[p], w[p]), dot(w[q], w[q]), dot(w[p], w[q])
             zeta = (beta - alpha) / (2.0 * gamma)
             tan = ca.if_else(zeta >= 0, 1.0, -1.0) / (ca.fabs(zeta) + ca.sqrt(1.0 + zeta * zeta))
             cos = ca.if_else(gamma == 0, 1.0, 1.0 / ca.sqrt(1.0 + tan * tan))
@@ -143,11 +84,11 @@ def _pinv_svd(w: Rows, v: Rows, b: list[Sym]) -> tuple[list[Sym], Sym]:
 
     ``w, v`` is :func:`jacobi_svd` of J.
     """
-    ss = [_dot(wj, wj) for wj in w]
+    ss = [dot(wj, wj) for wj in w]
     sv = [ca.sqrt(s) for s in ss]
     cutoff = SINGULAR_RCOND * ca.fmax(sv[0], ca.fmax(sv[1], sv[2]))
     keep = [s > cutoff for s in sv]
-    coeff = [ca.if_else(kj, _dot(vj, b) / sj, 0.0) for kj, vj, sj in zip(keep, v, ss)]
+    coeff = [ca.if_else(kj, dot(vj, b) / sj, 0.0) for kj, vj, sj in zip(keep, v, ss)]
     x = [coeff[0] * a + coeff[1] * bb + coeff[2] * c for a, bb, c in zip(*w)]
     return x, 1.0 - keep[0] * keep[1] * keep[2]
 
@@ -158,7 +99,7 @@ def _unit_null(w: Rows, cof: list[Sym]) -> list[Sym]:
     The right singular vectors ``u_j`` are projected out of each unit vector e_i; the residual of
     largest norm, normalised, is the fourth right singular vector (``vt[-1]`` of numpy's full SVD).
     """
-    sv = [ca.sqrt(_dot(wj, wj)) for wj in w]
+    sv = [ca.sqrt(dot(wj, wj)) for wj in w]
     u = [[ca.if_else(s > 0, x / s, 0.0) for x in wj] for wj, s in zip(w, sv)]
     best: list[Sym] = [0.0] * 4
     best_norm: Sym = -1.0
@@ -167,11 +108,11 @@ def _unit_null(w: Rows, cof: list[Sym]) -> list[Sym]:
             (1.0 if i == c else 0.0) - (u[0][i] * u[0][c] + u[1][i] * u[1][c] + u[2][i] * u[2][c])
             for c in range(4)
         ]
-        norm = _dot(r, r)
+        norm = dot(r, r)
         better = norm > best_norm
         best = [ca.if_else(better, a, b) for a, b in zip(r, best)]
         best_norm = ca.if_else(better, norm, best_norm)
-    scale = ca.if_else(_dot(best, cof) < 0, -1.0, 1.0) / ca.sqrt(best_norm)
+    scale = ca.if_else(dot(best, cof) < 0, -1.0, 1.0) / ca.sqrt(best_norm)
     return [scale * x for x in best]
 
 
@@ -193,9 +134,10 @@ def _body(law: Any, array: CMGArray, fallback: bool) -> ca.Function:
     J = ca.SX.sym("J", 3, n)
     hdot = ca.SX.sym("hdot", 3)
     t = ca.SX.sym("t")
-    rows: Rows = [[J[i, j] for j in range(n)] for i in range(3)]
+    state = _state(J, n)
+    rows = list(state.rows)
     b = [hdot[i] for i in range(3)]
-    A, cof, m_phys = _measure(rows)
+    cof, _, m_phys = cofactor_measure(state)
     scale3 = array.h_ref**3
     h_ref = array.h_ref
     m = m_phys / scale3
@@ -204,17 +146,16 @@ def _body(law: Any, array: CMGArray, fallback: bool) -> ca.Function:
     weights = law.weights if sr else None
     if weights is None:
         kk = k * (h_ref * h_ref)
-        solve_rows, solve_A, root = rows, A, None
+        solve, root = state, None
     else:
         kk = k * h_ref**2
         root = [w**0.5 for w in weights]
-        solve_rows = [[x * rt for x, rt in zip(r, root)] for r in rows]
-        solve_A = _gram(solve_rows)
-    particular = _cramer(solve_rows, solve_A, b, kk)
+        solve = state.scaled(root)
+    particular = solve.apply_transpose(cramer3(solve.A, b, kk))
     singular: Sym = 0.0
     svd_j = jacobi_svd(rows) if fallback else ([], [])
     if fallback:
-        svd, svd_singular = _pinv_svd(*(svd_j if root is None else jacobi_svd(solve_rows)), b)
+        svd, svd_singular = _pinv_svd(*(svd_j if root is None else jacobi_svd(list(solve.rows))), b)
         use_svd = ca.logic_and(kk == 0.0, m_phys < PINV_SVD_SWITCH * scale3)
         particular = [ca.if_else(use_svd, s, c) for s, c in zip(svd, particular)]
         singular = ca.if_else(use_svd, svd_singular, 0.0)
@@ -237,18 +178,11 @@ def _body(law: Any, array: CMGArray, fallback: bool) -> ca.Function:
             lm = lam if null.normalize else lam * m
             null_rates = [ca.if_else(m <= M_FLOOR, lm * x, y) for x, y in zip(v, null_rates)]
     total = [p + q for p, q in zip(particular, null_rates)]
-    error = [b[i] - _dot(rows[i], total) for i in range(3)]
+    error = state.torque_error(b, total)
     outs = [ca.vertcat(*total), ca.vertcat(*particular), ca.vertcat(*null_rates), m_phys, k]
     outs += [ca.vertcat(*error), singular, lam]
     name = "svd" if fallback else "regular"
     return ca.Function(name, [J, hdot, t], outs, ["J", "hdot", "t"], list(OUTPUTS))
-
-
-def _gram(rows: Rows) -> tuple[tuple[Sym, ...], ...]:
-    """``J J^T`` (3 x 3) for any n, as :class:`ArrayState` sums it."""
-    r0, r1, r2 = rows
-    a01, a02, a12 = _dot(r0, r1), _dot(r0, r2), _dot(r1, r2)
-    return ((_dot(r0, r0), a01, a02), (a01, _dot(r1, r1), a12), (a02, a12, _dot(r2, r2)))
 
 
 def _needs_svd(law: Any, array: CMGArray) -> ca.Function | None:
@@ -261,8 +195,7 @@ def _needs_svd(law: Any, array: CMGArray) -> ca.Function | None:
     if sr and law.null is None and law.k0 > 0.0 and law.m_cr >= PINV_SVD_SWITCH:
         return None
     J = ca.SX.sym("J", 3, array.n)
-    rows: Rows = [[J[i, j] for j in range(array.n)] for i in range(3)]
-    _, _, m_phys = _measure(rows)
+    _, _, m_phys = cofactor_measure(_state(J, array.n))
     scale3 = array.h_ref**3
     m = m_phys / scale3
     k: Sym = _sr_gain(m, law.k0, law.k_max, law.m_cr) if sr else 0.0

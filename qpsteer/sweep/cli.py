@@ -12,12 +12,9 @@ import sys
 from typing import Any
 
 from qpsteer._cli_common import (
-    DPI_RANGE,
     EXIT_FAILED,
     EXIT_OK,
-    add_format,
-    dpi_option,
-    out_option,
+    add_figure_options,
     writable_dir,
 )
 from qpsteer.sweep.runner import run_sweep
@@ -88,7 +85,7 @@ def register(subparsers: Any) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("spec", metavar="SPEC", help="sweep spec .toml file or shipped spec name")
-    p.add_argument("--out", type=out_option, default="results/sweep", metavar="DIR", help="output directory")
+    add_figure_options(p, "results/sweep")
     p.add_argument(
         "--scheduler",
         default=None,
@@ -104,8 +101,4 @@ def register(subparsers: Any) -> None:
         "--batch-size", type=_positive, default=None, metavar="B",
         help="cases per simulate_batch call (default: up to 2000, fewer so each worker gets batches)",
     )  # fmt: skip
-    add_format(p)
-    p.add_argument(
-        "--dpi", type=dpi_option, default=100, help=f"png resolution, {DPI_RANGE[0]}..{DPI_RANGE[1]}"
-    )
     p.set_defaults(func=cmd_sweep)

@@ -40,20 +40,18 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
-import sys
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from qpsteer import laws
-from qpsteer._problem_reader import Reader, finite
+from qpsteer._problem_reader import Reader, finite, parse_toml, read_toml, shipped_files
 from qpsteer._validate import FloatArray, check_request, unit_vector
 from qpsteer.array import CMGArray
-from qpsteer.errors import InputTypeError, ProblemFileError, QpsteerError
-from qpsteer.maneuvers import DEFAULT_RATE_LIMIT, MAX_SAMPLES, _array
+from qpsteer.errors import ProblemFileError, QpsteerError
+from qpsteer.maneuvers import DEFAULT_RATE_LIMIT, MAX_SAMPLES, parse_array
 from qpsteer.sweep.cases import (
     LawGroup,
     Symmetry,
@@ -63,11 +61,6 @@ from qpsteer.sweep.cases import (
     hemisphere_directions,
     random_states,
 )
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - exercised on Python 3.10 only
-    import tomli as tomllib
 
 __all__ = ["MAX_CASES", "SweepSpec", "load_spec", "loads_spec", "shipped_specs"]
 
@@ -255,7 +248,7 @@ def _parse(path: str, data: dict[str, Any], default_name: str) -> SweepSpec:
     dt = top.number("dt", 0.01, positive=True)
     if dt > t_end or t_end / dt > MAX_SAMPLES:
         raise top.fail("dt", f"a number <= t_end = {t_end} with t_end / dt <= {MAX_SAMPLES:,}", dt)
-    array = _array(top.table("array"))
+    array = parse_array(top.table("array"))
     torque = top.number("torque", 1.0, positive=True)
     try:
         check_request([torque, 0.0, 0.0], array.h_ref)
@@ -316,28 +309,19 @@ def load_spec(path: str | Path) -> SweepSpec:
             message names the file and the key.
         InputTypeError: ``path`` is neither a str nor a Path.
     """
-    if not isinstance(path, (str, Path)):
-        raise InputTypeError(f"path must be a str or a Path, got {type(path).__name__}")
-    p = Path(path)
-    if not p.suffix and not p.exists():
-        p = _shipped(str(path)) or p
-    try:
-        text = p.read_text(encoding="utf-8-sig")
-    except (OSError, UnicodeDecodeError) as exc:
-        shipped = ", ".join(shipped_specs())
-        raise ProblemFileError(f"{p}: cannot read sweep spec ({exc}); shipped specs: {shipped}") from exc
-    return loads_spec(text, str(p), p.stem)
+    hint = f"; shipped specs: {', '.join(shipped_specs())}"
+    data, p = read_toml(path, _shipped, "sweep spec", hint)
+    return _parse(str(p), data, p.stem)
 
 
-def _shipped(name: str) -> Path | None:
-    entry = resources.files("qpsteer.problems") / "sweeps" / f"{name}.toml"
-    return Path(str(entry)) if entry.is_file() else None
+def _shipped(name: str) -> Path:
+    """The shipped spec ``name``, or ``name`` as a path (whose reading then fails, listing the specs)."""
+    return next((p for p in shipped_files("sweeps") if p.stem == name), Path(name))
 
 
 def shipped_specs() -> list[str]:
     """The names of the specs shipped in ``problems/sweeps/`` (``"paper_small"``, ...)."""
-    root = resources.files("qpsteer.problems") / "sweeps"
-    return sorted(e.name[: -len(".toml")] for e in root.iterdir() if e.name.endswith(".toml"))
+    return sorted(p.stem for p in shipped_files("sweeps"))
 
 
 def loads_spec(text: str, path: str = "<string>", name: str = "sweep") -> SweepSpec:
@@ -346,10 +330,4 @@ def loads_spec(text: str, path: str = "<string>", name: str = "sweep") -> SweepS
     Raises:
         ProblemFileError: Not valid TOML, or a key is missing or malformed.
     """
-    if not isinstance(text, str):
-        raise InputTypeError(f"text must be a str, got {type(text).__name__}")
-    try:
-        data = tomllib.loads(text.removeprefix("\ufeff"))
-    except tomllib.TOMLDecodeError as exc:
-        raise ProblemFileError(f"{path}: not valid TOML: {exc}") from exc
-    return _parse(path, data, name)
+    return _parse(path, parse_toml(text, path), name)
