@@ -205,12 +205,8 @@ def test_near_exact_singularity(name):
     assert np.all(got["singular"][:4] == (1.0 if name == "lg" else 0.0))
 
 
-def test_odsr_fallback_branch():
-    """Where J W J^T + V is singular (found by bisection on its determinant) both fall back to GSR."""
-    pyramid = qpsteer.pyramid()
-    law = OffDiagonalSR(weights=(1e-4,) * 4)  # W indefinite where lambda > 1e-4
-    fn = canon_function(law, pyramid)
-    hdot = np.array([1.0, 0.3, -0.2])
+def odsr_fallback_states(law, pyramid):
+    """Three states where J W J^T + V is singular, found by bisection on its determinant."""
 
     def det_m(theta):
         state = pyramid.state(theta)
@@ -231,7 +227,19 @@ def test_odsr_fallback_branch():
             mid = 0.5 * (lo + hi)
             lo, hi = (mid, hi) if det_m(a + mid * (b - a)) * det_m(a) > 0 else (lo, mid)
         roots.append(a + lo * (b - a))
-    theta = np.array(roots)
+    return np.array(roots)
+
+
+ODSR_INDEFINITE = {"weights": (1e-4,) * 4}  # W indefinite where lambda > 1e-4
+
+
+def test_odsr_fallback_branch():
+    """Where J W J^T + V is singular both fall back to GSR."""
+    pyramid = qpsteer.pyramid()
+    law = OffDiagonalSR(**ODSR_INDEFINITE)
+    fn = canon_function(law, pyramid)
+    hdot = np.array([1.0, 0.3, -0.2])
+    theta = odsr_fallback_states(law, pyramid)
     hd = np.tile(hdot, (len(theta), 1))
     t = np.zeros(len(theta))
     want = python_steps(law, pyramid, theta, hd, t)
@@ -240,15 +248,15 @@ def test_odsr_fallback_branch():
 
 
 def test_registered_through_the_contract():
-    """law_function finds the canon builders; the functions have the contract's signature."""
+    """law_function finds the canon builders; the contract's signature plus the optional ``fallback``."""
     pyramid = qpsteer.pyramid()
     for name in LAWS:
         law = get(name)
         assert registered(law)
         fn = law_function(law, pyramid)
         assert fn.name_in() == ["theta", "hdot", "t"]
-        assert tuple(fn.name_out()) == OUTPUTS
-        assert [fn.size1_out(i) for i in range(len(OUTPUTS))] == [4, 4, 4, 1, 1, 3, 1, 1]
+        assert tuple(fn.name_out()) == CANON_OUTPUTS
+        assert [fn.size1_out(i) for i in range(len(CANON_OUTPUTS))] == [4, 4, 4, 1, 1, 3, 1, 1, 1]
     assert CANON_OUTPUTS == (*OUTPUTS, "fallback")
 
 
@@ -324,16 +332,11 @@ def compiled(tmp_path_factory):
     return build
 
 
-def without_fallback(steps):
-    """The steps without ``fallback``: the C interface of a closed-form law reports 0 there."""
-    return {key: value for key, value in steps.items() if key != "fallback"}
-
-
 @needs_cc
 @pytest.mark.parametrize("name", LAWS)
 def test_c_random_states(compiled, name):
     theta, hdot, t, want = pyramid_reference(name)
-    got = without_fallback(python_steps(compiled(name), qpsteer.pyramid(), theta, hdot, t))
+    got = (python_steps(compiled(name), qpsteer.pyramid(), theta, hdot, t))
     assert_match(got, want, hdot, 1.0, 1e-12)
 
 
@@ -342,7 +345,7 @@ def test_c_random_states(compiled, name):
 @pytest.mark.parametrize("name", LAWS)
 def test_c_paper_maneuvers(compiled, maneuver, name):
     array, _, traj, want = maneuver_run(maneuver, name)
-    got = without_fallback(python_steps(compiled(name), array, traj.theta, traj.hdot, traj.t))
+    got = (python_steps(compiled(name), array, traj.theta, traj.hdot, traj.t))
     assert_match(got, want, traj.hdot, array.h_ref, 1e-12)
 
 
@@ -350,8 +353,25 @@ def test_c_paper_maneuvers(compiled, maneuver, name):
 @pytest.mark.parametrize("name", LAWS)
 def test_c_near_exact_singularity(compiled, name):
     theta, hdot, t, want = near_singular_reference(name)
-    got = without_fallback(python_steps(compiled(name), qpsteer.pyramid(), theta, hdot, t))
+    got = (python_steps(compiled(name), qpsteer.pyramid(), theta, hdot, t))
     assert_match(got, want, hdot, 1.0, 1e-6)
+
+
+@needs_cc
+def test_c_odsr_fallback_flag(tmp_path):
+    """The C o-DSR reports its fallback to GSR in info->fallback (status 2), as the Python law does."""
+    pyramid = qpsteer.pyramid()
+    law = OffDiagonalSR(**ODSR_INDEFINITE)
+    c_law = load(generate(law, pyramid, tmp_path).out_dir)
+    theta = odsr_fallback_states(law, pyramid)
+    regular = np.random.default_rng(3).uniform(-math.pi, math.pi, (20, 4))
+    theta = np.vstack([theta, regular])
+    hd = np.tile([1.0, 0.3, -0.2], (len(theta), 1))
+    t = np.zeros(len(theta))
+    want = python_steps(law, pyramid, theta, hd, t)
+    got = python_steps(c_law, pyramid, theta, hd, t)
+    assert want["fallback"][:3].all() and not want["fallback"].all()
+    assert_match(got, want, hd, 1.0, 1e-12)
 
 
 @needs_cc
@@ -418,7 +438,7 @@ def test_c_six_cmg_cone(tmp_path):
     law = get("lg")
     compiled_law = load(generate(law, cone, tmp_path).out_dir)
     theta, hdot, t = random_states(cone, 1000, seed=14)
-    got = without_fallback(python_steps(compiled_law, cone, theta, hdot, t))
+    got = (python_steps(compiled_law, cone, theta, hdot, t))
     assert_match(got, python_steps(law, cone, theta, hdot, t), hdot, cone.h_ref, 1e-12)
 
 

@@ -360,3 +360,20 @@ def test_generated_folder_in_the_loop(tmp_path: Path, name: str) -> None:
     np.testing.assert_allclose(sil.theta, py.theta, rtol=0, atol=1e-9)
     np.testing.assert_allclose(sil.theta_dot, py.theta_dot, rtol=0, atol=1e-8)
     np.testing.assert_allclose(sil.torque_error, py.torque_error, rtol=0, atol=1e-8)
+
+
+def test_loaded_law_reports_the_python_status(tmp_path: Path) -> None:
+    """Through load: a box-inactive C step has the Python law's status, a box-active one the C's own."""
+    from qpsteer.codegen import generate, load
+    from qpsteer.codegen.load import C_ACTIVE_SET
+    from qpsteer.laws.qp import BOX_INACTIVE
+
+    array = qpsteer.pyramid()
+    generate(qpsteer.laws.get("qp-sr"), array, tmp_path / "qp")
+    c_law = load(tmp_path / "qp")
+    py_law = qpsteer.laws.get("qp-sr", **BUDGET)
+    small = c_law.rates(array, np.zeros(4), [0.1, 0.0, 0.0])
+    assert small.status == py_law.rates(array, np.zeros(4), [0.1, 0.0, 0.0]).status == BOX_INACTIVE
+    big = c_law.rates(array, np.zeros(4), [5.0, 1.0, 0.0])  # far beyond what 2 rad/s can deliver
+    assert big.status == C_ACTIVE_SET and big.iterations > 0 and big.bound_active
+    assert np.max(np.abs(big.theta_dot)) <= 2.0 + 1e-12

@@ -95,7 +95,7 @@ def _body(applies: Callable[[SteeringLaw], bool]) -> Callable[[Body], Body]:
 
     def decorate(body: Body) -> Body:
         _BODIES.append((applies, body))
-        register_expression(applies)(lambda law, array: canon_function(law, array, OUTPUTS))
+        register_expression(applies)(lambda law, array: canon_function(law, array, CANON_OUTPUTS))
         return body
 
     return decorate

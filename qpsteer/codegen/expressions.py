@@ -27,7 +27,9 @@ __all__ = ["OUTPUTS", "Builder", "law_function", "register_expression", "registe
 #: The outputs of every step function, in order (the names of :class:`qpsteer.laws.Step`).
 OUTPUTS = ("theta_dot", "particular", "null", "m", "k", "torque_error", "singular", "lam")
 
-#: A builder: ``(law, array) -> casadi.Function`` with inputs ``theta, hdot, t`` and :data:`OUTPUTS`.
+#: A builder: ``(law, array) -> casadi.Function`` with inputs ``theta, hdot, t`` and :data:`OUTPUTS`
+#: (optionally a 9th output ``fallback``, 1.0 where the law fell back, which the C passes to
+#: ``info->fallback``).
 Builder = Callable[[Any, CMGArray], Any]
 
 _BUILDERS: list[tuple[Callable[[SteeringLaw], bool], Builder]] = []

@@ -185,6 +185,8 @@ def _closed_form(
         SZ_RES=str(step.sz_res()),
         SZ_IW=str(step.sz_iw()),
         SZ_W=str(step.sz_w()),
+        # An optional 9th output "fallback" (o-DSR's switch to GSR) reaches info->fallback.
+        FALLBACK_RES="    res[8] = &fallback;\n" if f.n_out() > 8 and f.name_out(8) == "fallback" else "",
     )
     _render("steer_closed_form.c", out / f"{prefix}steer.c", values)
     return [f"{stem}.c", f"{prefix}steer.c"]

@@ -28,8 +28,20 @@ from qpsteer.laws.base import SteeringLaw, Step
 
 __all__ = ["CompiledLaw", "load"]
 
-#: ``info.status`` of the C interface, as the :class:`Step` status of a QP law.
-_QP_STATUS = {0: "solved", 1: "singular", 2: "fallback"}
+#: ``info.status`` of the C interface, as the :class:`Step` status of a QP law (0: see :func:`_qp_status`).
+_QP_STATUS = {1: "singular", 2: "fallback"}
+
+#: ``Step.status`` of a C QP step whose box was active (the C's exact active set, no backend).
+C_ACTIVE_SET = "exact (C active set)"
+
+
+def _qp_status(status: int, iterations: int) -> str:
+    """The Step status of a C QP step: the Python law's box-inactive status when no QP was solved."""
+    if status == 0:
+        from qpsteer.laws.qp import BOX_INACTIVE
+
+        return BOX_INACTIVE if iterations == 0 else C_ACTIVE_SET
+    return _QP_STATUS.get(status, str(status))
 
 
 class CompiledLaw(SteeringLaw):
@@ -107,7 +119,7 @@ class CompiledLaw(SteeringLaw):
             singular=bool(singular),
             lam=float(buf[3 * n + 5]),
             fallback=bool(fallback),
-            status="closed-form" if self._closed_form else _QP_STATUS.get(status, str(status)),
+            status="closed-form" if self._closed_form else _qp_status(status, iterations),
             iterations=int(iterations),
             bound_active=bool(bound),
         )

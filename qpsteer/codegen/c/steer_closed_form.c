@@ -32,7 +32,7 @@ int @PREFIX@rates(const double theta[@PU@N], const double hdot[3], double t, dou
     casadi_real *res[@PU@SZ_RES + 1];
     casadi_int iw[@PU@SZ_IW + 1];
     casadi_real w[@PU@SZ_W + 1];
-    casadi_real m, k, singular, lam;
+    casadi_real m, k, singular, lam, fallback = 0.0;
     int i;
     for (i = 0; i < @PU@N; ++i) {
         if (!isfinite(theta[i])) return @PREFIX@bad_input(theta_dot, info);
@@ -52,15 +52,15 @@ int @PREFIX@rates(const double theta[@PU@N], const double hdot[3], double t, dou
     res[5] = info->torque_error;
     res[6] = &singular;
     res[7] = &lam;
-    if (@STEP@(arg, res, iw, w, 0)) return @PREFIX@bad_input(theta_dot, info);
+@FALLBACK_RES@    if (@STEP@(arg, res, iw, w, 0)) return @PREFIX@bad_input(theta_dot, info);
     info->m = m;
     info->k = k;
     info->lam = lam;
     info->singular = singular != 0.0;
-    info->fallback = 0;
+    info->fallback = fallback != 0.0;
     info->iterations = 0;
     info->bound_active = 0;
-    info->status = info->singular ? @PU@SINGULAR : @PU@OK;
+    info->status = info->singular ? @PU@SINGULAR : (info->fallback ? @PU@FALLBACK : @PU@OK);
     return info->status;
 }
 
