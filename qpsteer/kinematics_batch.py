@@ -13,6 +13,10 @@ component formulas in the same order of operations, each over a trailing batch a
   no ``np.linalg`` per row), the truncated-SVD solve (``np.linalg.svd`` on the few rows below
   ``PINV_SVD_SWITCH`` only) and the projection onto the null space.
 
+Below ``SMALL_BATCH`` states (n = 4) the same formulas run in whole (3, n, N) numpy calls (fewer
+calls: per-call overhead dominates a small batch), above it a column at a time (no large
+temporaries); the two give the same bits.
+
 Elementwise numpy arithmetic is IEEE arithmetic, so each row equals the per-state path to round-off
 (bitwise where the operations are the same; the tests hold them to 1e-12 relative). Work per state
 is a few dozen flops, so the batch costs about as much as a few dozen passes over N floats.
@@ -25,7 +29,7 @@ import numpy as np
 from qpsteer._validate import FloatArray
 from qpsteer.kinematics import PINV_SVD_SWITCH, SINGULAR_RCOND, ArrayGeometry
 
-__all__ = ["BatchState", "solve_sym3"]
+__all__ = ["SMALL_BATCH", "BatchState", "solve_sym3"]
 
 #: The six distinct entries of a symmetric 3 x 3 matrix per state: (a00, a01, a02, a11, a12, a22).
 Sym3 = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]
@@ -59,6 +63,22 @@ def solve_sym3(A: Sym3, b: tuple[FloatArray, FloatArray, FloatArray]) -> tuple[F
         (c01 * b0 + c11 * b1 + c12 * b2) * inv,
         (c02 * b0 + c12 * b1 + c22 * b2) * inv,
     )
+
+
+#: Below this many states (n = 4) :class:`BatchState` builds in whole (3, n, N) blocks; above it a
+#: column at a time, which keeps every temporary of a block in the cache (and below glibc's mmap
+#: threshold: a fresh 256 kB array costs its page faults).
+SMALL_BATCH = 1024
+#: The six (a, b) row pairs of J J^T: (0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2).
+_A_LEFT, _A_RIGHT = np.array([0, 0, 0, 1, 1, 2]), np.array([0, 1, 2, 1, 2, 2])
+#: The 2 x 2 minors p_ij (i < j) of rows 1, 2 of J: 01, 02, 03, 12, 13, 23.
+_P_I, _P_J = np.array([0, 0, 0, 1, 1, 2]), np.array([1, 2, 3, 2, 3, 3])
+# The cofactor null vector, entry k = x1 p_y1 - x2 p_y2 +- x3 p_y3 (x: columns of row 0, y: minors):
+# cof0 = a1 p23 - a2 p13 + a3 p12, cof1 = a2 p03 - a0 p23 - a3 p02,
+# cof2 = a0 p13 - a1 p03 + a3 p01, cof3 = a1 p02 - a0 p12 - a2 p01 (the order of ArrayState).
+_X1, _Y1 = np.array([1, 2, 0, 1]), np.array([5, 2, 4, 1])
+_X2, _Y2 = np.array([2, 0, 1, 0]), np.array([4, 5, 2, 3])
+_X3, _Y3 = np.array([3, 3, 3, 2]), np.array([3, 1, 0, 0])
 
 
 def _sum_products(x: FloatArray, y: FloatArray) -> FloatArray:
@@ -97,7 +117,11 @@ class BatchState:
         self.n = n
         self.size = int(theta.shape[0])
         th = np.ascontiguousarray(theta.T)
-        c, s = np.cos(th), np.sin(th)
+        c, s = np.cos(th), np.sin(th)  # libm: bitwise what math.cos / math.sin give the per-state path
+        self.scale3 = array.h_ref**3
+        if self.size < SMALL_BATCH and n == 4:
+            self._build_small(array, c, s)
+            return
         (R0, R1, R2), (T0, T1, T2) = array.float_rows
         rows = np.empty((3, n, self.size))
         for r, (Tr, Rr) in enumerate(((T0, R0), (T1, R1), (T2, R2))):
@@ -113,7 +137,6 @@ class BatchState:
             _sum_products(r1, r2),
             _sum_products(r2, r2),
         )
-        self.scale3 = array.h_ref**3
         if n == 4:
             a0, a1, a2, a3 = r0
             b0, b1, b2, b3 = r1
@@ -138,6 +161,36 @@ class BatchState:
                 a00 * (a11 * a22 - a12 * a12) - a01 * (a01 * a22 - a12 * a02) + a02 * (a01 * a12 - a11 * a02)
             )
             self.m = np.sqrt(np.maximum(det, 0.0))
+
+    def _build_small(self, array: ArrayGeometry, c: FloatArray, s: FloatArray) -> None:
+        """J, J J^T, the cofactor and m of a few states (n = 4) in whole (3, n, N) numpy calls.
+
+        A few dozen calls instead of a hundred (the per-call overhead dominates a small batch); each
+        element is computed by the same operations in the same order as the column-at-a-time path.
+        """
+        R, T = (np.array(x, dtype=float) for x in array.float_rows)
+        rows = T[:, :, None] * c
+        rows -= R[:, :, None] * s
+        self.rows = (rows[0], rows[1], rows[2])
+        prod = rows[_A_LEFT] * rows[_A_RIGHT]  # (6, n, N): r_a[i] r_b[i] for the six (a, b)
+        acc = prod[:, 0] + prod[:, 1]
+        acc += prod[:, 2]
+        acc += prod[:, 3]  # left to right, as _sum_products
+        self.A = (acc[0], acc[1], acc[2], acc[3], acc[4], acc[5])
+        r0, r1, r2 = self.rows
+        p = r1[_P_I] * r2[_P_J]
+        p -= r1[_P_J] * r2[_P_I]  # p_ij = b_i c_j - b_j c_i, (6, N)
+        cof = r0[_X1] * p[_Y1]
+        cof -= r0[_X2] * p[_Y2]
+        third = r0[_X3] * p[_Y3]
+        third[1::2] *= -1.0  # (x1 y1 - x2 y2) + x3 y3 for entries 0 and 2, - x3 y3 for 1 and 3
+        cof += third
+        self.cofactor = cof
+        sq = cof * cof
+        msq = sq[0] + sq[1]
+        msq += sq[2]
+        msq += sq[3]
+        self.m = np.sqrt(msq, out=msq)
 
     def jacobian(self, rows: np.ndarray | slice | None = None) -> FloatArray:
         """J of every state (or of the states ``rows``, an index array), shape (N, 3, n)."""

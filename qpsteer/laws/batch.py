@@ -36,7 +36,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "BatchState", "BatchedNull", "StepBatch", "as_batch", "check_request_batch", "damped_step_batch",
-    "chunked", "finish_batch", "sr_gain_batch", "status_array",
+    "chunked", "damped_step_state", "finish_batch", "sr_gain_batch", "status_array",
 ]  # fmt: skip
 
 #: The Step fields that become (N, n) or (N, 3) arrays, and the scalar ones that become (N,).
@@ -169,15 +169,23 @@ def check_request_batch(hdot: FloatArray, h_ref: float) -> None:
 
 
 def sr_gain_batch(m: FloatArray, k0: float, k_max: float, m_cr: float) -> FloatArray:
-    """:func:`~qpsteer.laws.base.sr_gain` for measures m (N,): 0 above m_cr, else min(k0/m, k_max)."""
+    """:func:`~qpsteer.laws.base.sr_gain` for measures m (N,): 0 above m_cr, else min(k0/m, k_max).
+
+    ``fmin(k0 / m, k_max)`` (k_max at m = 0, where k0 / m is inf or NaN), without masks (a boolean
+    assignment costs ten times a multiply): equal to ``sr_gain`` except where ``k0 / m`` rounds across
+    k_max, where the two differ by 1 ulp.
+    """
     with np.errstate(divide="ignore", invalid="ignore"):
-        low = (m <= 0.0) | (k0 >= k_max * m)
-        return np.where(m > m_cr, 0.0, np.where(low, k_max, k0 / m))
+        k = np.divide(k0, m)
+    np.fmin(k, k_max, out=k)
+    k *= m <= m_cr
+    return k
 
 
-#: Rows per pass of a vectorised law: (4, CHUNK) float arrays (256 kB) stay in the CPU cache, which
-#: makes a pass over N = 100,000 states about 1.3 times faster than one pass over all of them.
-CHUNK = 8192
+#: Rows per pass of a vectorised law: a block's (4, CHUNK) float arrays (512 kB) stay in the CPU
+#: cache; on 2 threads 16384 measured 10-20 % faster than 8192 (fewer numpy calls and GIL hand-offs)
+#: and than 32768 (sr+null, N = 100,000).
+CHUNK = 16384
 
 
 def chunked(
@@ -192,6 +200,10 @@ def chunked(
     ``fn`` must be a pure function of its arguments (it reads no law state that it changes): the
     blocks run on :data:`WORKERS` threads (numpy releases the GIL in its loops). Every row is
     computed from its own inputs only, so neither the blocks nor the threads change a number.
+
+    Each block is copied into the outputs as soon as it is done, on its own thread: the copies run
+    in parallel, the block is still in the cache, and its memory is freed for the next block (kept
+    until the end, every block's arrays were fresh pages: this made sr+null 1.2 to 1.4 times faster).
     """
     N = theta.shape[0]
     if N <= CHUNK:
@@ -204,13 +216,29 @@ def chunked(
     def block(i: int) -> StepBatch:
         return fn(array, theta[i : i + CHUNK], hdot[i : i + CHUNK], t)
 
-    parts = list(_pool().map(block, starts)) if WORKERS > 1 else [block(i) for i in starts]
-    names = parts[0].field_names()
-    out = {f: np.empty((N, *getattr(parts[0], f).shape[1:]), dtype=getattr(parts[0], f).dtype) for f in names}
-    for i, part in zip(starts, parts):
+    out: dict[str, np.ndarray] = {}
+    lock = threading.Lock()
+
+    def block_into(i: int) -> bool:
+        """Evaluate block i and copy it into ``out`` (on the worker thread: the copies run in parallel)."""
+        part = block(i)
+        names = part.field_names()
+        with lock:  # the first block to finish allocates the outputs
+            if not out:
+                out.update(
+                    {f: np.empty((N, *getattr(part, f).shape[1:]), getattr(part, f).dtype) for f in names}
+                )
         for f in names:
-            out[f][i : i + CHUNK] = getattr(part, f)
-    return StepBatch(**out, vectorized=all(p.vectorized for p in parts))
+            value, dest = getattr(part, f), out[f][i : i + CHUNK]
+            if value.ndim == 2 and not value.flags.c_contiguous:  # a transposed (n, CHUNK) block:
+                for j in range(value.shape[1]):  # a column at a time reads it contiguously (2x faster)
+                    dest[:, j] = value[:, j]
+            else:
+                dest[...] = value
+        return part.vectorized
+
+    vectorized = list(_pool().map(block_into, starts)) if WORKERS > 1 else [block_into(i) for i in starts]
+    return StepBatch(**out, vectorized=all(vectorized))
 
 
 def _workers() -> int:
@@ -316,15 +344,34 @@ def damped_step_batch(
         MagnitudeError: ``max |hdot_ji| > HDOT_MAX_RATIO * max(h0)`` for some state.
     """
     check_request_batch(hdot, array.h_ref)
-    state = BatchState(array, theta)
-    k = np.zeros(state.size) if gain is None else gain(state.m / state.scale3)
-    h_ref = array.h_ref
+    if null is not None and not isinstance(null, BatchedNull):
+        raise ParameterError(f"{null!r} has no vectorised form (not a BatchedNull)")
+    return damped_step_state(BatchState(array, theta), hdot, null, gain)
+
+
+def damped_step_state(
+    state: BatchState,
+    hdot: FloatArray,
+    null: BatchedNull | NullMotion | None,
+    gain: Callable[[FloatArray], FloatArray] | None = None,
+    k: FloatArray | None = None,
+) -> StepBatch:
+    """The step of :func:`damped_step_batch` on given kinematics (of either trig), no state redone.
+
+    Args:
+        state: The kinematics of the N states.
+        hdot: Requests, N m, (N, 3), validated.
+        null: A :class:`BatchedNull` null term or None.
+        gain: As in :func:`damped_step_batch`.
+        k: ``gain(m / h_ref^3)`` if already computed (N,).
+    """
+    if k is None:
+        k = np.zeros(state.size) if gain is None else gain(state.m / state.scale3)
+    h_ref = state.array.h_ref
     b = (hdot[:, 0], hdot[:, 1], hdot[:, 2])
     particular, singular = state.solve(b, k * (h_ref * h_ref))
     if null is None:
         null_rates, lam = np.zeros_like(particular), np.zeros(state.size)
     else:
-        if not isinstance(null, BatchedNull):
-            raise ParameterError(f"{null!r} has no vectorised form (not a BatchedNull)")
-        null_rates, lam = null.compute_batch(state)
+        null_rates, lam = null.compute_batch(state)  # type: ignore[union-attr]
     return finish_batch(state, hdot, particular, null_rates, k, lam, singular)
