@@ -69,6 +69,7 @@ def main() -> None:
         "--laws", default=None, help="comma-separated law names (default: every registered law)"
     )
     parser.add_argument("--qp-torque", type=float, default=4.0, help="N m of the QP laws' second row")
+    parser.add_argument("--no-sweep", action="store_true", help="skip the sweep cases-per-second part")
     args = parser.parse_args()
     sizes = (
         tuple(int(s) for s in args.sizes.split(",")) if args.sizes else (QUICK_SIZES if args.quick else SIZES)
@@ -113,7 +114,28 @@ def main() -> None:
         print(
             f"| {label} | {vectorized} | {loop} | " + " | ".join(cells) + f" | {last / per_s:.1f} | {note} |"
         )
+    if not args.no_sweep:
+        sweep_rates(2_000 if not args.quick else 100, os.cpu_count() or 1)
     print(f"\nload average {os.getloadavg()[0]:.2f} at the end")
+
+
+def sweep_rates(directions: int, workers: int) -> None:
+    """Sweep cases per second (sr+null, 3 s): one process, a process pool, a 2-worker LocalCluster."""
+    from bench_sweep import SPEC, loads_spec, timed  # the sweep benchmark's spec and timer
+
+    spec = loads_spec(SPEC.format(t_end=3.0, k=directions, law="sr+null"), "bench.toml")
+    runs = [
+        timed("one process", spec, workers=1),
+        timed(f"process pool, {workers} workers", spec, workers=workers),
+        timed(
+            f"Dask LocalCluster, {workers} workers (start included)", spec, scheduler="local", workers=workers
+        ),
+    ]
+    print(f"\nsweep of sr+null, {spec.n_cases} directions x 3 s (benchmarks/bench_sweep.py for more)\n")
+    print("| execution | wall s | cases/s |")
+    print("|---|---:|---:|")
+    for label, wall, rate in runs:
+        print(f"| {label} | {wall:.1f} | {rate:.0f} |")
 
 
 if __name__ == "__main__":
