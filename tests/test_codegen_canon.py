@@ -336,7 +336,7 @@ def compiled(tmp_path_factory):
 @pytest.mark.parametrize("name", LAWS)
 def test_c_random_states(compiled, name):
     theta, hdot, t, want = pyramid_reference(name)
-    got = (python_steps(compiled(name), qpsteer.pyramid(), theta, hdot, t))
+    got = python_steps(compiled(name), qpsteer.pyramid(), theta, hdot, t)
     assert_match(got, want, hdot, 1.0, 1e-12)
 
 
@@ -345,7 +345,7 @@ def test_c_random_states(compiled, name):
 @pytest.mark.parametrize("name", LAWS)
 def test_c_paper_maneuvers(compiled, maneuver, name):
     array, _, traj, want = maneuver_run(maneuver, name)
-    got = (python_steps(compiled(name), array, traj.theta, traj.hdot, traj.t))
+    got = python_steps(compiled(name), array, traj.theta, traj.hdot, traj.t)
     assert_match(got, want, traj.hdot, array.h_ref, 1e-12)
 
 
@@ -353,7 +353,7 @@ def test_c_paper_maneuvers(compiled, maneuver, name):
 @pytest.mark.parametrize("name", LAWS)
 def test_c_near_exact_singularity(compiled, name):
     theta, hdot, t, want = near_singular_reference(name)
-    got = (python_steps(compiled(name), qpsteer.pyramid(), theta, hdot, t))
+    got = python_steps(compiled(name), qpsteer.pyramid(), theta, hdot, t)
     assert_match(got, want, hdot, 1.0, 1e-6)
 
 
@@ -438,7 +438,7 @@ def test_c_six_cmg_cone(tmp_path):
     law = get("lg")
     compiled_law = load(generate(law, cone, tmp_path).out_dir)
     theta, hdot, t = random_states(cone, 1000, seed=14)
-    got = (python_steps(compiled_law, cone, theta, hdot, t))
+    got = python_steps(compiled_law, cone, theta, hdot, t)
     assert_match(got, python_steps(law, cone, theta, hdot, t), hdot, cone.h_ref, 1e-12)
 
 
