@@ -131,7 +131,8 @@ def as_vector(value: Any, size: int, name: str, unit: str = "") -> FloatArray:
         arr = real_array(value, name, f"shape ({size},){unit}")
     if arr.shape != (size,):
         raise ShapeError(f"{name} must have shape ({size},){unit}, got shape {arr.shape}")
-    if not math.isfinite(sum(arr.tolist())):
+    # The sum is the fast test; it overflows to inf for finite entries near the float maximum.
+    if not math.isfinite(sum(arr.tolist())) and not np.isfinite(arr).all():
         raise NonFiniteError(f"{name} must be finite, got {arr.tolist()}")
     return arr
 

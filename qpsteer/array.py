@@ -273,7 +273,7 @@ class CMGArray:
         th = real_array(theta, "theta", f"shape ({self.n},) or (N, {self.n}) rad")
         if th.ndim not in (1, 2) or th.shape[-1] != self.n:
             raise ShapeError(f"theta must have shape ({self.n},) or (N, {self.n}) in rad, got {th.shape}")
-        if not math.isfinite(float(th.sum())):
+        if not np.isfinite(th).all():  # (a sum would overflow for finite angles near the float maximum)
             raise NonFiniteError("theta must be finite (no NaN or inf)")
         return th
 

@@ -481,3 +481,15 @@ def test_every_new_error_is_a_qpsteer_error_and_a_builtin():
     assert issubclass(InputTypeError, QpsteerError) and issubclass(InputTypeError, TypeError)
     assert issubclass(InputTypeError, ValueError)  # a ShapeError, as the old non-numeric error was
     assert issubclass(MagnitudeError, QpsteerError) and issubclass(MagnitudeError, ValueError)
+
+
+def test_finite_angles_near_the_float_maximum_are_finite():
+    # The finiteness checks summed the entries: 2 x 9e307 overflowed to inf (a NonFiniteError for
+    # finite input from as_vector, an overflow RuntimeWarning from CMGArray.momentum).
+    arr = qpsteer.pyramid()
+    theta = [0.0, 0.0, 8.988465674311579e307, 8.98846567431158e307]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        h = arr.momentum(theta)
+        step = qpsteer.laws.get("sr").rates(arr, theta, [0.1, 0.0, 0.0])
+    assert np.all(np.isfinite(h)) and np.all(np.isfinite(step.theta_dot))
