@@ -166,7 +166,8 @@ def test_pseudoinverse_stops_at_the_elliptic_singular_state(valk_x):
     # h reaches 2 cos(beta) h0 = 12 N m s along X, where the request is along the singular direction
     np.testing.assert_allclose(cl.h[-1], [ELLIPTIC_HX, 0.0, 0.0], atol=0.02)
     reached = cl.t[np.argmax(cl.h[:, 0] >= 0.99 * ELLIPTIC_HX)]
-    assert 1.2 <= reached <= 1.35  # 1.2 s for exactly delivered torque; the servo lags
+    # in [1.2, 1.35] s: 1.2 s if the torque were delivered exactly; the servo lags
+    assert reached == pytest.approx(1.275, abs=0.075)
     assert abs(cl.t[-1] - ol.t[-1]) <= 0.1
     assert cl.m[-1] / VALK_H0**3 < 0.02
     # it stops delivering torque: at the end the array gives under a tenth of the 10 N m asked
