@@ -8,7 +8,10 @@ Prints a markdown table, one row per registered law, all measured in this one ru
 - ``batch N``: evaluations per second of one ``law.rates_batch`` call on N states (best of
   ``--repeat``); the laws that loop (``vectorized`` False: dsea, extended-jacobian) are timed at
   the smallest N only;
-- ``ratio``: batched evaluations per second at the largest N over the loop's.
+- ``ratio``: batched evaluations per second at the largest N over the loop's;
+- ``kernel``: what evaluated the batch (``StepBatch.kernel``): ``c`` (the compiled kernel of
+  ``qpsteer.native``), ``numpy`` or ``loop``. The laws the kernel computes get a second row with it
+  disabled (``kernel`` numpy), so both paths are measured in the same run.
 
 States: gimbal angles uniform in [-pi, pi), torque requests of 1 N m in uniformly random
 directions, on the unit pyramid (the timed laws at t = 0.3 s); the QP laws get a second row at
@@ -26,7 +29,10 @@ import time
 import numpy as np
 
 import qpsteer
+from qpsteer import native
 
+#: The laws the compiled kernel computes: timed a second time with it disabled (the numpy path).
+NATIVE_LAWS = ("mp", "sr", "null", "sr+null")
 QUICK_SIZES = (1000, 10000)
 SIZES = (1000, 10000, 100000)
 
@@ -86,12 +92,15 @@ def main() -> None:
     print(
         f"States: unit pyramid, uniform angles, 1 N m requests; loop {n_loop} steps; best of {args.repeat}\n"
     )
+    print(native.status() + "\n")
     head = " | ".join(f"batch N={N:,} /s" for N in sizes)
-    print(f"| law | vectorized | loop us | loop /s | {head} | ratio | note |")
+    print(f"| law | kernel | loop us | loop /s | {head} | ratio | note |")
     print("|---|---|---:|---:|" + "---:|" * len(sizes) + "---:|---|")
-    rows = [(name, 1.0) for name in names]
-    rows += [(name, args.qp_torque) for name in names if name.startswith("qp")]
-    for name, torque in rows:
+    rows = [(name, 1.0, True) for name in names]
+    rows += [(name, args.qp_torque, True) for name in names if name.startswith("qp")]
+    rows += [(name, 1.0, False) for name in names if name in NATIVE_LAWS and native.available()]
+    for name, torque, use_native in rows:
+        native.ENABLED = use_native
         law = qpsteer.laws.get(name)
         hdot = unit * torque
         slow = name in ("dsea", "extended-jacobian")
@@ -103,7 +112,7 @@ def main() -> None:
                 cells.append("-")
                 continue
             rate, out = batch_rate(law, array, theta[:N], hdot[:N], t, args.repeat)
-            vectorized = out.vectorized
+            kernel = out.kernel
             cells.append(f"{rate:,.0f}")
             last = rate
             if name.startswith("qp"):
@@ -111,9 +120,8 @@ def main() -> None:
                 note = f"box active on {100 * active:.0f} % of the states"
         label = name if torque == 1.0 else f"{name} ({torque:g} N m)"
         loop = f"{1e6 / per_s:.1f} | {per_s:,.0f}"
-        print(
-            f"| {label} | {vectorized} | {loop} | " + " | ".join(cells) + f" | {last / per_s:.1f} | {note} |"
-        )
+        print(f"| {label} | {kernel} | {loop} | " + " | ".join(cells) + f" | {last / per_s:.1f} | {note} |")
+    native.ENABLED = True
     if not args.no_sweep:
         sweep_rates(2_000 if not args.quick else 100, os.cpu_count() or 1)
     print(f"\nload average {os.getloadavg()[0]:.2f} at the end")

@@ -307,6 +307,7 @@ class _Lockstep:
         self.error = np.full(n_runs, None, dtype=object)
         self.live = np.ones(n_runs, dtype=bool)
         self.vectorized = False
+        self.kernel = "loop"
         self.copies: list[SteeringLaw] | None = None
         if law.stateful:
             self.copies = [copy.deepcopy(law) for _ in range(n_runs)]
@@ -337,6 +338,7 @@ class _Lockstep:
             try:
                 batch = self.law.rates_batch(self.array, theta, hdot, t)
                 self.vectorized = batch.vectorized
+                self.kernel = batch.kernel
                 return np.ones(len(idx), dtype=bool), batch
             except TimeoutError:  # a time limit's alarm (qpsteer's RunTimeoutError too) is the caller's
                 raise
@@ -487,6 +489,7 @@ class _Lockstep:
             dt=self.dt,
             t_end=self.ends,
             vectorized=self.vectorized,
+            kernel=self.kernel,
             wall_time=wall,
             **self.metrics.finish(),
             **series,

@@ -52,7 +52,9 @@ class TrajectoryBatch:
     its last one (its own are the first ``n_samples[i]``: :meth:`steps`). They are None otherwise.
 
     Settings: ``law`` (its name), ``rate_limit`` (rad/s), ``m_threshold``, ``dt`` (s), ``t_end``
-    (N,) s, ``vectorized`` (the law evaluated all live runs in one call), ``wall_time`` (s).
+    (N,) s, ``vectorized`` (the law evaluated all live runs in one call), ``wall_time`` (s),
+    ``kernel`` (what evaluated the law: ``"c"``, ``"numpy"`` or ``"loop"``, as
+    :attr:`StepBatch.kernel <qpsteer.laws.StepBatch.kernel>`).
     """
 
     status: np.ndarray
@@ -77,6 +79,7 @@ class TrajectoryBatch:
     t_end: FloatArray
     vectorized: bool
     wall_time: float
+    kernel: str = "numpy"
     t: FloatArray | None = None
     theta: FloatArray | None = None
     theta_dot: FloatArray | None = None

@@ -11,37 +11,13 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import shlex
-import shutil
-import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
-from qpsteer.errors import CompileError, ParameterError
+from qpsteer._cc import BUILD_TIMEOUT, CFLAGS, SHARED_FLAGS, compile_shared, find_compiler
+from qpsteer.errors import ParameterError
 
 __all__ = ["CFLAGS", "BUILD_TIMEOUT", "build_shared", "find_compiler", "read_metadata"]
-
-#: Flags of every build: optimised, C99, and no contraction of a * b + c into a fused multiply-add.
-CFLAGS = ("-O2", "-std=c99", "-ffp-contract=off")
-#: Seconds a compiler run may take before :class:`CompileError`.
-BUILD_TIMEOUT = 300.0
-
-
-def find_compiler() -> str:
-    """The C compiler to use: ``$CC`` if set, else the first of ``cc``, ``gcc``, ``clang`` on the PATH.
-
-    Raises:
-        CompileError: None is found.
-    """
-    env = os.environ.get("CC", "").strip()
-    candidates = [shlex.split(env)[0]] if env else []
-    for name in (*candidates, "cc", "gcc", "clang"):
-        path = shutil.which(name)
-        if path:
-            return path
-    raise CompileError("no C compiler found: set CC or install cc, gcc or clang")
 
 
 def read_metadata(out_dir: str | Path) -> dict[str, object]:
@@ -79,7 +55,7 @@ def build_shared(out_dir: str | Path, compiler: str | None = None) -> Path:
     meta = read_metadata(folder)
     cc = compiler or find_compiler()
     sources = [str(s) for s in meta["sources"]]  # type: ignore[attr-defined]
-    flags = [*CFLAGS, "-fPIC", "-shared"]
+    flags = [*CFLAGS, *SHARED_FLAGS]
     digest = hashlib.sha256()
     digest.update(json.dumps([cc, flags, sys.platform]).encode())
     for name in sorted({*sources, *(str(h) for h in meta["headers"])}):  # type: ignore[attr-defined]
@@ -91,17 +67,5 @@ def build_shared(out_dir: str | Path, compiler: str | None = None) -> Path:
     lib = build / f"lib{meta['prefix']}steer-{digest.hexdigest()[:16]}.so"
     if lib.is_file():
         return lib
-    build.mkdir(exist_ok=True)
-    fd, tmp = tempfile.mkstemp(suffix=".so", dir=build)
-    os.close(fd)
-    cmd = [cc, *flags, "-I", str(folder), *(str(folder / s) for s in sources), "-o", tmp, "-lm"]
-    try:
-        done = subprocess.run(cmd, capture_output=True, text=True, timeout=BUILD_TIMEOUT, check=False)
-    except (OSError, subprocess.TimeoutExpired) as exc:
-        Path(tmp).unlink(missing_ok=True)
-        raise CompileError(f"could not run {shlex.join(cmd)}: {exc}") from exc
-    if done.returncode != 0:
-        Path(tmp).unlink(missing_ok=True)
-        raise CompileError(f"{shlex.join(cmd)} failed (exit {done.returncode}):\n{done.stderr.strip()}")
-    os.replace(tmp, lib)  # atomic: a concurrent build of the same content writes the same file
+    compile_shared(cc, [folder / src for src in sources], lib, include=[folder], timeout=BUILD_TIMEOUT)
     return lib

@@ -76,6 +76,8 @@ class StepBatch:
         solve_time: Solver wall time per state, s, (N,).
         bound_active: A rate bound is active, bool (N,).
         vectorized: True when the law evaluated all rows at once; False when it looped over them.
+        kernel: What evaluated the rows: ``"c"`` (the compiled kernel of :mod:`qpsteer.native`),
+            ``"numpy"`` (vectorised numpy) or ``"loop"`` (one ``rates`` call per row).
     """
 
     theta_dot: FloatArray
@@ -92,6 +94,7 @@ class StepBatch:
     solve_time: FloatArray
     bound_active: np.ndarray
     vectorized: bool = True
+    kernel: str = "numpy"
 
     def __len__(self) -> int:
         return int(self.theta_dot.shape[0])
@@ -116,11 +119,11 @@ class StepBatch:
         for f in SCALAR_FIELDS:
             dtype = _DTYPES.get(f, float)
             values[f] = np.array([getattr(s, f) for s in steps], dtype=dtype).reshape(len(steps))
-        return cls(**values, vectorized=vectorized)
+        return cls(**values, vectorized=vectorized, kernel="numpy" if vectorized else "loop")
 
     def field_names(self) -> tuple[str, ...]:
-        """The per-state fields (every field but ``vectorized``)."""
-        return tuple(f.name for f in fields(self) if f.name != "vectorized")
+        """The per-state fields (every field but ``vectorized`` and ``kernel``)."""
+        return tuple(f.name for f in fields(self) if f.name not in ("vectorized", "kernel"))
 
 
 def as_batch(theta: Any, hdot: Any, n: int) -> tuple[FloatArray, FloatArray]:
@@ -209,7 +212,9 @@ def chunked(
     if N <= CHUNK:
         one = fn(array, theta, hdot, t)
         return StepBatch(
-            **{f: np.ascontiguousarray(getattr(one, f)) for f in one.field_names()}, vectorized=one.vectorized
+            **{f: np.ascontiguousarray(getattr(one, f)) for f in one.field_names()},
+            vectorized=one.vectorized,
+            kernel=one.kernel,
         )
     starts = range(0, N, CHUNK)
 
@@ -219,7 +224,7 @@ def chunked(
     out: dict[str, np.ndarray] = {}
     lock = threading.Lock()
 
-    def block_into(i: int) -> bool:
+    def block_into(i: int) -> tuple[bool, str]:
         """Evaluate block i and copy it into ``out`` (on the worker thread: the copies run in parallel)."""
         part = block(i)
         names = part.field_names()
@@ -235,10 +240,10 @@ def chunked(
                     dest[:, j] = value[:, j]
             else:
                 dest[...] = value
-        return part.vectorized
+        return part.vectorized, part.kernel
 
-    vectorized = list(_pool().map(block_into, starts)) if WORKERS > 1 else [block_into(i) for i in starts]
-    return StepBatch(**out, vectorized=all(vectorized))
+    done = list(_pool().map(block_into, starts)) if WORKERS > 1 else [block_into(i) for i in starts]
+    return StepBatch(**out, vectorized=all(v for v, _ in done), kernel=done[0][1])  # one law: one kernel
 
 
 def _workers() -> int:

@@ -14,6 +14,7 @@ from qpsteer._validate import FloatArray
 from qpsteer.array import CMGArray
 from qpsteer.laws.base import NullMotion, SteeringLaw, Step, check_null, damped_step
 from qpsteer.laws.batch import BatchedNull, StepBatch, chunked, damped_step_batch
+from qpsteer.laws.batch_native import native_damped_step
 
 __all__ = ["PseudoInverse"]
 
@@ -31,6 +32,8 @@ class PseudoInverse(SteeringLaw):
 
     ``rates_batch`` is batched (vectorised over the states, :func:`~qpsteer.laws.batch.damped_step_batch`)
     with no null term or a :class:`~qpsteer.laws.batch.BatchedNull` one; it loops with another null term.
+    With no null term or a :class:`~qpsteer.laws.NondirectionalNull` it runs the compiled kernel of
+    :mod:`qpsteer.native` when one is available (bitwise the numpy rows; ``StepBatch.kernel`` "c").
     """
 
     exact = True
@@ -45,7 +48,8 @@ class PseudoInverse(SteeringLaw):
     def _step_batch(self, array: CMGArray, theta: FloatArray, hdot: FloatArray, t: float) -> StepBatch:
         if self.null is not None and not isinstance(self.null, BatchedNull):
             return super()._step_batch(array, theta, hdot, t)
-        return chunked(self._block, array, theta, hdot, t)
+        fast = native_damped_step(array, theta, hdot, t, self.null, None, self._block)
+        return chunked(self._block, array, theta, hdot, t) if fast is None else fast
 
     def _block(self, array: CMGArray, theta: FloatArray, hdot: FloatArray, t: float) -> StepBatch:
         return damped_step_batch(array, theta, hdot, self.null)

@@ -157,7 +157,8 @@ def _batch(
     other = np.flatnonzero(~moderate)
     if other.size:
         _fill(out, other, _per_call(law, array, theta[other], hdot[other], prev))
-    return StepBatch(**{f: np.ascontiguousarray(getattr(out, f)) for f in out.field_names()}, vectorized=True)
+    fields: dict[str, Any] = {f: np.ascontiguousarray(getattr(out, f)) for f in out.field_names()}
+    return StepBatch(**fields, vectorized=True)
 
 
 def _qp_columns(

@@ -51,6 +51,7 @@ from qpsteer.laws.batch import (
     finish_batch,
     sr_gain_batch,
 )
+from qpsteer.laws.batch_native import native_damped_step
 
 __all__ = ["SRInverse", "check_sr_schedule", "check_weights", "weighted_solve", "weighted_solve_batch"]
 
@@ -156,6 +157,9 @@ class SRInverse(SteeringLaw):
 
     ``rates_batch`` is batched (vectorised over the states, with or without weights) with no null
     term or a :class:`~qpsteer.laws.batch.BatchedNull` one; it loops with another null term.
+    Without weights, with no null term or a :class:`NondirectionalNull`, it runs the compiled
+    kernel of :mod:`qpsteer.native` when one is available (bitwise the numpy rows;
+    ``StepBatch.kernel`` is then ``"c"``).
     """
 
     def __init__(
@@ -193,6 +197,11 @@ class SRInverse(SteeringLaw):
     def _step_batch(self, array: CMGArray, theta: FloatArray, hdot: FloatArray, t: float) -> StepBatch:
         if self.null is not None and not isinstance(self.null, BatchedNull):
             return super()._step_batch(array, theta, hdot, t)
+        if self.weights is None and type(self).gain_batch is SRInverse.gain_batch:
+            schedule = (self.k0, self.k_max, self.m_cr)
+            fast = native_damped_step(array, theta, hdot, t, self.null, schedule, self._block)
+            if fast is not None:
+                return fast
         return chunked(self._block, array, theta, hdot, t)
 
     def _block(self, array: CMGArray, theta: FloatArray, hdot: FloatArray, t: float) -> StepBatch:

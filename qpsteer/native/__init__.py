@@ -1,0 +1,207 @@
+r"""Compiled kernels for the batched laws: C built with the system compiler on first use, cached, optional.
+
+``law.rates_batch`` of ``mp``, ``sr``, ``null`` and ``sr+null`` (the paper's four laws, and the
+``null:normalized`` variants) runs :func:`damped_kernel`, a C loop over the states (``damped.c``
+next to this file), when one is available, and the numpy path of
+:class:`qpsteer.kinematics_batch.BatchState` otherwise. The C performs the numpy path's operations
+in the same order, in IEEE double arithmetic without fused multiply-add, with the same libm: each
+row is bitwise the numpy row (the tests check it). It runs without the GIL, so the rows split over
+threads scale with the cores. :attr:`qpsteer.laws.StepBatch.kernel` says which path ran.
+
+The kernel is compiled once per source, compiler and flags into :func:`cache_dir` (named by their
+hash), then loaded from there by every process, a Dask worker's included. Without a C compiler, or
+if the build fails, the batched laws use numpy and :func:`status` says why; nothing is raised.
+
+Environment:
+    ``QPSTEER_NATIVE=0`` (or ``false``, ``no``, ``off``): never build or load the kernel (the same as
+    setting :data:`ENABLED` to False).
+    ``QPSTEER_CACHE``: the cache folder (default ``$XDG_CACHE_HOME/qpsteer`` or ``~/.cache/qpsteer``;
+    the system temporary folder when that is not writable).
+    ``CC``: the C compiler (default the first of ``cc``, ``gcc``, ``clang``).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import json
+import os
+import sys
+import tempfile
+import threading
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from qpsteer._cc import CFLAGS, SHARED_FLAGS, compile_shared, find_compiler
+from qpsteer.errors import CompileError
+
+__all__ = [
+    "ENABLED",
+    "KERNEL_VERSION",
+    "DampedKernel",
+    "available",
+    "cache_dir",
+    "damped_kernel",
+    "reset",
+    "status",
+]
+
+#: The ABI version of ``damped.c`` this module calls (``qpsteer_native_version()`` must return it).
+KERNEL_VERSION = 1
+#: Whether the batched laws may use the compiled kernel (from ``QPSTEER_NATIVE``; set it to False
+#: to force the numpy path, for instance to compare the two).
+ENABLED: bool = os.environ.get("QPSTEER_NATIVE", "").strip().lower() not in ("0", "false", "no", "off")
+SOURCE = Path(__file__).with_name("damped.c")
+
+_P, _D, _I, _L = ctypes.c_void_p, ctypes.c_double, ctypes.c_int, ctypes.c_long
+_ARGTYPES: list[Any] = [_L, _I, _P, _P, _D, _D, _D, _P, _P, _I, _D, _D, _D, _I, _D, _D, _D, *([_P] * 8)]
+
+
+class DampedKernel:
+    """The loaded ``qpsteer_damped_batch`` of ``damped.c``: the damped step over a range of rows.
+
+    Attributes:
+        path: The shared library.
+        maxn: The most CMGs the kernel takes.
+    """
+
+    def __init__(self, path: Path) -> None:
+        lib = ctypes.CDLL(str(path))
+        version = int(lib.qpsteer_native_version())
+        if version != KERNEL_VERSION:
+            raise OSError(f"{path} is kernel version {version}, expected {KERNEL_VERSION}")
+        self.path = path
+        self.maxn = int(lib.qpsteer_native_maxn())
+        self._fn = lib.qpsteer_damped_batch
+        self._fn.argtypes = _ARGTYPES
+        self._fn.restype = None
+        self._lib = lib
+
+    def __call__(
+        self,
+        geometry: tuple[np.ndarray, np.ndarray, float, float, float],
+        theta: np.ndarray,
+        hdot: np.ndarray,
+        schedule: tuple[int, float, float, float],
+        null: tuple[int, float, float, float],
+        outputs: tuple[np.ndarray, ...],
+        rows: range,
+    ) -> None:
+        r"""Evaluate rows ``rows.start`` to ``rows.stop`` (the GIL is released meanwhile).
+
+        Args:
+            geometry: ``(R, T, h_ref^3, h_ref^2, PINV_SVD_SWITCH h_ref^3)``, R and T C-contiguous (3, n).
+            theta: Gimbal angles, C-contiguous float (N, n), rad.
+            hdot: Requests, C-contiguous float (N, 3), N m.
+            schedule: ``(0, 0, 0, 0)`` for k = 0, or ``(1, k0, k_max, m_cr)`` for the SR schedule.
+            null: ``(mode, lam_max, m_low, M_FLOOR)``, mode 0 (none), 1 (lambda n / h_ref^3) or 2
+                (lambda n / m).
+            outputs: C-contiguous ``theta_dot, particular, null`` (N, n), ``m, k, lam`` (N,),
+                ``torque_error`` (N, 3) float and ``redo`` (N,) uint8, written in place.
+            rows: The row range.
+        """
+        R, T, scale3, h2, svd_thr = geometry
+        a, count = rows.start, len(rows)
+        n = theta.shape[1]
+        widths = (n, n, n, 1, 1, 1, 3, 1)
+        ptrs = [o.ctypes.data + a * w * o.itemsize for o, w in zip(outputs, widths)]
+        self._fn(
+            count, n, R.ctypes.data, T.ctypes.data, scale3, h2, svd_thr,
+            theta.ctypes.data + a * n * 8, hdot.ctypes.data + a * 24, *schedule, *null, *ptrs,
+        )  # fmt: skip
+
+
+_LOCK = threading.Lock()
+_STATE: dict[str, object] = {}
+
+
+def cache_dir() -> Path:
+    """The folder of the compiled kernels (``native/`` under the cache).
+
+    The cache is ``QPSTEER_CACHE``, else ``$XDG_CACHE_HOME/qpsteer``, else ``~/.cache/qpsteer``.
+    """
+    env = os.environ.get("QPSTEER_CACHE", "").strip()
+    if env:
+        return Path(env).expanduser() / "native"
+    xdg = os.environ.get("XDG_CACHE_HOME", "").strip()
+    base = Path(xdg).expanduser() if xdg else Path.home() / ".cache"
+    return base / "qpsteer" / "native"
+
+
+def _library_name(cc: str) -> str:
+    """``libqpsteer_damped-<hash>.so``, the hash of the source, the compiler, the flags and the platform."""
+    digest = hashlib.sha256(json.dumps([cc, CFLAGS, SHARED_FLAGS, sys.platform, KERNEL_VERSION]).encode())
+    digest.update(SOURCE.read_bytes())
+    return f"libqpsteer_damped-{digest.hexdigest()[:16]}.so"
+
+
+def _load() -> DampedKernel:
+    """Load the cached kernel, building it first if needed (in the cache, else in the temporary folder).
+
+    Raises:
+        CompileError: No compiler, or every build failed.
+        OSError: A built library could not be loaded.
+    """
+    cc = find_compiler()
+    name = _library_name(cc)
+    folders = [
+        cache_dir(),
+        Path(tempfile.gettempdir()) / f"qpsteer-{os.getuid() if hasattr(os, 'getuid') else 0}",
+    ]
+    errors: list[str] = []
+    for folder in folders:
+        lib = folder / name
+        try:
+            if lib.is_file():
+                try:
+                    return DampedKernel(lib)
+                except OSError:  # a damaged or foreign file: build it again
+                    pass
+            compile_shared(cc, [SOURCE], lib)
+            return DampedKernel(lib)
+        except (OSError, CompileError) as exc:
+            errors.append(f"{folder}: {exc}")
+    raise CompileError("could not build the native kernel: " + "; ".join(errors))
+
+
+def damped_kernel() -> DampedKernel | None:
+    """The compiled damped-step kernel, built and loaded on the first call; None if unavailable.
+
+    Unavailable means :data:`ENABLED` is False, or no C compiler was found, or the build or the load
+    failed (:func:`status` says which). A failure is remembered: :func:`reset` tries again.
+    """
+    if not ENABLED:
+        return None
+    kernel = _STATE.get("kernel")
+    if kernel is not None or "error" in _STATE:
+        return kernel  # type: ignore[return-value]
+    with _LOCK:
+        if "kernel" not in _STATE and "error" not in _STATE:
+            try:
+                _STATE["kernel"] = _load()
+            except (OSError, CompileError) as exc:
+                _STATE["error"] = str(exc)
+        return _STATE.get("kernel")  # type: ignore[return-value]
+
+
+def available() -> bool:
+    """Whether the batched laws run the compiled kernel (building it now if needed)."""
+    return damped_kernel() is not None
+
+
+def status() -> str:
+    """One line: the loaded kernel's path, or why the batched laws use numpy."""
+    kernel = damped_kernel()
+    if kernel is not None:
+        return f"native kernel loaded: {kernel.path}"
+    if not ENABLED:
+        return "native kernel disabled (QPSTEER_NATIVE=0 or qpsteer.native.ENABLED = False): numpy"
+    return f"native kernel unavailable, numpy is used: {_STATE.get('error', 'unknown')}"
+
+
+def reset() -> None:
+    """Forget the loaded kernel or the remembered failure (the next batched call loads again)."""
+    with _LOCK:
+        _STATE.clear()
