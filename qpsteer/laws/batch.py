@@ -21,7 +21,7 @@ import threading
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -29,6 +29,7 @@ import numpy as np
 from qpsteer._validate import HDOT_MAX_RATIO, FloatArray, check_finite, check_request, real_array
 from qpsteer.errors import ParameterError, ShapeError
 from qpsteer.kinematics_batch import BatchState
+from qpsteer.laws.batch_extras import concat_extras, row_extras, stack_extras
 
 if TYPE_CHECKING:
     from qpsteer.array import CMGArray
@@ -78,6 +79,9 @@ class StepBatch:
         vectorized: True when the law evaluated all rows at once; False when it looped over them.
         kernel: What evaluated the rows: ``"c"`` (the compiled kernel of :mod:`qpsteer.native`),
             ``"numpy"`` (vectorised numpy) or ``"loop"`` (one ``rates`` call per row).
+        extras: ``Step.extras`` as columns: key -> an array with a leading N axis (numeric where
+            every row has the key, else an object array with None where a row has not;
+            :mod:`qpsteer.laws.batch_extras`). ``batch[i].extras`` is row i's dict.
     """
 
     theta_dot: FloatArray
@@ -95,6 +99,7 @@ class StepBatch:
     bound_active: np.ndarray
     vectorized: bool = True
     kernel: str = "numpy"
+    extras: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __len__(self) -> int:
         return int(self.theta_dot.shape[0])
@@ -107,7 +112,7 @@ class StepBatch:
         for f in SCALAR_FIELDS:
             v = getattr(self, f)[i]
             values[f] = v.item() if isinstance(v, np.generic) else v
-        return Step(**values)
+        return Step(**values, extras=row_extras(self.extras, i))
 
     @classmethod
     def from_steps(cls, steps: Sequence[Step], n: int, vectorized: bool = False) -> StepBatch:
@@ -119,11 +124,14 @@ class StepBatch:
         for f in SCALAR_FIELDS:
             dtype = _DTYPES.get(f, float)
             values[f] = np.array([getattr(s, f) for s in steps], dtype=dtype).reshape(len(steps))
-        return cls(**values, vectorized=vectorized, kernel="numpy" if vectorized else "loop")
+        kernel = "numpy" if vectorized else "loop"
+        return cls(
+            **values, vectorized=vectorized, kernel=kernel, extras=stack_extras([s.extras for s in steps])
+        )
 
     def field_names(self) -> tuple[str, ...]:
-        """The per-state fields (every field but ``vectorized`` and ``kernel``)."""
-        return tuple(f.name for f in fields(self) if f.name not in ("vectorized", "kernel"))
+        """The per-state array fields (every field but ``vectorized``, ``kernel`` and ``extras``)."""
+        return tuple(f.name for f in fields(self) if f.name not in ("vectorized", "kernel", "extras"))
 
 
 def as_batch(theta: Any, hdot: Any, n: int) -> tuple[FloatArray, FloatArray]:
@@ -215,6 +223,7 @@ def chunked(
             **{f: np.ascontiguousarray(getattr(one, f)) for f in one.field_names()},
             vectorized=one.vectorized,
             kernel=one.kernel,
+            extras=one.extras,
         )
     starts = range(0, N, CHUNK)
 
@@ -224,7 +233,7 @@ def chunked(
     out: dict[str, np.ndarray] = {}
     lock = threading.Lock()
 
-    def block_into(i: int) -> tuple[bool, str]:
+    def block_into(i: int) -> tuple[bool, str, int, dict[str, np.ndarray]]:
         """Evaluate block i and copy it into ``out`` (on the worker thread: the copies run in parallel)."""
         part = block(i)
         names = part.field_names()
@@ -240,10 +249,11 @@ def chunked(
                     dest[:, j] = value[:, j]
             else:
                 dest[...] = value
-        return part.vectorized, part.kernel
+        return part.vectorized, part.kernel, len(part), part.extras
 
     done = list(_pool().map(block_into, starts)) if WORKERS > 1 else [block_into(i) for i in starts]
-    return StepBatch(**out, vectorized=all(v for v, _ in done), kernel=done[0][1])  # one law: one kernel
+    extras = concat_extras([(size, e) for _, _, size, e in done])
+    return StepBatch(**out, vectorized=all(d[0] for d in done), kernel=done[0][1], extras=extras)
 
 
 def _workers() -> int:

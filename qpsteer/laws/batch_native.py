@@ -48,21 +48,6 @@ def _null_args(null: NullMotion | None, n: int) -> tuple[int, float, float, floa
     return None
 
 
-def _views(buffer: FloatArray, N: int, widths: tuple[int, ...]) -> list[FloatArray]:
-    """Consecutive C-contiguous (N, w) views of ``buffer`` ((N,) for w = 1).
-
-    One buffer instead of seven arrays: numpy asks the kernel for huge pages for an allocation of
-    4 MiB and more (N above ~30,000 here), which saves most of the page faults of fresh output
-    memory (measured: a quarter of the time of a batch of 100,000 states).
-    """
-    out, start = [], 0
-    for w in widths:
-        part = buffer[start * N : (start + w) * N]
-        out.append(part.reshape(N, w) if w > 1 else part)
-        start += w
-    return out
-
-
 def native_damped_step(
     array: CMGArray,
     theta: FloatArray,
@@ -99,21 +84,15 @@ def native_damped_step(
     scale3 = h_ref**3
     geometry = (R, T, scale3, h_ref * h_ref, PINV_SVD_SWITCH * scale3)
     sched = (0, 0.0, 0.0, 0.0) if schedule is None else (1, *schedule)
-    outputs: tuple[np.ndarray, ...] = (
-        *_views(np.empty((3 * n + 6) * N), N, (n, n, n, 1, 1, 1, 3)),
-        np.empty(N, dtype=np.uint8),
-    )
+    out_c = kernel.outputs(N, n)
+    run = kernel.prepare(geometry, th, hd, sched, null_args, out_c)
     parts = max(1, min(batch.WORKERS, N // MIN_ROWS_PER_THREAD))
     ranges = [range(N * i // parts, N * (i + 1) // parts) for i in range(parts)]
-
-    def run(rows: range) -> None:
-        kernel(geometry, th, hd, sched, null_args, outputs, rows)
-
     others = [batch._pool().submit(run, rows) for rows in ranges[1:]]
     run(ranges[0])  # the first part on the calling thread: one hand-off fewer
     for future in others:
         future.result()
-    theta_dot, particular, null_rates, m, k, lam, error, redo = outputs
+    _, theta_dot, particular, null_rates, m, k, lam, error, redo = out_c
     out: dict[str, Any] = {
         "theta_dot": theta_dot, "particular": particular, "null": null_rates, "m": m, "k": k,
         "torque_error": error, "singular": np.zeros(N, dtype=bool), "lam": lam,

@@ -44,6 +44,11 @@ from qpsteer.laws.batch import StepBatch, check_request_batch, chunked, finish_b
 __all__ = ["GeneralizedSR", "check_dither", "dither_matrix", "wie_lambda"]
 
 
+def epsilon_rows(E: FloatArray, size: int) -> FloatArray:
+    """``Step.extras["epsilon"]`` (E's off-diagonal epsilon_1..3) for ``size`` states at one t, (size, 3)."""
+    return np.tile([float(E[1, 2]), float(E[0, 2]), float(E[0, 1])], (size, 1))
+
+
 def dither_matrix(t: float, eps0: float, omega: float, phases: tuple[float, float, float]) -> FloatArray:
     r"""Wie's E: ones on the diagonal, :math:`\epsilon_i = \epsilon_0 \sin(\omega t + \phi_i)` off it."""
     e1, e2, e3 = (eps0 * math.sin(omega * t + p) for p in phases)
@@ -138,7 +143,8 @@ class GeneralizedSR(SteeringLaw):
             a22 + w * E[2, 2],
         )
         rates = state.apply_transpose(solve_sym3(M, (hdot[:, 0], hdot[:, 1], hdot[:, 2])))
-        return finish_batch(state, hdot, rates, np.zeros_like(rates), lam, 0.0, False)
+        extras = {"epsilon": epsilon_rows(E, state.size)}
+        return finish_batch(state, hdot, rates, np.zeros_like(rates), lam, 0.0, False, extras=extras)
 
     def params(self) -> dict[str, Any]:
         """The parameters, for summaries and reprs."""

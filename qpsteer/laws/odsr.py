@@ -40,7 +40,7 @@ from qpsteer.kinematics import ArrayState
 from qpsteer.kinematics_batch import BatchState
 from qpsteer.laws.base import SteeringLaw, Step, finish_step
 from qpsteer.laws.batch import StepBatch, check_request_batch, chunked, finish_batch
-from qpsteer.laws.gsr import check_dither, dither_matrix, wie_lambda
+from qpsteer.laws.gsr import check_dither, dither_matrix, epsilon_rows, wie_lambda
 from qpsteer.laws.sr import check_weights
 
 __all__ = ["OffDiagonalSR", "RCOND_FALLBACK"]
@@ -143,7 +143,9 @@ class OffDiagonalSR(SteeringLaw):
             gram = J[bad] @ Jt[bad]
             rates[bad] = (Jt[bad] @ np.linalg.solve(gram + V[bad], rhs[bad]))[:, :, 0]
         part = np.ascontiguousarray(rates.T)
-        return finish_batch(state, hdot, part, np.zeros_like(part), lam, 0.0, False, fallback=fallback)
+        extras = {"epsilon": epsilon_rows(E, N)}  # one t: one E
+        zero = np.zeros_like(part)
+        return finish_batch(state, hdot, part, zero, lam, 0.0, False, fallback=fallback, extras=extras)
 
     def params(self) -> dict[str, Any]:
         """The parameters, for summaries and reprs."""

@@ -40,6 +40,7 @@ import numpy as np
 from qpsteer._validate import FloatArray
 from qpsteer.kinematics_batch import BatchState
 from qpsteer.laws.batch import BatchedNull, StepBatch, finish_batch, sr_gain_batch, status_array
+from qpsteer.laws.batch_extras import set_rows
 from qpsteer.qp.batch_exact import solve_exact_columns
 from qpsteer.qp.problem import K_FLOOR
 
@@ -153,12 +154,13 @@ def _batch(
     out = finish_batch(
         state, hdot, part, null, k_n, lam, False, total=total, status=status, iterations=iterations,
         solve_time=solve_time, bound_active=inside_all <= active_tol,
+        extras={"refine_iterations": np.zeros(N, dtype=np.int64)},  # exact or closed form: no refinement
     )  # fmt: skip
     other = np.flatnonzero(~moderate)
     if other.size:
         _fill(out, other, _per_call(law, array, theta[other], hdot[other], prev))
     fields: dict[str, Any] = {f: np.ascontiguousarray(getattr(out, f)) for f in out.field_names()}
-    return StepBatch(**fields, vectorized=True)
+    return StepBatch(**fields, vectorized=True, extras=out.extras)
 
 
 def _qp_columns(
@@ -193,3 +195,4 @@ def _fill(out: StepBatch, rows: np.ndarray, steps: list[Any]) -> None:
         column = getattr(out, f)
         for r, s in zip(rows.tolist(), steps):
             column[r] = getattr(s, f)
+    set_rows(out.extras, len(out), rows, [s.extras for s in steps])

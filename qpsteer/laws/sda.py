@@ -82,8 +82,9 @@ class SingularDirectionAvoidance(SteeringLaw):
         coeff = inv * np.einsum("nji,nj->ni", u, hdot)
         rates = np.einsum("nji,nj->in", vt, coeff)
         return finish_batch(
-            state, hdot, rates, np.zeros_like(rates), self.lam, 0.0, np.asarray(~keep.all(axis=1))
-        )
+            state, hdot, rates, np.zeros_like(rates), self.lam, 0.0, np.asarray(~keep.all(axis=1)),
+            extras={"sigma": s / h_ref},
+        )  # fmt: skip
 
     def params(self) -> dict[str, Any]:
         """The parameters, for summaries and reprs."""

@@ -29,8 +29,9 @@ import os
 import sys
 import tempfile
 import threading
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -79,17 +80,35 @@ class DampedKernel:
         self._fn.restype = None
         self._lib = lib
 
-    def __call__(
+    @staticmethod
+    def outputs(N: int, n: int) -> DampedOutputs:
+        """Fresh outputs for N states of n CMGs: the float fields are views of one buffer.
+
+        One buffer instead of seven arrays: numpy asks the kernel for huge pages for an allocation
+        of 4 MiB and more (N above ~30,000 for n = 4), which saves most of the page faults of fresh
+        output memory (measured: a quarter of the time of a batch of 100,000 states).
+        """
+        buffer = np.empty((3 * n + 6) * N)
+        views, start = [], 0
+        for w in (n, n, n, 1, 1, 1, 3):
+            part = buffer[start * N : (start + w) * N]
+            views.append(part.reshape(N, w) if w > 1 else part)
+            start += w
+        td, pa, nu, m, k, lam, err = views
+        return DampedOutputs(buffer, td, pa, nu, m, k, lam, err, np.empty(N, dtype=np.uint8))
+
+    def prepare(
         self,
         geometry: tuple[np.ndarray, np.ndarray, float, float, float],
         theta: np.ndarray,
         hdot: np.ndarray,
         schedule: tuple[int, float, float, float],
         null: tuple[int, float, float, float],
-        outputs: tuple[np.ndarray, ...],
-        rows: range,
-    ) -> None:
-        r"""Evaluate rows ``rows.start`` to ``rows.stop`` (the GIL is released meanwhile).
+        out: DampedOutputs,
+    ) -> Callable[[range], None]:
+        r"""A function that evaluates a range of rows into ``out`` (the GIL is released meanwhile).
+
+        Ranges of one batch may run at once on several threads; the arrays must outlive the calls.
 
         Args:
             geometry: ``(R, T, h_ref^3, h_ref^2, PINV_SVD_SWITCH h_ref^3)``, R and T C-contiguous (3, n).
@@ -98,19 +117,75 @@ class DampedKernel:
             schedule: ``(0, 0, 0, 0)`` for k = 0, or ``(1, k0, k_max, m_cr)`` for the SR schedule.
             null: ``(mode, lam_max, m_low, M_FLOOR)``, mode 0 (none), 1 (lambda n / h_ref^3) or 2
                 (lambda n / m).
-            outputs: C-contiguous ``theta_dot, particular, null`` (N, n), ``m, k, lam`` (N,),
-                ``torque_error`` (N, 3) float and ``redo`` (N,) uint8, written in place.
-            rows: The row range.
+            out: From :meth:`outputs` (N, n), written in place.
         """
+        N, n = theta.shape
+        if out.theta_dot.shape != (N, n) or hdot.shape != (N, 3):
+            raise ValueError(
+                f"outputs {out.theta_dot.shape} and hdot {hdot.shape} do not match theta {theta.shape}"
+            )
+        return _Prepared(self._fn, geometry, theta, hdot, schedule, null, out)
+
+
+class _Prepared:
+    """:meth:`DampedKernel.prepare`'s function: the addresses of one batch, and its arrays kept alive."""
+
+    def __init__(
+        self,
+        fn: Any,
+        geometry: tuple[np.ndarray, np.ndarray, float, float, float],
+        theta: np.ndarray,
+        hdot: np.ndarray,
+        schedule: tuple[int, float, float, float],
+        null: tuple[int, float, float, float],
+        out: DampedOutputs,
+    ) -> None:
         R, T, scale3, h2, svd_thr = geometry
-        a, count = rows.start, len(rows)
-        n = theta.shape[1]
-        widths = (n, n, n, 1, 1, 1, 3, 1)
-        ptrs = [o.ctypes.data + a * w * o.itemsize for o, w in zip(outputs, widths)]
+        N, n = theta.shape
+        self._arrays = (R, T, theta, hdot, out)  # the memory behind the addresses below
+        self._fn = fn
+        self._n = n
+        self._row = 8 * n  # bytes per (N, n) row
+        base = out.buffer.ctypes.data
+        m = base + 3 * self._row * N
+        self._head = (R.ctypes.data, T.ctypes.data, scale3, h2, svd_thr)
+        self._inputs = (theta.ctypes.data, hdot.ctypes.data)
+        self._flags = (*schedule, *null)
+        self._outs = (
+            base,
+            base + self._row * N,
+            base + 2 * self._row * N,
+            m,
+            m + 8 * N,
+            m + 16 * N,
+            m + 24 * N,
+        )
+        self._redo = out.redo.ctypes.data
+
+    def __call__(self, rows: range) -> None:
+        """Evaluate the rows ``rows`` (a range within the batch)."""
+        a, row = rows.start, self._row
+        th, hd = self._inputs
+        td, pa, nu, m, k, lam, err = self._outs
         self._fn(
-            count, n, R.ctypes.data, T.ctypes.data, scale3, h2, svd_thr,
-            theta.ctypes.data + a * n * 8, hdot.ctypes.data + a * 24, *schedule, *null, *ptrs,
+            len(rows), self._n, *self._head, th + a * row, hd + a * 24, *self._flags,
+            td + a * row, pa + a * row, nu + a * row, m + a * 8, k + a * 8, lam + a * 8, err + a * 24,
+            self._redo + a,
         )  # fmt: skip
+
+
+class DampedOutputs(NamedTuple):
+    """The kernel's outputs for N states: one float ``buffer`` and its views, and ``redo``."""
+
+    buffer: np.ndarray
+    theta_dot: np.ndarray
+    particular: np.ndarray
+    null: np.ndarray
+    m: np.ndarray
+    k: np.ndarray
+    lam: np.ndarray
+    torque_error: np.ndarray
+    redo: np.ndarray
 
 
 _LOCK = threading.Lock()
