@@ -276,3 +276,37 @@ def test_simulate_batch_equals_on_either_kernel(monkeypatch):
     for f in ("final_theta", "final_h", "min_m", "t_min_m", "max_rate"):
         assert np.array_equal(getattr(fast, f), getattr(slow, f)), f
     assert list(fast.status) == list(slow.status)
+
+
+def _child_sum(q, law, array, theta, hdot) -> None:
+    q.put(law.rates_batch(array, theta, hdot).theta_dot.tobytes())
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="fork is POSIX only")
+@pytest.mark.parametrize("use_native", [True, False])
+def test_forked_child_after_a_threaded_batch(use_native, monkeypatch):
+    """A process forked after a threaded batch (a process pool's worker) computes, and does not hang.
+
+    The parent's batch threads do not exist in the child: the child must start its own pool.
+    """
+    import multiprocessing
+
+    monkeypatch.setattr(native, "ENABLED", use_native)
+    monkeypatch.setattr(batch, "WORKERS", 2)
+    array = qpsteer.pyramid()
+    law = qpsteer.laws.get("sr+null")
+    rng = np.random.default_rng(12)
+    N = max(2 * batch.CHUNK, 4 * MIN_ROWS_PER_THREAD) + 5
+    theta, hdot = rng.uniform(-np.pi, np.pi, (N, 4)), rng.normal(size=(N, 3))
+    want = law.rates_batch(array, theta, hdot)  # the parent's pool threads now exist
+    ctx = multiprocessing.get_context("fork")
+    q = ctx.Queue()
+    child = ctx.Process(target=_child_sum, args=(q, law, array, theta, hdot))
+    child.start()
+    try:
+        got = q.get(timeout=60)
+    finally:
+        child.join(10)
+        if child.is_alive():
+            child.kill()
+    assert got == want.theta_dot.tobytes()

@@ -279,6 +279,21 @@ def _pool() -> ThreadPoolExecutor:
         return _POOL[0]
 
 
+def _forget_pool_after_fork() -> None:
+    """In a forked child: the parent's pool threads do not exist there, so start a new pool on use.
+
+    (Without this, a child forked after a batched call, a process pool's worker for instance,
+    queued its blocks on threads that do not exist and waited for ever.)
+    """
+    global _POOL_LOCK
+    _POOL_LOCK = threading.Lock()
+    _POOL.clear()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_pool_after_fork)
+
+
 def status_array(size: int, status: str) -> np.ndarray:
     """An object array of ``size`` copies of ``status`` (``fill`` is ten times faster than ``np.full``)."""
     out = np.empty(size, dtype=object)

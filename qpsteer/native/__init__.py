@@ -192,6 +192,16 @@ _LOCK = threading.Lock()
 _STATE: dict[str, object] = {}
 
 
+def _new_lock_after_fork() -> None:
+    """In a forked child the lock may have been held by a parent thread that does not exist there."""
+    global _LOCK
+    _LOCK = threading.Lock()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_new_lock_after_fork)
+
+
 def cache_dir() -> Path:
     """The folder of the compiled kernels (``native/`` under the cache).
 

@@ -158,12 +158,23 @@ def run_batch(batch: Batch) -> pa.Table:
     return pa.table(cols)
 
 
+def one_batch_thread() -> None:
+    """In a worker process of a pool that already uses every core: batched laws on one thread each.
+
+    (``qpsteer.laws.batch.WORKERS`` threads per process would put twice as many threads as cores
+    on a 2-core machine.)
+    """
+    from qpsteer.laws import batch
+
+    batch.WORKERS = 1
+
+
 def _local(batches: Sequence[Batch], workers: int) -> Iterator[pa.Table]:
     if workers == 1 or len(batches) == 1:
         for b in batches:
             yield run_batch(b)
         return
-    with ProcessPoolExecutor(max_workers=min(workers, len(batches))) as pool:
+    with ProcessPoolExecutor(max_workers=min(workers, len(batches)), initializer=one_batch_thread) as pool:
         futures = [pool.submit(run_batch, b) for b in batches]
         try:
             for fut in as_completed(futures):
@@ -185,6 +196,7 @@ def _client(scheduler: Any, workers: int) -> tuple[Any, Callable[[], None]]:
             host="127.0.0.1",
         )  # fmt: skip
         client = Client(cluster)
+        client.run(one_batch_thread)  # one thread per worker process: the cluster uses every core
 
         def close() -> None:
             client.close()
