@@ -8,7 +8,9 @@ hands back to numpy included), for the laws it computes, on the arrays of ``test
 
 from __future__ import annotations
 
+import math
 import os
+import platform
 import subprocess
 import sys
 import threading
@@ -53,12 +55,44 @@ def numpy_batch(law, array, theta, hdot, t, monkeypatch):
     return out
 
 
+def _numpy_trig_is_libm() -> bool:
+    """Whether numpy's float64 sin and cos are libm's here (the kernel's), bit for bit.
+
+    They are on the machines qpsteer is tested on; a numpy that uses its own SIMD sine (SVML on
+    AVX-512) differs by an ulp or so, and the kernel's rows then agree with numpy's to 1e-12
+    instead of bitwise (both equal ``rates``, which uses libm, to 1e-12).
+    """
+    x = np.random.default_rng(0).uniform(-10.0, 10.0, 4096)
+    return bool(
+        np.array_equal(np.sin(x), [math.sin(v) for v in x])
+        and np.array_equal(np.cos(x), [math.cos(v) for v in x])
+    )
+
+
+BITWISE = _numpy_trig_is_libm()
+
+
 def assert_identical(a, b) -> None:
     """Every per-state field of two StepBatches is equal, element for element (NaN nowhere)."""
     for f in a.field_names():
         x, y = getattr(a, f), getattr(b, f)
         assert x.shape == y.shape and x.dtype == y.dtype, f
-        assert np.array_equal(x, y), (f, np.flatnonzero(x != y)[:5])
+        if BITWISE or x.dtype.kind not in "f":
+            assert np.array_equal(x, y), (f, np.flatnonzero(x != y)[:5])
+        else:
+            scale = np.maximum(np.max(np.abs(y), axis=-1, keepdims=True) if y.ndim > 1 else np.abs(y), 1e-300)
+            assert np.all(np.abs(x - y) <= 1e-12 * scale), f
+
+
+def test_numpy_trig_is_libm_here():
+    """The bitwise comparisons below run bitwise on this machine (not at the 1e-12 fallback)."""
+    assert BITWISE or platform.machine() not in ("x86_64", "AMD64") or _has_avx512()
+
+
+def _has_avx512() -> bool:
+    return "AVX512_SKX" in getattr(np._core._multiarray_umath, "__cpu_features__", {}) and bool(
+        np._core._multiarray_umath.__cpu_features__["AVX512_SKX"]
+    )
 
 
 @pytest.fixture(autouse=True)
@@ -310,3 +344,17 @@ def test_forked_child_after_a_threaded_batch(use_native, monkeypatch):
         if child.is_alive():
             child.kill()
     assert got == want.theta_dot.tobytes()
+
+
+@pytest.mark.parametrize(
+    ("env", "code", "text"), [({}, 0, "loaded"), ({"QPSTEER_NATIVE": "0"}, 1, "disabled")]
+)
+def test_module_command(env, code, text):
+    if code == 0 and not HAVE_CC:
+        code, text = 1, "unavailable"
+    done = subprocess.run(
+        [sys.executable, "-m", "qpsteer.native"], env={**os.environ, **env}, capture_output=True, text=True,
+        timeout=120,
+    )  # fmt: skip
+    assert done.returncode == code, done.stderr
+    assert text in done.stdout and "cache: " in done.stdout

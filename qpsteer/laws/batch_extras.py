@@ -29,10 +29,7 @@ def _column(values: Sequence[Any]) -> np.ndarray:
             arr = None
         if arr is not None and arr.dtype != object and arr.ndim >= 1 and arr.shape[0] == len(values):
             return arr
-    col = np.empty(len(values), dtype=object)
-    for i, v in enumerate(values):
-        col[i] = v
-    return col
+    return _object_column(values)
 
 
 def stack_extras(rows: Sequence[Mapping[str, Any]]) -> Extras:
@@ -68,11 +65,12 @@ def concat_extras(parts: Sequence[tuple[int, Mapping[str, np.ndarray]]]) -> Extr
             out[key] = np.concatenate(present)
         else:
             values = [v for (size, _), c in zip(parts, cols) for v in _as_objects(c, size)]
-            out[key] = _column(values) if all(v is not None for v in values) else _object_column(values)
+            out[key] = _column(values)
     return out
 
 
-def _object_column(values: list[Any]) -> np.ndarray:
+def _object_column(values: Sequence[Any]) -> np.ndarray:
+    """An object array (N,) of the values, each kept as it is (no stacking of sequences)."""
     col = np.empty(len(values), dtype=object)
     for i, v in enumerate(values):
         col[i] = v

@@ -42,6 +42,7 @@ __all__ = [
     "ENABLED",
     "KERNEL_VERSION",
     "DampedKernel",
+    "DampedOutputs",
     "available",
     "cache_dir",
     "damped_kernel",
@@ -84,7 +85,7 @@ class DampedKernel:
     def outputs(N: int, n: int) -> DampedOutputs:
         """Fresh outputs for N states of n CMGs: the float fields are views of one buffer.
 
-        One buffer instead of seven arrays: numpy asks the kernel for huge pages for an allocation
+        One buffer instead of seven arrays: numpy asks Linux for huge pages (madvise) for an allocation
         of 4 MiB and more (N above ~30,000 for n = 4), which saves most of the page faults of fresh
         output memory (measured: a quarter of the time of a batch of 100,000 states).
         """
