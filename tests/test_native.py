@@ -358,3 +358,26 @@ def test_module_command(env, code, text):
     )  # fmt: skip
     assert done.returncode == code, done.stderr
     assert text in done.stdout and "cache: " in done.stdout
+
+
+@needs_cc
+@pytest.mark.skipif(not hasattr(os, "getuid"), reason="POSIX permissions")
+def test_a_folder_others_can_write_is_refused(monkeypatch, tmp_path):
+    """No library is loaded from (or built into) a cache folder that its group or others can write."""
+    shared = tmp_path / "shared"
+    (shared / "native").mkdir(parents=True)
+    (shared / "native").chmod(0o777)
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    monkeypatch.setenv("QPSTEER_CACHE", str(shared))
+    monkeypatch.setattr("tempfile.tempdir", str(tmp))
+    native.reset()
+    kernel = native.damped_kernel()  # the private temporary folder instead
+    assert kernel is not None and kernel.path.parent == tmp / f"qpsteer-{os.getuid()}"
+    assert not list((shared / "native").iterdir())
+    assert (kernel.path.parent.stat().st_mode & 0o077) == 0
+    native.reset()
+    kernel.path.parent.chmod(0o777)  # now both are writable by others: numpy, and status says why
+    assert native.damped_kernel() is None
+    assert "writable by its group or by others" in native.status()
+    kernel.path.parent.chmod(0o700)

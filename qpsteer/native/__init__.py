@@ -26,6 +26,7 @@ import ctypes
 import hashlib
 import json
 import os
+import stat
 import sys
 import tempfile
 import threading
@@ -223,6 +224,26 @@ def _library_name(cc: str) -> str:
     return f"libqpsteer_damped-{digest.hexdigest()[:16]}.so"
 
 
+def _private_folder(folder: Path) -> None:
+    """Create ``folder`` (mode 0700) if needed; refuse one that another user could write to.
+
+    A library loaded from a folder that others can write is code they chose: the temporary
+    folder's ``qpsteer-<uid>`` (a predictable name) and a shared ``QPSTEER_CACHE`` are checked.
+
+    Raises:
+        OSError: The folder cannot be created, is not a folder, is not owned by this user, or is
+            writable by its group or by others.
+    """
+    folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+    st = folder.stat()
+    if not stat.S_ISDIR(st.st_mode):
+        raise OSError(f"{folder} is not a folder")
+    if hasattr(os, "getuid") and st.st_uid != os.getuid():
+        raise OSError(f"{folder} belongs to another user (uid {st.st_uid}): not loading code from it")
+    if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+        raise OSError(f"{folder} is writable by its group or by others: not loading code from it")
+
+
 def _load() -> DampedKernel:
     """Load the cached kernel, building it first if needed (in the cache, else in the temporary folder).
 
@@ -240,6 +261,7 @@ def _load() -> DampedKernel:
     for folder in folders:
         lib = folder / name
         try:
+            _private_folder(folder)
             if lib.is_file():
                 try:
                     return DampedKernel(lib)
