@@ -381,3 +381,16 @@ def test_a_folder_others_can_write_is_refused(monkeypatch, tmp_path):
     assert native.damped_kernel() is None
     assert "writable by its group or by others" in native.status()
     kernel.path.parent.chmod(0o700)
+
+
+@needs_cc
+def test_prepare_checks_shapes():
+    kernel = native.damped_kernel()
+    theta, hdot = np.zeros((5, 4)), np.zeros((5, 3))
+    geometry = (np.zeros((3, 4)), np.zeros((3, 4)), 1.0, 1.0, 1e-3)
+    with pytest.raises(qpsteer.errors.ShapeError, match="do not match"):
+        kernel.prepare(geometry, theta, hdot, (0, 0.0, 0.0, 0.0), (0, 0.0, 0.0, 1e-6), kernel.outputs(6, 4))
+    with pytest.raises(ValueError):  # ShapeError is a ValueError too
+        kernel.prepare(
+            geometry, theta, hdot[:4], (0, 0.0, 0.0, 0.0), (0, 0.0, 0.0, 1e-6), kernel.outputs(5, 4)
+        )

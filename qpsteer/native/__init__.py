@@ -31,13 +31,14 @@ import sys
 import tempfile
 import threading
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
 
 from qpsteer._cc import CFLAGS, SHARED_FLAGS, compile_shared, find_compiler
-from qpsteer.errors import CompileError
+from qpsteer.errors import CompileError, ShapeError
 
 __all__ = [
     "ENABLED",
@@ -120,59 +121,50 @@ class DampedKernel:
             null: ``(mode, lam_max, m_low, M_FLOOR)``, mode 0 (none), 1 (lambda n / h_ref^3) or 2
                 (lambda n / m).
             out: From :meth:`outputs` (N, n), written in place.
+
+        Raises:
+            ShapeError: ``out`` or ``hdot`` is not for the N states of ``theta``.
         """
         N, n = theta.shape
         if out.theta_dot.shape != (N, n) or hdot.shape != (N, 3):
-            raise ValueError(
+            raise ShapeError(
                 f"outputs {out.theta_dot.shape} and hdot {hdot.shape} do not match theta {theta.shape}"
             )
-        return _Prepared(self._fn, geometry, theta, hdot, schedule, null, out)
-
-
-class _Prepared:
-    """:meth:`DampedKernel.prepare`'s function: the addresses of one batch, and its arrays kept alive."""
-
-    def __init__(
-        self,
-        fn: Any,
-        geometry: tuple[np.ndarray, np.ndarray, float, float, float],
-        theta: np.ndarray,
-        hdot: np.ndarray,
-        schedule: tuple[int, float, float, float],
-        null: tuple[int, float, float, float],
-        out: DampedOutputs,
-    ) -> None:
         R, T, scale3, h2, svd_thr = geometry
-        N, n = theta.shape
-        self._arrays = (R, T, theta, hdot, out)  # the memory behind the addresses below
-        self._fn = fn
-        self._n = n
-        self._row = 8 * n  # bytes per (N, n) row
+        row = 8 * n  # bytes per (N, n) row
         base = out.buffer.ctypes.data
-        m = base + 3 * self._row * N
-        self._head = (R.ctypes.data, T.ctypes.data, scale3, h2, svd_thr)
-        self._inputs = (theta.ctypes.data, hdot.ctypes.data)
-        self._flags = (*schedule, *null)
-        self._outs = (
-            base,
-            base + self._row * N,
-            base + 2 * self._row * N,
-            m,
-            m + 8 * N,
-            m + 16 * N,
-            m + 24 * N,
-        )
-        self._redo = out.redo.ctypes.data
+        m = base + 3 * row * N
+        return _Prepared(
+            fn=self._fn, n=n, row=row, head=(R.ctypes.data, T.ctypes.data, scale3, h2, svd_thr),
+            inputs=(theta.ctypes.data, hdot.ctypes.data), flags=(*schedule, *null),
+            outs=(base, base + row * N, base + 2 * row * N, m, m + 8 * N, m + 16 * N, m + 24 * N),
+            redo=out.redo.ctypes.data, arrays=(R, T, theta, hdot, out),
+        )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class _Prepared:
+    """:meth:`DampedKernel.prepare`'s function: one batch's addresses, and its arrays (kept alive)."""
+
+    fn: Any
+    n: int
+    row: int
+    head: tuple[Any, ...]
+    inputs: tuple[int, int]
+    flags: tuple[Any, ...]
+    outs: tuple[int, ...]
+    redo: int
+    arrays: tuple[Any, ...]  # the memory behind the addresses
 
     def __call__(self, rows: range) -> None:
         """Evaluate the rows ``rows`` (a range within the batch)."""
-        a, row = rows.start, self._row
-        th, hd = self._inputs
-        td, pa, nu, m, k, lam, err = self._outs
-        self._fn(
-            len(rows), self._n, *self._head, th + a * row, hd + a * 24, *self._flags,
+        a, row = rows.start, self.row
+        th, hd = self.inputs
+        td, pa, nu, m, k, lam, err = self.outs
+        self.fn(
+            len(rows), self.n, *self.head, th + a * row, hd + a * 24, *self.flags,
             td + a * row, pa + a * row, nu + a * row, m + a * 8, k + a * 8, lam + a * 8, err + a * 24,
-            self._redo + a,
+            self.redo + a,
         )  # fmt: skip
 
 
