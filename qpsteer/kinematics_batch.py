@@ -29,10 +29,23 @@ import numpy as np
 from qpsteer._validate import FloatArray
 from qpsteer.kinematics import PINV_SVD_SWITCH, SINGULAR_RCOND, ArrayGeometry
 
-__all__ = ["SMALL_BATCH", "BatchState", "solve_sym3"]
+__all__ = ["SMALL_BATCH", "BatchState", "solve_sym3", "trig"]
 
 #: The six distinct entries of a symmetric 3 x 3 matrix per state: (a00, a01, a02, a11, a12, a22).
 Sym3 = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]
+
+
+def trig(theta: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """``(cos(theta), sin(theta))``, elementwise: the one source of the batched paths' trigonometry.
+
+    :class:`BatchState` and the native kernel (:mod:`qpsteer.native`, which computes no sine of its
+    own) both take their cosines and sines from here, so the two agree bit for bit on any CPU,
+    whichever implementation (libm or numpy's SIMD code) numpy's ``cos`` and ``sin`` run.
+
+    Args:
+        theta: Gimbal angles, rad, any shape (a contiguous array).
+    """
+    return np.cos(theta), np.sin(theta)
 
 
 def solve_sym3(A: Sym3, b: tuple[FloatArray, FloatArray, FloatArray]) -> tuple[FloatArray, ...]:
@@ -116,8 +129,7 @@ class BatchState:
         n = array.n
         self.n = n
         self.size = int(theta.shape[0])
-        th = np.ascontiguousarray(theta.T)
-        c, s = np.cos(th), np.sin(th)  # libm: bitwise what math.cos / math.sin give the per-state path
+        c, s = trig(np.ascontiguousarray(theta.T))
         self.scale3 = array.h_ref**3
         if self.size < SMALL_BATCH and n == 4:
             self._build_small(array, c, s)

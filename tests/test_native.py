@@ -1,16 +1,16 @@
 """The compiled kernel of :mod:`qpsteer.native`: bitwise the numpy path, its fallbacks and its cache.
 
-The kernel performs the numpy path's operations in the same order: every field of every row must be
-*equal* (not close) to the numpy row, on random, singular and near-singular states (rows the kernel
-hands back to numpy included), for the laws it computes, on the arrays of ``test_rates_batch``.
+The kernel performs the numpy path's operations in the same order and computes no transcendental
+function (it takes numpy's cosines and sines): every field of every row must be *equal* (not close)
+to the numpy row on any CPU, on random, singular and near-singular states (rows the kernel hands
+back to numpy included), for the laws it computes, on the arrays of ``test_rates_batch``; also with
+numpy's functions one ulp off libm's, and the kernel may call no libm function but sqrt and fmin.
 ``test_rates_batch`` holds the same laws (now on the kernel) to ``law.rates`` at 1e-12.
 """
 
 from __future__ import annotations
 
-import math
 import os
-import platform
 import subprocess
 import sys
 import threading
@@ -55,44 +55,101 @@ def numpy_batch(law, array, theta, hdot, t, monkeypatch):
     return out
 
 
-def _numpy_trig_is_libm() -> bool:
-    """Whether numpy's float64 sin and cos are libm's here (the kernel's), bit for bit.
-
-    They are on the machines qpsteer is tested on; a numpy that uses its own SIMD sine (SVML on
-    AVX-512) differs by an ulp or so, and the kernel's rows then agree with numpy's to 1e-12
-    instead of bitwise (both equal ``rates``, which uses libm, to 1e-12).
-    """
-    x = np.random.default_rng(0).uniform(-10.0, 10.0, 4096)
-    return bool(
-        np.array_equal(np.sin(x), [math.sin(v) for v in x])
-        and np.array_equal(np.cos(x), [math.cos(v) for v in x])
-    )
-
-
-BITWISE = _numpy_trig_is_libm()
-
-
 def assert_identical(a, b) -> None:
     """Every per-state field of two StepBatches is equal, element for element (NaN nowhere)."""
     for f in a.field_names():
         x, y = getattr(a, f), getattr(b, f)
         assert x.shape == y.shape and x.dtype == y.dtype, f
-        if BITWISE or x.dtype.kind not in "f":
-            assert np.array_equal(x, y), (f, np.flatnonzero(x != y)[:5])
-        else:
-            scale = np.maximum(np.max(np.abs(y), axis=-1, keepdims=True) if y.ndim > 1 else np.abs(y), 1e-300)
-            assert np.all(np.abs(x - y) <= 1e-12 * scale), f
+        assert np.array_equal(x, y), (f, np.flatnonzero(x != y)[:5])
 
 
-def test_numpy_trig_is_libm_here():
-    """The bitwise comparisons below run bitwise on this machine (not at the 1e-12 fallback)."""
-    assert BITWISE or platform.machine() not in ("x86_64", "AMD64") or _has_avx512()
+#: Every elementwise transcendental function of numpy: one whose SIMD code may differ from libm's
+#: (``np.power`` does in 5 % of its values on AVX-512; ``np.sin`` did in numpy 1.22-1.24).
+TRANSCENDENTAL = (
+    "sin", "cos", "tan", "arcsin", "arccos", "arctan", "arctan2", "sinh", "cosh", "tanh", "arcsinh",
+    "arccosh", "arctanh", "exp", "exp2", "expm1", "log", "log2", "log10", "log1p", "logaddexp",
+    "power", "float_power", "cbrt", "hypot",
+)  # fmt: skip
+#: math.h functions and their float / long double forms, with the GNU extensions (sincos, exp10).
+_MATH_H = (
+    "sin", "cos", "tan", "asin", "acos", "atan", "atan2", "sinh", "cosh", "tanh", "asinh", "acosh",
+    "atanh", "exp", "exp2", "expm1", "exp10", "log", "log2", "log10", "log1p", "logb", "pow", "cbrt",
+    "hypot", "erf", "erfc", "tgamma", "lgamma", "sincos", "fma", "sqrt", "fmin", "fmax", "fabs",
+    "floor", "ceil", "round", "trunc", "fmod", "remainder", "ldexp", "frexp", "modf", "nearbyint",
+    "rint", "lrint", "llrint", "lround",
+)  # fmt: skip
+LIBM = {f"{name}{suffix}" for name in _MATH_H for suffix in ("", "f", "l")}
 
 
-def _has_avx512() -> bool:
-    return "AVX512_SKX" in getattr(np._core._multiarray_umath, "__cpu_features__", {}) and bool(
-        np._core._multiarray_umath.__cpu_features__["AVX512_SKX"]
-    )
+def _one_ulp_off(fn):
+    """``fn`` with every float result moved up by one ulp: numpy as it could be on another CPU."""
+
+    def shifted(*args, **kwargs):
+        out = fn(*args, **kwargs)
+        return np.nextafter(out, np.inf) if np.asarray(out).dtype.kind == "f" else out
+
+    return shifted
+
+
+def test_the_kernel_calls_no_libm_function_that_differs_by_cpu():
+    """damped.c calls only LIBM_CALLS of libm (sqrt, fmin), and includes only math.h and stddef.h."""
+    import re
+
+    source = native.SOURCE.read_text(encoding="utf-8")
+    code = re.sub(r"/\*.*?\*/", "", source, flags=re.S)  # comments may name functions
+    called = set(re.findall(r"\b([A-Za-z_]\w*)\s*\(", code))
+    assert called & LIBM == set(native.LIBM_CALLS), sorted(called & LIBM)
+    assert set(re.findall(r"#include\s*<([^>]+)>", code)) == {"math.h", "stddef.h"}
+
+
+@needs_cc
+def test_the_built_kernel_imports_no_libm_function_that_differs_by_cpu():
+    """The library the compiler built imports no function of libm but LIBM_CALLS (nm's view of it)."""
+    import shutil
+
+    nm = shutil.which("nm")
+    if nm is None:
+        pytest.skip("no nm (binutils) to list the library's imported symbols; the source test holds")
+    lib = native.damped_kernel().path
+    listed = subprocess.run([nm, "-D", "--undefined-only", str(lib)], capture_output=True, text=True)
+    assert listed.returncode == 0, listed.stderr
+    imported = {line.split()[-1].split("@")[0] for line in listed.stdout.splitlines() if line.strip()}
+    assert imported & LIBM <= set(native.LIBM_CALLS), sorted(imported & LIBM)
+
+
+@needs_cc
+@pytest.mark.parametrize(("name", "params"), NATIVE_LAWS, ids=[f"{n}{p or ''}" for n, p in NATIVE_LAWS])
+def test_bitwise_when_numpys_functions_are_not_libms(name, params, monkeypatch):
+    """Every numpy transcendental one ulp off libm (a CPU whose SIMD code differs): still bitwise.
+
+    The kernel takes numpy's cosines and sines and calls no other transcendental; the numpy path
+    calls none but those: so the two paths agree whatever numpy's functions return.
+    """
+    array = qpsteer.pyramid()
+    law = qpsteer.laws.get(name, **params)
+    theta, hdot = states(array, np.random.default_rng(12))
+    before = numpy_batch(law, array, theta, hdot, 0.0, monkeypatch)
+    for fn in TRANSCENDENTAL:
+        monkeypatch.setattr(np, fn, _one_ulp_off(getattr(np, fn)))
+    slow = numpy_batch(law, array, theta, hdot, 0.0, monkeypatch)
+    assert not np.array_equal(slow.theta_dot, before.theta_dot)  # the shifted functions were used
+    fast = law.rates_batch(array, theta, hdot)
+    assert fast.kernel == "c"
+    assert_identical(fast, slow)
+
+
+def _avx512_off() -> bool:
+    asked = os.environ.get("NPY_DISABLE_CPU_FEATURES", "")
+    return "X86_V4" in asked or "AVX512" in asked
+
+
+@pytest.mark.skipif(not _avx512_off(), reason="only when CI switches numpy's AVX-512 dispatch off")
+def test_numpys_avx512_dispatch_is_off_when_asked():
+    """The CI run with NPY_DISABLE_CPU_FEATURES (.ci/run) really runs numpy's other code path."""
+    core = getattr(np, "_core", None) or np.core  # numpy 2 and numpy 1
+    features = core._multiarray_umath.__cpu_features__
+    asked = os.environ["NPY_DISABLE_CPU_FEATURES"].replace(",", " ").split()
+    assert asked and not any(features.get(f, False) for f in asked), asked
 
 
 @pytest.fixture(autouse=True)

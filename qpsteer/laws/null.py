@@ -30,10 +30,22 @@ from qpsteer.kinematics_batch import BatchState
 from qpsteer.laws.base import NullMotion, check_positive
 from qpsteer.laws.batch import BatchedNull
 
-__all__ = ["M_FLOOR", "NondirectionalNull"]
+__all__ = ["M_FLOOR", "NondirectionalNull", "sixth_power"]
 
 #: Relative measure (times h0^3) below which the null direction is taken from the SVD of J.
 M_FLOOR = 1e-6
+
+
+def sixth_power(m: Any) -> Any:
+    """``m**6`` as three products, ``(m m)(m m)(m m)``, for a float or an array of them.
+
+    A product is correctly rounded on every CPU, while ``pow`` is not: numpy's SIMD ``np.power``
+    differs from libm's ``pow`` in the last bit for about 5 % of arguments on AVX-512. The gain of
+    eq. (5) is computed this way by the per-state law, the batched numpy path and the native
+    kernel (``qpsteer/native/damped.c``), so the last two agree bit for bit on any CPU.
+    """
+    m2 = m * m
+    return m2 * m2 * m2
 
 
 class NondirectionalNull(NullMotion, BatchedNull):
@@ -74,13 +86,13 @@ class NondirectionalNull(NullMotion, BatchedNull):
         )
 
     def gain(self, m: float) -> float:
-        """lambda(m): m^6 for m >= 1, m^-6 for m < 1, capped at ``lam_max``."""
+        """lambda(m): m^6 for m >= 1, m^-6 for m < 1, capped at ``lam_max`` (:func:`sixth_power`)."""
         if m >= 1.0:
-            lam = m**6
+            lam = sixth_power(m)
         elif m <= self._m_low:
             return self.lam_max
         else:
-            lam = m**-6
+            lam = 1.0 / sixth_power(m)
         return min(lam, self.lam_max)
 
     def gain_batch(self, m: FloatArray) -> FloatArray:
@@ -92,7 +104,8 @@ class NondirectionalNull(NullMotion, BatchedNull):
             (m > 0.99 * min(self._m_low, 1.0)) & (m < 1.01 * max(self.lam_max ** (1.0 / 6.0), 1.0))
         )
         mm = m[mid]
-        p = np.power(mm, np.where(mm >= 1.0, 6.0, -6.0))
+        m6 = sixth_power(mm)
+        p = np.where(mm >= 1.0, m6, 1.0 / m6)
         p[(mm < 1.0) & (mm <= self._m_low)] = self.lam_max
         lam[mid] = np.minimum(p, self.lam_max)
         return lam

@@ -4,9 +4,14 @@ r"""Compiled kernels for the batched laws: C built with the system compiler on f
 ``null:normalized`` variants) runs :func:`damped_kernel`, a C loop over the states (``damped.c``
 next to this file), when one is available, and the numpy path of
 :class:`qpsteer.kinematics_batch.BatchState` otherwise. The C performs the numpy path's operations
-in the same order, in IEEE double arithmetic without fused multiply-add, with the same libm: each
-row is bitwise the numpy row (the tests check it). It runs without the GIL, so the rows split over
-threads scale with the cores. :attr:`qpsteer.laws.StepBatch.kernel` says which path ran.
+in the same order, in IEEE double arithmetic without fused multiply-add, and calls no
+transcendental function: it takes the cosines and sines of the gimbal angles from numpy
+(:func:`qpsteer.kinematics_batch.trig`, as the numpy path does), computes the powers of eq. (5) as
+products, and calls only ``sqrt`` (correctly rounded on every CPU) and ``fmin`` (exact) of libm.
+So each row is bitwise the numpy row on any CPU, whatever SIMD code numpy's functions run (the
+tests check it, and that the kernel calls nothing else). It runs without the GIL (numpy's cos and
+sin too), so the rows split over threads scale with the cores. :attr:`qpsteer.laws.StepBatch.kernel`
+says which path ran.
 
 The kernel is compiled once per source, compiler and flags into :func:`cache_dir` (named by their
 hash), then loaded from there by every process, a Dask worker's included. Without a C compiler, or
@@ -39,10 +44,12 @@ import numpy as np
 
 from qpsteer._cc import CFLAGS, SHARED_FLAGS, compile_shared, find_compiler
 from qpsteer.errors import CompileError, ShapeError
+from qpsteer.kinematics_batch import trig
 
 __all__ = [
     "ENABLED",
     "KERNEL_VERSION",
+    "LIBM_CALLS",
     "DampedKernel",
     "DampedOutputs",
     "available",
@@ -53,14 +60,21 @@ __all__ = [
 ]
 
 #: The ABI version of ``damped.c`` this module calls (``qpsteer_native_version()`` must return it).
-KERNEL_VERSION = 1
+KERNEL_VERSION = 2
+#: The functions of libm that ``damped.c`` may call: each gives the same bits on every CPU and in
+#: numpy (``sqrt`` is correctly rounded by IEEE 754, ``fmin`` returns one of its arguments).
+#: ``tests/test_native.py`` fails if the source or the built library calls any other.
+LIBM_CALLS = ("sqrt", "fmin")
+#: Rows whose cosines and sines numpy takes at once before the kernel runs on them: the temporary
+#: (rows, n) arrays stay small whatever N is (measured: as fast as one pass over all the rows).
+TRIG_BLOCK = 8192
 #: Whether the batched laws may use the compiled kernel (from ``QPSTEER_NATIVE``; set it to False
 #: to force the numpy path, for instance to compare the two).
 ENABLED: bool = os.environ.get("QPSTEER_NATIVE", "").strip().lower() not in ("0", "false", "no", "off")
 SOURCE = Path(__file__).with_name("damped.c")
 
 _P, _D, _I, _L = ctypes.c_void_p, ctypes.c_double, ctypes.c_int, ctypes.c_long
-_ARGTYPES: list[Any] = [_L, _I, _P, _P, _D, _D, _D, _P, _P, _I, _D, _D, _D, _I, _D, _D, _D, *([_P] * 8)]
+_ARGTYPES: list[Any] = [_L, _I, _P, _P, _D, _D, _D, _P, _P, _P, _I, _D, _D, _D, _I, _D, _D, _D, *([_P] * 8)]
 
 
 class DampedKernel:
@@ -112,6 +126,8 @@ class DampedKernel:
         r"""A function that evaluates a range of rows into ``out`` (the GIL is released meanwhile).
 
         Ranges of one batch may run at once on several threads; the arrays must outlive the calls.
+        Each call takes the cosines and sines of its rows' angles from numpy
+        (:func:`~qpsteer.kinematics_batch.trig`) and passes them to the kernel.
 
         Args:
             geometry: ``(R, T, h_ref^3, h_ref^2, PINV_SVD_SWITCH h_ref^3)``, R and T C-contiguous (3, n).
@@ -136,7 +152,7 @@ class DampedKernel:
         m = base + 3 * row * N
         return _Prepared(
             fn=self._fn, n=n, row=row, head=(R.ctypes.data, T.ctypes.data, scale3, h2, svd_thr),
-            inputs=(theta.ctypes.data, hdot.ctypes.data), flags=(*schedule, *null),
+            theta=theta, hdot=hdot.ctypes.data, flags=(*schedule, *null),
             outs=(base, base + row * N, base + 2 * row * N, m, m + 8 * N, m + 16 * N, m + 24 * N),
             redo=out.redo.ctypes.data, arrays=(R, T, theta, hdot, out),
         )  # fmt: skip
@@ -150,22 +166,25 @@ class _Prepared:
     n: int
     row: int
     head: tuple[Any, ...]
-    inputs: tuple[int, int]
+    theta: np.ndarray
+    hdot: int
     flags: tuple[Any, ...]
     outs: tuple[int, ...]
     redo: int
     arrays: tuple[Any, ...]  # the memory behind the addresses
 
     def __call__(self, rows: range) -> None:
-        """Evaluate the rows ``rows`` (a range within the batch)."""
-        a, row = rows.start, self.row
-        th, hd = self.inputs
+        """Evaluate the rows ``rows`` (a range within the batch), :data:`TRIG_BLOCK` rows at a time."""
+        row = self.row
         td, pa, nu, m, k, lam, err = self.outs
-        self.fn(
-            len(rows), self.n, *self.head, th + a * row, hd + a * 24, *self.flags,
-            td + a * row, pa + a * row, nu + a * row, m + a * 8, k + a * 8, lam + a * 8, err + a * 24,
-            self.redo + a,
-        )  # fmt: skip
+        for a in range(rows.start, rows.stop, TRIG_BLOCK):
+            b = min(a + TRIG_BLOCK, rows.stop)
+            c, s = trig(self.theta[a:b])
+            self.fn(
+                b - a, self.n, *self.head, c.ctypes.data, s.ctypes.data, self.hdot + a * 24, *self.flags,
+                td + a * row, pa + a * row, nu + a * row, m + a * 8, k + a * 8, lam + a * 8, err + a * 24,
+                self.redo + a,
+            )  # fmt: skip
 
 
 class DampedOutputs(NamedTuple):

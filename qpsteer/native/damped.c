@@ -3,10 +3,14 @@
  *
  * Every quantity is computed by the operations of qpsteer.kinematics_batch.BatchState and
  * qpsteer.laws.batch.damped_step_state, in the same order, in IEEE double arithmetic (built with
- * -ffp-contract=off: no fused multiply-add), with libm's sin, cos and pow: each row equals the numpy
- * path bit for bit. The branches that numpy takes through an SVD (the truncated pseudoinverse of
- * mp near a singular state, the unit null vector at m <= M_FLOOR) are not computed here: their
- * rows are flagged in `redo` and the caller recomputes them with numpy.
+ * -ffp-contract=off: no fused multiply-add). The kernel calls no transcendental function: the
+ * cosines and sines of the gimbal angles come from numpy (the values the numpy path uses), the
+ * powers of eq. (5) are products, and the only functions of libm it calls are sqrt (correctly
+ * rounded by IEEE 754 on every CPU) and fmin (exact). So each row equals the numpy row bit for bit
+ * on any CPU, whatever SIMD code numpy's own functions run (tests/test_native.py checks that the
+ * source and the built library call nothing else). The branches that numpy takes through an SVD
+ * (the truncated pseudoinverse of mp near a singular state, the unit null vector at m <= M_FLOOR)
+ * are not computed here: their rows are flagged in `redo` and the caller recomputes them with numpy.
  *
  * The function is reentrant (no globals, no allocation): callers run disjoint row ranges on
  * several threads.
@@ -17,7 +21,7 @@
 #define QPS_NATIVE_MAXN 64
 
 /* The ABI version: the Python loader checks it. */
-int qpsteer_native_version(void) { return 1; }
+int qpsteer_native_version(void) { return 2; }
 
 int qpsteer_native_maxn(void) { return QPS_NATIVE_MAXN; }
 
@@ -26,14 +30,15 @@ int qpsteer_native_maxn(void) { return QPS_NATIVE_MAXN; }
  *   R, T           the array's scaled columns, row-major (3, n): J[r][i] = T[r][i] cos - R[r][i] sin
  *   scale3         h_ref^3; h2 = h_ref * h_ref
  *   svd_thr        PINV_SVD_SWITCH * h_ref^3 (k == 0 and m below it: redo)
- *   theta, hdot    (N, n) rad and (N, 3) N m, row-major
+ *   cth, sth       (N, n): cos and sin of the gimbal angles (numpy's), row-major; hdot (N, 3) N m
  *   schedule       0: k = 0 (pseudoinverse); 1: SR, k = min(k0 / m, kmax) for m <= mcr, else 0
  *   null_mode      0: none; 1: lambda(m) n / h_ref^3; 2: lambda(m) n / m (normalized)
  *   lam_max, m_low, m_floor   the null gain's cap, m below which it is lam_max, and M_FLOOR
  * Outputs, row-major: theta_dot, particular, null (N, n); m, k, lam (N); err (N, 3); redo (N).
  */
 void qpsteer_damped_batch(long N, int n, const double *R, const double *T, double scale3, double h2,
-                          double svd_thr, const double *theta, const double *hdot, int schedule, double k0,
+                          double svd_thr, const double *cth, const double *sth, const double *hdot,
+                          int schedule, double k0,
                           double kmax, double mcr, int null_mode, double lam_max, double m_low,
                           double m_floor, double *theta_dot, double *particular, double *nullr,
                           double *m_out, double *k_out, double *lam_out, double *err, unsigned char *redo)
@@ -41,10 +46,10 @@ void qpsteer_damped_batch(long N, int n, const double *R, const double *T, doubl
     double r0[QPS_NATIVE_MAXN], r1[QPS_NATIVE_MAXN], r2[QPS_NATIVE_MAXN];
     double cof[4];
     for (long j = 0; j < N; ++j) {
-        const double *th = theta + j * n;
+        const double *cj = cth + j * n, *sj = sth + j * n;
         const double *b = hdot + 3 * j;
         for (int i = 0; i < n; ++i) {
-            double c = cos(th[i]), s = sin(th[i]);
+            double c = cj[i], s = sj[i];
             r0[i] = T[i] * c - R[i] * s;
             r1[i] = T[n + i] * c - R[n + i] * s;
             r2[i] = T[2 * n + i] * c - R[2 * n + i] * s;
@@ -104,14 +109,10 @@ void qpsteer_damped_batch(long N, int n, const double *R, const double *T, doubl
         double y2 = (c02 * b[0] + c12 * b[1] + c22 * b[2]) * inv;
         double lam = 0.0, scale = 0.0;
         if (null_mode != 0) {
-            double p;
-            if (mn >= 1.0) {
-                p = pow(mn, 6.0);
-            } else if (mn <= m_low) {
-                p = lam_max;
-            } else {
-                p = pow(mn, -6.0);
-            }
+            /* lambda(m) = m^6 above m = 1, m^-6 below (as qpsteer.laws.null.sixth_power). */
+            double m2 = mn * mn;
+            double m6 = m2 * m2 * m2;
+            double p = (mn >= 1.0) ? m6 : ((mn <= m_low) ? lam_max : 1.0 / m6);
             lam = (lam_max < p) ? lam_max : p;
             scale = (null_mode == 2) ? lam / m : lam / scale3;
             again = again || (mn <= m_floor);
