@@ -2,6 +2,12 @@ import math
 import os
 import time
 
+# No test may depend on the machine's load: the QP laws the suite builds without a step_budget get
+# no wall-clock limit (their solves stay bounded by iteration limits), here and in every process
+# the suite starts (CLI runs, notebooks, sweep workers inherit the variable). The budget's own
+# tests (tests/test_step_budget.py) set step_budget and the solver limits explicitly.
+os.environ["QPSTEER_STEP_BUDGET"] = "none"
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, settings

@@ -5,7 +5,6 @@ import math
 import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -307,10 +306,8 @@ def test_reproduce_failed_run_exits_1_and_keeps_going(tmp_path, extra_laws, caps
 
 @pytest.mark.slow
 def test_timeout_stops_a_stuck_run(tmp_path, extra_laws, capsys):
-    t0 = time.perf_counter()
     argv = ["reproduce", "--maneuvers", "x_axis", "--laws", "slow,mp", "--no-ikp", "--timeout", "0.5"]
     assert cli.main([*argv, "--out", str(tmp_path), "--dpi", "30"]) == 1
-    assert time.perf_counter() - t0 < 20
     rows = {r["law"]: r for r in _rows(tmp_path / "summary.csv")}
     assert rows["slow"]["status"] == "error" and "--timeout" in rows["slow"]["message"]
     assert rows["mp"]["status"] == "singular"

@@ -8,6 +8,7 @@ stalling the suite. No test measures time: the timeout only detects a hang.
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import warnings
@@ -17,9 +18,17 @@ import pytest
 
 import qpsteer
 from qpsteer import laws
-from qpsteer.laws.qp import DEFAULT_STEP_BUDGET, HDOT_ZERO, ZERO_WIDTH_BOX, QPSteering
+from qpsteer.laws.qp import (
+    DEFAULT_STEP_BUDGET,
+    FLIGHT_STEP_BUDGET,
+    HDOT_ZERO,
+    STEP_BUDGET_ENV,
+    ZERO_WIDTH_BOX,
+    QPSteering,
+    step_budget_from_environment,
+)
 from qpsteer.qp import available_solvers, solve_exact
-from qpsteer.qp.backends import UNSAFE_FOR_FLIGHT
+from qpsteer.qp.backends import UNSAFE_FOR_FLIGHT, BackendResult
 from qpsteer.qp.scaling import ZERO_WIDTH
 
 ARRAY = qpsteer.pyramid()
@@ -130,15 +139,107 @@ def test_hard_states_return_finite_in_box_rates_on_every_backend():
 
 
 def test_step_budget_is_a_documented_law_parameter():
-    law = QPSteering()
-    assert law.step_budget == DEFAULT_STEP_BUDGET == 0.01
+    assert FLIGHT_STEP_BUDGET == 0.01
     assert "step_budget" in (QPSteering.__doc__ or "")
-    assert law._backend.settings["time_limit"] == DEFAULT_STEP_BUDGET  # osqp's time limit
+    law = QPSteering(step_budget=FLIGHT_STEP_BUDGET)
+    assert law.step_budget == 0.01
+    assert law._backend.settings["time_limit"] == 0.01  # osqp's time limit
     tight = QPSteering(step_budget=0.002, solver="highs")
     assert tight._backend.settings["time_limit"] == 0.002
     assert tight._backend.settings["qp_iteration_limit"] > 0
     # Explicit settings win over the budget.
     assert QPSteering(step_budget=0.002, time_limit=0.5)._backend.settings["time_limit"] == 0.5
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_no_budget_is_no_time_limit_but_an_iteration_limit(solver):
+    """step_budget=None: no wall-clock limit anywhere, and every solve still bounded by iterations."""
+    law = QPSteering(step_budget=None, solver=solver)
+    assert law.step_budget is None
+    settings = law._backend.settings if hasattr(law._backend, "settings") else {}
+    assert "time_limit" not in settings, settings
+    timed = QPSteering(step_budget=0.01, solver=solver)
+    timed_settings = timed._backend.settings if hasattr(timed._backend, "settings") else {}
+    iteration_caps = {k: v for k, v in timed_settings.items() if "iter" in k}
+    assert {k: settings.get(k) for k in iteration_caps} == iteration_caps  # the same caps
+
+
+def test_the_default_budget_is_10_ms_unless_the_environment_says_otherwise():
+    assert step_budget_from_environment("") == FLIGHT_STEP_BUDGET == 0.01
+    assert step_budget_from_environment("none") is None
+    assert step_budget_from_environment(" OFF ") is None
+    assert step_budget_from_environment("0.25") == 0.25
+    for bad in ("ten", "0", "-1", "nan", "inf"):
+        with pytest.warns(RuntimeWarning, match="QPSTEER_STEP_BUDGET.*positive number of seconds"):
+            assert step_budget_from_environment(bad) == FLIGHT_STEP_BUDGET
+    # A fresh process without the variable (this suite sets it to "none") gets the flight default.
+    env = {k: v for k, v in os.environ.items() if k != STEP_BUDGET_ENV}
+    code = "from qpsteer.laws.qp import QPSteering; law = QPSteering(); "
+    code += "print(law.step_budget, law._backend.settings['time_limit'])"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["0.01", "0.01"]
+    assert os.environ[STEP_BUDGET_ENV] == "none" and DEFAULT_STEP_BUDGET is None  # this suite's
+
+
+class _FakeClock:
+    """A clock that advances ``tick`` seconds per reading: the law's time, set by the test."""
+
+    def __init__(self, tick: float) -> None:
+        self.now, self.tick = 0.0, tick
+
+    def __call__(self) -> float:
+        self.now += self.tick
+        return self.now
+
+
+def _warm_start_fails(law: QPSteering) -> list[bool]:
+    """Make every warm-started call of the law's backend fail (an iteration limit); cold ones solve."""
+    backend, solve = law._backend, law._backend.solve
+    state = {"cold": True}
+    calls: list[bool] = []
+
+    def hurt(P, q, lb, ub, x0=None):
+        warm = not state["cold"]
+        calls.append(warm)
+        state["cold"] = False
+        return BackendResult(None, "iteration limit", 10, False) if warm else solve(P, q, lb, ub, x0)
+
+    def reset():
+        state["cold"] = True
+        type(backend).reset(backend)
+
+    backend.solve, backend.reset = hurt, reset  # type: ignore[method-assign]
+    return calls
+
+
+@pytest.mark.parametrize(("tick", "retried"), [(0.001, True), (0.006, False)])
+def test_the_cold_retry_needs_half_the_budget_left(tick, retried):
+    """The warm call took `tick` s of a 10 ms budget (a clock the test sets): retry cold, or fall back."""
+    law = laws.get("qp-sr+null", rate_limit=1.0, step_budget=0.01)
+    calls = _warm_start_fails(law)
+    law.clock = _FakeClock(tick)
+    theta, hdot = np.array([0.1, 0.7, -0.4, 0.2]), np.array([3.0, -1.0, 0.5])
+    law.rates(ARRAY, theta, hdot)  # cold: solved; the workspace is now warm
+    step = law.rates(ARRAY, theta + 0.01, hdot)
+    assert calls[:2] == [False, True]
+    if retried:
+        assert not step.fallback and "cold retry" in step.status
+        exact = solve_exact(law.box_qp(ARRAY, theta + 0.01, hdot))
+        np.testing.assert_allclose(step.theta_dot, exact, rtol=0.0, atol=1e-9)
+    else:
+        assert step.fallback and "no time left for a cold retry" in step.status
+    assert np.all(np.abs(step.theta_dot) <= 1.0) and np.all(np.isfinite(step.theta_dot))
+
+
+def test_without_a_budget_the_cold_retry_always_runs():
+    law = laws.get("qp-sr+null", rate_limit=1.0, step_budget=None)
+    _warm_start_fails(law)
+    law.clock = _FakeClock(1e9)  # however long the warm call took
+    theta, hdot = np.array([0.1, 0.7, -0.4, 0.2]), np.array([3.0, -1.0, 0.5])
+    law.rates(ARRAY, theta, hdot)
+    step = law.rates(ARRAY, theta + 0.01, hdot)
+    assert not step.fallback and "cold retry" in step.status
 
 
 def test_hitting_the_budget_falls_back_inside_the_box():

@@ -37,7 +37,8 @@ instance's lock (the persistent workspace, the previous rates and the per-step s
 state), so the calls are serialised and give the rates a single-threaded caller would get. For
 parallel speed use one instance per thread (or per control loop); instances share no state. With
 a time limit (``step_budget``), a step whose solve runs out of time because other threads hold the
-CPU falls back (flagged), so under heavy load the rates can depend on timing. A law pickles and
+CPU falls back (flagged), so under heavy load the rates can depend on timing; with
+``step_budget=None`` they do not (iteration limits only). A law pickles and
 deep-copies (for a process pool or a Dask worker): the copy rebuilds its solver workspace on its
 first step.
 """
@@ -45,8 +46,10 @@ first step.
 from __future__ import annotations
 
 import math
+import os
 import threading
 import time
+import warnings
 from collections.abc import Iterable
 from typing import Any
 
@@ -72,22 +75,64 @@ from qpsteer.qp.verify import solve_linear_limit
 __all__ = [
     "BOX_INACTIVE",
     "DEFAULT_STEP_BUDGET",
+    "FLIGHT_STEP_BUDGET",
+    "STEP_BUDGET_ENV",
     "HDOT_ZERO",
     "LINEAR_LIMIT",
     "ZERO_WIDTH_BOX",
     "QPSteering",
     "make_qp_sr",
     "make_qp_sr_null",
+    "step_budget_from_environment",
 ]
 
 #: ``Step.status`` of a step whose closed-form rates lie in the box (no solver call).
 BOX_INACTIVE = "closed-form (box inactive)"
 
-#: The default ``step_budget``, s: each backend call's time limit (where the solver has one) and the
-#: scale of its iteration limit. 10 ms is the control interval of the shipped problems; over the fuzz
-#: states of ``benchmarks/bench_worst_step.py`` the worst step is 0.2-0.3 ms with daqp and quadprog
-#: and up to 6-10 ms with OSQP, proxqp and Clarabel (2-core CI machine).
-DEFAULT_STEP_BUDGET = 0.01
+#: The step budget of a flight loop, s: 10 ms, the control interval of the shipped problems. Over the
+#: fuzz states of ``benchmarks/bench_worst_step.py`` the worst step is 0.2-0.3 ms with daqp and
+#: quadprog and up to 6-10 ms with OSQP, proxqp and Clarabel (2-core CI machine).
+FLIGHT_STEP_BUDGET = 0.01
+#: The environment variable that sets :data:`DEFAULT_STEP_BUDGET`: seconds, or ``none``.
+STEP_BUDGET_ENV = "QPSTEER_STEP_BUDGET"
+
+
+def step_budget_from_environment(value: str | None = None) -> float | None:
+    """The default ``step_budget``: ``QPSTEER_STEP_BUDGET`` (seconds, or ``none``), else 10 ms.
+
+    ``none`` (or ``off``) means no time limit: every solve is bounded by its iteration limit only, so
+    a law's rates do not depend on the machine's load (what a test suite or a reproducible study
+    wants). A value that is neither a positive number nor ``none`` warns and gives the 10 ms of
+    :data:`FLIGHT_STEP_BUDGET`.
+
+    Args:
+        value: The variable's text; default: read it from the environment.
+    """
+    text = (os.environ.get(STEP_BUDGET_ENV, "") if value is None else value).strip().lower()
+    if not text:
+        return FLIGHT_STEP_BUDGET
+    if text in ("none", "off"):
+        return None
+    try:
+        seconds = float(text)
+    except ValueError:
+        seconds = math.nan
+    if math.isfinite(seconds) and seconds > 0.0:
+        return seconds
+    warnings.warn(
+        f"{STEP_BUDGET_ENV}={text!r} is neither a positive number of seconds nor 'none': "
+        f"using {FLIGHT_STEP_BUDGET} s",
+        RuntimeWarning,
+        stacklevel=2,
+    )
+    return FLIGHT_STEP_BUDGET
+
+
+#: The ``step_budget`` of a QP law that is not given one, s (None: no time limit): each backend
+#: call's time limit, where the solver has one. :data:`FLIGHT_STEP_BUDGET` (10 ms) unless
+#: ``QPSTEER_STEP_BUDGET`` says otherwise (:func:`step_budget_from_environment`; qpsteer's test
+#: suite sets ``none``).
+DEFAULT_STEP_BUDGET: float | None = step_budget_from_environment()
 
 
 class QPSteering(BackendSolving, SteeringLaw):
@@ -117,12 +162,14 @@ class QPSteering(BackendSolving, SteeringLaw):
         refine: Run the exact active-set refinement on the solver's answer; default (None) on for
             iterative backends, off for the exact ones (``"daqp"``, ``"quadprog"``), whose answers
             are refined only when they fail the KKT check (:func:`qpsteer.qp.verify.kkt_ok`).
-        step_budget: Seconds one backend call may take (default :data:`DEFAULT_STEP_BUDGET`): the
-            solver's time limit where it has one (OSQP, DAQP, Clarabel, HiGHS) and an iteration
-            limit (:data:`qpsteer.qp.backends.qpsolvers.PROFILES`). Hitting it is a solver failure:
-            the law retries cold once (if it had warm-started and half the budget is left), then
-            falls back inside the box and flags the step. Explicit solver settings
-            (``time_limit=``, ``max_iter=``) take precedence.
+        step_budget: Seconds one backend call may take (default :data:`DEFAULT_STEP_BUDGET`, 10 ms):
+            the solver's time limit where it has one (OSQP, DAQP, Clarabel, HiGHS); every solve is
+            also bounded by an iteration limit (:data:`qpsteer.qp.backends.qpsolvers.PROFILES`).
+            Hitting either is a solver failure: the law retries cold once (if it had warm-started
+            and half the budget is left), then falls back inside the box and flags the step. A
+            busy machine can make a solve miss the time limit (README, "Under load"). None: no
+            time limit, only the iteration limit, so the rates do not depend on the load. Explicit
+            solver settings (``time_limit=``, ``max_iter=``) take precedence.
         **solver_settings: The backend's settings (OSQP names for ``"osqp"``, e.g. ``max_iter=1``),
             over its defaults (:data:`~qpsteer.qp.OSQP_DEFAULTS`, ...).
 
@@ -155,7 +202,7 @@ class QPSteering(BackendSolving, SteeringLaw):
         locked: Iterable[int] = (),
         hold: Iterable[int] = (),
         refine: bool | None = None,
-        step_budget: float = DEFAULT_STEP_BUDGET,
+        step_budget: float | None = DEFAULT_STEP_BUDGET,
         gimbal_weights: ArrayLike | None = None,
         **solver_settings: Any,
     ) -> None:
@@ -183,7 +230,7 @@ class QPSteering(BackendSolving, SteeringLaw):
         self._locked = Locked(self.locked + self.hold)  # the box: both are 0
         self._free_gimbals = FreeGimbals(self.locked) if self.locked else None
         self.solver = solver
-        self.step_budget = check_positive(step_budget, "step_budget")
+        self.step_budget = None if step_budget is None else check_positive(step_budget, "step_budget")
         try:
             self._backend = make_backend(solver, solver_settings, budget=self.step_budget)
         except UnknownKeywordError as exc:

@@ -33,8 +33,11 @@ class BackendSolving:
     _warm_n: int
     _unit: FloatArray
     _minus: FloatArray
-    step_budget: float
+    step_budget: float | None
     refine: bool
+    #: The clock of the cold-retry decision (s): a test replaces it to make that decision
+    #: deterministic. The backends' own time limits use their own clocks.
+    clock = staticmethod(time.perf_counter)
 
     def _solve(
         self, P: FloatArray, q: FloatArray, lb: FloatArray, ub: FloatArray, x0: FloatArray | None = None
@@ -56,11 +59,12 @@ class BackendSolving:
         backend = self._backend
         x0 = np.array(to_scaled(sq, self._prev)) if backend.warm and self._prev is not None else None
         warm = x0 is not None or (backend.persistent and self._warm_n == f)
-        t0 = time.perf_counter()
+        t0 = self.clock()
         yl, status, iters, ok = self._attempt(sq, ones, x0)
         if not ok and warm:  # a warm start that hurts is dropped: retry cold before falling back
             self._backend.reset()
-            if time.perf_counter() - t0 < 0.5 * self.step_budget:
+            budget = self.step_budget
+            if budget is None or self.clock() - t0 < 0.5 * budget:
                 first = status
                 yl, status, iters, ok = self._attempt(sq, ones, None)
                 status = f"{status} (cold retry after: {first})"

@@ -9,11 +9,11 @@ any other name          :class:`~qpsteer.qp.backends.qpsolvers.QpsolversBackend`
 ``"qpsolvers:NAME"``    NAME through qpsolvers, for the backends above that also have a direct path
 ======================  ==========================================================================
 
-**Which backends suit a control loop.** Every backend call in a law step is bounded by the law's
-``step_budget`` (an iteration limit, and a time limit where the solver has one; see
-:data:`~qpsteer.qp.backends.qpsolvers.PROFILES`). :data:`UNSAFE_FOR_FLIGHT` lists the backends
-that are not suitable for flight code and why; the default (``"osqp"``) is not among them, and no
-default anywhere uses one of them.
+**Which backends suit a control loop.** Every backend call is bounded by an iteration limit, and
+in a law step by the law's ``step_budget`` too, as a time limit where the solver has one (see
+:data:`~qpsteer.qp.backends.qpsolvers.PROFILES`; ``step_budget=None`` sets no time limit).
+:data:`UNSAFE_FOR_FLIGHT` lists the backends that are not suitable for flight code and why; the
+default (``"osqp"``) is not among them, and no default anywhere uses one of them.
 
 The direct backends are registered when their package is installed (:func:`importlib.util.find_spec`,
 which does not import it); the qpsolvers names are read from :data:`qpsolvers.available_solvers`
@@ -98,7 +98,7 @@ def solver_table() -> dict[str, Factory]:
 def available_solvers() -> list[str]:
     """The ``solver=`` names usable here (see :func:`solver_table`).
 
-    Every name is bounded per step by the law's ``step_budget``. The names in
+    Every name is bounded per step by an iteration limit and the law's ``step_budget``. The names in
     :data:`UNSAFE_FOR_FLIGHT` (``"highs"``) are listed, and work, but are not suitable for a flight
     control loop: see that table for why.
     """
@@ -119,8 +119,8 @@ def make_backend(
 ) -> Backend:
     """A new backend for ``solver`` with ``settings`` (validated against the solver's names).
 
-    ``budget`` (s) bounds each solve: the backend's iteration limit and, where it has one, its time
-    limit (settings given explicitly take precedence); None leaves the solver's own limits.
+    Each solve is bounded by the backend's iteration limit and, where it has one, by its time limit
+    ``budget`` (s); settings given explicitly take precedence. ``budget=None`` sets no time limit.
 
     Raises:
         UnknownNameError: A name that is neither installed nor a qpsolvers backend; the message

@@ -15,7 +15,7 @@ import numpy as np
 from qpsteer._validate import FloatArray
 from qpsteer.qp.backends.base import Backend, BackendResult, check_settings, check_values
 
-__all__ = ["DAQP_STATUS", "DAQPBackend", "valid_settings"]
+__all__ = ["DAQP_STATUS", "ITER_LIMIT", "DAQPBackend", "valid_settings"]
 
 #: DAQP's exit flags.
 DAQP_STATUS = {
@@ -40,6 +40,10 @@ def valid_settings() -> list[str]:
     return sorted(p for p in inspect.signature(daqp.solve).parameters if p not in _PROBLEM_ARGS)
 
 
+#: DAQP's iteration limit for every solve (a box QP of n gimbals takes at most a few times n).
+ITER_LIMIT = 1000
+
+
 class DAQPBackend(Backend):
     """DAQP, direct (``solver="daqp"``), started cold.
 
@@ -48,7 +52,8 @@ class DAQPBackend(Backend):
 
     Args:
         settings: Keyword settings of :func:`daqp.solve` (e.g. ``iter_limit=1``).
-        budget: The step budget, s: DAQP's ``time_limit`` and ``iter_limit = 1000`` (unless set).
+        budget: The step budget, s: DAQP's ``time_limit`` (unless set); None for none. Every solve
+            is bounded by ``iter_limit =`` :data:`ITER_LIMIT` (unless set).
 
     Raises:
         UnknownKeywordError: A setting :func:`daqp.solve` does not take (the message lists them).
@@ -62,7 +67,8 @@ class DAQPBackend(Backend):
         settings = dict(settings or {})
         check_settings(self.name, settings, valid_settings())
         check_values(self.name, settings)
-        limits = {} if budget is None else {"time_limit": float(budget), "iter_limit": 1000}
+        timed = {} if budget is None else {"time_limit": float(budget)}
+        limits = {"iter_limit": ITER_LIMIT, **timed}
         self.settings = {**limits, **settings}
         self._bind()
 

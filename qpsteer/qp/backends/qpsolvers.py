@@ -64,22 +64,30 @@ class Profile:
         warm: The backend uses ``initvals`` (qpsolvers warns when one that cannot is given them).
         exact: An exact active-set method (not refined by default).
         settings: Lists the backend's setting names, or None when they cannot be listed.
-        budget: The settings that bound one solve by the step budget (s): an iteration limit and,
-            where the solver has one, a time limit.
+        iterations: The iteration limit that bounds every solve (whatever the step budget).
+        time_limit: The name of the solver's time-limit setting (s), set to the step budget; None
+            when the solver has none.
     """
 
     defaults: dict[str, Any] = field(default_factory=dict)
     warm: bool = False
     exact: bool = False
     settings: Callable[[], list[str]] | None = None
-    budget: Callable[[float], dict[str, Any]] = lambda b: {}
+    iterations: dict[str, Any] = field(default_factory=dict)
+    time_limit: str | None = None
+
+    def limits(self, budget: float | None) -> dict[str, Any]:
+        """The settings that bound one solve: the iteration limit, and the time limit ``budget`` (s)."""
+        timed = {} if budget is None or self.time_limit is None else {self.time_limit: float(budget)}
+        return {**self.iterations, **timed}
 
 
 #: One row per backend qpsteer has tuned. qpsolvers' OSQP gets the persistent workspace's
 #: tolerances (its own default eps 1e-3 is far too loose); proxqp's qpsolvers default
 #: ``eps_abs = 1e-5`` leaves the box by 5e-6 rad/s, so it is tightened; HiGHS prints a banner
-#: unless told not to. The budget rows: OSQP, DAQP, Clarabel and HiGHS take a time limit, proxqp
-#: and PIQP only an iteration cap (their solves at n = 4 take 10-30 iterations).
+#: unless told not to. Every solve is bounded by an iteration limit; OSQP, DAQP, Clarabel and HiGHS
+#: also take the step budget as a time limit, proxqp and PIQP have none (their solves at n = 4 take
+#: 10-30 iterations).
 PROFILES: dict[str, Profile] = {
     "osqp": Profile(
         {
@@ -88,27 +96,29 @@ PROFILES: dict[str, Profile] = {
         },
         warm=True,
         settings=_osqp.valid_settings,
-        budget=lambda b: {"time_limit": b},
+        time_limit="time_limit",
     ),
     "daqp": Profile(
         warm=True,
         exact=True,
         settings=_daqp.valid_settings,
-        budget=lambda b: {"time_limit": b, "iter_limit": 1000},
+        iterations={"iter_limit": 1000},
+        time_limit="time_limit",
     ),
     "quadprog": Profile(exact=True, settings=_quadprog.valid_settings),
     "proxqp": Profile(
         {"eps_abs": 1e-9, "eps_rel": 0.0},
         warm=True,
         settings=_proxqp_settings,
-        budget=lambda b: {"max_iter": 1000},
+        iterations={"max_iter": 1000},
     ),
-    "piqp": Profile(warm=True, settings=_piqp_settings, budget=lambda b: {"max_iter": 250}),
-    "clarabel": Profile(settings=_clarabel_settings, budget=lambda b: {"time_limit": b, "max_iter": 200}),
+    "piqp": Profile(warm=True, settings=_piqp_settings, iterations={"max_iter": 250}),
+    "clarabel": Profile(settings=_clarabel_settings, iterations={"max_iter": 200}, time_limit="time_limit"),
     "highs": Profile(
         {"output_flag": False},
         settings=_highs_settings,
-        budget=lambda b: {"time_limit": b, "qp_iteration_limit": 1000},
+        iterations={"qp_iteration_limit": 1000},
+        time_limit="time_limit",
     ),
 }
 
@@ -170,7 +180,8 @@ class QpsolversBackend(Backend):
         backend: The qpsolvers solver name (one of :data:`qpsolvers.available_solvers`).
         settings: The backend's settings, over its :data:`PROFILES` defaults.
         name: The ``solver=`` name it serves (default ``backend``).
-        budget: The step budget, s: the profile's iteration and time limits (settings override them).
+        budget: The step budget, s: the profile's time limit (settings override it); None for none.
+            The profile's iteration limit applies either way.
 
     Raises:
         UnknownKeywordError: A setting the backend does not take (when its names can be listed).
@@ -195,7 +206,7 @@ class QpsolversBackend(Backend):
                 valid = None
             check_settings(self.name, settings, valid)
         check_values(self.name, settings)
-        limits = {} if budget is None else profile.budget(float(budget))
+        limits = profile.limits(budget)
         self.settings = {**profile.defaults, **limits, **settings}
         self.exact = profile.exact
         self.warm = profile.warm
