@@ -26,6 +26,7 @@ __all__ = [
     "SignatureError",
     "SolverError",
     "SolverUnavailableError",
+    "SweepLockedError",
     "SweepMismatchError",
     "TorqueRequestError",
     "UnknownKeywordError",
@@ -123,6 +124,10 @@ class TorqueRequestError(QpsteerError, RuntimeError):
 
 class SweepMismatchError(QpsteerError, ValueError):
     """A sweep's output directory holds the results of a different sweep spec (not resumed, not mixed)."""
+
+
+class SweepLockedError(QpsteerError, RuntimeError):
+    """Another sweep is writing to the same output directory (a second writer is refused)."""
 
 
 class CompileError(QpsteerError, RuntimeError):

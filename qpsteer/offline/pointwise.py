@@ -107,9 +107,9 @@ class PointwiseResult:
 _SOLVERS: dict[tuple[int, bytes, float], ca.Function] = {}
 
 
-def _solver(kin: SymbolicKinematics, key: Any, tol: float) -> ca.Function:
+def _solver(kin: SymbolicKinematics, key: tuple[int, bytes], tol: float) -> ca.Function:
     """``(h, theta_init, lam_init) -> (theta, lam, m2)``: one IPOPT solve, built once per geometry."""
-    cache_key = (*key, tol)
+    cache_key = (key[0], key[1], tol)
     cached = _SOLVERS.get(cache_key)
     if cached is not None:
         return cached

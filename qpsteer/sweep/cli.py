@@ -27,11 +27,15 @@ exit status:
   0  every case ran; statuses "success" and "singular" are results, not failures.
   1  some case ended with status "failed" (the law or the integration failed).
   2  bad input: a malformed spec (the message names the file and the key), --out holding another
-     sweep's results, a bad option, an unreachable --scheduler. Checked before any case runs.
+     sweep's results, --out being written by another sweep right now, a bad option, an unreachable
+     --scheduler. Checked before any case runs.
+  130  interrupted (Ctrl-C): the finished batches are kept; the same command resumes.
 
 output: DIR/sweep.parquet (one row per case), DIR/summary.csv and DIR/summary.md (median and
 worst per law), DIR/map_<law>.<fmt> per law group, DIR/compare.<fmt>, DIR/chunks/ (one Parquet
-file per finished batch: a rerun into DIR computes only the missing cases), DIR/sweep.json.
+file per finished batch: a rerun into DIR computes only the missing cases, and with none missing
+rewrites the table, summaries and figures), DIR/sweep.json, DIR/sweep.lock (held while a sweep
+writes DIR: a second one is refused).
 
 on a cluster: start 'dask scheduler' on one machine and 'dask worker tcp://HOST:8786' on each
 of the others (each with qpsteer installed), then: qpsteer sweep SPEC --scheduler tcp://HOST:8786
@@ -63,6 +67,13 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         fmt=args.format, dpi=args.dpi,
     )  # fmt: skip
     failed = sum(s == "failed" for s in result.table.column("status").to_pylist())
+    if result.computed == 0:
+        sys.stderr.write(
+            f"qpsteer: all {result.resumed} cases were already done (found in {out / 'chunks'}): "
+            f"table, summaries and figures brought up to date in {result.elapsed:.1f} s, {failed} "
+            f"failed; wrote {out / 'summary.md'}\n"
+        )
+        return EXIT_FAILED if failed else EXIT_OK
     rate = result.computed / result.compute_time if result.compute_time > 0 else 0.0
     sys.stderr.write(
         f"qpsteer: {result.computed} cases computed ({result.resumed} found in {out / 'chunks'}) in "

@@ -169,12 +169,43 @@ def one_batch_thread() -> None:
     batch.WORKERS = 1
 
 
+#: Seconds between a pool worker's checks that the sweep process that started it is still alive.
+PARENT_CHECK = 0.5
+
+
+def _exit_with_parent(parent: int) -> None:
+    """End this pool worker when the process ``parent`` has ended (it was killed, SIGKILL included).
+
+    An orphaned worker would otherwise wait for ever on the pool's queue, whose pipe its sibling
+    workers keep open: a killed sweep left its workers running (and holding its terminal's output).
+    """
+    import threading
+    import time
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(PARENT_CHECK)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="qpsteer-parent-watch", daemon=True).start()
+
+
+def _pool_worker(parent: int) -> None:
+    """The initializer of a local pool's worker: one batch thread, and an end with the parent."""
+    one_batch_thread()
+    _exit_with_parent(parent)
+
+
 def _local(batches: Sequence[Batch], workers: int) -> Iterator[pa.Table]:
+    if not batches:  # everything was already done: no pool to start
+        return
     if workers == 1 or len(batches) == 1:
         for b in batches:
             yield run_batch(b)
         return
-    with ProcessPoolExecutor(max_workers=min(workers, len(batches)), initializer=one_batch_thread) as pool:
+    with ProcessPoolExecutor(
+        max_workers=min(workers, len(batches)), initializer=_pool_worker, initargs=(os.getpid(),)
+    ) as pool:
         futures = [pool.submit(run_batch, b) for b in batches]
         try:
             for fut in as_completed(futures):
@@ -248,6 +279,8 @@ def execute(
     n = (os.cpu_count() or 1) if workers is None else workers
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise ParameterError(f"workers must be an integer >= 1, got {workers!r}")
+    if not batches:  # nothing to run: start neither a pool nor a cluster
+        return
     by_cases = {int(b.cases[0]): b for b in batches}
     tables = _local(batches, n) if scheduler is None else _dask(batches, scheduler, n)
     for table in tables:

@@ -14,6 +14,7 @@ from __future__ import annotations
 import os
 import sys
 import time
+from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -78,7 +79,11 @@ def run_sweep(
     fmt: str = "png",
     dpi: int = 100,
 ) -> SweepRun:
-    """:func:`run`, returning a :class:`SweepRun` (how many cases were computed, the files)."""
+    """:func:`run`, returning a :class:`SweepRun` (how many cases were computed, the files).
+
+    With ``out``, the call holds ``out``'s writer lock (:func:`qpsteer.sweep.table.writer_lock`)
+    from before it reads the directory until the table, summaries and figures are written.
+    """
     t0 = time.perf_counter()
     sp = _spec(spec)
     n_workers = (os.cpu_count() or 1) if workers is None else _positive_int(workers, "workers")
@@ -87,39 +92,41 @@ def run_sweep(
         if batch_size is None
         else _positive_int(batch_size, "batch_size")
     )
-    root = table.open_out(out, sp) if out is not None else None
-    done = table.done_cases(root, sp, _warn) if root is not None else np.zeros(0, dtype=np.int64)
-    todo = np.setdiff1d(np.arange(sp.n_cases, dtype=np.int64), done)
-    batches = engine.make_batches(sp, todo, size)
-    kept: list[pa.Table] = []
-    bar = _bar(sp, len(done), progress)
-
-    def finished(batch: engine.Batch, rows: pa.Table) -> None:
+    with table.writer_lock(out) if out is not None else nullcontext(None) as root:
         if root is not None:
-            table.write_chunk(root, sp, rows)
+            table.open_out(root, sp)
+        done = table.done_cases(root, sp, _warn) if root is not None else np.zeros(0, dtype=np.int64)
+        todo = np.setdiff1d(np.arange(sp.n_cases, dtype=np.int64), done)
+        batches = engine.make_batches(sp, todo, size)
+        kept: list[pa.Table] = []
+        bar = _bar(sp, len(done), progress)
+
+        def finished(batch: engine.Batch, rows: pa.Table) -> None:
+            if root is not None:
+                table.write_chunk(root, sp, rows)
+            else:
+                kept.append(rows)
+            if bar is not None:
+                bar.update(len(batch.cases))
+
+        t_compute = time.perf_counter()
+        try:
+            engine.execute(batches, finished, scheduler=scheduler, workers=n_workers)
+        finally:
+            if bar is not None:
+                bar.close()
+        t_compute = time.perf_counter() - t_compute
+        files: list[Path] = []
+        if root is not None:
+            result = table.assemble(root, sp, _warn)
+            files.append(root / table.TABLE)
+            files += table.write_summary(root, sp, result)
+            if figures:
+                from qpsteer.sweep.figures import write_figures
+
+                files += write_figures(root, sp, result, fmt, dpi)
         else:
-            kept.append(rows)
-        if bar is not None:
-            bar.update(len(batch.cases))
-
-    t_compute = time.perf_counter()
-    try:
-        engine.execute(batches, finished, scheduler=scheduler, workers=n_workers)
-    finally:
-        if bar is not None:
-            bar.close()
-    t_compute = time.perf_counter() - t_compute
-    files: list[Path] = []
-    if root is not None:
-        result = table.assemble(root, sp)
-        files.append(root / table.TABLE)
-        files += table.write_summary(root, sp, result)
-        if figures:
-            from qpsteer.sweep.figures import write_figures
-
-            files += write_figures(root, sp, result, fmt, dpi)
-    else:
-        result = table.sort_cases(pa.concat_tables(kept, promote_options="default"))
+            result = table.sort_cases(pa.concat_tables(kept, promote_options="default"))
     return SweepRun(result, len(todo), len(done), files, time.perf_counter() - t0, t_compute)
 
 
@@ -163,6 +170,7 @@ def run(
     Raises:
         ProblemFileError: A malformed spec file (the message names the file and the key).
         SweepMismatchError: ``out`` holds another spec's results.
+        SweepLockedError: Another sweep is writing to ``out`` (it holds ``out/sweep.lock``).
         ParameterError: ``workers`` or ``batch_size`` is not an integer >= 1; the scheduler is
             unreachable.
     """

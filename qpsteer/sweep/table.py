@@ -2,13 +2,18 @@
 
 Layout of ``OUT``:
 
+- ``sweep.lock``: held by the one sweep writing to ``OUT`` (:func:`writer_lock`, a POSIX record
+  lock that the system releases when its process ends, however it ends). A second sweep started
+  into ``OUT`` meanwhile raises :class:`~qpsteer.errors.SweepLockedError` before it writes anything.
 - ``sweep.json``: the sweep's name, its :meth:`~qpsteer.sweep.spec.SweepSpec.fingerprint` and case
   count. A rerun into the same directory with another spec raises
   :class:`~qpsteer.errors.SweepMismatchError`; with the same spec it computes only the cases no
   chunk holds.
 - ``chunks/part-<first case>-<cases>.parquet``: one per finished batch, written to a temporary
-  name and renamed, with the fingerprint in its schema metadata. A chunk that cannot be read (a
-  run killed while writing, a truncated file) is removed and its cases computed again.
+  name and renamed, with the fingerprint in its schema metadata. A chunk that cannot be read whole
+  (a truncated or damaged file), or whose cases are not the ones its name says, is removed and its
+  cases computed again; the temporary file of a run killed while writing is removed. A case held by
+  two chunks (a chunk copied under another name) is counted once (:func:`assemble`).
 - ``sweep.parquet``: every case, one row each, sorted by case number (see :func:`assemble`).
 - ``summary.csv``, ``summary.md``: per law group the median and the worst of each metric.
 """
@@ -17,7 +22,10 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Callable
+import sys
+import threading
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -25,11 +33,12 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from qpsteer.errors import SweepMismatchError
+from qpsteer.errors import SweepLockedError, SweepMismatchError
 from qpsteer.report import format_number, write_csv
 from qpsteer.sweep.spec import SweepSpec
 
 __all__ = [
+    "LOCK",
     "MANIFEST",
     "SUMMARY_METRICS",
     "TABLE",
@@ -40,8 +49,10 @@ __all__ = [
     "summary_rows",
     "write_chunk",
     "write_summary",
+    "writer_lock",
 ]
 
+LOCK = "sweep.lock"
 MANIFEST = "sweep.json"
 TABLE = "sweep.parquet"
 _CHUNKS = "chunks"
@@ -57,6 +68,68 @@ SUMMARY_METRICS: tuple[tuple[str, str, str], ...] = (
     ("torque_error_integral", "torque error N m s", "max"),
     ("t_final", "t final s", "min"),
 )
+
+
+_HELD: set[str] = set()
+_HELD_LOCK = threading.Lock()
+
+
+def _try_lock(fd: int) -> bool:
+    """Take the exclusive lock of the open file ``fd`` without waiting; False if another holds it."""
+    if sys.platform == "win32":  # pragma: no cover - not tested on Windows
+        import msvcrt
+
+        try:
+            msvcrt.locking(fd, msvcrt.LK_NBLCK, 1)
+        except OSError:
+            return False
+        return True
+    import fcntl
+
+    try:
+        # A POSIX record lock: held by this process only (not by the process pool's forked
+        # workers), released by the system when the process ends (also on SIGKILL).
+        fcntl.lockf(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        return False
+    return True
+
+
+@contextmanager
+def writer_lock(out: str | Path) -> Iterator[Path]:
+    """Hold the writer lock of the output directory ``out`` (created if needed) for the block.
+
+    Yields:
+        ``out`` as a Path.
+
+    Raises:
+        SweepLockedError: Another sweep holds it (the message names its process); nothing was written.
+    """
+    root = Path(out)
+    root.mkdir(parents=True, exist_ok=True)
+    key = str(root.resolve())
+    with _HELD_LOCK:  # a record lock is per process: this process's own writers are kept here
+        mine = key in _HELD
+        _HELD.add(key)
+    if mine:
+        raise SweepLockedError(f"{root} is being written by another sweep of this process: use another out")
+    try:
+        fd = os.open(root / LOCK, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            if not _try_lock(fd):
+                holder = os.read(fd, 64).decode(errors="replace").strip() or "?"
+                raise SweepLockedError(
+                    f"{root} is being written by another sweep (process {holder}): wait for it to end, "
+                    f"or use another --out"
+                )
+            os.ftruncate(fd, 0)
+            os.write(fd, f"{os.getpid()}\n".encode())
+            yield root
+        finally:
+            os.close(fd)  # releases the lock
+    finally:
+        with _HELD_LOCK:
+            _HELD.discard(key)
 
 
 def open_out(out: str | Path, spec: SweepSpec) -> Path:
@@ -101,18 +174,47 @@ def _read(path: Path, fingerprint: str, columns: list[str] | None = None) -> pa.
     return table
 
 
+def _named_cases(path: Path) -> tuple[int, int] | None:
+    """``(first case, count)`` from a chunk's name ``part-<first>-<count>.parquet``, or None."""
+    parts = path.stem.split("-")
+    if len(parts) != 3 or not (parts[1].isdigit() and parts[2].isdigit()):
+        return None
+    return int(parts[1]), int(parts[2])
+
+
+def _problem(path: Path, table: pa.Table) -> str | None:
+    """Why the chunk at ``path`` cannot be trusted, or None when it holds the cases its name says."""
+    named = _named_cases(path)
+    if "case" not in table.column_names or named is None:
+        return "is not a chunk of this sweep"
+    cases = table.column("case").to_numpy()
+    first, count = named
+    if len(cases) != count or int(cases[0]) != first or len(np.unique(cases)) != count:
+        return f"holds {len(cases)} rows, not the {count} distinct cases from {first} its name says"
+    return None
+
+
 def done_cases(root: Path, spec: SweepSpec, warn: Callable[[str], None] | None = None) -> np.ndarray:
-    """Sorted case numbers the chunks in ``root`` hold; unreadable chunks are removed (``warn`` says so)."""
+    """Sorted case numbers the chunks in ``root`` hold.
+
+    Every chunk is read whole: one that cannot be, or that does not hold the cases its name says,
+    is removed and ``warn`` says so (its cases are then computed again). The temporary files of
+    chunks that a killed run was writing are removed. Call it with the writer lock held
+    (:func:`writer_lock`).
+    """
     fp = spec.fingerprint()
+    for tmp in (root / _CHUNKS).glob("part-*.tmp"):
+        tmp.unlink(missing_ok=True)
     parts: list[np.ndarray] = []
     for path in _chunks(root):
-        table = _read(path, fp, ["case"])
-        if table is None:
-            if warn is not None:
-                warn(f"removing unreadable chunk {path} (its cases are computed again)")
-            path.unlink()
+        table = _read(path, fp)
+        problem = "cannot be read whole" if table is None else _problem(path, table)
+        if table is not None and problem is None:
+            parts.append(table.column("case").to_numpy())
             continue
-        parts.append(table.column("case").to_numpy())
+        if warn is not None:
+            warn(f"removing chunk {path}: it {problem} (its cases are computed again)")
+        path.unlink()
     return np.unique(np.concatenate(parts)) if parts else np.zeros(0, dtype=np.int64)
 
 
@@ -128,12 +230,26 @@ def write_chunk(root: Path, spec: SweepSpec, table: pa.Table) -> Path:
     return path
 
 
-def assemble(root: Path, spec: SweepSpec) -> pa.Table:
-    """Every chunk's rows sorted by case number, written to ``root/sweep.parquet`` and returned."""
+def assemble(root: Path, spec: SweepSpec, warn: Callable[[str], None] | None = None) -> pa.Table:
+    """Every case once, sorted by case number, written to ``root/sweep.parquet`` and returned.
+
+    A case that two chunks hold (a chunk copied under another name) is taken from the first of them
+    in name order, and ``warn`` says how many were.
+    """
     fp = spec.fingerprint()
     tables = [t for t in (_read(p, fp) for p in _chunks(root)) if t is not None]
-    table = sort_cases(pa.concat_tables(tables, promote_options="default"))
-    pq.write_table(table, root / TABLE)
+    table = pa.concat_tables(tables, promote_options="default")
+    cases = table.column("case").to_numpy()
+    _, first = np.unique(cases, return_index=True)
+    if len(first) < len(cases):
+        if warn is not None:
+            repeated = len(cases) - len(first)
+            warn(f"{repeated} rows of {root / _CHUNKS} repeat cases of other chunks: each case counted once")
+        table = table.take(np.sort(first))
+    table = sort_cases(table)
+    tmp = root / (TABLE + ".tmp")
+    pq.write_table(table, tmp)
+    os.replace(tmp, root / TABLE)
     return table
 
 

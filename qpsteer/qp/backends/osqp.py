@@ -25,6 +25,9 @@ from qpsteer.qp.backends.base import Backend, BackendResult, check_settings, che
 
 __all__ = ["OSQP_DEFAULTS", "OSQPBackend", "valid_settings"]
 
+#: Index arrays (the CSC pattern of P).
+IntArray = np.ndarray[Any, np.dtype[np.intp]]
+
 #: Settings of the persistent OSQP workspace. eps 1e-8 makes OSQP's active set right on nearly every
 #: step, so the exact refinement ends after one solve. ``check_dualgap`` is off: OSQP 1.x's
 #: duality-gap test doubles the iterations at this eps (median 50 instead of 25 on the x_axis
@@ -52,15 +55,15 @@ def valid_settings() -> list[str]:
     return sorted({*names, "rho", "solver_type", "cg_preconditioner"})
 
 
-def upper_triangle(n: int) -> tuple[tuple[FloatArray, FloatArray], FloatArray]:
+def upper_triangle(n: int) -> tuple[tuple[IntArray, IntArray], IntArray]:
     """The CSC pattern of a dense upper-triangular n x n matrix: ``((rows, cols), indptr)``.
 
     Column j holds rows 0..j, so ``P[rows, cols]`` are the values OSQP's ``Px`` takes, in order.
     """
     cols = [j for j in range(n) for _ in range(j + 1)]
     rows = [i for j in range(n) for i in range(j + 1)]
-    indptr = np.concatenate([[0], np.cumsum(np.arange(1, n + 1))])
-    return (np.array(rows), np.array(cols)), indptr
+    indptr = np.concatenate([[0], np.cumsum(np.arange(1, n + 1))]).astype(np.intp)
+    return (np.array(rows, dtype=np.intp), np.array(cols, dtype=np.intp)), indptr
 
 
 class OSQPBackend(Backend):
@@ -97,7 +100,7 @@ class OSQPBackend(Backend):
         self._n = -1
         self._ws: Any = None
         self._core: Any = None
-        self._tri: tuple[FloatArray, FloatArray] = (np.zeros(0), np.zeros(0))
+        self._tri: tuple[IntArray, IntArray] = (np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp))
         self._infty = np.inf
 
     def reset(self) -> None:
