@@ -276,7 +276,7 @@ def test_bad_inputs(pyr):
         fibonacci_sphere(0)
 
 
-def test_figures_and_files(tmp_path, pyr):
+def test_figures_are_labelled_and_check_their_input(pyr):
     s = singular_surfaces(pyr, n_directions=300, label="54.73 deg pyramid")
     fig = plot_atlas(s)
     assert len(fig.axes) == 4
@@ -287,6 +287,15 @@ def test_figures_and_files(tmp_path, pyr):
     assert fig.axes[0].get_xlabel() == "h_x (N m s)"
     cuts = plot_atlas_cuts(s)
     assert [ax.get_xlabel() for ax in cuts.axes[:3]] == ["h_x (N m s)", "h_x (N m s)", "h_y (N m s)"]
+    with pytest.raises(ParameterError):
+        plot_atlas("not an atlas")
+    with pytest.raises(ParameterError):
+        plot_atlas_cuts(s, tol=-1.0)
+
+
+@pytest.mark.slow
+def test_figures_and_files(tmp_path, pyr):
+    s = singular_surfaces(pyr, n_directions=300, label="54.73 deg pyramid")
     written = write_atlas(s, tmp_path / "out", dpi=40)
     names = {p.name for p in written}
     assert {"atlas_3d.png", "atlas_cuts.png", "atlas.npz"} <= names
@@ -304,9 +313,5 @@ def test_figures_and_files(tmp_path, pyr):
         write_atlas(s, tmp_path, fmt="jpg")
     with pytest.raises(ParameterError):
         write_atlas(s, tmp_path, dpi=0)
-    with pytest.raises(ParameterError):
-        plot_atlas("not an atlas")
-    with pytest.raises(ParameterError):
-        plot_atlas_cuts(s, tol=-1.0)
     out = run_atlas(six_cmg_array(), tmp_path / "six", n_directions=100, dpi=30)
     assert (tmp_path / "six" / "atlas_3d.png").stat().st_size > 0 and len(out) >= 3

@@ -166,6 +166,7 @@ def program_run(servo, t_end, control_dt, dt, method="rk4"):
     return sc, traj
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("servo", "dt"), [(GimbalServo(bandwidth=40.0, rate_limit=2.0), 0.002), (IdealServo(), 0.01)]
 )

@@ -57,6 +57,7 @@ def test_execute_turns_every_outcome_into_a_result(extra_laws, short):
     assert slow.status == "error" and "RunTimeoutError" in slow.error and "--timeout" in slow.error
 
 
+@pytest.mark.slow
 def test_save_run_draws_the_maneuver_limit(tmp_path, short, monkeypatch):
     from qpsteer import plots
 
@@ -75,6 +76,7 @@ def test_save_run_draws_the_maneuver_limit(tmp_path, short, monkeypatch):
         assert (tmp_path / name).stat().st_size > 0
 
 
+@pytest.mark.slow
 def test_run_campaign(tmp_path, short, extra_laws):
     plan = campaign.plan_runs([short], ["mp", "sr", "no-solver", "buggy"])
     stream = io.StringIO()
@@ -120,6 +122,7 @@ def test_law_variants():
     assert "null:normalized" in campaign.REPRODUCE_LAWS
 
 
+@pytest.mark.slow
 def test_variant_run_is_named_and_drawn(tmp_path):
     man = qpsteer.Maneuver.constant([0.0, 1.0, 0.0], 0.3, dt=0.05, name="short")
     plan = campaign.plan_runs([man], ["sr+null", "sr+null:normalized"], ikp=False)

@@ -329,6 +329,7 @@ def test_optimize_bad_problem_exits_2(tmp_path, capsys):
     assert "missing.toml" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_python_dash_m_and_entry_point():
     proc = subprocess.run(
         [sys.executable, "-m", "qpsteer", "--help"], capture_output=True, text=True, timeout=60, check=False
@@ -353,6 +354,7 @@ def test_optimize_delegates_to_offline(tmp_path, capsys):
     assert cli.main(["optimize", "x_axis", "--out", str(tmp_path), "--samples", "1"]) == 2
 
 
+@pytest.mark.slow
 def test_atlas_writes_figures_and_data(tmp_path, capsys):
     out = tmp_path / "atlas"
     assert cli.main(["atlas", "--directions", "300", "--out", str(out)]) == cli.EXIT_OK
@@ -369,6 +371,7 @@ def test_atlas_writes_figures_and_data(tmp_path, capsys):
     assert "unknown built-in maneuver 'nosuch'" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_compare_runs_any_set_of_laws_on_one_problem(tmp_path, capsys):
     out = tmp_path / "cmp"
     argv = ["compare", "xy_axis", "--laws", "mp,null:normalized", "--out", str(out)]
@@ -390,3 +393,13 @@ def test_compare_default_leaves_out_stateful_laws_under_the_continuous_method(mo
     assert "stateful-test" in left and "stateful-test" not in names and "sr+null" in names
     names, left = cli._compare_laws("sampled")
     assert "stateful-test" in names and not left
+
+
+def test_python_dash_m_runs_the_cli_in_process(monkeypatch, capsys):
+    import runpy
+
+    monkeypatch.setattr(sys, "argv", ["qpsteer", "--version"])
+    with pytest.raises(SystemExit) as done:
+        runpy.run_module("qpsteer", run_name="__main__", alter_sys=True)
+    assert done.value.code == 0
+    assert capsys.readouterr().out.strip() == f"qpsteer {qpsteer.__version__}"

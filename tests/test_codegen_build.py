@@ -103,6 +103,7 @@ def singular_states(array: qpsteer.CMGArray, count: int, rng: np.random.Generato
     return np.array(out)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("key", LAWS)
 def test_random_states_equal_python(built: dict[str, Any], key: str) -> None:
     py, c, _ = built[key]
@@ -242,6 +243,7 @@ def _main_output(text: str) -> tuple[list[float], int]:
     return rates, int(re.search(r"status (-?\d+)", text).group(1))  # type: ignore[union-attr]
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(shutil.which("make") is None, reason="no make on the PATH")
 def test_makefile_builds_clean_copy_and_main_runs(built: dict[str, Any], tmp_path: Path) -> None:
     py, _, folder = built["null"]
@@ -260,6 +262,7 @@ def test_makefile_builds_clean_copy_and_main_runs(built: dict[str, Any], tmp_pat
     assert re.match(r"states 3 repeats 5 median_ns \S+ p99_ns \S+", bench.stdout)
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(shutil.which("cmake") is None, reason="no cmake on the PATH")
 def test_cmake_builds_clean_copy(built: dict[str, Any], tmp_path: Path) -> None:
     py, _, folder = built["sr"]

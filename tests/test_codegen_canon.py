@@ -132,6 +132,7 @@ def near_singular_reference(name):
     return theta, hdot, t, python_steps(get(name), pyramid, theta, hdot, t)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", LAWS)
 def test_random_states_pyramid(name):
     theta, hdot, t, want = pyramid_reference(name)
@@ -153,6 +154,7 @@ def test_six_cmg_cone(name):
     check_random(get(name), qpsteer.cone(6), 1000, seed=14)
 
 
+@pytest.mark.slow
 def test_non_default_parameters():
     """The builders read the instance's parameters (a default-parameter graph would differ)."""
     pyramid = qpsteer.pyramid(h0=2.5)
@@ -332,6 +334,7 @@ def compiled(tmp_path_factory):
     return build
 
 
+@pytest.mark.slow
 @needs_cc
 @pytest.mark.parametrize("name", LAWS)
 def test_c_random_states(compiled, name):
@@ -340,6 +343,7 @@ def test_c_random_states(compiled, name):
     assert_match(got, want, hdot, 1.0, 1e-12)
 
 
+@pytest.mark.slow
 @needs_cc
 @pytest.mark.parametrize("maneuver", ("x_axis", "xy_axis", "corner"))
 @pytest.mark.parametrize("name", LAWS)
@@ -357,6 +361,7 @@ def test_c_near_exact_singularity(compiled, name):
     assert_match(got, want, hdot, 1.0, 1e-6)
 
 
+@pytest.mark.slow
 @needs_cc
 def test_c_odsr_fallback_flag(tmp_path):
     """The C o-DSR reports its fallback to GSR in info->fallback (status 2), as the Python law does."""
@@ -384,6 +389,7 @@ def test_c_law_in_the_loop(compiled, name):
     assert np.abs(run.theta - traj.theta).max() <= 1e-9
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", LAWS)
 def test_careful_form_everywhere(name):
     """The careful form (SVD, eigenvalue and fallback branches) equals the law at every state too."""
@@ -431,6 +437,7 @@ def test_sda_near_equal_singular_values():
     )
 
 
+@pytest.mark.slow
 @needs_cc
 def test_c_six_cmg_cone(tmp_path):
     """n > 4 in C: lg's projection x - pinv(J) J x (the SVD from J J^T) on the 6-CMG cone."""

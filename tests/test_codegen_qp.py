@@ -159,6 +159,7 @@ def compare(
     return active, len(states) - active
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["qp-sr", "qp-sr+null"])
 def test_random_states_pyramid(compiled: Callable[..., CLaw], name: str) -> None:
     array = qpsteer.pyramid()
@@ -169,6 +170,7 @@ def test_random_states_pyramid(compiled: Callable[..., CLaw], name: str) -> None
     assert active > 500 and inactive > 500  # both the box-active and the closed-form path are covered
 
 
+@pytest.mark.slow
 def test_other_parameters_and_rotors(compiled: Callable[..., CLaw]) -> None:
     """Unequal rotor momenta, the normalised null term, another schedule, cap and rate limit; n = 3."""
     array = qpsteer.cone(4, h0=[1.0, 2.0, 1.5, 0.5])
@@ -194,6 +196,7 @@ def test_other_parameters_and_rotors(compiled: Callable[..., CLaw]) -> None:
     )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("key", "make"), [("cone5", lambda: qpsteer.cone(5)), ("roof6", lambda: qpsteer.roof(3))]
 )
@@ -232,6 +235,7 @@ def test_requests_of_every_size(compiled: Callable[..., CLaw]) -> None:
         assert "nearly a linear program (exact active set)" in statuses  # that path is exercised
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("maneuver", ["x_axis", "corner"])
 @pytest.mark.parametrize("name", ["qp-sr", "qp-sr+null"])
 def test_paper_maneuver_states(compiled: Callable[..., CLaw], maneuver: str, name: str) -> None:
@@ -345,6 +349,7 @@ def test_bad_law_array_or_prefix(tmp_path: Path) -> None:
             emit_qp(qpsteer.laws.get("qp-sr"), qpsteer.pyramid(), tmp_path, prefix)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["qp-sr", "qp-sr+null"])
 def test_generated_folder_in_the_loop(tmp_path: Path, name: str) -> None:
     """Through the framework (generate, load): the C law in ``simulate`` reproduces the Python x_axis run."""

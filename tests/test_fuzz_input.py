@@ -81,6 +81,7 @@ def _assert_finite(*arrays: Any) -> None:
 FUZZ = settings(max_examples=fuzz_examples(800), suppress_health_check=[HealthCheck.too_slow])
 
 
+@pytest.mark.slow
 @FUZZ
 @given(beta=scalars, h0=st.one_of(scalars, st.floats(H0_MIN, H0_MAX)))
 def test_fuzz_pyramid(beta, h0):
@@ -90,6 +91,7 @@ def test_fuzz_pyramid(beta, h0):
         assert H0_MIN <= arr.h_ref <= H0_MAX
 
 
+@pytest.mark.slow
 @FUZZ
 @given(gimbal=st.one_of(vectors(3), st.lists(vectors(3), min_size=3, max_size=5)), h0=scalars)
 def test_fuzz_cmg_array(gimbal, h0):
@@ -99,6 +101,7 @@ def test_fuzz_cmg_array(gimbal, h0):
         _assert_finite(arr.gimbal_axes, arr.h0)
 
 
+@pytest.mark.slow
 @FUZZ
 @given(theta=vectors(4))
 def test_fuzz_array_state_and_momentum(theta):
@@ -127,6 +130,7 @@ near_singular = st.tuples(
 ).map(lambda p: np.array(p[0]) + 10.0 ** p[1] * np.array(p[2]))
 
 
+@pytest.mark.slow
 @FUZZ
 @given(
     name=st.sampled_from(CLOSED_FORM),
@@ -145,6 +149,7 @@ def test_fuzz_closed_form_laws(name, h0, theta, hdot):
         assert np.max(np.abs(request)) <= HDOT_MAX_RATIO * h0
 
 
+@pytest.mark.slow
 @FUZZ
 @given(params=st.dictionaries(st.sampled_from(["k0", "k_max", "m_cr", "lam_max"]), scalars, max_size=2))
 def test_fuzz_law_parameters(params):
@@ -186,6 +191,7 @@ toml_values = st.one_of(
 )
 
 
+@pytest.mark.slow
 @FUZZ
 @given(
     fields=st.fixed_dictionaries(
@@ -241,6 +247,7 @@ jacobians = st.one_of(
 )
 
 
+@pytest.mark.slow
 @FUZZ
 @given(J=jacobians, grad=vectors(4))
 def test_fuzz_singularity_functions(J, grad):
@@ -256,6 +263,7 @@ def test_fuzz_singularity_functions(J, grad):
         _assert_finite([value])
 
 
+@pytest.mark.slow
 @FUZZ
 @given(
     theta=st.one_of(vectors(4), st.lists(st.lists(st.floats(-10, 10), min_size=4, max_size=4), max_size=3))

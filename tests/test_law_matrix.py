@@ -115,6 +115,7 @@ def test_named_error_for_too_few_free_gimbals():
         qpsteer.pyramid().with_locked([0, 1], [0.0, 0.0])
 
 
+@pytest.mark.slow
 def test_figures_and_summaries_show_the_locked_cmgs(tmp_path):
     from qpsteer import campaign
 

@@ -299,6 +299,7 @@ def test_disabled_uses_numpy(monkeypatch):
     assert out.kernel == "numpy" and np.all(np.isfinite(out.theta_dot))
 
 
+@pytest.mark.slow
 def test_environment_variable_disables():
     code = "import qpsteer.native as n; print(n.ENABLED, n.damped_kernel())"
     env = {**os.environ, "QPSTEER_NATIVE": "0"}
@@ -403,6 +404,16 @@ def test_forked_child_after_a_threaded_batch(use_native, monkeypatch):
     assert got == want.theta_dot.tobytes()
 
 
+def test_module_command_in_process(capsys, monkeypatch):
+    from qpsteer.native.__main__ import main
+
+    assert main([]) == (0 if HAVE_CC else 1)
+    assert "cache: " in capsys.readouterr().out
+    monkeypatch.setattr(native, "ENABLED", False)
+    assert main([]) == 1 and "disabled" in capsys.readouterr().out
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("env", "code", "text"), [({}, 0, "loaded"), ({"QPSTEER_NATIVE": "0"}, 1, "disabled")]
 )

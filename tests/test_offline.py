@@ -262,6 +262,7 @@ def test_extended_jacobian_needs_four_cmgs() -> None:
 # --- script and comparison -----------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_example_script_runs(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -221,6 +221,7 @@ class TestNormalizedXNumbers:
         np.testing.assert_allclose(s["h_final_x"], 2.858, atol=1e-3)
 
 
+@pytest.mark.slow
 def test_sensitivity_script_prints_its_tables():
     import subprocess
     import sys

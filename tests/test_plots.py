@@ -61,6 +61,7 @@ def _vlines_at(ax, x: float) -> list:
     return [ln for ln in ax.get_lines() if len(ln.get_xdata()) == 2 and np.allclose(ln.get_xdata(), x)]
 
 
+@pytest.mark.slow
 def test_plot_trajectory_panels_have_units_and_rate_limit(sr_traj):
     fig = plot_trajectory(sr_traj)
     assert isinstance(fig, Figure)
@@ -91,6 +92,7 @@ def test_plot_trajectory_panels_have_units_and_rate_limit(sr_traj):
     _render(fig)
 
 
+@pytest.mark.slow
 def test_plot_trajectory_marks_early_end(mp_traj):
     assert mp_traj.status == "singular"
     t_last = float(mp_traj.t[-1])
@@ -122,6 +124,7 @@ def test_plot_trajectory_options(sr_traj):
     assert len(fig.axes) == 8
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n", [1, 2])
 def test_plot_trajectory_short(mp_traj, n):
     short = _truncate(mp_traj, n)
@@ -162,6 +165,7 @@ def test_plot_comparison(sr_traj, mp_traj):
     assert plot_comparison([sr_traj], title="one").get_suptitle() == "one"
 
 
+@pytest.mark.slow
 def test_plot_offline_comparison(sr_traj, mp_traj, tmp_path):
     from qpsteer.plots import plot_offline_comparison, write_figure
 

@@ -73,6 +73,7 @@ def test_uniform_factors_are_the_box_and_objective_scales(p_max, g_max, d, t):
     assert linear == (d * p_max / sigma < 1e-8)
 
 
+@pytest.mark.slow
 def test_kkt_check_is_the_first_order_conditions():
     rng = np.random.default_rng(4)
     for n in (4, 5):

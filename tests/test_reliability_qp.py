@@ -52,6 +52,7 @@ def _states(seed: int, count: int) -> list[tuple[np.ndarray, np.ndarray]]:
 _BUDGET = 5.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("solver", SOLVERS)
 def test_threads_give_the_single_threaded_rates(solver):
     states = _states(14, 60)

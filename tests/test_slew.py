@@ -194,6 +194,7 @@ def test_help_and_register(slew_cli, capsys):
     assert "slew" in sub.choices
 
 
+@pytest.mark.slow
 def test_one_law_writes_where_out_says(slew_cli, tmp_path: Path, capsys):
     problem = _short(tmp_path, "valk_x", "0.3")
     out = tmp_path / "deep" / "out"

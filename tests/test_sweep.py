@@ -390,6 +390,7 @@ def test_cli_malformed_spec_exits_2(cli, tmp_path: Path, capsys: pytest.CaptureF
     assert cli(["sweep", str(bad), "--workers", "0"]) == 2
 
 
+@pytest.mark.slow
 def test_cli_writes_where_out_says(cli, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     spec = tmp_path / "tiny.toml"
     spec.write_text(TINY)

@@ -52,6 +52,7 @@ def cluster():
         yield c
 
 
+@pytest.mark.slow
 def test_dask_client_run_equals_local_run(spec, local_table, cluster, tmp_path: Path) -> None:
     with distributed.Client(cluster) as client:
         table = qpsteer.sweep.run(
@@ -69,11 +70,13 @@ def test_scheduler_address_run_equals_local_run(spec, local_table, cluster) -> N
     assert table.equals(local_table)
 
 
+@pytest.mark.slow
 def test_scheduler_local_starts_and_closes_a_cluster(spec, local_table) -> None:
     table = qpsteer.sweep.run(spec, scheduler="local", workers=2, batch_size=32, progress=False)
     assert table.equals(local_table)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("bad", ["", 3, "tcp://127.0.0.1:1"])
 def test_bad_scheduler_is_a_parameter_error(spec, bad, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(engine, "CONNECT_TIMEOUT", 2.0)

@@ -57,6 +57,7 @@ def cli(monkeypatch: pytest.MonkeyPatch):
     return qpsteer.cli.main
 
 
+@pytest.mark.slow
 def test_a_rerun_of_a_finished_sweep_says_so_and_rewrites_the_outputs(cli, tmp_path, capsys) -> None:
     """The issue's crash: a rerun with nothing to do built a process pool of 0 workers (exit 1)."""
     spec, out = tmp_path / "tiny.toml", tmp_path / "out"
