@@ -25,7 +25,7 @@ import numpy as np
 
 import qpsteer
 from qpsteer import laws
-from qpsteer.laws.qp import DEFAULT_STEP_BUDGET
+from qpsteer.laws.qp import FLIGHT_STEP_BUDGET
 from qpsteer.qp import available_solvers
 from qpsteer.qp.backends import UNSAFE_FOR_FLIGHT
 
@@ -67,7 +67,7 @@ def main(argv: list[str] | None = None) -> int:
     """Run the benchmark and print the table."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--states", type=int, default=2000)
-    parser.add_argument("--budget", type=float, default=DEFAULT_STEP_BUDGET)
+    parser.add_argument("--budget", type=float, default=FLIGHT_STEP_BUDGET)
     parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args(argv)
     array = qpsteer.pyramid()
