@@ -18,15 +18,8 @@ import pytest
 
 import qpsteer
 from qpsteer import laws
-from qpsteer.laws.qp import (
-    DEFAULT_STEP_BUDGET,
-    FLIGHT_STEP_BUDGET,
-    HDOT_ZERO,
-    STEP_BUDGET_ENV,
-    ZERO_WIDTH_BOX,
-    QPSteering,
-    step_budget_from_environment,
-)
+from qpsteer.laws.qp import DEFAULT_STEP_BUDGET, HDOT_ZERO, ZERO_WIDTH_BOX, QPSteering
+from qpsteer.laws.qp_solve import FLIGHT_STEP_BUDGET, STEP_BUDGET_ENV, step_budget_from_environment
 from qpsteer.qp import available_solvers, solve_exact
 from qpsteer.qp.backends import UNSAFE_FOR_FLIGHT, BackendResult
 from qpsteer.qp.scaling import ZERO_WIDTH

@@ -46,10 +46,8 @@ first step.
 from __future__ import annotations
 
 import math
-import os
 import threading
 import time
-import warnings
 from collections.abc import Iterable
 from typing import Any
 
@@ -63,7 +61,7 @@ from qpsteer.kinematics import ArrayState
 from qpsteer.laws.base import NullMotion, SteeringLaw, Step, check_null, check_positive, finish_step, sr_gain
 from qpsteer.laws.null import NondirectionalNull
 from qpsteer.laws.qp_locked import FreeGimbals
-from qpsteer.laws.qp_solve import BackendSolving
+from qpsteer.laws.qp_solve import DEFAULT_STEP_BUDGET, BackendSolving
 from qpsteer.laws.sr import check_sr_schedule, weighted_solve
 from qpsteer.qp.active_set import box_scale
 from qpsteer.qp.backends import make_backend
@@ -75,64 +73,16 @@ from qpsteer.qp.verify import solve_linear_limit
 __all__ = [
     "BOX_INACTIVE",
     "DEFAULT_STEP_BUDGET",
-    "FLIGHT_STEP_BUDGET",
-    "STEP_BUDGET_ENV",
     "HDOT_ZERO",
     "LINEAR_LIMIT",
     "ZERO_WIDTH_BOX",
     "QPSteering",
     "make_qp_sr",
     "make_qp_sr_null",
-    "step_budget_from_environment",
 ]
 
 #: ``Step.status`` of a step whose closed-form rates lie in the box (no solver call).
 BOX_INACTIVE = "closed-form (box inactive)"
-
-#: The step budget of a flight loop, s: 10 ms, the control interval of the shipped problems. Over the
-#: fuzz states of ``benchmarks/bench_worst_step.py`` the worst step is 0.2-0.3 ms with daqp and
-#: quadprog and up to 6-10 ms with OSQP, proxqp and Clarabel (2-core CI machine).
-FLIGHT_STEP_BUDGET = 0.01
-#: The environment variable that sets :data:`DEFAULT_STEP_BUDGET`: seconds, or ``none``.
-STEP_BUDGET_ENV = "QPSTEER_STEP_BUDGET"
-
-
-def step_budget_from_environment(value: str | None = None) -> float | None:
-    """The default ``step_budget``: ``QPSTEER_STEP_BUDGET`` (seconds, or ``none``), else 10 ms.
-
-    ``none`` (or ``off``) means no time limit: every solve is bounded by its iteration limit only, so
-    a law's rates do not depend on the machine's load (what a test suite or a reproducible study
-    wants). A value that is neither a positive number nor ``none`` warns and gives the 10 ms of
-    :data:`FLIGHT_STEP_BUDGET`.
-
-    Args:
-        value: The variable's text; default: read it from the environment.
-    """
-    text = (os.environ.get(STEP_BUDGET_ENV, "") if value is None else value).strip().lower()
-    if not text:
-        return FLIGHT_STEP_BUDGET
-    if text in ("none", "off"):
-        return None
-    try:
-        seconds = float(text)
-    except ValueError:
-        seconds = math.nan
-    if math.isfinite(seconds) and seconds > 0.0:
-        return seconds
-    warnings.warn(
-        f"{STEP_BUDGET_ENV}={text!r} is neither a positive number of seconds nor 'none': "
-        f"using {FLIGHT_STEP_BUDGET} s",
-        RuntimeWarning,
-        stacklevel=2,
-    )
-    return FLIGHT_STEP_BUDGET
-
-
-#: The ``step_budget`` of a QP law that is not given one, s (None: no time limit): each backend
-#: call's time limit, where the solver has one. :data:`FLIGHT_STEP_BUDGET` (10 ms) unless
-#: ``QPSTEER_STEP_BUDGET`` says otherwise (:func:`step_budget_from_environment`; qpsteer's test
-#: suite sets ``none``).
-DEFAULT_STEP_BUDGET: float | None = step_budget_from_environment()
 
 
 class QPSteering(BackendSolving, SteeringLaw):
@@ -162,7 +112,7 @@ class QPSteering(BackendSolving, SteeringLaw):
         refine: Run the exact active-set refinement on the solver's answer; default (None) on for
             iterative backends, off for the exact ones (``"daqp"``, ``"quadprog"``), whose answers
             are refined only when they fail the KKT check (:func:`qpsteer.qp.verify.kkt_ok`).
-        step_budget: Seconds one backend call may take (default :data:`DEFAULT_STEP_BUDGET`, 10 ms):
+        step_budget: Seconds one backend call may take (default 10 ms, :data:`DEFAULT_STEP_BUDGET`):
             the solver's time limit where it has one (OSQP, DAQP, Clarabel, HiGHS); every solve is
             also bounded by an iteration limit (:data:`qpsteer.qp.backends.qpsolvers.PROFILES`).
             Hitting either is a solver failure: the law retries cold once (if it had warm-started

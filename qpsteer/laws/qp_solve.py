@@ -1,7 +1,8 @@
 """The backend side of a QP law's step: one call, its checks, the cold retry, the refinement.
 
 :class:`BackendSolving` is the part of :class:`~qpsteer.laws.QPSteering` that talks to the solver
-on the normalised QP (:mod:`qpsteer.qp.scaling`): the call bounded by the law's ``step_budget``,
+on the normalised QP (:mod:`qpsteer.qp.scaling`): the call bounded by the law's ``step_budget``
+(:data:`DEFAULT_STEP_BUDGET`, 10 ms unless ``QPSTEER_STEP_BUDGET`` says otherwise),
 the answer checked (a real vector of the right length, finite, in the box), verified by the KKT
 conditions (:func:`qpsteer.qp.verify.kkt_ok`) or refined by the exact active set, and a failed
 warm-started call retried cold before the law falls back. See :mod:`qpsteer.laws.qp`.
@@ -10,7 +11,9 @@ warm-started call retried cold before the law falls back. See :mod:`qpsteer.laws
 from __future__ import annotations
 
 import math
+import os
 import time
+import warnings
 from typing import Any
 
 import numpy as np
@@ -22,7 +25,58 @@ from qpsteer.qp.problem import BOX_SLACK
 from qpsteer.qp.scaling import ScaledQP, to_scaled
 from qpsteer.qp.verify import as_solution, kkt_ok
 
-__all__ = ["BackendSolving"]
+__all__ = [
+    "DEFAULT_STEP_BUDGET",
+    "FLIGHT_STEP_BUDGET",
+    "STEP_BUDGET_ENV",
+    "BackendSolving",
+    "step_budget_from_environment",
+]
+
+#: The step budget of a flight loop, s: 10 ms, the control interval of the shipped problems. Over the
+#: fuzz states of ``benchmarks/bench_worst_step.py`` the worst step is 0.2-0.3 ms with daqp and
+#: quadprog and up to 6-10 ms with OSQP, proxqp and Clarabel (2-core CI machine).
+FLIGHT_STEP_BUDGET = 0.01
+#: The environment variable that sets :data:`DEFAULT_STEP_BUDGET`: seconds, or ``none``.
+STEP_BUDGET_ENV = "QPSTEER_STEP_BUDGET"
+
+
+def step_budget_from_environment(value: str | None = None) -> float | None:
+    """The default ``step_budget``: ``QPSTEER_STEP_BUDGET`` (seconds, or ``none``), else 10 ms.
+
+    ``none`` (or ``off``) means no time limit: every solve is bounded by its iteration limit only, so
+    a law's rates do not depend on the machine's load (what a test suite or a reproducible study
+    wants). A value that is neither a positive number nor ``none`` warns and gives the 10 ms of
+    :data:`FLIGHT_STEP_BUDGET`.
+
+    Args:
+        value: The variable's text; default: read it from the environment.
+    """
+    text = (os.environ.get(STEP_BUDGET_ENV, "") if value is None else value).strip().lower()
+    if not text:
+        return FLIGHT_STEP_BUDGET
+    if text in ("none", "off"):
+        return None
+    try:
+        seconds = float(text)
+    except ValueError:
+        seconds = math.nan
+    if math.isfinite(seconds) and seconds > 0.0:
+        return seconds
+    warnings.warn(
+        f"{STEP_BUDGET_ENV}={text!r} is neither a positive number of seconds nor 'none': "
+        f"using {FLIGHT_STEP_BUDGET} s",
+        RuntimeWarning,
+        stacklevel=2,
+    )
+    return FLIGHT_STEP_BUDGET
+
+
+#: The ``step_budget`` of a QP law that is not given one, s (None: no time limit): each backend
+#: call's time limit, where the solver has one. :data:`FLIGHT_STEP_BUDGET` (10 ms) unless
+#: ``QPSTEER_STEP_BUDGET`` says otherwise (:func:`step_budget_from_environment`; qpsteer's test
+#: suite sets ``none``).
+DEFAULT_STEP_BUDGET: float | None = step_budget_from_environment()
 
 
 class BackendSolving:
