@@ -23,7 +23,7 @@ from scipy.integrate import DOP853
 from qpsteer._request import Request, RequestFailed
 from qpsteer._samples import LAW_FAILURES, Evaluate, ProgressFn, Run, blocked, law_failed
 from qpsteer._validate import FloatArray
-from qpsteer.laws.base import SteeringLaw, Step
+from qpsteer.laws.protocol import SteeringLaw, Step
 
 __all__ = ["EVALUATIONS_PER_DT", "STALL_EVALUATIONS", "Evaluate", "run_continuous"]
 

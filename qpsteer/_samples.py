@@ -19,7 +19,7 @@ import numpy as np
 from qpsteer._validate import FloatArray
 from qpsteer.array import CMGArray
 from qpsteer.errors import QpsteerError
-from qpsteer.laws.base import SteeringLaw, Step
+from qpsteer.laws.protocol import SteeringLaw, Step
 from qpsteer.singularity import measure_gradient, null_projections
 from qpsteer.trajectory import Trajectory
 

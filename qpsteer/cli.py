@@ -52,14 +52,12 @@ from qpsteer.campaign import (
     REPRODUCE_LAWS,
     Plan,
     PlannedRun,
-    RunTimeoutError,
     check_first_steps,
     check_law_names,
     make_law,
     plan_runs,
     run_campaign,
     run_single,
-    safe_name,
 )
 from qpsteer.errors import ParameterError, QpsteerError, SolverUnavailableError
 from qpsteer.maneuvers import PAPER_MANEUVERS, load_maneuver
@@ -67,8 +65,7 @@ from qpsteer.report import format_number
 from qpsteer.simulate import METHODS
 
 __all__ = [
-    "DEFAULT_LAWS", "EXIT_FAILED", "EXIT_OK", "EXIT_SINGULAR", "EXIT_USAGE", "RunTimeoutError",
-    "build_parser", "main", "safe_name",
+    "DEFAULT_LAWS", "EXIT_FAILED", "EXIT_OK", "EXIT_SINGULAR", "EXIT_USAGE", "build_parser", "main",
 ]  # fmt: skip
 
 #: Modules that add subcommands: each has ``register(subparsers)``, which adds its parsers (built

@@ -59,7 +59,7 @@ from qpsteer._samples import LAW_FAILURES, ProgressFn, Run, assemble, blocked, l
 from qpsteer._validate import FloatArray, as_vector, real_number, reject_unknown
 from qpsteer.array import CMGArray
 from qpsteer.errors import MethodError, ParameterError, ShapeError, UnknownNameError
-from qpsteer.laws.base import SteeringLaw
+from qpsteer.laws.protocol import SteeringLaw
 from qpsteer.maneuvers import MAX_SAMPLES, Maneuver, check_grid
 from qpsteer.trajectory import Trajectory
 

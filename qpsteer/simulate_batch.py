@@ -36,7 +36,7 @@ from qpsteer._samples import LAW_FAILURES, ProgressFn, blocked
 from qpsteer._validate import FloatArray, as_vector, check_finite, real_array, reject_unknown
 from qpsteer.array import CMGArray
 from qpsteer.errors import MethodError, ParameterError, QpsteerError, ShapeError, UnknownNameError
-from qpsteer.laws.base import SteeringLaw, Step, StepBatch
+from qpsteer.laws.protocol import SteeringLaw, Step, StepBatch
 from qpsteer.maneuvers import DEFAULT_RATE_LIMIT, Maneuver, check_grid
 from qpsteer.simulate import _TIME_TOL, METHODS, _evaluator, _positive, _resolve_law, time_grid
 from qpsteer.trajectory_batch import TrajectoryBatch

@@ -25,7 +25,7 @@ from qpsteer.attitude import (
     simulate_attitude,
 )
 from qpsteer.errors import NonFiniteError, ParameterError, ShapeError
-from qpsteer.laws.base import SteeringLaw, Step
+from qpsteer.laws.protocol import SteeringLaw, Step
 
 INERTIA = np.diag([214.0, 201.0, 50.0])  # Valk et al. 2018, Table 2, kg m^2
 BETA_VALK = math.degrees(math.acos(0.6))

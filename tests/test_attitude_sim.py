@@ -28,7 +28,7 @@ from qpsteer.errors import (
     TorqueRequestError,
     UnknownNameError,
 )
-from qpsteer.laws.base import SteeringLaw, Step
+from qpsteer.laws.protocol import SteeringLaw, Step
 
 BETA_VALK = math.degrees(math.acos(0.6))
 ZERO = MomentReference([0.0, 0.0, 0.0])

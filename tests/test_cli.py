@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import qpsteer
-from qpsteer import cli
+from qpsteer import campaign, cli
 
 X_AXIS_SINGULAR_T = 2 * math.cos(math.radians(54.73))  # h_x at the elliptic singularity, 1.155 s
 
@@ -53,10 +53,10 @@ def test_laws_lists_the_registry(capsys):
 
 
 def test_safe_name():
-    assert cli.safe_name("sr+null") == "sr_plus_null"
-    assert cli.safe_name("qp-sr+null") == "qp-sr_plus_null"
-    assert cli.safe_name("x_axis") == "x_axis"
-    assert cli.safe_name("a/b c") == "a_b_c"
+    assert campaign.safe_name("sr+null") == "sr_plus_null"
+    assert campaign.safe_name("qp-sr+null") == "qp-sr_plus_null"
+    assert campaign.safe_name("x_axis") == "x_axis"
+    assert campaign.safe_name("a/b c") == "a_b_c"
 
 
 @pytest.mark.slow
@@ -124,10 +124,9 @@ def test_law_with_a_bug_is_not_skipped(tmp_path, monkeypatch, capsys):
 def test_public_names_and_one_law_list():
     assert cli.DEFAULT_LAWS is qpsteer.campaign.REPRODUCE_LAWS
     assert cli.DEFAULT_LAWS[: len(qpsteer.laws.COMPARISON_LAWS)] == qpsteer.laws.COMPARISON_LAWS
-    assert cli.RunTimeoutError is qpsteer.campaign.RunTimeoutError
-    assert issubclass(cli.RunTimeoutError, TimeoutError)
+    assert issubclass(campaign.RunTimeoutError, TimeoutError)
     assert (cli.EXIT_OK, cli.EXIT_FAILED, cli.EXIT_USAGE, cli.EXIT_SINGULAR) == (0, 1, 2, 3)
-    assert callable(cli.build_parser) and callable(cli.main) and callable(cli.safe_name)
+    assert callable(cli.build_parser) and callable(cli.main)
 
 
 def test_laws_check_reports_a_missing_solver(extra_laws, capsys):

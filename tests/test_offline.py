@@ -19,8 +19,8 @@ from qpsteer.errors import (
     UnknownKeywordError,
     UnknownNameError,
 )
+from qpsteer.laws import ExtendedJacobian
 from qpsteer.offline import (
-    ExtendedJacobian,
     OfflineResult,
     ikp_for_maneuver,
     kinematics,

@@ -490,13 +490,13 @@ def test_stateful_only_with_accel_limit():
     assert QPSteering(accel_limit=[1.0, 2.0, 3.0, 4.0], dt=0.02).stateful
 
 
-def test_qp_package_aliases_the_law():
+def test_the_law_has_one_home_and_the_toolkit_no_law():
     import qpsteer.laws.qp
     import qpsteer.qp
 
-    assert qpsteer.qp.QPSteering is qpsteer.laws.qp.QPSteering is laws.QPSteering
-    assert qpsteer.qp.make_qp_sr is qpsteer.laws.qp.make_qp_sr
-    assert qpsteer.qp.make_qp_sr_null is qpsteer.laws.qp.make_qp_sr_null
+    assert laws.QPSteering is qpsteer.laws.qp.QPSteering
+    for name in ("QPSteering", "make_qp_sr", "make_qp_sr_null"):
+        assert not hasattr(qpsteer.qp, name), name
     with pytest.raises(AttributeError, match="no_such_name"):
         _ = qpsteer.qp.no_such_name
 

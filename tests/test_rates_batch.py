@@ -20,8 +20,8 @@ from qpsteer.errors import MagnitudeError, ParameterError, ShapeError
 from qpsteer.kinematics import ArrayState
 from qpsteer.kinematics_batch import BatchState
 from qpsteer.laws import NondirectionalNull, SRInverse
-from qpsteer.laws.base import NullMotion
-from qpsteer.laws.batch import CHUNK, StepBatch
+from qpsteer.laws.batch import CHUNK
+from qpsteer.laws.protocol import NullMotion, StepBatch
 
 RTOL = 1e-12
 

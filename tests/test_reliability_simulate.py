@@ -28,7 +28,7 @@ from qpsteer.errors import (
     TorqueRequestError,
     UnknownNameError,
 )
-from qpsteer.laws.base import Step
+from qpsteer.laws.protocol import Step
 from qpsteer.maneuvers import MAX_SAMPLES, Maneuver, Segment
 from qpsteer.progress import RunTimeoutError, time_limit
 from qpsteer.simulate import STALL_EVALUATIONS

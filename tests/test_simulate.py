@@ -207,7 +207,7 @@ class _Chatter(qpsteer.laws.SteeringLaw):
     name = "chatter"
 
     def _step(self, array, theta, hdot):
-        from qpsteer.laws.base import Step
+        from qpsteer.laws.protocol import Step
 
         x = np.zeros(array.n)
         x[0] = -1.0 if theta[0] > 0 else 1.0
@@ -225,7 +225,7 @@ def test_chattering_law_ends_as_failed_not_hang(pyr):
 def test_sampled_trajectory_records_the_applied_rates(pyr):
     # Zero-order hold: theta_{k+1} = theta_k + dt * theta_dot_k with the rates that were commanded,
     # also for a stateful law (an acceleration-limited QP law remembers its previous rates).
-    from qpsteer.qp import QPSteering
+    from qpsteer.laws import QPSteering
 
     law = QPSteering(rate_limit=2.0, accel_limit=5.0, dt=0.01)
     traj = simulate(pyr, law, [1.0, 0.5, 0.0], t_end=0.5, method="sampled")

@@ -23,7 +23,8 @@ from qpsteer.errors import (
     UnknownKeywordError,
     UnknownNameError,
 )
-from qpsteer.laws.base import SteeringLaw, damped_step
+from qpsteer.laws.base import damped_step
+from qpsteer.laws.protocol import SteeringLaw
 from qpsteer.simulate_batch import DEFAULT_M_THRESHOLD
 from qpsteer.trajectory_batch import TrajectoryBatch
 from tests.conftest import BETA, fuzz_examples

@@ -46,7 +46,7 @@ from qpsteer.errors import (
     UnknownNameError,
 )
 from qpsteer.laws import get as get_law
-from qpsteer.laws.base import SteeringLaw, Step
+from qpsteer.laws.protocol import SteeringLaw, Step
 
 __all__ = ["MAX_STEPS", "METHODS", "simulate_attitude"]
 

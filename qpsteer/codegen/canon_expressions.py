@@ -52,10 +52,10 @@ from qpsteer.codegen.canon_linalg import SX, Rows, SymState, cramer3, gram_svd, 
 from qpsteer.codegen.expressions import OUTPUTS, register_expression
 from qpsteer.errors import ParameterError, ShapeError
 from qpsteer.kinematics import PINV_SVD_SWITCH, SINGULAR_RCOND
-from qpsteer.laws.base import SteeringLaw
 from qpsteer.laws.gradient import M_FLOOR, GradientNull
 from qpsteer.laws.gsr import GeneralizedSR
 from qpsteer.laws.odsr import RCOND_FALLBACK, OffDiagonalSR
+from qpsteer.laws.protocol import SteeringLaw
 from qpsteer.laws.pseudoinverse import PseudoInverse
 from qpsteer.laws.sda import SingularDirectionAvoidance
 from qpsteer.laws.sr import SRInverse

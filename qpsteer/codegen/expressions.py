@@ -20,7 +20,7 @@ from typing import Any
 
 from qpsteer.array import CMGArray
 from qpsteer.errors import ParameterError
-from qpsteer.laws.base import SteeringLaw
+from qpsteer.laws.protocol import SteeringLaw
 
 __all__ = ["OUTPUTS", "Builder", "law_function", "register_expression", "registered"]
 

@@ -28,7 +28,7 @@ from qpsteer._validate import HDOT_MAX_RATIO
 from qpsteer.array import CMGArray, check_array
 from qpsteer.codegen.expressions import law_function, registered
 from qpsteer.errors import CodegenUnavailableError, ParameterError
-from qpsteer.laws.base import SteeringLaw
+from qpsteer.laws.protocol import SteeringLaw
 
 __all__ = ["METADATA", "Generated", "generate", "geometry_digest", "is_qp_law"]
 

@@ -24,7 +24,7 @@ from qpsteer.array import CMGArray
 from qpsteer.codegen.build import build_shared, read_metadata
 from qpsteer.codegen.generate import geometry_digest
 from qpsteer.errors import GeometryError, NonFiniteError
-from qpsteer.laws.base import SteeringLaw, Step
+from qpsteer.laws.protocol import SteeringLaw, Step
 
 __all__ = ["CompiledLaw", "load"]
 

@@ -27,8 +27,8 @@ from qpsteer.codegen.canon_linalg import cofactor_measure, cramer3, dot
 from qpsteer.codegen.expressions import OUTPUTS, register_expression
 from qpsteer.errors import ParameterError
 from qpsteer.kinematics import PINV_SVD_SWITCH, SINGULAR_RCOND
-from qpsteer.laws.base import SteeringLaw
 from qpsteer.laws.null import M_FLOOR, NondirectionalNull
+from qpsteer.laws.protocol import SteeringLaw
 from qpsteer.laws.pseudoinverse import PseudoInverse
 from qpsteer.laws.sr import SRInverse
 from qpsteer.symbolic import kinematics

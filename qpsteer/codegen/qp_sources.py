@@ -58,8 +58,8 @@ from pathlib import Path
 from qpsteer.array import CMGArray
 from qpsteer.errors import ParameterError
 from qpsteer.kinematics import PINV_SVD_SWITCH
-from qpsteer.laws.base import SteeringLaw
 from qpsteer.laws.null import M_FLOOR, NondirectionalNull
+from qpsteer.laws.protocol import SteeringLaw
 from qpsteer.laws.qp import QPSteering
 from qpsteer.qp.active_set import box_scale
 from qpsteer.qp.problem import K_FLOOR

@@ -1,169 +1,37 @@
-r"""Many states at once: :class:`StepBatch` and the input checks of ``law.rates_batch``.
+r"""The shared kernels of the vectorised laws: N states at once.
 
-``law.rates_batch(array, theta, hdot, t=0.0)`` evaluates a law at N states: ``theta`` of shape
-(N, n) rad, ``hdot`` of shape (N, 3) or (3,) N m (one request for every state). The result has the
-fields of :class:`~qpsteer.laws.Step`, each with a leading N axis, and row i equals
-``law.rates(array, theta[i], hdot[i], t)``. A law without a vectorised form loops over the rows
-(:attr:`StepBatch.vectorized` is then False); the laws that have one say so in their docstrings.
-
-The vectorised laws share the kernels here: :func:`damped_step_batch` (the batched
-:func:`~qpsteer.laws.base.damped_step`: the SR or pseudoinverse solve plus null motion),
-:func:`finish_batch` (the torque error and the :class:`StepBatch`), :func:`sr_gain_batch` (the SR
-schedule), :func:`check_request_batch` (the MagnitudeError check) and :class:`BatchedNull` (a
-null-motion term with a vectorised form). They read the kinematics from
-:class:`qpsteer.kinematics_batch.BatchState`.
+``law.rates_batch`` (:class:`~qpsteer.laws.protocol.SteeringLaw`) returns a
+:class:`~qpsteer.laws.protocol.StepBatch`. The vectorised laws share the kernels here:
+:func:`damped_step_batch` (the batched :func:`~qpsteer.laws.base.damped_step`: the SR or
+pseudoinverse solve plus null motion), :func:`finish_batch` (the torque error and the
+:class:`~qpsteer.laws.protocol.StepBatch`), :func:`sr_gain_batch` (the SR schedule),
+:func:`check_request_batch` (the MagnitudeError check) and :func:`chunked` (blocks of rows over
+threads). They read the kinematics from :class:`qpsteer.kinematics_batch.BatchState`.
 """
 
 from __future__ import annotations
 
 import os
 import threading
-from abc import ABC, abstractmethod
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field, fields
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from qpsteer._validate import HDOT_MAX_RATIO, FloatArray, check_finite, check_request, real_array
-from qpsteer.errors import ParameterError, ShapeError
+from qpsteer._validate import HDOT_MAX_RATIO, FloatArray, check_request
+from qpsteer.errors import ParameterError
 from qpsteer.kinematics_batch import BatchState
-from qpsteer.laws.batch_extras import concat_extras, row_extras, stack_extras
+from qpsteer.laws.batch_extras import concat_extras
+from qpsteer.laws.protocol import BatchedNull, NullMotion, StepBatch
 
 if TYPE_CHECKING:
     from qpsteer.array import CMGArray
-    from qpsteer.laws.base import NullMotion, Step
 
 __all__ = [
-    "BatchState", "BatchedNull", "StepBatch", "as_batch", "check_request_batch", "damped_step_batch",
-    "chunked", "damped_step_state", "finish_batch", "sr_gain_batch", "status_array",
+    "CHUNK", "WORKERS", "check_request_batch", "chunked", "damped_step_batch", "damped_step_state",
+    "finish_batch", "sr_gain_batch", "status_array",
 ]  # fmt: skip
-
-#: The Step fields that become (N, n) or (N, 3) arrays, and the scalar ones that become (N,).
-VECTOR_FIELDS = ("theta_dot", "particular", "null", "torque_error")
-SCALAR_FIELDS = (
-    "m",
-    "k",
-    "singular",
-    "lam",
-    "fallback",
-    "status",
-    "iterations",
-    "solve_time",
-    "bound_active",
-)
-_DTYPES: dict[str, Any] = {
-    "singular": bool, "fallback": bool, "bound_active": bool, "iterations": np.int64, "status": object,
-}  # fmt: skip
-
-
-@dataclass(frozen=True)
-class StepBatch:
-    """N evaluations of a steering law: the fields of :class:`~qpsteer.laws.Step` with a leading N axis.
-
-    Attributes:
-        theta_dot: Gimbal rates, rad/s, shape (N, n); always finite.
-        particular: Torque-producing part, rad/s, (N, n).
-        null: Null-motion part, rad/s, (N, n).
-        m: Singularity measure ``sqrt(det(J J^T))`` per state, (N,).
-        k: Normalised weighting factor used, (N,).
-        torque_error: ``hdot - J theta_dot``, N m, (N, 3).
-        singular: Exactly singular Jacobian, bool (N,).
-        lam: Null-motion gain, (N,).
-        fallback: The law fell back from its primary method, bool (N,).
-        status: Per-state status strings, object array (N,).
-        iterations: Solver iterations, int (N,).
-        solve_time: Solver wall time per state, s, (N,).
-        bound_active: A rate bound is active, bool (N,).
-        vectorized: True when the law evaluated all rows at once; False when it looped over them.
-        kernel: What evaluated the rows: ``"c"`` (the compiled kernel of :mod:`qpsteer.native`),
-            ``"numpy"`` (vectorised numpy) or ``"loop"`` (one ``rates`` call per row).
-        extras: ``Step.extras`` as columns: key -> an array with a leading N axis (numeric where
-            every row has the key, else an object array with None where a row has not;
-            :mod:`qpsteer.laws.batch_extras`). ``batch[i].extras`` is row i's dict.
-    """
-
-    theta_dot: FloatArray
-    particular: FloatArray
-    null: FloatArray
-    m: FloatArray
-    k: FloatArray
-    torque_error: FloatArray
-    singular: np.ndarray
-    lam: FloatArray
-    fallback: np.ndarray
-    status: np.ndarray
-    iterations: np.ndarray
-    solve_time: FloatArray
-    bound_active: np.ndarray
-    vectorized: bool = True
-    kernel: str = "numpy"
-    extras: dict[str, np.ndarray] = field(default_factory=dict)
-
-    def __len__(self) -> int:
-        return int(self.theta_dot.shape[0])
-
-    def __getitem__(self, i: int) -> Step:
-        """Row ``i`` as a :class:`~qpsteer.laws.Step`."""
-        from qpsteer.laws.base import Step
-
-        values = {f: getattr(self, f)[i] for f in VECTOR_FIELDS}
-        for f in SCALAR_FIELDS:
-            v = getattr(self, f)[i]
-            values[f] = v.item() if isinstance(v, np.generic) else v
-        return Step(**values, extras=row_extras(self.extras, i))
-
-    @classmethod
-    def from_steps(cls, steps: Sequence[Step], n: int, vectorized: bool = False) -> StepBatch:
-        """Stack N :class:`~qpsteer.laws.Step` (the looping form of ``rates_batch``)."""
-        values: dict[str, Any] = {}
-        for f in VECTOR_FIELDS:
-            width = 3 if f == "torque_error" else n
-            values[f] = np.array([getattr(s, f) for s in steps], dtype=float).reshape(len(steps), width)
-        for f in SCALAR_FIELDS:
-            dtype = _DTYPES.get(f, float)
-            values[f] = np.array([getattr(s, f) for s in steps], dtype=dtype).reshape(len(steps))
-        kernel = "numpy" if vectorized else "loop"
-        return cls(
-            **values, vectorized=vectorized, kernel=kernel, extras=stack_extras([s.extras for s in steps])
-        )
-
-    def field_names(self) -> tuple[str, ...]:
-        """The per-state array fields (every field but ``vectorized``, ``kernel`` and ``extras``)."""
-        return tuple(f.name for f in fields(self) if f.name not in ("vectorized", "kernel", "extras"))
-
-
-def as_batch(theta: Any, hdot: Any, n: int) -> tuple[FloatArray, FloatArray]:
-    """``theta`` as a finite (N, n) and ``hdot`` as a finite (N, 3) float array (a (3,) is repeated).
-
-    Raises:
-        InputTypeError: Not real numbers.
-        ShapeError: ``theta`` is not (N, n) with N >= 1, or ``hdot`` is neither (3,) nor (N, 3).
-        NonFiniteError: NaN or infinity in either.
-    """
-    th = real_array(theta, "theta", f"shape (N, {n}) rad")
-    if th.ndim != 2 or th.shape[1] != n or th.shape[0] < 1:
-        raise ShapeError(f"theta must have shape (N, {n}) rad with N >= 1, got shape {th.shape}")
-    hd = real_array(hdot, "hdot", "shape (N, 3) or (3,) N m")
-    if hd.shape == (3,):
-        hd = np.broadcast_to(hd, (th.shape[0], 3))
-    elif hd.shape != (th.shape[0], 3):
-        raise ShapeError(f"hdot must have shape ({th.shape[0]}, 3) or (3,) N m, got shape {hd.shape}")
-    check_finite(th, "theta")
-    check_finite(hd, "hdot")
-    return th, hd
-
-
-class BatchedNull(ABC):
-    """Mixin of a :class:`~qpsteer.laws.base.NullMotion` with a vectorised form (:meth:`compute_batch`).
-
-    A law whose null term is not a BatchedNull (a user's own NullMotion) loops over the rows.
-    """
-
-    @abstractmethod
-    def compute_batch(self, state: BatchState) -> tuple[FloatArray, FloatArray]:
-        """Null rates (shape (n, N), rad/s) and the gain used (N,), for N states; row j equals ``compute``."""
 
 
 def check_request_batch(hdot: FloatArray, h_ref: float) -> None:

@@ -82,8 +82,8 @@ from qpsteer._validate import FloatArray, check_request
 from qpsteer.array import CMGArray
 from qpsteer.errors import ParameterError
 from qpsteer.kinematics import SINGULAR_RCOND, ArrayState
-from qpsteer.laws.base import SteeringLaw, Step, check_positive, finish_step
-from qpsteer.laws.batch import StepBatch
+from qpsteer.laws.base import check_positive, finish_step
+from qpsteer.laws.protocol import SteeringLaw, Step, StepBatch
 
 __all__ = ["DSEA", "MAX_SEARCH_GIMBALS"]
 

@@ -35,7 +35,7 @@ import numpy as np
 from qpsteer._validate import FloatArray
 from qpsteer.array import CMGArray
 from qpsteer.errors import ParameterError
-from qpsteer.laws.base import SteeringLaw, Step
+from qpsteer.laws.protocol import SteeringLaw, Step
 
 if TYPE_CHECKING:
     from qpsteer.symbolic import SymbolicKinematics

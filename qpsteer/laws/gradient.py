@@ -28,8 +28,8 @@ import numpy as np
 from qpsteer._validate import FloatArray
 from qpsteer.kinematics import ArrayState
 from qpsteer.kinematics_batch import BatchState
-from qpsteer.laws.base import NullMotion, check_positive
-from qpsteer.laws.batch import BatchedNull
+from qpsteer.laws.base import check_positive
+from qpsteer.laws.protocol import BatchedNull, NullMotion
 from qpsteer.singularity import det_gradient
 
 __all__ = ["M_FLOOR", "GradientNull"]

@@ -38,8 +38,9 @@ from qpsteer.array import CMGArray
 from qpsteer.errors import ParameterError
 from qpsteer.kinematics import ArrayState
 from qpsteer.kinematics_batch import BatchState, solve_sym3
-from qpsteer.laws.base import SteeringLaw, Step, check_positive, finish_step
-from qpsteer.laws.batch import StepBatch, check_request_batch, chunked, finish_batch
+from qpsteer.laws.base import check_positive, finish_step
+from qpsteer.laws.batch import check_request_batch, chunked, finish_batch
+from qpsteer.laws.protocol import SteeringLaw, Step, StepBatch
 
 __all__ = ["GeneralizedSR", "check_dither", "dither_matrix", "wie_lambda"]
 

@@ -27,8 +27,8 @@ from qpsteer._validate import FloatArray
 from qpsteer.errors import ParameterError
 from qpsteer.kinematics import ArrayState
 from qpsteer.kinematics_batch import BatchState
-from qpsteer.laws.base import NullMotion, check_positive
-from qpsteer.laws.batch import BatchedNull
+from qpsteer.laws.base import check_positive
+from qpsteer.laws.protocol import BatchedNull, NullMotion
 
 __all__ = ["M_FLOOR", "NondirectionalNull", "sixth_power"]
 

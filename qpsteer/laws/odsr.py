@@ -38,9 +38,10 @@ from qpsteer.array import CMGArray
 from qpsteer.errors import ShapeError
 from qpsteer.kinematics import ArrayState
 from qpsteer.kinematics_batch import BatchState
-from qpsteer.laws.base import SteeringLaw, Step, finish_step
-from qpsteer.laws.batch import StepBatch, check_request_batch, chunked, finish_batch
+from qpsteer.laws.base import finish_step
+from qpsteer.laws.batch import check_request_batch, chunked, finish_batch
 from qpsteer.laws.gsr import check_dither, dither_matrix, epsilon_rows, wie_lambda
+from qpsteer.laws.protocol import SteeringLaw, Step, StepBatch
 from qpsteer.laws.sr import check_weights
 
 __all__ = ["OffDiagonalSR", "RCOND_FALLBACK"]

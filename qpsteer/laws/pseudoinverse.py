@@ -12,9 +12,10 @@ from typing import Any
 
 from qpsteer._validate import FloatArray
 from qpsteer.array import CMGArray
-from qpsteer.laws.base import NullMotion, SteeringLaw, Step, check_null, damped_step
-from qpsteer.laws.batch import BatchedNull, StepBatch, chunked, damped_step_batch
+from qpsteer.laws.base import check_null, damped_step
+from qpsteer.laws.batch import chunked, damped_step_batch
 from qpsteer.laws.batch_native import native_damped_step
+from qpsteer.laws.protocol import BatchedNull, NullMotion, SteeringLaw, Step, StepBatch
 
 __all__ = ["PseudoInverse"]
 
@@ -31,7 +32,7 @@ class PseudoInverse(SteeringLaw):
     at every state, the exactly singular ones included.
 
     ``rates_batch`` is batched (vectorised over the states, :func:`~qpsteer.laws.batch.damped_step_batch`)
-    with no null term or a :class:`~qpsteer.laws.batch.BatchedNull` one; it loops with another null term.
+    with no null term or a :class:`~qpsteer.laws.protocol.BatchedNull` one; it loops with another null term.
     With no null term or a :class:`~qpsteer.laws.NondirectionalNull` it runs the compiled kernel of
     :mod:`qpsteer.native` when one is available (bitwise the numpy rows; ``StepBatch.kernel`` "c").
     """

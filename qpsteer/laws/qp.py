@@ -58,8 +58,9 @@ from qpsteer._validate import FloatArray, as_vector, positive_weights
 from qpsteer.array import CMGArray
 from qpsteer.errors import ParameterError, ShapeError, UnknownKeywordError
 from qpsteer.kinematics import ArrayState
-from qpsteer.laws.base import NullMotion, SteeringLaw, Step, check_null, check_positive, finish_step, sr_gain
+from qpsteer.laws.base import check_null, check_positive, finish_step, sr_gain
 from qpsteer.laws.null import NondirectionalNull
+from qpsteer.laws.protocol import NullMotion, SteeringLaw, Step
 from qpsteer.laws.qp_locked import FreeGimbals
 from qpsteer.laws.qp_solve import DEFAULT_STEP_BUDGET, BackendSolving
 from qpsteer.laws.sr import check_sr_schedule, weighted_solve
@@ -299,7 +300,7 @@ class QPSteering(BackendSolving, SteeringLaw):
             return self._locked_step(array, theta, hdot)
 
     def _step_batch(self, array: CMGArray, theta: FloatArray, hdot: FloatArray, t: float) -> Any:
-        """N steps at once: a :class:`~qpsteer.laws.batch.StepBatch` (:mod:`qpsteer.laws.qp_batch`).
+        """N steps at once: a :class:`~qpsteer.laws.protocol.StepBatch` (:mod:`qpsteer.laws.qp_batch`).
 
         Batched: the closed-form rows vectorised, the box-active rows by one batched exact
         active-set solve (status ``"exact (batched active set)"``), every row from the law's

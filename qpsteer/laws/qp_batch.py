@@ -39,8 +39,9 @@ import numpy as np
 
 from qpsteer._validate import FloatArray
 from qpsteer.kinematics_batch import BatchState
-from qpsteer.laws.batch import BatchedNull, StepBatch, finish_batch, sr_gain_batch, status_array
+from qpsteer.laws.batch import finish_batch, sr_gain_batch, status_array
 from qpsteer.laws.batch_extras import set_rows
+from qpsteer.laws.protocol import BatchedNull, StepBatch
 from qpsteer.qp.batch_exact import solve_exact_columns
 from qpsteer.qp.problem import K_FLOOR
 

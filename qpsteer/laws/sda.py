@@ -29,8 +29,9 @@ from qpsteer._validate import FloatArray, check_request
 from qpsteer.array import CMGArray
 from qpsteer.kinematics import SINGULAR_RCOND, ArrayState
 from qpsteer.kinematics_batch import BatchState
-from qpsteer.laws.base import SteeringLaw, Step, check_positive, finish_step
-from qpsteer.laws.batch import StepBatch, check_request_batch, chunked, finish_batch
+from qpsteer.laws.base import check_positive, finish_step
+from qpsteer.laws.batch import check_request_batch, chunked, finish_batch
+from qpsteer.laws.protocol import SteeringLaw, Step, StepBatch
 
 __all__ = ["SingularDirectionAvoidance"]
 

@@ -32,26 +32,10 @@ from qpsteer.array import CMGArray
 from qpsteer.errors import ParameterError, ShapeError
 from qpsteer.kinematics import PINV_SVD_SWITCH, SINGULAR_RCOND, ArrayState
 from qpsteer.kinematics_batch import BatchState, solve_sym3
-from qpsteer.laws.base import (
-    NullMotion,
-    SteeringLaw,
-    Step,
-    check_null,
-    check_positive,
-    damped_step,
-    finish_step,
-    sr_gain,
-)
-from qpsteer.laws.batch import (
-    BatchedNull,
-    StepBatch,
-    check_request_batch,
-    chunked,
-    damped_step_batch,
-    finish_batch,
-    sr_gain_batch,
-)
+from qpsteer.laws.base import check_null, check_positive, damped_step, finish_step, sr_gain
+from qpsteer.laws.batch import check_request_batch, chunked, damped_step_batch, finish_batch, sr_gain_batch
 from qpsteer.laws.batch_native import native_damped_step
+from qpsteer.laws.protocol import BatchedNull, NullMotion, SteeringLaw, Step, StepBatch
 
 __all__ = ["SRInverse", "check_sr_schedule", "check_weights", "weighted_solve", "weighted_solve_batch"]
 
@@ -156,7 +140,7 @@ class SRInverse(SteeringLaw):
     :class:`~qpsteer.errors.MagnitudeError`, as for :class:`~qpsteer.laws.PseudoInverse`.
 
     ``rates_batch`` is batched (vectorised over the states, with or without weights) with no null
-    term or a :class:`~qpsteer.laws.batch.BatchedNull` one; it loops with another null term.
+    term or a :class:`~qpsteer.laws.protocol.BatchedNull` one; it loops with another null term.
     Without weights, with no null term or a :class:`NondirectionalNull`, it runs the compiled
     kernel of :mod:`qpsteer.native` when one is available (bitwise the numpy rows;
     ``StepBatch.kernel`` is then ``"c"``).

@@ -6,22 +6,20 @@
   kinematic problem over a whole momentum path, with exact momentum and a rate limit (IPOPT);
 - :func:`solve_pointwise_ikp`, :class:`PointwiseResult`: the paper's Lagrange-multiplier IKP
   (maximise m subject to ``f(theta) = h``) per sample, by continuation, with its branch jumps;
-- :class:`ExtendedJacobian`: the extended-Jacobian law of eqs. (3)-(4), registered as
-  ``"extended-jacobian"``;
+- :func:`project_to_constraint`: the nearest maximiser of m on a momentum level set (the
+  extended-Jacobian law, :class:`qpsteer.laws.ExtendedJacobian`, starts there);
 - :func:`optimize_maneuver`: the offline plan against the local laws (figures and tables);
 - :func:`kinematics`: the array kinematics as CasADi functions, from a CMGArray's geometry.
 """
 
 from __future__ import annotations
 
-from qpsteer.laws.extended_jacobian import ExtendedJacobian
 from qpsteer.offline.compare import optimize_maneuver
 from qpsteer.offline.ikp import OfflineResult, ikp_for_maneuver, maneuver_path, solve_ikp
 from qpsteer.offline.pointwise import PointwiseResult, project_to_constraint, solve_pointwise_ikp
 from qpsteer.symbolic import SymbolicKinematics, kinematics
 
 __all__ = [
-    "ExtendedJacobian",
     "OfflineResult",
     "PointwiseResult",
     "SymbolicKinematics",

@@ -17,14 +17,13 @@ r"""A generic box-QP toolkit for per-step steering: problem, limits, exact activ
 =============================  =====================================================================
 
 The steering law built from these pieces, :class:`~qpsteer.laws.qp.QPSteering` (``"qp-sr"``,
-``"qp-sr+null"``), lives with the other laws in :mod:`qpsteer.laws.qp`. Importing this package
+``"qp-sr+null"``), lives with the other laws in :mod:`qpsteer.laws.qp`; this package imports no
+law. Importing this package
 imports no solver package (osqp, daqp, quadprog, qpsolvers): a backend imports its solver when it
 is created.
 """
 
 from __future__ import annotations
-
-from typing import Any
 
 from qpsteer.qp.active_set import ActiveSetResult, refine_active_set, solve_exact
 from qpsteer.qp.backends import OSQP_DEFAULTS, BackendResult, available_solvers, make_backend
@@ -43,32 +42,11 @@ __all__ = [
     "BoxQP",
     "Limit",
     "Locked",
-    "QPSteering",
     "RateLimit",
     "available_solvers",
     "intersect",
     "make_backend",
-    "make_qp_sr",
-    "make_qp_sr_null",
     "refine_active_set",
     "solve_exact",
     "sr_qp",
 ]
-
-_LAW_NAMES = ("QPSteering", "make_qp_sr", "make_qp_sr_null")
-
-
-def __getattr__(name: str) -> Any:
-    """``qpsteer.qp.QPSteering``, ``make_qp_sr``, ``make_qp_sr_null``: aliases of :mod:`qpsteer.laws.qp`.
-
-    The law lives in :mod:`qpsteer.laws.qp`; these names are kept for code written against
-    ``qpsteer.qp``. This is the package's one upward reference (the toolkit itself imports no law),
-    resolved on first access so that importing the toolkit never imports the laws.
-    """
-    if name in _LAW_NAMES:
-        from qpsteer.laws.qp import QPSteering, make_qp_sr, make_qp_sr_null
-
-        aliases = {"QPSteering": QPSteering, "make_qp_sr": make_qp_sr, "make_qp_sr_null": make_qp_sr_null}
-        globals().update(aliases)
-        return aliases[name]
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
