@@ -117,14 +117,8 @@ class _Continuous:
                     return end
                 y, hd, step = end
                 k = j
-                if b == t_end:
-                    hd_out = request.at(b)
-                    if hd_out is not hd and not np.array_equal(hd_out, hd):
-                        step = self.evaluate(y, hd_out, b)
-                    run.add(b, y, hd_out, step)
-                    reason = blocked(step, self.law, self.max_rate)
-                    if reason is not None:
-                        return run.end("singular", f"{name}: stopped at t = {b:.4f} s: {reason}")
+                if b == t_end and (stopped := self._last_output(run, y, hd, step)) is not None:
+                    return stopped
         except _Stalled as stall:
             message = f"{name}: integrator stalled near t = {stall.t:.4f} s ({stall.why}: chattering rates?)"
             return run.end("failed", message)
@@ -137,6 +131,21 @@ class _Continuous:
         finally:
             counts["max_interval_evaluations"] = max(budget.peak, budget.interval)
         return run.end("success", f"{name}: reached t_end = {t_end:g} s")
+
+    def _last_output(self, run: Run, y: FloatArray, hd: FloatArray, step: Step) -> Run | None:
+        """Record the sample at t_end (the law evaluated again if the request changes there).
+
+        Returns the ended run if the law is blocked there, else None.
+        """
+        t_end = self.grid[-1]
+        hd_out = self.request.at(t_end)
+        if hd_out is not hd and not np.array_equal(hd_out, hd):
+            step = self.evaluate(y, hd_out, t_end)
+        run.add(t_end, y, hd_out, step)
+        reason = blocked(step, self.law, self.max_rate)
+        if reason is None:
+            return None
+        return run.end("singular", f"{self.law.name}: stopped at t = {t_end:.4f} s: {reason}")
 
     def _segment(
         self,

@@ -161,28 +161,37 @@ def _body(law: Any, array: CMGArray, fallback: bool) -> ca.Function:
         singular = ca.if_else(use_svd, svd_singular, 0.0)
     if root is not None:
         particular = [rt * x for rt, x in zip(root, particular)]
-    null = law.null
-    if null is None:
-        null_rates: list[Sym] = [0.0] * n
-        lam: Sym = 0.0
-    else:
-        if cof is None:
-            raise ParameterError(
-                f"NondirectionalNull needs an array of 4 CMGs (one degree of redundancy), got n = {n}"
-            )
-        lam = _null_gain(m, null)
-        scale = lam / m_phys if null.normalize else lam / scale3
-        null_rates = [scale * c for c in cof]
-        if fallback:
-            v = _unit_null(svd_j[0], cof)
-            lm = lam if null.normalize else lam * m
-            null_rates = [ca.if_else(m <= M_FLOOR, lm * x, y) for x, y in zip(v, null_rates)]
+    null_rates, lam = _null_rates(law.null, n, m_phys, scale3, cof, svd_j[0] if fallback else None)
     total = [p + q for p, q in zip(particular, null_rates)]
     error = state.torque_error(b, total)
     outs = [ca.vertcat(*total), ca.vertcat(*particular), ca.vertcat(*null_rates), m_phys, k]
     outs += [ca.vertcat(*error), singular, lam]
     name = "svd" if fallback else "regular"
     return ca.Function(name, [J, hdot, t], outs, ["J", "hdot", "t"], list(OUTPUTS))
+
+
+def _null_rates(
+    null: NondirectionalNull | None, n: int, m_phys: Sym, scale3: float, cof: Any, svd_v: Any
+) -> tuple[list[Sym], Sym]:
+    """The null term and its gain, eq. (5) on the cofactor.
+
+    Given ``svd_v`` (the fallback form), the SVD's unit null vector replaces it at ``m <= M_FLOOR``.
+    """
+    if null is None:
+        return [0.0] * n, 0.0
+    if cof is None:
+        raise ParameterError(
+            f"NondirectionalNull needs an array of 4 CMGs (one degree of redundancy), got n = {n}"
+        )
+    m = m_phys / scale3
+    lam = _null_gain(m, null)
+    scale = lam / m_phys if null.normalize else lam / scale3
+    null_rates = [scale * c for c in cof]
+    if svd_v is not None:
+        v = _unit_null(svd_v, cof)
+        lm = lam if null.normalize else lam * m
+        null_rates = [ca.if_else(m <= M_FLOOR, lm * x, y) for x, y in zip(v, null_rates)]
+    return null_rates, lam
 
 
 def _needs_svd(law: Any, array: CMGArray) -> ca.Function | None:

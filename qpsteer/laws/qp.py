@@ -65,7 +65,7 @@ from qpsteer.laws.qp_locked import FreeGimbals
 from qpsteer.laws.qp_solve import DEFAULT_STEP_BUDGET, BackendSolving
 from qpsteer.laws.sr import check_sr_schedule, weighted_solve
 from qpsteer.qp.active_set import box_scale
-from qpsteer.qp.backends import make_backend
+from qpsteer.qp.backends import Backend, make_backend
 from qpsteer.qp.limits import AccelerationLimit, Bounds, Box, Locked, RateLimit, intersect, margin, scale_into
 from qpsteer.qp.problem import BOX_SLACK, K_FLOOR, BoxQP, as_weight_matrix, sr_qp, sr_scaled, sr_terms
 from qpsteer.qp.scaling import HDOT_ZERO, scale_qp, split_request, uniform_width, unscale
@@ -168,13 +168,7 @@ class QPSteering(BackendSolving, SteeringLaw):
         self._accel = None if accel_limit is None else AccelerationLimit(accel_limit, self.dt)
         self.accel_limit = None if self._accel is None else self._accel.limit
         self.stateful = self._accel is not None
-        self._bounds: Bounds | None = None
-        if bounds is not None:
-            try:
-                lo, hi = bounds
-            except (TypeError, ValueError):
-                raise ParameterError(f"bounds must be a pair (lower, upper), got {bounds!r}") from None
-            self._bounds = Bounds(lo, hi)
+        self._bounds = _as_bounds(bounds)
         self.bounds = None if self._bounds is None else (self._bounds.lower, self._bounds.upper)
         self.locked = Locked(locked).indices
         self.hold = Locked(hold).indices
@@ -182,12 +176,7 @@ class QPSteering(BackendSolving, SteeringLaw):
         self._free_gimbals = FreeGimbals(self.locked) if self.locked else None
         self.solver = solver
         self.step_budget = None if step_budget is None else check_positive(step_budget, "step_budget")
-        try:
-            self._backend = make_backend(solver, solver_settings, budget=self.step_budget)
-        except UnknownKeywordError as exc:
-            raise UnknownKeywordError(
-                f"{exc}; law parameters: dt, bounds, locked, hold, refine, step_budget, gimbal_weights"
-            ) from None
+        self._backend = _backend(solver, solver_settings, self.step_budget)
         self.solver_settings = dict(solver_settings)
         if refine is not None and not isinstance(refine, (bool, np.bool_)):
             raise ParameterError(f"refine must be True, False or None, got {refine!r}")
@@ -198,7 +187,10 @@ class QPSteering(BackendSolving, SteeringLaw):
         self._warm_n = -1  # the size of the last QP the backend solved (its workspace is warm)
         self._unit = self._minus = np.ones(0)
         self._zero: list[float] = []
-        # Fail early on an infeasible box when its size is known from the arguments.
+        self._check_box_early()
+
+    def _check_box_early(self) -> None:
+        """Fail at construction on an infeasible box when its size is known from the arguments."""
         sizes = {lim.size for lim in (self._rate, self._bounds, self._accel) if lim and lim.size}
         if self.gimbal_weights is not None:
             sizes.add(len(self.gimbal_weights))
@@ -430,6 +422,27 @@ class QPSteering(BackendSolving, SteeringLaw):
             out["hold"] = list(self.hold)
         out.update(self.solver_settings)
         return out
+
+
+def _as_bounds(bounds: tuple[ArrayLike, ArrayLike] | None) -> Bounds | None:
+    """``bounds=`` as :class:`~qpsteer.qp.limits.Bounds`, or None; a ParameterError if not a pair."""
+    if bounds is None:
+        return None
+    try:
+        lo, hi = bounds
+    except (TypeError, ValueError):
+        raise ParameterError(f"bounds must be a pair (lower, upper), got {bounds!r}") from None
+    return Bounds(lo, hi)
+
+
+def _backend(solver: str, settings: dict[str, Any], budget: float | None) -> Backend:
+    """The law's backend; an unknown setting's error also lists the law's own keywords."""
+    try:
+        return make_backend(solver, settings, budget=budget)
+    except UnknownKeywordError as exc:
+        raise UnknownKeywordError(
+            f"{exc}; law parameters: dt, bounds, locked, hold, refine, step_budget, gimbal_weights"
+        ) from None
 
 
 def make_qp_sr(

@@ -108,6 +108,18 @@ class BackendSolving:
         refinement's first working set. Returns ``(y, status, iterations, ok, extras)``; ``ok`` False
         means the fallback is due.
         """
+        yl, status, iters, ok = self._call_backend(sq)
+        if not ok:
+            return yl, status, iters, ok, {"refine_iterations": 0}
+        y, status, ok, extras = self._verify(sq, yl, status, closed)
+        return y, status, iters, ok, extras
+
+    def _call_backend(self, sq: ScaledQP) -> tuple[list[float], str, int, bool]:
+        """The backend's answer: warm-started where it can be, retried cold once if that fails.
+
+        The cold retry runs if the warm call left half the ``step_budget`` (by :attr:`clock`), or
+        always without a budget.
+        """
         f = len(sq.free)
         ones = self._unit if self._unit.shape[0] == f else self._ones(f)
         backend = self._backend
@@ -125,12 +137,15 @@ class BackendSolving:
             else:  # the warm call used up half the budget: no time for another
                 status = f"{status} (no time left for a cold retry)"
         self._warm_n = f if ok else -1
-        extras: dict[str, Any] = {"refine_iterations": 0}
-        if not ok:
-            return yl, status, iters, ok, extras
+        return yl, status, iters, ok
+
+    def _verify(
+        self, sq: ScaledQP, yl: list[float], status: str, closed: list[float] | None
+    ) -> tuple[list[float], str, bool, dict[str, Any]]:
+        """The backend's answer checked by the KKT conditions, or refined by the exact active set."""
         Pl, ql = sq.Pl, sq.ql
         if not self.refine and kkt_ok(Pl, ql, yl):
-            return yl, status, iters, True, extras
+            return yl, status, True, {"refine_iterations": 0}
         lb, ub, x = sq.lb, sq.ub, closed
         active = (
             None if x is None else [1.0 if x[i] > ub[i] else (-1.0 if x[i] < lb[i] else 0.0) for i in sq.free]
@@ -140,8 +155,8 @@ class BackendSolving:
         if not self.refine:
             status = f"{status} (refined: KKT check failed)"
         if not converged and not kkt_ok(Pl, ql, y):
-            return yl, f"{status} (not optimal)", iters, False, extras
-        return y, status, iters, True, extras
+            return yl, f"{status} (not optimal)", False, extras
+        return y, status, True, extras
 
     def _attempt(
         self, sq: ScaledQP, ones: FloatArray, x0: FloatArray | None

@@ -146,32 +146,31 @@ def check_values(solver: str, settings: Mapping[str, Any]) -> None:
     """
     for name, value in settings.items():
         rule = _VALUE_RULES.get(name)
-        if rule is None:
-            continue
-        kind, low, inclusive = rule
-        if kind == "bool":
-            if not isinstance(value, bool):
-                raise ParameterError(
-                    f"solver {solver!r}: setting {name} must be True or False, got {value!r}"
-                )
-            continue
-        is_number = (
-            isinstance(value, numbers.Real)
-            and not isinstance(value, bool)
-            and type(value).__name__ != "bool_"
+        if rule is not None:
+            _check_value(solver, name, value, rule)
+
+
+def _check_value(solver: str, name: str, value: Any, rule: tuple[str, float, bool]) -> None:
+    """Raise :class:`ParameterError` if ``value`` breaks ``rule`` (see :data:`_VALUE_RULES`)."""
+    kind, low, inclusive = rule
+    if kind == "bool":
+        if not isinstance(value, bool):
+            raise ParameterError(f"solver {solver!r}: setting {name} must be True or False, got {value!r}")
+        return
+    is_number = (
+        isinstance(value, numbers.Real) and not isinstance(value, bool) and type(value).__name__ != "bool_"
+    )
+    if kind == "int":
+        is_number = is_number and math.isfinite(float(value)) and float(value).is_integer()
+    if not is_number:
+        what = "an integer" if kind == "int" else "a number"
+        raise ParameterError(f"solver {solver!r}: setting {name} must be {what}, got {value!r}")
+    v = float(value)
+    osqp_alpha = name == "alpha" and solver.endswith("osqp")
+    ok = math.isfinite(v) and (v >= low if inclusive else v > low) and (v < 2.0 or not osqp_alpha)
+    if not ok:
+        bound = f">= {low:g}" if inclusive else f"> {low:g}"
+        extra = " and < 2" if osqp_alpha else ""
+        raise ParameterError(
+            f"solver {solver!r}: setting {name} must be finite and {bound}{extra}, got {value!r}"
         )
-        if kind == "int":
-            is_number = is_number and math.isfinite(float(value)) and float(value).is_integer()
-        if not is_number:
-            what = "an integer" if kind == "int" else "a number"
-            raise ParameterError(f"solver {solver!r}: setting {name} must be {what}, got {value!r}")
-        v = float(value)
-        ok = math.isfinite(v) and (v >= low if inclusive else v > low)
-        if name == "alpha" and solver.endswith("osqp"):
-            ok = ok and v < 2.0
-        if not ok:
-            bound = f">= {low:g}" if inclusive else f"> {low:g}"
-            extra = " and < 2" if name == "alpha" and solver.endswith("osqp") else ""
-            raise ParameterError(
-                f"solver {solver!r}: setting {name} must be finite and {bound}{extra}, got {value!r}"
-            )
