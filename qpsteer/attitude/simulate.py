@@ -140,6 +140,40 @@ class _Record:
         )  # fmt: skip
 
 
+def _checked(
+    spacecraft: Any, law: Any, controller: Any, servo: Any, method: Any, t_end: Any, control_dt: Any, dt: Any
+) -> tuple[SteeringLaw, Servo, tuple[float, float, float, int, int]]:
+    """The checked law and servo, and the time grid ``(t_end, control_dt, dt, substeps, samples)``.
+
+    Raises the input errors of :func:`simulate_attitude` (its Raises section).
+    """
+    if not isinstance(spacecraft, Spacecraft):
+        raise InputTypeError(f"spacecraft must be a Spacecraft, got {type(spacecraft).__name__}")
+    law = _law(law)
+    if not isinstance(controller, Controller):
+        raise InputTypeError(
+            "controller must be a qpsteer.attitude.Controller (QuaternionPD, EigenaxisSlew, MomentReference "
+            f"or a subclass), got {type(controller).__name__}"
+        )
+    servo = GimbalServo() if servo is None else servo
+    if not isinstance(servo, Servo):
+        raise InputTypeError(f"servo must be a GimbalServo or IdealServo, got {type(servo).__name__}")
+    if not isinstance(method, str) or method not in METHODS:
+        raise UnknownNameError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+    t_end = _positive(t_end, "t_end", "s")
+    control_dt = _positive(control_dt, "control_dt", "s")
+    dt = _positive(dt, "dt", "s")
+    if dt > control_dt * (1.0 + 1e-12):
+        raise ParameterError(f"dt = {dt!r} s must not exceed control_dt = {control_dt!r} s")
+    substeps = _multiple(control_dt, dt, "control_dt", "dt") if method == "rk4" else 1
+    samples = _multiple(t_end, control_dt, "t_end", "control_dt")
+    if samples * substeps > MAX_STEPS:
+        raise ParameterError(
+            f"t_end / dt = {samples * substeps} integration steps exceed MAX_STEPS = {MAX_STEPS}"
+        )
+    return law, servo, (t_end, control_dt, dt, substeps, samples)
+
+
 def simulate_attitude(
     spacecraft: Spacecraft,
     law: SteeringLaw | str,
@@ -197,32 +231,10 @@ def simulate_attitude(
         UnknownNameError: An unknown law name or ``method``.
         The law's or the controller's own error at t = 0.
     """
-    if not isinstance(spacecraft, Spacecraft):
-        raise InputTypeError(f"spacecraft must be a Spacecraft, got {type(spacecraft).__name__}")
-    law = _law(law)
-    if not isinstance(controller, Controller):
-        raise InputTypeError(
-            "controller must be a qpsteer.attitude.Controller (QuaternionPD, EigenaxisSlew, MomentReference "
-            f"or a subclass), got {type(controller).__name__}"
-        )
-    servo = GimbalServo() if servo is None else servo
-    if not isinstance(servo, Servo):
-        raise InputTypeError(f"servo must be a GimbalServo or IdealServo, got {type(servo).__name__}")
-    if not isinstance(method, str) or method not in METHODS:
-        raise UnknownNameError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
-    t_end = _positive(t_end, "t_end", "s")
-    control_dt = _positive(control_dt, "control_dt", "s")
-    dt = _positive(dt, "dt", "s")
+    law, servo, grid = _checked(spacecraft, law, controller, servo, method, t_end, control_dt, dt)
+    t_end, control_dt, dt, substeps, samples = grid
     rtol, atol = _positive(rtol, "rtol", ""), _positive(atol, "atol", "")
     max_rate = _positive(max_rate, "max_rate", "rad/s")
-    if dt > control_dt * (1.0 + 1e-12):
-        raise ParameterError(f"dt = {dt!r} s must not exceed control_dt = {control_dt!r} s")
-    substeps = _multiple(control_dt, dt, "control_dt", "dt") if method == "rk4" else 1
-    samples = _multiple(t_end, control_dt, "t_end", "control_dt")
-    if samples * substeps > MAX_STEPS:
-        raise ParameterError(
-            f"t_end / dt = {samples * substeps} integration steps exceed MAX_STEPS = {MAX_STEPS}"
-        )
     array = spacecraft.array
     n = array.n
     zeros3, zerosn = np.zeros(3), np.zeros(n)

@@ -112,6 +112,29 @@ def _norm_of_sum(signs: list[float], torques: list[tuple[float, float, float]]) 
     return math.sqrt(x * x + y * y + z * z)
 
 
+def _best_signs(torques: list[tuple[float, float, float]]) -> list[float]:
+    """The signs (+-1 per unsaturated gimbal) whose signed torques sum to the smallest norm.
+
+    Every sign pattern up to :data:`MAX_SEARCH_GIMBALS` gimbals (the first sign fixed: the sum and
+    its negative have one norm); beyond that the greedy search of :func:`_greedy_signs`.
+    """
+    k = len(torques)
+    if k > MAX_SEARCH_GIMBALS:
+        return _greedy_signs(torques)
+    if k == 1:
+        return [1.0]
+    table = _sign_table(k)
+    sums = table @ np.array(torques)
+    return table[int(np.argmin(np.einsum("ij,ij->i", sums, sums)))].tolist()
+
+
+def _nearer_sign(tilde: list[float], magnitude: list[float], previous: tuple[float, ...]) -> list[float]:
+    """``tilde`` or ``-tilde``: the signs whose rates ``s_i m_i`` are nearer the previous rates."""
+    minus = sum([(s_i * m - p) ** 2 for s_i, m, p in zip(tilde, magnitude, previous)])
+    plus = sum([(s_i * m + p) ** 2 for s_i, m, p in zip(tilde, magnitude, previous)])
+    return tilde if minus < plus else [-s_i for s_i in tilde]
+
+
 def _greedy_signs(torques: list[tuple[float, float, float]]) -> list[float]:
     """Signs chosen one gimbal at a time, each minimising the norm of the partial sum of ``torques``."""
     total = np.zeros(3)
@@ -294,16 +317,8 @@ class DSEA(SteeringLaw):
             delta = common * size * (size * size - gt * gt)
             w = delta * h0[i] / array.h_ref / length if length > 0.0 else 0.0
             torques.append((w * f[0], w * f[1], w * f[2]))
-        k = len(unsaturated)
-        greedy = k > MAX_SEARCH_GIMBALS
-        if greedy:
-            best = _greedy_signs(torques)
-        elif k == 1:
-            best = [1.0]
-        else:
-            table = _sign_table(k)
-            sums = table @ np.array(torques)
-            best = table[int(np.argmin(np.einsum("ij,ij->i", sums, sums)))].tolist()
+        greedy = len(unsaturated) > MAX_SEARCH_GIMBALS
+        best = _best_signs(torques)
         cost_new = _norm_of_sum(best, torques)
         cost_prev = _norm_of_sum([previous_signs[i] for i in unsaturated], torques)
         same_set = [i for i in range(n) if previous_signs[i] != 0.0] == unsaturated
@@ -313,9 +328,7 @@ class DSEA(SteeringLaw):
         if same_set and abs(cost_new - cost_prev) < self.tauref_min:
             signs = list(previous_signs)
         else:
-            minus = sum([(s_i * m - p) ** 2 for s_i, m, p in zip(tilde, magnitude, previous)])
-            plus = sum([(s_i * m + p) ** 2 for s_i, m, p in zip(tilde, magnitude, previous)])
-            signs = tilde if minus < plus else [-s_i for s_i in tilde]
+            signs = _nearer_sign(tilde, magnitude, previous)
         rates = [s_i * m for s_i, m in zip(signs, magnitude)]
         self._signs, self._previous = tuple(signs), tuple(rates)
         return rates, greedy

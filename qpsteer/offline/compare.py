@@ -38,6 +38,30 @@ compare_table = optimize_markdown
 ProgressFn = Callable[[str], None]
 
 
+def _checked(
+    maneuver: Maneuver, out_dir: Any, laws: Any, rate_limit: Any, extended_jacobian: bool
+) -> tuple[float, list[str]]:
+    """The rate limit (rad/s) and the law names of :func:`optimize_maneuver`, checked (its Raises)."""
+    check_maneuver(maneuver)
+    limit = (
+        maneuver.rate_limit if rate_limit is None else real_number(rate_limit, "rate_limit", unit=" rad/s")
+    )
+    if limit <= 0:
+        raise ParameterError(f"rate_limit must be a finite number > 0 rad/s, got {rate_limit!r}")
+    if not isinstance(out_dir, (str, Path)) or not str(out_dir).strip():
+        raise ParameterError(f"out_dir must be a non-empty path, got {out_dir!r}")
+    if laws is not None and (isinstance(laws, str) or not all(isinstance(x, str) for x in laws)):
+        raise ParameterError(f"laws must be a sequence of registered law names, got {laws!r}")
+    names = list(DEFAULT_LAWS if laws is None else laws)
+    if extended_jacobian and "extended-jacobian" not in names:
+        names.append("extended-jacobian")
+    unknown = [name for name in names if name not in registry.available()]
+    if unknown:
+        valid = ", ".join(registry.available())
+        raise UnknownNameError(f"unknown steering law(s) {', '.join(map(repr, unknown))}; valid: {valid}")
+    return limit, names
+
+
 def optimize_maneuver(
     maneuver: Maneuver,
     out_dir: str | Path,
@@ -88,23 +112,7 @@ def optimize_maneuver(
         SolverError: The IKP failed without an iterate to show (a failed solve with a best iterate
             is reported in the table instead).
     """
-    check_maneuver(maneuver)
-    limit = (
-        maneuver.rate_limit if rate_limit is None else real_number(rate_limit, "rate_limit", unit=" rad/s")
-    )
-    if limit <= 0:
-        raise ParameterError(f"rate_limit must be a finite number > 0 rad/s, got {rate_limit!r}")
-    if not isinstance(out_dir, (str, Path)) or not str(out_dir).strip():
-        raise ParameterError(f"out_dir must be a non-empty path, got {out_dir!r}")
-    if laws is not None and (isinstance(laws, str) or not all(isinstance(x, str) for x in laws)):
-        raise ParameterError(f"laws must be a sequence of registered law names, got {laws!r}")
-    names = list(DEFAULT_LAWS if laws is None else laws)
-    if extended_jacobian and "extended-jacobian" not in names:
-        names.append("extended-jacobian")
-    unknown = [name for name in names if name not in registry.available()]
-    if unknown:
-        valid = ", ".join(registry.available())
-        raise UnknownNameError(f"unknown steering law(s) {', '.join(map(repr, unknown))}; valid: {valid}")
+    limit, names = _checked(maneuver, out_dir, laws, rate_limit, extended_jacobian)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     say = progress or (lambda message: None)

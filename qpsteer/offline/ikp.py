@@ -58,7 +58,7 @@ from qpsteer.offline.warm_start import (
     warm_start_guess,
 )
 from qpsteer.simulate import Trajectory
-from qpsteer.symbolic import kinematics
+from qpsteer.symbolic import SymbolicKinematics, kinematics
 
 __all__ = [
     "DEFAULT_IPOPT_OPTIONS",
@@ -115,6 +115,44 @@ def _envelope_check(array: CMGArray, h: FloatArray, dt: float) -> None:
                 f"|h| = {norm:.6g} N m s > {radius:.6g} N m s reachable along that direction",
                 status="Outside_Envelope",
             )
+
+
+def _checked_options(
+    objective: Any,
+    rate_limit: Any,
+    rate_weight: Any,
+    barrier_weight: Any,
+    check_envelope: Any,
+    warm_start_params: Any,
+) -> tuple[float, float, float]:
+    """``(rate_limit, rate_weight, barrier_weight)`` of :func:`solve_ikp`, checked with its options."""
+    if not isinstance(objective, str) or objective not in OBJECTIVES:
+        raise UnknownNameError(f"unknown objective {objective!r}; valid: {', '.join(OBJECTIVES)}")
+    limit = real_number(rate_limit, "rate_limit", unit=" rad/s")
+    weights = real_number(rate_weight, "rate_weight"), real_number(barrier_weight, "barrier_weight")
+    for name, value in zip(("rate_weight", "barrier_weight"), weights):
+        if value < 0:
+            raise ParameterError(f"{name} must be a finite number >= 0, got {value!r}")
+    if limit <= 0:
+        raise ParameterError(f"rate_limit must be > 0 rad/s, got {rate_limit!r}")
+    if not isinstance(check_envelope, (bool, np.bool_)):
+        raise ParameterError(f"check_envelope must be True or False, got {check_envelope!r}")
+    if warm_start_params is not None and not isinstance(warm_start_params, Mapping):
+        raise InputTypeError(
+            f"warm_start_params must be a mapping or None, got {type(warm_start_params).__name__}"
+        )
+    return limit, weights[0], weights[1]
+
+
+def _check_theta0(kin: SymbolicKinematics, th0: FloatArray, h: FloatArray) -> None:
+    """Raise InfeasibleProblemError unless the fixed ``theta0`` gives the path's first momentum."""
+    gap = float(np.max(np.abs(kin.momentum_np(th0) - h[0])))
+    if gap > 1e-9:
+        raise InfeasibleProblemError(
+            f"f(theta0) differs from h_path[0] by {gap:.3g} N m s: a fixed theta0 must give the "
+            "path's first momentum sample",
+            status="Inconsistent_Theta0",
+        )
 
 
 def solve_ikp(
@@ -177,35 +215,16 @@ def solve_ikp(
     check_array(array)
     h, dt = check_path(h_path, dt)
     N, n = h.shape[0], array.n
-    if not isinstance(objective, str) or objective not in OBJECTIVES:
-        raise UnknownNameError(f"unknown objective {objective!r}; valid: {', '.join(OBJECTIVES)}")
-    rate_limit = real_number(rate_limit, "rate_limit", unit=" rad/s")
-    rate_weight = real_number(rate_weight, "rate_weight")
-    barrier_weight = real_number(barrier_weight, "barrier_weight")
-    for name, value in (("rate_weight", rate_weight), ("barrier_weight", barrier_weight)):
-        if value < 0:
-            raise ParameterError(f"{name} must be a finite number >= 0, got {value!r}")
-    if rate_limit <= 0:
-        raise ParameterError(f"rate_limit must be > 0 rad/s, got {rate_limit!r}")
-    if not isinstance(check_envelope, (bool, np.bool_)):
-        raise ParameterError(f"check_envelope must be True or False, got {check_envelope!r}")
-    if warm_start_params is not None and not isinstance(warm_start_params, Mapping):
-        raise InputTypeError(
-            f"warm_start_params must be a mapping or None, got {type(warm_start_params).__name__}"
-        )
+    rate_limit, rate_weight, barrier_weight = _checked_options(
+        objective, rate_limit, rate_weight, barrier_weight, check_envelope, warm_start_params
+    )
     opts = ipopt_options(solver_options, DEFAULT_IPOPT_OPTIONS)
     th0 = None if theta0 is None else as_vector(theta0, n, "theta0", " rad")
     if check_envelope:
         _envelope_check(array, h, dt)
     kin = kinematics(array)
     if th0 is not None:
-        gap = float(np.max(np.abs(kin.momentum_np(th0) - h[0])))
-        if gap > 1e-9:
-            raise InfeasibleProblemError(
-                f"f(theta0) differs from h_path[0] by {gap:.3g} N m s: a fixed theta0 must give the "
-                "path's first momentum sample",
-                status="Inconsistent_Theta0",
-            )
+        _check_theta0(kin, th0, h)
     guess, guess_label = resolve_initial_guess(array, h, dt, th0, initial_guess, warm_start_params)
 
     t = sample_times(N, dt)
