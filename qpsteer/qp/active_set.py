@@ -124,20 +124,7 @@ def _refine(
     """
     n = len(q)
     rng = range(n)
-    near = 1e-7 * (1.0 + scale)
-    x = list(map(min, map(max, x0, lb), ub))
-    fixed = list(map(operator.eq, lb, ub))
-    act = [0.0] * n
-    trace = 0.0
-    for i in rng:
-        trace += P[i][i]
-        if x[i] <= lb[i] + near or fixed[i]:
-            act[i] = -1.0
-        elif x[i] >= ub[i] - near:
-            act[i] = 1.0
-        if hint is not None and hint[i] != 0.0 and not fixed[i]:
-            act[i] = hint[i]
-            x[i] = lb[i] if hint[i] < 0.0 else ub[i]
+    x, act, fixed, trace = _working_set(P, lb, ub, x0, 1e-7 * (1.0 + scale), hint)
     # Multipliers below this count as zero (|P_ij| <= trace P for positive-definite P).
     gtol = 1e-12 * (trace * (1.0 + 2.0 * scale) + math.sqrt(sum(map(mul, q, q))))
     for it in range(1, cap + 1):
@@ -151,16 +138,7 @@ def _refine(
             xs = xb
             for i, v in zip(free, sol):
                 xs[i] = v
-            alpha, jb, side = 1.0, -1, 0.0
-            for i in free:
-                if xs[i] < lb[i]:
-                    t, sd = (lb[i] - x[i]) / (xs[i] - x[i]), -1.0
-                elif xs[i] > ub[i]:
-                    t, sd = (ub[i] - x[i]) / (xs[i] - x[i]), 1.0
-                else:
-                    continue
-                if jb < 0 or t < alpha:
-                    alpha, jb, side = t, i, sd
+            alpha, jb, side = _first_blocking(free, x, xs, lb, ub)
             if jb >= 0:
                 # Step from x towards xs up to the first bound it meets, and add that bound.
                 step = max(alpha, 0.0)
@@ -173,17 +151,73 @@ def _refine(
                 return x, act, it, True
         else:
             x = xb
-        # KKT: at the lower bound the gradient must be >= 0, at the upper bound <= 0.
-        j, worst = -1, gtol
-        for i in rng:
-            if act[i] != 0.0 and not fixed[i]:
-                v = act[i] * (sum(map(mul, P[i], x)) + q[i])
-                if v > worst:
-                    j, worst = i, v
+        j = _most_violated(P, q, x, act, fixed, gtol)
         if j < 0:
             return x, act, it, True
         act[j] = 0.0
     return list(map(min, map(max, x, lb), ub)), act, cap, False
+
+
+def _working_set(
+    P: list[list[float]],
+    lb: list[float],
+    ub: list[float],
+    x0: list[float],
+    near: float,
+    hint: list[float] | None,
+) -> tuple[list[float], list[float], list[bool], float]:
+    """The start of :func:`_refine`: ``x0`` clipped, its active bounds (or ``hint``'s), and trace P.
+
+    Returns ``(x, act, fixed, trace)``: ``act[i]`` is -1 (at the lower bound), 1 (upper) or 0 (free);
+    ``fixed[i]`` says ``lb[i] == ub[i]``.
+    """
+    x = list(map(min, map(max, x0, lb), ub))
+    fixed = list(map(operator.eq, lb, ub))
+    act = [0.0] * len(x)
+    trace = 0.0
+    for i in range(len(x)):
+        trace += P[i][i]
+        if x[i] <= lb[i] + near or fixed[i]:
+            act[i] = -1.0
+        elif x[i] >= ub[i] - near:
+            act[i] = 1.0
+        if hint is not None and hint[i] != 0.0 and not fixed[i]:
+            act[i] = hint[i]
+            x[i] = lb[i] if hint[i] < 0.0 else ub[i]
+    return x, act, fixed, trace
+
+
+def _first_blocking(
+    free: list[int], x: list[float], xs: list[float], lb: list[float], ub: list[float]
+) -> tuple[float, int, float]:
+    """The first bound met on the way from ``x`` to ``xs``: ``(step, gimbal, side)``, gimbal -1 if none."""
+    alpha, jb, side = 1.0, -1, 0.0
+    for i in free:
+        if xs[i] < lb[i]:
+            t, sd = (lb[i] - x[i]) / (xs[i] - x[i]), -1.0
+        elif xs[i] > ub[i]:
+            t, sd = (ub[i] - x[i]) / (xs[i] - x[i]), 1.0
+        else:
+            continue
+        if jb < 0 or t < alpha:
+            alpha, jb, side = t, i, sd
+    return alpha, jb, side
+
+
+def _most_violated(
+    P: list[list[float]], q: list[float], x: list[float], act: list[float], fixed: list[bool], gtol: float
+) -> int:
+    """The active bound whose multiplier has the wrong sign the most (above ``gtol``), or -1.
+
+    KKT: at the lower bound the gradient must be >= 0, at the upper bound <= 0.
+    """
+    j, worst = -1, gtol
+    for i in range(len(x)):
+        if act[i] != 0.0 and not fixed[i]:
+            v = act[i] * (sum(map(mul, P[i], x)) + q[i])
+            if v > worst:
+                j, worst = i, v
+    return j
 
 
 def _floats(v: Any) -> Any:

@@ -149,20 +149,47 @@ def scale_qp(
     if not free:
         return ScaledQP(np.zeros((0, 0)), np.zeros(0), free, center, half, lb, ub, False, [], [])
     d = max(half[i] for i in free)
+    A, b, g = _in_box_variables(P, q1, q0, half, center, free, d)
+    Pl, ql, linear = _normalised(A, b, g, d, t)
+    return ScaledQP(np.array(Pl), np.array(ql), free, center, half, lb, ub, linear, Pl, ql)
+
+
+def _in_box_variables(
+    P: list[list[float]],
+    q1: list[float],
+    q0: list[float],
+    half: list[float],
+    center: list[float],
+    free: list[int],
+    d: float,
+) -> tuple[list[list[float]], list[float], list[float]]:
+    """The free gimbals' QP in the box's variables, up to the common width ``d``: ``(A, b, g)``.
+
+    ``A = D P D``, ``b = D (P c + q0)``, ``g = D q1`` with ``D = diag(half_i / d)`` over the free
+    gimbals (D = I when every gimbal is free with one width); :func:`_normalised` folds ``d`` in.
+    """
     rows = [P[i] for i in free]
     centred = not any(center)
     if len(free) == len(half) and min(half) == d:  # every gimbal free, one width: D = d I
-        A = rows
         b = list(q0) if centred else [sum(map(mul, row, center)) + c0 for row, c0 in zip(rows, q0)]
-        g = list(q1)
-    else:
-        dn = [half[i] / d for i in free]
-        A = [[row[j] * di * dj for j, dj in zip(free, dn)] for row, di in zip(rows, dn)]
-        b = [di * (sum(map(mul, row, center)) + q0[i]) for i, row, di in zip(free, rows, dn)]
-        g = [di * q1[i] for i, di in zip(free, dn)]
+        return rows, b, list(q1)
+    dn = [half[i] / d for i in free]
+    A = [[row[j] * di * dj for j, dj in zip(free, dn)] for row, di in zip(rows, dn)]
+    b = [di * (sum(map(mul, row, center)) + q0[i]) for i, row, di in zip(free, rows, dn)]
+    g = [di * q1[i] for i, di in zip(free, dn)]
+    return A, b, g
+
+
+def _normalised(
+    A: list[list[float]], b: list[float], g: list[float], d: float, t: float
+) -> tuple[list[list[float]], list[float], bool]:
+    """``(P_y, q_y, nearly linear)``: the QP divided by its largest coefficient, flushed of denormals.
+
+    ``sigma = max(d p_max, b_max, t g_max)`` is formed from logarithms: ``t g_max`` may overflow and
+    ``d p_max`` underflow.
+    """
     p_max = max(max(map(abs, r)) for r in A)
     b_max, g_max = max(map(abs, b)), max(map(abs, g))
-    # sigma = max(d p_max, b_max, t g_max), in logarithms: t g_max may overflow, d p_max underflow.
     log_d = _log(d)
     log_t = _log(t)
     log_sigma = max(log_d + _log(p_max), _log(b_max), log_t + _log(g_max))
@@ -177,7 +204,7 @@ def scale_qp(
     if any(0.0 < abs(v) < FLUSH for v in ql) or any(0.0 < abs(v) < FLUSH for r in Pl for v in r):
         Pl = [[v if abs(v) >= FLUSH else 0.0 for v in r] for r in Pl]
         ql = [v if abs(v) >= FLUSH else 0.0 for v in ql]
-    return ScaledQP(np.array(Pl), np.array(ql), free, center, half, lb, ub, linear, Pl, ql)
+    return Pl, ql, linear
 
 
 def uniform_width(lb: list[float], ub: list[float]) -> float:
