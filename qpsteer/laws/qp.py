@@ -68,7 +68,7 @@ from qpsteer.qp.active_set import box_scale
 from qpsteer.qp.backends import Backend, make_backend
 from qpsteer.qp.limits import AccelerationLimit, Bounds, Box, Locked, RateLimit, intersect, margin, scale_into
 from qpsteer.qp.problem import BOX_SLACK, K_FLOOR, BoxQP, as_weight_matrix, sr_qp, sr_scaled, sr_terms
-from qpsteer.qp.scaling import HDOT_ZERO, scale_qp, split_request, uniform_width, unscale
+from qpsteer.qp.scaling import HDOT_ZERO, ScaledQP, scale_qp, split_request, uniform_width, unscale
 from qpsteer.qp.verify import solve_linear_limit
 
 __all__ = [
@@ -84,6 +84,19 @@ __all__ = [
 
 #: ``Step.status`` of a step whose closed-form rates lie in the box (no solver call).
 BOX_INACTIVE = "closed-form (box inactive)"
+
+
+#: One step's values before its QP (:meth:`QPSteering._setup`), a plain tuple (built every control
+#: step; a NamedTuple's constructor cost 0.5 us), unpacked by each part of the step as
+#: ``state, sched, hdot, lbl, ubl, d, h2, k_n, k, xr, lam, b, t, gw``: the whole array's kinematics;
+#: the kinematics the schedule and the null motion see (the free gimbals' with ``locked=``); the
+#: request, N m; the box, rad/s; its half-width when it is ``[-d, d]^n``, else 0; ``h_ref^2``; the SR
+#: weight, normalised and on ``J J^T``; the null preference, rad/s, and its gain; the request split
+#: as ``t b`` (:func:`~qpsteer.qp.scaling.split_request`); the gimbal weights (None: all 1).
+_StepSetup = tuple[
+    ArrayState, ArrayState, FloatArray, list[float], list[float], float, float, float, float, list[float],
+    float, list[float], float, "FloatArray | None",
+]  # fmt: skip
 
 
 class QPSteering(BackendSolving, SteeringLaw):
@@ -304,6 +317,15 @@ class QPSteering(BackendSolving, SteeringLaw):
         return qp_step_batch(self, array, theta, hdot, BOX_INACTIVE, ZERO_WIDTH_BOX)
 
     def _locked_step(self, array: CMGArray, theta: FloatArray, hdot: FloatArray) -> Step:
+        """One step with the instance lock held: the closed form if it lies in the box, else the QP."""
+        setup = self._setup(array, theta, hdot)
+        closed = self._closed_form(setup)
+        if isinstance(closed, Step):
+            return closed
+        return self._box_step(setup, closed)
+
+    def _setup(self, array: CMGArray, theta: FloatArray, hdot: FloatArray) -> _StepSetup:
+        """What one step needs before its QP: the kinematics, box, SR schedule and null preference."""
         state = ArrayState(array, theta)
         n = state.n
         _, _, lbl, ubl = self._box(n)
@@ -314,49 +336,71 @@ class QPSteering(BackendSolving, SteeringLaw):
         # k_n h_ref^2, so the published k0, k_max, m_cr hold for any rotor momentum.
         h2 = sched.array.h_ref**2
         k_n = sr_gain(sched.m / sched.scale3, self.k0, self.k_max, self.m_cr)
-        k = k_n * h2
         xr, lam = ([0.0] * sched.n, 0.0) if self.null is None else self.null.compute(sched)
         if free is not None:
             xr = free.embed(xr, n)
         b, t = split_request(hdot)
-        closed = None  # the closed-form rates, whose bound violations seed a refinement
         gw = self._gimbal_weights_for(n)
-        if self.weights is None:
-            if gw is None:
-                part = sched.solve_damped(b, k + K_FLOOR * h2)
-            else:  # the weighted minimum-norm SR inverse (J x_ref = 0 for null motion)
-                sgw = self._gimbal_weights_for(sched.n)
-                part = weighted_solve(sched, b, k + K_FLOOR * h2, tuple(sgw.tolist()))[0]  # type: ignore[union-attr]
-            if part is not None and free is not None:
-                part = free.embed(part, n)
-            if part is not None:
-                if t != 1.0:
-                    part = [t * p for p in part]
-                x = [p + r for p, r in zip(part, xr)]
-                inside = d - max(map(abs, x)) if d else margin(lbl, x, ubl)
-                if inside >= 0.0:
-                    step = finish_step(
-                        state, hdot, part, xr, k_n, lam, False, status=BOX_INACTIVE,
-                        bound_active=inside <= self._active_tol, extras={"refine_iterations": 0},
-                    )  # fmt: skip
-                    self._prev = x
-                    return step if free is None else _with_m(step, sched.m)
-                closed = x
-        t0 = time.perf_counter()
+        return state, sched, hdot, lbl, ubl, d, h2, k_n, k_n * h2, xr, lam, b, t, gw
+
+    def _closed_form(self, su: _StepSetup) -> Step | list[float] | None:
+        """The box-inactive step, or the closed-form rates that leave the box (None if there are none).
+
+        With ``W = I`` the QP's unconstrained optimum is the closed-form SR (+ null) law with
+        ``k + K_FLOOR``; when it lies in the box it is the QP's optimum.
+        """
+        if self.weights is not None:
+            return None
+        state, sched, hdot, lbl, ubl, d, h2, k_n, k, xr, lam, b, t, gw = su  # locals: a hot path
+        free, n = self._free_gimbals, state.n
+        c = k + K_FLOOR * h2
+        if gw is None:
+            part = sched.solve_damped(b, c)
+        else:  # the weighted minimum-norm SR inverse (J x_ref = 0 for null motion)
+            sgw = self._gimbal_weights_for(sched.n)
+            part = weighted_solve(sched, b, c, tuple(sgw.tolist()))[0]  # type: ignore[union-attr]
+        if part is None:
+            return None
+        if free is not None:
+            part = free.embed(part, n)
+        if t != 1.0:
+            part = [t * p for p in part]
+        x = [p + r for p, r in zip(part, xr)]
+        inside = d - max(map(abs, x)) if d else margin(lbl, x, ubl)
+        if inside < 0.0:
+            return x
+        step = finish_step(
+            state, hdot, part, xr, k_n, lam, False, status=BOX_INACTIVE,
+            bound_active=inside <= self._active_tol, extras={"refine_iterations": 0},
+        )  # fmt: skip
+        self._prev = x
+        return step if free is None else _with_m(step, sched.m)
+
+    def _scaled(self, su: _StepSetup) -> ScaledQP:
+        """The step's QP, normalised for the backends (:func:`~qpsteer.qp.scaling.scale_qp`)."""
+        state, _, _, lbl, ubl, d, h2, _, k, xr, _, b, t, gw = su
+        n = state.n
         if t == 1.0 and d and n == 4 and self.weights is None and gw is None:
-            sq = sr_scaled(state, b, k, xr, lbl, ubl)  # the common case, built already normalised
-        elif t == 1.0:  # a request of moderate size: the linear term in one piece
+            return sr_scaled(state, b, k, xr, lbl, ubl)  # the common case, built normalised
+        if t == 1.0:  # a request of moderate size: the linear term in one piece
             Pl, ql = sr_terms(state, b, k, xr, self.weights, gw)
-            sq = scale_qp(Pl, ql, 1.0, self._zeros(n), lbl, ubl)
-        else:  # t q1 + q0, so that t q1 is never formed
-            Pl, ql = sr_terms(state, b, k, self._zeros(n), self.weights, gw)
-            c = k + K_FLOOR * h2
-            cw = [c] * n if gw is None else [c / w for w in gw.tolist()]
-            sq = scale_qp(Pl, ql, t, [-ci * v for ci, v in zip(cw, xr)], lbl, ubl)
-        if not sq.free:
+            return scale_qp(Pl, ql, 1.0, self._zeros(n), lbl, ubl)
+        # t q1 + q0, so that t q1 is never formed
+        Pl, ql = sr_terms(state, b, k, self._zeros(n), self.weights, gw)
+        c = k + K_FLOOR * h2
+        cw = [c] * n if gw is None else [c / w for w in gw.tolist()]
+        return scale_qp(Pl, ql, t, [-ci * v for ci, v in zip(cw, xr)], lbl, ubl)
+
+    def _box_step(self, su: _StepSetup, closed: list[float] | None) -> Step:
+        """The step whose box is active: the QP solved (or the fallback), split into its parts."""
+        state, sched, hdot, lbl, ubl, d, _, k_n, k, xr, lam, _, _, _ = su
+        free, n = self._free_gimbals, state.n
+        t0 = time.perf_counter()
+        sq = self._scaled(su)
+        extras: dict[str, Any] = {"refine_iterations": 0}
+        if not sq.free:  # a box of zero width: one answer
             xl, status, iters, ok = list(sq.center), ZERO_WIDTH_BOX, 0, True
-            extras: dict[str, Any] = {"refine_iterations": 0}
-        elif sq.linear:
+        elif sq.linear:  # nearly a linear program: the exact active set, not a backend
             yl, iters, ok = solve_linear_limit(sq)
             status, extras = LINEAR_LIMIT, {"refine_iterations": iters, "refine_converged": ok}
             xl = unscale(sq, yl) if ok else []
