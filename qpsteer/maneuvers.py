@@ -78,9 +78,9 @@ from qpsteer._validate import FloatArray, as_vector, check_request, real_number,
 from qpsteer.array import CMGArray, check_array, pyramid
 from qpsteer.arrays import box, cone, custom, roof
 from qpsteer.errors import ParameterError, ProblemFileError, QpsteerError
+from qpsteer.qp.limits import DEFAULT_RATE_LIMIT
 
 __all__ = [
-    "DEFAULT_RATE_LIMIT",
     "MAX_SAMPLES",
     "PAPER_MANEUVERS",
     "Maneuver",
@@ -94,9 +94,6 @@ __all__ = [
     "parse_maneuver",
 ]
 
-#: Gimbal rate limit, rad/s, of a problem file without a ``rate_limit`` key: the paper's hardware
-#: limit (Bedrossian et al., Sec. IV, "a gimbal rate limit of 2 rad/s as in Ref. 8").
-DEFAULT_RATE_LIMIT = 2.0
 
 #: Largest output grid a maneuver may ask for, ``t_end / dt`` samples: a longer request is refused
 #: instead of exhausting memory. A simulated run holds about 2.3 kB per sample at its peak (measured,

@@ -31,7 +31,7 @@ from matplotlib.figure import Figure
 from qpsteer._samples import locked_note
 from qpsteer._validate import FloatArray
 from qpsteer.errors import ParameterError
-from qpsteer.maneuvers import DEFAULT_RATE_LIMIT
+from qpsteer.qp.limits import DEFAULT_RATE_LIMIT
 from qpsteer.simulate import Trajectory
 
 __all__ = [

@@ -37,7 +37,8 @@ from qpsteer._validate import FloatArray, as_vector, check_finite, real_array, r
 from qpsteer.array import CMGArray
 from qpsteer.errors import MethodError, ParameterError, QpsteerError, ShapeError, UnknownNameError
 from qpsteer.laws.protocol import SteeringLaw, Step, StepBatch
-from qpsteer.maneuvers import DEFAULT_RATE_LIMIT, Maneuver, check_grid
+from qpsteer.maneuvers import Maneuver, check_grid
+from qpsteer.qp.limits import DEFAULT_RATE_LIMIT
 from qpsteer.simulate import _TIME_TOL, METHODS, _evaluator, _positive, _resolve_law, time_grid
 from qpsteer.trajectory_batch import TrajectoryBatch
 
@@ -206,7 +207,7 @@ def simulate_batch(
             ``hdot``, ``torque_error``): N x samples x (2 n + 8) floats, at most
             :data:`MAX_KEPT_SAMPLES` run-samples.
         rate_limit: The gimbal rate limit of ``reach_rate`` and ``time_over_limit``, rad/s (default
-            :data:`~qpsteer.maneuvers.DEFAULT_RATE_LIMIT`, 2 rad/s, as in the problem files).
+            :data:`~qpsteer.qp.limits.DEFAULT_RATE_LIMIT`, 2 rad/s, as in the problem files).
         m_threshold: The normalised measure ``m / h_ref^3`` below which ``reach_singular`` counts
             a state as singular (:data:`DEFAULT_M_THRESHOLD`).
         max_rate: Rates above this (rad/s) end a run ``"singular"``, as in :func:`qpsteer.simulate`.

@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from qpsteer._validate import FloatArray
+from qpsteer.qp.limits import DEFAULT_RATE_LIMIT
 
 __all__ = ["BoolArray", "Trajectory", "write_npz", "write_series_csv"]
 
@@ -108,7 +109,7 @@ class Trajectory:
             return 0.0
         return float(np.sum(0.5 * (err[1:] + err[:-1]) * np.diff(self.t)))
 
-    def summary(self, rate_limit: float = 2.0) -> dict[str, Any]:
+    def summary(self, rate_limit: float = DEFAULT_RATE_LIMIT) -> dict[str, Any]:
         """The per-run figures of ``summary.csv``."""
         i = int(np.argmin(self.m))
         return {

@@ -26,6 +26,7 @@ from matplotlib.figure import Figure
 from qpsteer.attitude.summary import SETTLE_DEG, check_runs, settling_time
 from qpsteer.attitude.trajectory import AttitudeTrajectory
 from qpsteer.errors import ParameterError
+from qpsteer.qp.limits import DEFAULT_RATE_LIMIT
 
 __all__ = ["attitude_title", "plot_attitude", "plot_attitude_comparison"]
 
@@ -74,7 +75,7 @@ def _finish(axes: Sequence[Axes], t_stop: float, bottom: Sequence[Axes]) -> None
 
 def plot_attitude(
     traj: AttitudeTrajectory,
-    rate_limit: float = 2.0,
+    rate_limit: float = DEFAULT_RATE_LIMIT,
     *,
     h_ref: float = 1.0,
     t_end: float | None = None,
@@ -192,7 +193,7 @@ def plot_attitude(
 
 def plot_attitude_comparison(
     trajs: Sequence[AttitudeTrajectory],
-    rate_limit: float = 2.0,
+    rate_limit: float = DEFAULT_RATE_LIMIT,
     *,
     h_ref: float = 1.0,
     t_end: float | None = None,

@@ -22,6 +22,7 @@ import numpy as np
 
 from qpsteer._validate import FloatArray, real_number
 from qpsteer.errors import ParameterError
+from qpsteer.qp.limits import DEFAULT_RATE_LIMIT
 
 __all__ = ["GimbalServo", "IdealServo", "Servo"]
 
@@ -95,7 +96,10 @@ class GimbalServo(Servo):
     ideal = False
 
     def __init__(
-        self, bandwidth: float = 40.0, rate_limit: float | None = 2.0, accel_limit: float | None = None
+        self,
+        bandwidth: float = 40.0,
+        rate_limit: float | None = DEFAULT_RATE_LIMIT,
+        accel_limit: float | None = None,
     ):
         super().__init__(rate_limit)
         bw = _limit(bandwidth, "bandwidth", "1/s")

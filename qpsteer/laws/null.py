@@ -40,9 +40,10 @@ def sixth_power(m: Any) -> Any:
     """``m**6`` as three products, ``(m m)(m m)(m m)``, for a float or an array of them.
 
     A product is correctly rounded on every CPU, while ``pow`` is not: numpy's SIMD ``np.power``
-    differs from libm's ``pow`` in the last bit for about 5 % of arguments on AVX-512. The batched
-    gain of eq. (5) is computed this way by the numpy path and by the native kernel
-    (``qpsteer/native/damped.c``), so the two agree bit for bit on any CPU.
+    differs from libm's ``pow`` in the last bit for about 5 % of arguments on AVX-512. The gain of
+    eq. (5) is computed this way by the per-state law, the batched numpy path and the native kernel
+    (``qpsteer/native/damped.c``): the last two agree bit for bit on any CPU, and a batched run
+    flies the per-state run's trajectory (``simulate_batch`` equals ``simulate``).
     """
     m2 = m * m
     return m2 * m2 * m2
@@ -86,18 +87,13 @@ class NondirectionalNull(NullMotion, BatchedNull):
         )
 
     def gain(self, m: float) -> float:
-        """lambda(m): m^6 for m >= 1, m^-6 for m < 1, capped at ``lam_max``.
-
-        Python's ``**`` (libm's ``pow``), as ever: the per-state law's trajectories, some of which
-        are sensitive to the last bit (README, "Sensitivity"), stay those it has always flown. The
-        batched paths use :func:`sixth_power`; the two agree to 1e-15 relative.
-        """
+        """lambda(m): m^6 for m >= 1, m^-6 for m < 1, capped at ``lam_max`` (:func:`sixth_power`)."""
         if m >= 1.0:
-            lam = m**6
+            lam = sixth_power(m)
         elif m <= self._m_low:
             return self.lam_max
         else:
-            lam = m**-6
+            lam = 1.0 / sixth_power(m)
         return min(lam, self.lam_max)
 
     def gain_batch(self, m: FloatArray) -> FloatArray:

@@ -66,7 +66,17 @@ from qpsteer.laws.qp_solve import DEFAULT_STEP_BUDGET, BackendSolving
 from qpsteer.laws.sr import check_sr_schedule, weighted_solve
 from qpsteer.qp.active_set import box_scale
 from qpsteer.qp.backends import Backend, make_backend
-from qpsteer.qp.limits import AccelerationLimit, Bounds, Box, Locked, RateLimit, intersect, margin, scale_into
+from qpsteer.qp.limits import (
+    DEFAULT_RATE_LIMIT,
+    AccelerationLimit,
+    Bounds,
+    Box,
+    Locked,
+    RateLimit,
+    intersect,
+    margin,
+    scale_into,
+)
 from qpsteer.qp.problem import BOX_SLACK, K_FLOOR, BoxQP, as_weight_matrix, sr_qp, sr_scaled, sr_terms
 from qpsteer.qp.scaling import HDOT_ZERO, ScaledQP, scale_qp, split_request, uniform_width, unscale
 from qpsteer.qp.verify import solve_linear_limit
@@ -152,7 +162,7 @@ class QPSteering(BackendSolving, SteeringLaw):
 
     def __init__(
         self,
-        rate_limit: ArrayLike = 2.0,
+        rate_limit: ArrayLike = DEFAULT_RATE_LIMIT,
         k0: float = 0.1,
         k_max: float = 0.2,
         m_cr: float = 1.0,
@@ -490,7 +500,7 @@ def _backend(solver: str, settings: dict[str, Any], budget: float | None) -> Bac
 
 
 def make_qp_sr(
-    rate_limit: ArrayLike = 2.0,
+    rate_limit: ArrayLike = DEFAULT_RATE_LIMIT,
     k0: float = 0.1,
     k_max: float = 0.2,
     m_cr: float = 1.0,
@@ -509,7 +519,7 @@ def make_qp_sr(
 
 def make_qp_sr_null(
     lam_max: float = 3.0,
-    rate_limit: ArrayLike = 2.0,
+    rate_limit: ArrayLike = DEFAULT_RATE_LIMIT,
     k0: float = 0.1,
     k_max: float = 0.2,
     m_cr: float = 1.0,

@@ -47,7 +47,7 @@ from qpsteer.errors import (
     SolverError,
     UnknownNameError,
 )
-from qpsteer.maneuvers import DEFAULT_RATE_LIMIT, Maneuver
+from qpsteer.maneuvers import Maneuver
 from qpsteer.offline.ipopt_options import DEFAULT_IPOPT_OPTIONS, ipopt_options
 from qpsteer.offline.result import OfflineResult
 from qpsteer.offline.warm_start import (
@@ -57,6 +57,7 @@ from qpsteer.offline.warm_start import (
     solve_in_turn,
     warm_start_guess,
 )
+from qpsteer.qp.limits import DEFAULT_RATE_LIMIT
 from qpsteer.simulate import Trajectory
 from qpsteer.symbolic import SymbolicKinematics, kinematics
 

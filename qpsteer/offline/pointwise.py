@@ -34,6 +34,7 @@ from qpsteer._validate import FloatArray, as_vector, real_number
 from qpsteer.array import CMGArray, check_array
 from qpsteer.errors import ParameterError, SolverError
 from qpsteer.offline.ikp import OfflineResult
+from qpsteer.qp.limits import DEFAULT_RATE_LIMIT
 from qpsteer.symbolic import SymbolicKinematics, kinematics
 
 __all__ = ["PointwiseResult", "project_to_constraint", "solve_pointwise_ikp"]
@@ -86,7 +87,7 @@ class PointwiseResult:
         """``max_k |f(theta_k) - h_k|_inf``, N m s."""
         return float(np.max(np.abs(self.h - self.h_ref)))
 
-    def as_offline(self, rate_limit: float = 2.0) -> OfflineResult:
+    def as_offline(self, rate_limit: float = DEFAULT_RATE_LIMIT) -> OfflineResult:
         """The same path as an :class:`~qpsteer.offline.OfflineResult` (``method = "pointwise"``).
 
         Its ``theta_dot`` are the forward differences, which include the jumps.

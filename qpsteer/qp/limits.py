@@ -27,7 +27,13 @@ from numpy.typing import ArrayLike
 from qpsteer._validate import FloatArray, check_indices
 from qpsteer.errors import InfeasibleError, NonFiniteError, ParameterError, ShapeError
 
+#: The gimbal rate limit, rad/s, wherever none is given (a law, a problem file, a figure, a
+#: summary): the paper's hardware limit (Bedrossian et al., Sec. IV, "a gimbal rate limit of
+#: 2 rad/s as in Ref. 8").
+DEFAULT_RATE_LIMIT = 2.0
+
 __all__ = [
+    "DEFAULT_RATE_LIMIT",
     "AccelerationLimit",
     "Bounds",
     "Box",

@@ -51,7 +51,8 @@ from qpsteer._problem_reader import Reader, finite, parse_toml, read_toml, shipp
 from qpsteer._validate import FloatArray, check_request, unit_vector
 from qpsteer.array import CMGArray
 from qpsteer.errors import ProblemFileError, QpsteerError
-from qpsteer.maneuvers import DEFAULT_RATE_LIMIT, MAX_SAMPLES, parse_array
+from qpsteer.maneuvers import MAX_SAMPLES, parse_array
+from qpsteer.qp.limits import DEFAULT_RATE_LIMIT
 from qpsteer.sweep.cases import (
     LawGroup,
     Symmetry,
