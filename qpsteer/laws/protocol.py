@@ -55,6 +55,8 @@ class Step:
         iterations: Solver iterations (0 for closed-form laws).
         solve_time: Solver wall time, s (0 for closed-form laws).
         bound_active: A rate bound is active at the solution (QP laws).
+        extras: The law's own diagnostics by name (GSR's and o-DSR's ``epsilon``, SDA's ``sigma``,
+            DSEA's ``perturbation``, a QP law's ``refine_iterations``, ...); empty for the paper's laws.
     """
 
     theta_dot: FloatArray

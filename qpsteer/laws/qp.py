@@ -136,6 +136,10 @@ class QPSteering(BackendSolving, SteeringLaw):
         refine: Run the exact active-set refinement on the solver's answer; default (None) on for
             iterative backends, off for the exact ones (``"daqp"``, ``"quadprog"``), whose answers
             are refined only when they fail the KKT check (:func:`qpsteer.qp.verify.kkt_ok`).
+        gimbal_weights: Per-gimbal weights ``w_i > 0`` (n values, or None for all 1): the QP's
+            damping becomes ``(k + eps) diag(1 / w)``, so that a gimbal with a small weight moves
+            less; the box-inactive closed form is then the weighted minimum-norm SR inverse
+            ``W J^T (J W J^T + k I)^-1 hdot`` (as ``"sr"``'s ``weights=``).
         step_budget: Seconds one backend call may take (default 10 ms, :data:`DEFAULT_STEP_BUDGET`):
             the solver's time limit where it has one (OSQP, DAQP, Clarabel, HiGHS); every solve is
             also bounded by an iteration limit (:data:`qpsteer.qp.backends.qpsolvers.PROFILES`).
