@@ -24,15 +24,15 @@ other exit codes.
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import qpsteer
-from qpsteer import laws
+from qpsteer import laws, slew_cli
 from qpsteer._cli_common import (
     EXIT_FAILED,
     EXIT_OK,
@@ -59,18 +59,20 @@ from qpsteer.campaign import (
     run_campaign,
     run_single,
 )
+from qpsteer.codegen import cli as codegen_cli
 from qpsteer.errors import ParameterError, QpsteerError, SolverUnavailableError
 from qpsteer.maneuvers import PAPER_MANEUVERS, load_maneuver
 from qpsteer.report import format_number
 from qpsteer.simulate import METHODS
+from qpsteer.sweep import cli as sweep_cli
 
 __all__ = [
     "DEFAULT_LAWS", "EXIT_FAILED", "EXIT_OK", "EXIT_SINGULAR", "EXIT_USAGE", "build_parser", "main",
 ]  # fmt: skip
 
 #: Modules that add subcommands: each has ``register(subparsers)``, which adds its parsers (built
-#: with :mod:`qpsteer._cli_common`) and sets ``func`` on them. Imported when the parser is built.
-PLUGINS: tuple[str, ...] = ("qpsteer.sweep.cli", "qpsteer.slew_cli", "qpsteer.codegen.cli")
+#: with :mod:`qpsteer._cli_common`) and sets ``func`` on them when the parser is built.
+PLUGINS: tuple[ModuleType, ...] = (sweep_cli, slew_cli, codegen_cli)
 
 #: Laws run by ``qpsteer reproduce`` by default: :data:`qpsteer.campaign.REPRODUCE_LAWS`.
 DEFAULT_LAWS = REPRODUCE_LAWS
@@ -375,7 +377,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--check", action="store_true", help="also try to construct each law")
     p.set_defaults(func=cmd_laws)
     for module in PLUGINS:
-        importlib.import_module(module).register(sub)
+        module.register(sub)
     return parser
 
 

@@ -17,9 +17,11 @@ import pytest
 
 import qpsteer
 from qpsteer._cli_common import EXIT_FAILED, EXIT_OK, EXIT_USAGE
+from qpsteer.codegen import cli as codegen_cli
 from qpsteer.codegen import generate
 from qpsteer.codegen.build import find_compiler, read_metadata
-from qpsteer.codegen.expressions import OUTPUTS, law_function, registered
+from qpsteer.codegen.builders import law_function, registered
+from qpsteer.codegen.expressions import OUTPUTS
 from qpsteer.errors import CodegenUnavailableError, CompileError, ParameterError, QpsteerError
 
 casadi = pytest.importorskip("casadi")
@@ -194,7 +196,7 @@ def run(monkeypatch: pytest.MonkeyPatch) -> Any:
     """``qpsteer.cli.main`` with the codegen plugin registered."""
     from qpsteer import cli
 
-    monkeypatch.setattr(cli, "PLUGINS", ("qpsteer.codegen.cli",))
+    monkeypatch.setattr(cli, "PLUGINS", (codegen_cli,))
     return cli.main
 
 

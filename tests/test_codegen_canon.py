@@ -22,10 +22,15 @@ import numpy as np
 import pytest
 
 import qpsteer
-from qpsteer.codegen import find_compiler, generate, load
+from qpsteer.codegen import (
+    find_compiler,
+    generate,
+    load,
+)
+from qpsteer.codegen.builders import law_function, registered
 from qpsteer.codegen.canon_expressions import CANON_OUTPUTS, canon_function
 from qpsteer.codegen.canon_linalg import JACOBI_SWEEPS, sym_eig3
-from qpsteer.codegen.expressions import OUTPUTS, law_function, registered
+from qpsteer.codegen.expressions import OUTPUTS
 from qpsteer.errors import CompileError, ParameterError, ShapeError
 from qpsteer.laws import GradientNull, OffDiagonalSR, SRInverse, get
 from qpsteer.laws.gsr import dither_matrix, wie_lambda

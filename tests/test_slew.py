@@ -154,7 +154,7 @@ def test_figures(slew, slew_runs, tmp_path: Path):
 
 @pytest.fixture
 def slew_cli(monkeypatch):
-    monkeypatch.setattr(cli, "PLUGINS", ("qpsteer.slew_cli",))
+    monkeypatch.setattr(cli, "PLUGINS", (slew_module,))
     return cli.main
 
 

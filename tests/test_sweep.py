@@ -15,6 +15,7 @@ import qpsteer.sweep
 from qpsteer import laws
 from qpsteer.errors import ProblemFileError, SweepMismatchError
 from qpsteer.simulate_batch import simulate_batch
+from qpsteer.sweep import cli as sweep_cli
 from qpsteer.sweep import engine, table
 from qpsteer.sweep.cases import array_symmetry, case_id, hemisphere_directions
 from qpsteer.sweep.spec import load_spec, loads_spec
@@ -369,7 +370,7 @@ def test_bad_workers_and_batch_size(bad: object) -> None:
 
 @pytest.fixture()
 def cli(monkeypatch: pytest.MonkeyPatch):
-    monkeypatch.setattr(qpsteer.cli, "PLUGINS", ("qpsteer.sweep.cli",))
+    monkeypatch.setattr(qpsteer.cli, "PLUGINS", (sweep_cli,))
     return qpsteer.cli.main
 
 

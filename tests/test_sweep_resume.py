@@ -20,6 +20,7 @@ import pytest
 import qpsteer.cli
 import qpsteer.sweep
 from qpsteer.errors import SweepLockedError
+from qpsteer.sweep import cli as sweep_cli
 from qpsteer.sweep import table
 from qpsteer.sweep.spec import loads_spec
 
@@ -53,7 +54,7 @@ def _cases(out: Path) -> list[int]:
 
 @pytest.fixture()
 def cli(monkeypatch: pytest.MonkeyPatch):
-    monkeypatch.setattr(qpsteer.cli, "PLUGINS", ("qpsteer.sweep.cli",))
+    monkeypatch.setattr(qpsteer.cli, "PLUGINS", (sweep_cli,))
     return qpsteer.cli.main
 
 

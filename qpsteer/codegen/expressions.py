@@ -9,8 +9,9 @@ A closed-form law is generated from a CasADi :class:`casadi.Function` with the f
 factor, ``singular`` 1.0 or 0.0, ``lam`` the null-motion gain: the fields of
 :class:`qpsteer.laws.Step`). The function must equal the Python law's :meth:`rates` to round-off.
 
-Builders register per law class with :func:`register_expression`; :func:`law_function` finds the
-builder of a law instance (its parameters read from the instance) and builds the function for an array.
+Builders register per law class with :func:`register_expression` when their module is imported
+(:mod:`qpsteer.codegen.paper_expressions`, :mod:`qpsteer.codegen.canon_expressions`);
+:mod:`qpsteer.codegen.builders` imports them and finds the builder of a law instance.
 """
 
 from __future__ import annotations
@@ -19,10 +20,9 @@ from collections.abc import Callable
 from typing import Any
 
 from qpsteer.array import CMGArray
-from qpsteer.errors import ParameterError
 from qpsteer.laws.protocol import SteeringLaw
 
-__all__ = ["OUTPUTS", "Builder", "law_function", "register_expression", "registered"]
+__all__ = ["OUTPUTS", "Builder", "builders", "register_expression"]
 
 #: The outputs of every step function, in order (the names of :class:`qpsteer.laws.Step`).
 OUTPUTS = ("theta_dot", "particular", "null", "m", "k", "torque_error", "singular", "lam")
@@ -45,38 +45,6 @@ def register_expression(applies: Callable[[SteeringLaw], bool]) -> Callable[[Bui
     return decorate
 
 
-def registered(law: SteeringLaw) -> bool:
-    """True when some builder accepts ``law``."""
-    _load_builders()
-    return any(applies(law) for applies, _ in _BUILDERS)
-
-
-def law_function(law: SteeringLaw, array: CMGArray) -> Any:
-    """The CasADi step function of ``law`` on ``array``.
-
-    Raises:
-        ParameterError: No builder accepts the law (it has no closed form to generate).
-    """
-    _load_builders()
-    for applies, builder in _BUILDERS:
-        if applies(law):
-            return builder(law, array)
-    raise ParameterError(
-        f"no C generator for law {law.name!r} ({type(law).__name__}): it has no closed form here"
-    )
-
-
-def _load_builders() -> None:
-    """Import the modules that register builders (their import registers them)."""
-    import importlib
-
-    for module in _BUILDER_MODULES:
-        try:
-            importlib.import_module(module)
-        except ModuleNotFoundError as exc:  # a builder module not written yet
-            if exc.name != module:
-                raise
-
-
-#: The modules whose import registers builders.
-_BUILDER_MODULES = ("qpsteer.codegen.paper_expressions", "qpsteer.codegen.canon_expressions")
+def builders() -> list[tuple[Callable[[SteeringLaw], bool], Builder]]:
+    """The registered builders, ``(applies, builder)``, the latest registration first."""
+    return list(_BUILDERS)
