@@ -25,7 +25,7 @@ import numpy as np
 
 import qpsteer
 from qpsteer import laws
-from qpsteer.laws.qp_solve import FLIGHT_STEP_BUDGET
+from qpsteer.laws.qp.solve import FLIGHT_STEP_BUDGET
 from qpsteer.qp import available_solvers
 from qpsteer.qp.backends import UNSAFE_FOR_FLIGHT
 

@@ -14,7 +14,7 @@ import pytest
 
 import qpsteer
 from qpsteer.errors import InfeasibleError, NonFiniteError, ParameterError, ShapeError
-from qpsteer.laws.qp_batch import BATCH_EXACT
+from qpsteer.laws.qp.batch import BATCH_EXACT
 from qpsteer.qp import BoxQP, solve_exact
 from qpsteer.qp.batch_exact import solve_exact_batch
 

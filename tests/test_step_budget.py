@@ -18,11 +18,11 @@ import pytest
 
 import qpsteer
 from qpsteer import laws
-from qpsteer.laws.qp import DEFAULT_STEP_BUDGET, HDOT_ZERO, ZERO_WIDTH_BOX, QPSteering
-from qpsteer.laws.qp_solve import FLIGHT_STEP_BUDGET, STEP_BUDGET_ENV, step_budget_from_environment
+from qpsteer.laws.qp import DEFAULT_STEP_BUDGET, ZERO_WIDTH_BOX, QPSteering
+from qpsteer.laws.qp.solve import FLIGHT_STEP_BUDGET, STEP_BUDGET_ENV, step_budget_from_environment
 from qpsteer.qp import available_solvers, solve_exact
 from qpsteer.qp.backends import UNSAFE_FOR_FLIGHT, BackendResult
-from qpsteer.qp.scaling import ZERO_WIDTH
+from qpsteer.qp.scaling import HDOT_ZERO, ZERO_WIDTH
 
 ARRAY = qpsteer.pyramid()
 SOLVERS = available_solvers()

@@ -17,7 +17,7 @@ Registered names (see :func:`available`):
 ``"lg"``               pseudoinverse plus local gradient null motion, :class:`GradientNull` (any n >= 4)
 ``"sr+lg"``            SR inverse plus local gradient null motion
 ``"dsea"``             Valk et al.'s directional singularity escape and avoidance, :class:`DSEA` (2018)
-``"qp-sr"``            SR inverse as a rate-limited QP, :class:`QPSteering` (``laws/qp.py``)
+``"qp-sr"``            SR inverse as a rate-limited QP, :class:`QPSteering` (``laws/qp/law.py``)
 ``"qp-sr+null"``       the same with the null-motion preference
 ``"extended-jacobian"``  extended-Jacobian method with CasADi derivatives, :class:`ExtendedJacobian`
 =====================  ===========================================================================

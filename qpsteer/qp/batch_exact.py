@@ -307,7 +307,7 @@ def solve_exact_columns(
     """:func:`solve_exact_batch` on checked inputs with the rows last: P (n, n, N); q, lb, ub (n, N).
 
     The layout of the per-row kernels (each entry a contiguous (N,) array), for a caller that builds
-    its QPs in it (:mod:`qpsteer.laws.qp_batch`); ``active`` (n, N) or None.
+    its QPs in it (:mod:`qpsteer.laws.qp.batch`); ``active`` (n, N) or None.
 
     Returns:
         ``x`` (n, N) inside the boxes, the iterations (N,) and whether each row was enumerated (N,).

@@ -19,21 +19,23 @@ x_{ref}`, the law's box), and answers it as the per-call law does, vectorised ov
    power of two and may take its nearly-linear-program path) are passed to the per-call step; so
    is the whole batch for a law with a torque-error weight ``weights=``, ``gimbal_weights=``,
    failed gimbals ``locked=`` (the schedule on the free gimbals) or a null term without a
-   vectorised form (``StepBatch.vectorized`` is then False). The box, its tolerances and the
-   previous rates are always the law's own (its ``_box``), so ``hold=`` and ``bounds=`` are
-   vectorised.
+   vectorised form (``StepBatch.vectorized`` is then False). The box and its tolerance are the
+   law's own for this step (a :class:`BatchBox` the law passes in), so ``hold=`` and ``bounds=``
+   are vectorised.
 
-**State.** The rows are evaluated from the law's current state and leave it as it was: with
-``accel_limit`` every row's box is the one around the previous rates of the last :meth:`rates`
-call (the same for every row), and no row's rates become another row's previous rates. (A per-call
-row may warm-start or reset the backend's workspace, which changes no answer: the backends'
-answers are verified or refined to the exact minimiser.)
+**State.** This module reads no law: :meth:`QPSteering._step_batch` passes the values of one step
+(:class:`BatchBox`, the SR schedule, the null term) and a function for the per-call rows, and
+keeps its own state as it was: with ``accel_limit`` every row's box is the one around the previous
+rates of the last :meth:`rates` call (the same for every row), and no row's rates become another
+row's previous rates. (A per-call row may warm-start or reset the backend's workspace, which
+changes no answer: the backends' answers are verified or refined to the exact minimiser.)
 """
 
 from __future__ import annotations
 
 import time
-from typing import TYPE_CHECKING, Any
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -41,80 +43,71 @@ from qpsteer._validate import FloatArray
 from qpsteer.kinematics_batch import BatchState
 from qpsteer.laws.batch import finish_batch, sr_gain_batch, status_array
 from qpsteer.laws.batch_extras import set_rows
-from qpsteer.laws.protocol import BatchedNull, StepBatch
+from qpsteer.laws.protocol import NullMotion, Step, StepBatch
 from qpsteer.qp.batch_exact import solve_exact_columns
 from qpsteer.qp.problem import K_FLOOR
 
 if TYPE_CHECKING:
     from qpsteer.array import CMGArray
-    from qpsteer.laws.qp import QPSteering
 
-__all__ = ["BATCH_EXACT", "qp_step_batch"]
+__all__ = ["BATCH_EXACT", "BatchBox", "qp_step_batch"]
 
 #: ``StepBatch.status`` of a row whose box is active, solved by the batched exact active set.
 BATCH_EXACT = "exact (batched active set)"
 
-#: The law's attributes a batch leaves alone: the lock, the backend (solver memory only) and its warm flag.
-_KEEP = ("_lock", "_backend", "_warm_n")
+#: Per-call steps of some rows: ``(theta (M, n), hdot (M, 3)) -> M Steps``, each from the law's state.
+PerCall = Callable[[FloatArray, FloatArray], list[Step]]
 
 
-def _per_call(
-    law: QPSteering, array: CMGArray, theta: FloatArray, hdot: FloatArray, prior: list[float] | None
-) -> list[Any]:
-    """The per-call steps of the rows, each from the same previous rates ``prior``."""
-    steps = []
-    for i in range(theta.shape[0]):
-        law._prev = None if prior is None else list(prior)
-        steps.append(law._locked_step(array, theta[i], np.ascontiguousarray(hdot[i])))
-    return steps
+class BatchBox(NamedTuple):
+    """The law's box for this step, the same for every row.
+
+    Attributes:
+        lb, ub: Bounds, rad/s, shape (n,).
+        d: The half-width when the box is ``[-d, d]^n`` (its margins from ``|x|``), else 0.
+        active_tol: Rates within this of a bound count as on it (``Step.bound_active``), rad/s.
+    """
+
+    lb: FloatArray
+    ub: FloatArray
+    d: float
+    active_tol: float
 
 
 def qp_step_batch(
-    law: QPSteering,
     array: CMGArray,
     theta: FloatArray,
     hdot: FloatArray,
-    box_inactive: str,
-    zero_width: str,
+    box: BatchBox,
+    schedule: tuple[float, float, float],
+    null: NullMotion | None,
+    per_call: PerCall,
+    statuses: tuple[str, str],
 ) -> StepBatch:
-    """N steps of the QP law ``law`` from validated inputs (see the module docstring).
+    """N steps of the QP law from validated inputs (see the module docstring).
 
     Args:
-        law: The :class:`~qpsteer.laws.QPSteering` law.
         array: The CMG array.
         theta: Gimbal angles, rad, (N, n).
         hdot: Requests, N m, (N, 3).
-        box_inactive: The law's status of a closed-form row (``qpsteer.laws.qp.BOX_INACTIVE``).
-        zero_width: The law's status of a box of zero width (``qpsteer.laws.qp.ZERO_WIDTH_BOX``).
+        box: The law's box for this step.
+        schedule: The SR schedule ``(k0, k_max, m_cr)``.
+        null: The null preference (a :class:`~qpsteer.laws.protocol.BatchedNull`) or None.
+        per_call: The law's per-call steps, for the rows this module does not vectorise.
+        statuses: The law's status of a closed-form row and of a box of zero width
+            (``qpsteer.laws.qp.BOX_INACTIVE``, ``qpsteer.laws.qp.ZERO_WIDTH_BOX``).
     """
-    with law._lock:
-        saved = {k: v for k, v in law.__dict__.items() if k not in _KEEP}
-        try:
-            return _batch(law, array, theta, hdot, box_inactive, zero_width)
-        finally:
-            law.__dict__.update(saved)
-
-
-def _batch(
-    law: QPSteering, array: CMGArray, theta: FloatArray, hdot: FloatArray, box_inactive: str, zero_width: str
-) -> StepBatch:
+    box_inactive, zero_width = statuses
     n, N = array.n, theta.shape[0]
-    # The law's own box for this step (on an array of another size it starts afresh, as per call).
-    lb0, ub0, _, _ = law._box(n)
-    prev = law._prev
-    plain = law.weights is None and law.gimbal_weights is None and getattr(law, "_free_gimbals", None) is None
-    if not plain or not (law.null is None or isinstance(law.null, BatchedNull)):
-        return StepBatch.from_steps(_per_call(law, array, theta, hdot, prev), n, vectorized=False)
-    d = law._d0 if law._accel is None or prev is None else 0.0
-    active_tol = law._active_tol
+    lb0, ub0, d, active_tol = box
     state = BatchState(array, theta)
     h2 = array.h_ref**2
-    k_n = sr_gain_batch(state.m / state.scale3, law.k0, law.k_max, law.m_cr)
+    k_n = sr_gain_batch(state.m / state.scale3, *schedule)
     k = k_n * h2
-    if law.null is None:
+    if null is None:
         xr, lam = np.zeros((n, N)), np.zeros(N)
     else:
-        xr, lam = law.null.compute_batch(state)  # type: ignore[attr-defined]
+        xr, lam = null.compute_batch(state)  # type: ignore[attr-defined]
     peak = np.max(np.abs(hdot), axis=1)
     moderate = (peak >= 1e-3) & (peak <= 1e3)
     b = (hdot[:, 0], hdot[:, 1], hdot[:, 2])
@@ -125,7 +118,7 @@ def _batch(
         d - np.max(np.abs(x), axis=0) if d else np.minimum(np.min(x - lb, axis=0), np.min(ub - x, axis=0))
     )
     closed = moderate & (inside >= 0.0)
-    total, null = x.copy(), xr.copy()
+    total, null_rates = x.copy(), xr.copy()
     status = status_array(N, box_inactive)
     iterations = np.zeros(N, dtype=np.int64)
     solve_time = np.zeros(N)
@@ -146,20 +139,20 @@ def _batch(
             status[rows] = BATCH_EXACT
         solve_time[rows] = (time.perf_counter() - t0) / rows.size
         total[:, rows] = xs.T
-        null[:, rows] = _null_part(state, rows, xs.T)
-        part[:, rows] = total[:, rows] - null[:, rows]
+        null_rates[:, rows] = _null_part(state, rows, xs.T)
+        part[:, rows] = total[:, rows] - null_rates[:, rows]
     xa = total
     inside_all = (
         d - np.max(np.abs(xa), axis=0) if d else np.minimum(np.min(xa - lb, axis=0), np.min(ub - xa, axis=0))
     )
     out = finish_batch(
-        state, hdot, part, null, k_n, lam, False, total=total, status=status, iterations=iterations,
+        state, hdot, part, null_rates, k_n, lam, False, total=total, status=status, iterations=iterations,
         solve_time=solve_time, bound_active=inside_all <= active_tol,
         extras={"refine_iterations": np.zeros(N, dtype=np.int64)},  # exact or closed form: no refinement
     )  # fmt: skip
     other = np.flatnonzero(~moderate)
     if other.size:
-        _fill(out, other, _per_call(law, array, theta[other], hdot[other], prev))
+        _fill(out, other, per_call(theta[other], hdot[other]))
     fields: dict[str, Any] = {f: np.ascontiguousarray(getattr(out, f)) for f in out.field_names()}
     return StepBatch(**fields, vectorized=True, extras=out.extras)
 

@@ -1,46 +1,6 @@
-r"""SR steering as a per-step QP with box gimbal-rate limits: :class:`QPSteering` (``"qp-sr"``, ...).
+"""The QP law, :class:`QPSteering`: its parameters, its box, and one step.
 
-Each step poses the SR inverse with the null-motion preference as the box QP of
-:func:`qpsteer.qp.sr_qp` (the formulation and its accuracy are explained in :mod:`qpsteer.qp.problem`)
-over the box of :mod:`qpsteer.qp.limits`, and:
-
-1. **Box inactive.** With :math:`W = I` the QP's unconstrained optimum is the closed-form SR (+ null)
-   law with :math:`k + \varepsilon` (:data:`~qpsteer.qp.K_FLOOR`). When those rates lie in the box
-   they are the QP's optimum (the KKT conditions with no active bound are exactly the closed form),
-   so they are returned without calling the solver: ``Step.status`` is :data:`BOX_INACTIVE`.
-2. **Guards.** A request below :data:`HDOT_ZERO` (1e-100 N m) is zero; the request is divided by a
-   power of two near its size (exact), so 1e300 N m never overflows. The QP is normalised
-   (:func:`qpsteer.qp.scaling.scale_qp`: rates by the box, the objective by its largest
-   coefficient) before any backend sees it; a box that is a single point has one answer
-   (:data:`ZERO_WIDTH_BOX`, no solver call), and a QP that is nearly a linear program (a request
-   some 1e8 times what the box can deliver) is solved by the exact active-set method
-   (:data:`LINEAR_LIMIT`), where the backends lose precision.
-3. **Box active.** The backend (:mod:`qpsteer.qp.backends`) solves the normalised QP, bounded by
-   the law's ``step_budget``. Its answer must be a finite real vector of the right length (an
-   (n, 1) array is reshaped; complex, object or other shapes are a failure); it is clipped onto the
-   box and verified: the exact backends' answers by the KKT check (:func:`qpsteer.qp.verify.kkt_ok`,
-   refined by :func:`~qpsteer.qp.refine_active_set` if it fails), the iterative ones' always
-   refined (the solver supplies the active set, the refinement makes it exact and verifies it).
-4. **Cold retry.** If a warm-started call fails (iteration or time limit, an error), the backend's
-   memory is dropped and, if that call took less than half the ``step_budget``, the QP is solved
-   once more from a cold start: a warm start that hurts does not decide the answer. A step's
-   solver time is so at most about 1.5 budgets.
-5. **Fallback.** If the backend still fails, raises, or its answer fails verification, the law uses
-   the closed-form SR solution (with :math:`k`) plus the null preference, scaled uniformly into the
-   box (direction-preserving when 0 is inside it, clipped otherwise), and sets ``Step.fallback``.
-
-The rates are always finite and inside the box, and ``Step.torque_error`` is ``hdot - J theta_dot``
-for any finite request (computed from the unscaled rates, which are bounded by the box).
-
-**Threads and copies.** One instance may be called from several threads: each step holds the
-instance's lock (the persistent workspace, the previous rates and the per-step scratch are instance
-state), so the calls are serialised and give the rates a single-threaded caller would get. For
-parallel speed use one instance per thread (or per control loop); instances share no state. With
-a time limit (``step_budget``), a step whose solve runs out of time because other threads hold the
-CPU falls back (flagged), so under heavy load the rates can depend on timing; with
-``step_budget=None`` they do not (iteration limits only). A law pickles and
-deep-copies (for a process pool or a Dask worker): the copy rebuilds its solver workspace on its
-first step.
+The package docstring (:mod:`qpsteer.laws.qp`) says what a step does, in order.
 """
 
 from __future__ import annotations
@@ -59,10 +19,10 @@ from qpsteer.array import CMGArray
 from qpsteer.errors import ParameterError, ShapeError, UnknownKeywordError
 from qpsteer.kinematics import ArrayState
 from qpsteer.laws.base import check_null, check_positive, finish_step, sr_gain
-from qpsteer.laws.null import NondirectionalNull
-from qpsteer.laws.protocol import NullMotion, SteeringLaw, Step
-from qpsteer.laws.qp_locked import FreeGimbals
-from qpsteer.laws.qp_solve import DEFAULT_STEP_BUDGET, BackendSolving
+from qpsteer.laws.protocol import BatchedNull, NullMotion, SteeringLaw, Step, StepBatch
+from qpsteer.laws.qp.batch import BatchBox, qp_step_batch
+from qpsteer.laws.qp.free import FreeGimbals
+from qpsteer.laws.qp.solve import DEFAULT_STEP_BUDGET, BackendSolving
 from qpsteer.laws.sr import check_sr_schedule, weighted_solve
 from qpsteer.qp.active_set import box_scale
 from qpsteer.qp.backends import Backend, make_backend
@@ -78,19 +38,10 @@ from qpsteer.qp.limits import (
     scale_into,
 )
 from qpsteer.qp.problem import BOX_SLACK, K_FLOOR, BoxQP, as_weight_matrix, sr_qp, sr_scaled, sr_terms
-from qpsteer.qp.scaling import HDOT_ZERO, ScaledQP, scale_qp, split_request, uniform_width, unscale
+from qpsteer.qp.scaling import ScaledQP, scale_qp, split_request, uniform_width, unscale
 from qpsteer.qp.verify import solve_linear_limit
 
-__all__ = [
-    "BOX_INACTIVE",
-    "DEFAULT_STEP_BUDGET",
-    "HDOT_ZERO",
-    "LINEAR_LIMIT",
-    "ZERO_WIDTH_BOX",
-    "QPSteering",
-    "make_qp_sr",
-    "make_qp_sr_null",
-]
+__all__ = ["BOX_INACTIVE", "LINEAR_LIMIT", "ZERO_WIDTH_BOX", "QPSteering"]
 
 #: ``Step.status`` of a step whose closed-form rates lie in the box (no solver call).
 BOX_INACTIVE = "closed-form (box inactive)"
@@ -107,6 +58,11 @@ _StepSetup = tuple[
     ArrayState, ArrayState, FloatArray, list[float], list[float], float, float, float, float, list[float],
     float, list[float], float, "FloatArray | None",
 ]  # fmt: skip
+
+
+#: What a batch call leaves as it is: the lock, the backend (solver memory only) and its warm flag;
+#: everything else (the previous rates, the box) is restored after it.
+_BATCH_KEEPS = ("_lock", "_backend", "_warm_n")
 
 
 class QPSteering(BackendSolving, SteeringLaw):
@@ -129,7 +85,7 @@ class QPSteering(BackendSolving, SteeringLaw):
         locked: Indices of failed gimbals: the law steers the free gimbals of
             ``array.with_locked(locked, theta[locked])`` (their m for the SR schedule, their null
             motion; the locked rates are 0). ``"qp-sr+null"`` then needs four free gimbals.
-            :mod:`qpsteer.laws.qp_locked` has the details.
+            :mod:`qpsteer.laws.qp.free` has the details.
         hold: Indices of gimbals held still (``lb = ub = 0``) while the schedule and the null motion
             see the whole array; the pre-``with_locked`` meaning of ``locked``, which also allows
             fewer than three free gimbals.
@@ -318,17 +274,42 @@ class QPSteering(BackendSolving, SteeringLaw):
         with self._lock:
             return self._locked_step(array, theta, hdot)
 
-    def _step_batch(self, array: CMGArray, theta: FloatArray, hdot: FloatArray, t: float) -> Any:
-        """N steps at once: a :class:`~qpsteer.laws.protocol.StepBatch` (:mod:`qpsteer.laws.qp_batch`).
+    def _step_batch(self, array: CMGArray, theta: FloatArray, hdot: FloatArray, t: float) -> StepBatch:
+        """N steps at once: a :class:`~qpsteer.laws.protocol.StepBatch` (:mod:`qpsteer.laws.qp.batch`).
 
         Batched: the closed-form rows vectorised, the box-active rows by one batched exact
         active-set solve (status ``"exact (batched active set)"``), every row from the law's
         current state (with ``accel_limit``, the previous rates of the last :meth:`rates` call),
         which is left unchanged.
         """
-        from qpsteer.laws.qp_batch import qp_step_batch  # qp_batch reads this module's law, not its names
+        with self._lock:
+            saved = {k: v for k, v in self.__dict__.items() if k not in _BATCH_KEEPS}
+            try:
+                return self._batch(array, theta, hdot)
+            finally:
+                self.__dict__.update(saved)
 
-        return qp_step_batch(self, array, theta, hdot, BOX_INACTIVE, ZERO_WIDTH_BOX)
+    def _batch(self, array: CMGArray, theta: FloatArray, hdot: FloatArray) -> StepBatch:
+        """:meth:`_step_batch` with the lock held and the state to be restored."""
+        n = array.n
+        lb0, ub0, _, _ = self._box(n)  # on an array of another size it starts afresh, as per call
+        prev = self._prev
+
+        def per_call(th: FloatArray, hd: FloatArray) -> list[Step]:
+            steps = []
+            for i in range(th.shape[0]):
+                self._prev = None if prev is None else list(prev)
+                steps.append(self._locked_step(array, th[i], np.ascontiguousarray(hd[i])))
+            return steps
+
+        plain = self.weights is None and self.gimbal_weights is None and self._free_gimbals is None
+        if not plain or not (self.null is None or isinstance(self.null, BatchedNull)):
+            return StepBatch.from_steps(per_call(theta, hdot), n, vectorized=False)
+        d = self._d0 if self._accel is None or prev is None else 0.0
+        box = BatchBox(lb0, ub0, d, self._active_tol)
+        schedule = (self.k0, self.k_max, self.m_cr)
+        statuses = (BOX_INACTIVE, ZERO_WIDTH_BOX)
+        return qp_step_batch(array, theta, hdot, box, schedule, self.null, per_call, statuses)
 
     def _locked_step(self, array: CMGArray, theta: FloatArray, hdot: FloatArray) -> Step:
         """One step with the instance lock held: the closed form if it lies in the box, else the QP."""
@@ -501,46 +482,6 @@ def _backend(solver: str, settings: dict[str, Any], budget: float | None) -> Bac
         raise UnknownKeywordError(
             f"{exc}; law parameters: dt, bounds, locked, hold, refine, step_budget, gimbal_weights"
         ) from None
-
-
-def make_qp_sr(
-    rate_limit: ArrayLike = DEFAULT_RATE_LIMIT,
-    k0: float = 0.1,
-    k_max: float = 0.2,
-    m_cr: float = 1.0,
-    solver: str = "osqp",
-    weights: ArrayLike | None = None,
-    accel_limit: ArrayLike | None = None,
-    **solver_settings: Any,
-) -> QPSteering:
-    """The ``"qp-sr"`` law: :class:`QPSteering` without null motion.
-
-    Other :class:`QPSteering` keywords (``dt``, ``bounds``, ``locked``, ``refine``, ``step_budget``)
-    and solver settings pass through; unknown ones raise :class:`~qpsteer.errors.UnknownKeywordError`.
-    """
-    return QPSteering(rate_limit, k0, k_max, m_cr, None, solver, weights, accel_limit, **solver_settings)
-
-
-def make_qp_sr_null(
-    lam_max: float = 3.0,
-    rate_limit: ArrayLike = DEFAULT_RATE_LIMIT,
-    k0: float = 0.1,
-    k_max: float = 0.2,
-    m_cr: float = 1.0,
-    solver: str = "osqp",
-    weights: ArrayLike | None = None,
-    accel_limit: ArrayLike | None = None,
-    normalize: bool = False,
-    **solver_settings: Any,
-) -> QPSteering:
-    """The ``"qp-sr+null"`` law: :class:`QPSteering` preferring ``NondirectionalNull(lam_max, normalize)``.
-
-    ``normalize`` is the null term's form (:class:`~qpsteer.laws.NondirectionalNull`): False is eq. (5)
-    as printed, ``lambda(m) n``; True is ``lambda(m) n / m``. Other keywords pass through as in
-    :func:`make_qp_sr`.
-    """
-    null = NondirectionalNull(lam_max, normalize)
-    return QPSteering(rate_limit, k0, k_max, m_cr, null, solver, weights, accel_limit, **solver_settings)
 
 
 def _with_m(step: Step, m: float) -> Step:
