@@ -224,22 +224,20 @@ class QPSteering(BackendSolving, SteeringLaw):
     def box_qp(self, array: CMGArray, theta: ArrayLike, hdot: ArrayLike) -> BoxQP:
         """The QP this law poses at ``theta`` (rad, (n,)) for request ``hdot`` (N m, (3,)), as a BoxQP.
 
-        With ``accel_limit`` the box depends on the previous step's rates (the law's current state).
+        Built from the step's own set-up (the box, the SR weight, the null preference: what
+        :meth:`rates` computes before it solves), so it is the QP the step solves, before the
+        step normalises it for the backend (:func:`~qpsteer.qp.scaling.scale_qp`: a change of
+        variables with the same minimiser). With ``accel_limit`` the box depends on the previous
+        step's rates (the law's current state).
 
         Raises:
             ShapeError, NonFiniteError: Bad ``theta`` or ``hdot``.
         """
-        state = array.state(theta)
+        th = as_vector(theta, array.n, "theta", " rad")
         hd = as_vector(hdot, 3, "hdot", " N m")
         with self._lock:
-            lb, ub, _, _ = self._box(state.n)
-            sched = state if self._free_gimbals is None else self._free_gimbals.state(array, state.theta)
-        xr = [0.0] * state.n if self.null is None else self.null.compute(sched)[0]
-        if self._free_gimbals is not None:
-            xr = self._free_gimbals.embed(xr, state.n)
-        k = self.gain(sched.m / sched.scale3) * sched.array.h_ref**2  # the schedule on J / h_ref
-        gw = self._gimbal_weights_for(state.n)
-        return sr_qp(state, hd, k, xr, self.weights, lb.copy(), ub.copy(), gimbal_weights=gw)
+            state, _, _, lbl, ubl, _, _, _, k, xr, _, _, _, gw = self._setup(array, th, hd)
+        return sr_qp(state, hd, k, xr, self.weights, np.array(lbl), np.array(ubl), gimbal_weights=gw)
 
     def problem(self, array: CMGArray, theta: ArrayLike, hdot: ArrayLike) -> Any:
         """:meth:`box_qp` as a :class:`qpsolvers.Problem` (dense P, q, lb, ub; no G, h, A, b)."""
