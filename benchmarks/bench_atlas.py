@@ -1,4 +1,4 @@
-"""Time of the singular-surface atlas (qpsteer.atlas.singular_surfaces), and of writing its files.
+"""Time of the singular-surface atlas (qpsteer.model.atlas.singular_surfaces), and of writing its files.
 
 Usage: ``python benchmarks/bench_atlas.py [--directions N] [--repeat R] [--no-files]``. Prints markdown:
 
@@ -19,8 +19,8 @@ import time
 import numpy as np
 
 import qpsteer
-from qpsteer.atlas import singular_surfaces
-from qpsteer.atlas_plots import write_atlas
+from qpsteer.model.atlas import singular_surfaces
+from qpsteer.plots.atlas import write_atlas
 
 
 def six_cmg_cone(beta_deg: float = 60.0) -> qpsteer.CMGArray:

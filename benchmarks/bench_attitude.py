@@ -17,7 +17,7 @@ import time
 
 from qpsteer import laws
 from qpsteer.attitude.problem import load_attitude_problem, run_problem
-from qpsteer.slew_cli import plan_slew
+from qpsteer.cli.slew import plan_slew
 
 
 def main() -> None:

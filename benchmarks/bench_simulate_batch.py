@@ -24,7 +24,7 @@ import time
 import numpy as np
 
 import qpsteer
-from qpsteer.atlas import fibonacci_sphere
+from qpsteer.model.atlas import fibonacci_sphere
 
 LAWS = ("sr+null", "qp-sr")
 T_END, DT = 3.0, 0.01

@@ -2,11 +2,11 @@
 
 The public API:
 
-- :class:`CMGArray`, :func:`pyramid`: array geometry (``qpsteer.array``); ``array.state(theta)``
-  is one state's kinematics, :class:`qpsteer.kinematics.ArrayState` (J, J J^T, m, null vector);
+- :class:`CMGArray`, :func:`pyramid`: array geometry (``qpsteer.model.array``); ``array.state(theta)``
+  is one state's kinematics, :class:`qpsteer.model.kinematics.ArrayState` (J, J J^T, m, null vector);
   ``array.with_locked(indices, angles)`` an array with failed gimbals; :func:`cone`, :func:`roof`,
-  :func:`box`, :func:`custom`: the other arrays' builders (``qpsteer.arrays``);
-- ``qpsteer.singularity``: the measure m, null vector, gradient, singular direction (batched);
+  :func:`box`, :func:`custom`: the other arrays' builders (``qpsteer.model.builders``);
+- ``qpsteer.model.singularity``: the measure m, null vector, gradient, singular direction (batched);
 - ``qpsteer.laws``: the steering laws and their registry (``qpsteer.laws.get("sr+null")``), the
   rate-limited QP law among them;
 - ``qpsteer.qp``: a generic box-QP toolkit (problem, limits, exact active set, solver backends);
@@ -19,12 +19,12 @@ The public API:
 from __future__ import annotations
 
 from qpsteer import laws
-from qpsteer.array import CMGArray, pyramid
-from qpsteer.arrays import box, cone, custom, roof
 from qpsteer.errors import QpsteerError
 from qpsteer.maneuvers import Maneuver, builtin_maneuvers, load_maneuver
-from qpsteer.simulate import Trajectory, simulate
-from qpsteer.simulate_batch import TrajectoryBatch, simulate_batch
+from qpsteer.model.array import CMGArray, pyramid
+from qpsteer.model.builders import box, cone, custom, roof
+from qpsteer.sim.batch import TrajectoryBatch, simulate_batch
+from qpsteer.sim.simulator import Trajectory, simulate
 
 __version__ = "0.1.0"
 

@@ -27,7 +27,7 @@ parameters::
 Top-level keys: ``name``, ``description``, ``note``, ``t_end``, ``dt``, ``theta0``, ``rate_limit``,
 ``array``, ``segments``, ``laws``. Between segments (and after the last one) the request is zero.
 
-The ``[array]`` table names the builder (:mod:`qpsteer.arrays`) and its parameters; each type takes
+The ``[array]`` table names the builder (:mod:`qpsteer.model.builders`) and its parameters; each type takes
 only its own keys:
 
 ==========  ==========================================================================================
@@ -75,9 +75,9 @@ from numpy.typing import ArrayLike
 from qpsteer import laws
 from qpsteer._problem_reader import Reader, parse_toml, read_toml, shipped_path
 from qpsteer._validate import FloatArray, as_vector, check_request, real_number, unit_vector
-from qpsteer.array import CMGArray, check_array, pyramid
-from qpsteer.arrays import box, cone, custom, roof
 from qpsteer.errors import ParameterError, ProblemFileError, QpsteerError
+from qpsteer.model.array import CMGArray, check_array, pyramid
+from qpsteer.model.builders import box, cone, custom, roof
 from qpsteer.qp.limits import DEFAULT_RATE_LIMIT
 
 __all__ = [

@@ -21,7 +21,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
 
 import qpsteer
-from qpsteer.simulate import Trajectory
+from qpsteer.errors import ParameterError
+from qpsteer.sim.simulator import Trajectory
 
 if TYPE_CHECKING:
     from qpsteer.maneuvers import Maneuver
@@ -59,6 +60,7 @@ __all__ = [
     "OPTIMIZE_FIELDS",
     "SUMMARY_FIELDS",
     "format_number",
+    "output_dir",
     "markdown_sections",
     "optimize_markdown",
     "optimize_row",
@@ -107,6 +109,20 @@ def format_number(value: Any, digits: int = 3) -> str:
     if value != 0 and abs(value) < 1e-3:
         return f"{value:.1e}"
     return f"{value:.{digits}g}"
+
+
+def output_dir(path: str | Path) -> Path:
+    """``path`` as a directory, created with its parents if needed.
+
+    Raises:
+        ParameterError: It cannot be created; the message says why.
+    """
+    out = Path(path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ParameterError(f"cannot create output directory {out}: {exc.strerror or exc}") from exc
+    return out
 
 
 def write_csv(path: str | Path, columns: Sequence[str], rows: Iterable[Mapping[str, Any]]) -> Path:

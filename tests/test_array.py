@@ -83,7 +83,7 @@ def test_ascent_from_zero_stalls_at_elliptic_singularity(pyr):
     for _ in range(2000):
         th = th + 0.05 * pyr.jacobian(th)[0]
     assert pyr.momentum(th)[0] == pytest.approx(2 * math.cos(BETA), abs=1e-6)
-    from qpsteer.singularity import singularity_measure
+    from qpsteer.model.singularity import singularity_measure
 
     assert singularity_measure(pyr.jacobian(th)) < 1e-3
 
@@ -165,7 +165,7 @@ def test_locked_momentum_equals_full_momentum(full, idx, angles, rng):
 @pytest.mark.parametrize(("full", "idx", "angles"), LOCK_CASES)
 def test_locked_jacobian_finite_differences_and_state(full, idx, angles, rng):
     arr = full.with_locked(idx, angles)
-    from qpsteer.singularity import det_gradient
+    from qpsteer.model.singularity import det_gradient
 
     for _ in range(10):
         th = rng.uniform(-np.pi, np.pi, arr.n)

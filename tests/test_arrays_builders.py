@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import qpsteer
-from qpsteer.arrays import ORTHOGONAL_ROOF_DEG
 from qpsteer.errors import GeometryError, ShapeError
+from qpsteer.model.builders import ORTHOGONAL_ROOF_DEG
 from tests.conftest import six_cmg_array
 
 

@@ -1,4 +1,4 @@
-"""The singular-surface atlas (qpsteer.atlas) and its figures (qpsteer.atlas_plots)."""
+"""The singular-surface atlas (qpsteer.model.atlas) and its figures (qpsteer.plots.atlas)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,8 @@ from conftest import six_cmg_array
 from test_laws import elliptic_angles
 
 import qpsteer
-from qpsteer.atlas import (
+from qpsteer.errors import InputTypeError, NonFiniteError, ParameterError, ShapeError
+from qpsteer.model.atlas import (
     KINDS,
     MAX_STATES,
     SingularSurfaces,
@@ -19,9 +20,8 @@ from qpsteer.atlas import (
     sign_sets,
     singular_surfaces,
 )
-from qpsteer.atlas_plots import plot_atlas, plot_atlas_cuts, run_atlas, write_atlas
-from qpsteer.errors import InputTypeError, NonFiniteError, ParameterError, ShapeError
-from qpsteer.singularity import singularity_measure
+from qpsteer.model.singularity import singularity_measure
+from qpsteer.plots.atlas import plot_atlas, plot_atlas_cuts, run_atlas, write_atlas
 
 BETA = math.radians(54.73)
 CB, SB = math.cos(BETA), math.sin(BETA)

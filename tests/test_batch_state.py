@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import qpsteer
-from qpsteer.kinematics_batch import SMALL_BATCH, BatchState
+from qpsteer.model.kinematics_batch import SMALL_BATCH, BatchState
 
 
 @pytest.mark.parametrize("name", ["mp", "sr", "null", "sr+null"])

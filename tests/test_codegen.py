@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 import qpsteer
-from qpsteer._cli_common import EXIT_FAILED, EXIT_OK, EXIT_USAGE
-from qpsteer.codegen import cli as codegen_cli
+from qpsteer.cli import codegen as codegen_cli
+from qpsteer.cli.common import EXIT_FAILED, EXIT_OK, EXIT_USAGE
 from qpsteer.codegen import generate
 from qpsteer.codegen.build import find_compiler, read_metadata
 from qpsteer.codegen.builders import law_function, registered

@@ -22,7 +22,7 @@ from qpsteer import laws
 from qpsteer._validate import H0_MAX, H0_MIN, HDOT_MAX_RATIO
 from qpsteer.errors import QpsteerError
 from qpsteer.maneuvers import load_maneuver, loads_maneuver
-from qpsteer.singularity import (
+from qpsteer.model.singularity import (
     measure_gradient,
     null_projection,
     null_vector,

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 import qpsteer
-from qpsteer import kinematics, singularity
 from qpsteer.errors import NonFiniteError, ShapeError
-from qpsteer.kinematics import ArrayState
+from qpsteer.model import kinematics, singularity
+from qpsteer.model.kinematics import ArrayState
 from tests.conftest import BETA, fd_jacobian, six_cmg_array
 
 ARRAYS = [qpsteer.pyramid(), qpsteer.pyramid(30.0, h0=3.0), six_cmg_array()]

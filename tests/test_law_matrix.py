@@ -91,7 +91,7 @@ def test_null_laws_on_a_locked_pyramid_say_why_and_point_at_lg():
 
 
 def test_locked_momentum_enters_the_casadi_model_and_the_atlas():
-    from qpsteer.symbolic import geometry_key, kinematics
+    from qpsteer.model.symbolic import geometry_key, kinematics
 
     full = qpsteer.pyramid()
     locked = full.with_locked([3], [0.3])
@@ -101,10 +101,10 @@ def test_locked_momentum_enters_the_casadi_model_and_the_atlas():
     three = qpsteer.custom(locked.gimbal_axes, locked.rotor_axes, locked.h0)  # same axes, nothing locked
     assert geometry_key(three) != geometry_key(locked)
 
-    surfaces = qpsteer.singularity.singular_surfaces(locked, 300)
+    surfaces = qpsteer.model.singularity.singular_surfaces(locked, 300)
     np.testing.assert_allclose(locked.momentum(surfaces.theta), surfaces.points, atol=1e-12)
     u = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
-    env = qpsteer.singularity.envelope(locked, u)
+    env = qpsteer.model.singularity.envelope(locked, u)
     np.testing.assert_allclose(env.magnitudes, np.einsum("ij,ij->i", env.points, u), atol=1e-12)
     for d, r in zip(u, env.magnitudes):
         assert r == pytest.approx(locked.envelope_radius(d), abs=1e-12)

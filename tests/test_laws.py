@@ -14,7 +14,7 @@ from qpsteer.errors import (
     UnknownNameError,
 )
 from qpsteer.laws import NondirectionalNull, PseudoInverse, SRInverse, sr_gain
-from qpsteer.singularity import null_vector, singularity_measure
+from qpsteer.model.singularity import null_vector, singularity_measure
 from tests.conftest import six_cmg_array
 
 

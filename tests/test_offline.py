@@ -20,6 +20,7 @@ from qpsteer.errors import (
     UnknownNameError,
 )
 from qpsteer.laws import ExtendedJacobian
+from qpsteer.model.singularity import measure_gradient, null_projection, null_vector, singularity_measure
 from qpsteer.offline import (
     OfflineResult,
     ikp_for_maneuver,
@@ -30,7 +31,6 @@ from qpsteer.offline import (
     solve_pointwise_ikp,
 )
 from qpsteer.offline.ikp import INFEASIBLE_STATUSES
-from qpsteer.singularity import measure_gradient, null_projection, null_vector, singularity_measure
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_LAWS = ("mp", "sr", "null", "sr+null")

@@ -14,7 +14,7 @@ import pytest
 
 import qpsteer
 from qpsteer import laws
-from qpsteer.singularity import singular_direction
+from qpsteer.model.singularity import singular_direction
 
 BETA = math.radians(54.73)
 H_ELLIPTIC = 2 * math.cos(BETA)  # the elliptic singular point along X, h_x = 1.155

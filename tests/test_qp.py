@@ -23,9 +23,9 @@ from qpsteer.errors import (
     UnknownKeywordError,
     UnknownNameError,
 )
-from qpsteer.kinematics import ArrayState
 from qpsteer.laws import NondirectionalNull, SRInverse
 from qpsteer.laws.qp import QPSteering, make_qp_sr, make_qp_sr_null
+from qpsteer.model.kinematics import ArrayState
 from qpsteer.qp import K_FLOOR, available_solvers, solve_exact
 
 ARRAY = qpsteer.pyramid()

@@ -1,7 +1,7 @@
 """``law.rates_batch``: every row equals ``law.rates`` on the same state, for every law and array.
 
 The reference is the per-call path (``law.rates`` row by row), an independent code path in plain
-Python floats; the batched kinematics are also held to :class:`~qpsteer.kinematics.ArrayState`.
+Python floats; the batched kinematics are also held to :class:`~qpsteer.model.kinematics.ArrayState`.
 States: random, the pyramid's elliptic singular state along X and its neighbourhood (1e-6 to
 1e-3 rad), zero angles and the saturation singularity along X (every rotor's momentum aligned with
 X as far as its gimbal allows: ``theta_i = atan2(X . T_i, X . R_i)``, where ``J^T X = 0``).
@@ -17,11 +17,11 @@ import pytest
 
 import qpsteer
 from qpsteer.errors import MagnitudeError, ParameterError, ShapeError
-from qpsteer.kinematics import ArrayState
-from qpsteer.kinematics_batch import BatchState
 from qpsteer.laws import NondirectionalNull, SRInverse
 from qpsteer.laws.batch import CHUNK
 from qpsteer.laws.protocol import NullMotion, StepBatch
+from qpsteer.model.kinematics import ArrayState
+from qpsteer.model.kinematics_batch import BatchState
 
 RTOL = 1e-12
 

@@ -28,7 +28,7 @@ from qpsteer.errors import (
     UnknownKeywordError,
 )
 from qpsteer.maneuvers import MAX_SAMPLES, Maneuver, loads_maneuver
-from qpsteer.singularity import (
+from qpsteer.model.singularity import (
     null_projection,
     singular_direction,
     singularity_measure,
@@ -471,7 +471,7 @@ def test_cli_a_read_only_output_directory_exits_2_before_running(tmp_path, monke
         raise PermissionError(13, "Permission denied")
 
     ran = []
-    monkeypatch.setattr("qpsteer._cli_common.tempfile.TemporaryFile", refuse)
+    monkeypatch.setattr("qpsteer.cli.common.tempfile.TemporaryFile", refuse)
     monkeypatch.setattr("qpsteer.cli.run_single", lambda *a, **k: ran.append(1))
     assert cli.main(["run", "x_axis", "--law", "mp", "--out", str(tmp_path)]) == 2
     assert "cannot write to output directory" in capsys.readouterr().err and not ran

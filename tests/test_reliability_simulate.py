@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 
 import qpsteer
 from qpsteer import simulate
-from qpsteer._samples import Run, assemble
+from qpsteer.campaign.progress import RunTimeoutError, time_limit
 from qpsteer.errors import (
     MagnitudeError,
     NonFiniteError,
@@ -30,8 +30,8 @@ from qpsteer.errors import (
 )
 from qpsteer.laws.protocol import Step
 from qpsteer.maneuvers import MAX_SAMPLES, Maneuver, Segment
-from qpsteer.progress import RunTimeoutError, time_limit
-from qpsteer.simulate import STALL_EVALUATIONS
+from qpsteer.sim.sampled import Run, assemble
+from qpsteer.sim.simulator import STALL_EVALUATIONS
 
 METHODS = ("continuous", "sampled")
 ARRAY = qpsteer.pyramid()

@@ -146,7 +146,7 @@ def test_xy_singularity_orthogonal_to_request_keeps_rates_bounded():
     # Fig. 5's point: a singular state whose singular direction is orthogonal to the request is
     # passed with well-behaved rates. In our reproduction the pseudoinverse shows it along XY
     # (the paper shows it under the null law at t = 0.8 s; see the README on this difference).
-    from qpsteer.singularity import singular_direction
+    from qpsteer.model.singularity import singular_direction
 
     man = qpsteer.load_maneuver("xy_axis")
     traj = simulate(man.array, "mp", man)
@@ -263,7 +263,7 @@ class _Counting(qpsteer.laws.SRInverse):
 
 @pytest.mark.parametrize("method", ["continuous", "sampled"])
 def test_batched_diagnostics_equal_the_per_sample_definitions(x_axis, method):
-    from qpsteer.singularity import measure_gradient, null_vector
+    from qpsteer.model.singularity import measure_gradient, null_vector
 
     traj = simulate(
         x_axis.array, qpsteer.laws.get("sr+null", **x_axis.params_for("sr+null")), x_axis, method=method

@@ -25,8 +25,8 @@ from qpsteer.errors import (
 )
 from qpsteer.laws.base import damped_step
 from qpsteer.laws.protocol import SteeringLaw
-from qpsteer.simulate_batch import DEFAULT_M_THRESHOLD
-from qpsteer.trajectory_batch import TrajectoryBatch
+from qpsteer.sim.batch import DEFAULT_M_THRESHOLD
+from qpsteer.sim.trajectory_batch import TrajectoryBatch
 from tests.conftest import BETA, fuzz_examples
 
 H_ELLIPTIC = 2 * math.cos(BETA)  # 1.1547 N m s: the elliptic singular state along X

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from qpsteer.errors import ShapeError
-from qpsteer.singularity import (
+from qpsteer.model.singularity import (
     det_gradient,
     measure_gradient,
     null_projection,

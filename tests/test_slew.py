@@ -16,7 +16,6 @@ import numpy as np
 import pytest
 
 from qpsteer import cli, laws
-from qpsteer import slew_cli as slew_module
 from qpsteer.attitude.plots import plot_attitude, plot_attitude_comparison
 from qpsteer.attitude.problem import attitude_problem_path, load_attitude_problem, run_problem
 from qpsteer.attitude.summary import (
@@ -27,9 +26,10 @@ from qpsteer.attitude.summary import (
     write_attitude_summary,
 )
 from qpsteer.attitude.trajectory import AttitudeTrajectory
+from qpsteer.cli import slew as slew_module
+from qpsteer.cli.slew import plan_slew, register
 from qpsteer.errors import InputTypeError, ParameterError
 from qpsteer.laws.pseudoinverse import PseudoInverse
-from qpsteer.slew_cli import plan_slew, register
 
 
 @pytest.fixture(scope="module")

@@ -13,13 +13,13 @@ import qpsteer
 import qpsteer.cli
 import qpsteer.sweep
 from qpsteer import laws
+from qpsteer.cli import sweep as sweep_cli
 from qpsteer.errors import ProblemFileError, SweepMismatchError
-from qpsteer.simulate_batch import simulate_batch
-from qpsteer.sweep import cli as sweep_cli
+from qpsteer.sim.batch import simulate_batch
+from qpsteer.sim.trajectory_batch import TrajectoryBatch
 from qpsteer.sweep import engine, table
 from qpsteer.sweep.cases import array_symmetry, case_id, hemisphere_directions
 from qpsteer.sweep.spec import load_spec, loads_spec
-from qpsteer.trajectory_batch import TrajectoryBatch
 
 SPECS = Path(__file__).resolve().parent.parent / "problems" / "sweeps"
 BETA = np.radians(54.73)

@@ -19,8 +19,8 @@ import pytest
 
 import qpsteer.cli
 import qpsteer.sweep
+from qpsteer.cli import sweep as sweep_cli
 from qpsteer.errors import SweepLockedError
-from qpsteer.sweep import cli as sweep_cli
 from qpsteer.sweep import table
 from qpsteer.sweep.spec import loads_spec
 

@@ -53,7 +53,6 @@ import numpy as np
 from qpsteer import laws
 from qpsteer._problem_reader import Reader, parse_toml, read_toml, shipped_files, shipped_path
 from qpsteer._validate import FloatArray, check_request
-from qpsteer.array import CMGArray
 from qpsteer.attitude.controllers import Controller, MomentReference, QuaternionPD
 from qpsteer.attitude.eigenaxis import EigenaxisSlew
 from qpsteer.attitude.servo import GimbalServo, IdealServo, Servo
@@ -62,6 +61,7 @@ from qpsteer.attitude.spacecraft import Spacecraft
 from qpsteer.attitude.trajectory import AttitudeTrajectory
 from qpsteer.errors import ProblemFileError, QpsteerError
 from qpsteer.maneuvers import MAX_SAMPLES, Maneuver, Segment, parse_maneuver
+from qpsteer.model.array import CMGArray
 
 __all__ = [
     "CONTROLLER_KEYS",

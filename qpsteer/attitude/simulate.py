@@ -16,7 +16,7 @@ at ``t_end`` too, for the record). Numerical trouble does not raise after t = 0:
 that raises a qpsteer error, an ``ArithmeticError`` or a ``LinAlgError``, an integrator that fails,
 or a state that becomes non-finite ends the run ``"failed"`` with the samples so far and the message;
 a command beyond ``max_rate`` or an exact law blocked at a singular Jacobian ends it
-``"singular"`` (:func:`qpsteer._samples.blocked`, the rule of :func:`qpsteer.simulate`). At t = 0
+``"singular"`` (:func:`qpsteer.sim.sampled.blocked`, the rule of :func:`qpsteer.simulate`). At t = 0
 these exceptions raise.
 """
 
@@ -29,7 +29,6 @@ from typing import Any
 
 import numpy as np
 
-from qpsteer._samples import LAW_FAILURES, blocked
 from qpsteer._validate import FloatArray, as_vector, real_number
 from qpsteer.attitude.controllers import Controller
 from qpsteer.attitude.plant import ADAPTIVE_METHODS, ExternalMoment, Plant
@@ -47,6 +46,7 @@ from qpsteer.errors import (
 )
 from qpsteer.laws import get as get_law
 from qpsteer.laws.protocol import SteeringLaw, Step
+from qpsteer.sim.sampled import LAW_FAILURES, blocked
 
 __all__ = ["MAX_STEPS", "METHODS", "simulate_attitude"]
 

@@ -30,9 +30,9 @@ from typing import Any
 import numpy as np
 
 from qpsteer._validate import FloatArray, real_array
-from qpsteer.array import CMGArray, check_array
 from qpsteer.attitude.quaternion import rotate
 from qpsteer.errors import NonFiniteError, ParameterError, ShapeError
+from qpsteer.model.array import CMGArray, check_array
 
 __all__ = ["Spacecraft", "cross"]
 

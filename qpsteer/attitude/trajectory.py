@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 
 from qpsteer._validate import FloatArray
 from qpsteer.attitude.quaternion import rotate
-from qpsteer.trajectory import write_npz, write_series_csv
+from qpsteer.sim.trajectory import write_npz, write_series_csv
 
 __all__ = ["AttitudeTrajectory"]
 

@@ -9,11 +9,11 @@ from __future__ import annotations
 
 from typing import Any
 
-from qpsteer.array import CMGArray
 from qpsteer.codegen import canon_expressions, paper_expressions
 from qpsteer.codegen.expressions import builders
 from qpsteer.errors import ParameterError
 from qpsteer.laws.protocol import SteeringLaw
+from qpsteer.model.array import CMGArray
 
 __all__ = ["BUILDER_MODULES", "law_function", "registered"]
 

@@ -25,7 +25,7 @@ m, k, torque_error, singular, lam)``), written operation for operation as the Py
   ``singular`` at an exactly singular J);
   the null part :math:`\gamma (I - J^+ J) \nabla m_n` with :math:`\nabla(m^2)` CasADi's gradient of
   the same :math:`m^2` the measure is the root of (the Python's is the adjugate formula of
-  :func:`qpsteer.singularity.det_gradient`: equal to round-off), the floor ``M_FLOOR`` and the
+  :func:`qpsteer.model.singularity.det_gradient`: equal to round-off), the floor ``M_FLOOR`` and the
   projection of ``ArrayState.null_part`` (cofactor for n = 4; ``x - pinv(J) J x`` for n > 4).
 
 **Two forms.** The rare branches (the SVD of lg and sr+lg, o-DSR's eigenvalues, SDA's Jacobi SVD)
@@ -46,12 +46,10 @@ from typing import Any
 
 import casadi as ca
 
-from qpsteer.array import CMGArray
 from qpsteer.codegen import canon_linalg as la
 from qpsteer.codegen.canon_linalg import SX, Rows, SymState, cramer3, gram_svd, lsum, pinv_svd, sym_eig3
 from qpsteer.codegen.expressions import OUTPUTS, register_expression
 from qpsteer.errors import ParameterError, ShapeError
-from qpsteer.kinematics import PINV_SVD_SWITCH, SINGULAR_RCOND
 from qpsteer.laws.gradient import M_FLOOR, GradientNull
 from qpsteer.laws.gsr import GeneralizedSR
 from qpsteer.laws.odsr import RCOND_FALLBACK, OffDiagonalSR
@@ -59,6 +57,8 @@ from qpsteer.laws.protocol import SteeringLaw
 from qpsteer.laws.pseudoinverse import PseudoInverse
 from qpsteer.laws.sda import SingularDirectionAvoidance
 from qpsteer.laws.sr import SRInverse
+from qpsteer.model.array import CMGArray
+from qpsteer.model.kinematics import PINV_SVD_SWITCH, SINGULAR_RCOND
 
 __all__ = ["CANON_OUTPUTS", "canon_function"]
 

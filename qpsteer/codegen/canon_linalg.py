@@ -1,8 +1,8 @@
 r"""The symbolic state and the 3 x 3 linear algebra of the canon laws' CasADi step functions.
 
-Every quantity is written in the order :class:`qpsteer.kinematics.ArrayState` computes it (the rows
+Every quantity is written in the order :class:`qpsteer.model.kinematics.ArrayState` computes it (the rows
 of J, :math:`A = J J^T`, the cofactor vector, m, the Cramer solve, ``J^T y``), so the CasADi
-expressions round as the Python does. J is CasADi's derivative of :func:`qpsteer.symbolic.momentum_expr`
+expressions round as the Python does. J is CasADi's derivative of :func:`qpsteer.model.symbolic.momentum_expr`
 (one source of the kinematics; it equals ``ArrayState``'s rows bit for bit).
 
 CasADi's SX has no SVD that generates C, so the SVD of J is built from the eigenvectors of
@@ -20,8 +20,8 @@ from typing import Any
 
 import casadi as ca
 
-from qpsteer.array import CMGArray
-from qpsteer.symbolic import momentum_expr
+from qpsteer.model.array import CMGArray
+from qpsteer.model.symbolic import momentum_expr
 
 __all__ = [
     "JACOBI_SWEEPS", "Rows", "SymState", "cofactor_measure", "cramer3", "det3", "dot", "gram_svd", "lsum",
@@ -135,7 +135,7 @@ def dot(a: list[SX], b: list[SX]) -> SX:
 
 
 def det3(A: tuple[tuple[SX, ...], ...]) -> SX:
-    """Determinant of the symmetric 3 x 3 A, as :func:`qpsteer.kinematics._det3` (k = 0)."""
+    """Determinant of the symmetric 3 x 3 A, as :func:`qpsteer.model.kinematics._det3` (k = 0)."""
     (a00, a01, a02), (_, a11, a12), (_, _, a22) = A
     return a00 * (a11 * a22 - a12 * a12) - a01 * (a01 * a22 - a12 * a02) + a02 * (a01 * a12 - a11 * a02)
 

@@ -19,8 +19,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from qpsteer.array import CMGArray
 from qpsteer.laws.protocol import SteeringLaw
+from qpsteer.model.array import CMGArray
 
 __all__ = ["OUTPUTS", "Builder", "builders", "register_expression"]
 

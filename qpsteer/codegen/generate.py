@@ -25,9 +25,9 @@ from typing import Any
 import numpy as np
 
 from qpsteer._validate import HDOT_MAX_RATIO
-from qpsteer.array import CMGArray, check_array
 from qpsteer.errors import CodegenUnavailableError, ParameterError
 from qpsteer.laws.protocol import SteeringLaw
+from qpsteer.model.array import CMGArray, check_array
 
 __all__ = ["METADATA", "Generated", "generate", "geometry_digest", "is_qp_law"]
 

@@ -20,11 +20,11 @@ from typing import Any
 import numpy as np
 
 from qpsteer._validate import FloatArray, check_request
-from qpsteer.array import CMGArray
 from qpsteer.codegen.build import build_shared, read_metadata
 from qpsteer.codegen.generate import geometry_digest
 from qpsteer.errors import GeometryError, NonFiniteError
 from qpsteer.laws.protocol import SteeringLaw, Step
+from qpsteer.model.array import CMGArray
 
 __all__ = ["CompiledLaw", "load"]
 

@@ -2,8 +2,8 @@ r"""CasADi step functions of the paper's closed-form laws: ``mp``, ``sr``, ``nul
 
 Each builder returns the step function of :mod:`qpsteer.codegen.expressions` for one law instance on
 one array, written operation for operation as the Python law computes it (the Jacobian from
-:func:`qpsteer.symbolic.kinematics`, then ``J J^T``, the cofactor vector, m, the schedules and
-Cramer's rule in the order of :class:`~qpsteer.kinematics.ArrayState`), so that the generated C
+:func:`qpsteer.model.symbolic.kinematics`, then ``J J^T``, the cofactor vector, m, the schedules and
+Cramer's rule in the order of :class:`~qpsteer.model.kinematics.ArrayState`), so that the generated C
 gives the Python rates to round-off. The schedules (k of the SR inverse, lambda(m) of eq. (5)) are
 ``if_else`` expressions.
 
@@ -21,17 +21,17 @@ from typing import Any
 
 import casadi as ca
 
-from qpsteer.array import CMGArray
 from qpsteer.codegen.canon_linalg import Rows as SymRows
 from qpsteer.codegen.canon_linalg import cofactor_measure, cramer3, dot
 from qpsteer.codegen.expressions import OUTPUTS, register_expression
 from qpsteer.errors import ParameterError
-from qpsteer.kinematics import PINV_SVD_SWITCH, SINGULAR_RCOND
 from qpsteer.laws.null import M_FLOOR, NondirectionalNull
 from qpsteer.laws.protocol import SteeringLaw
 from qpsteer.laws.pseudoinverse import PseudoInverse
 from qpsteer.laws.sr import SRInverse
-from qpsteer.symbolic import kinematics
+from qpsteer.model.array import CMGArray
+from qpsteer.model.kinematics import PINV_SVD_SWITCH, SINGULAR_RCOND
+from qpsteer.model.symbolic import kinematics
 
 __all__ = ["JACOBI_SWEEPS", "jacobi_svd", "paper_step"]
 

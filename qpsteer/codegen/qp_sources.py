@@ -32,7 +32,7 @@ gimbal), ``h_ref``, the SR schedule (``k0``, ``k_max``, ``m_cr``), the null pref
 (``lam_max``, ``normalize``) and the rate limit are C constants (exact: written with ``repr``).
 Not generated (a :class:`~qpsteer.errors.ParameterError` says which): torque-error ``weights``,
 ``gimbal_weights``, ``accel_limit``, explicit ``bounds``, ``locked`` gimbals, a rate limit that
-differs between gimbals, ``m_cr`` below :data:`qpsteer.kinematics.PINV_SVD_SWITCH`.
+differs between gimbals, ``m_cr`` below :data:`qpsteer.model.kinematics.PINV_SVD_SWITCH`.
 
 **The step's fields.** ``info.iterations`` counts active-set iterations (0 when the box is
 inactive), not the Python backend's iterations; ``info.status`` is 0 (solved, or the closed form
@@ -55,12 +55,12 @@ import re
 from importlib import resources
 from pathlib import Path
 
-from qpsteer.array import CMGArray
 from qpsteer.errors import ParameterError
-from qpsteer.kinematics import PINV_SVD_SWITCH
 from qpsteer.laws.null import M_FLOOR, NondirectionalNull
 from qpsteer.laws.protocol import SteeringLaw
 from qpsteer.laws.qp import QPSteering
+from qpsteer.model.array import CMGArray
+from qpsteer.model.kinematics import PINV_SVD_SWITCH
 from qpsteer.qp.active_set import box_scale
 from qpsteer.qp.problem import K_FLOOR
 from qpsteer.qp.scaling import FLUSH, HDOT_ZERO, NEAR_LINEAR, QUAD_FLOOR, ZERO_WIDTH, uniform_width

@@ -3,7 +3,7 @@ r"""The shared kernels of the closed-form laws at one state: the damped step, th
 The protocol (:class:`~qpsteer.laws.protocol.SteeringLaw`, :class:`~qpsteer.laws.protocol.Step`,
 :class:`~qpsteer.laws.protocol.NullMotion`) is in :mod:`qpsteer.laws.protocol`. The per-state
 kinematics (J, m, the null vector, the damped solves) come from
-:class:`qpsteer.kinematics.ArrayState`; :func:`damped_step` and :func:`finish_step` assemble them
+:class:`qpsteer.model.kinematics.ArrayState`; :func:`damped_step` and :func:`finish_step` assemble them
 into a :class:`~qpsteer.laws.protocol.Step`.
 
 **Normalised parameters.** Every schedule of the closed-form laws reads the normalised Jacobian
@@ -25,10 +25,10 @@ from typing import Any
 import numpy as np
 
 from qpsteer._validate import FloatArray, check_request, real_number
-from qpsteer.array import CMGArray
 from qpsteer.errors import ParameterError
-from qpsteer.kinematics import ArrayState
 from qpsteer.laws.protocol import NullMotion, Step
+from qpsteer.model.array import CMGArray
+from qpsteer.model.kinematics import ArrayState
 
 __all__ = ["check_null", "check_positive", "damped_step", "finish_step", "sr_gain"]
 

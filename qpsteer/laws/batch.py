@@ -6,7 +6,7 @@ r"""The shared kernels of the vectorised laws: N states at once.
 pseudoinverse solve plus null motion), :func:`finish_batch` (the torque error and the
 :class:`~qpsteer.laws.protocol.StepBatch`), :func:`sr_gain_batch` (the SR schedule),
 :func:`check_request_batch` (the MagnitudeError check) and :func:`chunked` (blocks of rows over
-threads). They read the kinematics from :class:`qpsteer.kinematics_batch.BatchState`.
+threads). They read the kinematics from :class:`qpsteer.model.kinematics_batch.BatchState`.
 """
 
 from __future__ import annotations
@@ -21,12 +21,12 @@ import numpy as np
 
 from qpsteer._validate import HDOT_MAX_RATIO, FloatArray, check_request
 from qpsteer.errors import ParameterError
-from qpsteer.kinematics_batch import BatchState
 from qpsteer.laws.batch_extras import concat_extras
 from qpsteer.laws.protocol import BatchedNull, NullMotion, StepBatch
+from qpsteer.model.kinematics_batch import BatchState
 
 if TYPE_CHECKING:
-    from qpsteer.array import CMGArray
+    from qpsteer.model.array import CMGArray
 
 __all__ = [
     "CHUNK", "WORKERS", "check_request_batch", "chunked", "damped_step_batch", "damped_step_state",

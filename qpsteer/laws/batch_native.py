@@ -21,15 +21,15 @@ import numpy as np
 
 from qpsteer import native
 from qpsteer._validate import FloatArray
-from qpsteer.kinematics import PINV_SVD_SWITCH
 from qpsteer.laws import batch
 from qpsteer.laws.batch import check_request_batch, status_array
 from qpsteer.laws.null import M_FLOOR, NondirectionalNull
 from qpsteer.laws.protocol import StepBatch
+from qpsteer.model.kinematics import PINV_SVD_SWITCH
 
 if TYPE_CHECKING:
-    from qpsteer.array import CMGArray
     from qpsteer.laws.protocol import NullMotion
+    from qpsteer.model.array import CMGArray
 
 __all__ = ["MIN_ROWS_PER_THREAD", "native_damped_step"]
 

@@ -79,11 +79,11 @@ from typing import Any
 import numpy as np
 
 from qpsteer._validate import FloatArray, check_request
-from qpsteer.array import CMGArray
 from qpsteer.errors import ParameterError
-from qpsteer.kinematics import SINGULAR_RCOND, ArrayState
 from qpsteer.laws.base import check_positive, finish_step
 from qpsteer.laws.protocol import SteeringLaw, Step, StepBatch
+from qpsteer.model.array import CMGArray
+from qpsteer.model.kinematics import SINGULAR_RCOND, ArrayState
 
 __all__ = ["DSEA", "MAX_SEARCH_GIMBALS"]
 

@@ -33,12 +33,12 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from qpsteer._validate import FloatArray
-from qpsteer.array import CMGArray
 from qpsteer.errors import ParameterError
 from qpsteer.laws.protocol import SteeringLaw, Step
+from qpsteer.model.array import CMGArray
 
 if TYPE_CHECKING:
-    from qpsteer.symbolic import SymbolicKinematics
+    from qpsteer.model.symbolic import SymbolicKinematics
 
 __all__ = ["ExtendedJacobian"]
 
@@ -83,7 +83,7 @@ class ExtendedJacobian(SteeringLaw):
                     f"the extended-Jacobian law needs 4 CMGs (one constraint for one degree of "
                     f"redundancy), got n = {array.n}"
                 )
-            from qpsteer.symbolic import kinematics  # CasADi, imported on first use
+            from qpsteer.model.symbolic import kinematics  # CasADi, imported on first use
 
             self._kin = kinematics(array)
             self._kin_array = array

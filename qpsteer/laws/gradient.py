@@ -13,7 +13,7 @@ and the pseudoinverse's for n > 4. The null motion never decreases m to first or
 :math:`\nabla m \cdot \dot\theta_N = \gamma\, |(I - J^+ J) \nabla m|^2 \ge 0`.
 
 The gradient comes from that of :math:`m_n^2 = \det(J_n J_n^T)`, which is smooth everywhere
-(:func:`qpsteer.singularity.det_gradient`): :math:`\nabla m_n = \nabla(m_n^2) / (2 \max(m_n,
+(:func:`qpsteer.model.singularity.det_gradient`): :math:`\nabla m_n = \nabla(m_n^2) / (2 \max(m_n,
 m_{floor}))` with :math:`m_{floor} = 10^{-6}` (``M_FLOOR``), where m itself is not differentiable.
 At an exactly singular state :math:`\nabla(m^2) = 0`, so the null motion vanishes there (the
 particular part then decides, as without null motion).
@@ -26,11 +26,11 @@ from typing import Any
 import numpy as np
 
 from qpsteer._validate import FloatArray
-from qpsteer.kinematics import ArrayState
-from qpsteer.kinematics_batch import BatchState
 from qpsteer.laws.base import check_positive
 from qpsteer.laws.protocol import BatchedNull, NullMotion
-from qpsteer.singularity import det_gradient
+from qpsteer.model.kinematics import ArrayState
+from qpsteer.model.kinematics_batch import BatchState
+from qpsteer.model.singularity import det_gradient
 
 __all__ = ["M_FLOOR", "GradientNull"]
 
@@ -42,7 +42,7 @@ class GradientNull(NullMotion, BatchedNull):
     """Local gradient null motion, ``gamma (I - J^+ J) grad m_n``, for any n >= 4.
 
     Batched (:meth:`compute_batch`): the gradient of every state in one
-    :func:`~qpsteer.singularity.det_gradient` call, projected with the cofactor (n = 4) or a stacked
+    :func:`~qpsteer.model.singularity.det_gradient` call, projected with the cofactor (n = 4) or a stacked
     pseudoinverse (n > 4).
 
     Args:

@@ -34,13 +34,13 @@ from typing import Any
 import numpy as np
 
 from qpsteer._validate import FloatArray, check_request, real_number
-from qpsteer.array import CMGArray
 from qpsteer.errors import ParameterError
-from qpsteer.kinematics import ArrayState
-from qpsteer.kinematics_batch import BatchState, solve_sym3
 from qpsteer.laws.base import check_positive, finish_step
 from qpsteer.laws.batch import check_request_batch, chunked, finish_batch
 from qpsteer.laws.protocol import SteeringLaw, Step, StepBatch
+from qpsteer.model.array import CMGArray
+from qpsteer.model.kinematics import ArrayState
+from qpsteer.model.kinematics_batch import BatchState, solve_sym3
 
 __all__ = ["GeneralizedSR", "check_dither", "dither_matrix", "wie_lambda"]
 

@@ -25,10 +25,10 @@ import numpy as np
 
 from qpsteer._validate import FloatArray
 from qpsteer.errors import ParameterError
-from qpsteer.kinematics import ArrayState
-from qpsteer.kinematics_batch import BatchState
 from qpsteer.laws.base import check_positive
 from qpsteer.laws.protocol import BatchedNull, NullMotion
+from qpsteer.model.kinematics import ArrayState
+from qpsteer.model.kinematics_batch import BatchState
 
 __all__ = ["M_FLOOR", "NondirectionalNull", "sixth_power"]
 

@@ -34,15 +34,15 @@ from typing import Any
 import numpy as np
 
 from qpsteer._validate import FloatArray, check_request
-from qpsteer.array import CMGArray
 from qpsteer.errors import ShapeError
-from qpsteer.kinematics import ArrayState
-from qpsteer.kinematics_batch import BatchState
 from qpsteer.laws.base import finish_step
 from qpsteer.laws.batch import check_request_batch, chunked, finish_batch
 from qpsteer.laws.gsr import check_dither, dither_matrix, epsilon_rows, wie_lambda
 from qpsteer.laws.protocol import SteeringLaw, Step, StepBatch
 from qpsteer.laws.sr import check_weights
+from qpsteer.model.array import CMGArray
+from qpsteer.model.kinematics import ArrayState
+from qpsteer.model.kinematics_batch import BatchState
 
 __all__ = ["OffDiagonalSR", "RCOND_FALLBACK"]
 

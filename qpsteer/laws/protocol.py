@@ -25,11 +25,11 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from qpsteer._validate import FloatArray, as_vector, check_finite, real_array, real_number
-from qpsteer.array import CMGArray, check_array
 from qpsteer.errors import ShapeError
-from qpsteer.kinematics import ArrayState
-from qpsteer.kinematics_batch import BatchState
 from qpsteer.laws.batch_extras import row_extras, stack_extras
+from qpsteer.model.array import CMGArray, check_array
+from qpsteer.model.kinematics import ArrayState
+from qpsteer.model.kinematics_batch import BatchState
 
 __all__ = ["BatchedNull", "NullMotion", "SteeringLaw", "Step", "StepBatch", "as_batch"]
 

@@ -11,11 +11,11 @@ from __future__ import annotations
 from typing import Any
 
 from qpsteer._validate import FloatArray
-from qpsteer.array import CMGArray
 from qpsteer.laws.base import check_null, damped_step
 from qpsteer.laws.batch import chunked, damped_step_batch
 from qpsteer.laws.batch_native import native_damped_step
 from qpsteer.laws.protocol import BatchedNull, NullMotion, SteeringLaw, Step, StepBatch
+from qpsteer.model.array import CMGArray
 
 __all__ = ["PseudoInverse"]
 

@@ -26,12 +26,12 @@ from typing import Any
 import numpy as np
 
 from qpsteer._validate import FloatArray, check_request
-from qpsteer.array import CMGArray
-from qpsteer.kinematics import SINGULAR_RCOND, ArrayState
-from qpsteer.kinematics_batch import BatchState
 from qpsteer.laws.base import check_positive, finish_step
 from qpsteer.laws.batch import check_request_batch, chunked, finish_batch
 from qpsteer.laws.protocol import SteeringLaw, Step, StepBatch
+from qpsteer.model.array import CMGArray
+from qpsteer.model.kinematics import SINGULAR_RCOND, ArrayState
+from qpsteer.model.kinematics_batch import BatchState
 
 __all__ = ["SingularDirectionAvoidance"]
 

@@ -3,10 +3,10 @@ r"""Compiled kernels for the batched laws: C built with the system compiler on f
 ``law.rates_batch`` of ``mp``, ``sr``, ``null`` and ``sr+null`` (the paper's four laws, and the
 ``null:normalized`` variants) runs :func:`damped_kernel`, a C loop over the states (``damped.c``
 next to this file), when one is available, and the numpy path of
-:class:`qpsteer.kinematics_batch.BatchState` otherwise. The C performs the numpy path's operations
+:class:`qpsteer.model.kinematics_batch.BatchState` otherwise. The C performs the numpy path's operations
 in the same order, in IEEE double arithmetic without fused multiply-add, and calls no
 transcendental function: it takes the cosines and sines of the gimbal angles from numpy
-(:func:`qpsteer.kinematics_batch.trig`, as the numpy path does), computes the powers of eq. (5) as
+(:func:`qpsteer.model.kinematics_batch.trig`, as the numpy path does), computes the powers of eq. (5) as
 products, and calls only ``sqrt`` (correctly rounded on every CPU) and ``fmin`` (exact) of libm.
 So each row is bitwise the numpy row on any CPU, whatever SIMD code numpy's functions run (the
 tests check it, and that the kernel calls nothing else). It runs without the GIL (numpy's cos and
@@ -44,7 +44,7 @@ import numpy as np
 
 from qpsteer._cc import CFLAGS, SHARED_FLAGS, compile_shared, find_compiler
 from qpsteer.errors import CompileError, ShapeError
-from qpsteer.kinematics_batch import trig
+from qpsteer.model.kinematics_batch import trig
 
 __all__ = [
     "ENABLED",
@@ -127,7 +127,7 @@ class DampedKernel:
 
         Ranges of one batch may run at once on several threads; the arrays must outlive the calls.
         Each call takes the cosines and sines of its rows' angles from numpy
-        (:func:`~qpsteer.kinematics_batch.trig`) and passes them to the kernel.
+        (:func:`~qpsteer.model.kinematics_batch.trig`) and passes them to the kernel.
 
         Args:
             geometry: ``(R, T, h_ref^3, h_ref^2, PINV_SVD_SWITCH h_ref^3)``, R and T C-contiguous (3, n).

@@ -1,7 +1,7 @@
 /* qpsteer native kernel: the damped (SR / pseudoinverse) step of N gimbal states, with the
  * nondirectional null motion of eq. (5), for law.rates_batch.
  *
- * Every quantity is computed by the operations of qpsteer.kinematics_batch.BatchState and
+ * Every quantity is computed by the operations of qpsteer.model.kinematics_batch.BatchState and
  * qpsteer.laws.batch.damped_step_state, in the same order, in IEEE double arithmetic (built with
  * -ffp-contract=off: no fused multiply-add). The kernel calls no transcendental function: the
  * cosines and sines of the gimbal angles come from numpy (the values the numpy path uses), the

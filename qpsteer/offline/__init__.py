@@ -14,10 +14,10 @@
 
 from __future__ import annotations
 
+from qpsteer.model.symbolic import SymbolicKinematics, kinematics
 from qpsteer.offline.compare import optimize_maneuver
 from qpsteer.offline.ikp import OfflineResult, ikp_for_maneuver, maneuver_path, solve_ikp
 from qpsteer.offline.pointwise import PointwiseResult, project_to_constraint, solve_pointwise_ikp
-from qpsteer.symbolic import SymbolicKinematics, kinematics
 
 __all__ = [
     "OfflineResult",

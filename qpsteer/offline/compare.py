@@ -21,7 +21,7 @@ from qpsteer.offline.result import OfflineResult
 from qpsteer.offline.warm_start import DEFAULT_WARM_STARTS
 from qpsteer.plots import write_figure
 from qpsteer.report import OPTIMIZE_FIELDS, optimize_markdown, optimize_row, write_optimize_summary
-from qpsteer.simulate import Trajectory, simulate
+from qpsteer.sim.simulator import Trajectory, simulate
 
 __all__ = ["DEFAULT_LAWS", "TABLE_COLUMNS", "compare_table", "optimize_maneuver", "write_figure"]
 

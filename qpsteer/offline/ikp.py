@@ -37,7 +37,6 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from qpsteer._validate import FloatArray, as_vector, real_array, real_number, reject_unknown, unit_vector
-from qpsteer.array import CMGArray, check_array
 from qpsteer.errors import (
     InfeasibleProblemError,
     InputTypeError,
@@ -48,6 +47,8 @@ from qpsteer.errors import (
     UnknownNameError,
 )
 from qpsteer.maneuvers import Maneuver
+from qpsteer.model.array import CMGArray, check_array
+from qpsteer.model.symbolic import SymbolicKinematics, kinematics
 from qpsteer.offline.ipopt_options import DEFAULT_IPOPT_OPTIONS, ipopt_options
 from qpsteer.offline.result import OfflineResult
 from qpsteer.offline.warm_start import (
@@ -58,8 +59,7 @@ from qpsteer.offline.warm_start import (
     warm_start_guess,
 )
 from qpsteer.qp.limits import DEFAULT_RATE_LIMIT
-from qpsteer.simulate import Trajectory
-from qpsteer.symbolic import SymbolicKinematics, kinematics
+from qpsteer.sim.simulator import Trajectory
 
 __all__ = [
     "DEFAULT_IPOPT_OPTIONS",

@@ -31,11 +31,11 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from qpsteer._validate import FloatArray, as_vector, real_number
-from qpsteer.array import CMGArray, check_array
 from qpsteer.errors import ParameterError, SolverError
+from qpsteer.model.array import CMGArray, check_array
+from qpsteer.model.symbolic import SymbolicKinematics, kinematics
 from qpsteer.offline.ikp import OfflineResult
 from qpsteer.qp.limits import DEFAULT_RATE_LIMIT
-from qpsteer.symbolic import SymbolicKinematics, kinematics
 
 __all__ = ["PointwiseResult", "project_to_constraint", "solve_pointwise_ikp"]
 
@@ -157,8 +157,8 @@ def solve_pointwise_ikp(
         SolverError: A sample did not converge (``status`` its IPOPT status, ``result`` the
             :class:`PointwiseResult` up to and including that sample).
     """
+    from qpsteer.model.symbolic import geometry_key
     from qpsteer.offline.ikp import check_path
-    from qpsteer.symbolic import geometry_key
 
     wall = time.perf_counter()
     check_array(array)

@@ -15,10 +15,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from qpsteer._validate import FloatArray, check_finite, real_array
-from qpsteer.array import CMGArray, check_array
 from qpsteer.errors import ShapeError
-from qpsteer.simulate import Trajectory
-from qpsteer.singularity import measure_gradient, null_projection, torque_projection
+from qpsteer.model.array import CMGArray, check_array
+from qpsteer.model.singularity import measure_gradient, null_projection, torque_projection
+from qpsteer.sim.simulator import Trajectory
 
 __all__ = ["OfflineResult"]
 

@@ -18,10 +18,10 @@ from numpy.typing import ArrayLike
 
 from qpsteer import laws
 from qpsteer._validate import FloatArray, real_array
-from qpsteer.array import CMGArray
 from qpsteer.errors import InfeasibleProblemError, ParameterError, ShapeError, SolverError
+from qpsteer.model.array import CMGArray
 from qpsteer.offline.result import OfflineResult
-from qpsteer.simulate import Trajectory, simulate
+from qpsteer.sim.simulator import Trajectory, simulate
 
 __all__ = [
     "DEFAULT_WARM_STARTS",

@@ -60,7 +60,7 @@ from numpy.typing import ArrayLike
 
 from qpsteer._validate import FloatArray
 from qpsteer.errors import NonFiniteError, ParameterError, ShapeError
-from qpsteer.kinematics import ArrayState
+from qpsteer.model.kinematics import ArrayState
 from qpsteer.qp.scaling import ScaledQP, uniform_factors, uniform_qp
 
 __all__ = ["BOX_SLACK", "K_FLOOR", "BoxQP", "as_weight_matrix", "sr_qp", "sr_scaled", "sr_terms"]

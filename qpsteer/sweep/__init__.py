@@ -13,7 +13,7 @@ Modules: :mod:`~qpsteer.sweep.spec` (the TOML spec, :class:`SweepSpec`), :mod:`~
 (directions, initial states, the array's symmetry, case ids), :mod:`~qpsteer.sweep.engine` (batches;
 a process pool or Dask), :mod:`~qpsteer.sweep.table` (Parquet chunks, resumption, summaries),
 :mod:`~qpsteer.sweep.figures` (maps and comparisons), :mod:`~qpsteer.sweep.runner` (:func:`run`),
-:mod:`~qpsteer.sweep.cli` (``qpsteer sweep``).
+:mod:`~qpsteer.cli.sweep` (``qpsteer sweep``).
 """
 
 from __future__ import annotations

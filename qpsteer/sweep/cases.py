@@ -3,7 +3,8 @@ r"""The cases of a sweep: torque directions, initial gimbal states, law groups a
 A sweep runs every law group (a law with one set of parameters) from every initial state along
 every torque direction. Directions are unit vectors, shape (K, 3):
 
-- :func:`fibonacci_directions`: ``count`` nearly uniform points (:func:`qpsteer.atlas.fibonacci_sphere`);
+- :func:`fibonacci_directions`: ``count`` nearly uniform points
+  (:func:`qpsteer.model.atlas.fibonacci_sphere`);
 - a list given in the spec (normalised);
 - :func:`hemisphere_directions`: half of a Fibonacci sphere of ``2 count`` points, the half on one
   side of a plane that a rotation symmetry of the array (:func:`array_symmetry`) maps to the other.
@@ -27,8 +28,8 @@ import numpy as np
 
 from qpsteer import laws
 from qpsteer._validate import FloatArray
-from qpsteer.array import CMGArray
-from qpsteer.atlas import fibonacci_sphere
+from qpsteer.model.array import CMGArray
+from qpsteer.model.atlas import fibonacci_sphere
 
 __all__ = [
     "PAPER_DIRECTIONS",

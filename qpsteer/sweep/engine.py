@@ -30,8 +30,8 @@ import numpy as np
 import pyarrow as pa
 
 from qpsteer._validate import FloatArray
-from qpsteer.array import CMGArray
 from qpsteer.errors import ParameterError
+from qpsteer.model.array import CMGArray
 from qpsteer.sweep.cases import LawGroup, case_id
 from qpsteer.sweep.spec import SweepSpec
 
@@ -137,7 +137,7 @@ def _inputs(batch: Batch) -> dict[str, Any]:
 
 def simulate_cases(batch: Batch) -> dict[str, np.ndarray]:
     """The batch's :func:`qpsteer.simulate_batch` run: its ``TrajectoryBatch.columns()``."""
-    from qpsteer.simulate_batch import simulate_batch
+    from qpsteer.sim.batch import simulate_batch
 
     kwargs: dict[str, Any] = {"rate_limit": batch.rate_limit}
     if batch.m_threshold is not None:

@@ -49,9 +49,9 @@ import numpy as np
 from qpsteer import laws
 from qpsteer._problem_reader import Reader, finite, parse_toml, read_toml, shipped_files
 from qpsteer._validate import FloatArray, check_request, unit_vector
-from qpsteer.array import CMGArray
 from qpsteer.errors import ProblemFileError, QpsteerError
 from qpsteer.maneuvers import MAX_SAMPLES, parse_array
+from qpsteer.model.array import CMGArray
 from qpsteer.qp.limits import DEFAULT_RATE_LIMIT
 from qpsteer.sweep.cases import (
     LawGroup,

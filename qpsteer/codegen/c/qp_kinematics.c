@@ -1,5 +1,5 @@
 /* @PREFIX@qp_kinematics.c: one gimbal state's kinematics and the closed-form pieces of the QP law
- * (qpsteer.kinematics.ArrayState, qpsteer.laws.base.sr_gain, qpsteer.laws.null.NondirectionalNull). */
+ * (qpsteer.model.kinematics.ArrayState, qpsteer.laws.base.sr_gain, qpsteer.laws.null.NondirectionalNull). */
 #include "@PREFIX@qp.h"
 
 @GEOMETRY@

@@ -5,7 +5,7 @@ at one state (:math:`P = J^T J + (k + \varepsilon) I`, :math:`q = -J^T \dot h - 
 x_{ref}`, the law's box), and answers it as the per-call law does, vectorised over the rows:
 
 1. **Box inactive.** The closed-form SR (+ null) rates with :math:`k + \varepsilon`, from
-   :class:`~qpsteer.kinematics_batch.BatchState`; where they lie in the box they are the optimum:
+   :class:`~qpsteer.model.kinematics_batch.BatchState`; where they lie in the box they are the optimum:
    ``status`` is the law's ``BOX_INACTIVE``, ``iterations`` 0, as per call.
 2. **Box active.** The other rows' QPs are solved exactly together by
    :func:`qpsteer.qp.batch_exact.solve_exact_batch` (the bounds the closed form violates are the
@@ -40,15 +40,15 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 
 from qpsteer._validate import FloatArray
-from qpsteer.kinematics_batch import BatchState
 from qpsteer.laws.batch import finish_batch, sr_gain_batch, status_array
 from qpsteer.laws.batch_extras import set_rows
 from qpsteer.laws.protocol import NullMotion, Step, StepBatch
+from qpsteer.model.kinematics_batch import BatchState
 from qpsteer.qp.batch_exact import solve_exact_columns
 from qpsteer.qp.problem import K_FLOOR
 
 if TYPE_CHECKING:
-    from qpsteer.array import CMGArray
+    from qpsteer.model.array import CMGArray
 
 __all__ = ["BATCH_EXACT", "BatchBox", "qp_step_batch"]
 

@@ -17,8 +17,8 @@ null motion see the whole array (a gimbal held still on purpose, not failed).
 from __future__ import annotations
 
 from qpsteer._validate import FloatArray
-from qpsteer.array import CMGArray
-from qpsteer.kinematics import ArrayState
+from qpsteer.model.array import CMGArray
+from qpsteer.model.kinematics import ArrayState
 
 __all__ = ["FreeGimbals"]
 
@@ -37,7 +37,7 @@ class FreeGimbals:
         self._free: tuple[int, ...] = ()
 
     def state(self, array: CMGArray, theta: FloatArray) -> ArrayState:
-        """The free array's :class:`~qpsteer.kinematics.ArrayState` at the free angles of ``theta``.
+        """The free array's :class:`~qpsteer.model.kinematics.ArrayState` at the free angles of ``theta``.
 
         Raises:
             LockedGimbalError: Fewer than three free gimbals, or a locked index out of range.

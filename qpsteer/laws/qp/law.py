@@ -15,15 +15,15 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from qpsteer._validate import FloatArray, as_vector, positive_weights
-from qpsteer.array import CMGArray
 from qpsteer.errors import ParameterError, ShapeError, UnknownKeywordError
-from qpsteer.kinematics import ArrayState
 from qpsteer.laws.base import check_null, check_positive, finish_step, sr_gain
 from qpsteer.laws.protocol import BatchedNull, NullMotion, SteeringLaw, Step, StepBatch
 from qpsteer.laws.qp.batch import BatchBox, qp_step_batch
 from qpsteer.laws.qp.free import FreeGimbals
 from qpsteer.laws.qp.solve import DEFAULT_STEP_BUDGET, BackendSolving
 from qpsteer.laws.sr import check_sr_schedule, weighted_solve
+from qpsteer.model.array import CMGArray
+from qpsteer.model.kinematics import ArrayState
 from qpsteer.qp.active_set import box_scale
 from qpsteer.qp.backends import Backend, make_backend
 from qpsteer.qp.limits import (

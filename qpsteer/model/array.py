@@ -35,7 +35,7 @@ from numpy.typing import ArrayLike
 
 from qpsteer._validate import FloatArray, as_vector, check_h0, real_array, real_number, unit_vector
 from qpsteer.errors import GeometryError, InputTypeError, LockedGimbalError, NonFiniteError, ShapeError
-from qpsteer.kinematics import ArrayState
+from qpsteer.model.kinematics import ArrayState
 
 __all__ = ["CMGArray", "check_array", "pyramid"]
 

@@ -2,7 +2,7 @@ r"""The array kinematics as CasADi functions, generated from a :class:`~qpsteer.
 
 One definition: the momentum :math:`f(\theta) = \sum_i h_{0,i}(\cos\theta_i\, r_i + \sin\theta_i\, t_i)`
 is written once, symbolically, from the array's own columns ``array.R`` and ``array.T`` (the
-matrices :class:`~qpsteer.kinematics.ArrayState` uses), and the tests hold the two to round-off;
+matrices :class:`~qpsteer.model.kinematics.ArrayState` uses), and the tests hold the two to round-off;
 everything else is derived from it by CasADi's automatic differentiation:
 
 - ``jacobian``: :math:`J = \partial f / \partial \theta`, (3, n);
@@ -27,8 +27,8 @@ import casadi as ca
 import numpy as np
 
 from qpsteer._validate import FloatArray
-from qpsteer.array import CMGArray
 from qpsteer.errors import ParameterError
+from qpsteer.model.array import CMGArray
 
 __all__ = ["SymbolicKinematics", "geometry_key", "kinematics", "momentum_expr"]
 

@@ -1,7 +1,7 @@
 """One run's samples as the simulator computes them, the stop rule, and their packing into a Trajectory.
 
 Both simulation methods record one ``(t, theta, hdot, Step)`` per sample in a :class:`Run` and end
-it with a status; :func:`assemble` packs the samples into a :class:`~qpsteer.trajectory.Trajectory`
+it with a status; :func:`assemble` packs the samples into a :class:`~qpsteer.sim.trajectory.Trajectory`
 with the diagnostics computed for all samples at once. :func:`blocked` is the rule that ends a run
 as ``"singular"``.
 """
@@ -17,11 +17,11 @@ from typing import Any
 import numpy as np
 
 from qpsteer._validate import FloatArray
-from qpsteer.array import CMGArray
 from qpsteer.errors import QpsteerError
 from qpsteer.laws.protocol import SteeringLaw, Step
-from qpsteer.singularity import measure_gradient, null_projections
-from qpsteer.trajectory import Trajectory
+from qpsteer.model.array import CMGArray
+from qpsteer.model.singularity import measure_gradient, null_projections
+from qpsteer.sim.trajectory import Trajectory
 
 __all__ = ["Evaluate", "ProgressFn", "Run", "assemble", "blocked"]
 

@@ -32,19 +32,7 @@ from types import ModuleType
 from typing import Any
 
 import qpsteer
-from qpsteer import laws, slew_cli
-from qpsteer._cli_common import (
-    EXIT_FAILED,
-    EXIT_OK,
-    EXIT_SINGULAR,
-    EXIT_USAGE,
-    QpsteerParser,
-    add_figure_options,
-    out_option,
-    split_list,
-    timeout_option,
-    writable_dir,
-)
+from qpsteer import laws
 from qpsteer.campaign import (
     DEFAULT_TIMEOUT,
     IKP,
@@ -59,19 +47,32 @@ from qpsteer.campaign import (
     run_campaign,
     run_single,
 )
-from qpsteer.codegen import cli as codegen_cli
+from qpsteer.cli import codegen as codegen_cli
+from qpsteer.cli import slew as slew_cli
+from qpsteer.cli import sweep as sweep_cli
+from qpsteer.cli.common import (
+    EXIT_FAILED,
+    EXIT_OK,
+    EXIT_SINGULAR,
+    EXIT_USAGE,
+    QpsteerParser,
+    add_figure_options,
+    out_option,
+    split_list,
+    timeout_option,
+    writable_dir,
+)
 from qpsteer.errors import ParameterError, QpsteerError, SolverUnavailableError
 from qpsteer.maneuvers import PAPER_MANEUVERS, load_maneuver
 from qpsteer.report import format_number
-from qpsteer.simulate import METHODS
-from qpsteer.sweep import cli as sweep_cli
+from qpsteer.sim.simulator import METHODS
 
 __all__ = [
     "DEFAULT_LAWS", "EXIT_FAILED", "EXIT_OK", "EXIT_SINGULAR", "EXIT_USAGE", "build_parser", "main",
 ]  # fmt: skip
 
 #: Modules that add subcommands: each has ``register(subparsers)``, which adds its parsers (built
-#: with :mod:`qpsteer._cli_common`) and sets ``func`` on them when the parser is built.
+#: with :mod:`qpsteer.cli.common`) and sets ``func`` on them when the parser is built.
 PLUGINS: tuple[ModuleType, ...] = (sweep_cli, slew_cli, codegen_cli)
 
 #: Laws run by ``qpsteer reproduce`` by default: :data:`qpsteer.campaign.REPRODUCE_LAWS`.
@@ -213,7 +214,7 @@ def cmd_optimize(args: argparse.Namespace) -> int:
 
 def cmd_atlas(args: argparse.Namespace) -> int:
     """``qpsteer atlas``: the singular surfaces of an array (figures and NPZ)."""
-    from qpsteer.atlas_plots import run_atlas
+    from qpsteer.plots.atlas import run_atlas
 
     if args.directions < 1:
         raise ParameterError(f"--directions must be an integer >= 1, got {args.directions}")
@@ -356,7 +357,7 @@ def build_parser() -> argparse.ArgumentParser:
         "atlas",
         help="the singular surfaces of an array: 3D views, plane cuts, data (NPZ)",
         description="Find the singular states of an array for directions on a Fibonacci sphere and every "
-        "sign set (qpsteer.singularity.singular_surfaces), classify them (external, elliptic, "
+        "sign set (qpsteer.model.singularity.singular_surfaces), classify them (external, elliptic, "
         "hyperbolic) and write atlas_3d.<fmt>, atlas_cuts.<fmt> and atlas.npz into --out.",
         epilog=EPILOG,
         formatter_class=fmt,

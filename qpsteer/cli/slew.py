@@ -26,20 +26,20 @@ from typing import Any
 import numpy as np
 
 from qpsteer import laws
-from qpsteer._cli_common import (
+from qpsteer.attitude.plots import plot_attitude, plot_attitude_comparison
+from qpsteer.attitude.problem import AttitudeProblem, load_attitude_problem, run_problem
+from qpsteer.attitude.summary import attitude_summary, error_row, write_attitude_summary
+from qpsteer.attitude.trajectory import AttitudeTrajectory
+from qpsteer.campaign import make_law, safe_name
+from qpsteer.campaign.lawspec import IKP, check_law_names
+from qpsteer.cli.common import (
     EXIT_FAILED,
     EXIT_OK,
     add_figure_options,
     split_list,
     writable_dir,
 )
-from qpsteer.attitude.plots import plot_attitude, plot_attitude_comparison
-from qpsteer.attitude.problem import AttitudeProblem, load_attitude_problem, run_problem
-from qpsteer.attitude.summary import attitude_summary, error_row, write_attitude_summary
-from qpsteer.attitude.trajectory import AttitudeTrajectory
-from qpsteer.campaign import make_law, safe_name
 from qpsteer.errors import ParameterError, QpsteerError, SolverUnavailableError
-from qpsteer.lawspec import IKP, check_law_names
 
 __all__ = ["SlewPlan", "cmd_slew", "plan_slew", "register"]
 

@@ -3,10 +3,10 @@ r"""N sampled runs in lockstep: :func:`simulate_batch`, each run equal to ``simu
 Per control interval the law is evaluated once for all live runs (``law.rates_batch``, vectorised
 where the law has a batched form) and its rates are held, :math:`\theta_{k+1} = \theta_k + w_k
 \dot\theta_k` (:math:`w_k = dt`, the last step ends at ``t_end``), exactly as the sampled method of
-:func:`qpsteer.simulate`: the same time grid, stop rule (:func:`qpsteer._samples.blocked`),
+:func:`qpsteer.simulate`: the same time grid, stop rule (:func:`qpsteer.sim.sampled.blocked`),
 statuses and messages. A run ends (is masked out of later evaluations) when its status becomes
 ``"singular"`` or ``"failed"``. Without ``keep_steps`` only the running per-run metrics
-(:mod:`qpsteer._batch_metrics`) are kept, never an (N, steps, n) array.
+(:mod:`qpsteer.sim.batch_metrics`) are kept, never an (N, steps, n) array.
 
 **Stateful laws** (``law.stateful``: DSEA, a QP law with ``accel_limit``) carry each run's previous
 step, so each run gets its own deep copy of the law (reset before the run), and the copies are
@@ -30,17 +30,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from qpsteer._batch_metrics import DEFAULT_M_THRESHOLD, RunningMetrics
-from qpsteer._request import Request, RequestFailed, _call, _check_signature, resolve_request
-from qpsteer._samples import LAW_FAILURES, ProgressFn, blocked
 from qpsteer._validate import FloatArray, as_vector, check_finite, real_array, reject_unknown
-from qpsteer.array import CMGArray
 from qpsteer.errors import MethodError, ParameterError, QpsteerError, ShapeError, UnknownNameError
 from qpsteer.laws.protocol import SteeringLaw, Step, StepBatch
 from qpsteer.maneuvers import Maneuver, check_grid
+from qpsteer.model.array import CMGArray
 from qpsteer.qp.limits import DEFAULT_RATE_LIMIT
-from qpsteer.simulate import _TIME_TOL, METHODS, _evaluator, _positive, _resolve_law, time_grid
-from qpsteer.trajectory_batch import TrajectoryBatch
+from qpsteer.sim.batch_metrics import DEFAULT_M_THRESHOLD, RunningMetrics
+from qpsteer.sim.request import Request, RequestFailed, _call, _check_signature, resolve_request
+from qpsteer.sim.sampled import LAW_FAILURES, ProgressFn, blocked
+from qpsteer.sim.simulator import _TIME_TOL, METHODS, _evaluator, _positive, _resolve_law, time_grid
+from qpsteer.sim.trajectory_batch import TrajectoryBatch
 
 __all__ = ["DEFAULT_M_THRESHOLD", "MAX_KEPT_SAMPLES", "TrajectoryBatch", "simulate_batch"]
 
@@ -215,7 +215,7 @@ def simulate_batch(
         **unknown: Rejected with :class:`~qpsteer.errors.UnknownKeywordError`.
 
     Returns:
-        A :class:`~qpsteer.trajectory_batch.TrajectoryBatch` (check ``status``: numerical trouble
+        A :class:`~qpsteer.sim.trajectory_batch.TrajectoryBatch` (check ``status``: numerical trouble
         never raises).
 
     Raises:

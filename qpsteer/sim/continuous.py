@@ -20,10 +20,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import DOP853
 
-from qpsteer._request import Request, RequestFailed
-from qpsteer._samples import LAW_FAILURES, Evaluate, ProgressFn, Run, blocked, law_failed
 from qpsteer._validate import FloatArray
 from qpsteer.laws.protocol import SteeringLaw, Step
+from qpsteer.sim.request import Request, RequestFailed
+from qpsteer.sim.sampled import LAW_FAILURES, Evaluate, ProgressFn, Run, blocked, law_failed
 
 __all__ = ["EVALUATIONS_PER_DT", "STALL_EVALUATIONS", "Evaluate", "run_continuous"]
 

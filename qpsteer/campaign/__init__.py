@@ -27,20 +27,19 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from qpsteer import laws
-from qpsteer._cli_common import output_dir
-from qpsteer._samples import locked_meta, locked_note
+from qpsteer.campaign.lawspec import IKP, VARIANTS, check_law_names, split_law_spec
+from qpsteer.campaign.progress import Progress, RunTimeoutError, time_limit
 from qpsteer.errors import ParameterError, QpsteerError, SolverError, SolverUnavailableError, UnknownNameError
-from qpsteer.lawspec import IKP, VARIANTS, check_law_names, split_law_spec
 from qpsteer.maneuvers import Maneuver
-from qpsteer.progress import Progress, RunTimeoutError, time_limit
-from qpsteer.report import summary_row, write_summary
-from qpsteer.simulate import METHODS, Trajectory, simulate
+from qpsteer.report import output_dir, summary_row, write_summary
+from qpsteer.sim.sampled import locked_meta, locked_note
+from qpsteer.sim.simulator import METHODS, Trajectory, simulate
 
 __all__ = [
     "DEFAULT_TIMEOUT", "IKP", "IKP_MANEUVER", "REPRODUCE_LAWS", "VARIANTS", "CampaignResult", "Plan",
     "PlannedRun", "Progress", "RunResult", "RunTimeoutError", "check_first_steps", "check_law_names",
     "execute", "make_law",
-    "output_dir", "plan_runs", "run_campaign", "run_ikp", "run_single", "safe_name", "save_run",
+    "plan_runs", "run_campaign", "run_ikp", "run_single", "safe_name", "save_run",
     "split_law_spec", "time_limit",
 ]  # fmt: skip
 

@@ -16,10 +16,11 @@ from pathlib import Path
 from typing import Any
 
 from qpsteer.errors import ParameterError
+from qpsteer.report import output_dir
 
 __all__ = [
     "DPI_RANGE", "EXIT_FAILED", "EXIT_OK", "EXIT_SINGULAR", "EXIT_USAGE", "FORMATS", "QpsteerParser",
-    "add_figure_options", "add_format", "dpi_option", "out_option", "output_dir", "split_list",
+    "add_figure_options", "add_format", "dpi_option", "out_option", "split_list",
     "timeout_option", "writable_dir",
 ]  # fmt: skip
 
@@ -40,11 +41,13 @@ class QpsteerParser(argparse.ArgumentParser):
     """argparse, with the usage error message in the ``qpsteer: error:`` form."""
 
     def error(self, message: str) -> Any:  # type: ignore[override]
+        """Print the usage and ``qpsteer: error: MESSAGE`` on stderr; exit with status 2."""
         self.print_usage(sys.stderr)
         self.exit(EXIT_USAGE, f"qpsteer: error: {message}\n")
 
 
 def add_format(p: argparse.ArgumentParser) -> None:
+    """Add ``--format`` (png, pdf or svg) to the subcommand's parser ``p``."""
     p.add_argument("--format", default="png", choices=FORMATS, help="figure format (default: png)")
 
 
@@ -68,6 +71,7 @@ def add_figure_options(p: argparse.ArgumentParser, out: str) -> None:
 
 
 def split_list(text: str, what: str) -> list[str]:
+    """The names of a comma-separated option ``--WHAT``; a ParameterError if there are none."""
     items = [s.strip() for s in text.split(",") if s.strip()]
     if not items:
         raise ParameterError(f"--{what} needs at least one name, got {text!r}")
@@ -104,20 +108,6 @@ def out_option(text: str) -> str:
     if not text.strip():
         raise argparse.ArgumentTypeError("expected a directory path, got an empty string")
     return text
-
-
-def output_dir(path: str | Path) -> Path:
-    """``path`` as a directory, created with its parents if needed.
-
-    Raises:
-        ParameterError: It cannot be created; the message says why.
-    """
-    out = Path(path)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ParameterError(f"cannot create output directory {out}: {exc.strerror or exc}") from exc
-    return out
 
 
 def writable_dir(path: str) -> Path:

@@ -41,8 +41,8 @@ from collections.abc import Callable
 from numpy.typing import ArrayLike
 
 from qpsteer._validate import real_number
-from qpsteer.array import CMGArray, pyramid
 from qpsteer.errors import GeometryError
+from qpsteer.model.array import CMGArray, pyramid
 
 __all__ = ["box", "cone", "custom", "pyramid", "roof"]
 

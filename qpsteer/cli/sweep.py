@@ -11,7 +11,7 @@ import argparse
 import sys
 from typing import Any
 
-from qpsteer._cli_common import (
+from qpsteer.cli.common import (
     EXIT_FAILED,
     EXIT_OK,
     add_figure_options,

@@ -28,11 +28,11 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from qpsteer._samples import locked_note
 from qpsteer._validate import FloatArray
 from qpsteer.errors import ParameterError
 from qpsteer.qp.limits import DEFAULT_RATE_LIMIT
-from qpsteer.simulate import Trajectory
+from qpsteer.sim.sampled import locked_note
+from qpsteer.sim.simulator import Trajectory
 
 __all__ = [
     "plot_attitude",

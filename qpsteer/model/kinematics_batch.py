@@ -1,6 +1,6 @@
 r"""The kinematics of one array at N gimbal states at once: :class:`BatchState`.
 
-The batched counterpart of :class:`qpsteer.kinematics.ArrayState`, for ``law.rates_batch``: the same
+The batched counterpart of :class:`qpsteer.model.kinematics.ArrayState`, for ``law.rates_batch``: the same
 quantities, from the same scaled columns ``array.R``, ``array.T``
 (:math:`J_{:,i} = T_{:,i} \cos\theta_i - R_{:,i} \sin\theta_i`), written with the same explicit
 component formulas in the same order of operations, each over a trailing batch axis of N states:
@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 from qpsteer._validate import FloatArray
-from qpsteer.kinematics import PINV_SVD_SWITCH, SINGULAR_RCOND, ArrayGeometry
+from qpsteer.model.kinematics import PINV_SVD_SWITCH, SINGULAR_RCOND, ArrayGeometry
 
 __all__ = ["SMALL_BATCH", "BatchState", "solve_sym3", "trig"]
 
@@ -57,7 +57,7 @@ def solve_sym3(A: Sym3, b: tuple[FloatArray, FloatArray, FloatArray]) -> tuple[F
 
     Returns:
         ``(y0, y1, y2)``, each (N,). The arithmetic is that of
-        :meth:`qpsteer.kinematics.ArrayState.solve_damped`; a singular A gives inf or NaN rows
+        :meth:`qpsteer.model.kinematics.ArrayState.solve_damped`; a singular A gives inf or NaN rows
         (the caller masks them).
     """
     a00, a01, a02, a11, a12, a22 = A
@@ -226,7 +226,7 @@ class BatchState:
         """The states (indices) where the damped solve with weight ``k`` switches to the truncated SVD.
 
         That is ``k == 0`` and ``m < PINV_SVD_SWITCH * h_ref**3``, as in
-        :meth:`~qpsteer.kinematics.ArrayState.solve_damped`.
+        :meth:`~qpsteer.model.kinematics.ArrayState.solve_damped`.
         """
         return np.flatnonzero((np.asarray(k) == 0.0) & (self.m < PINV_SVD_SWITCH * self.scale3))
 

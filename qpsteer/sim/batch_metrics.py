@@ -2,12 +2,12 @@ r"""The per-run metrics of a batched simulation, kept as running values (no per-
 
 :class:`RunningMetrics` is updated once per recorded sample of the live runs and reads nothing
 back: N runs cost O(N) memory whatever the number of steps. Its figures equal those a
-:class:`~qpsteer.trajectory.Trajectory` of the same run gives (``min_m`` and ``t_min_m`` at the
-first minimum, ``max_rate``, :meth:`~qpsteer.trajectory.Trajectory.time_above`,
-:meth:`~qpsteer.trajectory.Trajectory.integrated_torque_error`), plus the two reach fractions.
+:class:`~qpsteer.sim.trajectory.Trajectory` of the same run gives (``min_m`` and ``t_min_m`` at the
+first minimum, ``max_rate``, :meth:`~qpsteer.sim.trajectory.Trajectory.time_above`,
+:meth:`~qpsteer.sim.trajectory.Trajectory.integrated_torque_error`), plus the two reach fractions.
 
 **Reach.** At sample k the request direction is :math:`u_k` and the envelope along it
-:math:`E(u_k)` (:func:`qpsteer.atlas.envelope`, N m s); the sample's reach is
+:math:`E(u_k)` (:func:`qpsteer.model.atlas.envelope`, N m s); the sample's reach is
 :math:`r_k = (h_k \cdot u_k) / E(u_k)`, the momentum :math:`h_k` (N m s) along the request as a
 fraction of the largest the array has in that direction. For a constant request
 :math:`u_k = \dot h / |\dot h|` at every sample. For a request that varies (a callable, a
@@ -31,8 +31,8 @@ from __future__ import annotations
 import numpy as np
 
 from qpsteer._validate import FloatArray
-from qpsteer.array import CMGArray
-from qpsteer.atlas import envelope
+from qpsteer.model.array import CMGArray
+from qpsteer.model.atlas import envelope
 
 __all__ = ["DEFAULT_M_THRESHOLD", "RunningMetrics", "unit_rows"]
 

@@ -26,7 +26,7 @@ class TrajectoryBatch:
     Per run (leading axis N):
 
     - ``status`` (N,) object: ``"success"``, ``"singular"`` or ``"failed"``, as
-      :attr:`Trajectory.status <qpsteer.trajectory.Trajectory>`; ``message`` (N,) object, what
+      :attr:`Trajectory.status <qpsteer.sim.trajectory.Trajectory>`; ``message`` (N,) object, what
       happened and when (the same text); ``error`` (N,) object, the exception that ended a
       ``"failed"`` run, else None.
     - ``min_m`` (N,), the smallest measure m = sqrt(det(J J^T)) over the samples (physical, as
@@ -38,13 +38,13 @@ class TrajectoryBatch:
     - ``reach_singular`` and ``reach_rate`` (N,): the momentum reached along the request before
       the first singular state (normalised measure below ``m_threshold``) and before the first
       rate-limit violation (``|theta_dot_i| > rate_limit``), as a fraction of the momentum
-      envelope in that direction; :mod:`qpsteer._batch_metrics` defines them exactly (for constant,
+      envelope in that direction; :mod:`qpsteer.sim.batch_metrics` defines them exactly (for constant,
       callable and maneuver requests).
     - ``time_over_limit`` (N,) s, the time the largest rate spends above ``rate_limit``
-      (sample-and-hold, :meth:`Trajectory.time_above <qpsteer.trajectory.Trajectory.time_above>`);
+      (sample-and-hold, :meth:`Trajectory.time_above <qpsteer.sim.trajectory.Trajectory.time_above>`);
       ``torque_error_integral`` (N,) N m s, the trapezoidal integral of ``|hdot - J theta_dot|``
       (:meth:`Trajectory.integrated_torque_error
-      <qpsteer.trajectory.Trajectory.integrated_torque_error>`).
+      <qpsteer.sim.trajectory.Trajectory.integrated_torque_error>`).
 
     With ``keep_steps=True`` also the series ``t`` (N, S) s, ``theta`` (N, S, n) rad,
     ``theta_dot`` (N, S, n) rad/s, ``h`` (N, S, 3) N m s, ``m`` (N, S), ``hdot`` and

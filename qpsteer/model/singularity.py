@@ -5,7 +5,7 @@ where noted. Bad input raises a named error, never a numpy one: a ``J`` of strin
 (:class:`~qpsteer.errors.InputTypeError`), of the wrong shape (``ShapeError``), with NaN or inf
 (``NonFiniteError``: no measure, null vector or SVD exists), or with entries beyond 1e12
 (``MagnitudeError``). For the four-CMG pyramid at zero gimbal angles :math:`m = 4 \cos^2\beta \sin\beta`.
-The measure and the null vector are those of :mod:`qpsteer.kinematics` (one definition, used by
+The measure and the null vector are those of :mod:`qpsteer.model.kinematics` (one definition, used by
 every law as well).
 """
 
@@ -15,10 +15,17 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from qpsteer._validate import FloatArray, check_finite, real_array
-from qpsteer.array import CMGArray, check_array
-from qpsteer.atlas import Envelope, SingularSurfaces, envelope, fibonacci_sphere, sign_sets, singular_surfaces
 from qpsteer.errors import ShapeError
-from qpsteer.kinematics import as_jacobian, cofactor, measure, null_basis
+from qpsteer.model.array import CMGArray, check_array
+from qpsteer.model.atlas import (
+    Envelope,
+    SingularSurfaces,
+    envelope,
+    fibonacci_sphere,
+    sign_sets,
+    singular_surfaces,
+)
+from qpsteer.model.kinematics import as_jacobian, cofactor, measure, null_basis
 
 __all__ = [
     "Envelope",

@@ -13,7 +13,7 @@ circle in the plane perpendicular to :math:`g_i`) is then at an extremum of its 
 so every direction :math:`u` and sign set :math:`\epsilon \in \{\pm 1\}^n` gives one singular state,
 its momentum :math:`h = \sum_i h_i` (``points``) and gimbal angles
 :math:`\theta_i = \operatorname{atan2}(h_i \cdot t_i, h_i \cdot r_i)` in the convention of
-:mod:`qpsteer.array` (:math:`h_i = h_{0,i} (\cos\theta_i r_i + \sin\theta_i t_i)`), reached
+:mod:`qpsteer.model.array` (:math:`h_i = h_{0,i} (\cos\theta_i r_i + \sin\theta_i t_i)`), reached
 exactly: ``array.momentum(theta)`` equals the point to round-off (Margulies and Aubrun, J. Astronaut.
 Sci. 26(2), 1978; Bedrossian et al. 1990). The state :math:`(u, \epsilon)` is the same as
 :math:`(-u, -\epsilon)`, so over a whole sphere of directions with all :math:`2^n` sign sets every
@@ -78,8 +78,8 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from qpsteer._validate import FloatArray, real_array
-from qpsteer.array import CMGArray, check_array
 from qpsteer.errors import NonFiniteError, ParameterError, ShapeError
+from qpsteer.model.array import CMGArray, check_array
 
 __all__ = [
     "DEGENERATE_TOL",
@@ -247,7 +247,7 @@ def singular_surfaces(
         directions left out.
 
     Raises:
-        InputTypeError: ``array`` is not a :class:`~qpsteer.array.CMGArray`, or ``directions`` or
+        InputTypeError: ``array`` is not a :class:`~qpsteer.model.array.CMGArray`, or ``directions`` or
             ``signs`` are not real numbers.
         ParameterError: ``n_directions`` is not an integer >= 1, a direction is the zero vector, a
             sign is not +1 or -1, or directions x sign sets exceeds :data:`MAX_STATES`.

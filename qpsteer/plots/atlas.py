@@ -1,4 +1,4 @@
-r"""Figures and files of the singular-surface atlas (:mod:`qpsteer.atlas`).
+r"""Figures and files of the singular-surface atlas (:mod:`qpsteer.model.atlas`).
 
 :func:`plot_atlas` draws the singular states in 3D from a few viewpoints, coloured by kind;
 :func:`plot_atlas_cuts` draws the cuts through the coordinate planes (the states in a thin slab
@@ -8,15 +8,15 @@ envelope); :func:`write_atlas` writes both figures and the data (``atlas.npz``),
 writes the atlas of an array in one call (for ``qpsteer atlas``)::
 
     import qpsteer
-    from qpsteer.atlas import singular_surfaces
-    from qpsteer.atlas_plots import plot_atlas_cuts
+    from qpsteer.model.atlas import singular_surfaces
+    from qpsteer.plots.atlas import plot_atlas_cuts
 
     surfaces = singular_surfaces(qpsteer.pyramid(), n_directions=20_000, label="54.73 deg pyramid")
     plot_atlas_cuts(surfaces).savefig("cuts.png", dpi=100)
 
 Each figure is a :class:`matplotlib.figure.Figure` built directly (no ``pyplot`` state), so it works
 headless. Momentum in N m s. By default every singular state is drawn once
-(:meth:`~qpsteer.atlas.SingularSurfaces.canonical`), and the legend counts those states.
+(:meth:`~qpsteer.model.atlas.SingularSurfaces.canonical`), and the legend counts those states.
 """
 
 from __future__ import annotations
@@ -29,9 +29,9 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
-from qpsteer.array import CMGArray
-from qpsteer.atlas import KINDS, SingularSurfaces, singular_surfaces
 from qpsteer.errors import ParameterError
+from qpsteer.model.array import CMGArray
+from qpsteer.model.atlas import KINDS, SingularSurfaces, singular_surfaces
 
 __all__ = ["DEFAULT_VIEWS", "KIND_COLORS", "plot_atlas", "plot_atlas_cuts", "run_atlas", "write_atlas"]
 
@@ -51,7 +51,8 @@ _FORMATS = ("png", "pdf", "svg")
 def _check(surfaces: Any) -> SingularSurfaces:
     if not isinstance(surfaces, SingularSurfaces):
         raise ParameterError(
-            f"expected the SingularSurfaces of qpsteer.atlas.singular_surfaces, got {type(surfaces).__name__}"
+            "expected the SingularSurfaces of qpsteer.model.atlas.singular_surfaces, got "
+            f"{type(surfaces).__name__}"
         )
     return surfaces
 
@@ -89,7 +90,7 @@ def plot_atlas(
     """The singular states in 3D from a few viewpoints, coloured by kind.
 
     Args:
-        surfaces: From :func:`qpsteer.atlas.singular_surfaces`.
+        surfaces: From :func:`qpsteer.model.atlas.singular_surfaces`.
         views: ``(elevation, azimuth, panel title)`` per panel, degrees (one to six panels).
         max_points: Most states drawn per kind (a fixed random subset beyond it; the legend still
             counts them all).
@@ -156,7 +157,7 @@ def plot_atlas_cuts(
     """The cuts through the coordinate planes: the states within ``tol`` of h_z = 0, h_y = 0, h_x = 0.
 
     Args:
-        surfaces: From :func:`qpsteer.atlas.singular_surfaces`.
+        surfaces: From :func:`qpsteer.model.atlas.singular_surfaces`.
         tol: Half-thickness of each slab, N m s (default 0.5 % of the sum of the rotor momenta).
         canonical: Draw each state once (sign sets with ``eps_1 = +1``).
         title: Figure title (default names the array).
@@ -209,12 +210,12 @@ def write_atlas(
 ) -> list[Path]:
     """Write ``atlas_3d.<fmt>``, ``atlas_cuts.<fmt>``, ``atlas.npz`` and (with plotly) ``atlas.html``.
 
-    ``atlas.npz`` holds every row (:meth:`~qpsteer.atlas.SingularSurfaces.as_dict`: points,
+    ``atlas.npz`` holds every row (:meth:`~qpsteer.model.atlas.SingularSurfaces.as_dict`: points,
     directions, signs, theta, kind, m, q_eigenvalues, the array geometry); load it with
     ``numpy.load(path)`` (no pickle needed).
 
     Args:
-        surfaces: From :func:`qpsteer.atlas.singular_surfaces`.
+        surfaces: From :func:`qpsteer.model.atlas.singular_surfaces`.
         out_dir: Directory, created if missing.
         fmt: Image format: ``"png"``, ``"pdf"`` or ``"svg"``.
         dpi: Resolution of PNG images, an integer >= 1.
@@ -298,7 +299,7 @@ def run_atlas(
 ) -> list[Path]:
     """Compute the atlas of ``array`` and write its files: the entry point of ``qpsteer atlas``.
 
-    :func:`~qpsteer.atlas.singular_surfaces` with ``n_directions`` and ``label``, then
+    :func:`~qpsteer.model.atlas.singular_surfaces` with ``n_directions`` and ``label``, then
     :func:`write_atlas` into ``out`` with ``fmt`` and ``dpi``. Raises what those two functions raise.
     """
     return write_atlas(singular_surfaces(array, n_directions, label=label), out, fmt=fmt, dpi=dpi)

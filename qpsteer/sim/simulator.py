@@ -11,7 +11,7 @@ Two methods (``method=``):
     Each constant-torque segment of a :class:`~qpsteer.maneuvers.Maneuver` is integrated
     separately, however short (shorter than ``dt`` too), so the switch is exact. A law whose rates
     depend on the previous step (``law.stateful``, e.g. an acceleration limit) is refused: inside
-    Runge-Kutta stages its "previous step" would be another stage. (See :mod:`qpsteer._dop853`.)
+    Runge-Kutta stages its "previous step" would be another stage. (See :mod:`qpsteer.sim.continuous`.)
 ``"sampled"`` (alias ``"zoh"``)
     A flight computer's set-up: the law is evaluated once per ``dt`` and its rates are held
     (zero-order hold), so :math:`\theta_{k+1} = \theta_k + \Delta t\, \dot\theta_k` exactly. The
@@ -53,15 +53,15 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from qpsteer import laws as _laws
-from qpsteer._dop853 import EVALUATIONS_PER_DT, STALL_EVALUATIONS, Evaluate, run_continuous
-from qpsteer._request import Request, RequestFailed, resolve_request
-from qpsteer._samples import LAW_FAILURES, ProgressFn, Run, assemble, blocked, law_failed
 from qpsteer._validate import FloatArray, as_vector, real_number, reject_unknown
-from qpsteer.array import CMGArray
 from qpsteer.errors import MethodError, ParameterError, ShapeError, UnknownNameError
 from qpsteer.laws.protocol import SteeringLaw
 from qpsteer.maneuvers import MAX_SAMPLES, Maneuver, check_grid
-from qpsteer.trajectory import Trajectory
+from qpsteer.model.array import CMGArray
+from qpsteer.sim.continuous import EVALUATIONS_PER_DT, STALL_EVALUATIONS, Evaluate, run_continuous
+from qpsteer.sim.request import Request, RequestFailed, resolve_request
+from qpsteer.sim.sampled import LAW_FAILURES, ProgressFn, Run, assemble, blocked, law_failed
+from qpsteer.sim.trajectory import Trajectory
 
 __all__ = ["EVALUATIONS_PER_DT", "MAX_SAMPLES", "METHODS", "STALL_EVALUATIONS", "Trajectory", "simulate"]
 

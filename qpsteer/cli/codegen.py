@@ -12,7 +12,7 @@ import argparse
 import re
 from typing import Any
 
-from qpsteer._cli_common import EXIT_FAILED, EXIT_OK, out_option, writable_dir
+from qpsteer.cli.common import EXIT_FAILED, EXIT_OK, out_option, writable_dir
 from qpsteer.errors import CompileError, ParameterError
 
 __all__ = ["cmd_codegen", "register"]
@@ -59,12 +59,12 @@ def cmd_codegen(args: argparse.Namespace) -> int:
     import sys
 
     from qpsteer import laws
-    from qpsteer.array import pyramid
     from qpsteer.campaign import make_law
+    from qpsteer.campaign.lawspec import IKP, split_law_spec
     from qpsteer.codegen.build import build_shared
     from qpsteer.codegen.generate import generate
-    from qpsteer.lawspec import IKP, split_law_spec
     from qpsteer.maneuvers import load_maneuver
+    from qpsteer.model.array import pyramid
 
     if split_law_spec(args.law)[0] == IKP:
         raise ParameterError("the offline IKP is a trajectory optimisation, not a steering law: no C")
