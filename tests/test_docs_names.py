@@ -1,0 +1,50 @@
+"""Every name the README and docs/ import or name (``qpsteer.x.y``) exists where they say it is."""
+
+from __future__ import annotations
+
+import importlib
+import re
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+
+
+def _resolves(dotted: str) -> bool:
+    """Whether ``dotted`` is a module, or an attribute path from the longest module it starts with."""
+    parts = dotted.split(".")
+    for i in range(len(parts), 0, -1):
+        try:
+            obj = importlib.import_module(".".join(parts[:i]))
+        except ImportError:
+            continue
+        for name in parts[i:]:
+            if not hasattr(obj, name):
+                return False
+            obj = getattr(obj, name)
+        return True
+    return False
+
+
+def _names(text: str) -> list[str]:
+    names = []
+    for m in re.finditer(r"^\s*from (qpsteer[\w.]*) import ([\w, ()]+)", text, re.M):
+        names += [f"{m.group(1)}.{name}" for name in re.findall(r"\w+", m.group(2))]
+    names += [m.group(1) for m in re.finditer(r"^\s*import (qpsteer[\w.]*)", text, re.M)]
+    names += [m.group(1) for m in re.finditer(r"`(qpsteer(?:\.[A-Za-z_]\w*)+)", text)]
+    return sorted(set(names))
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: p.name)
+def test_every_name_a_page_uses_exists(page):
+    names = _names(page.read_text(encoding="utf-8"))
+    assert names, f"{page.name} names nothing of qpsteer"
+    missing = [n for n in names if not _resolves(n)]
+    assert missing == [], f"{page.name}: {missing}"
+
+
+def test_a_missing_name_is_found():
+    assert not _resolves("qpsteer.laws.base.Geometry") and not _resolves("qpsteer.no_such_module")
+    assert _resolves("qpsteer.laws.QPSteering") and _resolves("qpsteer.model.kinematics.ArrayState")
