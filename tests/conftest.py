@@ -1,11 +1,12 @@
 import math
 import os
 import time
+from pathlib import Path
 
 # No test may depend on the machine's load: the QP laws the suite builds without a step_budget get
 # no wall-clock limit (their solves stay bounded by iteration limits), here and in every process
 # the suite starts (CLI runs, notebooks, sweep workers inherit the variable). The budget's own
-# tests (tests/test_step_budget.py) set step_budget and the solver limits explicitly.
+# tests (tests/laws/qp/test_step_budget.py) set step_budget and the solver limits explicitly.
 os.environ["QPSTEER_STEP_BUDGET"] = "none"
 
 import numpy as np
@@ -17,6 +18,17 @@ from qpsteer.errors import SolverUnavailableError
 from qpsteer.laws.pseudoinverse import PseudoInverse
 
 BETA = math.radians(54.73)
+#: The repository: problems/, examples/, docs/ and the README are found from here.
+ROOT = Path(__file__).resolve().parent.parent
+
+#: The arrays the batched laws are checked on (tests/laws, tests/native).
+ARRAYS = {
+    "pyramid": qpsteer.pyramid(),
+    "pyramid h0=2.5": qpsteer.pyramid(h0=2.5),
+    "locked": qpsteer.pyramid().with_locked([1], [0.4]),
+    "cone6": qpsteer.cone(6),
+}
+
 
 # Fuzz profiles: "ci" (the default) is derandomized (fixed seeds) and small; QPSTEER_FUZZ=slow runs
 # many more examples. Tests that set their own max_examples keep it; use fuzz_examples(n) to scale.
@@ -102,3 +114,37 @@ def extra_laws(monkeypatch):
     monkeypatch.setitem(qpsteer.laws._REGISTRY, "buggy", lambda: _Buggy())
     monkeypatch.setitem(qpsteer.laws._REGISTRY, "no-solver", _solver_missing)
     monkeypatch.setitem(qpsteer.laws._REGISTRY, "slow", lambda: _Slow())
+
+
+def elliptic_angles(pyr):
+    th = np.zeros(4)
+    for _ in range(4000):
+        th = th + 0.05 * pyr.jacobian(th)[0]
+    return th
+
+
+def saturation_state(array: qpsteer.CMGArray, d: np.ndarray) -> np.ndarray:
+    """The angles that align every rotor's momentum with d as far as possible (a singular state)."""
+    return np.arctan2(d @ array.T, d @ array.R)
+
+
+def states(array: qpsteer.CMGArray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Angles (N, n) and requests (N, 3): random, singular and near-singular states."""
+    n = array.n
+    rows = [rng.uniform(-math.pi, math.pi, (120, n)), np.zeros((3, n))]
+    x = np.array([1.0, 0.0, 0.0])
+    sat = saturation_state(array, x)
+    rows.append(np.repeat(sat[None], 3, axis=0))
+    if n == 4:
+        elliptic = np.array([-math.pi / 2, 0.0, math.pi / 2, 0.0])
+        rows.append(np.repeat(elliptic[None], 3, axis=0))
+        for base in (elliptic, sat):
+            dirs = rng.normal(size=(12, n))
+            dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+            rows.append(base + np.logspace(-6, -3, 12)[:, None] * dirs)
+    theta = np.concatenate(rows)
+    hdot = rng.normal(size=(theta.shape[0], 3)) * array.h_ref
+    hdot[120:] = np.where(np.arange(theta.shape[0] - 120)[:, None] % 3 == 0, x * array.h_ref, hdot[120:])
+    hdot[121] = 0.0
+    hdot[5] *= 1e3
+    return theta, hdot

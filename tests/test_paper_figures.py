@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import ROOT
 
 import qpsteer
 from qpsteer import laws
@@ -225,9 +226,8 @@ class TestNormalizedXNumbers:
 def test_sensitivity_script_prints_its_tables():
     import subprocess
     import sys
-    from pathlib import Path
 
-    script = Path(__file__).resolve().parents[1] / "examples" / "paper_sensitivity.py"
+    script = ROOT / "examples" / "paper_sensitivity.py"
     out = subprocess.run(
         [sys.executable, str(script), "--quick"], capture_output=True, text=True, timeout=300, check=True
     ).stdout

@@ -30,7 +30,7 @@ __all__ = [
 
 #: Cyclic Jacobi sweeps on a 3 x 3 symmetric matrix. Jacobi converges quadratically: four sweeps
 #: reach round-off (``|A V - V L| < 2e-15 |A|`` on the test's matrices, near-double eigenvalues
-#: included: tests/test_codegen_canon.py); six are unrolled.
+#: included: tests/codegen/test_codegen_canon.py); six are unrolled.
 JACOBI_SWEEPS = 6
 
 SX = Any  # a CasADi SX scalar or matrix (untyped here: the bodies mix SX, floats and lists)

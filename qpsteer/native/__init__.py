@@ -63,7 +63,7 @@ __all__ = [
 KERNEL_VERSION = 2
 #: The functions of libm that ``damped.c`` may call: each gives the same bits on every CPU and in
 #: numpy (``sqrt`` is correctly rounded by IEEE 754, ``fmin`` returns one of its arguments).
-#: ``tests/test_native.py`` fails if the source or the built library calls any other.
+#: ``tests/native/test_native.py`` fails if the source or the built library calls any other.
 LIBM_CALLS = ("sqrt", "fmin")
 #: Rows whose cosines and sines numpy takes at once before the kernel runs on them: the temporary
 #: (rows, n) arrays stay small whatever N is (measured: as fast as one pass over all the rows).

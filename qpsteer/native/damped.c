@@ -7,7 +7,7 @@
  * cosines and sines of the gimbal angles come from numpy (the values the numpy path uses), the
  * powers of eq. (5) are products, and the only functions of libm it calls are sqrt (correctly
  * rounded by IEEE 754 on every CPU) and fmin (exact). So each row equals the numpy row bit for bit
- * on any CPU, whatever SIMD code numpy's own functions run (tests/test_native.py checks that the
+ * on any CPU, whatever SIMD code numpy's own functions run (tests/native/test_native.py checks that the
  * source and the built library call nothing else). The branches that numpy takes through an SVD
  * (the truncated pseudoinverse of mp near a singular state, the unit null vector at m <= M_FLOOR)
  * are not computed here: their rows are flagged in `redo` and the caller recomputes them with numpy.

@@ -6,8 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import six_cmg_array
-from test_laws import elliptic_angles
+from conftest import elliptic_angles, six_cmg_array
 
 import qpsteer
 from qpsteer.errors import InputTypeError, NonFiniteError, ParameterError, ShapeError

@@ -2,6 +2,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import BETA, six_cmg_array
 
 from qpsteer.errors import ShapeError
 from qpsteer.model.singularity import (
@@ -13,7 +14,6 @@ from qpsteer.model.singularity import (
     singularity_measure,
     torque_projection,
 )
-from tests.conftest import BETA, six_cmg_array
 
 
 def test_measure_at_zero_angles(pyr):

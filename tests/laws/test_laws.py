@@ -2,6 +2,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import elliptic_angles, six_cmg_array
 
 import qpsteer
 from qpsteer import laws
@@ -15,14 +16,6 @@ from qpsteer.errors import (
 )
 from qpsteer.laws import NondirectionalNull, PseudoInverse, SRInverse, sr_gain
 from qpsteer.model.singularity import null_vector, singularity_measure
-from tests.conftest import six_cmg_array
-
-
-def elliptic_angles(pyr):
-    th = np.zeros(4)
-    for _ in range(4000):
-        th = th + 0.05 * pyr.jacobian(th)[0]
-    return th
 
 
 def test_registry_names():

@@ -8,14 +8,13 @@ import math
 
 import numpy as np
 import pytest
+from conftest import elliptic_angles, six_cmg_array
 
 import qpsteer
 from qpsteer import laws
 from qpsteer.errors import ParameterError, ShapeError
 from qpsteer.laws import GradientNull, SteeringLaw, Step
 from qpsteer.laws.base import finish_step
-from tests.conftest import six_cmg_array
-from tests.test_laws import elliptic_angles
 
 NEW_LAWS = ("gsr", "o-dsr", "sda", "lg", "sr+lg")
 CLOSED_FORM = ("mp", "sr", "null", "sr+null", *NEW_LAWS)

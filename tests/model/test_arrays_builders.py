@@ -4,11 +4,11 @@ import math
 
 import numpy as np
 import pytest
+from conftest import six_cmg_array
 
 import qpsteer
 from qpsteer.errors import GeometryError, ShapeError
 from qpsteer.model.builders import ORTHOGONAL_ROOF_DEG
-from tests.conftest import six_cmg_array
 
 
 def _support(array: qpsteer.CMGArray, d: np.ndarray) -> float:

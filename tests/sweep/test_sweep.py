@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from conftest import ROOT
 
 import qpsteer
 import qpsteer.cli
@@ -21,7 +22,7 @@ from qpsteer.sweep import engine, table
 from qpsteer.sweep.cases import array_symmetry, case_id, hemisphere_directions
 from qpsteer.sweep.spec import load_spec, loads_spec
 
-SPECS = Path(__file__).resolve().parent.parent / "problems" / "sweeps"
+SPECS = ROOT / "problems" / "sweeps"
 BETA = np.radians(54.73)
 
 TINY = """

@@ -2,6 +2,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import BETA
 
 import qpsteer
 from qpsteer import simulate
@@ -13,7 +14,6 @@ from qpsteer.errors import (
     UnknownKeywordError,
     UnknownNameError,
 )
-from tests.conftest import BETA
 
 H_ELLIPTIC = 2 * math.cos(BETA)  # 1.1547...
 

@@ -17,7 +17,7 @@ import threading
 
 import numpy as np
 import pytest
-from test_rates_batch import ARRAYS, states
+from conftest import ARRAYS, states
 
 import qpsteer
 from qpsteer import native

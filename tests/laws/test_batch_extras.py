@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_rates_batch import states
+from conftest import states
 
 import qpsteer
 from qpsteer.laws import Step, StepBatch, batch

@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import ARRAYS, states
 
 import qpsteer
 from qpsteer.errors import MagnitudeError, ParameterError, ShapeError
@@ -25,12 +26,6 @@ from qpsteer.model.kinematics_batch import BatchState
 
 RTOL = 1e-12
 
-ARRAYS = {
-    "pyramid": qpsteer.pyramid(),
-    "pyramid h0=2.5": qpsteer.pyramid(h0=2.5),
-    "locked": qpsteer.pyramid().with_locked([1], [0.4]),
-    "cone6": qpsteer.cone(6),
-}
 
 #: (registry name, parameters): the vectorised closed-form laws, some with non-default parameters.
 LAWS = [
@@ -47,33 +42,6 @@ LAWS = [
     ("lg", {}),
     ("sr+lg", {}),
 ]
-
-
-def saturation_state(array: qpsteer.CMGArray, d: np.ndarray) -> np.ndarray:
-    """The angles that align every rotor's momentum with d as far as possible (a singular state)."""
-    return np.arctan2(d @ array.T, d @ array.R)
-
-
-def states(array: qpsteer.CMGArray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """Angles (N, n) and requests (N, 3): random, singular and near-singular states."""
-    n = array.n
-    rows = [rng.uniform(-math.pi, math.pi, (120, n)), np.zeros((3, n))]
-    x = np.array([1.0, 0.0, 0.0])
-    sat = saturation_state(array, x)
-    rows.append(np.repeat(sat[None], 3, axis=0))
-    if n == 4:
-        elliptic = np.array([-math.pi / 2, 0.0, math.pi / 2, 0.0])
-        rows.append(np.repeat(elliptic[None], 3, axis=0))
-        for base in (elliptic, sat):
-            dirs = rng.normal(size=(12, n))
-            dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
-            rows.append(base + np.logspace(-6, -3, 12)[:, None] * dirs)
-    theta = np.concatenate(rows)
-    hdot = rng.normal(size=(theta.shape[0], 3)) * array.h_ref
-    hdot[120:] = np.where(np.arange(theta.shape[0] - 120)[:, None] % 3 == 0, x * array.h_ref, hdot[120:])
-    hdot[121] = 0.0
-    hdot[5] *= 1e3
-    return theta, hdot
 
 
 def assert_rows_equal(array, batch: StepBatch, steps, hdot: np.ndarray, exact_flags: bool = True) -> None:

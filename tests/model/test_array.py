@@ -2,6 +2,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import BETA, fd_jacobian, six_cmg_array
 
 import qpsteer
 from qpsteer.errors import (
@@ -12,7 +13,6 @@ from qpsteer.errors import (
     QpsteerError,
     ShapeError,
 )
-from tests.conftest import BETA, fd_jacobian, six_cmg_array
 
 
 def test_single_cmg_momentum_formula(pyr):

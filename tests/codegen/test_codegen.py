@@ -2,7 +2,7 @@
 
 The step functions of :mod:`qpsteer.codegen.paper_expressions` are what the C is generated from;
 here they are evaluated by CasADi and held to the Python laws (the compiled C is held to them in
-tests/test_codegen_build.py). The Jacobi SVD is checked against numpy's SVD.
+tests/codegen/test_codegen_build.py). The Jacobi SVD is checked against numpy's SVD.
 """
 
 from __future__ import annotations

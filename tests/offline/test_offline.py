@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import ROOT
 
 import qpsteer
 from qpsteer import laws, load_maneuver, simulate
@@ -32,7 +33,7 @@ from qpsteer.offline import (
 )
 from qpsteer.offline.ikp import INFEASIBLE_STATUSES
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = ROOT
 PAPER_LAWS = ("mp", "sr", "null", "sr+null")
 
 

@@ -4,12 +4,12 @@ import math
 
 import numpy as np
 import pytest
+from conftest import BETA, fd_jacobian, six_cmg_array
 
 import qpsteer
 from qpsteer.errors import NonFiniteError, ShapeError
 from qpsteer.model import kinematics, singularity
 from qpsteer.model.kinematics import ArrayState
-from tests.conftest import BETA, fd_jacobian, six_cmg_array
 
 ARRAYS = [qpsteer.pyramid(), qpsteer.pyramid(30.0, h0=3.0), six_cmg_array()]
 

@@ -6,6 +6,7 @@ import tracemalloc
 
 import numpy as np
 import pytest
+from conftest import BETA, fuzz_examples
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -27,7 +28,6 @@ from qpsteer.laws.base import damped_step
 from qpsteer.laws.protocol import SteeringLaw
 from qpsteer.sim.batch import DEFAULT_M_THRESHOLD
 from qpsteer.sim.trajectory_batch import TrajectoryBatch
-from tests.conftest import BETA, fuzz_examples
 
 H_ELLIPTIC = 2 * math.cos(BETA)  # 1.1547 N m s: the elliptic singular state along X
 ENVELOPE_X = 2 + 2 * math.cos(BETA)  # 3.1547 N m s: the envelope along X
