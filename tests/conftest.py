@@ -108,12 +108,25 @@ def _solver_missing(**params):
 
 
 @pytest.fixture
-def extra_laws(monkeypatch):
+def register_law():
+    """``register_law(name, factory)``: a law registered for this test only (qpsteer.laws.register)."""
+    added: list[tuple[str, object]] = []
+
+    def add(name: str, factory) -> None:
+        added.append((name, qpsteer.laws.register(name, factory)))
+
+    yield add
+    for name, previous in reversed(added):
+        qpsteer.laws.unregister(name, previous)
+
+
+@pytest.fixture
+def extra_laws(register_law):
     """Registers the test laws "broken", "buggy", "slow" and "no-solver" (a missing QP solver)."""
-    monkeypatch.setitem(qpsteer.laws._REGISTRY, "broken", lambda: _Broken())
-    monkeypatch.setitem(qpsteer.laws._REGISTRY, "buggy", lambda: _Buggy())
-    monkeypatch.setitem(qpsteer.laws._REGISTRY, "no-solver", _solver_missing)
-    monkeypatch.setitem(qpsteer.laws._REGISTRY, "slow", lambda: _Slow())
+    register_law("broken", lambda: _Broken())
+    register_law("buggy", lambda: _Buggy())
+    register_law("no-solver", _solver_missing)
+    register_law("slow", lambda: _Slow())
 
 
 def elliptic_angles(pyr):

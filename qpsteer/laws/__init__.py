@@ -70,6 +70,7 @@ __all__ = [
     "parameters",
     "register",
     "sr_gain",
+    "unregister",
 ]
 
 
@@ -136,9 +137,28 @@ DESCRIPTIONS = {
 }
 
 
-def register(name: str, factory: Callable[..., SteeringLaw]) -> None:
-    """Register a law factory under ``name`` (it receives the keyword parameters of :func:`get`)."""
+def register(name: str, factory: Callable[..., SteeringLaw]) -> Callable[..., SteeringLaw] | None:
+    """Register a law factory under ``name`` (it receives the keyword parameters of :func:`get`).
+
+    Returns:
+        The factory ``name`` had before (None if it was not registered), for :func:`unregister`.
+    """
+    previous = _REGISTRY.get(name)
     _REGISTRY[name] = factory
+    return previous
+
+
+def unregister(name: str, previous: Callable[..., SteeringLaw] | None = None) -> None:
+    """Remove the law ``name``, or give it back ``previous`` (what :func:`register` returned).
+
+    Raises:
+        UnknownNameError: ``name`` is not registered; the message lists the valid names.
+    """
+    _factory(name)
+    if previous is None:
+        del _REGISTRY[name]
+    else:
+        _REGISTRY[name] = previous
 
 
 def available() -> list[str]:

@@ -29,11 +29,11 @@ def test_plan_skips_only_a_missing_solver(extra_laws, short):
         campaign.plan_runs([short], ["mp", "nope"])
 
 
-def test_plan_does_not_hide_a_bug(monkeypatch, short):
+def test_plan_does_not_hide_a_bug(register_law, monkeypatch, short):
     def buggy_factory():
         raise AttributeError("'NoneType' object has no attribute 'rates'")
 
-    monkeypatch.setitem(qpsteer.laws._REGISTRY, "attr-bug", buggy_factory)
+    register_law("attr-bug", buggy_factory)
     with pytest.raises(AttributeError):
         campaign.plan_runs([short], ["attr-bug"])
 

@@ -109,12 +109,12 @@ def test_run_unavailable_law_exits_2(tmp_path, extra_laws, capsys):
     assert "qpsteer: error:" in err and "not available" in err and "gurobi" in err
 
 
-def test_law_with_a_bug_is_not_skipped(tmp_path, monkeypatch, capsys):
+def test_law_with_a_bug_is_not_skipped(register_law, tmp_path, monkeypatch, capsys):
     # Only SolverUnavailableError means "skip"; an AttributeError in a law factory is a bug.
     def buggy_factory(**params):
         raise AttributeError("'NoneType' object has no attribute 'rates'")
 
-    monkeypatch.setitem(qpsteer.laws._REGISTRY, "attr-bug", buggy_factory)
+    register_law("attr-bug", buggy_factory)
     argv = ["reproduce", "--maneuvers", "x_axis", "--laws", "attr-bug,mp", "--no-ikp", "--out", str(tmp_path)]
     with pytest.raises(AttributeError):
         cli.main(argv)
@@ -384,10 +384,10 @@ def test_compare_runs_any_set_of_laws_on_one_problem(tmp_path, capsys):
     assert "unknown steering law 'nosuch'" in capsys.readouterr().err
 
 
-def test_compare_default_leaves_out_stateful_laws_under_the_continuous_method(monkeypatch):
+def test_compare_default_leaves_out_stateful_laws_under_the_continuous_method(register_law, monkeypatch):
     stateful = qpsteer.laws.get("qp-sr", accel_limit=10.0, dt=0.01)
     assert stateful.stateful
-    monkeypatch.setitem(qpsteer.laws._REGISTRY, "stateful-test", lambda: stateful)
+    register_law("stateful-test", lambda: stateful)
     names, left = cli._compare_laws("continuous")
     assert "stateful-test" in left and "stateful-test" not in names and "sr+null" in names
     names, left = cli._compare_laws("sampled")

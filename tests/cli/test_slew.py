@@ -278,8 +278,8 @@ class _FailsLater(PseudoInverse):
         return super().rates(array, theta, hdot, t)
 
 
-def test_a_failed_run_exits_1(slew_cli, cheap_figures, tmp_path: Path, capsys, monkeypatch):
-    monkeypatch.setitem(laws._REGISTRY, "fails-later", _FailsLater)
+def test_a_failed_run_exits_1(register_law, slew_cli, cheap_figures, tmp_path: Path, capsys, monkeypatch):
+    register_law("fails-later", _FailsLater)
     problem = _short(tmp_path, "valk_x", "0.2")
     out = tmp_path / "f"
     assert slew_cli(["slew", str(problem), "--laws", "mp,fails-later", "--out", str(out), "--dpi", "10"]) == 1

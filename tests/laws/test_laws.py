@@ -199,3 +199,17 @@ def test_step_is_frozen(pyr):
         step.m = 3.0  # type: ignore[misc]
     assert step.status == "closed-form" and step.fallback is False
     assert math.isclose(step.m, 4 * math.cos(math.radians(54.73)) ** 2 * math.sin(math.radians(54.73)))
+
+
+def test_register_and_unregister_give_back_what_was_there():
+    assert "a-test-law" not in laws.available()
+    assert laws.register("a-test-law", laws.PseudoInverse) is None
+    assert laws.get("a-test-law").name == "mp"
+    previous = laws.register("sr", laws.PseudoInverse)
+    assert previous is not None and type(laws.get("sr")) is laws.PseudoInverse
+    laws.unregister("sr", previous)
+    assert type(laws.get("sr")) is laws.SRInverse
+    laws.unregister("a-test-law")
+    assert "a-test-law" not in laws.available()
+    with pytest.raises(qpsteer.errors.UnknownNameError, match="valid: mp"):
+        laws.unregister("a-test-law")

@@ -286,14 +286,14 @@ def test_example_script_runs(
 
 
 def test_optimize_skips_a_law_whose_solver_is_missing(
-    tmp_path: Path, x_axis: qpsteer.Maneuver, monkeypatch: pytest.MonkeyPatch
+    register_law, tmp_path: Path, x_axis: qpsteer.Maneuver, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     from qpsteer.offline import compare
 
     def missing(**params: object) -> object:
         raise SolverUnavailableError("QP solver 'gurobi' is not installed; installed: osqp")
 
-    monkeypatch.setitem(laws._REGISTRY, "qp-gurobi", missing)
+    register_law("qp-gurobi", missing)
     msgs: list[str] = []
     rows = compare.optimize_maneuver(
         x_axis, tmp_path, laws=["sr", "qp-gurobi"], progress=msgs.append, n_samples=31,
@@ -305,14 +305,14 @@ def test_optimize_skips_a_law_whose_solver_is_missing(
 
 
 def test_optimize_does_not_hide_a_bug_in_a_law(
-    tmp_path: Path, x_axis: qpsteer.Maneuver, monkeypatch: pytest.MonkeyPatch
+    register_law, tmp_path: Path, x_axis: qpsteer.Maneuver, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     from qpsteer.offline import compare
 
     def buggy(**params: object) -> object:
         raise AttributeError("'NoneType' object has no attribute 'rates'")
 
-    monkeypatch.setitem(laws._REGISTRY, "buggy", buggy)
+    register_law("buggy", buggy)
     with pytest.raises(AttributeError):
         compare.optimize_maneuver(
             x_axis, tmp_path, laws=["buggy"], n_samples=31, extended_jacobian=False, pointwise=False,
