@@ -204,7 +204,7 @@ def test_step_is_frozen(pyr):
 def test_register_and_unregister_give_back_what_was_there():
     assert "a-test-law" not in laws.available()
     assert laws.register("a-test-law", laws.PseudoInverse) is None
-    assert laws.get("a-test-law").name == "mp"
+    assert type(laws.get("a-test-law")) is laws.PseudoInverse
     previous = laws.register("sr", laws.PseudoInverse)
     assert previous is not None and type(laws.get("sr")) is laws.PseudoInverse
     laws.unregister("sr", previous)
