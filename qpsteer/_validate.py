@@ -160,6 +160,20 @@ def real_number(value: Any, name: str, error: type[QpsteerError] = ParameterErro
     return v
 
 
+def positive_number(value: Any, name: str, unit: str = "", allow_zero: bool = False) -> float:
+    """``value`` as a finite float > 0 (``>= 0`` with ``allow_zero``): :func:`real_number`, then the sign.
+
+    Raises:
+        ParameterError: Not a real number, not finite, or not positive; ``unit`` is shown.
+    """
+    v = real_number(value, name, unit=unit)
+    if v < 0.0 or (v == 0.0 and not allow_zero):
+        bound = ">= 0" if allow_zero else "> 0"
+        shown = f" ({unit.strip()})" if unit.strip() else ""
+        raise ParameterError(f"{name} must be finite and {bound}{shown}, got {value!r}")
+    return v
+
+
 def check_finite(arr: FloatArray, name: str) -> None:
     """Raise :class:`NonFiniteError` when ``arr`` has a NaN or an infinity."""
     if not np.all(np.isfinite(arr)):

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from qpsteer._validate import FloatArray, as_vector, real_number, unit_vector
+from qpsteer._validate import FloatArray, as_vector, positive_number, real_number, unit_vector
 from qpsteer.attitude.controllers import Controller, _form, _gain, pd_torque
 from qpsteer.attitude.quaternion import (
     IDENTITY,
@@ -38,13 +38,6 @@ from qpsteer.attitude.spacecraft import Spacecraft, cross
 from qpsteer.errors import NonFiniteError, ParameterError
 
 __all__ = ["EigenaxisSlew"]
-
-
-def _positive(value: Any, name: str, unit: str) -> float:
-    v = real_number(value, name, unit=unit)
-    if v <= 0.0:
-        raise ParameterError(f"{name} must be > 0 {unit}, got {v!r}")
-    return v
 
 
 class EigenaxisSlew(Controller):
@@ -88,8 +81,8 @@ class EigenaxisSlew(Controller):
             raise NonFiniteError(f"axis must be a nonzero vector, got {e.tolist()}")
         self.axis = -e if phi < 0.0 else e
         self.angle = abs(phi)
-        self.rate_limit = _positive(rate_limit, "rate_limit", "rad/s")
-        self.accel_limit = _positive(accel_limit, "accel_limit", "rad/s^2")
+        self.rate_limit = positive_number(rate_limit, "rate_limit", "rad/s")
+        self.accel_limit = positive_number(accel_limit, "accel_limit", "rad/s^2")
         self.kp = _gain(kp, "kp")
         self.kv = _gain(kv, "kv")
         self.form = _form(form)

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from qpsteer._validate import FloatArray, as_vector, real_number
+from qpsteer._validate import FloatArray, as_vector, positive_number
 from qpsteer.attitude.controllers import Controller
 from qpsteer.attitude.plant import ADAPTIVE_METHODS, ExternalMoment, Plant
 from qpsteer.attitude.quaternion import IDENTITY, as_quaternion, error_angle
@@ -55,13 +55,6 @@ MAX_STEPS = 10_000_000
 
 #: Every ``method=`` accepted: fixed-step RK4 and the scipy adaptive integrators.
 METHODS = ("rk4", *ADAPTIVE_METHODS)
-
-
-def _positive(value: Any, name: str, unit: str) -> float:
-    v = real_number(value, name, unit=unit)
-    if v <= 0.0:
-        raise ParameterError(f"{name} must be > 0 ({unit}), got {v!r}")
-    return v
 
 
 def _multiple(big: float, small: float, big_name: str, small_name: str) -> int:
@@ -160,9 +153,9 @@ def _checked(
         raise InputTypeError(f"servo must be a GimbalServo or IdealServo, got {type(servo).__name__}")
     if not isinstance(method, str) or method not in METHODS:
         raise UnknownNameError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
-    t_end = _positive(t_end, "t_end", "s")
-    control_dt = _positive(control_dt, "control_dt", "s")
-    dt = _positive(dt, "dt", "s")
+    t_end = positive_number(t_end, "t_end", "s")
+    control_dt = positive_number(control_dt, "control_dt", "s")
+    dt = positive_number(dt, "dt", "s")
     if dt > control_dt * (1.0 + 1e-12):
         raise ParameterError(f"dt = {dt!r} s must not exceed control_dt = {control_dt!r} s")
     substeps = _multiple(control_dt, dt, "control_dt", "dt") if method == "rk4" else 1
@@ -233,8 +226,8 @@ def simulate_attitude(
     """
     law, servo, grid = _checked(spacecraft, law, controller, servo, method, t_end, control_dt, dt)
     t_end, control_dt, dt, substeps, samples = grid
-    rtol, atol = _positive(rtol, "rtol", ""), _positive(atol, "atol", "")
-    max_rate = _positive(max_rate, "max_rate", "rad/s")
+    rtol, atol = positive_number(rtol, "rtol", ""), positive_number(atol, "atol", "")
+    max_rate = positive_number(max_rate, "max_rate", "rad/s")
     array = spacecraft.array
     n = array.n
     zeros3, zerosn = np.zeros(3), np.zeros(n)

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from qpsteer._validate import FloatArray, check_request, real_number
+from qpsteer._validate import FloatArray, check_request, positive_number
 from qpsteer.errors import ParameterError
 from qpsteer.laws.protocol import NullMotion, Step
 from qpsteer.model.array import CMGArray
@@ -45,13 +45,10 @@ def sr_gain(m: float, k0: float = 0.1, k_max: float = 0.2, m_cr: float = 1.0) ->
 def check_positive(value: float, name: str, allow_zero: bool = False) -> float:
     """Return ``float(value)`` or raise :class:`ParameterError` if it is not a finite positive number.
 
-    Python and numpy ints and floats are accepted; bools and strings (``"0.1"``) are not.
+    Python and numpy ints and floats are accepted; bools and strings (``"0.1"``) are not
+    (:func:`qpsteer._validate.positive_number`).
     """
-    v = real_number(value, name)
-    if v < 0 or (v == 0 and not allow_zero):
-        bound = ">= 0" if allow_zero else "> 0"
-        raise ParameterError(f"{name} must be finite and {bound}, got {value!r}")
-    return v
+    return positive_number(value, name, allow_zero=allow_zero)
 
 
 def check_null(null: NullMotion | None) -> NullMotion | None:

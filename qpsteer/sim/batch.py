@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from qpsteer._validate import FloatArray, as_vector, check_finite, real_array, reject_unknown
+from qpsteer._validate import FloatArray, as_vector, check_finite, positive_number, real_array, reject_unknown
 from qpsteer.errors import MethodError, ParameterError, QpsteerError, ShapeError, UnknownNameError
 from qpsteer.laws.protocol import SteeringLaw, Step, StepBatch
 from qpsteer.maneuvers import Maneuver, check_grid
@@ -39,7 +39,7 @@ from qpsteer.qp.limits import DEFAULT_RATE_LIMIT
 from qpsteer.sim.batch_metrics import DEFAULT_M_THRESHOLD, RunningMetrics
 from qpsteer.sim.request import Request, RequestFailed, _call, _check_signature, resolve_request
 from qpsteer.sim.sampled import LAW_FAILURES, ProgressFn, blocked
-from qpsteer.sim.simulator import _TIME_TOL, METHODS, _evaluator, _positive, _resolve_law, time_grid
+from qpsteer.sim.simulator import _TIME_TOL, METHODS, _evaluator, _resolve_law, time_grid
 from qpsteer.sim.trajectory_batch import TrajectoryBatch
 
 __all__ = ["DEFAULT_M_THRESHOLD", "MAX_KEPT_SAMPLES", "TrajectoryBatch", "simulate_batch"]
@@ -247,9 +247,9 @@ def simulate_batch(
     steer = _resolve_law(law)
     if not isinstance(keep_steps, (bool, np.bool_)):
         raise ParameterError(f"keep_steps must be True or False, got {keep_steps!r}")
-    limit = _positive(rate_limit, "rate_limit", "rad/s")
-    threshold = _positive(m_threshold, "m_threshold", "normalised m")
-    cap = _positive(max_rate, "max_rate", "rad/s")
+    limit = positive_number(rate_limit, "rate_limit", "rad/s")
+    threshold = positive_number(m_threshold, "m_threshold", "normalised m")
+    cap = positive_number(max_rate, "max_rate", "rad/s")
     if progress is not None and not callable(progress):
         raise ParameterError(f"progress must be callable as progress(t, t_end) or None, got {progress!r}")
     if t_end is not None:

@@ -53,7 +53,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from qpsteer import laws as _laws
-from qpsteer._validate import FloatArray, as_vector, real_number, reject_unknown
+from qpsteer._validate import FloatArray, as_vector, positive_number, reject_unknown
 from qpsteer.errors import MethodError, ParameterError, ShapeError, UnknownNameError
 from qpsteer.laws.protocol import SteeringLaw
 from qpsteer.maneuvers import MAX_SAMPLES, Maneuver, check_grid
@@ -96,13 +96,6 @@ def _evaluator(law: SteeringLaw, array: CMGArray) -> Evaluate:
         return partial(law.rates, array)
     rates = law.rates
     return lambda theta, hdot, t: rates(array, theta, hdot)
-
-
-def _positive(value: Any, name: str, unit: str) -> float:
-    v = real_number(value, name, unit=unit)
-    if v <= 0:
-        raise ParameterError(f"{name} must be a finite number > 0 ({unit}), got {value!r}")
-    return v
 
 
 def time_grid(t_end: float, dt: float) -> tuple[list[float], float]:
@@ -213,9 +206,9 @@ def simulate(
     if t_end is None:
         raise ParameterError("t_end is required unless hdot is a Maneuver")
     t_end, dt = check_grid(t_end, 0.01 if dt is None else dt)
-    max_rate = _positive(max_rate, "max_rate", "rad/s")
-    rtol = _positive(rtol, "rtol", "relative")
-    atol = _positive(atol, "atol", "rad")
+    max_rate = positive_number(max_rate, "max_rate", "rad/s")
+    rtol = positive_number(rtol, "rtol", "relative")
+    atol = positive_number(atol, "atol", "rad")
     if progress is not None and not callable(progress):
         raise ParameterError(f"progress must be callable as progress(t, t_end) or None, got {progress!r}")
     th0 = np.zeros(array.n) if theta0 is None else as_vector(theta0, array.n, "theta0", " rad")
