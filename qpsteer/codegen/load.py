@@ -62,7 +62,7 @@ class CompiledLaw(SteeringLaw):
         self._closed_form = bool(self.meta["closed_form"])
         self._compiler = compiler
         self.library = build_shared(self.out_dir, compiler)
-        self._lock = threading.Lock()
+        self._mutex = threading.Lock()
         self._array: CMGArray | None = None
         prefix = str(self.meta["prefix"])
         self._lib = ctypes.CDLL(str(self.library))
@@ -104,7 +104,7 @@ class CompiledLaw(SteeringLaw):
         if self._closed_form:  # reentrant C: no lock
             status = self._rates(th.ctypes.data, hd.ctypes.data, t, addr, addr + 8 * n)
         else:
-            with self._lock:
+            with self._mutex:
                 status = self._rates(th.ctypes.data, hd.ctypes.data, t, addr, addr + 8 * n)
         if status < 0:
             raise NonFiniteError(f"the C law {self.name!r} refused its input (status {status})")
@@ -126,7 +126,7 @@ class CompiledLaw(SteeringLaw):
 
     def reset(self) -> None:
         """Call the C ``<prefix>reset()`` (forget the warm start of a QP law)."""
-        with self._lock:
+        with self._mutex:
             self._reset()
 
     def params(self) -> dict[str, Any]:

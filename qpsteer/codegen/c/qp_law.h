@@ -2,7 +2,7 @@
  * template qpsteer/codegen/c/qp_law.h): its constants, its workspace and the functions its three
  * sources share. The law's interface is @PREFIX@steer.h; this header is internal to it.
  *
- * The sources follow qpsteer.laws.qp.QPSteering._locked_step for the box [-QP_D, QP_D]^N:
+ * The sources follow qpsteer.laws.qp.QPSteering._step_exclusive for the box [-QP_D, QP_D]^N:
  *   @PREFIX@qp_kinematics.c  J, J J^T, m, the cofactor null vector, the SR schedule, the null
  *                            preference x_ref, the damped solve, the request's scale;
  *   @PREFIX@qp_solve.c       the normalised QP (qpsteer.qp.scaling) and its exact solution by the

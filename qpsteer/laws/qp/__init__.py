@@ -33,7 +33,7 @@ The rates are always finite and inside the box, and ``Step.torque_error`` is ``h
 for any finite request (computed from the unscaled rates, which are bounded by the box).
 
 **Threads and copies.** One instance may be called from several threads: each step holds the
-instance's lock (the persistent workspace, the previous rates and the per-step scratch are instance
+instance's mutex (the persistent workspace, the previous rates and the per-step scratch are instance
 state), so the calls are serialised and give the rates a single-threaded caller would get. For
 parallel speed use one instance per thread (or per control loop); instances share no state. With
 a time limit (``step_budget``), a step whose solve runs out of time because other threads hold the

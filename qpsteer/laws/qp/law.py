@@ -60,9 +60,9 @@ _StepSetup = tuple[
 ]  # fmt: skip
 
 
-#: What a batch call leaves as it is: the lock, the backend (solver memory only) and its warm flag;
+#: What a batch call leaves as it is: the mutex, the backend (solver memory only) and its warm flag;
 #: everything else (the previous rates, the box) is restored after it.
-_BATCH_KEEPS = ("_lock", "_backend", "_warm_n")
+_BATCH_KEEPS = ("_mutex", "_backend", "_warm_n")
 
 
 class QPSteering(BackendSolving, SteeringLaw):
@@ -140,7 +140,7 @@ class QPSteering(BackendSolving, SteeringLaw):
         gimbal_weights: ArrayLike | None = None,
         **solver_settings: Any,
     ) -> None:
-        self._lock = threading.Lock()
+        self._mutex = threading.Lock()
         self._rate = RateLimit(rate_limit)
         self.rate_limit = self._rate.limit
         self.k0, self.k_max, self.m_cr = check_sr_schedule(k0, k_max, m_cr)
@@ -155,7 +155,7 @@ class QPSteering(BackendSolving, SteeringLaw):
         self.bounds = None if self._bounds is None else (self._bounds.lower, self._bounds.upper)
         self.locked = Locked(locked).indices
         self.hold = Locked(hold).indices
-        self._locked = Locked(self.locked + self.hold)  # the box: both are 0
+        self._fixed_box = Locked(self.locked + self.hold)  # the box: both are 0
         self._free_gimbals = FreeGimbals(self.locked) if self.locked else None
         self.solver = solver
         self.step_budget = None if step_budget is None else check_positive(step_budget, "step_budget")
@@ -180,11 +180,11 @@ class QPSteering(BackendSolving, SteeringLaw):
         if len(sizes) > 1:
             raise ShapeError(f"per-gimbal parameters have different lengths {sorted(sizes)}")
         if sizes or self._bounds is not None:
-            self._static_box(sizes.pop() if sizes else max(self._locked.indices, default=0) + 1)
+            self._static_box(sizes.pop() if sizes else max(self._fixed_box.indices, default=0) + 1)
 
     def _static_box(self, n: int) -> None:
         """Set up the box without the acceleration limit for n gimbals, and its tolerances."""
-        limits = (self._rate, self._bounds, self._locked if self._locked.indices else None, self._accel)
+        limits = (self._rate, self._bounds, self._fixed_box if self._fixed_box.indices else None, self._accel)
         box = intersect(*[lim.box(n) for lim in limits if lim is not None])
         self._lb0, self._ub0 = box
         self._lbl, self._ubl = box.lb.tolist(), box.ub.tolist()
@@ -212,7 +212,7 @@ class QPSteering(BackendSolving, SteeringLaw):
 
     def reset(self) -> None:
         """Forget the previous rates (acceleration limit, warm start) and the solver's workspace."""
-        with self._lock:
+        with self._mutex:
             self._prev = None
             self._warm_n = -1
             self._backend.reset()
@@ -235,7 +235,7 @@ class QPSteering(BackendSolving, SteeringLaw):
         """
         th = as_vector(theta, array.n, "theta", " rad")
         hd = as_vector(hdot, 3, "hdot", " N m")
-        with self._lock:
+        with self._mutex:
             state, _, _, lbl, ubl, _, _, _, k, xr, _, _, _, gw = self._setup(array, th, hd)
         return sr_qp(state, hd, k, xr, self.weights, np.array(lbl), np.array(ubl), gimbal_weights=gw)
 
@@ -269,8 +269,8 @@ class QPSteering(BackendSolving, SteeringLaw):
         return gw
 
     def _step(self, array: CMGArray, theta: FloatArray, hdot: FloatArray) -> Step:
-        with self._lock:
-            return self._locked_step(array, theta, hdot)
+        with self._mutex:
+            return self._step_exclusive(array, theta, hdot)
 
     def _step_batch(self, array: CMGArray, theta: FloatArray, hdot: FloatArray, t: float) -> StepBatch:
         """N steps at once: a :class:`~qpsteer.laws.protocol.StepBatch` (:mod:`qpsteer.laws.qp.batch`).
@@ -280,7 +280,7 @@ class QPSteering(BackendSolving, SteeringLaw):
         current state (with ``accel_limit``, the previous rates of the last :meth:`rates` call),
         which is left unchanged.
         """
-        with self._lock:
+        with self._mutex:
             saved = {k: v for k, v in self.__dict__.items() if k not in _BATCH_KEEPS}
             try:
                 return self._batch(array, theta, hdot)
@@ -288,7 +288,7 @@ class QPSteering(BackendSolving, SteeringLaw):
                 self.__dict__.update(saved)
 
     def _batch(self, array: CMGArray, theta: FloatArray, hdot: FloatArray) -> StepBatch:
-        """:meth:`_step_batch` with the lock held and the state to be restored."""
+        """:meth:`_step_batch` with the mutex held and the state to be restored."""
         n = array.n
         lb0, ub0, _, _ = self._box(n)  # on an array of another size it starts afresh, as per call
         prev = self._prev
@@ -297,7 +297,7 @@ class QPSteering(BackendSolving, SteeringLaw):
             steps = []
             for i in range(th.shape[0]):
                 self._prev = None if prev is None else list(prev)
-                steps.append(self._locked_step(array, th[i], np.ascontiguousarray(hd[i])))
+                steps.append(self._step_exclusive(array, th[i], np.ascontiguousarray(hd[i])))
             return steps
 
         plain = self.weights is None and self.gimbal_weights is None and self._free_gimbals is None
@@ -309,8 +309,8 @@ class QPSteering(BackendSolving, SteeringLaw):
         statuses = (BOX_INACTIVE, ZERO_WIDTH_BOX)
         return qp_step_batch(array, theta, hdot, box, schedule, self.null, per_call, statuses)
 
-    def _locked_step(self, array: CMGArray, theta: FloatArray, hdot: FloatArray) -> Step:
-        """One step with the instance lock held: the closed form if it lies in the box, else the QP."""
+    def _step_exclusive(self, array: CMGArray, theta: FloatArray, hdot: FloatArray) -> Step:
+        """One step with the instance mutex held: the closed form if it lies in the box, else the QP."""
         setup = self._setup(array, theta, hdot)
         closed = self._closed_form(setup)
         if isinstance(closed, Step):
@@ -424,14 +424,14 @@ class QPSteering(BackendSolving, SteeringLaw):
         return self._zero
 
     def __getstate__(self) -> dict[str, Any]:
-        """Everything but the lock (the backend pickles itself without its solver module), taken under it."""
-        with self._lock:
-            return {k: v for k, v in self.__dict__.items() if k != "_lock"}
+        """Everything but the mutex (the backend pickles itself without its solver module), taken under it."""
+        with self._mutex:
+            return {k: v for k, v in self.__dict__.items() if k != "_mutex"}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        """Restore, with a new lock."""
+        """Restore, with a new mutex."""
         self.__dict__.update(state)
-        self._lock = threading.Lock()
+        self._mutex = threading.Lock()
 
     def params(self) -> dict[str, Any]:
         """The law's parameters, for summaries and reprs."""
