@@ -21,7 +21,8 @@ the plain-float path to them.
 from __future__ import annotations
 
 import math
-from typing import Protocol
+from collections.abc import Sequence
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -36,6 +37,7 @@ __all__ = [
     "ArrayState",
     "as_jacobian",
     "cofactor",
+    "cramer3",
     "measure",
     "null_basis",
 ]
@@ -149,6 +151,39 @@ class ArrayGeometry(Protocol):
 
     def momentum(self, theta: ArrayLike) -> FloatArray:
         """The array momentum at ``theta``, N m s."""
+
+
+def cramer3(A: Any, b: Any) -> tuple[Any, Any, Any]:
+    r""":math:`A^{-1} b` for a symmetric 3 x 3 A by Cramer's rule: the adjugate over the determinant.
+
+    The one form of this solve in numpy and Python: the per-state path
+    (:meth:`ArrayState.solve_damped`) gives it floats, the batched one
+    (:func:`qpsteer.model.kinematics_batch.solve_sym3`) arrays of one shape, with the same
+    operations in the same order. (The generated C and the native kernel are held to it by tests.)
+
+    Args:
+        A: ``(a00, a01, a02, a11, a12, a22)``, floats or arrays.
+        b: ``(b0, b1, b2)``, of the same kind.
+
+    Returns:
+        ``(y0, y1, y2)``. A singular A divides by zero: ZeroDivisionError for floats (the callers
+        switch to the SVD before), inf or NaN for arrays (the batched caller masks them).
+    """
+    a00, a01, a02, a11, a12, a22 = A
+    b0, b1, b2 = b
+    c00 = a11 * a22 - a12 * a12
+    c01 = a02 * a12 - a01 * a22
+    c02 = a01 * a12 - a02 * a11
+    c11 = a00 * a22 - a02 * a02
+    c12 = a01 * a02 - a00 * a12
+    c22 = a00 * a11 - a01 * a01
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    inv = 1.0 / det
+    return (
+        (c00 * b0 + c01 * b1 + c02 * b2) * inv,
+        (c01 * b0 + c11 * b1 + c12 * b2) * inv,
+        (c02 * b0 + c12 * b1 + c22 * b2) * inv,
+    )
 
 
 class ArrayState:
@@ -266,7 +301,7 @@ class ArrayState:
         """``J x`` for a list of n floats."""
         return [_dot(r, x) for r in self.rows]
 
-    def apply_transpose(self, y: list[float]) -> list[float]:
+    def apply_transpose(self, y: Sequence[float]) -> list[float]:
         """``J^T y`` for a list of 3 floats."""
         r0, r1, r2 = self.rows
         y0, y1, y2 = y
@@ -281,24 +316,7 @@ class ArrayState:
         if k == 0.0 and self.m < PINV_SVD_SWITCH * self.scale3:
             return None
         (a00, a01, a02), (_, a11, a12), (_, _, a22) = self.A
-        a00 += k
-        a11 += k
-        a22 += k
-        c00 = a11 * a22 - a12 * a12
-        c01 = a02 * a12 - a01 * a22
-        c02 = a01 * a12 - a02 * a11
-        c11 = a00 * a22 - a02 * a02
-        c12 = a01 * a02 - a00 * a12
-        c22 = a00 * a11 - a01 * a01
-        det = a00 * c00 + a01 * c01 + a02 * c02
-        b0, b1, b2 = b
-        inv = 1.0 / det
-        y = [
-            (c00 * b0 + c01 * b1 + c02 * b2) * inv,
-            (c01 * b0 + c11 * b1 + c12 * b2) * inv,
-            (c02 * b0 + c12 * b1 + c22 * b2) * inv,
-        ]
-        return self.apply_transpose(y)
+        return self.apply_transpose(cramer3((a00 + k, a01, a02, a11 + k, a12, a22 + k), b))
 
     def pinv_svd(self, b: list[float]) -> tuple[list[float], bool]:
         """Minimum-norm least-squares ``J^+ b`` from the SVD, truncated at ``SINGULAR_RCOND``.

@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 from qpsteer._validate import FloatArray
-from qpsteer.model.kinematics import PINV_SVD_SWITCH, SINGULAR_RCOND, ArrayGeometry
+from qpsteer.model.kinematics import PINV_SVD_SWITCH, SINGULAR_RCOND, ArrayGeometry, cramer3
 
 __all__ = ["SMALL_BATCH", "BatchState", "solve_sym3", "trig"]
 
@@ -49,33 +49,17 @@ def trig(theta: FloatArray) -> tuple[FloatArray, FloatArray]:
 
 
 def solve_sym3(A: Sym3, b: tuple[FloatArray, FloatArray, FloatArray]) -> tuple[FloatArray, ...]:
-    r""":math:`A^{-1} b` for N symmetric 3 x 3 systems by Cramer's rule (the adjugate over the determinant).
+    r""":math:`A^{-1} b` for N symmetric 3 x 3 systems: :func:`~qpsteer.model.kinematics.cramer3` on arrays.
 
     Args:
         A: The six entries ``(a00, a01, a02, a11, a12, a22)``, each shape (N,) (or scalars).
         b: The right-hand side, three arrays of shape (N,).
 
     Returns:
-        ``(y0, y1, y2)``, each (N,). The arithmetic is that of
-        :meth:`qpsteer.model.kinematics.ArrayState.solve_damped`; a singular A gives inf or NaN rows
-        (the caller masks them).
+        ``(y0, y1, y2)``, each (N,); a singular A gives inf or NaN rows (the caller masks them).
     """
-    a00, a01, a02, a11, a12, a22 = A
-    b0, b1, b2 = b
-    c00 = a11 * a22 - a12 * a12
-    c01 = a02 * a12 - a01 * a22
-    c02 = a01 * a12 - a02 * a11
-    c11 = a00 * a22 - a02 * a02
-    c12 = a01 * a02 - a00 * a12
-    c22 = a00 * a11 - a01 * a01
-    det = a00 * c00 + a01 * c01 + a02 * c02
     with np.errstate(divide="ignore", invalid="ignore"):
-        inv = 1.0 / det
-    return (
-        (c00 * b0 + c01 * b1 + c02 * b2) * inv,
-        (c01 * b0 + c11 * b1 + c12 * b2) * inv,
-        (c02 * b0 + c12 * b1 + c22 * b2) * inv,
-    )
+        return cramer3(A, b)
 
 
 #: Below this many states (n = 4) :class:`BatchState` builds in whole (3, n, N) blocks; above it a
