@@ -25,7 +25,7 @@ from qpsteer.codegen.canon_linalg import Rows as SymRows
 from qpsteer.codegen.canon_linalg import cofactor_measure, cramer3, dot
 from qpsteer.codegen.expressions import OUTPUTS, register_expression
 from qpsteer.errors import ParameterError
-from qpsteer.laws.null import M_FLOOR, NondirectionalNull
+from qpsteer.laws.null import M_FLOOR, NondirectionalNull, sixth_power
 from qpsteer.laws.protocol import SteeringLaw
 from qpsteer.laws.pseudoinverse import PseudoInverse
 from qpsteer.laws.sr import SRInverse
@@ -123,8 +123,9 @@ def _sr_gain(m: Sym, k0: float, k_max: float, m_cr: float) -> Sym:
 
 
 def _null_gain(m: Sym, null: NondirectionalNull) -> Sym:
-    """``NondirectionalNull.gain``: m^6 above 1, m^-6 below, capped at ``lam_max``."""
-    lam = ca.if_else(m >= 1.0, m**6, ca.if_else(m <= null._m_low, null.lam_max, m**-6))
+    """``NondirectionalNull.gain``: m^6 above 1, m^-6 below, capped at ``lam_max`` (:func:`sixth_power`)."""
+    m6 = sixth_power(m)
+    lam = ca.if_else(m >= 1.0, m6, ca.if_else(m <= null._m_low, null.lam_max, 1.0 / m6))
     return ca.fmin(lam, null.lam_max)
 
 
