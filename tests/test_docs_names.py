@@ -48,3 +48,28 @@ def test_every_name_a_page_uses_exists(page):
 def test_a_missing_name_is_found():
     assert not _resolves("qpsteer.laws.base.Geometry") and not _resolves("qpsteer.no_such_module")
     assert _resolves("qpsteer.laws.QPSteering") and _resolves("qpsteer.model.kinematics.ArrayState")
+
+
+def _anchors(page: Path) -> set[str]:
+    """The anchors of a page's headings (GitHub's: lower case, punctuation dropped, spaces to '-')."""
+    found = set()
+    for line in page.read_text(encoding="utf-8").splitlines():
+        m = re.match(r"^#{1,6} (.*)", line)
+        if m:
+            found.add(re.sub(r"[^\w\- ]", "", m.group(1).strip().lower()).replace(" ", "-"))
+    return found
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: p.name)
+def test_every_link_of_a_page_leads_somewhere(page):
+    """Relative links name files that exist, and their #anchors headings that exist."""
+    bad = []
+    for m in re.finditer(r"\[[^\]]*\]\(([^)\s]*)\)", page.read_text(encoding="utf-8")):
+        target = m.group(1)
+        if target.startswith(("http:", "https:", "mailto:")):
+            continue
+        path, _, anchor = target.partition("#")
+        dest = (page.parent / path).resolve() if path else page
+        if not dest.exists() or (anchor and dest.suffix == ".md" and anchor not in _anchors(dest)):
+            bad.append(target)
+    assert bad == [], f"{page.name}: {bad}"
