@@ -33,7 +33,6 @@ from qpsteer.offline import (
 )
 from qpsteer.offline.ikp import INFEASIBLE_STATUSES
 
-ROOT = ROOT
 PAPER_LAWS = ("mp", "sr", "null", "sr+null")
 
 
