@@ -21,6 +21,24 @@ BETA = math.radians(54.73)
 #: The repository: problems/, examples/, docs/ and the README are found from here.
 ROOT = Path(__file__).resolve().parent.parent
 
+#: A sweep of 24 cases that runs in a second: 2 laws x 12 directions from zero angles (tests/sweep).
+TINY_SWEEP = """
+name = "tiny"
+torque = 1.0
+t_end = 1.0
+dt = 0.01
+[array]
+type = "pyramid"
+[directions]
+kind = "fibonacci"
+count = 10
+extra = [[1.0, 0.0, 0.0], [1.0, 1.0, 0.0]]
+[initial]
+kind = "zero"
+[laws.mp]
+[laws."sr+null"]
+"""
+
 #: The arrays the batched laws are checked on (tests/laws, tests/native).
 ARRAYS = {
     "pyramid": qpsteer.pyramid(),

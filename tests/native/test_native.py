@@ -11,6 +11,7 @@ numpy's functions one ulp off libm's, and the kernel may call no libm function b
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import threading
@@ -103,13 +104,10 @@ def test_the_kernel_calls_no_libm_function_that_differs_by_cpu():
 
 
 @needs_cc
+@pytest.mark.skipif(shutil.which("nm") is None, reason="no nm (binutils): the source test holds")
 def test_the_built_kernel_imports_no_libm_function_that_differs_by_cpu():
     """The library the compiler built imports no function of libm but LIBM_CALLS (nm's view of it)."""
-    import shutil
-
-    nm = shutil.which("nm")
-    if nm is None:
-        pytest.skip("no nm (binutils) to list the library's imported symbols; the source test holds")
+    nm = str(shutil.which("nm"))
     lib = native.damped_kernel().path
     listed = subprocess.run([nm, "-D", "--undefined-only", str(lib)], capture_output=True, text=True)
     assert listed.returncode == 0, listed.stderr

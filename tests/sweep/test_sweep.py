@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from conftest import ROOT
+from conftest import ROOT, TINY_SWEEP
 
 import qpsteer
 import qpsteer.cli
@@ -25,22 +25,7 @@ from qpsteer.sweep.spec import load_spec, loads_spec
 SPECS = ROOT / "problems" / "sweeps"
 BETA = np.radians(54.73)
 
-TINY = """
-name = "tiny"
-torque = 1.0
-t_end = 1.0
-dt = 0.01
-[array]
-type = "pyramid"
-[directions]
-kind = "fibonacci"
-count = 10
-extra = [[1.0, 0.0, 0.0], [1.0, 1.0, 0.0]]
-[initial]
-kind = "zero"
-[laws.mp]
-[laws."sr+null"]
-"""
+TINY = TINY_SWEEP
 
 
 def tiny(text: str = TINY) -> qpsteer.sweep.SweepSpec:

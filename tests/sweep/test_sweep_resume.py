@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
+from conftest import TINY_SWEEP
 
 import qpsteer.cli
 import qpsteer.sweep
@@ -26,21 +27,8 @@ from qpsteer.sweep.spec import loads_spec
 
 pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals and record locks")
 
-TINY = """
-name = "tiny"
-torque = 1.0
-t_end = 1.0
-dt = 0.01
-[array]
-type = "pyramid"
-[directions]
-kind = "fibonacci"
-count = 10
-[initial]
-kind = "zero"
-[laws.mp]
-[laws."sr+null"]
-"""
+#: The shared tiny sweep without its two extra directions: 2 laws x 10 directions, 20 cases.
+TINY = TINY_SWEEP.replace("extra = [[1.0, 0.0, 0.0], [1.0, 1.0, 0.0]]\n", "")
 
 #: Long enough that a run is certainly stopped part way: 2 laws x 120 directions, 30 s each,
 #: in batches of 6 cases (40 batches).
@@ -104,11 +92,12 @@ class _Sweep:
 
     def wait_for_chunks(self, count: int = 1, timeout: float = 300.0) -> None:
         """Wait until OUT holds ``count`` finished chunks (the run is then part way through)."""
-        deadline = time.monotonic() + timeout  # a hang detector, not a measurement
-        while len(list((self.out / "chunks").glob("part-*.parquet"))) < count:
+        for _ in range(int(timeout / 0.02)):  # a hang detector (a count of polls), not a measurement
+            if len(list((self.out / "chunks").glob("part-*.parquet"))) >= count:
+                return
             assert self.proc.poll() is None, f"the sweep ended early: {self.log.read_text()[-2000:]}"
-            assert time.monotonic() < deadline, "no chunk was written (hang)"
             time.sleep(0.02)
+        pytest.fail("no chunk was written (hang)")
 
 
 def _processes_writing(out: Path) -> list[int]:
@@ -137,12 +126,13 @@ def test_a_killed_sweep_reruns_to_every_case_exactly_once(tmp_path, sig) -> None
     else:
         assert rc == -signal.SIGKILL
     if Path("/proc/self/cmdline").exists():  # the pool's workers end with the sweep, killed or not
-        deadline = time.monotonic() + 60.0  # a hang detector, not a measurement
-        while _processes_writing(out) and time.monotonic() < deadline:
+        for _ in range(1200):  # up to about 60 s of polls: a hang detector, not a measurement
+            if not _processes_writing(out):
+                break
             time.sleep(0.05)
         assert _processes_writing(out) == [], "orphaned pool workers"
     kept = len(list((out / "chunks").glob("part-*.parquet")))
-    assert 1 <= kept < LONG_CASES // 6  # stopped part way through
+    assert kept >= 1 and kept < LONG_CASES // 6  # stopped part way through
     rc, err = _Sweep(spec, out, tmp_path / "rerun.log").wait()
     assert rc == 0, err[-2000:]
     resumed = int(err.split(" found in ")[0].rsplit("(", 1)[1])
