@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from qpsteer.model.symbolic import SymbolicKinematics, kinematics
 from qpsteer.offline.compare import optimize_maneuver
-from qpsteer.offline.ikp import OfflineResult, ikp_for_maneuver, maneuver_path, solve_ikp
+from qpsteer.offline.ikp import OfflineResult, ikp_for_maneuver, momentum_path, solve_ikp
 from qpsteer.offline.pointwise import PointwiseResult, project_to_constraint, solve_pointwise_ikp
 
 __all__ = [
@@ -25,7 +25,7 @@ __all__ = [
     "SymbolicKinematics",
     "ikp_for_maneuver",
     "kinematics",
-    "maneuver_path",
+    "momentum_path",
     "optimize_maneuver",
     "project_to_constraint",
     "solve_ikp",

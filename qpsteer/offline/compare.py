@@ -15,7 +15,7 @@ from qpsteer import laws as registry
 from qpsteer._validate import real_number
 from qpsteer.errors import ParameterError, SolverError, SolverUnavailableError, UnknownNameError
 from qpsteer.maneuvers import Maneuver
-from qpsteer.offline.ikp import check_maneuver, ikp_for_maneuver, maneuver_path
+from qpsteer.offline.ikp import check_maneuver, ikp_for_maneuver, momentum_path
 from qpsteer.offline.pointwise import solve_pointwise_ikp
 from qpsteer.offline.result import OfflineResult
 from qpsteer.offline.warm_start import DEFAULT_WARM_STARTS
@@ -143,7 +143,7 @@ def optimize_maneuver(
 
     if pointwise:
         say(f"{maneuver.name}: solving the pointwise IKP")
-        _, h, dt = maneuver_path(maneuver, n_samples)
+        _, h, dt = momentum_path(maneuver, n_samples)
         try:
             pw = solve_pointwise_ikp(maneuver.array, h, dt, theta0=maneuver.theta0)
             jumps = ", ".join(f"t = {j['t']:.2f} s (h_x = {j['h'][0]:.2f})" for j in pw.jumps) or "none"

@@ -68,7 +68,7 @@ __all__ = [
     "OBJECTIVES",
     "OfflineResult",
     "ikp_for_maneuver",
-    "maneuver_path",
+    "momentum_path",
     "solve_ikp",
     "warm_start_guess",
 ]
@@ -336,7 +336,7 @@ def _result(
     )
 
 
-def maneuver_path(maneuver: Maneuver, n_samples: int | None = None) -> tuple[FloatArray, FloatArray, float]:
+def momentum_path(maneuver: Maneuver, n_samples: int | None = None) -> tuple[FloatArray, FloatArray, float]:
     """Sample times (N,), momentum path (N, 3) and dt of a maneuver.
 
     ``h_k = f(theta0) + integral of hdot from 0 to t_k``, integrated exactly over the
@@ -411,7 +411,7 @@ def ikp_for_maneuver(
         InfeasibleProblemError: The path leaves the envelope (not retried with other warm starts).
         SolverError: Every warm start failed; the error of the last one (``status``, ``result``).
     """
-    _, h, dt = maneuver_path(maneuver, n_samples)
+    _, h, dt = momentum_path(maneuver, n_samples)
     reject_unknown(
         {k: v for k, v in kw.items() if k not in _IKP_KEYWORDS}, sorted(_IKP_KEYWORDS), "ikp_for_maneuver"
     )
