@@ -26,7 +26,7 @@ from qpsteer.offline import (
     OfflineResult,
     ikp_for_maneuver,
     kinematics,
-    maneuver_path,
+    momentum_path,
     project_to_constraint,
     solve_ikp,
     solve_pointwise_ikp,
@@ -95,7 +95,7 @@ def test_ikp_satisfies_its_constraints(ikp61: OfflineResult, x_axis: qpsteer.Man
     r = ikp61
     assert r.success and r.status == "Solve_Succeeded"
     assert r.theta.shape == (61, 4) and r.t.shape == (61,) and r.h.shape == (61, 3)
-    _, h_ref, dt = maneuver_path(x_axis, 61)
+    _, h_ref, dt = momentum_path(x_axis, 61)
     h = x_axis.array.momentum(r.theta)
     assert np.max(np.abs(h - h_ref)) < 1e-6
     assert r.constraint_violation == pytest.approx(np.max(np.abs(h - h_ref)), abs=1e-12)
@@ -189,7 +189,7 @@ def test_ikp_barrier_objective_and_free_start() -> None:
 
 
 def test_pointwise_ikp_follows_the_path_and_reports_branch_jumps(x_axis: qpsteer.Maneuver) -> None:
-    _, h, dt = maneuver_path(x_axis)
+    _, h, dt = momentum_path(x_axis)
     r = solve_pointwise_ikp(x_axis.array, h, dt, theta0=x_axis.theta0)
     assert r.success and r.constraint_violation < 1e-8
     assert np.max(r.residual) < 1e-6  # the n + 3 Lagrange stationarity conditions
@@ -326,7 +326,7 @@ def test_offline_names_stay_importable() -> None:
     assert ikp.OfflineResult is offline.OfflineResult is result.OfflineResult
     assert ikp.warm_start_guess is warm_start.warm_start_guess
     assert ikp.DEFAULT_WARM_STARTS is warm_start.DEFAULT_WARM_STARTS == ("sr+null", "sr", "null")
-    for name in ("solve_ikp", "ikp_for_maneuver", "maneuver_path", "OBJECTIVES", "DEFAULT_IPOPT_OPTIONS"):
+    for name in ("solve_ikp", "ikp_for_maneuver", "momentum_path", "OBJECTIVES", "DEFAULT_IPOPT_OPTIONS"):
         assert hasattr(ikp, name) and name in ikp.__all__
     assert compare.DEFAULT_LAWS is laws.COMPARISON_LAWS
     assert compare.write_figure is plots.write_figure
