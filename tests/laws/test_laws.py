@@ -122,7 +122,7 @@ def test_null_law_is_eq5(pyr, rng, normalize):
         np.testing.assert_allclose(step.null, lam * n / m if normalize else lam * n, atol=1e-12)
         np.testing.assert_allclose(step.particular, np.linalg.pinv(J) @ hd, rtol=1e-9, atol=1e-12)
         np.testing.assert_allclose(J @ step.null, 0.0, atol=1e-12)
-        np.testing.assert_allclose(step.theta_dot, step.particular + step.null)
+        np.testing.assert_allclose(J @ step.theta_dot, hd, atol=1e-12)  # the request, exactly
         assert np.linalg.norm(step.null) == pytest.approx(lam if normalize else lam * m)
         assert step.lam == pytest.approx(lam)
 

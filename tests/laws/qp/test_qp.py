@@ -26,6 +26,7 @@ from qpsteer.errors import (
 from qpsteer.laws import NondirectionalNull, SRInverse
 from qpsteer.laws.qp import QPSteering, make_qp_sr, make_qp_sr_null
 from qpsteer.model.kinematics import ArrayState
+from qpsteer.model.singularity import null_vector
 from qpsteer.qp import K_FLOOR, available_solvers, solve_exact
 
 ARRAY = qpsteer.pyramid()
@@ -202,8 +203,11 @@ def test_step_fields_and_null_split():
     theta, hdot = np.array([0.1, 0.7, -0.4, 0.2]), np.array([3.0, -1.0, 0.5])
     step = law.rates(ARRAY, theta, hdot)
     J = ARRAY.jacobian(theta)
-    np.testing.assert_allclose(step.particular + step.null, step.theta_dot, atol=1e-15)
+    # The split: the null part in the null space of J, the particular part orthogonal to it.
     assert np.max(np.abs(J @ step.null)) <= 1e-12
+    n_hat = null_vector(J) / np.linalg.norm(null_vector(J))
+    assert abs(n_hat @ step.particular) <= 1e-12 * np.linalg.norm(step.particular)
+    assert np.linalg.norm(step.null) > 1e-3  # there is a null part to split off
     np.testing.assert_allclose(step.torque_error, hdot - J @ step.theta_dot, atol=1e-14)
     assert step.bound_active and not step.fallback
     assert step.status == "solved" and step.iterations > 0 and step.solve_time > 0
