@@ -25,7 +25,7 @@ from qpsteer.attitude.quaternion import IDENTITY, as_quaternion, conjugate, erro
 from qpsteer.attitude.spacecraft import Spacecraft
 from qpsteer.errors import NonFiniteError, ParameterError, ShapeError, UnknownNameError
 
-__all__ = ["Controller", "MomentReference", "QuaternionPD", "pd_torque"]
+__all__ = ["Controller", "MomentReference", "QuaternionPD", "pd_form", "pd_gain", "pd_torque"]
 
 #: The two PD forms: ``"valk"`` scales by the inertia, ``"wie"`` does not.
 FORMS = ("valk", "wie")
@@ -56,7 +56,7 @@ class Controller(ABC):
         return f"{type(self).__name__}({args})"
 
 
-def _gain(value: Any, name: str) -> FloatArray:
+def pd_gain(value: Any, name: str) -> FloatArray:
     """A gain as a (3, 3) matrix: a number > 0 (times I) or a (3, 3) positive-definite matrix."""
     if isinstance(value, (list, tuple, np.ndarray)) and np.ndim(value) > 0:
         g = real_array(value, name, "a number or shape (3, 3)")
@@ -73,7 +73,8 @@ def _gain(value: Any, name: str) -> FloatArray:
     return v * np.eye(3)
 
 
-def _form(form: Any) -> str:
+def pd_form(form: Any) -> str:
+    """``form`` if it is one of :data:`FORMS`, else an UnknownNameError listing them."""
     if form not in FORMS:
         raise UnknownNameError(f"form must be one of {', '.join(map(repr, FORMS))}, got {form!r}")
     return str(form)
@@ -130,10 +131,10 @@ class QuaternionPD(Controller):
     """
 
     def __init__(self, kp: Any = 7.0, kv: Any = 3.0, q_ref: Any = IDENTITY, form: str = "valk") -> None:
-        self.kp = _gain(kp, "kp")
-        self.kv = _gain(kv, "kv")
+        self.kp = pd_gain(kp, "kp")
+        self.kv = pd_gain(kv, "kv")
         self.q_ref = as_quaternion(q_ref, "q_ref")
-        self.form = _form(form)
+        self.form = pd_form(form)
 
     def torque(
         self, t: float, q: FloatArray, omega: FloatArray, h: FloatArray, spacecraft: Spacecraft

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from qpsteer._validate import FloatArray, as_vector, positive_number, real_number, unit_vector
-from qpsteer.attitude.controllers import Controller, _form, _gain, pd_torque
+from qpsteer.attitude.controllers import Controller, pd_form, pd_gain, pd_torque
 from qpsteer.attitude.quaternion import (
     IDENTITY,
     as_quaternion,
@@ -83,9 +83,9 @@ class EigenaxisSlew(Controller):
         self.angle = abs(phi)
         self.rate_limit = positive_number(rate_limit, "rate_limit", "rad/s")
         self.accel_limit = positive_number(accel_limit, "accel_limit", "rad/s^2")
-        self.kp = _gain(kp, "kp")
-        self.kv = _gain(kv, "kv")
-        self.form = _form(form)
+        self.kp = pd_gain(kp, "kp")
+        self.kv = pd_gain(kv, "kv")
+        self.form = pd_form(form)
         self.q_start = as_quaternion(q_start, "q_start")
         self.t_start = real_number(t_start, "t_start", unit="s")
         if self.t_start < 0.0:

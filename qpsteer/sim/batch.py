@@ -37,9 +37,9 @@ from qpsteer.maneuvers import Maneuver, check_grid
 from qpsteer.model.array import CMGArray
 from qpsteer.qp.limits import DEFAULT_RATE_LIMIT
 from qpsteer.sim.batch_metrics import DEFAULT_M_THRESHOLD, RunningMetrics
-from qpsteer.sim.request import Request, RequestFailed, _call, _check_signature, resolve_request
+from qpsteer.sim.request import Request, RequestFailed, call_request, check_signature, resolve_request
 from qpsteer.sim.sampled import LAW_FAILURES, ProgressFn, blocked
-from qpsteer.sim.simulator import _TIME_TOL, METHODS, _evaluator, _resolve_law, time_grid
+from qpsteer.sim.simulator import METHODS, TIME_TOL, law_evaluator, resolve_law, time_grid
 from qpsteer.sim.trajectory_batch import TrajectoryBatch
 
 __all__ = ["DEFAULT_M_THRESHOLD", "MAX_KEPT_SAMPLES", "TrajectoryBatch", "simulate_batch"]
@@ -64,9 +64,9 @@ class _Requests:
         if isinstance(hdot, (list, tuple)) and hdot and any(isinstance(x, Maneuver) for x in hdot):
             self._maneuvers(hdot, t_end, n)
         elif callable(hdot):
-            _check_signature(hdot)
+            check_signature(hdot)
             self._fn = hdot
-            self.first = self._value(_call(hdot, 0.0), 0.0)
+            self.first = self._value(call_request(hdot, 0.0), 0.0)
             check_finite(self.first, "hdot(0)")
         else:
             value = real_array(hdot, "hdot", "shape (N, 3) N m")
@@ -121,7 +121,7 @@ class _Requests:
             return self.constant[idx], {}
         if self._fn is not None:
             try:
-                rows = self._value(_call(self._fn, t), t)[idx]
+                rows = self._value(call_request(self._fn, t), t)[idx]
             except TimeoutError:
                 raise
             except QpsteerError as err:
@@ -166,7 +166,7 @@ def _grids(t_end: FloatArray, dt: float) -> tuple[FloatArray, np.ndarray, np.nda
         final = grid[-1] - grid[-2]
         grids.append(grid)
         lasts.append(len(grid) - 1)
-        finals.append(dt if abs(final - dt) <= _TIME_TOL * dt else final)
+        finals.append(dt if abs(final - dt) <= TIME_TOL * dt else final)
     width = max(lasts) + 1
     table = np.array([g + [g[-1]] * (width - len(g)) for g in grids])
     which = which.reshape(-1)
@@ -244,7 +244,7 @@ def simulate_batch(
         raise MethodError(
             f'simulate_batch runs the sampled method only, got method={method!r}; use method="sampled"'
         )
-    steer = _resolve_law(law)
+    steer = resolve_law(law)
     if not isinstance(keep_steps, (bool, np.bool_)):
         raise ParameterError(f"keep_steps must be True or False, got {keep_steps!r}")
     limit = positive_number(rate_limit, "rate_limit", "rad/s")
@@ -353,7 +353,7 @@ class _Lockstep:
         steps: list[Step] = []
         for j, steer in enumerate(laws):
             try:
-                steps.append(_evaluator(steer, self.array)(theta[j], np.ascontiguousarray(hdot[j]), t))
+                steps.append(law_evaluator(steer, self.array)(theta[j], np.ascontiguousarray(hdot[j]), t))
             except TimeoutError:
                 raise
             except LAW_FAILURES as exc:

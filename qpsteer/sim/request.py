@@ -30,7 +30,7 @@ from qpsteer._validate import FloatArray, as_vector, check_request, real_number
 from qpsteer.errors import ParameterError, QpsteerError, SignatureError, TorqueRequestError
 from qpsteer.maneuvers import Maneuver, Segment
 
-__all__ = ["Request", "RequestFailed", "resolve_request"]
+__all__ = ["Request", "RequestFailed", "call_request", "check_signature", "resolve_request"]
 
 
 class RequestFailed(Exception):
@@ -63,7 +63,7 @@ class Request:
     first: FloatArray
 
 
-def _check_signature(fn: Callable[..., Any]) -> None:
+def check_signature(fn: Callable[..., Any]) -> None:
     """Raise :class:`SignatureError` when ``fn`` cannot be called as ``fn(t)``."""
     try:
         signature = inspect.signature(fn)
@@ -77,7 +77,7 @@ def _check_signature(fn: Callable[..., Any]) -> None:
         ) from None
 
 
-def _call(fn: Callable[[float], Any], t: float) -> Any:
+def call_request(fn: Callable[[float], Any], t: float) -> Any:
     """``fn(t)``, its exception (other than a time limit's) raised as :class:`TorqueRequestError`."""
     try:
         return fn(t)
@@ -88,12 +88,12 @@ def _call(fn: Callable[[float], Any], t: float) -> Any:
 
 
 def _callable_request(fn: Callable[[float], Any]) -> Request:
-    _check_signature(fn)
-    first = as_vector(_call(fn, 0.0), 3, "hdot(0)", " N m").copy()
+    check_signature(fn)
+    first = as_vector(call_request(fn, 0.0), 3, "hdot(0)", " N m").copy()
 
     def at(t: float) -> FloatArray:
         try:
-            value = _call(fn, t)
+            value = call_request(fn, t)
             if isinstance(value, np.ndarray) and value.shape == (3,) and value.dtype == np.float64:
                 if math.isfinite(sum(value.tolist())):
                     # A copy: a callable that refills one buffer must not change recorded samples.

@@ -63,17 +63,21 @@ from qpsteer.sim.request import Request, RequestFailed, resolve_request
 from qpsteer.sim.sampled import LAW_FAILURES, ProgressFn, Run, assemble, blocked, law_failed
 from qpsteer.sim.trajectory import Trajectory
 
-__all__ = ["EVALUATIONS_PER_DT", "MAX_SAMPLES", "METHODS", "STALL_EVALUATIONS", "Trajectory", "simulate"]
+__all__ = [
+    "EVALUATIONS_PER_DT", "MAX_SAMPLES", "METHODS", "STALL_EVALUATIONS", "TIME_TOL", "Trajectory",
+    "law_evaluator", "resolve_law", "simulate",
+]  # fmt: skip
 
 #: Method names and their aliases.
 METHODS = {"continuous": "continuous", "dop853": "continuous", "sampled": "sampled", "zoh": "sampled"}
 
 #: Output times closer than this fraction of ``dt`` to a segment's ends count as those ends.
-_TIME_TOL = 1e-9
+TIME_TOL = 1e-9
 _EPS = float(np.finfo(float).eps)
 
 
-def _resolve_law(law: SteeringLaw | str) -> SteeringLaw:
+def resolve_law(law: SteeringLaw | str) -> SteeringLaw:
+    """``law``, or the registered law of that name (:func:`qpsteer.laws.get`)."""
     if isinstance(law, SteeringLaw):
         return law
     if isinstance(law, str):
@@ -81,7 +85,7 @@ def _resolve_law(law: SteeringLaw | str) -> SteeringLaw:
     raise ParameterError(f"law must be a SteeringLaw or a registered name, got {law!r}")
 
 
-def _evaluator(law: SteeringLaw, array: CMGArray) -> Evaluate:
+def law_evaluator(law: SteeringLaw, array: CMGArray) -> Evaluate:
     """The law as ``(theta, hdot, t) -> Step`` for inputs the simulator has checked.
 
     :meth:`SteeringLaw.rates` checks shapes and finiteness on every call; the simulator checks
@@ -104,7 +108,7 @@ def time_grid(t_end: float, dt: float) -> tuple[list[float], float]:
     The last time is ``t_end`` exactly: when ``t_end`` is not a multiple of ``dt`` (to within the
     tolerance, ``max(1e-9 dt, 16 eps t_end)``) it follows the last multiple, a shorter step later.
     """
-    tol = max(_TIME_TOL * dt, 16.0 * _EPS * t_end)
+    tol = max(TIME_TOL * dt, 16.0 * _EPS * t_end)
     n = math.floor(t_end / dt + 1e-9)
     grid = [i * dt for i in range(n + 1)]
     if t_end - grid[-1] > tol:
@@ -189,7 +193,7 @@ def simulate(
     if not isinstance(method, str) or method not in METHODS:
         raise UnknownNameError(f"unknown method {method!r}; valid: {', '.join(METHODS)}")
     kind = METHODS[method]
-    steer = _resolve_law(law)
+    steer = resolve_law(law)
     if kind == "continuous" and getattr(steer, "stateful", False):
         raise MethodError(
             f"law {steer.name!r} is stateful (its rates depend on the previous step, e.g. an "
@@ -214,7 +218,7 @@ def simulate(
     th0 = np.zeros(array.n) if theta0 is None else as_vector(theta0, array.n, "theta0", " rad")
     request = resolve_request(hdot, t_end)
     grid, tol = time_grid(t_end, dt)
-    evaluate = _evaluator(steer, array)
+    evaluate = law_evaluator(steer, array)
     steer.reset()
     wall = time.perf_counter()
     try:
@@ -256,7 +260,7 @@ def _run_sampled(
     t_end = grid[-1]
     # The last step: t_end - grid[-2] when t_end is not a multiple of dt, else exactly dt.
     final = t_end - grid[-2]
-    final = dt if abs(final - dt) <= _TIME_TOL * dt else final
+    final = dt if abs(final - dt) <= TIME_TOL * dt else final
     # The first evaluation is outside the error handling: a law that fails at t = 0 raises.
     th, hd = theta0, request.first
     step = evaluate(th, hd, 0.0)
