@@ -55,6 +55,7 @@ from qpsteer.laws.gsr import GeneralizedSR
 from qpsteer.laws.odsr import RCOND_FALLBACK, OffDiagonalSR
 from qpsteer.laws.protocol import SteeringLaw
 from qpsteer.laws.pseudoinverse import PseudoInverse
+from qpsteer.laws.schedules import sr_gain_batch
 from qpsteer.laws.sda import SingularDirectionAvoidance
 from qpsteer.laws.sr import SRInverse
 from qpsteer.model.array import CMGArray
@@ -303,10 +304,7 @@ def _lg(law: Any, state: SymState, hdot: SX, t: SX, careful: bool) -> dict[str, 
 
 @_body(_applies_sr_lg)
 def _sr_lg(law: Any, state: SymState, hdot: SX, t: SX, careful: bool) -> dict[str, Any]:
-    m_n = state.m / state.scale3
-    saturated = ca.logic_or(m_n <= 0, law.k0 >= law.k_max * m_n)
-    scheduled = ca.if_else(saturated, law.k_max, law.k0 / ca.if_else(m_n > 0, m_n, 1.0))
-    k = ca.if_else(m_n > law.m_cr, 0.0, scheduled)
+    k = sr_gain_batch(state.m / state.scale3, law.k0, law.k_max, law.m_cr, where=ca.if_else, fmin=ca.fmin)
     if law.weights is not None and len(law.weights) != state.n:
         raise ShapeError(f"weights has {len(law.weights)} entries, the array has {state.n} CMGs")
     return _gradient_step(state, hdot, k, law.null.gamma, careful, law.weights)

@@ -20,6 +20,7 @@ from typing import Any
 
 import casadi as ca
 
+from qpsteer.model import kinematics as kin
 from qpsteer.model.array import CMGArray
 from qpsteer.model.symbolic import momentum_expr
 
@@ -106,19 +107,10 @@ def cofactor_measure(state: Rows) -> tuple[list[SX] | None, SX, SX]:
     if state.n != 4:
         m2 = det3(state.A)
         return None, m2, ca.sqrt(ca.fmax(m2, 0.0))
-    (a0, a1, a2, a3), (b0, b1, b2, b3), (c0, c1, c2, c3) = state.rows
-    p01 = b0 * c1 - b1 * c0
-    p02 = b0 * c2 - b2 * c0
-    p03 = b0 * c3 - b3 * c0
-    p12 = b1 * c2 - b2 * c1
-    p13 = b1 * c3 - b3 * c1
-    p23 = b2 * c3 - b3 * c2
-    k0 = a1 * p23 - a2 * p13 + a3 * p12
-    k1 = a2 * p03 - a0 * p23 - a3 * p02
-    k2 = a0 * p13 - a1 * p03 + a3 * p01
-    k3 = a1 * p02 - a0 * p12 - a2 * p01
+    cof = kin.cofactor4(*state.rows)
+    k0, k1, k2, k3 = cof
     m2 = k0 * k0 + k1 * k1 + k2 * k2 + k3 * k3
-    return [k0, k1, k2, k3], m2, ca.sqrt(m2)
+    return cof, m2, ca.sqrt(m2)
 
 
 def lsum(terms: list[SX]) -> SX:
@@ -135,33 +127,17 @@ def dot(a: list[SX], b: list[SX]) -> SX:
 
 
 def det3(A: tuple[tuple[SX, ...], ...]) -> SX:
-    """Determinant of the symmetric 3 x 3 A, as :func:`qpsteer.model.kinematics._det3` (k = 0)."""
+    """Determinant of the symmetric 3 x 3 A (nested rows): :func:`qpsteer.model.kinematics.det3`."""
     (a00, a01, a02), (_, a11, a12), (_, _, a22) = A
-    return a00 * (a11 * a22 - a12 * a12) - a01 * (a01 * a22 - a12 * a02) + a02 * (a01 * a12 - a11 * a02)
+    return kin.det3((a00, a01, a02, a11, a12, a22))
 
 
 def cramer3(A: tuple[tuple[SX, ...], ...], b: list[SX], k: SX = 0.0) -> list[SX]:
     """``(A + k I)^-1 b`` for a symmetric 3 x 3 A by Cramer's rule, as ``ArrayState.solve_damped``."""
     (a00, a01, a02), (_, a11, a12), (_, _, a22) = A
-    a00 = a00 + k
-    a11 = a11 + k
-    a22 = a22 + k
-    c00 = a11 * a22 - a12 * a12
-    c01 = a02 * a12 - a01 * a22
-    c02 = a01 * a12 - a02 * a11
-    c11 = a00 * a22 - a02 * a02
-    c12 = a01 * a02 - a00 * a12
-    c22 = a00 * a11 - a01 * a01
-    det = a00 * c00 + a01 * c01 + a02 * c02
-    b0, b1, b2 = b
     # 2 / (2 det) is 1 / det to the bit; written so, CasADi keeps it a factor instead of turning
     # ``x * (1 / det)`` into ``x / det`` (a different rounding from the Python's).
-    inv = 2.0 / (2.0 * det)
-    return [
-        (c00 * b0 + c01 * b1 + c02 * b2) * inv,
-        (c01 * b0 + c11 * b1 + c12 * b2) * inv,
-        (c02 * b0 + c12 * b1 + c22 * b2) * inv,
-    ]
+    return list(kin.cramer3((a00 + k, a01, a02, a11 + k, a12, a22 + k), b, lambda det: 2.0 / (2.0 * det)))
 
 
 def sym_eig3(A: tuple[tuple[SX, ...], ...], sweeps: int = JACOBI_SWEEPS) -> tuple[list[SX], list[list[SX]]]:

@@ -25,9 +25,10 @@ from qpsteer.codegen.canon_linalg import Rows as SymRows
 from qpsteer.codegen.canon_linalg import cofactor_measure, cramer3, dot
 from qpsteer.codegen.expressions import OUTPUTS, register_expression
 from qpsteer.errors import ParameterError
-from qpsteer.laws.null import M_FLOOR, NondirectionalNull, sixth_power
+from qpsteer.laws.null import M_FLOOR, NondirectionalNull
 from qpsteer.laws.protocol import SteeringLaw
 from qpsteer.laws.pseudoinverse import PseudoInverse
+from qpsteer.laws.schedules import null_gain_batch, sr_gain_batch
 from qpsteer.laws.sr import SRInverse
 from qpsteer.model.array import CMGArray
 from qpsteer.model.kinematics import PINV_SVD_SWITCH, SINGULAR_RCOND
@@ -117,16 +118,13 @@ def _unit_null(w: Rows, cof: list[Sym]) -> list[Sym]:
 
 
 def _sr_gain(m: Sym, k0: float, k_max: float, m_cr: float) -> Sym:
-    """:func:`qpsteer.laws.base.sr_gain` as an expression."""
-    low = ca.if_else(ca.logic_or(m <= 0.0, k0 >= k_max * m), k_max, k0 / m)
-    return ca.if_else(m > m_cr, 0.0, low)
+    """The SR schedule as an expression: :func:`qpsteer.laws.schedules.sr_gain_batch` on SX."""
+    return sr_gain_batch(m, k0, k_max, m_cr, where=ca.if_else, fmin=ca.fmin)
 
 
 def _null_gain(m: Sym, null: NondirectionalNull) -> Sym:
-    """``NondirectionalNull.gain``: m^6 above 1, m^-6 below, capped at ``lam_max`` (:func:`sixth_power`)."""
-    m6 = sixth_power(m)
-    lam = ca.if_else(m >= 1.0, m6, ca.if_else(m <= null._m_low, null.lam_max, 1.0 / m6))
-    return ca.fmin(lam, null.lam_max)
+    """``NondirectionalNull.gain`` as an expression: :func:`qpsteer.laws.schedules.null_gain_batch` on SX."""
+    return null_gain_batch(m, null.lam_max, null.m_low, where=ca.if_else, fmin=ca.fmin)
 
 
 def _body(law: Any, array: CMGArray, fallback: bool) -> ca.Function:

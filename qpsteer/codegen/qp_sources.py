@@ -59,8 +59,10 @@ from qpsteer.errors import ParameterError
 from qpsteer.laws.null import M_FLOOR, NondirectionalNull
 from qpsteer.laws.protocol import SteeringLaw
 from qpsteer.laws.qp import QPSteering
+from qpsteer.laws.schedules import null_m_low
 from qpsteer.model.array import CMGArray
 from qpsteer.model.kinematics import PINV_SVD_SWITCH
+from qpsteer.native import CORE_HEADER
 from qpsteer.qp.active_set import box_scale
 from qpsteer.qp.problem import K_FLOOR
 from qpsteer.qp.scaling import FLUSH, HDOT_ZERO, NEAR_LINEAR, QUAD_FLOOR, ZERO_WIDTH, uniform_width
@@ -88,9 +90,13 @@ TEMPLATES = {
 _PREFIX = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 
+#: The name of the shared C kernels (:data:`qpsteer.native.CORE_HEADER`, copied verbatim).
+CORE_NAME = "{prefix}steer_core.h"
+
+
 def file_names(prefix: str) -> list[str]:
-    """The files :func:`emit_qp` writes for ``prefix``: the private header and the three C sources."""
-    return [name.format(prefix=prefix) for name in TEMPLATES.values()]
+    """The files :func:`emit_qp` writes for ``prefix``: the two private headers and the three C sources."""
+    return [CORE_NAME.format(prefix=prefix), *(name.format(prefix=prefix) for name in TEMPLATES.values())]
 
 
 def check_qp(law: SteeringLaw, array: CMGArray) -> QPSteering:
@@ -186,7 +192,7 @@ def c_constants(law: SteeringLaw, array: CMGArray) -> str:
         f"#define QP_M_CR {_c(law.m_cr)}",
         f"#define QP_HAS_NULL {int(null is not None)}",
         f"#define QP_LAM_MAX {_c(lam_max)}",
-        f"#define QP_M_LOW {_c(lam_max ** (-1.0 / 6.0))}",
+        f"#define QP_M_LOW {_c(null_m_low(lam_max))}",
         f"#define QP_NORMALIZE {int(isinstance(null, NondirectionalNull) and null.normalize)}",
         f"#define QP_M_FLOOR {_c(M_FLOOR)}",
         "/* The box [-QP_D, QP_D]^N, rad/s, and the tolerances of qpsteer.qp. */",
@@ -206,7 +212,9 @@ def c_constants(law: SteeringLaw, array: CMGArray) -> str:
 def emit_qp(law: SteeringLaw, array: CMGArray, out_dir: Path, prefix: str) -> list[Path]:
     """Write the C source of ``law`` on ``array`` into ``out_dir``; return the sources to compile.
 
-    Writes ``<prefix>qp.h`` (the law's constants, workspace and shared functions), and the sources
+    Writes ``<prefix>steer_core.h`` (the kinematics and schedules, :data:`qpsteer.native.CORE_HEADER`
+    as it is, the C the native kernel is built from), ``<prefix>qp.h`` (the law's constants,
+    workspace and shared functions), and the sources
     ``<prefix>qp_kinematics.c``, ``<prefix>qp_solve.c`` and ``<prefix>qp.c`` (:func:`file_names`); the
     last defines ``int <prefix>rates(const double theta[N], const double hdot[3], double t, double
     theta_dot[N], <prefix>info *info)`` and ``void <prefix>reset(void)``. They include
@@ -240,7 +248,10 @@ def emit_qp(law: SteeringLaw, array: CMGArray, out_dir: Path, prefix: str) -> li
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     folder = resources.files("qpsteer.codegen").joinpath("c")
-    written = []
+    # The kinematics and schedules: the native kernel's own C (one source for both C targets).
+    core = out / CORE_NAME.format(prefix=prefix)
+    core.write_bytes(CORE_HEADER.read_bytes())
+    written = [core]
     for template, name in TEMPLATES.items():
         text = folder.joinpath(template).read_text(encoding="utf-8")
         for key, value in values.items():

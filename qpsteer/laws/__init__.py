@@ -34,7 +34,6 @@ from collections.abc import Callable
 from typing import Any
 
 from qpsteer.errors import UnknownKeywordError, UnknownNameError
-from qpsteer.laws.base import sr_gain
 from qpsteer.laws.dsea import DSEA
 from qpsteer.laws.extended_jacobian import ExtendedJacobian
 from qpsteer.laws.gradient import GradientNull
@@ -44,6 +43,7 @@ from qpsteer.laws.odsr import OffDiagonalSR
 from qpsteer.laws.protocol import NullMotion, SteeringLaw, Step, StepBatch
 from qpsteer.laws.pseudoinverse import PseudoInverse
 from qpsteer.laws.qp import QPSteering, make_qp_sr, make_qp_sr_null
+from qpsteer.laws.schedules import sr_gain
 from qpsteer.laws.sda import SingularDirectionAvoidance
 from qpsteer.laws.sr import SRInverse
 

@@ -30,16 +30,7 @@ from qpsteer.laws.protocol import NullMotion, Step
 from qpsteer.model.array import CMGArray
 from qpsteer.model.kinematics import ArrayState
 
-__all__ = ["check_null", "check_positive", "damped_step", "finish_step", "sr_gain"]
-
-
-def sr_gain(m: float, k0: float = 0.1, k_max: float = 0.2, m_cr: float = 1.0) -> float:
-    """The paper's SR weighting schedule: 0 above ``m_cr``, else ``min(k0 / m, k_max)``."""
-    if m > m_cr:
-        return 0.0
-    if m <= 0.0 or k0 >= k_max * m:
-        return k_max
-    return k0 / m
+__all__ = ["check_null", "check_positive", "damped_step", "finish_step"]
 
 
 def check_positive(value: float, name: str, allow_zero: bool = False) -> float:

@@ -4,7 +4,7 @@ r"""The shared kernels of the vectorised laws: N states at once.
 :class:`~qpsteer.laws.protocol.StepBatch`. The vectorised laws share the kernels here:
 :func:`damped_step_batch` (the batched :func:`~qpsteer.laws.base.damped_step`: the SR or
 pseudoinverse solve plus null motion), :func:`finish_batch` (the torque error and the
-:class:`~qpsteer.laws.protocol.StepBatch`), :func:`sr_gain_batch` (the SR schedule),
+:class:`~qpsteer.laws.protocol.StepBatch`), :func:`~qpsteer.laws.schedules.sr_gain_batch` (the SR schedule),
 :func:`check_request_batch` (the MagnitudeError check) and :func:`chunked` (blocks of rows over
 threads). They read the kinematics from :class:`qpsteer.model.kinematics_batch.BatchState`.
 """
@@ -30,7 +30,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "CHUNK", "WORKERS", "check_request_batch", "chunked", "damped_step_batch", "damped_step_state",
-    "finish_batch", "sr_gain_batch", "status_array",
+    "finish_batch", "status_array",
 ]  # fmt: skip
 
 
@@ -45,20 +45,6 @@ def check_request_batch(hdot: FloatArray, h_ref: float) -> None:
     """
     if max(float(np.max(hdot)), -float(np.min(hdot))) > HDOT_MAX_RATIO * h_ref:
         check_request(hdot[int(np.argmax(np.max(np.abs(hdot), axis=1)))].tolist(), h_ref)
-
-
-def sr_gain_batch(m: FloatArray, k0: float, k_max: float, m_cr: float) -> FloatArray:
-    """:func:`~qpsteer.laws.base.sr_gain` for measures m (N,): 0 above m_cr, else min(k0/m, k_max).
-
-    ``fmin(k0 / m, k_max)`` (k_max at m = 0, where k0 / m is inf or NaN), without masks (a boolean
-    assignment costs ten times a multiply): equal to ``sr_gain`` except where ``k0 / m`` rounds across
-    k_max, where the two differ by 1 ulp.
-    """
-    with np.errstate(divide="ignore", invalid="ignore"):
-        k = np.divide(k0, m)
-    np.fmin(k, k_max, out=k)
-    k *= m <= m_cr
-    return k
 
 
 #: Rows per pass of a vectorised law: a block's (4, CHUNK) float arrays (512 kB) stay in the CPU

@@ -45,7 +45,7 @@ def _null_args(null: NullMotion | None, n: int) -> tuple[int, float, float, floa
     if null is None:
         return (0, 0.0, 0.0, M_FLOOR)
     if type(null) is NondirectionalNull and n == 4:
-        return (2 if null.normalize else 1, null.lam_max, null._m_low, M_FLOOR)
+        return (2 if null.normalize else 1, null.lam_max, null.m_low, M_FLOOR)
     return None
 
 

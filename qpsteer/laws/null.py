@@ -27,26 +27,14 @@ from qpsteer._validate import FloatArray
 from qpsteer.errors import ParameterError
 from qpsteer.laws.base import check_positive
 from qpsteer.laws.protocol import BatchedNull, NullMotion
+from qpsteer.laws.schedules import null_gain, null_gain_batch, null_m_low
 from qpsteer.model.kinematics import ArrayState
 from qpsteer.model.kinematics_batch import BatchState
 
-__all__ = ["M_FLOOR", "NondirectionalNull", "sixth_power"]
+__all__ = ["M_FLOOR", "NondirectionalNull"]
 
 #: Relative measure (times h0^3) below which the null direction is taken from the SVD of J.
 M_FLOOR = 1e-6
-
-
-def sixth_power(m: Any) -> Any:
-    """``m**6`` as three products, ``(m m)(m m)(m m)``, for a float or an array of them.
-
-    A product is correctly rounded on every CPU, while ``pow`` is not: numpy's SIMD ``np.power``
-    differs from libm's ``pow`` in the last bit for about 5 % of arguments on AVX-512. The gain of
-    eq. (5) is computed this way by the per-state law, the batched numpy path and the native kernel
-    (``qpsteer/native/damped.c``): the last two agree bit for bit on any CPU, and a batched run
-    flies the per-state run's trajectory (``simulate_batch`` equals ``simulate``).
-    """
-    m2 = m * m
-    return m2 * m2 * m2
 
 
 class NondirectionalNull(NullMotion, BatchedNull):
@@ -74,8 +62,8 @@ class NondirectionalNull(NullMotion, BatchedNull):
         if not isinstance(normalize, (bool, np.bool_)):
             raise ParameterError(f"normalize must be True or False, got {normalize!r}")
         self.normalize = bool(normalize)
-        # m below this gives m^-6 > lam_max (and avoids overflow of m ** -6 near 0).
-        self._m_low = self.lam_max ** (-1.0 / 6.0)
+        #: The measure below which m^-6 > lam_max (the cap holds; m^-6 is not formed there).
+        self.m_low = null_m_low(self.lam_max)
 
     @staticmethod
     def _need_cofactor(n: int) -> NoReturn:
@@ -87,29 +75,12 @@ class NondirectionalNull(NullMotion, BatchedNull):
         )
 
     def gain(self, m: float) -> float:
-        """lambda(m): m^6 for m >= 1, m^-6 for m < 1, capped at ``lam_max`` (:func:`sixth_power`)."""
-        if m >= 1.0:
-            lam = sixth_power(m)
-        elif m <= self._m_low:
-            return self.lam_max
-        else:
-            lam = 1.0 / sixth_power(m)
-        return min(lam, self.lam_max)
+        """lambda(m): m^6 for m >= 1, m^-6 below, at most ``lam_max`` (:func:`~.schedules.null_gain`)."""
+        return null_gain(m, self.lam_max, self.m_low)
 
     def gain_batch(self, m: FloatArray) -> FloatArray:
-        """:meth:`gain` for N normalised measures m, shape (N,)."""
-        # The power only where it can be below the cap (m^6 and m^-6 exceed lam_max well outside
-        # (m_low, lam_max^(1/6)); the margins are generous), lam_max elsewhere.
-        lam = np.full(m.shape, self.lam_max)
-        mid = np.flatnonzero(
-            (m > 0.99 * min(self._m_low, 1.0)) & (m < 1.01 * max(self.lam_max ** (1.0 / 6.0), 1.0))
-        )
-        mm = m[mid]
-        m6 = sixth_power(mm)
-        p = np.where(mm >= 1.0, m6, 1.0 / m6)
-        p[(mm < 1.0) & (mm <= self._m_low)] = self.lam_max
-        lam[mid] = np.minimum(p, self.lam_max)
-        return lam
+        """:meth:`gain` for measures m of any shape (:func:`~qpsteer.laws.schedules.null_gain_batch`)."""
+        return np.asarray(null_gain_batch(m, self.lam_max, self.m_low), dtype=float)
 
     def compute(self, geometry: ArrayState) -> tuple[list[float], float]:
         """Null rates ``lambda(m) n`` (``lambda(m) n / m`` when normalized), rad/s, and lambda."""

@@ -29,10 +29,11 @@ import numpy as np
 
 from qpsteer._validate import FloatArray, check_request
 from qpsteer.errors import ParameterError, ShapeError
-from qpsteer.laws.base import check_null, check_positive, damped_step, finish_step, sr_gain
-from qpsteer.laws.batch import check_request_batch, chunked, damped_step_batch, finish_batch, sr_gain_batch
+from qpsteer.laws.base import check_null, check_positive, damped_step, finish_step
+from qpsteer.laws.batch import check_request_batch, chunked, damped_step_batch, finish_batch
 from qpsteer.laws.batch_native import native_damped_step
 from qpsteer.laws.protocol import BatchedNull, NullMotion, SteeringLaw, Step, StepBatch
+from qpsteer.laws.schedules import sr_gain, sr_gain_batch
 from qpsteer.model.array import CMGArray
 from qpsteer.model.kinematics import PINV_SVD_SWITCH, SINGULAR_RCOND, ArrayState
 from qpsteer.model.kinematics_batch import BatchState, solve_sym3

@@ -21,7 +21,7 @@ the plain-float path to them.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
 import numpy as np
@@ -37,7 +37,9 @@ __all__ = [
     "ArrayState",
     "as_jacobian",
     "cofactor",
+    "cofactor4",
     "cramer3",
+    "det3",
     "measure",
     "null_basis",
 ]
@@ -100,24 +102,8 @@ def cofactor(J: ArrayLike) -> FloatArray:
     arr = as_jacobian(J)
     if arr.shape[-1] != 4:
         raise ShapeError(f"the cofactor null vector needs n = 4 CMGs, J has shape {arr.shape}")
-    a, b, c = arr[..., 0, :], arr[..., 1, :], arr[..., 2, :]
-    # 2 x 2 minors of rows b, c: p_ij = b_i c_j - b_j c_i.
-    p01 = b[..., 0] * c[..., 1] - b[..., 1] * c[..., 0]
-    p02 = b[..., 0] * c[..., 2] - b[..., 2] * c[..., 0]
-    p03 = b[..., 0] * c[..., 3] - b[..., 3] * c[..., 0]
-    p12 = b[..., 1] * c[..., 2] - b[..., 2] * c[..., 1]
-    p13 = b[..., 1] * c[..., 3] - b[..., 3] * c[..., 1]
-    p23 = b[..., 2] * c[..., 3] - b[..., 3] * c[..., 2]
-    a0, a1, a2, a3 = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
-    return np.stack(
-        [
-            a1 * p23 - a2 * p13 + a3 * p12,
-            a2 * p03 - a0 * p23 - a3 * p02,
-            a0 * p13 - a1 * p03 + a3 * p01,
-            a1 * p02 - a0 * p12 - a2 * p01,
-        ],
-        axis=-1,
-    )
+    r = np.moveaxis(arr, (-2, -1), (0, 1))  # (3, 4, ...): rows, then their entries
+    return np.stack(cofactor4(r[0], r[1], r[2]), axis=-1)
 
 
 def null_basis(J: ArrayLike) -> FloatArray:
@@ -153,17 +139,63 @@ class ArrayGeometry(Protocol):
         """The array momentum at ``theta``, N m s."""
 
 
-def cramer3(A: Any, b: Any) -> tuple[Any, Any, Any]:
-    r""":math:`A^{-1} b` for a symmetric 3 x 3 A by Cramer's rule: the adjugate over the determinant.
+def cofactor4(r0: Sequence[Any], r1: Sequence[Any], r2: Sequence[Any]) -> list[Any]:
+    r"""The cofactor null vector of a 3 x 4 J from its rows: :math:`C_i = (-1)^{i+1} \det J_i`.
 
-    The one form of this solve in numpy and Python: the per-state path
-    (:meth:`ArrayState.solve_damped`) gives it floats, the batched one
-    (:func:`qpsteer.model.kinematics_batch.solve_sym3`) arrays of one shape, with the same
-    operations in the same order. (The generated C and the native kernel are held to it by tests.)
+    The one form of this formula: the per-state path (:class:`ArrayState`) gives it lists of floats,
+    the batched one (:class:`~qpsteer.model.kinematics_batch.BatchState`) rows of arrays, codegen
+    (:mod:`qpsteer.codegen.canon_linalg`) CasADi expressions, with the same operations in the same
+    order. (The C form is ``qps_cofactor4`` in ``qpsteer/native/steer_core.h``; tests hold them equal.)
 
     Args:
-        A: ``(a00, a01, a02, a11, a12, a22)``, floats or arrays.
+        r0: The first row of J, four entries (floats, arrays of one shape, or expressions).
+        r1: The second row, of the same kind.
+        r2: The third row, of the same kind.
+
+    Returns:
+        ``[C0, C1, C2, C3]``: the generalised cross product of the rows, ``J C = 0`` and ``|C| = m``.
+    """
+    a0, a1, a2, a3 = r0
+    b0, b1, b2, b3 = r1
+    c0, c1, c2, c3 = r2
+    # 2 x 2 minors of rows 1 and 2: p_ij = b_i c_j - b_j c_i.
+    p01 = b0 * c1 - b1 * c0
+    p02 = b0 * c2 - b2 * c0
+    p03 = b0 * c3 - b3 * c0
+    p12 = b1 * c2 - b2 * c1
+    p13 = b1 * c3 - b3 * c1
+    p23 = b2 * c3 - b3 * c2
+    return [
+        a1 * p23 - a2 * p13 + a3 * p12,
+        a2 * p03 - a0 * p23 - a3 * p02,
+        a0 * p13 - a1 * p03 + a3 * p01,
+        a1 * p02 - a0 * p12 - a2 * p01,
+    ]
+
+
+def det3(A: Sequence[Any]) -> Any:
+    """The determinant of a symmetric 3 x 3 ``A = (a00, a01, a02, a11, a12, a22)`` (any arithmetic).
+
+    The one form of it (the C form is ``qps_det3`` in ``qpsteer/native/steer_core.h``).
+    """
+    a00, a01, a02, a11, a12, a22 = A
+    return a00 * (a11 * a22 - a12 * a12) - a01 * (a01 * a22 - a12 * a02) + a02 * (a01 * a12 - a11 * a02)
+
+
+def cramer3(A: Any, b: Any, reciprocal: Callable[[Any], Any] | None = None) -> tuple[Any, Any, Any]:
+    r""":math:`A^{-1} b` for a symmetric 3 x 3 A by Cramer's rule: the adjugate over the determinant.
+
+    The one form of this solve: the per-state path (:meth:`ArrayState.solve_damped`) gives it
+    floats, the batched one (:func:`qpsteer.model.kinematics_batch.solve_sym3`) arrays of one shape,
+    codegen CasADi expressions, with the same operations in the same order. (The C form is
+    ``qps_solve3`` in ``qpsteer/native/steer_core.h``; tests hold them equal.)
+
+    Args:
+        A: ``(a00, a01, a02, a11, a12, a22)``, floats, arrays or expressions.
         b: ``(b0, b1, b2)``, of the same kind.
+        reciprocal: How ``1 / det`` is formed (default ``1.0 / det``). CasADi rewrites
+            ``x * (1 / det)`` as ``x / det`` (another rounding) unless it is written ``2 / (2 det)``,
+            the same bits.
 
     Returns:
         ``(y0, y1, y2)``. A singular A divides by zero: ZeroDivisionError for floats (the callers
@@ -178,7 +210,7 @@ def cramer3(A: Any, b: Any) -> tuple[Any, Any, Any]:
     c12 = a01 * a02 - a00 * a12
     c22 = a00 * a11 - a01 * a01
     det = a00 * c00 + a01 * c01 + a02 * c02
-    inv = 1.0 / det
+    inv = 1.0 / det if reciprocal is None else reciprocal(det)
     return (
         (c00 * b0 + c01 * b1 + c02 * b2) * inv,
         (c01 * b0 + c11 * b1 + c12 * b2) * inv,
@@ -252,18 +284,9 @@ class ArrayState:
                 (a01, b0 * b0 + b1 * b1 + b2 * b2 + b3 * b3, a12),
                 (a02, a12, c0 * c0 + c1 * c1 + c2 * c2 + c3 * c3),
             )
-            # The cofactor vector, written out as in :func:`cofactor` (the tests hold them equal).
-            p01 = b0 * c1 - b1 * c0
-            p02 = b0 * c2 - b2 * c0
-            p03 = b0 * c3 - b3 * c0
-            p12 = b1 * c2 - b2 * c1
-            p13 = b1 * c3 - b3 * c1
-            p23 = b2 * c3 - b3 * c2
-            k0 = a1 * p23 - a2 * p13 + a3 * p12
-            k1 = a2 * p03 - a0 * p23 - a3 * p02
-            k2 = a0 * p13 - a1 * p03 + a3 * p01
-            k3 = a1 * p02 - a0 * p12 - a2 * p01
-            self.cofactor: list[float] | None = [k0, k1, k2, k3]
+            cof = cofactor4(r0, r1, r2)
+            self.cofactor: list[float] | None = cof
+            k0, k1, k2, k3 = cof
             # Binet-Cauchy: det(J J^T) = sum of squared 3 x 3 minors, never negative.
             self.m = math.sqrt(k0 * k0 + k1 * k1 + k2 * k2 + k3 * k3)
         else:
@@ -274,7 +297,7 @@ class ArrayState:
                 (a02, a12, _dot(r2, r2)),
             )
             self.cofactor = None
-            self.m = math.sqrt(max(_det3(self.A, 0.0), 0.0))
+            self.m = math.sqrt(max(det3((self.A[0][0], a01, a02, self.A[1][1], a12, self.A[2][2])), 0.0))
 
     def __repr__(self) -> str:
         return f"ArrayState(n={self.n}, theta={self.theta.tolist()}, m={self.m:.6g})"
@@ -352,12 +375,3 @@ class ArrayState:
 
 def _dot(a: list[float], b: list[float]) -> float:
     return sum([x * y for x, y in zip(a, b)])
-
-
-def _det3(A: tuple[tuple[float, ...], ...], k: float) -> float:
-    """Determinant of the symmetric ``A + k I``."""
-    (a00, a01, a02), (_, a11, a12), (_, _, a22) = A
-    a00 += k
-    a11 += k
-    a22 += k
-    return a00 * (a11 * a22 - a12 * a12) - a01 * (a01 * a22 - a12 * a02) + a02 * (a01 * a12 - a11 * a02)

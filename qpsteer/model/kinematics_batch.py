@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 from qpsteer._validate import FloatArray
-from qpsteer.model.kinematics import PINV_SVD_SWITCH, SINGULAR_RCOND, ArrayGeometry, cramer3
+from qpsteer.model.kinematics import PINV_SVD_SWITCH, SINGULAR_RCOND, ArrayGeometry, cofactor4, cramer3, det3
 
 __all__ = ["SMALL_BATCH", "BatchState", "solve_sym3", "trig"]
 
@@ -134,35 +134,21 @@ class BatchState:
             _sum_products(r2, r2),
         )
         if n == 4:
-            a0, a1, a2, a3 = r0
-            b0, b1, b2, b3 = r1
-            c0, c1, c2, c3 = r2
-            p01 = b0 * c1 - b1 * c0
-            p02 = b0 * c2 - b2 * c0
-            p03 = b0 * c3 - b3 * c0
-            p12 = b1 * c2 - b2 * c1
-            p13 = b1 * c3 - b3 * c1
-            p23 = b2 * c3 - b3 * c2
             cof = np.empty((4, self.size))
-            cof[0] = a1 * p23 - a2 * p13 + a3 * p12
-            cof[1] = a2 * p03 - a0 * p23 - a3 * p02
-            cof[2] = a0 * p13 - a1 * p03 + a3 * p01
-            cof[3] = a1 * p02 - a0 * p12 - a2 * p01
+            cof[0], cof[1], cof[2], cof[3] = cofactor4(r0, r1, r2)
             self.cofactor: FloatArray | None = cof
             self.m = np.sqrt(_sum_products(cof, cof))
         else:
             self.cofactor = None
-            a00, a01, a02, a11, a12, a22 = self.A
-            det = (
-                a00 * (a11 * a22 - a12 * a12) - a01 * (a01 * a22 - a12 * a02) + a02 * (a01 * a12 - a11 * a02)
-            )
-            self.m = np.sqrt(np.maximum(det, 0.0))
+            self.m = np.sqrt(np.maximum(det3(self.A), 0.0))
 
     def _build_small(self, array: ArrayGeometry, c: FloatArray, s: FloatArray) -> None:
         """J, J J^T, the cofactor and m of a few states (n = 4) in whole (3, n, N) numpy calls.
 
         A few dozen calls instead of a hundred (the per-call overhead dominates a small batch); each
-        element is computed by the same operations in the same order as the column-at-a-time path.
+        element is computed by the same operations in the same order as the column-at-a-time path
+        (:func:`~qpsteer.model.kinematics.cofactor4` laid out over the six minors at once;
+        ``tests/model/test_kinematics_batch.py`` holds the two paths equal bit for bit).
         """
         R, T = (np.array(x, dtype=float) for x in array.float_rows)
         rows = T[:, :, None] * c

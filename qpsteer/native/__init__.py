@@ -61,8 +61,8 @@ __all__ = [
 
 #: The ABI version of ``damped.c`` this module calls (``qpsteer_native_version()`` must return it).
 KERNEL_VERSION = 2
-#: The functions of libm that ``damped.c`` may call: each gives the same bits on every CPU and in
-#: numpy (``sqrt`` is correctly rounded by IEEE 754, ``fmin`` returns one of its arguments).
+#: The functions of libm that ``damped.c`` and ``steer_core.h`` may call: each gives the same bits on
+#: every CPU and in numpy (``sqrt`` is correctly rounded by IEEE 754, ``fmin`` returns one of its arguments).
 #: ``tests/native/test_native.py`` fails if the source or the built library calls any other.
 LIBM_CALLS = ("sqrt", "fmin")
 #: Rows whose cosines and sines numpy takes at once before the kernel runs on them: the temporary
@@ -72,6 +72,11 @@ TRIG_BLOCK = 8192
 #: to force the numpy path, for instance to compare the two).
 ENABLED: bool = os.environ.get("QPSTEER_NATIVE", "").strip().lower() not in ("0", "false", "no", "off")
 SOURCE = Path(__file__).with_name("damped.c")
+#: The one C form of the kinematics and schedules, shared with the generated flight C
+#: (:mod:`qpsteer.codegen.qp_sources` copies it beside the law's sources).
+CORE_HEADER = Path(__file__).with_name("steer_core.h")
+#: Every file the kernel is built from (their bytes name the cached library).
+SOURCES = (SOURCE, CORE_HEADER)
 
 _P, _D, _I, _L = ctypes.c_void_p, ctypes.c_double, ctypes.c_int, ctypes.c_long
 _ARGTYPES: list[Any] = [_L, _I, _P, _P, _D, _D, _D, _P, _P, _P, _I, _D, _D, _D, _I, _D, _D, _D, *([_P] * 8)]
@@ -231,7 +236,8 @@ def cache_dir() -> Path:
 def _library_name(cc: str) -> str:
     """``libqpsteer_damped-<hash>.so``, the hash of the source, the compiler, the flags and the platform."""
     digest = hashlib.sha256(json.dumps([cc, CFLAGS, SHARED_FLAGS, sys.platform, KERNEL_VERSION]).encode())
-    digest.update(SOURCE.read_bytes())
+    for path in SOURCES:
+        digest.update(path.read_bytes())
     return f"libqpsteer_damped-{digest.hexdigest()[:16]}.so"
 
 

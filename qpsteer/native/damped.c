@@ -3,7 +3,8 @@
  *
  * Every quantity is computed by the operations of qpsteer.model.kinematics_batch.BatchState and
  * qpsteer.laws.batch.damped_step_state, in the same order, in IEEE double arithmetic (built with
- * -ffp-contract=off: no fused multiply-add). The kernel calls no transcendental function: the
+ * -ffp-contract=off: no fused multiply-add); the formulas are those of steer_core.h, the one C
+ * form the generated flight C shares. The kernel calls no transcendental function: the
  * cosines and sines of the gimbal angles come from numpy (the values the numpy path uses), the
  * powers of eq. (5) are products, and the only functions of libm it calls are sqrt (correctly
  * rounded by IEEE 754 on every CPU) and fmin (exact). So each row equals the numpy row bit for bit
@@ -17,6 +18,8 @@
  */
 #include <math.h>
 #include <stddef.h>
+
+#include "steer_core.h"
 
 #define QPS_NATIVE_MAXN 64
 
@@ -54,66 +57,18 @@ void qpsteer_damped_batch(long N, int n, const double *R, const double *T, doubl
             r1[i] = T[n + i] * c - R[n + i] * s;
             r2[i] = T[2 * n + i] * c - R[2 * n + i] * s;
         }
-        double a00 = r0[0] * r0[0], a01 = r0[0] * r1[0], a02 = r0[0] * r2[0];
-        double a11 = r1[0] * r1[0], a12 = r1[0] * r2[0], a22 = r2[0] * r2[0];
-        for (int i = 1; i < n; ++i) {
-            a00 = a00 + r0[i] * r0[i];
-            a01 = a01 + r0[i] * r1[i];
-            a02 = a02 + r0[i] * r2[i];
-            a11 = a11 + r1[i] * r1[i];
-            a12 = a12 + r1[i] * r2[i];
-            a22 = a22 + r2[i] * r2[i];
-        }
-        double m;
-        if (n == 4) {
-            double p01 = r1[0] * r2[1] - r1[1] * r2[0];
-            double p02 = r1[0] * r2[2] - r1[2] * r2[0];
-            double p03 = r1[0] * r2[3] - r1[3] * r2[0];
-            double p12 = r1[1] * r2[2] - r1[2] * r2[1];
-            double p13 = r1[1] * r2[3] - r1[3] * r2[1];
-            double p23 = r1[2] * r2[3] - r1[3] * r2[2];
-            cof[0] = r0[1] * p23 - r0[2] * p13 + r0[3] * p12;
-            cof[1] = r0[2] * p03 - r0[0] * p23 - r0[3] * p02;
-            cof[2] = r0[0] * p13 - r0[1] * p03 + r0[3] * p01;
-            cof[3] = r0[1] * p02 - r0[0] * p12 - r0[2] * p01;
-            double msq = cof[0] * cof[0];
-            msq = msq + cof[1] * cof[1];
-            msq = msq + cof[2] * cof[2];
-            msq = msq + cof[3] * cof[3];
-            m = sqrt(msq);
-        } else {
-            double det = a00 * (a11 * a22 - a12 * a12) - a01 * (a01 * a22 - a12 * a02)
-                         + a02 * (a01 * a12 - a11 * a02);
-            m = sqrt(det >= 0.0 ? det : 0.0);
-        }
+        double A[6], y[3];
+        qps_gram(r0, r1, r2, n, A);
+        double m = (n == 4) ? qps_cofactor4(r0, r1, r2, cof) : qps_measure_gram(A);
         double mn = m / scale3;
-        double k = 0.0;
-        if (schedule == 1) {
-            k = fmin(k0 / mn, kmax);
-            k = k * (double)(mn <= mcr);
-        }
+        double k = (schedule == 1) ? qps_sr_gain(mn, k0, kmax, mcr) : 0.0;
         unsigned char again = (k == 0.0) && (m < svd_thr);
         /* The damped solve J^T (J J^T + k h_ref^2 I)^-1 b by Cramer's rule. */
-        double ks = k * h2;
-        double d00 = a00 + ks, d11 = a11 + ks, d22 = a22 + ks;
-        double c00 = d11 * d22 - a12 * a12;
-        double c01 = a02 * a12 - a01 * d22;
-        double c02 = a01 * a12 - a02 * d11;
-        double c11 = d00 * d22 - a02 * a02;
-        double c12 = a01 * a02 - d00 * a12;
-        double c22 = d00 * d11 - a01 * a01;
-        double det = d00 * c00 + a01 * c01 + a02 * c02;
-        double inv = 1.0 / det;
-        double y0 = (c00 * b[0] + c01 * b[1] + c02 * b[2]) * inv;
-        double y1 = (c01 * b[0] + c11 * b[1] + c12 * b[2]) * inv;
-        double y2 = (c02 * b[0] + c12 * b[1] + c22 * b[2]) * inv;
+        qps_solve3(A, k * h2, b, y);
+        double y0 = y[0], y1 = y[1], y2 = y[2];
         double lam = 0.0, scale = 0.0;
         if (null_mode != 0) {
-            /* lambda(m) = m^6 above m = 1, m^-6 below (as qpsteer.laws.null.sixth_power). */
-            double m2 = mn * mn;
-            double m6 = m2 * m2 * m2;
-            double p = (mn >= 1.0) ? m6 : ((mn <= m_low) ? lam_max : 1.0 / m6);
-            lam = (lam_max < p) ? lam_max : p;
+            lam = qps_null_gain(mn, lam_max, m_low);
             scale = (null_mode == 2) ? lam / m : lam / scale3;
             again = again || (mn <= m_floor);
         }

@@ -52,6 +52,7 @@ refinement (:func:`qpsteer.qp.refine_active_set`) started from the solver's answ
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -63,7 +64,19 @@ from qpsteer.errors import NonFiniteError, ParameterError, ShapeError
 from qpsteer.model.kinematics import ArrayState
 from qpsteer.qp.scaling import ScaledQP, uniform_factors, uniform_qp
 
-__all__ = ["BOX_SLACK", "K_FLOOR", "BoxQP", "as_weight_matrix", "sr_qp", "sr_scaled", "sr_terms"]
+__all__ = [
+    "BOX_SLACK",
+    "K_FLOOR",
+    "BoxQP",
+    "as_weight_matrix",
+    "sr_diagonal",
+    "sr_hessian",
+    "sr_inputs",
+    "sr_linear",
+    "sr_qp",
+    "sr_scaled",
+    "sr_terms",
+]
 
 #: A solver answer outside the box by more than ``BOX_SLACK * (1 + max |bound|)`` is a failure.
 BOX_SLACK = 1e-6
@@ -176,6 +189,107 @@ def as_weight_matrix(weights: ArrayLike | None) -> FloatArray | None:
     return 0.5 * (w + w.T)
 
 
+def sr_inputs(
+    state: ArrayState,
+    hdot: Sequence[float],
+    k: float,
+    x_ref: list[float],
+    weights: FloatArray | None = None,
+    gimbal_weights: FloatArray | None = None,
+) -> tuple[tuple[list[float], list[float], list[float]], list[float], float | list[float], list[float]]:
+    r"""What :func:`sr_terms` reads for the SR QP at one state: the rows, request, curvature and preference.
+
+    The torque weight :math:`W = L L^T` (Cholesky) enters as the rows of :math:`L^T J` and the
+    request :math:`L^T \dot h` (so that :math:`J^T W J = (L^T J)^T (L^T J)`, summed in plain floats
+    like the unweighted terms); the per-gimbal weights as the curvature :math:`c_i = c / w_i`.
+
+    Returns:
+        ``(rows, hdot, c, x_ref)``: three rows of n floats, 3 floats, ``c = k + K_FLOOR h_ref^2`` (a
+        float, or n floats with gimbal weights), n floats.
+    """
+    c: float | list[float] = k + K_FLOOR * state.array.h_ref**2  # the floor on J / h_ref, like k
+    rows = state.rows
+    h = list(hdot)
+    if weights is not None:
+        L = np.linalg.cholesky(weights).tolist()
+        J0, J1, J2 = rows
+        rows = tuple(  # type: ignore[assignment]
+            [L[0][r] * a + L[1][r] * b + L[2][r] * d for a, b, d in zip(J0, J1, J2)] for r in range(3)
+        )
+        h = [L[0][r] * h[0] + L[1][r] * h[1] + L[2][r] * h[2] for r in range(3)]
+    if gimbal_weights is not None:
+        c = [c / w for w in np.asarray(gimbal_weights, dtype=float).tolist()]  # type: ignore[operator]
+    return rows, h, c, x_ref
+
+
+def sr_diagonal(rows: Sequence[Sequence[Any]], c: Any) -> list[Any]:
+    """The diagonal of :func:`sr_terms`'s P before its factor: ``r0_i^2 + r1_i^2 + r2_i^2 + c_i``."""
+    r0, r1, r2 = rows
+    cs = c if isinstance(c, list) else [c] * len(r0)
+    return [a * a + b * b + d * d + ci for a, b, d, ci in zip(r0, r1, r2, cs)]
+
+
+def sr_hessian(
+    rows: Sequence[Sequence[Any]], c: Any, scale: float = 1.0, diag: list[Any] | None = None
+) -> list[list[Any]]:
+    r"""The SR QP's Hessian :math:`P = (J^T J + \mathrm{diag}(c))\,s`, n lists of n (see :func:`sr_terms`).
+
+    Args:
+        rows: The three rows of J (n entries each), N m s / rad.
+        c: The curvature ``k + K_FLOOR h_ref^2``: one value, or a list of n (per-gimbal weights).
+        scale: A factor s on P (the normalisation of :func:`sr_scaled`; 1: none).
+        diag: :func:`sr_diagonal` of ``rows`` and ``c``, when already computed.
+    """
+    r0, r1, r2 = rows
+    n = len(r0)
+    g = sr_diagonal(rows, c) if diag is None else diag
+    P = [[g[i] * scale] * n for i in range(n)]
+    for i in range(n):
+        a, b, d = r0[i], r1[i], r2[i]
+        Pi = P[i]
+        for j in range(i + 1, n):
+            v = (a * r0[j] + b * r1[j] + d * r2[j]) * scale
+            Pi[j] = v
+            P[j][i] = v
+    return P
+
+
+def sr_linear(
+    rows: Sequence[Sequence[Any]], hdot: Sequence[Any] | FloatArray, c: Any, x_ref: Sequence[Any] | FloatArray
+) -> list[Any]:
+    r"""The SR QP's linear term :math:`q = -J^T \dot h - c\,x_{ref}`, n entries (see :func:`sr_terms`)."""
+    r0, r1, r2 = rows
+    cs = c if isinstance(c, list) else [c] * len(r0)
+    h0, h1, h2 = hdot
+    return [-(a * h0 + b * h1 + d * h2) - ci * x for a, b, d, ci, x in zip(r0, r1, r2, cs, x_ref)]
+
+
+def sr_terms(
+    rows: Sequence[Sequence[Any]], hdot: Sequence[Any] | FloatArray, c: Any, x_ref: Sequence[Any] | FloatArray
+) -> tuple[list[list[Any]], list[Any]]:
+    r"""The SR QP's terms :math:`P = J^T J + \mathrm{diag}(c)` and :math:`q = -J^T \dot h - c\,x_{ref}`.
+
+    The one form of them (:func:`sr_hessian`, :func:`sr_linear`): the per-step law gives it floats
+    (:func:`sr_inputs`), the batched step rows of arrays over its states (each entry of P and q then
+    an array); :func:`sr_qp` and :func:`sr_scaled` build on it. Each entry is summed in plain
+    arithmetic, ``r0_i r0_j + r1_i r1_j + r2_i r2_j (+ c_i)``, not ``J.T @ J``: a BLAS kernel (with
+    fused multiply-adds) rounds differently from machine to machine, and along the null space of J
+    the QP's curvature is only ``k + K_FLOOR``, so that one rounding would move the rates by up to
+    ~1e-7 rad/s. In this order (also the generated C's) the law's answer is the same on every
+    machine, and P is exactly symmetric.
+
+    Args:
+        rows: The three rows of J (n entries each), N m s / rad.
+        hdot: The request (3 entries), N m.
+        c: The curvature ``k + K_FLOOR h_ref^2``: one value, or a list of n (per-gimbal weights).
+        x_ref: The null preference (n entries), rad/s.
+
+    Returns:
+        P as n lists of n entries and q as n entries.
+    """
+    return sr_hessian(rows, c), sr_linear(rows, hdot, c, x_ref)
+
+
 def sr_qp(
     state: ArrayState,
     hdot: FloatArray,
@@ -197,6 +311,7 @@ def sr_qp(
     optimum is the weighted minimum-norm SR inverse
     :math:`x_{ref} + W_g J^T (J W_g J^T + (k + \varepsilon) I)^{-1} \dot h` for
     :math:`J x_{ref} = 0` (:math:`W_g = \mathrm{diag}(w_i)`): a gimbal with a small weight moves less.
+    Built by :func:`sr_terms` of :func:`sr_inputs`, as the QP law's step builds it.
 
     Args:
         state: The gimbal state's kinematics (:meth:`qpsteer.CMGArray.state`).
@@ -212,116 +327,14 @@ def sr_qp(
         The :class:`BoxQP`; ``lb`` and ``ub`` are stored as given (not copied).
     """
     n = state.n
-    c = k + K_FLOOR * state.array.h_ref**2  # the floor on the normalised J / h_ref, like k
-    if weights is None:
-        # q = -J^T hdot - c x_ref in plain floats (three numpy calls would cost more).
-        q = np.array(_linear(state, hdot.tolist(), c, x_ref))
-        P = _gram4(state, c) if n == 4 else _gram(state, c)
-    else:
-        J = np.array(state.rows)
-        WJ = weights @ J
-        P = J.T @ WJ
-        P.flat[:: n + 1] += c
-        q = -(WJ.T @ hdot) - c * np.array(x_ref)
-    if gimbal_weights is not None:  # (k + eps) I -> (k + eps) D on the diagonal and in q
-        extra = c * (1.0 / np.asarray(gimbal_weights, dtype=float) - 1.0)
-        P = P.copy()
-        P.flat[:: n + 1] += extra
-        q = q - extra * np.array(x_ref)
-    if lb.shape != (n,) or ub.shape != (n,) or q.shape != (n,):
-        raise ShapeError(f"sr_qp: x_ref, lb and ub need shape ({n},), got {q.shape}, {lb.shape}, {ub.shape}")
-    return BoxQP._trusted(P, q, lb, ub)
-
-
-def sr_terms(
-    state: ArrayState,
-    hdot: list[float],
-    k: float,
-    x_ref: list[float],
-    weights: FloatArray | None,
-    gimbal_weights: FloatArray | None = None,
-) -> tuple[list[list[float]], list[float]]:
-    """:func:`sr_qp`'s ``P`` and ``q`` as plain floats (n lists of n floats, n floats), for the per-step path.
-
-    The same arithmetic as :func:`sr_qp` (so the same numbers), without a numpy array per term.
-    """
-    c = k + K_FLOOR * state.array.h_ref**2  # the floor on the normalised J / h_ref, like k
-    if weights is not None or gimbal_weights is not None:
-        zeros = np.zeros(state.n)
-        qp = sr_qp(state, np.array(hdot), k, x_ref, weights, zeros, zeros, gimbal_weights=gimbal_weights)
-        return qp.P.tolist(), qp.q.tolist()
-    q = _linear(state, hdot, c, x_ref)
-    if state.n != 4:
-        return _gram(state, c).tolist(), q
-    return _gram4_rows(state, c), q
-
-
-def _gram(state: ArrayState, c: float) -> FloatArray:
-    """``J^T J + c I``, shape (n, n), summed in plain floats: ``r0_i r0_j + r1_i r1_j + r2_i r2_j (+ c)``.
-
-    Not ``J.T @ J``: a BLAS kernel (with fused multiply-adds) rounds differently from machine to
-    machine, and along the null space of J the QP's curvature is only ``k + K_FLOOR``, so that one
-    rounding would move the rates by up to ~1e-7 rad/s. Summed in this order (the order of
-    :func:`_gram4_rows` and of the generated C) the law's answer is the same on every machine.
-    """
-    r0, r1, r2 = state.rows
-    n = state.n
-    return np.array(
-        [
-            [r0[i] * r0[j] + r1[i] * r1[j] + r2[i] * r2[j] + (c if i == j else 0.0) for j in range(n)]
-            for i in range(n)
-        ]
+    if len(x_ref) != n or lb.shape != (n,) or ub.shape != (n,):
+        raise ShapeError(
+            f"sr_qp: x_ref, lb and ub need shape ({n},), got {len(x_ref)}, {lb.shape}, {ub.shape}"
+        )
+    P, q = sr_terms(
+        *sr_inputs(state, np.asarray(hdot, dtype=float).tolist(), k, list(x_ref), weights, gimbal_weights)
     )
-
-
-def _gram4_rows(
-    state: ArrayState, c: float, diag: list[float] | None = None, s: float = 1.0
-) -> list[list[float]]:
-    """``(J^T J + c I) s`` for n = 4, written out in plain floats (exactly symmetric), as 4 lists of 4.
-
-    ``diag``: its diagonal before the factor (:func:`_gram4_diag`), when already computed.
-    """
-    (a0, a1, a2, a3), (b0, b1, b2, b3), (d0, d1, d2, d3) = state.rows
-    g0, g1, g2, g3 = _gram4_diag(state, c) if diag is None else diag
-    p01 = (a0 * a1 + b0 * b1 + d0 * d1) * s
-    p02 = (a0 * a2 + b0 * b2 + d0 * d2) * s
-    p03 = (a0 * a3 + b0 * b3 + d0 * d3) * s
-    p12 = (a1 * a2 + b1 * b2 + d1 * d2) * s
-    p13 = (a1 * a3 + b1 * b3 + d1 * d3) * s
-    p23 = (a2 * a3 + b2 * b3 + d2 * d3) * s
-    return [
-        [g0 * s, p01, p02, p03],
-        [p01, g1 * s, p12, p13],
-        [p02, p12, g2 * s, p23],
-        [p03, p13, p23, g3 * s],
-    ]
-
-
-def _gram4_diag(state: ArrayState, c: float) -> list[float]:
-    """The diagonal of ``J^T J + c I`` for n = 4, written out."""
-    (a0, a1, a2, a3), (b0, b1, b2, b3), (d0, d1, d2, d3) = state.rows
-    return [
-        a0 * a0 + b0 * b0 + d0 * d0 + c,
-        a1 * a1 + b1 * b1 + d1 * d1 + c,
-        a2 * a2 + b2 * b2 + d2 * d2 + c,
-        a3 * a3 + b3 * b3 + d3 * d3 + c,
-    ]
-
-
-def _linear(state: ArrayState, hdot: list[float], c: float, x_ref: list[float]) -> list[float]:
-    """``q = -J^T hdot - c x_ref`` (W = I), n floats; written out for n = 4."""
-    r0, r1, r2 = state.rows
-    h0, h1, h2 = hdot
-    if state.n != 4:
-        return [-(a * h0 + b * h1 + d * h2) - c * x for a, b, d, x in zip(r0, r1, r2, x_ref)]
-    (a0, a1, a2, a3), (b0, b1, b2, b3), (d0, d1, d2, d3) = r0, r1, r2
-    x0, x1, x2, x3 = x_ref
-    return [
-        -(a0 * h0 + b0 * h1 + d0 * h2) - c * x0,
-        -(a1 * h0 + b1 * h1 + d1 * h2) - c * x1,
-        -(a2 * h0 + b2 * h1 + d2 * h2) - c * x2,
-        -(a3 * h0 + b3 * h1 + d3 * h2) - c * x3,
-    ]
+    return BoxQP._trusted(np.array(P), np.array(q), lb, ub)
 
 
 def sr_scaled(
@@ -329,22 +342,15 @@ def sr_scaled(
 ) -> ScaledQP:
     """:func:`sr_terms` normalised by :func:`~qpsteer.qp.scaling.scale_qp`, in one pass (the same numbers).
 
-    For the per-step path's common case: W = I, n = 4, a request of moderate size (``t = 1``: the
-    whole linear term is :math:`q_1`) and the box ``[-d, d]^4``
-    (:func:`~qpsteer.qp.scaling.uniform_width` > 0), where the normalisation is one factor on P and
-    one on q (:func:`~qpsteer.qp.scaling.uniform_factors`): P is formed once, already scaled.
+    For the per-step path's common case: W = I, a request of moderate size (``t = 1``: the whole
+    linear term is :math:`q_1`) and the box ``[-d, d]^n`` (:func:`~qpsteer.qp.scaling.uniform_width`
+    > 0), where the normalisation is one factor on P and one on q
+    (:func:`~qpsteer.qp.scaling.uniform_factors`): P is formed once, already scaled.
     """
-    c = k + K_FLOOR * state.array.h_ref**2  # the floor on the normalised J / h_ref, like k
-    q = _linear(state, hdot, c, x_ref)
-    diag = _gram4_diag(state, c)
+    rows, _, c, _ = sr_inputs(state, hdot, k, x_ref)
+    diag = sr_diagonal(rows, c)
+    q = sr_linear(rows, hdot, c, x_ref)
     d = ub[0]
     factors = uniform_factors(max(diag), max(map(abs, q)), d, 1.0)
     quad, ratio, _ = factors
-    q0, q1, q2, q3 = q
-    ql = [q0 * ratio, q1 * ratio, q2 * ratio, q3 * ratio]
-    return uniform_qp(_gram4_rows(state, c, diag, quad), ql, d, lb, ub, factors)
-
-
-def _gram4(state: ArrayState, c: float) -> FloatArray:
-    """``J^T J + c I`` for n = 4 from :func:`_gram4_rows` (one numpy call)."""
-    return np.array(_gram4_rows(state, c))
+    return uniform_qp(sr_hessian(rows, c, quad, diag), [v * ratio for v in q], d, lb, ub, factors)

@@ -35,7 +35,7 @@ PREFIX = "qpt_"
 BUDGET = {"step_budget": 60.0}
 
 #: Symbols the generated step may take from outside its own file: the C maths library and memcpy/memset.
-ALLOWED_IMPORTS = {"cos", "sin", "sincos", "sqrt", "pow", "log", "exp", "frexp", "ldexp", "memcpy", "memset"}
+ALLOWED_IMPORTS = {"cos", "sin", "sincos", "sqrt", "fmin", "log", "exp", "frexp", "ldexp", "memcpy", "memset"}
 
 
 def header(n: int, prefix: str) -> str:
@@ -382,3 +382,24 @@ def test_loaded_law_reports_the_python_status(tmp_path: Path) -> None:
     big = c_law.rates(array, np.zeros(4), [5.0, 1.0, 0.0])  # far beyond what 2 rad/s can deliver
     assert big.status == C_ACTIVE_SET and big.iterations > 0 and big.bound_active
     assert np.max(np.abs(big.theta_dot)) <= 2.0 + 1e-12
+
+
+def test_the_flight_c_and_the_native_kernel_share_one_c_source(tmp_path: Path) -> None:
+    """The generated law ships the native kernel's steer_core.h as it is, and neither C target
+    writes the formulas it holds (the Gram sums, the cofactor minors, Cramer's adjugate, the
+    schedules) a second time."""
+    import re
+
+    from qpsteer import native
+    from qpsteer.codegen.qp_sources import file_names
+
+    emit_qp(qpsteer.laws.get("qp-sr+null"), qpsteer.pyramid(), tmp_path, PREFIX)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(file_names(PREFIX))
+    assert (tmp_path / f"{PREFIX}steer_core.h").read_bytes() == native.CORE_HEADER.read_bytes()
+    formulas = re.compile(r"\bp01\s*=|\bc00\s*=|\bc22\s*=|k0\s*/|pow\s*\(|a00\s*=")
+    for path in [native.SOURCE, *(p for p in tmp_path.iterdir() if p.suffix == ".c")]:
+        code = re.sub(r"/\*.*?\*/", "", path.read_text(encoding="utf-8"), flags=re.S)
+        assert not formulas.findall(code), (path.name, formulas.findall(code))
+    core = native.CORE_HEADER.read_text(encoding="utf-8")
+    for name in ("qps_gram", "qps_cofactor4", "qps_solve3", "qps_sr_gain", "qps_null_gain"):
+        assert re.search(rf"static inline \w+ {name}\(", core), name

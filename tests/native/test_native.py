@@ -93,14 +93,16 @@ def _one_ulp_off(fn):
 
 
 def test_the_kernel_calls_no_libm_function_that_differs_by_cpu():
-    """damped.c calls only LIBM_CALLS of libm (sqrt, fmin), and includes only math.h and stddef.h."""
+    """damped.c and steer_core.h call only LIBM_CALLS of libm (sqrt, fmin), include only math.h,
+    stddef.h and the shared header."""
     import re
 
-    source = native.SOURCE.read_text(encoding="utf-8")
+    source = "\n".join(path.read_text(encoding="utf-8") for path in native.SOURCES)
     code = re.sub(r"/\*.*?\*/", "", source, flags=re.S)  # comments may name functions
     called = set(re.findall(r"\b([A-Za-z_]\w*)\s*\(", code))
     assert called & LIBM == set(native.LIBM_CALLS), sorted(called & LIBM)
     assert set(re.findall(r"#include\s*<([^>]+)>", code)) == {"math.h", "stddef.h"}
+    assert set(re.findall(r'#include\s*"([^"]+)"', code)) == {native.CORE_HEADER.name}
 
 
 @needs_cc

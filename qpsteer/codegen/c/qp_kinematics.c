@@ -1,47 +1,24 @@
 /* @PREFIX@qp_kinematics.c: one gimbal state's kinematics and the closed-form pieces of the QP law
- * (qpsteer.model.kinematics.ArrayState, qpsteer.laws.base.sr_gain, qpsteer.laws.null.NondirectionalNull). */
+ * (qpsteer.model.kinematics.ArrayState, qpsteer.laws.schedules, qpsteer.laws.null.NondirectionalNull),
+ * from the shared formulas of @PREFIX@steer_core.h (qpsteer/native/steer_core.h). */
 #include "@PREFIX@qp.h"
 
 @GEOMETRY@
 
-/* J, J J^T, the cofactor vector and m (kinematics.ArrayState). */
+/* J, J J^T, the cofactor vector and m (kinematics.ArrayState; the formulas of steer_core.h). */
 void qp_kinematics(qp_ws *w, const double theta[QP_N]) {
-    int i, j, r;
+    int j, r;
     double c, s;
     for (j = 0; j < QP_N; ++j) {
         c = cos(theta[j]);
         s = sin(theta[j]);
         for (r = 0; r < 3; ++r) w->rows[r][j] = QP_T[r][j] * c - QP_R[r][j] * s;
     }
-    for (i = 0; i < 3; ++i) {
-        for (j = i; j < 3; ++j) {
-            double acc = w->rows[i][0] * w->rows[j][0];
-            for (r = 1; r < QP_N; ++r) acc += w->rows[i][r] * w->rows[j][r];
-            w->A[i][j] = acc;
-            w->A[j][i] = acc;
-        }
-    }
+    qps_gram(w->rows[0], w->rows[1], w->rows[2], QP_N, w->A);
 #if QP_N == 4
-    {
-        const double *a = w->rows[0], *b = w->rows[1], *d = w->rows[2];
-        double p01 = b[0] * d[1] - b[1] * d[0], p02 = b[0] * d[2] - b[2] * d[0];
-        double p03 = b[0] * d[3] - b[3] * d[0], p12 = b[1] * d[2] - b[2] * d[1];
-        double p13 = b[1] * d[3] - b[3] * d[1], p23 = b[2] * d[3] - b[3] * d[2];
-        w->cof[0] = a[1] * p23 - a[2] * p13 + a[3] * p12;
-        w->cof[1] = a[2] * p03 - a[0] * p23 - a[3] * p02;
-        w->cof[2] = a[0] * p13 - a[1] * p03 + a[3] * p01;
-        w->cof[3] = a[1] * p02 - a[0] * p12 - a[2] * p01;
-        w->m = sqrt(w->cof[0] * w->cof[0] + w->cof[1] * w->cof[1] + w->cof[2] * w->cof[2] +
-                    w->cof[3] * w->cof[3]);
-    }
+    w->m = qps_cofactor4(w->rows[0], w->rows[1], w->rows[2], w->cof);
 #else
-    {
-        double (*A)[3] = w->A;
-        double det = A[0][0] * (A[1][1] * A[2][2] - A[1][2] * A[1][2]) -
-                     A[0][1] * (A[0][1] * A[2][2] - A[1][2] * A[0][2]) +
-                     A[0][2] * (A[0][1] * A[1][2] - A[1][1] * A[0][2]);
-        w->m = sqrt(det > 0.0 ? det : 0.0);
-    }
+    w->m = qps_measure_gram(w->A);
 #endif
 }
 
@@ -117,40 +94,21 @@ void qp_null_part(const qp_ws *w, const double x[QP_N], double out[QP_N]) {
 #endif
 }
 
-/* The SR schedule (laws.base.sr_gain) on the normalised measure. */
-double qp_sr_gain(double m) {
-    if (m > QP_M_CR) return 0.0;
-    if (m <= 0.0 || QP_K0 >= QP_K_MAX * m) return QP_K_MAX;
-    return QP_K0 / m;
-}
+/* The SR schedule (laws.schedules.sr_gain) on the normalised measure. */
+double qp_sr_gain(double m) { return qps_sr_gain(m, QP_K0, QP_K_MAX, QP_M_CR); }
 
 /* The null preference x_ref and lambda (laws.null.NondirectionalNull.compute). */
 double qp_null_preference(const qp_ws *w, double xr[QP_N]) {
     int i;
 #if QP_HAS_NULL
-    double mn = w->m / QP_SCALE3, lam;
-    if (mn >= 1.0) {
-        lam = pow(mn, 6.0);
-    } else if (mn <= QP_M_LOW) {
-        lam = QP_LAM_MAX;
-    } else {
-        lam = pow(mn, -6.0);
-    }
-    if (lam > QP_LAM_MAX) lam = QP_LAM_MAX;
+    double mn = w->m / QP_SCALE3, lam = qps_null_gain(mn, QP_LAM_MAX, QP_M_LOW);
     if (mn <= QP_M_FLOOR) { /* the unit null vector from an orthonormal basis of the row space */
         double U[3][QP_N], v[4], dot = 0.0, f;
         int rank = qp_row_basis(w, U);
         if (rank < 3) {
             for (i = 0; i < 4; ++i) v[i] = 0.0;
         } else {
-            const double *a = U[0], *b = U[1], *d = U[2];
-            double p01 = b[0] * d[1] - b[1] * d[0], p02 = b[0] * d[2] - b[2] * d[0];
-            double p03 = b[0] * d[3] - b[3] * d[0], p12 = b[1] * d[2] - b[2] * d[1];
-            double p13 = b[1] * d[3] - b[3] * d[1], p23 = b[2] * d[3] - b[3] * d[2];
-            v[0] = a[1] * p23 - a[2] * p13 + a[3] * p12;
-            v[1] = a[2] * p03 - a[0] * p23 - a[3] * p02;
-            v[2] = a[0] * p13 - a[1] * p03 + a[3] * p01;
-            v[3] = a[1] * p02 - a[0] * p12 - a[2] * p01;
+            (void)qps_cofactor4(U[0], U[1], U[2], v);
         }
         for (i = 0; i < 4; ++i) dot += v[i] * w->cof[i];
         f = QP_NORMALIZE ? lam : lam * mn;
@@ -170,16 +128,10 @@ double qp_null_preference(const qp_ws *w, double xr[QP_N]) {
 
 /* J^T (J J^T + k I)^-1 b by Cramer's rule (ArrayState.solve_damped; k > 0 here). */
 void qp_solve_damped(const qp_ws *w, const double b[3], double k, double out[QP_N]) {
-    double a00 = w->A[0][0] + k, a01 = w->A[0][1], a02 = w->A[0][2];
-    double a11 = w->A[1][1] + k, a12 = w->A[1][2], a22 = w->A[2][2] + k;
-    double c00 = a11 * a22 - a12 * a12, c01 = a02 * a12 - a01 * a22, c02 = a01 * a12 - a02 * a11;
-    double c11 = a00 * a22 - a02 * a02, c12 = a01 * a02 - a00 * a12, c22 = a00 * a11 - a01 * a01;
-    double det = a00 * c00 + a01 * c01 + a02 * c02, inv = 1.0 / det;
-    double y0 = (c00 * b[0] + c01 * b[1] + c02 * b[2]) * inv;
-    double y1 = (c01 * b[0] + c11 * b[1] + c12 * b[2]) * inv;
-    double y2 = (c02 * b[0] + c12 * b[1] + c22 * b[2]) * inv;
+    double y[3];
     int j;
-    for (j = 0; j < QP_N; ++j) out[j] = w->rows[0][j] * y0 + w->rows[1][j] * y1 + w->rows[2][j] * y2;
+    qps_solve3(w->A, k, b, y);
+    for (j = 0; j < QP_N; ++j) out[j] = w->rows[0][j] * y[0] + w->rows[1][j] * y[1] + w->rows[2][j] * y[2];
 }
 
 /* hdot / t and t, t a power of two near max |hdot_i| (qp.scaling.split_request). */

@@ -18,6 +18,7 @@
 #include <string.h>
 
 #include "@PREFIX@steer.h"
+#include "@PREFIX@steer_core.h"
 
 #define QP_N @PREFIX_UPPER@N
 
@@ -39,7 +40,7 @@
 
 typedef struct {
     double rows[3][QP_N];     /* J, N m s / rad */
-    double A[3][3];           /* J J^T */
+    double A[6];              /* J J^T, upper triangle (a00, a01, a02, a11, a12, a22) */
     double cof[QP_N];         /* the cofactor null vector (N = 4) */
     double m;                 /* sqrt(det(J J^T)) */
     double P[QP_N][QP_N];     /* the normalised Hessian */

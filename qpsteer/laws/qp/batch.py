@@ -40,12 +40,13 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 
 from qpsteer._validate import FloatArray
-from qpsteer.laws.batch import finish_batch, sr_gain_batch, status_array
+from qpsteer.laws.batch import finish_batch, status_array
 from qpsteer.laws.batch_extras import set_rows
 from qpsteer.laws.protocol import NullMotion, Step, StepBatch
+from qpsteer.laws.schedules import sr_gain_batch
 from qpsteer.model.kinematics_batch import BatchState
 from qpsteer.qp.batch_exact import solve_exact_columns
-from qpsteer.qp.problem import K_FLOOR
+from qpsteer.qp.problem import K_FLOOR, sr_terms
 
 if TYPE_CHECKING:
     from qpsteer.model.array import CMGArray
@@ -129,7 +130,10 @@ def qp_step_batch(
             xs = np.broadcast_to(lb0, (rows.size, n)).copy()
             status[rows] = zero_width
         else:
-            P, q = _qp_columns(state, rows, hdot, k[rows] + K_FLOOR * h2, xr[:, rows])
+            Pl, ql = sr_terms(
+                [r[:, rows] for r in state.rows], hdot[rows].T, k[rows] + K_FLOOR * h2, xr[:, rows]
+            )
+            P, q = np.array(Pl), np.array(ql)  # (n, n, M) and (n, M): rows last
             xc = x[:, rows]
             hint = np.where(xc > ub, 1.0, np.where(xc < lb, -1.0, 0.0))
             M = rows.size
@@ -155,26 +159,6 @@ def qp_step_batch(
         _fill(out, other, per_call(theta[other], hdot[other]))
     fields: dict[str, Any] = {f: np.ascontiguousarray(getattr(out, f)) for f in out.field_names()}
     return StepBatch(**fields, vectorized=True, extras=out.extras)
-
-
-def _qp_columns(
-    state: BatchState, rows: np.ndarray, hdot: FloatArray, c: FloatArray, xr: FloatArray
-) -> tuple[FloatArray, FloatArray]:
-    """:func:`~qpsteer.qp.sr_qp`'s P (n, n, M) and q (n, M) at the states ``rows``, W = I, rows last.
-
-    ``P = J^T J + c I``, ``q = -J^T hdot - c x_ref`` (``c`` (M,), ``xr`` (n, M)), in the per-state order.
-    """
-    r0, r1, r2 = (r[:, rows] for r in state.rows)
-    n = r0.shape[0]
-    P = np.empty((n, n, rows.size))
-    for i in range(n):
-        for j in range(i, n):
-            P[i, j] = r0[i] * r0[j] + r1[i] * r1[j] + r2[i] * r2[j]
-            P[j, i] = P[i, j]
-        P[i, i] += c
-    h0, h1, h2 = hdot[rows, 0], hdot[rows, 1], hdot[rows, 2]
-    q = -(r0 * h0 + r1 * h1 + r2 * h2) - c * xr
-    return P, q
 
 
 def _null_part(state: BatchState, rows: np.ndarray, x: FloatArray) -> FloatArray:

@@ -16,11 +16,12 @@ from numpy.typing import ArrayLike
 
 from qpsteer._validate import FloatArray, as_vector, positive_weights
 from qpsteer.errors import ParameterError, ShapeError, UnknownKeywordError
-from qpsteer.laws.base import check_null, check_positive, finish_step, sr_gain
+from qpsteer.laws.base import check_null, check_positive, finish_step
 from qpsteer.laws.protocol import BatchedNull, NullMotion, SteeringLaw, Step, StepBatch
 from qpsteer.laws.qp.batch import BatchBox, qp_step_batch
 from qpsteer.laws.qp.free import FreeGimbals
 from qpsteer.laws.qp.solve import DEFAULT_STEP_BUDGET, BackendSolving
+from qpsteer.laws.schedules import sr_gain
 from qpsteer.laws.sr import check_sr_schedule, weighted_solve
 from qpsteer.model.array import CMGArray
 from qpsteer.model.kinematics import ArrayState
@@ -37,7 +38,16 @@ from qpsteer.qp.limits import (
     margin,
     scale_into,
 )
-from qpsteer.qp.problem import BOX_SLACK, K_FLOOR, BoxQP, as_weight_matrix, sr_qp, sr_scaled, sr_terms
+from qpsteer.qp.problem import (
+    BOX_SLACK,
+    K_FLOOR,
+    BoxQP,
+    as_weight_matrix,
+    sr_inputs,
+    sr_qp,
+    sr_scaled,
+    sr_terms,
+)
 from qpsteer.qp.scaling import ScaledQP, scale_qp, split_request, uniform_width, unscale
 from qpsteer.qp.verify import solve_linear_limit
 
@@ -371,17 +381,17 @@ class QPSteering(BackendSolving, SteeringLaw):
 
     def _scaled(self, su: _StepSetup) -> ScaledQP:
         """The step's QP, normalised for the backends (:func:`~qpsteer.qp.scaling.scale_qp`)."""
-        state, _, _, lbl, ubl, d, h2, _, k, xr, _, b, t, gw = su
+        state, _, _, lbl, ubl, d, _, _, k, xr, _, b, t, gw = su
         n = state.n
-        if t == 1.0 and d and n == 4 and self.weights is None and gw is None:
+        if t == 1.0 and d and self.weights is None and gw is None:
             return sr_scaled(state, b, k, xr, lbl, ubl)  # the common case, built normalised
+        rows, bw, c, _ = sr_inputs(state, b, k, xr, self.weights, gw)
         if t == 1.0:  # a request of moderate size: the linear term in one piece
-            Pl, ql = sr_terms(state, b, k, xr, self.weights, gw)
+            Pl, ql = sr_terms(rows, bw, c, xr)
             return scale_qp(Pl, ql, 1.0, self._zeros(n), lbl, ubl)
         # t q1 + q0, so that t q1 is never formed
-        Pl, ql = sr_terms(state, b, k, self._zeros(n), self.weights, gw)
-        c = k + K_FLOOR * h2
-        cw = [c] * n if gw is None else [c / w for w in gw.tolist()]
+        Pl, ql = sr_terms(rows, bw, c, self._zeros(n))
+        cw = c if isinstance(c, list) else [c] * n
         return scale_qp(Pl, ql, t, [-ci * v for ci, v in zip(cw, xr)], lbl, ubl)
 
     def _box_step(self, su: _StepSetup, closed: list[float] | None) -> Step:

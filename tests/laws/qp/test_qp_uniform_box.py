@@ -13,7 +13,7 @@ import pytest
 import qpsteer
 from qpsteer.laws.qp import QPSteering
 from qpsteer.qp import K_FLOOR, BoxQP, solve_exact
-from qpsteer.qp.problem import sr_scaled, sr_terms
+from qpsteer.qp.problem import sr_inputs, sr_scaled, sr_terms
 from qpsteer.qp.scaling import scale_qp, uniform_factors, uniform_width, unscale
 from qpsteer.qp.verify import kkt_ok
 
@@ -43,7 +43,7 @@ def test_sr_scaled_is_the_normalised_sr_qp(seed):
         assert sq.uniform == d and sq.free == [0, 1, 2, 3] and not sq.linear
         assert np.array_equal(sq.P, np.array(sq.Pl)) and np.array_equal(sq.q, np.array(sq.ql))
         # The same numbers as building the terms, then normalising them.
-        Pl, ql = sr_terms(state, hdot.tolist(), k, xr.tolist(), None)
+        Pl, ql = sr_terms(*sr_inputs(state, hdot.tolist(), k, xr.tolist()))
         general = scale_qp(Pl, ql, 1.0, [0.0] * 4, [-d] * 4, [d] * 4)
         assert sq.Pl == general.Pl and sq.ql == general.ql
         # Its minimiser, unscaled, is the minimiser of the QP as posed.
