@@ -179,3 +179,29 @@ def states(array: qpsteer.CMGArray, rng: np.random.Generator) -> tuple[np.ndarra
     hdot[121] = 0.0
     hdot[5] *= 1e3
     return theta, hdot
+
+
+def assert_rates_split(J: np.ndarray, step, rtol: float = 1e-9) -> None:
+    """A Step's split is the kinematic one, computed here from J and theta_dot alone (so the check
+    does not repeat the law's own sum): at a state of full rank, ``null`` is the null-space
+    component of ``theta_dot`` and ``particular`` the rest, its row-space component.
+
+    At a rank-deficient state the null space is larger than the laws' null vector (the cofactor
+    vector vanishes there), and the laws split differently (the QP law reports no null part); there
+    only ``J null = 0`` and ``J particular = J theta_dot`` are checked. The tolerance is ``rtol``
+    times ``1 + max |theta_dot|``.
+    """
+    from qpsteer.model.kinematics import SINGULAR_RCOND
+
+    _, sigma, vt = np.linalg.svd(J)
+    x = np.asarray(step.theta_dot)
+    tol = rtol * (1.0 + float(np.max(np.abs(x))))
+    scale = tol * (1.0 + float(sigma[0]))
+    np.testing.assert_allclose(J @ step.null, 0.0, rtol=0.0, atol=scale)
+    np.testing.assert_allclose(J @ step.particular, J @ x, rtol=0.0, atol=scale)
+    if sigma[-1] <= SINGULAR_RCOND * sigma[0]:
+        return
+    N = vt[J.shape[0] :].T  # (n, n - 3), orthonormal
+    along = N @ (N.T @ x)
+    np.testing.assert_allclose(step.null, along, rtol=0.0, atol=tol)
+    np.testing.assert_allclose(step.particular, x - along, rtol=0.0, atol=tol)

@@ -1,6 +1,7 @@
 """Property-based tests: every closed-form law, random states near and at singular states."""
 
 import numpy as np
+from conftest import assert_rates_split
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -30,7 +31,7 @@ def _check(array, law, th, hd):
         step.torque_error, hd - J @ step.theta_dot, atol=1e-9 * (1 + np.abs(step.theta_dot).max())
     )
     np.testing.assert_allclose(J @ step.null, 0.0, atol=1e-9)
-    np.testing.assert_allclose(step.theta_dot, step.particular + step.null, atol=1e-12)
+    assert_rates_split(J, step)
     assert step.m >= 0.0 and np.isfinite(step.m)
 
 

@@ -65,8 +65,20 @@ from qpsteer.model.kinematics import PINV_SVD_SWITCH
 from qpsteer.native import CORE_HEADER
 from qpsteer.qp.active_set import box_scale
 from qpsteer.qp.problem import K_FLOOR
-from qpsteer.qp.scaling import FLUSH, HDOT_ZERO, NEAR_LINEAR, QUAD_FLOOR, ZERO_WIDTH, uniform_width
-from qpsteer.qp.verify import KKT_TOL
+from qpsteer.qp.scaling import uniform_width
+from qpsteer.qp.tolerances import (
+    FLUSH,
+    HDOT_ZERO,
+    KKT_EDGE,
+    KKT_TOL,
+    MODERATE_REQUEST,
+    MULTIPLIER_RTOL,
+    NEAR_BOUND,
+    NEAR_LINEAR,
+    QUAD_FLOOR,
+    TINY_FACTOR,
+    ZERO_WIDTH,
+)
 
 __all__ = [
     "TEMPLATES",
@@ -200,10 +212,16 @@ def c_constants(law: SteeringLaw, array: CMGArray) -> str:
         f"#define QP_ACTIVE_TOL {_c(1e-9 * (1.0 + scale))}",
         f"#define QP_K_FLOOR {_c(K_FLOOR)}",
         f"#define QP_HDOT_ZERO {_c(HDOT_ZERO)}",
+        f"#define QP_MODERATE_LOW {_c(MODERATE_REQUEST[0])}",
+        f"#define QP_MODERATE_HIGH {_c(MODERATE_REQUEST[1])}",
         f"#define QP_NEAR_LINEAR {_c(NEAR_LINEAR)}",
         f"#define QP_QUAD_FLOOR {_c(QUAD_FLOOR)}",
         f"#define QP_FLUSH {_c(FLUSH)}",
         f"#define QP_KKT_TOL {_c(KKT_TOL)}",
+        f"#define QP_KKT_EDGE {_c(KKT_EDGE)}",
+        f"#define QP_NEAR_BOUND {_c(NEAR_BOUND)}",
+        f"#define QP_MULTIPLIER_RTOL {_c(MULTIPLIER_RTOL)}",
+        f"#define QP_TINY_FACTOR {_c(TINY_FACTOR)}",
         f"#define QP_REFINE_CAP {4 * array.n + 10}",
     ]
     return "\n".join(lines)

@@ -3,10 +3,12 @@ r"""A generic box-QP toolkit for per-step steering: problem, limits, exact activ
 =============================  =====================================================================
 :mod:`qpsteer.qp.problem`      :class:`BoxQP` (P, q, lb, ub) and :func:`sr_qp`, the SR inverse as a
                                box QP (the formulation and its accuracy are explained there)
-:mod:`qpsteer.qp.limits`       :class:`RateLimit`, :class:`Bounds`, :class:`Locked`,
+:mod:`qpsteer.qp.limits`       :class:`RateLimit`, :class:`Bounds`, :class:`Hold`,
                                :class:`AccelerationLimit`: each gives a :class:`Box`; :func:`intersect`
-:mod:`qpsteer.qp.active_set`   :func:`refine_active_set` (exact refinement of a solver's answer) and
-                               :func:`solve_exact` (reference solution by active-set enumeration)
+:mod:`qpsteer.qp.active_set`   :func:`refine_active_set` (exact refinement of a solver's answer),
+                               :func:`solve_exact` (reference solution by active-set enumeration) and
+                               :func:`solve_exact_batch` (N QPs at once, the same method over rows)
+:mod:`qpsteer.qp.tolerances`   every tolerance of the toolkit, in one block
 :mod:`qpsteer.qp.scaling`      :func:`~qpsteer.qp.scaling.scale_qp`: the QP normalised (rates by the
                                box, objective by its size) before any backend sees it; zero-width boxes
 :mod:`qpsteer.qp.verify`       :func:`~qpsteer.qp.verify.kkt_ok` (the check every answer passes) and
@@ -25,10 +27,17 @@ is created.
 
 from __future__ import annotations
 
-from qpsteer.qp.active_set import ActiveSetResult, refine_active_set, solve_exact
+from qpsteer.qp.active_set import (
+    ActiveSetResult,
+    BatchBoxResult,
+    refine_active_set,
+    solve_exact,
+    solve_exact_batch,
+)
 from qpsteer.qp.backends import OSQP_DEFAULTS, BackendResult, available_solvers, make_backend
-from qpsteer.qp.limits import AccelerationLimit, Bounds, Box, Limit, Locked, RateLimit, intersect
-from qpsteer.qp.problem import BOX_SLACK, K_FLOOR, BoxQP, sr_qp
+from qpsteer.qp.limits import AccelerationLimit, Bounds, Box, Hold, Limit, RateLimit, intersect
+from qpsteer.qp.problem import K_FLOOR, BoxQP, sr_qp
+from qpsteer.qp.tolerances import BOX_SLACK
 
 __all__ = [
     "BOX_SLACK",
@@ -37,16 +46,18 @@ __all__ = [
     "AccelerationLimit",
     "ActiveSetResult",
     "BackendResult",
+    "BatchBoxResult",
     "Bounds",
     "Box",
     "BoxQP",
+    "Hold",
     "Limit",
-    "Locked",
     "RateLimit",
     "available_solvers",
     "intersect",
     "make_backend",
     "refine_active_set",
     "solve_exact",
+    "solve_exact_batch",
     "sr_qp",
 ]

@@ -3,8 +3,8 @@ r"""Limits on the gimbal rates, each contributing a box :math:`l \le \dot\theta 
 A limit is a small object validated at construction; :meth:`Limit.box` gives its :class:`Box` for an
 array of n gimbals, and :func:`intersect` combines boxes (and says which gimbal is left with none):
 
->>> from qpsteer.qp.limits import Bounds, Locked, RateLimit, intersect
->>> box = intersect(RateLimit(2.0).box(4), Bounds(-1.0, 3.0).box(4), Locked([2]).box(4))
+>>> from qpsteer.qp.limits import Bounds, Hold, RateLimit, intersect
+>>> box = intersect(RateLimit(2.0).box(4), Bounds(-1.0, 3.0).box(4), Hold([2]).box(4))
 >>> box.lb.tolist(), box.ub.tolist()
 ([-1.0, -1.0, 0.0, -1.0], [2.0, 2.0, 0.0, 2.0])
 
@@ -38,7 +38,7 @@ __all__ = [
     "Bounds",
     "Box",
     "Limit",
-    "Locked",
+    "Hold",
     "RateLimit",
     "intersect",
     "margin",
@@ -181,8 +181,11 @@ class Bounds(Limit):
         return f"Bounds({self.lower.tolist()!r}, {self.upper.tolist()!r})"
 
 
-class Locked(Limit):
-    r"""Locked gimbals: :math:`\dot\theta_i = 0` (``lb = ub = 0``) for ``i`` in ``indices``.
+class Hold(Limit):
+    r"""Gimbals held still: :math:`\dot\theta_i = 0` (``lb = ub = 0``) for ``i`` in ``indices``.
+
+    A box only: the array and the law's kinematics are unchanged (a failed gimbal is a model change,
+    :meth:`qpsteer.CMGArray.with_locked`, or the QP law's ``locked=``, which builds on this box).
 
     Args:
         indices: Gimbal indices, >= 0 (0-based; duplicates are ignored).
@@ -194,12 +197,12 @@ class Locked(Limit):
 
     def __init__(self, indices: Iterable[int] = ()) -> None:
         # Integers only: int(1.5) would silently lock gimbal 1 (floats, bools, strings are refused).
-        self.indices = check_indices(indices, "locked")
+        self.indices = check_indices(indices, "hold")
 
     def box(self, n: int, x_prev: FloatArray | None = None) -> Box:
-        """Zero for the locked gimbals, unbounded for the others."""
+        """Zero for the held gimbals, unbounded for the others."""
         if self.indices and self.indices[-1] >= n:
-            raise ParameterError(f"locked gimbal index {self.indices[-1]} out of range for {n} CMGs")
+            raise ParameterError(f"held gimbal index {self.indices[-1]} out of range for {n} CMGs")
         lb, ub = np.full(n, -np.inf), np.full(n, np.inf)
         idx = list(self.indices)
         lb[idx] = 0.0
@@ -207,7 +210,7 @@ class Locked(Limit):
         return Box(lb, ub)
 
     def __repr__(self) -> str:
-        return f"Locked({list(self.indices)!r})"
+        return f"Hold({list(self.indices)!r})"
 
 
 class AccelerationLimit(Limit):

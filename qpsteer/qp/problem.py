@@ -63,9 +63,9 @@ from qpsteer._validate import FloatArray
 from qpsteer.errors import NonFiniteError, ParameterError, ShapeError
 from qpsteer.model.kinematics import ArrayState
 from qpsteer.qp.scaling import ScaledQP, uniform_factors, uniform_qp
+from qpsteer.qp.tolerances import SYMMETRY_RTOL
 
 __all__ = [
-    "BOX_SLACK",
     "K_FLOOR",
     "BoxQP",
     "as_weight_matrix",
@@ -77,9 +77,6 @@ __all__ = [
     "sr_scaled",
     "sr_terms",
 ]
-
-#: A solver answer outside the box by more than ``BOX_SLACK * (1 + max |bound|)`` is a failure.
-BOX_SLACK = 1e-6
 
 #: The floor :math:`\varepsilon` in :math:`K = (k + \varepsilon) I` (see the module docstring).
 K_FLOOR = 1e-8
@@ -180,7 +177,7 @@ def as_weight_matrix(weights: ArrayLike | None) -> FloatArray | None:
         return np.diag(w)
     if w.shape != (3, 3):
         raise ShapeError(f"weights must be a scalar, shape (3,) or (3, 3), got shape {w.shape}")
-    if not np.allclose(w, w.T, rtol=1e-12, atol=1e-12):
+    if not np.allclose(w, w.T, rtol=SYMMETRY_RTOL, atol=SYMMETRY_RTOL):
         raise ParameterError("weights must be a symmetric matrix")
     try:
         np.linalg.cholesky(w)

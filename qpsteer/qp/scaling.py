@@ -56,14 +56,18 @@ from typing import NamedTuple
 import numpy as np
 
 from qpsteer._validate import FloatArray
+from qpsteer.qp.tolerances import (
+    FLUSH,
+    HDOT_ZERO,
+    MODERATE_REQUEST,
+    NEAR_LINEAR,
+    QUAD_FLOOR,
+    REL_WIDTH,
+    TINY_FACTOR,
+    ZERO_WIDTH,
+)
 
 __all__ = [
-    "FLUSH",
-    "HDOT_ZERO",
-    "NEAR_LINEAR",
-    "QUAD_FLOOR",
-    "REL_WIDTH",
-    "ZERO_WIDTH",
     "ScaledQP",
     "scale_qp",
     "split_request",
@@ -73,17 +77,6 @@ __all__ = [
     "uniform_width",
     "unscale",
 ]
-
-#: A half-width at or below this (rad/s) is a point: the gimbal is fixed at its box centre.
-ZERO_WIDTH = 1e-250
-#: A half-width at or below this fraction of the widest one is a point too.
-REL_WIDTH = 1e-50
-#: The smallest quadratic term relative to the linear one (the linear-program limit).
-QUAD_FLOOR = 1e-16
-#: Below this quadratic term relative to the linear one the QP is nearly a linear program.
-NEAR_LINEAR = 1e-8
-#: Normalised coefficients below this are set to zero (no denormals reach a solver).
-FLUSH = 1e-200
 
 
 class ScaledQP(NamedTuple):
@@ -245,11 +238,11 @@ def uniform_qp(
     """The :class:`ScaledQP` of the box ``[-d, d]^n`` from ``P_y``, ``q_y`` and :func:`uniform_factors`.
 
     ``P`` and ``q_1`` are of moderate size (:func:`scale_qp`), so an entry can fall below :data:`FLUSH`
-    only when a factor is below 1e-150; the entries are then flushed here.
+    only when a factor is below :data:`~qpsteer.qp.tolerances.TINY_FACTOR`; the entries are then flushed here.
     """
     n = len(ql)
     quad, ratio, linear = factors
-    if quad < 1e-150 or ratio < 1e-150:
+    if quad < TINY_FACTOR or ratio < TINY_FACTOR:
         Pl = [[v if abs(v) >= FLUSH else 0.0 for v in r] for r in Pl]
         ql = [v if abs(v) >= FLUSH else 0.0 for v in ql]
     return ScaledQP(np.array(Pl), np.array(ql), list(range(n)), [0.0] * n, [d] * n, lb, ub, linear, Pl, ql, d)
@@ -290,10 +283,6 @@ def to_scaled(sq: ScaledQP, x: list[float]) -> list[float]:
     return [min(max((x[i] - sq.center[i]) / sq.half[i], -1.0), 1.0) for i in sq.free]
 
 
-#: A torque request whose largest component is below this (N m) is zero to the array.
-HDOT_ZERO = 1e-100
-
-
 def split_request(hdot: FloatArray) -> tuple[list[float], float]:
     """``hdot / t`` and ``t`` (a power of two near ``max |hdot_i|``, so the division is exact).
 
@@ -304,7 +293,7 @@ def split_request(hdot: FloatArray) -> tuple[list[float], float]:
     peak = max(abs(h0), abs(h1), abs(h2))
     if peak < HDOT_ZERO:
         return [0.0, 0.0, 0.0], 0.0
-    if 1e-3 <= peak <= 1e3:
+    if MODERATE_REQUEST[0] <= peak <= MODERATE_REQUEST[1]:
         return [h0, h1, h2], 1.0
     t = math.ldexp(1.0, math.frexp(peak)[1] - 1)  # peak / t in [1, 2): no overflow at the float maximum
     return [h0 / t, h1 / t, h2 / t], t

@@ -24,13 +24,11 @@ import numpy as np
 
 from qpsteer.qp.active_set import refine_unit_box
 from qpsteer.qp.scaling import ScaledQP
+from qpsteer.qp.tolerances import KKT_EDGE, KKT_TOL
 
-__all__ = ["KKT_TOL", "as_solution", "kkt_ok", "solve_linear_limit"]
+__all__ = ["as_solution", "kkt_ok", "solve_linear_limit"]
 
 _FLOAT64 = np.dtype(np.float64)
-
-#: The KKT tolerance on the normalised problem (absolute; see the module docstring).
-KKT_TOL = 1e-10
 
 
 def kkt_ok(P: list[list[float]], q: list[float], y: list[float], tol: float = KKT_TOL) -> bool:
@@ -42,7 +40,7 @@ def kkt_ok(P: list[list[float]], q: list[float], y: list[float], tol: float = KK
         y: The point, n floats (clipped onto the box by the caller).
         tol: The tolerance on the gradient.
     """
-    edge = 1.0 - 1e-12
+    edge = 1.0 - KKT_EDGE
     if len(y) == 4:  # the usual size, written out: the same sums in the same order, without map()
         y0, y1, y2, y3 = y
         grad = [p0 * y0 + p1 * y1 + p2 * y2 + p3 * y3 + qi for (p0, p1, p2, p3), qi in zip(P, q)]

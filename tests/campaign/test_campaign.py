@@ -131,7 +131,7 @@ def test_variant_run_is_named_and_drawn(tmp_path):
     assert [r.figure for r in result.runs] == ["short_sr_plus_null.png", "short_sr_plus_null_normalized.png"]
     assert (tmp_path / "short_sr_plus_null_normalized.png").stat().st_size > 0
     a, b = (r.trajectory for r in result.runs)
-    assert a is not None and b is not None
+    assert a.law == "sr+null" and b.law == "sr+null:normalized"
     assert abs(a.theta[-1] - b.theta[-1]).max() > 1e-6  # the two forms differ
     assert "sr+null:normalized" in (tmp_path / "summary.md").read_text()
 

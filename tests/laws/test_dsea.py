@@ -12,6 +12,7 @@ import pickle
 
 import numpy as np
 import pytest
+from conftest import assert_rates_split
 
 import qpsteer
 from qpsteer.errors import MagnitudeError, ParameterError
@@ -151,7 +152,7 @@ def test_rates_are_the_published_formula_with_perturbation():
         np.testing.assert_allclose(np.abs(d), magnitudes(array, theta, hdot), rtol=1e-10, atol=1e-14)
         expected = Ac @ hdot + (np.eye(4) - Ac @ A) @ d
         np.testing.assert_allclose(step.theta_dot, expected, rtol=1e-9, atol=1e-11)
-        np.testing.assert_allclose(step.theta_dot, step.particular + step.null, atol=1e-12)
+        assert_rates_split(A, step)
         np.testing.assert_allclose(A @ step.null, 0.0, atol=1e-10)
 
 
@@ -297,7 +298,7 @@ def test_rank_one_jacobian_falls_back_with_finite_rates():
         step = DSEA().rates(array, np.zeros(4), hdot)
         assert step.fallback and step.singular
         assert np.all(np.isfinite(step.theta_dot))
-        np.testing.assert_allclose(step.theta_dot, step.particular + step.null, atol=1e-12)
+        assert_rates_split(array.jacobian(np.zeros(4)), step)
 
 
 def test_ten_times_the_rotor_momentum_moves_the_same():

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from conftest import assert_rates_split
 
 import qpsteer
 from qpsteer import laws
@@ -20,8 +21,8 @@ def test_rates_are_particular_plus_null(on_constraint, rng):
     worst = 0.0
     for th in states:
         step = law.rates(arr, th, rng.normal(size=3))
-        np.testing.assert_allclose(step.theta_dot, step.particular + step.null, atol=1e-12)
         J = arr.jacobian(th)
+        assert_rates_split(J, step)
         np.testing.assert_allclose(J @ step.null, 0.0, atol=1e-10)
         # The particular part is orthogonal to the null space (the row-space component).
         assert step.particular @ step.null == pytest.approx(0.0, abs=1e-10)

@@ -372,8 +372,14 @@ def test_ikp_for_maneuver_uses_the_maneuver_rate_limit(x_axis: qpsteer.Maneuver)
 def test_ikp_trajectory_works_with_the_core_plots(ikp61: OfflineResult, x_axis: qpsteer.Maneuver) -> None:
     from qpsteer import plots
 
-    fig = plots.plot_trajectory(ikp61.to_trajectory(x_axis.array))
-    assert fig is not None
+    traj = ikp61.to_trajectory(x_axis.array)
+    fig = plots.plot_trajectory(traj)
+    assert len(fig.axes) == 8 and fig._suptitle.get_text().startswith("ikp")
+    # The momentum panel draws the plan's momentum, which meets the request: 3 N m s along X at 3 s.
+    (h_ax,) = [ax for ax in fig.axes if ax.get_ylabel().startswith("momentum h")]
+    h = {ln.get_label(): np.asarray(ln.get_ydata()) for ln in h_ax.get_lines()}
+    np.testing.assert_allclose(h["h_x"], traj.h[:, 0], rtol=0, atol=1e-12)
+    assert h["h_x"][-1] == pytest.approx(3.0, abs=1e-6)
 
 
 def test_warm_starts_are_tried_in_turn() -> None:

@@ -29,7 +29,7 @@ from qpsteer.qp import (
     Bounds,
     Box,
     BoxQP,
-    Locked,
+    Hold,
     RateLimit,
     available_solvers,
     intersect,
@@ -126,7 +126,7 @@ def test_limits_give_boxes_and_compose():
     box = intersect(
         RateLimit([2.0, 1.0, 2.0, 0.5]).box(4),
         Bounds([-1.0, -3.0, 0.0, 0.0], 3.0).box(4),
-        Locked([2]).box(4),
+        Hold([2]).box(4),
         AccelerationLimit(10.0, 0.01).box(4, np.array([0.95, 0.0, 0.0, 0.45])),
     )
     assert isinstance(box, Box)
@@ -134,9 +134,9 @@ def test_limits_give_boxes_and_compose():
     np.testing.assert_allclose(box.ub, [1.05, 0.1, 0.0, 0.5])
     # Without previous rates the acceleration limit does not bound anything.
     assert np.all(np.isinf(AccelerationLimit(10.0, 0.01).box(4).lb))
-    locked = Locked([3, 1, 1]).box(4)
-    assert Locked([3, 1, 1]).indices == (1, 3)
-    np.testing.assert_array_equal(locked.lb, [-np.inf, 0.0, -np.inf, 0.0])
+    held = Hold([3, 1, 1]).box(4)
+    assert Hold([3, 1, 1]).indices == (1, 3)
+    np.testing.assert_array_equal(held.lb, [-np.inf, 0.0, -np.inf, 0.0])
     assert AccelerationLimit(10.0, 0.01).stateful and not RateLimit().stateful
     assert RateLimit([1.0, 2.0]).size == 2 and RateLimit(1.0).size is None
     assert Bounds(0.0, [1.0, 2.0, 3.0]).size == 3
@@ -165,12 +165,12 @@ def test_limits_validate_at_construction():
         Bounds(-np.inf, 1.0)
     with pytest.raises(ShapeError, match="bounds"):
         Bounds([0.0, 0.0], [1.0, 1.0, 1.0])
-    with pytest.raises(ParameterError, match="locked"):
-        Locked([-1])
-    with pytest.raises(ParameterError, match="locked"):
-        Locked(["a"])
+    with pytest.raises(ParameterError, match="hold"):
+        Hold([-1])
+    with pytest.raises(ParameterError, match="hold"):
+        Hold(["a"])
     with pytest.raises(ParameterError, match="out of range"):
-        Locked([4]).box(4)
+        Hold([4]).box(4)
     with pytest.raises(ShapeError, match=r"shape \(4,\)"):
         RateLimit([1.0, 2.0, 3.0]).box(4)
 
@@ -195,8 +195,8 @@ def test_refine_from_any_guess_is_exact(seed):
 def test_solve_exact_inputs():
     qp = random_qp(3)
     np.testing.assert_array_equal(solve_exact(qp), solve_exact(qp.to_qpsolvers()))
-    # Unbounded variables (a locked gimbal's box alone) are fine.
-    free = BoxQP(qp.P, qp.q, *Locked([1]).box(4))
+    # Unbounded variables (a held gimbal's box alone) are fine.
+    free = BoxQP(qp.P, qp.q, *Hold([1]).box(4))
     x = solve_exact(free)
     assert x[1] == 0.0
     assert refine_active_set(free.P, free.q, free.lb, free.ub, np.zeros(4)).converged

@@ -144,7 +144,7 @@ double qp_split_request(const double hdot[3], double b[3]) {
         b[0] = b[1] = b[2] = 0.0;
         return 0.0;
     }
-    if (1e-3 <= peak && peak <= 1e3) {
+    if (QP_MODERATE_LOW <= peak && peak <= QP_MODERATE_HIGH) {
         for (i = 0; i < 3; ++i) b[i] = hdot[i];
         return 1.0;
     }

@@ -35,7 +35,7 @@ static int cholesky_solve(qp_ws *w, int k, const int *idx, double *x) {
 
 /* The KKT conditions of the normalised QP on [-1, 1]^N at y (qp.verify.kkt_ok). */
 int qp_kkt_ok(const qp_ws *w, const double y[QP_N]) {
-    const double edge = 1.0 - 1e-12;
+    const double edge = 1.0 - QP_KKT_EDGE;
     int i, j;
     for (i = 0; i < QP_N; ++i) {
         double g = w->P[i][0] * y[0];
@@ -55,7 +55,7 @@ int qp_kkt_ok(const qp_ws *w, const double y[QP_N]) {
 /* The primal active-set method on [-1, 1]^N from y0 with the working set hint (active_set._refine with
  * lb = -1, ub = 1, scale = 1). Leaves the answer in w->y; returns 1 if the KKT conditions hold. */
 int qp_refine(qp_ws *w, const double y0[QP_N], const double *hint, int *iterations) {
-    const double near = 1e-7 * 2.0;
+    const double near = QP_NEAR_BOUND * 2.0;
     double trace = 0.0, qq = 0.0, gtol, sol[QP_N];
     int i, j, it, nf, free_idx[QP_N];
     for (i = 0; i < QP_N; ++i) {
@@ -73,7 +73,7 @@ int qp_refine(qp_ws *w, const double y0[QP_N], const double *hint, int *iteratio
             w->y[i] = hint[i] < 0.0 ? -1.0 : 1.0;
         }
     }
-    gtol = 1e-12 * (trace * (1.0 + 2.0 * 1.0) + sqrt(qq));
+    gtol = QP_MULTIPLIER_RTOL * (trace * (1.0 + 2.0 * 1.0) + sqrt(qq));
     for (it = 1; it <= QP_REFINE_CAP; ++it) {
         double *xb = w->xs;
         nf = 0;
@@ -194,7 +194,7 @@ int qp_scaled_qp(qp_ws *w, const double b[3], double t, double c, const double x
             for (j = 0; j < QP_N; ++j) w->P[i][j] *= quad;
             w->q[i] = q1[i] * ratio;
         }
-        if (quad < 1e-150 || ratio < 1e-150) {
+        if (quad < QP_TINY_FACTOR || ratio < QP_TINY_FACTOR) {
             for (i = 0; i < QP_N; ++i) {
                 for (j = 0; j < QP_N; ++j) {
                     if (fabs(w->P[i][j]) < QP_FLUSH) w->P[i][j] = 0.0;

@@ -8,7 +8,7 @@ x_{ref}`, the law's box), and answers it as the per-call law does, vectorised ov
    :class:`~qpsteer.model.kinematics_batch.BatchState`; where they lie in the box they are the optimum:
    ``status`` is the law's ``BOX_INACTIVE``, ``iterations`` 0, as per call.
 2. **Box active.** The other rows' QPs are solved exactly together by
-   :func:`qpsteer.qp.batch_exact.solve_exact_batch` (the bounds the closed form violates are the
+   :func:`qpsteer.qp.active_set.solve_exact_batch` (the bounds the closed form violates are the
    first working set): ``status`` is :data:`BATCH_EXACT`, ``iterations`` the active-set
    iterations of the row, ``solve_time`` the batched solve's wall time divided by the number of
    rows it solved, ``fallback`` False (the exact solve does not fail on these positive-definite
@@ -45,8 +45,9 @@ from qpsteer.laws.batch_extras import set_rows
 from qpsteer.laws.protocol import NullMotion, Step, StepBatch
 from qpsteer.laws.schedules import sr_gain_batch
 from qpsteer.model.kinematics_batch import BatchState
-from qpsteer.qp.batch_exact import solve_exact_columns
+from qpsteer.qp.active_set import solve_exact_columns
 from qpsteer.qp.problem import K_FLOOR, sr_terms
+from qpsteer.qp.tolerances import MODERATE_REQUEST
 
 if TYPE_CHECKING:
     from qpsteer.model.array import CMGArray
@@ -110,7 +111,7 @@ def qp_step_batch(
     else:
         xr, lam = null.compute_batch(state)  # type: ignore[attr-defined]
     peak = np.max(np.abs(hdot), axis=1)
-    moderate = (peak >= 1e-3) & (peak <= 1e3)
+    moderate = (peak >= MODERATE_REQUEST[0]) & (peak <= MODERATE_REQUEST[1])
     b = (hdot[:, 0], hdot[:, 1], hdot[:, 2])
     part = state.solve_damped(b, k + K_FLOOR * h2)
     x = part + xr

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from qpsteer._validate import FloatArray, as_vector, positive_weights
+from qpsteer._validate import FloatArray, as_vector, check_indices, positive_weights
 from qpsteer.errors import ParameterError, ShapeError, UnknownKeywordError
 from qpsteer.laws.base import check_null, check_positive, finish_step
 from qpsteer.laws.protocol import BatchedNull, NullMotion, SteeringLaw, Step, StepBatch
@@ -32,14 +32,13 @@ from qpsteer.qp.limits import (
     AccelerationLimit,
     Bounds,
     Box,
-    Locked,
+    Hold,
     RateLimit,
     intersect,
     margin,
     scale_into,
 )
 from qpsteer.qp.problem import (
-    BOX_SLACK,
     K_FLOOR,
     BoxQP,
     as_weight_matrix,
@@ -49,6 +48,7 @@ from qpsteer.qp.problem import (
     sr_terms,
 )
 from qpsteer.qp.scaling import ScaledQP, scale_qp, split_request, uniform_width, unscale
+from qpsteer.qp.tolerances import BOX_SLACK
 from qpsteer.qp.verify import solve_linear_limit
 
 __all__ = ["BOX_INACTIVE", "LINEAR_LIMIT", "ZERO_WIDTH_BOX", "QPSteering"]
@@ -163,9 +163,9 @@ class QPSteering(BackendSolving, SteeringLaw):
         self.stateful = self._accel is not None
         self._bounds = _as_bounds(bounds)
         self.bounds = None if self._bounds is None else (self._bounds.lower, self._bounds.upper)
-        self.locked = Locked(locked).indices
-        self.hold = Locked(hold).indices
-        self._fixed_box = Locked(self.locked + self.hold)  # the box: both are 0
+        self.locked = check_indices(locked, "locked")
+        self.hold = check_indices(hold, "hold")
+        self._fixed_box = Hold(self.locked + self.hold)  # the box: both are 0
         self._free_gimbals = FreeGimbals(self.locked) if self.locked else None
         self.solver = solver
         self.step_budget = None if step_budget is None else check_positive(step_budget, "step_budget")

@@ -21,8 +21,8 @@ import numpy as np
 from qpsteer._validate import FloatArray
 from qpsteer.qp.active_set import refine_unit_box
 from qpsteer.qp.backends import Backend, BackendResult
-from qpsteer.qp.problem import BOX_SLACK
 from qpsteer.qp.scaling import ScaledQP, to_scaled
+from qpsteer.qp.tolerances import BOX_SLACK
 from qpsteer.qp.verify import as_solution, kkt_ok
 
 __all__ = [

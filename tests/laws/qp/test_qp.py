@@ -8,6 +8,7 @@ import warnings
 import numpy as np
 import pytest
 import qpsolvers
+from conftest import assert_rates_split
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.optimize import lsq_linear
@@ -473,7 +474,7 @@ def test_box_inactive_skips_the_solver(solver, monkeypatch):
     assert step.solve_time == 0.0 and not step.bound_active
     exact = solve_exact(law.problem(ARRAY, theta, small))
     assert np.max(np.abs(step.theta_dot - exact)) <= TOL[solver][0] * np.max(np.abs(exact))
-    np.testing.assert_array_equal(step.theta_dot, step.particular + step.null)
+    assert_rates_split(ARRAY.jacobian(theta), step)
     # A request the box cannot meet goes to the solver, once.
     step = law.rates(ARRAY, theta, 10.0 * small)
     assert calls == [1] and step.status != BOX_INACTIVE and step.bound_active
@@ -555,6 +556,6 @@ def test_property_rates_are_the_exact_qp_solution(solver, theta, hdot, limit, wi
     inactive_rel, active_abs = TOL[solver]
     tol = active_abs if step.bound_active else inactive_rel * max(1.0, float(np.max(np.abs(exact))))
     assert np.max(np.abs(x - exact)) <= tol, (step.status, x, exact)
-    np.testing.assert_allclose(x, step.particular + step.null, rtol=0.0, atol=1e-14)
     J = ARRAY.jacobian(th)
+    assert_rates_split(J, step)
     assert np.max(np.abs(J @ step.null)) <= 1e-9 * (1.0 + np.max(np.abs(step.null)))

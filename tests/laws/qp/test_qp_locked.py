@@ -42,7 +42,10 @@ def test_locked_is_the_law_on_with_locked(locked):
         np.testing.assert_allclose(step.theta_dot, expected, rtol=0, atol=1e-8)
         assert step.m == pytest.approx(sub_step.m, rel=1e-12)
         assert step.k == pytest.approx(sub_step.k, rel=1e-12, abs=1e-15)
-        np.testing.assert_allclose(step.theta_dot, step.particular + step.null, rtol=0, atol=1e-12)
+        # Three free gimbals have no null space: all of the rates are the particular part.
+        assert np.all(step.particular[locked] == 0.0)
+        np.testing.assert_allclose(step.null, 0.0, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(step.particular, step.theta_dot, rtol=0, atol=1e-12)
         assert np.max(np.abs(step.theta_dot)) <= 2.0 + 1e-9
 
 

@@ -22,7 +22,7 @@ from qpsteer.laws.qp import DEFAULT_STEP_BUDGET, ZERO_WIDTH_BOX, QPSteering
 from qpsteer.laws.qp.solve import FLIGHT_STEP_BUDGET, STEP_BUDGET_ENV, step_budget_from_environment
 from qpsteer.qp import available_solvers, solve_exact
 from qpsteer.qp.backends import UNSAFE_FOR_FLIGHT, BackendResult
-from qpsteer.qp.scaling import HDOT_ZERO, ZERO_WIDTH
+from qpsteer.qp.tolerances import HDOT_ZERO, ZERO_WIDTH
 
 ARRAY = qpsteer.pyramid()
 SOLVERS = available_solvers()
