@@ -34,11 +34,13 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def load_base(rev: str, folder: Path) -> Any:
     """The package of ``rev`` as ``qpsteer_base`` (imports renamed), imported from ``folder``."""
-    data = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "qpsteer"], capture_output=True, check=True).stdout
+    archive = ["git", "-C", str(ROOT), "archive", rev, "qpsteer", "problems"]
+    data = subprocess.run(archive, capture_output=True, check=True).stdout
     with tarfile.open(fileobj=io.BytesIO(data)) as tar:
         tar.extractall(folder, filter="data")
     src, dst = folder / "qpsteer", folder / "qpsteer_base"
     src.rename(dst)
+    (folder / "problems").rename(dst / "problems")  # the package data, where pyproject maps it
     word = re.compile(r"\bqpsteer\b(?!-)")
     for path in dst.rglob("*.py"):
         path.write_text(word.sub("qpsteer_base", path.read_text(encoding="utf-8")), encoding="utf-8")
@@ -49,7 +51,7 @@ def load_base(rev: str, folder: Path) -> Any:
 def states(pkg: Any, law: str) -> list[tuple[np.ndarray, np.ndarray]]:
     """The (theta, hdot) of every sample of a sampled x_axis run of ``law``."""
     man = pkg.maneuvers.load_maneuver("x_axis")
-    traj = pkg.simulate(pkg.laws.get(law), man, method="sampled")
+    traj = pkg.simulate(man.array, law, man, method="sampled")
     return [(th, man.hdot(float(t))) for th, t in zip(traj.theta, traj.t)]
 
 
@@ -71,8 +73,8 @@ def cases(pkg: Any) -> dict[str, tuple[Callable[[], Any], int, int]]:
         out[f"rates {name} (us/step)"] = (lambda law=law, seq=seq: [law.rates(arr, th, h) for th, h in seq], 1, len(seq))
     qp = pkg.laws.get("qp-sr+null")
     seq = states(pkg, "qp-sr+null")
-    inactive = [(th, h) for th, h in seq if qp.rates(arr, th, h).status == "closed-form"]
-    active = [(th, h) for th, h in seq if qp.rates(arr, th, h).status != "closed-form"]
+    inactive = [(th, h) for th, h in seq if qp.rates(arr, th, h).status.startswith("closed-form")]
+    active = [(th, h) for th, h in seq if not qp.rates(arr, th, h).status.startswith("closed-form")]
     out["rates qp-sr+null, box inactive (us/step)"] = (lambda: [qp.rates(arr, th, h) for th, h in inactive], 1, len(inactive))
     out["rates qp-sr+null, box active (us/step)"] = (lambda: [qp.rates(arr, th, h) for th, h in active], 1, len(active))
     rng = np.random.default_rng(0)

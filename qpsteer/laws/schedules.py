@@ -46,7 +46,8 @@ def sr_gain(m: float, k0: float = 0.1, k_max: float = 0.2, m_cr: float = 1.0) ->
         return 0.0
     if m <= 0.0:
         return k_max
-    return min(k0 / m, k_max)
+    k = k0 / m
+    return k if k < k_max else k_max
 
 
 def sr_gain_batch(

@@ -52,7 +52,8 @@ refinement (:func:`qpsteer.qp.refine_active_set`) started from the solver's answ
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import functools
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -69,6 +70,7 @@ __all__ = [
     "K_FLOOR",
     "BoxQP",
     "as_weight_matrix",
+    "kernel_source",
     "sr_diagonal",
     "sr_hessian",
     "sr_inputs",
@@ -206,7 +208,7 @@ def sr_inputs(
     """
     c: float | list[float] = k + K_FLOOR * state.array.h_ref**2  # the floor on J / h_ref, like k
     rows = state.rows
-    h = list(hdot)
+    h = hdot if type(hdot) is list else list(hdot)
     if weights is not None:
         L = np.linalg.cholesky(weights).tolist()
         J0, J1, J2 = rows
@@ -219,11 +221,56 @@ def sr_inputs(
     return rows, h, c, x_ref
 
 
+@functools.cache
+def _kernels(n: int, per_gimbal: bool) -> dict[str, Callable[..., Any]]:
+    """The formulas of :func:`sr_terms` for n gimbals, written out by one generator (:func:`kernel_source`).
+
+    Written out (each entry one expression of named locals), they cost a third of a loop over the
+    entries in plain Python at n = 4, for floats and arrays alike.
+    """
+    namespace: dict[str, Any] = {}
+    exec(compile(kernel_source(n, per_gimbal), f"<qpsteer.qp.problem sr_terms, n = {n}>", "exec"), namespace)
+    return {name: namespace[name] for name in ("diagonal", "hessian", "linear")}
+
+
+def kernel_source(n: int, per_gimbal: bool = False) -> str:
+    r"""The Python source of :func:`sr_terms`'s formulas for n gimbals (what :func:`_kernels` compiles).
+
+    ``diagonal(rows, c)``: :math:`r_{0i}^2 + r_{1i}^2 + r_{2i}^2 + c_i`; ``hessian(rows, g, s)``: P
+    with the diagonal g, entries ``(r0_i r0_j + r1_i r1_j + r2_i r2_j) s``; ``linear(rows, h, c, x)``:
+    :math:`-(r_{0i} h_0 + r_{1i} h_1 + r_{2i} h_2) - c_i x_i`. ``c`` is one value, or n values when
+    ``per_gimbal``.
+    """
+    a, b, d = ([f"{r}{i}" for i in range(n)] for r in "abd")
+    unpack = f"    ({', '.join(a)},), ({', '.join(b)},), ({', '.join(d)},) = rows"
+    ci = (lambda i: f"c[{i}]") if per_gimbal else (lambda i: "c")
+    diagonal = ", ".join(f"a{i} * a{i} + b{i} * b{i} + d{i} * d{i} + {ci(i)}" for i in range(n))
+    lines = [
+        "def diagonal(rows, c):",
+        unpack,
+        f"    return [{diagonal}]",
+        "",
+        "def hessian(rows, g, s):",
+        unpack,
+    ]
+    for i in range(n):
+        for j in range(i + 1, n):
+            lines.append(f"    p{i}_{j} = (a{i} * a{j} + b{i} * b{j} + d{i} * d{j}) * s")
+
+    def entry(i: int, j: int) -> str:
+        return f"g[{i}] * s" if i == j else f"p{min(i, j)}_{max(i, j)}"
+
+    matrix = ", ".join("[" + ", ".join(entry(i, j) for j in range(n)) + "]" for i in range(n))
+    xs = ", ".join(f"x{i}" for i in range(n))
+    linear = ", ".join(f"-(a{i} * h0 + b{i} * h1 + d{i} * h2) - {ci(i)} * x{i}" for i in range(n))
+    lines += [f"    return [{matrix}]", "", "def linear(rows, h, c, x):", unpack, "    h0, h1, h2 = h"]
+    lines += [f"    ({xs},) = x", f"    return [{linear}]"]
+    return "\n".join(lines) + "\n"
+
+
 def sr_diagonal(rows: Sequence[Sequence[Any]], c: Any) -> list[Any]:
     """The diagonal of :func:`sr_terms`'s P before its factor: ``r0_i^2 + r1_i^2 + r2_i^2 + c_i``."""
-    r0, r1, r2 = rows
-    cs = c if isinstance(c, list) else [c] * len(r0)
-    return [a * a + b * b + d * d + ci for a, b, d, ci in zip(r0, r1, r2, cs)]
+    return _kernels(len(rows[0]), isinstance(c, list))["diagonal"](rows, c)  # type: ignore[no-any-return]
 
 
 def sr_hessian(
@@ -237,28 +284,16 @@ def sr_hessian(
         scale: A factor s on P (the normalisation of :func:`sr_scaled`; 1: none).
         diag: :func:`sr_diagonal` of ``rows`` and ``c``, when already computed.
     """
-    r0, r1, r2 = rows
-    n = len(r0)
-    g = sr_diagonal(rows, c) if diag is None else diag
-    P = [[g[i] * scale] * n for i in range(n)]
-    for i in range(n):
-        a, b, d = r0[i], r1[i], r2[i]
-        Pi = P[i]
-        for j in range(i + 1, n):
-            v = (a * r0[j] + b * r1[j] + d * r2[j]) * scale
-            Pi[j] = v
-            P[j][i] = v
-    return P
+    kernels = _kernels(len(rows[0]), isinstance(c, list))
+    g = kernels["diagonal"](rows, c) if diag is None else diag
+    return kernels["hessian"](rows, g, scale)  # type: ignore[no-any-return]
 
 
 def sr_linear(
     rows: Sequence[Sequence[Any]], hdot: Sequence[Any] | FloatArray, c: Any, x_ref: Sequence[Any] | FloatArray
 ) -> list[Any]:
     r"""The SR QP's linear term :math:`q = -J^T \dot h - c\,x_{ref}`, n entries (see :func:`sr_terms`)."""
-    r0, r1, r2 = rows
-    cs = c if isinstance(c, list) else [c] * len(r0)
-    h0, h1, h2 = hdot
-    return [-(a * h0 + b * h1 + d * h2) - ci * x for a, b, d, ci, x in zip(r0, r1, r2, cs, x_ref)]
+    return _kernels(len(rows[0]), isinstance(c, list))["linear"](rows, hdot, c, x_ref)  # type: ignore[no-any-return]
 
 
 def sr_terms(
@@ -266,9 +301,10 @@ def sr_terms(
 ) -> tuple[list[list[Any]], list[Any]]:
     r"""The SR QP's terms :math:`P = J^T J + \mathrm{diag}(c)` and :math:`q = -J^T \dot h - c\,x_{ref}`.
 
-    The one form of them (:func:`sr_hessian`, :func:`sr_linear`): the per-step law gives it floats
-    (:func:`sr_inputs`), the batched step rows of arrays over its states (each entry of P and q then
-    an array); :func:`sr_qp` and :func:`sr_scaled` build on it. Each entry is summed in plain
+    The one form of them (:func:`sr_hessian`, :func:`sr_linear`, :func:`sr_diagonal`, each written
+    out for the array's n by one generator, :func:`kernel_source`): the per-step law gives it floats
+    (:func:`sr_inputs`), the batched step rows of arrays over its states (each entry of P and q
+    then an array); :func:`sr_qp` and :func:`sr_scaled` build on it. Each entry is summed in plain
     arithmetic, ``r0_i r0_j + r1_i r1_j + r2_i r2_j (+ c_i)``, not ``J.T @ J``: a BLAS kernel (with
     fused multiply-adds) rounds differently from machine to machine, and along the null space of J
     the QP's curvature is only ``k + K_FLOOR``, so that one rounding would move the rates by up to
@@ -345,9 +381,10 @@ def sr_scaled(
     (:func:`~qpsteer.qp.scaling.uniform_factors`): P is formed once, already scaled.
     """
     rows, _, c, _ = sr_inputs(state, hdot, k, x_ref)
-    diag = sr_diagonal(rows, c)
-    q = sr_linear(rows, hdot, c, x_ref)
+    kernels = _kernels(state.n, False)
+    diag = kernels["diagonal"](rows, c)
+    q = kernels["linear"](rows, hdot, c, x_ref)
     d = ub[0]
     factors = uniform_factors(max(diag), max(map(abs, q)), d, 1.0)
     quad, ratio, _ = factors
-    return uniform_qp(sr_hessian(rows, c, quad, diag), [v * ratio for v in q], d, lb, ub, factors)
+    return uniform_qp(kernels["hessian"](rows, diag, quad), [v * ratio for v in q], d, lb, ub, factors)
