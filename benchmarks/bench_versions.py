@@ -8,6 +8,11 @@ Usage: ``python benchmarks/bench_versions.py [--rev REV] [--repeat R] [--quiet]`
 median and p99 of each version (microseconds per call or per state) and the ratio of the medians
 (below 1: this checkout is faster).
 
+The per-step cases compare well in one process (the same code against itself: within 3 %). The
+batched numpy path does not: its large temporaries make its time depend on the allocator's state
+(glibc moves its mmap threshold as blocks are freed), and the same code against itself measured
+0.8x to 1.7x; compare it in separate processes (``benchmarks/bench_batch.py``).
+
 Cases: ``rates`` of sr, sr+null and qp-sr+null on the states of an x_axis run (box inactive and
 box active kept apart for the QP law), and ``rates_batch`` of sr+null (native kernel and numpy)
 and qp-sr+null on 20,000 random states.
@@ -81,7 +86,7 @@ def cases(pkg: Any) -> dict[str, tuple[Callable[[], Any], int, int]]:
     theta = rng.uniform(-np.pi, np.pi, (20000, 4))
     hdot = rng.normal(size=(20000, 3))
     srn = pkg.laws.get("sr+null")
-    out["rates_batch sr+null, native (ns/state)"] = (lambda: srn.rates_batch(arr, theta, hdot), 1, 20000)
+    out["rates_batch sr+null, native (ns/state)"] = (lambda: srn.rates_batch(arr, theta, hdot), 5, 20000)
 
     def numpy_batch() -> Any:
         enabled = pkg.native.ENABLED
@@ -91,9 +96,9 @@ def cases(pkg: Any) -> dict[str, tuple[Callable[[], Any], int, int]]:
         finally:
             pkg.native.ENABLED = enabled
 
-    out["rates_batch sr+null, numpy (ns/state)"] = (numpy_batch, 1, 20000)
+    out["rates_batch sr+null, numpy (ns/state)"] = (numpy_batch, 5, 20000)
     qpb = pkg.laws.get("qp-sr+null")
-    out["rates_batch qp-sr+null (ns/state)"] = (lambda: qpb.rates_batch(arr, theta[:5000], 3.0 * hdot[:5000]), 1, 5000)
+    out["rates_batch qp-sr+null (ns/state)"] = (lambda: qpb.rates_batch(arr, theta[:5000], 3.0 * hdot[:5000]), 3, 5000)
     return out
 
 
