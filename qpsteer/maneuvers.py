@@ -65,7 +65,7 @@ the summaries measure ``time_above_limit`` against it, and a law whose factory t
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -90,7 +90,10 @@ __all__ = [
     "load_maneuver",
     "loads_maneuver",
     "maneuver_path",
+    "ARRAY_SPEC_HELP",
+    "load_array",
     "parse_array",
+    "parse_array_spec",
     "parse_maneuver",
 ]
 
@@ -172,6 +175,27 @@ class Maneuver:
         if "rate_limit" not in params and law in laws.available() and "rate_limit" in laws.parameters(law):
             params["rate_limit"] = self.rate_limit
         return params
+
+    def with_array(self, array: CMGArray) -> Maneuver:
+        """The same maneuver on another array (``--array``): its request, times and law parameters.
+
+        ``theta0`` is kept when it has the new array's size; a maneuver that starts from zero angles
+        starts from zero on the new array too.
+
+        Raises:
+            ParameterError: ``theta0`` is not zero and does not fit the new array.
+        """
+        check_array(array)
+        theta0 = self.theta0
+        if theta0.shape != (array.n,):
+            if np.any(theta0 != 0.0):
+                raise ParameterError(
+                    f"maneuver {self.name!r} starts from theta0 = {theta0.tolist()} rad ({theta0.size} "
+                    f"gimbals); the array given has {array.n}: write theta0 for it in a problem file"
+                )
+            theta0 = np.zeros(array.n)
+            theta0.setflags(write=False)
+        return replace(self, array=array, theta0=theta0)
 
     @classmethod
     def constant(
@@ -292,6 +316,116 @@ def parse_array(arr_t: Reader) -> CMGArray:
         return array.with_locked(locked, angles)
     except QpsteerError as exc:
         raise arr_t.fail("locked", f"distinct CMG indices leaving >= 3 free ({exc})", locked) from exc
+
+
+#: The one syntax of an array on the command line (``--array``), for every command's help.
+ARRAY_SPEC_HELP = (
+    "an array: TYPE[:COUNT][,KEY=VALUE...] with TYPE pyramid, cone, roof or box and the keys of a "
+    "problem file's [array] table (beta_deg, h0, locked, locked_angles; '/' between list entries), "
+    "e.g. cone:6,locked=5,h0=10 (COUNT is a cone's n or a roof's pairs; a locked gimbal is at 0 rad "
+    "unless locked_angles says otherwise; indices 0-based); or a file with an [array] table"
+)
+
+#: ``TYPE:COUNT`` sets this key of the type.
+_SPEC_COUNT = {"cone": "n", "roof": "pairs"}
+#: Keys whose values are integers in a spec.
+_SPEC_INTEGERS = {"n", "pairs", "locked"}
+#: Keys whose values are lists (``a/b/c``) in a spec.
+_SPEC_LISTS = {"locked", "locked_angles"}
+
+
+def _spec_value(source: str, key: str, text: str) -> Any:
+    """One spec value: an integer, a number, or (``/``-separated, or for a list key) a list of them."""
+    parts = text.split("/")
+    try:
+        values: list[Any] = [int(v) if key in _SPEC_INTEGERS else float(v) for v in parts]
+    except ValueError:
+        kind = "integers" if key in _SPEC_INTEGERS else "numbers"
+        raise ProblemFileError(
+            f"{source}: key {key!r}: expected {kind} ('/' between entries), got {text!r}"
+        ) from None
+    return values if key in _SPEC_LISTS or len(values) > 1 else values[0]
+
+
+def parse_array_spec(text: str, source: str = "--array") -> CMGArray:
+    """An array from its one-line spec (:data:`ARRAY_SPEC_HELP`): ``"cone:6,locked=5,h0=10"``.
+
+    The spec is the ``[array]`` table of a problem file written on one line, and is read by the
+    same code (:func:`parse_array`): ``TYPE[:COUNT]`` then ``KEY=VALUE`` pairs; list entries are
+    separated by ``/`` (``locked=4/5``); ``locked_angles`` defaults to 0 rad for each locked gimbal.
+    Custom arrays (axes) need a file.
+
+    Raises:
+        ProblemFileError: A type, key or value that is not valid; the message says what is.
+    """
+    if not isinstance(text, str) or not text.strip():
+        raise ProblemFileError(f"{source}: expected an array spec such as 'cone:6,locked=5', got {text!r}")
+    head, *pairs = [part.strip() for part in text.split(",")]
+    kind, _, count = head.partition(":")
+    kind = kind.strip().lower()
+    spec_types = sorted(k for k in _ARRAY_KEYS if k not in ("custom", "general"))
+    if kind not in spec_types:
+        hint = " (custom axes need an array file)" if kind in ("custom", "general") else ""
+        raise ProblemFileError(f"{source}: unknown array type {kind!r}{hint}; valid: {', '.join(spec_types)}")
+    data: dict[str, Any] = {"type": kind}
+    if count:
+        if kind not in _SPEC_COUNT:
+            raise ProblemFileError(f"{source}: {kind!r} takes no ':COUNT' (only {', '.join(_SPEC_COUNT)} do)")
+        data[_SPEC_COUNT[kind]] = _spec_value(source, _SPEC_COUNT[kind], count.strip())
+    for pair in pairs:
+        key, eq, value = (x.strip() for x in pair.partition("="))
+        if not eq or not key:
+            raise ProblemFileError(f"{source}: expected KEY=VALUE after the type, got {pair!r}")
+        data[key] = _spec_value(source, key, value)
+    if "locked" in data and "locked_angles" not in data:
+        data["locked_angles"] = [0.0] * len(data["locked"])
+    return parse_array(Reader(source, data, "array."))
+
+
+def load_array(target: str | Path) -> tuple[CMGArray, str]:
+    """The array a command names, and where it came from in words.
+
+    ``target`` is an array spec (:func:`parse_array_spec`), or a file with an ``[array]`` table: a
+    problem file, an attitude problem, a sweep spec or a file of that table alone, or the name of a
+    shipped one (``x_axis``, ``slew_60deg``, ``paper_small``).
+
+    Raises:
+        ProblemFileError: A spec or an ``[array]`` table that is not valid, or a file without one.
+        UnknownNameError: Neither a spec, nor a file, nor a shipped name.
+    """
+    text = str(target)
+    head = text.split(",")[0].partition(":")[0].strip().lower()
+    spelled = text.strip().lower() != head  # "cone:6", "box,h0=2": a spec even where a file is named so
+    if not Path(text).exists() and head in _ARRAY_KEYS and (spelled or head not in _shipped_names()):
+        return parse_array_spec(text), text
+    data, path = read_toml(target, _any_shipped_path)
+    arr = data.get("array")
+    if not isinstance(arr, dict):
+        raise ProblemFileError(f"{path}: no [array] table (a file that names an array needs one)")
+    return parse_array(Reader(str(path), arr, "array.")), f"the array of {path.stem}"
+
+
+def _shipped_names() -> set[str]:
+    from qpsteer._problem_reader import shipped_files
+
+    return {p.stem for folder in ("", "attitude", "sweeps") for p in shipped_files(folder)}
+
+
+def _any_shipped_path(name: str) -> Path:
+    """A shipped maneuver, attitude problem or sweep spec named ``name``."""
+    from qpsteer._problem_reader import shipped_files
+    from qpsteer.errors import UnknownNameError
+
+    for folder in ("", "attitude", "sweeps"):
+        for p in shipped_files(folder):
+            if p.stem == name:
+                return p
+    valid = sorted(_shipped_names())
+    raise UnknownNameError(
+        f"{name!r} is neither an array spec (TYPE[:COUNT][,KEY=VALUE...], types "
+        f"{', '.join(k for k in _ARRAY_KEYS if k not in ('custom', 'general'))}), a file, nor a shipped "
+        f"problem ({', '.join(valid)})"
+    )
 
 
 def parse_maneuver(path: str, data: dict[str, Any], default_name: str) -> Maneuver:

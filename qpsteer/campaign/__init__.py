@@ -31,8 +31,8 @@ from qpsteer.campaign.lawspec import IKP, VARIANTS, check_law_names, split_law_s
 from qpsteer.campaign.progress import Progress, RunTimeoutError, time_limit
 from qpsteer.errors import ParameterError, QpsteerError, SolverError, SolverUnavailableError, UnknownNameError
 from qpsteer.maneuvers import Maneuver
+from qpsteer.model.array import locked_meta, locked_note
 from qpsteer.report import output_dir, summary_row, write_summary
-from qpsteer.sim.sampled import locked_meta, locked_note
 from qpsteer.sim.simulator import METHODS, Trajectory, simulate
 
 __all__ = [
@@ -81,10 +81,14 @@ class Plan:
     Attributes:
         runs: The runs to make.
         skipped: Law name -> why it cannot be constructed (its solver is not installed).
+        left_out: ``(maneuver, law, why)`` of the laws that do not apply to a maneuver's array (the
+            nondirectional null motion on an array without four free CMGs):
+            :func:`qpsteer.laws.applies`.
     """
 
     runs: list[PlannedRun]
     skipped: dict[str, str] = field(default_factory=dict)
+    left_out: list[tuple[str, str, str]] = field(default_factory=list)
 
 
 @dataclass
@@ -204,7 +208,9 @@ def plan_runs(
         ikp_maneuvers: The maneuver names the IKP runs on (default :data:`IKP_MANEUVER`).
 
     Returns:
-        The plan; a law raising :class:`~qpsteer.errors.SolverUnavailableError` is in ``skipped``.
+        The plan; a law raising :class:`~qpsteer.errors.SolverUnavailableError` is in ``skipped``,
+        and a law that does not apply to a maneuver's array (:func:`qpsteer.laws.applies`) is in
+        ``left_out`` for that maneuver.
 
     Raises:
         UnknownNameError: A name is not registered (the message lists the valid ones).
@@ -217,9 +223,15 @@ def plan_runs(
             if name == IKP or name in plan.skipped:
                 continue
             try:
-                plan.runs.append(PlannedRun(man, name, make_law(man, name)))
+                law = make_law(man, name)
             except SolverUnavailableError as exc:
                 plan.skipped[name] = f"{type(exc).__name__}: {exc}"
+                continue
+            why = laws.applies(law, man.array)
+            if why is None:
+                plan.runs.append(PlannedRun(man, name, law))
+            else:
+                plan.left_out.append((man.name, name, why))
     plan.runs = [p for p in plan.runs if p.law_name not in plan.skipped]
     if ikp:
         plan.runs += [PlannedRun(man, IKP, None) for man in maneuvers if man.name in ikp_maneuvers]
@@ -424,6 +436,7 @@ def run_campaign(
         fig.savefig(folder / overview, dpi=dpi)
         overviews.append(overview)
     notes = [f"law `{name}` skipped: {why}" for name, why in plan.skipped.items()]
+    notes += [f"law `{law}` left out on `{man}`: {why}" for man, law, why in plan.left_out]
     notes += [
         f"maneuver `{name}`: {locked_note(locked_meta(man.array))}"
         for name, man in maneuvers.items()

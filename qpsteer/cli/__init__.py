@@ -145,8 +145,11 @@ def _run_plan(plan: Plan, args: argparse.Namespace, nothing: str) -> int:
     """Run a plan for ``reproduce`` or ``compare``: checks, the campaign, the summary lines."""
     for name, why in plan.skipped.items():
         sys.stderr.write(f"qpsteer: warning: skipping law {name!r}: {why}\n")
+    for man, name, why in plan.left_out:
+        sys.stderr.write(f"qpsteer: note: law {name!r} does not apply to {man}; left out: {why}\n")
     if not plan.runs:
-        raise ParameterError(f"nothing to run: {nothing}")
+        reasons = "".join(f"; {name!r} on {man}: {why}" for man, name, why in plan.left_out)
+        raise ParameterError(f"nothing to run: {nothing}{reasons}")
     check_first_steps(plan.runs)
     writable_dir(args.out)
     result = run_campaign(plan, args.out, method=args.method, stream=sys.stderr, **_output_options(args))

@@ -18,7 +18,8 @@ Registered names (see :func:`available`):
 ``"sr+lg"``            SR inverse plus local gradient null motion
 ``"dsea"``             Valk et al.'s directional singularity escape and avoidance, :class:`DSEA` (2018)
 ``"qp-sr"``            SR inverse as a rate-limited QP, :class:`QPSteering` (``laws/qp/law.py``)
-``"qp-sr+null"``       the same with the null-motion preference
+``"qp-sr+null"``       the same with the nondirectional null-motion preference (n = 4)
+``"qp-sr+lg"``         the same with the local-gradient null-motion preference (any array)
 ``"extended-jacobian"``  extended-Jacobian method with CasADi derivatives, :class:`ExtendedJacobian`
 =====================  ===========================================================================
 
@@ -33,7 +34,7 @@ import inspect
 from collections.abc import Callable
 from typing import Any
 
-from qpsteer.errors import UnknownKeywordError, UnknownNameError
+from qpsteer.errors import ParameterError, UnknownKeywordError, UnknownNameError
 from qpsteer.laws.dsea import DSEA
 from qpsteer.laws.extended_jacobian import ExtendedJacobian
 from qpsteer.laws.gradient import GradientNull
@@ -42,10 +43,11 @@ from qpsteer.laws.null import NondirectionalNull
 from qpsteer.laws.odsr import OffDiagonalSR
 from qpsteer.laws.protocol import NullMotion, SteeringLaw, Step, StepBatch
 from qpsteer.laws.pseudoinverse import PseudoInverse
-from qpsteer.laws.qp import QPSteering, make_qp_sr, make_qp_sr_null
+from qpsteer.laws.qp import QPSteering, make_qp_sr, make_qp_sr_lg, make_qp_sr_null
 from qpsteer.laws.schedules import sr_gain
 from qpsteer.laws.sda import SingularDirectionAvoidance
 from qpsteer.laws.sr import SRInverse
+from qpsteer.model.array import CMGArray
 
 __all__ = [
     "COMPARISON_LAWS",
@@ -65,6 +67,8 @@ __all__ = [
     "SteeringLaw",
     "Step",
     "StepBatch",
+    "applies",
+    "applies_to",
     "available",
     "get",
     "parameters",
@@ -103,6 +107,7 @@ _REGISTRY: dict[str, Callable[..., SteeringLaw]] = {
     "sr+null": _sr_null_law,
     "qp-sr": make_qp_sr,
     "qp-sr+null": make_qp_sr_null,
+    "qp-sr+lg": make_qp_sr_lg,
     "extended-jacobian": ExtendedJacobian,
     "gsr": GeneralizedSR,
     "o-dsr": OffDiagonalSR,
@@ -126,13 +131,14 @@ DESCRIPTIONS = {
     "null": "pseudoinverse + nondirectional null motion, eq. (5)",
     "sr+null": "SR inverse + nondirectional null motion",
     "qp-sr": "SR inverse as a rate-limited QP (OSQP)",
-    "qp-sr+null": "rate-limited QP with the null-motion preference",
+    "qp-sr+null": "rate-limited QP with the nondirectional null-motion preference",
+    "qp-sr+lg": "rate-limited QP with the local-gradient null-motion preference (any array)",
     "extended-jacobian": "extended-Jacobian method (CasADi derivatives)",
     "gsr": "Wie's generalized SR inverse with a time-varying dither (2001)",
     "o-dsr": "Wie's off-diagonal SR inverse with gimbal weights (2005)",
     "sda": "Ford and Hall's singular direction avoidance (2000)",
-    "lg": "pseudoinverse + local gradient null motion (any n >= 4)",
-    "sr+lg": "SR inverse + local gradient null motion (any n >= 4)",
+    "lg": "pseudoinverse + local gradient null motion",
+    "sr+lg": "SR inverse + local gradient null motion",
     "dsea": "Valk et al.'s directional singularity escape and avoidance (2018; stateful: sampled only)",
 }
 
@@ -205,3 +211,26 @@ def get(name: str, **params: Any) -> SteeringLaw:
     law = factory(**params)
     law.name = name
     return law
+
+
+def applies(law: SteeringLaw | str, array: CMGArray) -> str | None:
+    """Why ``law`` (an instance or a registered name) is not defined on ``array``, or None if it is.
+
+    What the commands print when they leave a law out (:meth:`SteeringLaw.check_applies`): for
+    instance the nondirectional null motion on an array without four free CMGs.
+
+    Raises:
+        UnknownNameError: ``law`` is a name that is not registered.
+        SolverUnavailableError: ``law`` is a name whose solver is not installed.
+    """
+    instance = get(law) if isinstance(law, str) else law
+    try:
+        instance.check_applies(array)
+    except ParameterError as exc:
+        return str(exc)
+    return None
+
+
+def applies_to(name: str) -> str:
+    """The arrays the law registered as ``name`` (with its defaults) is defined on, in words."""
+    return get(name).applies_to

@@ -76,13 +76,20 @@ class ExtendedJacobian(SteeringLaw):
         """The parameters only: the CasADi functions are rebuilt (or taken from the cache) on first use."""
         return {**self.__dict__, "_kin": None, "_kin_array": None}
 
+    base_applies_to = "n = 4 CMGs (one constraint for one degree of redundancy)"
+
+    def check_applies(self, array: CMGArray) -> None:
+        """Raise ParameterError on an array of other than 4 CMGs (see :meth:`_kinematics`)."""
+        super().check_applies(array)
+        if array.n != 4:
+            raise ParameterError(
+                f"the extended-Jacobian law needs 4 CMGs (one constraint for one degree of "
+                f"redundancy), got n = {array.n}"
+            )
+
     def _kinematics(self, array: CMGArray) -> SymbolicKinematics:
         if self._kin_array is not array:
-            if array.n != 4:
-                raise ParameterError(
-                    f"the extended-Jacobian law needs 4 CMGs (one constraint for one degree of "
-                    f"redundancy), got n = {array.n}"
-                )
+            self.check_applies(array)
             from qpsteer.model.symbolic import kinematics  # CasADi, imported on first use
 
             self._kin = kinematics(array)

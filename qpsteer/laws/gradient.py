@@ -49,6 +49,8 @@ class GradientNull(NullMotion, BatchedNull):
         gamma: The gain gamma, rad^2/s, > 0 (default 1.0: a null rate of at most |grad m_n| rad/s).
     """
 
+    applies_to = "any array (no null space, so no null motion, on 3 free CMGs)"
+
     def __init__(self, gamma: float = 1.0) -> None:
         self.gamma = check_positive(gamma, "gamma")
 

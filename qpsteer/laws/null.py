@@ -57,6 +57,13 @@ class NondirectionalNull(NullMotion, BatchedNull):
     below ``M_FLOOR``.
     """
 
+    applies_to = "n = 4 free CMGs (one degree of redundancy)"
+
+    def check_applies(self, n: int) -> None:
+        """Raise the ParameterError of an array without a cofactor null vector (n != 4)."""
+        if n != 4:
+            self._need_cofactor(n)
+
     def __init__(self, lam_max: float = 3.0, normalize: bool = False) -> None:
         self.lam_max = check_positive(lam_max, "lam_max")
         if not isinstance(normalize, (bool, np.bool_)):
@@ -71,7 +78,7 @@ class NondirectionalNull(NullMotion, BatchedNull):
         raise ParameterError(
             f"NondirectionalNull needs an array of 4 CMGs (one degree of redundancy), "
             f"got n = {n}; for other arrays use the local-gradient null motion "
-            f'"lg" or "sr+lg" (GradientNull)'
+            f'"lg", "sr+lg" or "qp-sr+lg" (GradientNull)'
         )
 
     def gain(self, m: float) -> float:

@@ -212,6 +212,12 @@ def as_batch(theta: Any, hdot: Any, n: int) -> tuple[FloatArray, FloatArray]:
 class NullMotion(ABC):
     """A null-motion term added to a law's torque-producing rates (``J null = 0``)."""
 
+    #: The arrays the term is defined on, in words (``qpsteer laws`` prints it).
+    applies_to: ClassVar[str] = "any array"
+
+    def check_applies(self, n: int) -> None:  # noqa: B027 - the default term applies everywhere
+        """Raise :class:`~qpsteer.errors.ParameterError` when the term is not defined on n free CMGs."""
+
     @abstractmethod
     def compute(self, state: ArrayState) -> tuple[list[float], float]:
         """Null rates (n floats, rad/s) and the gain used, for the state ``state``."""
@@ -242,6 +248,32 @@ class SteeringLaw(ABC):
     stateful: bool = False
     #: True when the rates depend on the time t (a dither): the law overrides :meth:`_step_at`.
     timed: ClassVar[bool] = False
+    #: The arrays the law is defined on, in words, when no null term decides (``qpsteer laws``).
+    base_applies_to: ClassVar[str] = "any array"
+
+    @property
+    def applies_to(self) -> str:
+        """The arrays the law is defined on, in words: its own limit, else its null term's."""
+        null = getattr(self, "null", None)
+        if isinstance(null, NullMotion) and null.applies_to != "any array":
+            return null.applies_to
+        return self.base_applies_to
+
+    def free_gimbals(self, array: CMGArray) -> int:
+        """How many of ``array``'s gimbals the law steers (all; the QP law's ``locked=`` fewer)."""
+        return array.n
+
+    def check_applies(self, array: CMGArray) -> None:
+        """Raise :class:`~qpsteer.errors.ParameterError` when the law is not defined on ``array``.
+
+        The default asks the law's null term (``self.null``), if any, about the free gimbals; a law
+        with a limit of its own (the extended Jacobian's n = 4) extends it. :func:`qpsteer.laws.applies`
+        turns the error into the reason a command prints when it leaves the law out.
+        """
+        check_array(array)
+        null = getattr(self, "null", None)
+        if isinstance(null, NullMotion):
+            null.check_applies(self.free_gimbals(array))
 
     def rates(self, array: CMGArray, theta: ArrayLike, hdot: ArrayLike, t: float = 0.0) -> Step:
         """Gimbal rates for torque request ``hdot`` at gimbal angles ``theta`` and time ``t``.

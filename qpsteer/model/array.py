@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 import numbers
 from collections.abc import Iterable, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -37,7 +38,15 @@ from qpsteer._validate import FloatArray, as_vector, check_h0, real_array, real_
 from qpsteer.errors import GeometryError, InputTypeError, LockedGimbalError, NonFiniteError, ShapeError
 from qpsteer.model.kinematics import ArrayState
 
-__all__ = ["CMGArray", "check_array", "pyramid"]
+__all__ = [
+    "CMGArray",
+    "check_array",
+    "describe_array",
+    "failure_note",
+    "locked_meta",
+    "locked_note",
+    "pyramid",
+]
 
 _AXIS_TOL = 1e-9
 
@@ -51,6 +60,8 @@ class CMGArray:
             its gimbal axis.
         h0: Rotor angular momentum magnitude, N m s: a positive scalar or shape (n,), each in
             ``[H0_MIN, H0_MAX]`` = [1e-12, 1e12] N m s.
+        label: What the array is, in words, for titles and summaries (``"54.73 deg pyramid"``; the
+            builders set it; :func:`describe_array` adds the rotor momentum and any failure).
 
     Raises:
         InputTypeError: An argument holds strings, bools, complex numbers, dates or other objects.
@@ -63,7 +74,13 @@ class CMGArray:
             ``det(J J^T) ~ h0^6`` leave the float range).
     """
 
-    def __init__(self, gimbal_axes: ArrayLike, rotor_axes: ArrayLike, h0: ArrayLike = 1.0) -> None:
+    def __init__(
+        self, gimbal_axes: ArrayLike, rotor_axes: ArrayLike, h0: ArrayLike = 1.0, *, label: str = ""
+    ) -> None:
+        if not isinstance(label, str):
+            raise InputTypeError(f"label must be a str, got {type(label).__name__}")
+        #: What the array is, in words (``"6-CMG cone, skew 54.73 deg"``); "" if not named.
+        self.label = label
         g = np.array(real_array(gimbal_axes, "gimbal_axes", "shape (n, 3)"))
         r = np.array(real_array(rotor_axes, "rotor_axes", "shape (n, 3)"))
         if g.ndim != 2 or g.shape[1] != 3 or g.shape[0] < 3:
@@ -237,7 +254,7 @@ class CMGArray:
         locked.update({self._free[i]: a for i, a in zip(idx, ang.tolist())})
         order = sorted(locked)
         free = [self._free[i] for i in free_here]
-        out = CMGArray(root.gimbal_axes[free], root.rotor_axes[free], root.h0[free])
+        out = CMGArray(root.gimbal_axes[free], root.rotor_axes[free], root.h0[free], label=root.label)
         if not order:
             return out
         theta_l = np.array([locked[j] for j in order])
@@ -396,4 +413,47 @@ def pyramid(beta_deg: float = 54.73, h0: float = 1.0) -> CMGArray:
     sb, cb = math.sin(b), math.cos(b)
     gimbal = [(sb, 0.0, cb), (0.0, sb, cb), (-sb, 0.0, cb), (0.0, -sb, cb)]
     rotor = [(0.0, 1.0, 0.0), (-1.0, 0.0, 0.0), (0.0, -1.0, 0.0), (1.0, 0.0, 0.0)]
-    return CMGArray(gimbal, rotor, h)
+    return CMGArray(gimbal, rotor, h, label=f"{beta:g} deg pyramid")
+
+
+def locked_meta(array: CMGArray) -> dict[str, Any]:
+    """``Trajectory.meta`` entries of an array with failed gimbals (:meth:`CMGArray.with_locked`).
+
+    ``locked`` (0-based indices in the whole array), ``locked_angles`` (rad) and ``free`` (the
+    whole array's indices of the trajectory's gimbal columns); nothing for an ordinary array.
+    """
+    if not array.locked:
+        return {}
+    return {
+        "locked": list(array.locked),
+        "locked_angles": [float(a) for a in array.locked_angles],
+        "free": list(array.free),
+    }
+
+
+def locked_note(meta: dict[str, Any]) -> str:
+    """``"CMG 4 locked at 0.3 rad"`` (1-based CMG numbers, as in the figures), or "" without locks."""
+    locked = meta.get("locked") or []
+    if not locked:
+        return ""
+    parts = [f"CMG {i + 1} locked at {a:.3g} rad" for i, a in zip(locked, meta.get("locked_angles", []))]
+    free = ", ".join(str(i + 1) for i in meta.get("free", []))
+    return f"{'; '.join(parts)} (failed); steering CMGs {free}"
+
+
+def describe_array(array: CMGArray) -> str:
+    """The array in words: its label (or its size), the rotor momentum and the CMGs that steer.
+
+    ``"6-CMG cone, skew 54.73 deg, h0 = 10 N m s"``; a failed array names the whole array (its
+    :func:`failure_note` says which CMG failed).
+    """
+    whole = array.parent or array
+    text = whole.label or f"{whole.n}-CMG array"
+    h0 = whole.h0
+    unit = f"{float(h0[0]):g} N m s" if np.all(h0 == h0[0]) else f"{np.round(h0, 6).tolist()} N m s"
+    return f"{text}, h0 = {unit}"
+
+
+def failure_note(array: CMGArray) -> str:
+    """The failed gimbals in words (``"CMG 6 locked at 0 rad (failed); steering CMGs 1, 2, 3, 4, 5"``)."""
+    return locked_note(locked_meta(array))

@@ -38,6 +38,7 @@ import math
 import numbers
 from collections.abc import Callable
 
+import numpy as np
 from numpy.typing import ArrayLike
 
 from qpsteer._validate import real_number
@@ -102,7 +103,9 @@ def cone(n: int, beta_deg: float = 54.73, h0: ArrayLike = 1.0) -> CMGArray:
     count = _count(n, "n", ">= 3", lambda k: k >= 3)
     sb, cb = _skew(beta_deg, upper_inclusive=True)
     gimbal, rotor = zip(*(_axes(sb, cb, i / count) for i in range(count)))
-    return CMGArray(gimbal, rotor, h0)
+    beta = math.degrees(math.atan2(sb, cb))
+    label = "box array" if count == 4 and sb == 1.0 else f"{count}-CMG cone, skew {round(beta, 4):g} deg"
+    return CMGArray(gimbal, rotor, h0, label=label)
 
 
 def roof(pairs: int = 2, beta_deg: float | None = None, h0: ArrayLike = 1.0) -> CMGArray:
@@ -139,7 +142,8 @@ def roof(pairs: int = 2, beta_deg: float | None = None, h0: ArrayLike = 1.0) -> 
         g, r = _axes(sb, cb, -0.25 + k / p)
         gimbal += [g, g]
         rotor += [r, tuple(-x for x in r)]
-    return CMGArray(gimbal, rotor, h0)
+    beta = math.degrees(math.atan2(sb, cb))
+    return CMGArray(gimbal, rotor, h0, label=f"{2 * p}-CMG roof ({p} pairs), skew {round(beta, 4):g} deg")
 
 
 def box(h0: ArrayLike = 1.0) -> CMGArray:
@@ -158,4 +162,4 @@ def box(h0: ArrayLike = 1.0) -> CMGArray:
 
 def custom(gimbal_axes: ArrayLike, rotor_axes: ArrayLike, h0: ArrayLike = 1.0) -> CMGArray:
     """Any array from its axes: ``CMGArray(gimbal_axes, rotor_axes, h0)`` (see :class:`~qpsteer.CMGArray`)."""
-    return CMGArray(gimbal_axes, rotor_axes, h0)
+    return CMGArray(gimbal_axes, rotor_axes, h0, label=f"custom {len(np.asarray(gimbal_axes))}-CMG array")

@@ -30,8 +30,8 @@ from matplotlib.figure import Figure
 
 from qpsteer._validate import FloatArray
 from qpsteer.errors import ParameterError
+from qpsteer.model.array import locked_note
 from qpsteer.qp.limits import DEFAULT_RATE_LIMIT
-from qpsteer.sim.sampled import locked_note
 from qpsteer.sim.simulator import Trajectory
 
 __all__ = [

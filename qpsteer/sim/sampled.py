@@ -19,7 +19,7 @@ import numpy as np
 from qpsteer._validate import FloatArray
 from qpsteer.errors import QpsteerError
 from qpsteer.laws.protocol import SteeringLaw, Step
-from qpsteer.model.array import CMGArray
+from qpsteer.model.array import CMGArray, locked_meta
 from qpsteer.model.singularity import measure_gradient, null_projections
 from qpsteer.sim.trajectory import Trajectory
 
@@ -139,28 +139,3 @@ def assemble(array: CMGArray, name: str, run: Run, t_end: float) -> Trajectory:
         meta={**run.meta, **locked_meta(array)},
         error=run.error,
     )
-
-
-def locked_meta(array: CMGArray) -> dict[str, Any]:
-    """``Trajectory.meta`` entries of an array with failed gimbals (:meth:`CMGArray.with_locked`).
-
-    ``locked`` (0-based indices in the whole array), ``locked_angles`` (rad) and ``free`` (the
-    whole array's indices of the trajectory's gimbal columns); nothing for an ordinary array.
-    """
-    if not array.locked:
-        return {}
-    return {
-        "locked": list(array.locked),
-        "locked_angles": [float(a) for a in array.locked_angles],
-        "free": list(array.free),
-    }
-
-
-def locked_note(meta: dict[str, Any]) -> str:
-    """``"CMG 4 locked at 0.3 rad"`` (1-based CMG numbers, as in the figures), or "" without locks."""
-    locked = meta.get("locked") or []
-    if not locked:
-        return ""
-    parts = [f"CMG {i + 1} locked at {a:.3g} rad" for i, a in zip(locked, meta.get("locked_angles", []))]
-    free = ", ".join(str(i + 1) for i in meta.get("free", []))
-    return f"{'; '.join(parts)} (failed); steering CMGs {free}"

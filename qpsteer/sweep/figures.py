@@ -13,6 +13,7 @@ each metric per group. Both build :class:`matplotlib.figure.Figure` objects dire
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
@@ -21,9 +22,11 @@ from matplotlib.figure import Figure
 
 from qpsteer._validate import FloatArray
 from qpsteer.campaign import safe_name
+from qpsteer.model.array import describe_array, failure_note
 from qpsteer.report import format_number
 from qpsteer.sweep.cases import PAPER_DIRECTIONS
 from qpsteer.sweep.spec import SweepSpec
+from qpsteer.sweep.table import SATURATION
 
 __all__ = ["MAP_METRICS", "plot_law_comparison", "plot_reach_map", "write_figures"]
 
@@ -87,6 +90,44 @@ def _mapped(spec: SweepSpec, values: FloatArray) -> tuple[FloatArray, FloatArray
     return dirs, vals
 
 
+def _mark_failed_axes(ax: Any, spec: SweepSpec) -> None:
+    """Each failed CMG's gimbal axis (both ends) as a labelled star (the CMG's torque is normal to it)."""
+    array = spec.array
+    if not array.locked or array.parent is None:
+        return
+    for i in array.locked:
+        g = np.asarray(array.parent.gimbal_axes[i], dtype=float)
+        lon, lat = _lonlat(np.stack([g, -g]))
+        ax.plot(lon, lat, marker="*", ms=14, mfc="white", mec="black", mew=1.2, ls="none")
+        ax.annotate(
+            f"CMG {i + 1} axis (failed)", (lon[0], lat[0]), xytext=(6, 6), textcoords="offset points",
+            color="black", fontsize=8, fontweight="bold",
+            bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.8},
+        )  # fmt: skip
+
+
+def _mark_internal_stops(ax: Any, spec: SweepSpec, rows: pa.Table) -> None:
+    """The directions whose first singular state was internal (below :data:`SATURATION` of the envelope)."""
+    from qpsteer.sim.batch_metrics import DEFAULT_M_THRESHOLD
+
+    threshold = spec.m_threshold if spec.m_threshold is not None else DEFAULT_M_THRESHOLD
+    min_m = rows.column("min_m").to_numpy().astype(float)
+    reach = rows.column("reach_singular").to_numpy().astype(float)
+    internal = (min_m < threshold * spec.array.h_ref**3) & (reach < SATURATION)
+    if not np.any(internal):
+        return
+    d_idx = np.unique(rows.column("direction_index").to_numpy()[internal])
+    lon, lat = _lonlat(spec.directions[d_idx])
+    from matplotlib import patheffects
+
+    ax.plot(
+        lon, lat, marker="x", ms=6, color="white", mew=1.4, ls="none",
+        path_effects=[patheffects.withStroke(linewidth=3.0, foreground="black")],
+        label=f"internal singular stop (below {100 * SATURATION:.0f} % of the envelope)",
+    )  # fmt: skip
+    ax.legend(loc="upper left", fontsize=8, framealpha=0.9)
+
+
 def plot_reach_map(spec: SweepSpec, table: pa.Table, group: str) -> Figure:
     """Mollweide maps of ``group``'s reach metrics over the torque directions (see the module).
 
@@ -113,6 +154,9 @@ def plot_reach_map(spec: SweepSpec, table: pa.Table, group: str) -> Figure:
                 name, (lon[0], lat[0]), xytext=(5, -13), textcoords="offset points", color="red",
                 fontweight="bold",
             )  # fmt: skip
+        _mark_failed_axes(ax, spec)
+        if column == "reach_singular":
+            _mark_internal_stops(ax, spec, rows)
         med, worst = format_number(float(np.median(vals))), format_number(float(np.min(vals)))
         ax.set_title(f"{title}\nmedian {med}, worst {worst}")
         ax.set_xticks(np.radians(np.arange(-120, 121, 60)))
@@ -129,9 +173,13 @@ def plot_reach_map(spec: SweepSpec, table: pa.Table, group: str) -> Figure:
     else:
         states = f"from theta0 = {np.round(spec.theta0[0], 3).tolist()} rad"
     mirrored = " and their mirror images" if spec.symmetry is not None else ""
+    failure = failure_note(spec.array)
     fig.suptitle(
         f"{group}: momentum reached along {len(spec.directions)} torque directions{mirrored} ({spec.name}, "
-        f"{format_number(spec.torque)} N m for {format_number(spec.t_end)} s, {states})",
+        f"{format_number(spec.torque)} N m for {format_number(spec.t_end)} s, {states})\n"
+        f"{describe_array(spec.array)}"
+        + (f"; {failure}" if failure else "")
+        + f"; rate limit {format_number(spec.rate_limit)} rad/s",
         fontsize=12,
         fontweight="bold",
     )

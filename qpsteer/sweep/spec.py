@@ -40,7 +40,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -92,6 +92,9 @@ class SweepSpec:
         symmetry: For a hemisphere of directions, the symmetry mapping it onto the other half.
         description: What the sweep shows.
         source: The file it was loaded from, if any.
+        left_out: The spec's law groups that do not apply to the array, with why
+            (:func:`qpsteer.laws.applies`: the nondirectional null motion on an array without four
+            free CMGs); they are not among ``groups`` and run no case.
     """
 
     name: str
@@ -107,11 +110,41 @@ class SweepSpec:
     symmetry: Symmetry | None = None
     description: str = ""
     source: Path | None = None
+    left_out: tuple[tuple[LawGroup, str], ...] = ()
 
     @property
     def n_cases(self) -> int:
         """Number of cases: groups x initial states x directions."""
         return len(self.groups) * len(self.theta0) * len(self.directions)
+
+    def with_array(self, array: CMGArray) -> SweepSpec:
+        """The same sweep on another array (``--array``): its law groups re-checked against it.
+
+        Raises:
+            ProblemFileError: The spec's directions are a hemisphere (tied to its array's symmetry),
+                its initial states are not zero and do not fit the array, or no law group applies.
+        """
+        if self.symmetry is not None:
+            raise ProblemFileError(
+                f"sweep {self.name!r}: a hemisphere of directions is tied to its array's symmetry; "
+                "use kind = 'fibonacci' to sweep another array"
+            )
+        theta0 = self.theta0
+        if theta0.shape[1] != array.n:
+            if np.any(theta0 != 0.0):
+                raise ProblemFileError(
+                    f"sweep {self.name!r}: its initial states have {theta0.shape[1]} gimbal angles, the "
+                    f"array given has {array.n}; write them for it in a spec"
+                )
+            theta0 = np.zeros((len(theta0), array.n))
+        groups, left = applicable_groups(
+            [*self.groups, *(g for g, _ in self.left_out)], array, self.rate_limit
+        )
+        if not groups:
+            raise ProblemFileError(
+                f"sweep {self.name!r}: no law group applies to the array given{_reasons(left)}"
+            )
+        return replace(self, array=array, theta0=theta0, groups=groups, left_out=left)
 
     def fingerprint(self) -> str:
         """SHA-256 of everything that defines the cases (not the name or the description)."""
@@ -176,6 +209,25 @@ def _laws(path: str, top: Reader) -> tuple[LawGroup, ...]:
         if labels.count(label) > 1:
             raise top.fail("laws", f"distinct law groups (law {label!r} twice)")
     return tuple(groups)
+
+
+def applicable_groups(
+    groups: Any, array: CMGArray, rate_limit: float
+) -> tuple[tuple[LawGroup, ...], tuple[tuple[LawGroup, str], ...]]:
+    """``groups`` split into those that apply to ``array`` and those left out, with why."""
+    keep: list[LawGroup] = []
+    left: list[tuple[LawGroup, str]] = []
+    for g in groups:
+        why = laws.applies(g.make(rate_limit), array)
+        if why is None:
+            keep.append(g)
+        else:
+            left.append((g, why))
+    return tuple(keep), tuple(left)
+
+
+def _reasons(left: tuple[tuple[LawGroup, str], ...]) -> str:
+    return "".join(f"; {g.label!r}: {why}" for g, why in left)
 
 
 def _rows(r: Reader, key: str, width: int) -> FloatArray:
@@ -256,7 +308,10 @@ def _parse(path: str, data: dict[str, Any], default_name: str) -> SweepSpec:
     except QpsteerError as exc:
         raise top.fail("torque", f"a magnitude within the closed-form laws' range ({exc})") from None
     m_threshold = top.number("m_threshold", positive=True) if "m_threshold" in data else None
-    groups = _laws(path, top)
+    rate_limit = top.number("rate_limit", DEFAULT_RATE_LIMIT, positive=True)
+    groups, left_out = applicable_groups(_laws(path, top), array, rate_limit)
+    if not groups:
+        raise top.fail("laws", f"at least one law that applies to the array{_reasons(left_out)}")
     directions, symmetry = _directions(top.table("directions"), array)
     init = top.table("initial", required=False)
     theta0 = _initial(init, array.n)
@@ -271,11 +326,12 @@ def _parse(path: str, data: dict[str, Any], default_name: str) -> SweepSpec:
         torque=torque,
         t_end=t_end,
         dt=dt,
-        rate_limit=top.number("rate_limit", DEFAULT_RATE_LIMIT, positive=True),
+        rate_limit=rate_limit,
         m_threshold=m_threshold,
         symmetry=symmetry,
         description=top.string("description", ""),
         source=Path(path) if Path(path).exists() else None,
+        left_out=left_out,
     )
     if spec.n_cases > MAX_CASES:
         raise top.fail("directions", f"at most {MAX_CASES:,} cases in all, got {spec.n_cases:,}")

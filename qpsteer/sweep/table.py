@@ -34,17 +34,22 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from qpsteer.errors import SweepLockedError, SweepMismatchError
+from qpsteer.model.array import describe_array, failure_note
 from qpsteer.report import format_number, write_csv
 from qpsteer.sweep.spec import SweepSpec
 
 __all__ = [
     "LOCK",
     "MANIFEST",
+    "RANKING",
+    "RANKING_RULE",
+    "SATURATION",
     "SUMMARY_METRICS",
     "TABLE",
     "assemble",
     "done_cases",
     "open_out",
+    "ranking_rows",
     "sort_cases",
     "summary_rows",
     "write_chunk",
@@ -68,6 +73,93 @@ SUMMARY_METRICS: tuple[tuple[str, str, str], ...] = (
     ("torque_error_integral", "torque error N m s", "max"),
     ("t_final", "t final s", "min"),
 )
+
+
+#: The ranking file of a sweep folder, beside ``summary.csv``.
+RANKING = "ranking.csv"
+
+#: How :func:`ranking_rows` orders the law groups, as ``summary.md`` states it.
+RANKING_RULE = (
+    "Laws are ranked by the median reach before either stop (the momentum along the request before "
+    "the first singular state or the first rate-limit violation, whichever comes first, as a fraction "
+    "of the envelope in that direction), ties broken by the 5th percentile, then by the worst case."
+)
+
+#: A singular stop with a reach at least this fraction of the envelope counts as the saturation
+#: (external) singular surface; below it, as an internal singular state the law met. A rule on the
+#: reach, not a classification of the state: with the default threshold (m_n < 0.05) a run meets
+#: the saturation surface from about 90 % of the envelope on (measured on the failed cone and the
+#: pyramid), and the internal singular states of those arrays lie below 60 %.
+SATURATION = 0.9
+
+
+def ranking_rows(spec: SweepSpec, table: pa.Table) -> list[dict[str, Any]]:
+    """The law groups ranked by their reach before either stop (:data:`RANKING_RULE`), best first.
+
+    Per group: ``reach_median``, ``reach_p5``, ``reach_worst`` (and the case id that has it) of
+    ``min(reach_singular, reach_rate)`` (the reach before the earlier of the two stops: each is the
+    largest reach over a prefix of the run, so the smaller is the one over the shorter prefix),
+    ``below_half`` (the share of cases below half the envelope), ``internal_stops`` and
+    ``saturation_stops`` (cases whose first singular state, ``min m`` below the spec's threshold,
+    came below or at :data:`SATURATION` of the envelope), ``peak_rate`` (the largest commanded
+    rate of any case, rad/s), ``over_limit`` (the share of cases that exceed the rate limit) and
+    the median and worst integrated torque error (N m s).
+    """
+    from qpsteer.sim.batch_metrics import DEFAULT_M_THRESHOLD
+
+    groups = np.asarray(table.column("group").to_pylist(), dtype=object)
+    ids = np.asarray(table.column("case_id").to_pylist(), dtype=object)
+    col = {c: table.column(c).to_numpy().astype(float) for c in
+           ("reach_singular", "reach_rate", "min_m", "max_rate", "torque_error_integral")}  # fmt: skip
+    cut = (spec.m_threshold if spec.m_threshold is not None else DEFAULT_M_THRESHOLD) * spec.array.h_ref**3
+    rows: list[dict[str, Any]] = []
+    for label in dict.fromkeys(groups.tolist()):
+        mask = groups == label
+        reach = np.minimum(col["reach_singular"][mask], col["reach_rate"][mask])
+        met = col["min_m"][mask] < cut
+        saturated = met & (col["reach_singular"][mask] >= SATURATION)
+        worst = int(np.argmin(reach))
+        err = col["torque_error_integral"][mask]
+        rows.append(
+            {
+                "group": label,
+                "cases": int(mask.sum()),
+                "reach_median": float(np.median(reach)),
+                "reach_p5": float(np.percentile(reach, 5)),
+                "reach_worst": float(reach[worst]),
+                "reach_worst_case": str(ids[mask][worst]),
+                "below_half": float(np.mean(reach < 0.5)),
+                "internal_stops": int(np.sum(met & ~saturated)),
+                "saturation_stops": int(np.sum(saturated)),
+                "peak_rate": float(np.max(col["max_rate"][mask])),
+                "over_limit": float(np.mean(col["max_rate"][mask] > spec.rate_limit)),
+                "torque_error_median": float(np.median(err)),
+                "torque_error_worst": float(np.max(err)),
+            }
+        )
+    rows.sort(key=lambda r: (-r["reach_median"], -r["reach_p5"], -r["reach_worst"], r["group"]))
+    for rank, r in enumerate(rows, start=1):
+        r["rank"] = rank
+    return rows
+
+
+def ranking_lines(spec: SweepSpec, rows: list[dict[str, Any]]) -> list[str]:
+    """The ranking as a markdown table (what ``summary.md`` leads with)."""
+    pct = lambda v: f"{100.0 * v:.0f} %"  # noqa: E731
+    lines = [
+        "| rank | law | reach: median | 5th percentile | worst | below half | singular stops: "
+        f"internal / saturation | peak rate rad/s (limit {format_number(spec.rate_limit)}) | over limit | "
+        "torque error N m s: median (worst) |",
+        "|---:|---|---:|---:|---:|---:|---|---:|---:|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['rank']} | {r['group']} | {r['reach_median']:.3f} | {r['reach_p5']:.3f} | "
+            f"{r['reach_worst']:.3f} | {pct(r['below_half'])} | {r['internal_stops']} / "
+            f"{r['saturation_stops']} | {format_number(r['peak_rate'])} | {pct(r['over_limit'])} | "
+            f"{format_number(r['torque_error_median'])} ({format_number(r['torque_error_worst'])}) |"
+        )
+    return lines
 
 
 _HELD: set[str] = set()
@@ -285,23 +377,47 @@ def summary_rows(table: pa.Table) -> list[dict[str, Any]]:
     return rows
 
 
-def write_summary(root: Path, spec: SweepSpec, table: pa.Table) -> tuple[Path, Path]:
-    """``summary.csv`` (every figure of :func:`summary_rows`) and ``summary.md`` (median (worst))."""
+def write_summary(root: Path, spec: SweepSpec, table: pa.Table) -> tuple[Path, ...]:
+    """Write ``summary.csv``, ``ranking.csv`` and ``summary.md``; return their paths.
+
+    ``summary.csv`` has every figure of :func:`summary_rows`, ``ranking.csv`` the rows of
+    :func:`ranking_rows`; ``summary.md`` leads with the ranking, then per metric its median (worst).
+    """
     rows = summary_rows(table)
     columns = list(rows[0]) if rows else ["group"]
     csv_path = write_csv(root / "summary.csv", columns, rows)
+    ranked = ranking_rows(spec, table) if rows else []
+    rank_path = write_csv(root / RANKING, list(ranked[0]) if ranked else ["group"], ranked)
     present = [(c, head) for c, head, _ in SUMMARY_METRICS if f"{c}_median" in columns]
+    failure = failure_note(spec.array)
     lines = [
         f"# Sweep {spec.name}",
         "",
         spec.description,
         "",
+        f"Array: {describe_array(spec.array)}" + (f"; {failure}" if failure else "") + ".",
+        "",
         f"{spec.n_cases} cases: {len(spec.groups)} law groups x {len(spec.theta0)} initial states x "
         f"{len(spec.directions)} directions; {format_number(spec.torque)} N m for "
         f"{format_number(spec.t_end)} s, dt = {format_number(spec.dt)} s, rate limit "
-        f"{format_number(spec.rate_limit)} rad/s. Reach: the momentum along the request before the "
-        "first singular state (or the first rate-limit violation), as a fraction of the envelope in "
-        "that direction. Each cell: median (worst).",
+        f"{format_number(spec.rate_limit)} rad/s.",
+        "",
+        "## Which law: the ranking",
+        "",
+        RANKING_RULE + f" A singular stop at {100 * SATURATION:.0f} % of the envelope or more is the "
+        "saturation surface; below, an internal singular state.",
+        "",
+        *ranking_lines(spec, ranked),
+        "",
+    ]
+    lines += [f"- law `{g.label}` left out: {why}" for g, why in spec.left_out]
+    if spec.left_out:
+        lines.append("")
+    lines += [
+        "## Every metric",
+        "",
+        "Reach: the momentum along the request before the first singular state (or the first "
+        "rate-limit violation), as a fraction of the envelope in that direction. Each cell: median (worst).",
         "",
         "| law | cases | success / singular / failed | " + " | ".join(h for _, h in present) + " |",
         "|---|---:|---|" + "---:|" * len(present),
@@ -312,4 +428,4 @@ def write_summary(root: Path, spec: SweepSpec, table: pa.Table) -> tuple[Path, P
         lines.append(f"| {r['group']} | {r['cases']} | {counts} | " + " | ".join(cells) + " |")
     md_path = root / "summary.md"
     md_path.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    return csv_path, md_path
+    return csv_path, rank_path, md_path

@@ -46,12 +46,12 @@ The package: :mod:`~qpsteer.laws.qp.law` (the law, its box and one step),
 :mod:`~qpsteer.laws.qp.solve` (the backend call, its checks and the step budget),
 :mod:`~qpsteer.laws.qp.free` (the free gimbals of ``locked=``), :mod:`~qpsteer.laws.qp.batch`
 (``rates_batch``: N steps at once, from the values the law passes in),
-:mod:`~qpsteer.laws.qp.factories` (the registered ``"qp-sr"`` and ``"qp-sr+null"``).
+:mod:`~qpsteer.laws.qp.factories` (the registered ``"qp-sr"``, ``"qp-sr+null"`` and ``"qp-sr+lg"``).
 """
 
 from __future__ import annotations
 
-from qpsteer.laws.qp.factories import make_qp_sr, make_qp_sr_null
+from qpsteer.laws.qp.factories import make_qp_sr, make_qp_sr_lg, make_qp_sr_null
 from qpsteer.laws.qp.law import BOX_INACTIVE, LINEAR_LIMIT, ZERO_WIDTH_BOX, QPSteering
 from qpsteer.laws.qp.solve import DEFAULT_STEP_BUDGET, FLIGHT_STEP_BUDGET, STEP_BUDGET_ENV
 
@@ -64,5 +64,6 @@ __all__ = [
     "ZERO_WIDTH_BOX",
     "QPSteering",
     "make_qp_sr",
+    "make_qp_sr_lg",
     "make_qp_sr_null",
 ]

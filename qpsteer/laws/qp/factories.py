@@ -1,4 +1,7 @@
-"""The registered QP laws: :func:`make_qp_sr` (``"qp-sr"``) and :func:`make_qp_sr_null` (``"qp-sr+null"``)."""
+"""The registered QP laws: ``"qp-sr"``, ``"qp-sr+null"`` and ``"qp-sr+lg"``.
+
+:func:`make_qp_sr`, :func:`make_qp_sr_null` and :func:`make_qp_sr_lg` build them.
+"""
 
 from __future__ import annotations
 
@@ -6,11 +9,12 @@ from typing import Any
 
 from numpy.typing import ArrayLike
 
+from qpsteer.laws.gradient import GradientNull
 from qpsteer.laws.null import NondirectionalNull
 from qpsteer.laws.qp.law import QPSteering
 from qpsteer.qp.limits import DEFAULT_RATE_LIMIT
 
-__all__ = ["make_qp_sr", "make_qp_sr_null"]
+__all__ = ["make_qp_sr", "make_qp_sr_lg", "make_qp_sr_null"]
 
 
 def make_qp_sr(
@@ -50,4 +54,28 @@ def make_qp_sr_null(
     :func:`make_qp_sr`.
     """
     null = NondirectionalNull(lam_max, normalize)
+    return QPSteering(rate_limit, k0, k_max, m_cr, null, solver, weights, accel_limit, **solver_settings)
+
+
+def make_qp_sr_lg(
+    gamma: float = 1.0,
+    rate_limit: ArrayLike = DEFAULT_RATE_LIMIT,
+    k0: float = 0.1,
+    k_max: float = 0.2,
+    m_cr: float = 1.0,
+    solver: str = "osqp",
+    weights: ArrayLike | None = None,
+    accel_limit: ArrayLike | None = None,
+    **solver_settings: Any,
+) -> QPSteering:
+    r"""The ``"qp-sr+lg"`` law: :class:`QPSteering` preferring the null motion ``GradientNull(gamma)``.
+
+    The box-limited form of ``"sr+lg"`` for any array: the QP's preference :math:`x_{ref} = \gamma
+    (I - J^+ J) \nabla m_n` moves the gimbals up the gradient of the singularity measure within the
+    null space (for n = 4 the cofactor's projection, for n > 4 the pseudoinverse's; on three free
+    gimbals there is no null space and the law is ``"qp-sr"``), and the box keeps every rate within
+    ``rate_limit``. With ``locked=`` the gradient is the free array's. Other keywords pass through
+    as in :func:`make_qp_sr`.
+    """
+    null = GradientNull(gamma)
     return QPSteering(rate_limit, k0, k_max, m_cr, null, solver, weights, accel_limit, **solver_settings)

@@ -17,6 +17,7 @@ from numpy.typing import ArrayLike
 from qpsteer._validate import FloatArray, as_vector, check_indices, positive_weights
 from qpsteer.errors import ParameterError, ShapeError, UnknownKeywordError
 from qpsteer.laws.base import check_null, check_positive, finish_step
+from qpsteer.laws.gradient import GradientNull
 from qpsteer.laws.protocol import BatchedNull, NullMotion, SteeringLaw, Step, StepBatch
 from qpsteer.laws.qp.batch import BatchBox, qp_step_batch
 from qpsteer.laws.qp.free import FreeGimbals
@@ -174,7 +175,9 @@ class QPSteering(BackendSolving, SteeringLaw):
         if refine is not None and not isinstance(refine, (bool, np.bool_)):
             raise ParameterError(f"refine must be True, False or None, got {refine!r}")
         self.refine = (not self._backend.exact) if refine is None else bool(refine)
-        self.name = "qp-sr" if null is None else "qp-sr+null"
+        self.name = (
+            "qp-sr" if null is None else ("qp-sr+lg" if isinstance(null, GradientNull) else "qp-sr+null")
+        )
         self._n = -1
         self._prev: list[float] | None = None  # the previous step's rates, rad/s
         self._warm_n = -1  # the size of the last QP the backend solved (its workspace is warm)
@@ -219,6 +222,10 @@ class QPSteering(BackendSolving, SteeringLaw):
             return self._lb0, self._ub0, self._lbl, self._ubl
         lb, ub = intersect(Box(self._lb0, self._ub0), self._accel.box(n, np.array(self._prev)))
         return lb, ub, lb.tolist(), ub.tolist()
+
+    def free_gimbals(self, array: CMGArray) -> int:
+        """The gimbals the law steers: ``array.n`` less the ``locked`` ones."""
+        return array.n - len(self.locked)
 
     def reset(self) -> None:
         """Forget the previous rates (acceleration limit, warm start) and the solver's workspace."""
