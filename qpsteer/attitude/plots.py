@@ -26,6 +26,7 @@ from matplotlib.figure import Figure
 from qpsteer.attitude.summary import SETTLE_DEG, check_runs, settling_time
 from qpsteer.attitude.trajectory import AttitudeTrajectory
 from qpsteer.errors import ParameterError
+from qpsteer.model.array import cmg_numbers, locked_note
 from qpsteer.qp.limits import DEFAULT_RATE_LIMIT
 
 __all__ = ["attitude_title", "plot_attitude", "plot_attitude_comparison"]
@@ -44,7 +45,8 @@ def attitude_title(traj: AttitudeTrajectory, problem: str = "") -> str:
         if traj.status == "success"
         else f"{traj.status} at t = {t_last:.4g} s"
     )
-    return f"{traj.law or 'law'} — {name}: {how}"
+    failure = locked_note(traj.meta)
+    return f"{traj.law or 'law'} — {name}: {how}" + (f"\n{failure}" if failure else "")
 
 
 def _limit_lines(ax: Axes, rate_limit: float, both: bool) -> None:
@@ -146,9 +148,9 @@ def plot_attitude(
     ax_tau.set_title(f"Commanded vs delivered moment (max ‖Δτ‖ = {np.max(gap):.3g} N m)", fontsize=10)
     ax_tau.legend(loc="best", fontsize=7, ncol=2)
 
-    for i in range(traj.theta_dot.shape[1]):
+    for i, k in enumerate(cmg_numbers(traj.meta, traj.theta_dot.shape[1])):
         color = _COLORS[i % len(_COLORS)]
-        ax_g.plot(t, traj.theta_dot[:, i], color=color, lw=1.5, label=f"θ̇_{i + 1}", **style)
+        ax_g.plot(t, traj.theta_dot[:, i], color=color, lw=1.5, label=f"θ̇_{k} (CMG {k})", **style)
         ax_g.plot(t, traj.theta_dot_cmd[:, i], color=color, lw=0.9, ls=":")
     _limit_lines(ax_g, rate_limit, both=True)
     peak_cmd = float(np.max(np.abs(traj.theta_dot_cmd)))

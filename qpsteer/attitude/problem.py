@@ -44,7 +44,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -162,6 +162,16 @@ class AttitudeProblem:
     def rate_limit(self) -> float:
         """The gimbal rate limit, rad/s."""
         return self.maneuver.rate_limit
+
+    def with_array(self, array: CMGArray) -> AttitudeProblem:
+        """The same problem flown with another CMG array (``--array``): its body, servo, controller.
+
+        Raises:
+            ParameterError: ``theta0`` is not zero and does not fit the new array
+                (:meth:`~qpsteer.Maneuver.with_array`).
+        """
+        maneuver = self.maneuver.with_array(array)
+        return replace(self, maneuver=maneuver, spacecraft=Spacecraft(self.spacecraft.inertia, array))
 
     def controller(self) -> Controller:
         """A new controller instance (controllers may keep state between steps)."""

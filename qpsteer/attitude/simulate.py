@@ -46,6 +46,7 @@ from qpsteer.errors import (
 )
 from qpsteer.laws import get as get_law
 from qpsteer.laws.protocol import SteeringLaw, Step
+from qpsteer.model.array import locked_meta
 from qpsteer.sim.sampled import LAW_FAILURES, blocked
 
 __all__ = ["MAX_STEPS", "METHODS", "simulate_attitude"]
@@ -336,6 +337,7 @@ def _pack(
             "servo": repr(servo),
             "law_params": law.params(),
             "has_reference": controller.reference(0.0) is not None,
+            **locked_meta(spacecraft.array),
         },
         **arrays,
     )

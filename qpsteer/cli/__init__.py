@@ -56,14 +56,17 @@ from qpsteer.cli.common import (
     EXIT_SINGULAR,
     EXIT_USAGE,
     QpsteerParser,
+    add_array_option,
     add_figure_options,
+    array_option,
     out_option,
     split_list,
     timeout_option,
     writable_dir,
 )
 from qpsteer.errors import ParameterError, QpsteerError, SolverUnavailableError
-from qpsteer.maneuvers import PAPER_MANEUVERS, load_maneuver
+from qpsteer.maneuvers import PAPER_MANEUVERS, Maneuver, load_array, load_maneuver
+from qpsteer.model.array import describe_array, failure_note
 from qpsteer.report import format_number
 from qpsteer.sim.simulator import METHODS
 
@@ -104,13 +107,19 @@ def _output_options(args: argparse.Namespace) -> dict[str, Any]:
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """``qpsteer reproduce``: every maneuver under every law; figures and the summary."""
     law_names = split_list(args.laws, "laws")
-    maneuvers = [load_maneuver(m) for m in split_list(args.maneuvers, "maneuvers")]
+    maneuvers = _with_array([load_maneuver(m) for m in split_list(args.maneuvers, "maneuvers")], args)
     plan = plan_runs(maneuvers, law_names, ikp=not args.no_ikp)
     nothing = (
         f"--laws {args.laws} on --maneuvers {args.maneuvers} gives 0 runs "
         f"({IKP!r} runs on {IKP_MANEUVER!r} only, and laws whose solver is missing are skipped)"
     )
     return _run_plan(plan, args, nothing)
+
+
+def _with_array(maneuvers: list[Maneuver], args: argparse.Namespace) -> list[Maneuver]:
+    """The maneuvers on ``--array``'s array, if given (:meth:`~qpsteer.Maneuver.with_array`)."""
+    array = array_option(args)
+    return maneuvers if array is None else [m.with_array(array) for m in maneuvers]
 
 
 def _compare_laws(method: str) -> tuple[list[str], list[str]]:
@@ -128,7 +137,7 @@ def _compare_laws(method: str) -> tuple[list[str], list[str]]:
 
 def cmd_compare(args: argparse.Namespace) -> int:
     """``qpsteer compare``: any set of laws on one problem; figures, overview and the summary."""
-    man = load_maneuver(args.problem)
+    (man,) = _with_array([load_maneuver(args.problem)], args)
     if args.laws is None:
         law_names, left = _compare_laws(args.method)
         for name in left:
@@ -167,13 +176,16 @@ def _run_plan(plan: Plan, args: argparse.Namespace, nothing: str) -> int:
 def cmd_run(args: argparse.Namespace) -> int:
     """``qpsteer run``: one problem under one law."""
     check_law_names([args.law])
-    man = load_maneuver(args.problem)
+    (man,) = _with_array([load_maneuver(args.problem)], args)
     law = None
     if args.law != IKP:
         try:
             law = make_law(man, args.law)
         except SolverUnavailableError as exc:
             raise ParameterError(f"law {args.law!r} is not available: {exc}") from exc
+        why = laws.applies(law, man.array)
+        if why is not None:
+            raise ParameterError(f"law {args.law!r} does not apply to {man.name}: {why}")
     planned = PlannedRun(man, args.law, law)
     check_first_steps([planned])
     writable_dir(args.out)
@@ -192,9 +204,22 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def cmd_optimize(args: argparse.Namespace) -> int:
     """``qpsteer optimize``: the offline optimisation of one problem (qpsteer.offline)."""
-    man = load_maneuver(args.problem)
+    (man,) = _with_array([load_maneuver(args.problem)], args)
     if args.samples is not None and args.samples < 2:
         raise ParameterError(f"--samples must be an integer >= 2, got {args.samples}")
+    local = None if args.laws is None else split_list(args.laws, "laws")
+    if local is not None:
+        check_law_names(local)
+        for name in local:
+            why = laws.applies(make_law(man, name), man.array)
+            if why is not None:
+                raise ParameterError(f"law {name!r} does not apply to {man.name}: {why}")
+    from qpsteer.offline.warm_start import DEFAULT_WARM_STARTS  # the CLI loads CasADi only here
+
+    starts: Any = DEFAULT_WARM_STARTS
+    if args.warm_start is not None:
+        starts = split_list(args.warm_start, "warm-start")
+        check_law_names([s for s in starts if s != "zeros"])
     out = writable_dir(args.out)
     from qpsteer.offline import optimize_maneuver
 
@@ -204,7 +229,7 @@ def cmd_optimize(args: argparse.Namespace) -> int:
 
     sys.stderr.write(f"qpsteer: optimising {man.name} offline (CasADi/IPOPT), writing to {out}\n")
     t0 = time.perf_counter()
-    rows = optimize_maneuver(man, out, progress=report, n_samples=args.samples)
+    rows = optimize_maneuver(man, out, local, progress=report, n_samples=args.samples, warm_start=starts)
     elapsed = time.perf_counter() - t0
     failed = 0
     for row in rows:
@@ -221,11 +246,14 @@ def cmd_atlas(args: argparse.Namespace) -> int:
 
     if args.directions < 1:
         raise ParameterError(f"--directions must be an integer >= 1, got {args.directions}")
-    if args.target in (None, "pyramid"):
-        array, label = qpsteer.pyramid(), "54.73 deg pyramid"
-    else:
-        man = load_maneuver(args.target)
-        array, label = man.array, f"the array of {man.name}"
+    if args.array is not None and args.target is not None:
+        raise ParameterError(
+            f"give the array once: ARRAY_OR_PROBLEM {args.target!r} or --array {args.array!r}"
+        )
+    target = args.array if args.array is not None else args.target
+    array, _ = (qpsteer.pyramid(), "") if target is None else load_array(target)
+    failure = failure_note(array)
+    label = describe_array(array) + (f"; {failure}" if failure else "")
     out = writable_dir(args.out)
     sys.stderr.write(f"qpsteer: atlas of {label}, {args.directions} directions, writing to {out}\n")
     t0 = time.perf_counter()
@@ -306,6 +334,7 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"comma-separated built-in names or .toml paths (default: {','.join(PAPER_MANEUVERS)})",
     )
     p.add_argument("--no-ikp", action="store_true", help=f"skip the offline IKP on {IKP_MANEUVER}")
+    add_array_option(p, "each maneuver's array")
     p.set_defaults(func=cmd_reproduce)
 
     p = sub.add_parser(
@@ -319,6 +348,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("problem", metavar="PROBLEM", help="problem .toml file or built-in maneuver name")
     p.add_argument("--law", required=True, metavar="NAME", help="law name (see 'qpsteer laws')")
+    add_array_option(p)
     _add_output(p, "results")
     p.set_defaults(func=cmd_run)
 
@@ -336,8 +366,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--laws",
         default=None,
         metavar="LIST",
-        help="comma-separated law names, NAME:VARIANT allowed (default: every registered law)",
+        help="comma-separated law names, NAME:VARIANT allowed (default: every registered law that "
+        "applies to the array; 'qpsteer laws' says which do)",
     )
+    add_array_option(p)
     _add_output(p, "results/compare")
     p.set_defaults(func=cmd_compare)
 
@@ -354,6 +386,22 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", type=out_option, default="results/offline", metavar="DIR", help="output directory"
     )
     p.add_argument("--samples", type=int, default=None, metavar="N", help="number of time samples")
+    p.add_argument(
+        "--laws",
+        default=None,
+        metavar="LIST",
+        help="comma-separated local laws to compare with the IKP (default: mp, sr, the null-motion laws "
+        "of eq. (5) or, where they do not apply, their gradient twins lg/sr+lg/qp-sr+lg, qp-sr)",
+    )
+    p.add_argument(
+        "--warm-start",
+        default=None,
+        metavar="LIST",
+        help="local laws whose trajectories start the IKP, tried in turn, or 'zeros' (default: "
+        "qpsteer.offline.DEFAULT_WARM_STARTS, sr+null,sr+lg,sr,null, less those that do not apply to the "
+        "array)",
+    )
+    add_array_option(p)
     p.set_defaults(func=cmd_optimize)
 
     p = sub.add_parser(
@@ -370,9 +418,11 @@ def build_parser() -> argparse.ArgumentParser:
         nargs="?",
         default=None,
         metavar="ARRAY_OR_PROBLEM",
-        help="'pyramid' (default: the 54.73 deg pyramid, h0 = 1) or a problem .toml file / built-in "
-        "maneuver name, whose array is used",
+        help="an array spec (pyramid, cone:6,locked=5, ...; default: the 54.73 deg pyramid, h0 = 1) or a "
+        "file with an [array] table (a problem, attitude problem, sweep spec, or that table alone) or a "
+        "shipped one's name, whose array is used",
     )
+    add_array_option(p, "the pyramid")
     add_figure_options(p, "results/atlas")
     p.add_argument("--directions", type=int, default=20_000, metavar="N", help="directions (default 20000)")
     p.set_defaults(func=cmd_atlas)

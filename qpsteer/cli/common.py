@@ -20,7 +20,8 @@ from qpsteer.report import output_dir
 
 __all__ = [
     "DPI_RANGE", "EXIT_FAILED", "EXIT_OK", "EXIT_SINGULAR", "EXIT_USAGE", "FORMATS", "QpsteerParser",
-    "add_figure_options", "add_format", "dpi_option", "out_option", "split_list",
+    "add_array_option", "add_figure_options", "add_format", "array_option", "dpi_option", "out_option",
+    "split_list",
     "timeout_option", "writable_dir",
 ]  # fmt: skip
 
@@ -68,6 +69,26 @@ def add_figure_options(p: argparse.ArgumentParser, out: str) -> None:
         default=100,
         help=f"figure resolution for png, {DPI_RANGE[0]}..{DPI_RANGE[1]} (default: 100)",
     )
+
+
+def add_array_option(p: argparse.ArgumentParser, what: str = "the problem's array") -> None:
+    """Add ``--array SPEC``: an array spec or a file with an [array] table, replacing ``what``."""
+    from qpsteer.maneuvers import ARRAY_SPEC_HELP
+
+    p.add_argument(
+        "--array",
+        default=None,
+        metavar="SPEC",
+        help=f"run on this array instead of {what}: {ARRAY_SPEC_HELP}",
+    )
+
+
+def array_option(args: argparse.Namespace) -> Any:
+    """The ``--array`` of ``args`` as a :class:`~qpsteer.CMGArray`, or None when it was not given."""
+    from qpsteer.maneuvers import load_array
+
+    text = getattr(args, "array", None)
+    return None if text is None else load_array(text)[0]
 
 
 def split_list(text: str, what: str) -> list[str]:

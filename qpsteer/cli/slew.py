@@ -35,11 +35,14 @@ from qpsteer.campaign.lawspec import IKP, check_law_names
 from qpsteer.cli.common import (
     EXIT_FAILED,
     EXIT_OK,
+    add_array_option,
     add_figure_options,
+    array_option,
     split_list,
     writable_dir,
 )
 from qpsteer.errors import ParameterError, QpsteerError, SolverUnavailableError
+from qpsteer.model.array import describe_array, failure_note
 
 __all__ = ["SlewPlan", "cmd_slew", "plan_slew", "register"]
 
@@ -51,7 +54,9 @@ exit status:
      directory that cannot be written, or a listed law that rejects the problem's first state
 
 output: <problem>_<law>.<fmt> (one per law, '+' spelt '_plus_'), <problem>_<law>.csv (--law),
-<problem>_comparison.<fmt> (several laws), slew_summary.csv, slew_summary.md.
+<problem>_comparison.<fmt> (several laws), slew_summary.csv, slew_summary.md (a second slew into
+the same --out merges: other problems' and laws' rows are kept, the same problem and law replaced),
+slew_notes.json (the notes of each problem).
 """
 
 
@@ -86,6 +91,9 @@ def plan_slew(problem: AttitudeProblem, names: list[str] | None) -> SlewPlan:
     plan = SlewPlan(problem)
     for name in chosen:
         why = _rejects(problem, name)
+        if not isinstance(why, str):
+            reason = laws.applies(why, problem.array)
+            why = why if reason is None else reason
         if isinstance(why, str):
             if explicit:
                 raise ParameterError(f"law {name!r} does not apply to {problem.name!r}: {why}")
@@ -124,6 +132,9 @@ def _fly(problem: AttitudeProblem, name: str, law: laws.SteeringLaw) -> tuple[At
 def cmd_slew(args: argparse.Namespace) -> int:
     """``qpsteer slew``: fly the laws, write the figures and the summary; the exit status."""
     problem = load_attitude_problem(args.problem)
+    array = array_option(args)
+    if array is not None:
+        problem = problem.with_array(array)
     if args.law is not None:
         names: list[str] | None = [args.law]
     elif args.laws is not None and args.laws.strip() != "all":
@@ -163,15 +174,73 @@ def cmd_slew(args: argparse.Namespace) -> int:
         rows.append(attitude_summary(traj, limit, problem=problem.name, h_ref=h_ref, figure=figure))
         sys.stderr.write(f"{traj.status} ({time.perf_counter() - start:.2f} s)\n")
     notes = [f"law `{name}` does not apply: {why}" for name, why in plan.skipped.items()]
+    failure = failure_note(problem.array)
+    notes.insert(0, f"array: {describe_array(problem.array)}" + (f"; {failure}" if failure else ""))
     if len(trajs) > 1:
         comparison = out / f"{problem.name}_comparison.{args.format}"
         plot_attitude_comparison(trajs, limit, h_ref=h_ref, t_end=problem.t_end, title=problem.name).savefig(
             comparison, dpi=args.dpi
         )
         notes.append(f"comparison figure: [{comparison.name}]({comparison.name})")
+    rows, notes, earlier = merge_summaries(out, problem.name, rows, notes)
     _, md = write_attitude_summary(out, rows, notes)
-    sys.stderr.write(f"qpsteer: {len(rows)} runs, {failed} failed; wrote {Path(md)}\n")
+    kept = f" (with {earlier} earlier run(s) of other problems or laws kept)" if earlier else ""
+    sys.stderr.write(f"qpsteer: {len(rows) - earlier} runs, {failed} failed; wrote {Path(md)}{kept}\n")
     return EXIT_FAILED if failed else EXIT_OK
+
+
+def _cell(text: str | None) -> Any:
+    """A cell of ``slew_summary.csv`` back as it was written: a number, None (empty) or the text."""
+    if text is None or text == "":
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+#: The notes of each problem in a slew folder, kept so that a second ``slew`` into it merges.
+NOTES = "slew_notes.json"
+
+
+def merge_summaries(
+    out: Path, problem: str, rows: list[dict[str, Any]], notes: list[str]
+) -> tuple[list[dict[str, Any]], list[str], int]:
+    """This run's rows and notes merged with a summary already in ``out`` (a second ``slew`` there).
+
+    An earlier row of another problem, or of a law not flown now, is kept; one of the same problem
+    and law is replaced. The notes are kept per problem (``slew_notes.json``). Returns the rows, the
+    notes and how many earlier rows were kept.
+    """
+    import csv
+    import json
+
+    earlier: list[dict[str, Any]] = []
+    path = out / "slew_summary.csv"
+    if path.exists():
+        with path.open(newline="", encoding="utf-8") as fh:
+            earlier = [
+                {k: _cell(v) for k, v in r.items()}
+                for r in csv.DictReader(fh)
+                if not str(r.get("problem", "")).startswith("#")
+            ]
+    flown = {(r.get("problem"), r.get("law")) for r in rows}
+    kept = [r for r in earlier if (r.get("problem"), r.get("law")) not in flown]
+    by_problem: dict[str, list[str]] = {}
+    notes_path = out / NOTES
+    if notes_path.exists():
+        try:
+            by_problem = {str(k): list(v) for k, v in json.loads(notes_path.read_text()).items()}
+        except (ValueError, AttributeError, TypeError):
+            by_problem = {}
+    by_problem[problem] = list(notes)
+    notes_path.write_text(json.dumps(by_problem, indent=2) + "\n", encoding="utf-8")
+    merged_notes = (
+        notes
+        if len(by_problem) == 1
+        else [f"`{name}`: {note}" for name, items in by_problem.items() for note in items]
+    )
+    return kept + rows, merged_notes, len(kept)
 
 
 def register(subparsers: Any) -> None:
@@ -192,6 +261,7 @@ def register(subparsers: Any) -> None:
     which.add_argument(
         "--laws", default=None, metavar="LIST", help="comma-separated law names, or 'all' (the default)"
     )
+    add_array_option(p, "the problem's CMG array (its body, servo and controller stay)")
     add_figure_options(p, "results/slew")
     p.add_argument("--save-data", action="store_true", help="also write each trajectory as .npz")
     p.set_defaults(func=cmd_slew)

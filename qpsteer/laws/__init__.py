@@ -53,6 +53,7 @@ __all__ = [
     "COMPARISON_LAWS",
     "DSEA",
     "DESCRIPTIONS",
+    "GRADIENT_TWINS",
     "PAPER_LAWS",
     "ExtendedJacobian",
     "GeneralizedSR",
@@ -70,6 +71,7 @@ __all__ = [
     "applies",
     "applies_to",
     "available",
+    "comparison_laws",
     "get",
     "parameters",
     "register",
@@ -123,6 +125,25 @@ PAPER_LAWS = ("mp", "sr", "null", "sr+null")
 #: The laws ``qpsteer reproduce`` and ``qpsteer optimize`` compare by default: the paper's four,
 #: then the rate-limited QP laws.
 COMPARISON_LAWS = (*PAPER_LAWS, "qp-sr", "qp-sr+null")
+
+#: Each nondirectional null-motion law (n = 4 only) and its local-gradient twin (any array).
+GRADIENT_TWINS = {"null": "lg", "sr+null": "sr+lg", "qp-sr+null": "qp-sr+lg"}
+
+
+def comparison_laws(array: CMGArray) -> list[str]:
+    """:data:`COMPARISON_LAWS` for ``array``, each null-motion law that does not apply replaced by its twin.
+
+    The twin is the local-gradient form (:data:`GRADIENT_TWINS`), so a failed cone compares sr+lg
+    and qp-sr+lg where the pyramid compares sr+null and qp-sr+null.
+    """
+    out: list[str] = []
+    for name in COMPARISON_LAWS:
+        if applies(name, array) is not None:
+            name = GRADIENT_TWINS.get(name, name)
+        if name not in out and applies(name, array) is None:
+            out.append(name)
+    return out
+
 
 #: One line per registered law, for ``qpsteer laws`` and the docs.
 DESCRIPTIONS = {

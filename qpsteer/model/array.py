@@ -41,6 +41,7 @@ from qpsteer.model.kinematics import ArrayState
 __all__ = [
     "CMGArray",
     "check_array",
+    "cmg_numbers",
     "describe_array",
     "failure_note",
     "locked_meta",
@@ -439,6 +440,12 @@ def locked_note(meta: dict[str, Any]) -> str:
     parts = [f"CMG {i + 1} locked at {a:.3g} rad" for i, a in zip(locked, meta.get("locked_angles", []))]
     free = ", ".join(str(i + 1) for i in meta.get("free", []))
     return f"{'; '.join(parts)} (failed); steering CMGs {free}"
+
+
+def cmg_numbers(meta: dict[str, Any], n: int) -> list[int]:
+    """The physical CMG numbers (1-based) of a run's n gimbal columns (``meta["free"]`` + 1 when failed)."""
+    free = meta.get("free") or []
+    return [int(i) + 1 for i in free] if len(free) == n else list(range(1, n + 1))
 
 
 def describe_array(array: CMGArray) -> str:

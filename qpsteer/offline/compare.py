@@ -52,7 +52,7 @@ def _checked(
         raise ParameterError(f"out_dir must be a non-empty path, got {out_dir!r}")
     if laws is not None and (isinstance(laws, str) or not all(isinstance(x, str) for x in laws)):
         raise ParameterError(f"laws must be a sequence of registered law names, got {laws!r}")
-    names = list(DEFAULT_LAWS if laws is None else laws)
+    names = registry.comparison_laws(maneuver.array) if laws is None else list(laws)
     if extended_jacobian and "extended-jacobian" not in names:
         names.append("extended-jacobian")
     unknown = [name for name in names if name not in registry.available()]
@@ -86,9 +86,12 @@ def optimize_maneuver(
         maneuver: The maneuver (its array, ``theta0``, ``dt``, rate limit and law parameters are
             used).
         out_dir: Output directory.
-        laws: Registered local-law names (default :data:`DEFAULT_LAWS`); a law that raises
-            :class:`~qpsteer.errors.SolverUnavailableError` (its QP solver is not installed) is
-            skipped with a note.
+        laws: Registered local-law names (default :data:`DEFAULT_LAWS`, with each null-motion law
+            that does not apply to the array replaced by its gradient twin:
+            :func:`qpsteer.laws.comparison_laws`); a law that raises
+            :class:`~qpsteer.errors.SolverUnavailableError` (its QP solver is not installed), or
+            that does not apply to the array (:func:`qpsteer.laws.applies`: the nondirectional null
+            motion without four free CMGs), is left out with a note.
         progress: Called with a short message before each stage.
         n_samples: IKP samples (default the maneuver's ``dt`` grid). The local laws always run on
             the maneuver's own ``dt``.
@@ -96,7 +99,8 @@ def optimize_maneuver(
             the figure's limit line); default ``maneuver.rate_limit``. The local laws take theirs
             from the maneuver (:meth:`~qpsteer.Maneuver.params_for`).
         warm_start: Local law(s) whose simulated trajectory is the IKP's initial guess, tried in
-            turn (see :func:`~qpsteer.offline.ikp_for_maneuver`).
+            turn (see :func:`~qpsteer.offline.ikp_for_maneuver`; the default leaves out those that
+            do not apply to the array, a named one that does not apply is a ParameterError).
         extended_jacobian: Also run the ``"extended-jacobian"`` law.
         pointwise: Also run the pointwise IKP (its branch jumps appear as huge rates).
         figure: Write the figure.
@@ -161,6 +165,11 @@ def optimize_maneuver(
             law = registry.get(name, **maneuver.params_for(name))
         except SolverUnavailableError as exc:
             notes.append(f"Law {name!r} skipped: {exc}")
+            continue
+        why = registry.applies(law, maneuver.array)
+        if why is not None:
+            notes.append(f"Law {name!r} left out: it does not apply ({why})")
+            say(f"{maneuver.name}: {name} left out: {why}")
             continue
         traj = simulate(maneuver.array, law, maneuver)
         rows.append(optimize_row(traj, limit))

@@ -53,6 +53,7 @@ from qpsteer.offline.ipopt_options import DEFAULT_IPOPT_OPTIONS, ipopt_options
 from qpsteer.offline.result import OfflineResult
 from qpsteer.offline.warm_start import (
     DEFAULT_WARM_STARTS,
+    applicable_starts,
     resolve_initial_guess,
     sample_times,
     solve_in_turn,
@@ -397,8 +398,8 @@ def ikp_for_maneuver(
         warm_start: A registered local law simulated on the same path for the initial guess (its
             parameters from the problem file), a sequence of them tried in turn until IPOPT
             succeeds (default :data:`~qpsteer.offline.warm_start.DEFAULT_WARM_STARTS`, ``("sr+null",
-            "sr", "null")``), or None / ``"zeros"`` for zero angles. ``result.info["warm_start"]``
-            names the one that worked.
+            "sr+lg", "sr", "null")``, less those that do not apply to the array), or None /
+            ``"zeros"`` for zero angles. ``result.info["warm_start"]`` names the one that worked.
         n_samples: Number of samples (default ``t_end / dt + 1``, 301 for x_axis).
         **kw: Further :func:`solve_ikp` keywords (``rate_limit``, ``objective``, ...).
 
@@ -418,6 +419,8 @@ def ikp_for_maneuver(
     kw.setdefault("theta0", maneuver.theta0)
     kw.setdefault("rate_limit", maneuver.rate_limit)
 
+    starts = applicable_starts(warm_start, maneuver.array, explicit=warm_start is not DEFAULT_WARM_STARTS)
+
     def solve(start: str | None) -> OfflineResult:
         opts = dict(kw)
         if start is not None and start != "zeros":
@@ -425,7 +428,7 @@ def ikp_for_maneuver(
         return solve_ikp(maneuver.array, h, dt, initial_guess=start, **opts)
 
     try:
-        res, start = solve_in_turn(warm_start, solve)
+        res, start = solve_in_turn(starts, solve)
     except SolverError as exc:
         if isinstance(exc.result, OfflineResult):
             exc.result = replace(exc.result, maneuver=maneuver.name)

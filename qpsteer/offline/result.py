@@ -16,7 +16,7 @@ from numpy.typing import ArrayLike
 
 from qpsteer._validate import FloatArray, check_finite, real_array
 from qpsteer.errors import ShapeError
-from qpsteer.model.array import CMGArray, check_array
+from qpsteer.model.array import CMGArray, check_array, locked_meta
 from qpsteer.model.singularity import measure_gradient, null_projection, torque_projection
 from qpsteer.sim.simulator import Trajectory
 
@@ -165,5 +165,10 @@ class OfflineResult:
             method="offline",
             t_end=float(self.t[-1]),
             wall_time=self.total_time,
-            meta={"offline": self.method, "ipopt_status": self.status, "solve_time": self.solve_time},
+            meta={
+                "offline": self.method,
+                "ipopt_status": self.status,
+                "solve_time": self.solve_time,
+                **locked_meta(array),
+            },
         )

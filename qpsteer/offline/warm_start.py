@@ -28,6 +28,7 @@ __all__ = [
     "PRECHECK_STATUSES",
     "resolve_initial_guess",
     "sample_times",
+    "applicable_starts",
     "solve_in_turn",
     "warm_start_guess",
 ]
@@ -35,8 +36,43 @@ __all__ = [
 #: The local laws whose trajectories :func:`qpsteer.offline.ikp_for_maneuver` tries as initial
 #: guesses, in order: the first whose trajectory IPOPT can repair wins (from ``sr``, trapped at the
 #: elliptic singularity, it reports local infeasibility on x_axis; from ``sr+null`` it solves all three
-#: paper maneuvers with the printed null term of eq. (5)).
-DEFAULT_WARM_STARTS = ("sr+null", "sr", "null")
+#: paper maneuvers with the printed null term of eq. (5)). On an array where a law does not apply
+#: (``sr+null`` and ``null`` need four free CMGs) it is left out (:func:`applicable_starts`), so a
+#: failed six-CMG cone starts from ``sr+lg``, then ``sr``.
+DEFAULT_WARM_STARTS = ("sr+null", "sr+lg", "sr", "null")
+
+
+def applicable_starts(
+    starts: str | Sequence[str | None] | None, array: Any, explicit: bool
+) -> str | list[str | None] | None:
+    """``starts`` without the laws that do not apply to ``array`` (:func:`qpsteer.laws.applies`).
+
+    Raises:
+        ParameterError: ``explicit`` (the caller named the warm starts) and one does not apply, or
+            none is left.
+    """
+    from qpsteer import laws
+
+    if starts is None or isinstance(starts, str):
+        seq: list[str | None] = [starts]
+    elif isinstance(starts, Sequence):
+        seq = list(starts)
+    else:
+        return starts  # solve_in_turn names the error
+    kept: list[str | None] = []
+    for start in seq:
+        if start is None or start == "zeros" or not isinstance(start, str) or start not in laws.available():
+            kept.append(start)
+            continue
+        why = laws.applies(start, array)
+        if why is None:
+            kept.append(start)
+        elif explicit:
+            raise ParameterError(f"warm start {start!r} does not apply to the array: {why}")
+    if not kept:
+        raise ParameterError(f"no warm start of {seq!r} applies to the array")
+    return kept if not isinstance(starts, str) and starts is not None else kept[0]
+
 
 #: Statuses of the checks made before solving: no initial guess can help with these.
 PRECHECK_STATUSES = ("Outside_Envelope", "Inconsistent_Theta0")
@@ -133,7 +169,7 @@ def resolve_initial_guess(
 
 
 def solve_in_turn(
-    starts: str | Sequence[str] | None,
+    starts: str | Sequence[str | None] | None,
     solve: Callable[[str | None], OfflineResult],
 ) -> tuple[OfflineResult, str | None]:
     """Call ``solve(start)`` for each warm start in turn until one succeeds.

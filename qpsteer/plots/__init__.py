@@ -30,7 +30,7 @@ from matplotlib.figure import Figure
 
 from qpsteer._validate import FloatArray
 from qpsteer.errors import ParameterError
-from qpsteer.model.array import locked_note
+from qpsteer.model.array import cmg_numbers, locked_note
 from qpsteer.qp.limits import DEFAULT_RATE_LIMIT
 from qpsteer.sim.simulator import Trajectory
 
@@ -396,8 +396,10 @@ def plot_offline_comparison(
 
     Panels: singularity measure m vs t; largest absolute gimbal rate vs t, rad/s, clipped at five
     times the limit (the pointwise IKP's branch jumps reach hundreds of rad/s), with the rate limit
-    dashed; one panel per gimbal angle, rad (up to four). The global IKP (law ``"ikp"``) is drawn
-    thick and black, every other run thin in its own colour; the legend gives each run's status.
+    dashed; one panel per gimbal angle, rad, every gimbal the laws steer, titled by its physical CMG
+    number (a failed CMG's gimbals are not steered: CMGs 1-5 of 6 with CMG 6 failed). The global
+    IKP (law ``"ikp"``) is drawn thick and black, every other run thin in its own colour; the
+    legend gives each run's status.
 
     Args:
         trajs: The runs, IKP first (an empty sequence gives empty panels).
@@ -414,11 +416,13 @@ def plot_offline_comparison(
     runs = list(trajs)
     for tr in runs:
         _check(tr, rate_limit)
-    fig = Figure(figsize=(13, 8), layout="constrained")
-    axes = fig.subplots(2, 3)
-    ax_m, ax_r = axes[0, 0], axes[0, 1]
-    ang_axes = [axes[0, 2], axes[1, 0], axes[1, 1], axes[1, 2]]
     n = runs[0].theta.shape[1] if runs else 0
+    rows = max(2, -(-(2 + n) // 3))
+    fig = Figure(figsize=(13, 4 * rows), layout="constrained")
+    axes = fig.subplots(rows, 3, squeeze=False)
+    ax_m, ax_r = axes[0, 0], axes[0, 1]
+    ang_axes = list(axes.flat)[2:]
+    numbers = cmg_numbers(runs[0].meta, n) if runs else []
     clip = _OFFLINE_RATE_CLIP * rate_limit
     for tr in runs:
         style = {"lw": 2.2, "color": "k"} if tr.law == "ikp" else {"lw": 1.1}
@@ -434,14 +438,20 @@ def plot_offline_comparison(
         title=f"Largest gimbal rate (clipped at {clip:g} rad/s)",
     )
     for j, ax in enumerate(ang_axes[:n]):
-        ax.set(xlabel="time t (s)", ylabel=f"θ_{j + 1} (rad)", title=f"Gimbal {j + 1} angle")
+        k = numbers[j]
+        ax.set(xlabel="time t (s)", ylabel=f"θ_{k} (rad)", title=f"CMG {k} gimbal angle")
     for ax in ang_axes[n:]:
         ax.set_visible(False)
     for ax in axes.flat:
         ax.grid(True, alpha=0.3)
     ax_m.legend(fontsize=7)
     ax_r.legend(fontsize=7)
-    fig.suptitle(f"Maneuver {title}: global IKP (black) vs local laws", fontsize=13, fontweight="bold")
+    failure = locked_note(runs[0].meta) if runs else ""
+    fig.suptitle(
+        f"Maneuver {title}: global IKP (black) vs local laws" + (f"\n{failure}" if failure else ""),
+        fontsize=13,
+        fontweight="bold",
+    )
     return fig
 
 

@@ -30,7 +30,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from qpsteer.errors import ParameterError
-from qpsteer.model.array import CMGArray
+from qpsteer.model.array import CMGArray, describe_array, failure_note
 from qpsteer.model.atlas import KINDS, SingularSurfaces, singular_surfaces
 
 __all__ = ["DEFAULT_VIEWS", "KIND_COLORS", "plot_atlas", "plot_atlas_cuts", "run_atlas", "write_atlas"]
@@ -75,8 +75,13 @@ def _sample(idx: np.ndarray, max_points: int) -> np.ndarray:
 
 
 def _title(surfaces: SingularSurfaces, what: str) -> str:
-    label = surfaces.label or f"{surfaces.array.n}-CMG array"
-    return f"{what} of the {label} (h0 = {float(np.max(surfaces.array.h0)):g} N m s)"
+    """``"<what>: <the array in words>"``, with its rotor momentum and any failed CMG."""
+    array = surfaces.array
+    failure = failure_note(array)
+    text = surfaces.label or describe_array(array) + (f"; {failure}" if failure else "")
+    if "h0 =" not in text:
+        text += f", h0 = {float(np.max(array.h0)):g} N m s"
+    return f"{what}: {text}"
 
 
 def plot_atlas(
