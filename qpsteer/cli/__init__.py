@@ -268,8 +268,16 @@ def cmd_laws(args: argparse.Namespace) -> int:
     """``qpsteer laws``: the registered law names, one a line, with a description."""
     names = laws.available()
     width = max(len(n) for n in [*names, IKP])
+    array = array_option(args)
     for name in names:
         desc = laws.DESCRIPTIONS.get(name, "")
+        try:
+            desc += f"; arrays: {laws.applies_to(name)}"
+            if array is not None:
+                why = laws.applies(name, array)
+                desc += "  [applies]" if why is None else "  [does not apply]"
+        except SolverUnavailableError as exc:
+            desc += f"  [unavailable: {exc}]"
         if args.check:
             try:
                 laws.get(name)
@@ -427,8 +435,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--directions", type=int, default=20_000, metavar="N", help="directions (default 20000)")
     p.set_defaults(func=cmd_atlas)
 
-    p = sub.add_parser("laws", help="list the registered steering laws", formatter_class=fmt)
+    p = sub.add_parser(
+        "laws",
+        help="list the registered steering laws and the arrays each applies to",
+        description="The registered laws, one a line: the name, what it is, and the arrays it is defined "
+        "on (the nondirectional null motion of eq. (5) needs four free CMGs). With --array, whether each "
+        "applies to that array (and why not).",
+        formatter_class=fmt,
+    )
     p.add_argument("--check", action="store_true", help="also try to construct each law")
+    add_array_option(p, "none")
     p.set_defaults(func=cmd_laws)
     for module in PLUGINS:
         module.register(sub)

@@ -1,9 +1,12 @@
-"""``qpsteer codegen --law NAME (--problem FILE | --array pyramid) --out DIR``: write a law as C.
+"""``qpsteer codegen --law NAME (--problem FILE | --array SPEC) --out DIR``: write a law as C.
 
-A plugin of :mod:`qpsteer.cli` (``register(subparsers)``). With ``--problem`` the law takes the
-problem file's parameters (``[laws.NAME]``, its rate limit) and the array and start state are the
-problem's; ``--array pyramid`` is the 54.73 deg pyramid with unit rotor momentum, at zero angles.
-``--build`` also compiles the folder's shared library (:func:`qpsteer.codegen.build_shared`).
+A plugin of :mod:`qpsteer.cli` (``register(subparsers)``). With ``--problem`` (a maneuver problem
+file or an attitude problem file, the flight case) the law takes the file's parameters
+(``[laws.NAME]``, its rate limit) and the array and start state are the file's; ``--array SPEC``
+(the one array syntax of every command, :data:`qpsteer.maneuvers.ARRAY_SPEC_HELP`) sets or
+replaces the array. ``--failures single`` writes the nominal law and one variant per single CMG
+failure with a run-time dispatcher (:func:`qpsteer.codegen.failover.generate_failover`).
+``--build`` also compiles the folder's shared library.
 """
 
 from __future__ import annotations
@@ -12,10 +15,10 @@ import argparse
 import re
 from typing import Any
 
-from qpsteer.cli.common import EXIT_FAILED, EXIT_OK, out_option, writable_dir
+from qpsteer.cli.common import EXIT_FAILED, EXIT_OK, add_array_option, array_option, out_option, writable_dir
 from qpsteer.errors import CompileError, ParameterError
 
-__all__ = ["cmd_codegen", "register"]
+__all__ = ["cmd_codegen", "load_problem_maneuver", "register"]
 
 EPILOG = """\
 exit status:
@@ -45,9 +48,19 @@ def register(subparsers: Any) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--law", required=True, metavar="NAME", help="law name, or NAME:VARIANT (null:normalized)")
-    where = p.add_mutually_exclusive_group(required=True)
-    where.add_argument("--problem", metavar="FILE", help="a problem .toml file or built-in maneuver name")
-    where.add_argument("--array", choices=("pyramid",), help="the 54.73 deg pyramid, h0 = 1 N m s")
+    p.add_argument(
+        "--problem",
+        metavar="FILE",
+        help="a problem .toml file (a maneuver or an attitude problem) or a shipped name",
+    )
+    add_array_option(p, "the problem's array (without --problem: the array the law is generated for)")
+    p.add_argument(
+        "--failures",
+        choices=("none", "single"),
+        default="none",
+        help="'single': also one variant per single CMG failure, chosen at run time by "
+        "PREFIXrates_failover(failed, ...) (default: none)",
+    )
     p.add_argument("--out", type=out_option, required=True, metavar="DIR", help="output folder")
     p.add_argument("--prefix", type=_prefix, default="qpsteer_", help="C name prefix (default: qpsteer_)")
     p.add_argument("--build", action="store_true", help="also compile the shared library")
@@ -63,19 +76,40 @@ def cmd_codegen(args: argparse.Namespace) -> int:
     from qpsteer.campaign.lawspec import IKP, split_law_spec
     from qpsteer.codegen.build import build_shared
     from qpsteer.codegen.generate import generate
-    from qpsteer.maneuvers import load_maneuver
-    from qpsteer.model.array import pyramid
 
     if split_law_spec(args.law)[0] == IKP:
         raise ParameterError("the offline IKP is a trajectory optimisation, not a steering law: no C")
+    if args.problem is None and args.array is None:
+        raise ParameterError("give --problem FILE or --array SPEC (the array the law is generated for)")
     out = writable_dir(args.out)
+    array = array_option(args)
     if args.problem is not None:
-        man = load_maneuver(args.problem)
+        man = load_problem_maneuver(args.problem)
+        if array is not None:
+            man = man.with_array(array)
         law, array, theta0 = make_law(man, args.law), man.array, man.theta0
     else:
         base, variant = split_law_spec(args.law)
-        law, array, theta0 = laws.get(base, **variant), pyramid(), None
+        law, theta0 = laws.get(base, **variant), None
         law.name = args.law
+    why = laws.applies(law, array)
+    if why is not None:
+        raise ParameterError(f"law {law.name!r} does not apply to the array: {why}")
+    if args.failures == "single":
+        from qpsteer.codegen.failover import generate_failover, load_failover
+
+        fo = generate_failover(law, array, out, prefix=args.prefix)
+        names = ", ".join(v.folder.name for v in fo.variants)
+        print(f"wrote {law.name} ({fo.n} CMGs) and its single-failure variants as C to {out}: {names}")
+        for i, why in fo.unsupported.items():
+            print(f"no variant for the failure of CMG {array.free[i] + 1}: {why}")
+        if args.build:
+            try:
+                print(f"built {load_failover(out).library}")
+            except CompileError as exc:
+                sys.stderr.write(f"qpsteer: error: {exc}\n")
+                return EXIT_FAILED
+        return EXIT_OK
     gen = generate(law, array, out, prefix=args.prefix, theta0=theta0)
     print(f"wrote {law.name} ({gen.n} CMGs) as C to {out}: {', '.join(p.name for p in gen.files)}")
     if args.build:
@@ -86,3 +120,29 @@ def cmd_codegen(args: argparse.Namespace) -> int:
             return EXIT_FAILED
         print(f"built {lib}")
     return EXIT_OK
+
+
+def load_problem_maneuver(path: str) -> Any:
+    """The maneuver of a problem file: a maneuver problem, or an attitude problem's (its flight array).
+
+    An attitude problem file is recognised by its ``[spacecraft]`` table.
+
+    Raises:
+        ProblemFileError, UnknownNameError: As :func:`qpsteer.maneuvers.load_maneuver` and
+            :func:`qpsteer.attitude.load_attitude_problem`.
+    """
+    from qpsteer._problem_reader import read_toml
+    from qpsteer.attitude.problem import attitude_problem_path, load_attitude_problem
+    from qpsteer.errors import UnknownNameError
+    from qpsteer.maneuvers import load_maneuver, maneuver_path
+
+    def resolve(name: str) -> Any:
+        try:
+            return maneuver_path(name)
+        except UnknownNameError:
+            return attitude_problem_path(name)
+
+    data, found = read_toml(path, resolve)
+    if "spacecraft" in data:
+        return load_attitude_problem(found).maneuver
+    return load_maneuver(found)

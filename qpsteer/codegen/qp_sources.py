@@ -145,7 +145,9 @@ def check_qp(law: SteeringLaw, array: CMGArray) -> QPSteering:
     if null is not None:
         if type(null) is not NondirectionalNull:
             raise ParameterError(
-                f"the generated QP law has the nondirectional null preference only, got {null!r}"
+                f"the generated QP law has no null preference (qp-sr) or the nondirectional one "
+                f"(qp-sr+null), got {null!r}; on an array of other than 4 CMGs generate qp-sr (the box) "
+                "or sr+lg (the gradient null motion, closed form)"
             )
         if n != 4:
             raise ParameterError(f"the nondirectional null preference needs n = 4 CMGs, the array has {n}")

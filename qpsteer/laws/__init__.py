@@ -153,7 +153,7 @@ DESCRIPTIONS = {
     "sr+null": "SR inverse + nondirectional null motion",
     "qp-sr": "SR inverse as a rate-limited QP (OSQP)",
     "qp-sr+null": "rate-limited QP with the nondirectional null-motion preference",
-    "qp-sr+lg": "rate-limited QP with the local-gradient null-motion preference (any array)",
+    "qp-sr+lg": "rate-limited QP with the local-gradient null-motion preference",
     "extended-jacobian": "extended-Jacobian method (CasADi derivatives)",
     "gsr": "Wie's generalized SR inverse with a time-varying dither (2001)",
     "o-dsr": "Wie's off-diagonal SR inverse with gimbal weights (2005)",
