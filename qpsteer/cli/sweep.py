@@ -14,7 +14,9 @@ from typing import Any
 from qpsteer.cli.common import (
     EXIT_FAILED,
     EXIT_OK,
+    add_array_option,
     add_figure_options,
+    array_option,
     writable_dir,
 )
 from qpsteer.sweep.runner import run_sweep
@@ -55,6 +57,11 @@ def _positive(text: str) -> int:
 def cmd_sweep(args: argparse.Namespace) -> int:
     """``qpsteer sweep``: load the spec, run the missing cases, write the table, summaries, figures."""
     spec = load_spec(args.spec)
+    array = array_option(args)
+    if array is not None:
+        spec = spec.with_array(array)
+    for group, why in spec.left_out:
+        sys.stderr.write(f"qpsteer: note: law {group.label!r} does not apply to the array; left out: {why}\n")
     out = writable_dir(args.out)
     scheduler: Any = args.scheduler
     where = "locally" if scheduler is None else f"on Dask ({scheduler})"
@@ -96,6 +103,7 @@ def register(subparsers: Any) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("spec", metavar="SPEC", help="sweep spec .toml file or shipped spec name")
+    add_array_option(p, "the spec's array")
     add_figure_options(p, "results/sweep")
     p.add_argument(
         "--scheduler",

@@ -37,7 +37,7 @@ def valk_x():
 
 def test_shipped_problems_load_with_their_published_numbers():
     problems = builtin_attitude_problems()
-    assert set(problems) == {"valk_x", "valk_xy", "slew_60deg"}
+    assert set(problems) == {"valk_x", "valk_xy", "slew_60deg", "slew_cone6_failed"}
     for name in ("valk_x", "valk_xy"):
         p = problems[name]
         assert p.array.n == 4 and p.array.h_ref == VALK_H0

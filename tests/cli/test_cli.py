@@ -367,7 +367,15 @@ def test_atlas_writes_figures_and_data(tmp_path, capsys):
     assert (out / "atlas_3d.svg").stat().st_size > 0
     assert cli.main(["atlas", "--directions", "0", "--out", str(out)]) == cli.EXIT_USAGE
     assert cli.main(["atlas", "nosuch", "--out", str(out)]) == cli.EXIT_USAGE
-    assert "unknown built-in maneuver 'nosuch'" in capsys.readouterr().err
+    assert "'nosuch' is neither an array spec" in capsys.readouterr().err
+    # An array spec, or a file holding only an [array] table, names the array (one syntax for every command).
+    spec = ["--array", "cone:6,locked=5,h0=10", "--directions", "100", "--format", "svg"]
+    assert cli.main(["atlas", *spec, "--out", str(out / "cone")]) == 0
+    assert "CMG 6 locked at 0 rad (failed)" in capsys.readouterr().err
+    alone = tmp_path / "array.toml"
+    alone.write_text('[array]\ntype = "cone"\nn = 6\n', encoding="utf-8")
+    assert cli.main(["atlas", str(alone), "--directions", "100", "--out", str(out / "file")]) == 0
+    assert "6-CMG cone, skew 54.73 deg, h0 = 1 N m s" in capsys.readouterr().err
 
 
 @pytest.mark.slow

@@ -201,7 +201,8 @@ def test_one_law_writes_where_out_says(slew_cli, tmp_path: Path, capsys):
     assert slew_cli(["slew", str(problem), "--law", "sr+null", "--out", str(out), "--dpi", "20"]) == 0
     names = sorted(p.name for p in out.iterdir())
     assert names == [
-        "slew_summary.csv", "slew_summary.md", "valk_x_sr_plus_null.csv", "valk_x_sr_plus_null.png",
+        "slew_notes.json", "slew_summary.csv", "slew_summary.md", "valk_x_sr_plus_null.csv",
+        "valk_x_sr_plus_null.png",
     ]  # fmt: skip
     row = (out / "slew_summary.csv").read_text().splitlines()[1]
     assert row.startswith("valk_x,sr+null,success,0.3")

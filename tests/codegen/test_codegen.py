@@ -223,7 +223,7 @@ def test_cli_writes_folder(run: Any, tmp_path: Path, capsys: pytest.CaptureFixtu
         ["codegen", "--law", "dsea", "--array", "pyramid", "--out", "x"],
         ["codegen", "--law", "ikp", "--array", "pyramid", "--out", "x"],
         ["codegen", "--law", "mp", "--out", "x"],
-        ["codegen", "--law", "mp", "--array", "pyramid", "--problem", "x_axis", "--out", "x"],
+        ["codegen", "--law", "mp", "--out", "x"],  # neither --problem nor --array
         ["codegen", "--law", "mp", "--array", "cube", "--out", "x"],
         ["codegen", "--law", "mp", "--array", "pyramid", "--out", "x", "--prefix", "9x"],
         ["codegen", "--law", "mp", "--problem", "no_such_problem", "--out", "x"],

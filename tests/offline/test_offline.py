@@ -325,7 +325,7 @@ def test_offline_names_stay_importable() -> None:
 
     assert ikp.OfflineResult is offline.OfflineResult is result.OfflineResult
     assert ikp.warm_start_guess is warm_start.warm_start_guess
-    assert ikp.DEFAULT_WARM_STARTS is warm_start.DEFAULT_WARM_STARTS == ("sr+null", "sr", "null")
+    assert ikp.DEFAULT_WARM_STARTS is warm_start.DEFAULT_WARM_STARTS == ("sr+null", "sr+lg", "sr", "null")
     for name in ("solve_ikp", "ikp_for_maneuver", "momentum_path", "OBJECTIVES", "DEFAULT_IPOPT_OPTIONS"):
         assert hasattr(ikp, name) and name in ikp.__all__
     assert compare.DEFAULT_LAWS is laws.COMPARISON_LAWS

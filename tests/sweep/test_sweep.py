@@ -246,7 +246,12 @@ def test_summary_is_median_and_worst_per_law(paper_small: tuple[Path, qpsteer.sw
 def test_files_written_where_out_says(paper_small: tuple[Path, qpsteer.sweep.SweepRun]) -> None:
     out, result = paper_small
     names = {p.name for p in result.files}
-    expected = {"sweep.parquet", "summary.csv", "summary.md"}  # figures=False (figures: the CLI test)
+    expected = {
+        "sweep.parquet",
+        "summary.csv",
+        "ranking.csv",
+        "summary.md",
+    }  # figures=False (the CLI test draws)
     assert names == expected and all((out / n).stat().st_size > 0 for n in names)
     assert pq.read_table(out / "sweep.parquet").equals(result.table)
     assert (
