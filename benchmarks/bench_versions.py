@@ -29,8 +29,9 @@ import sys
 import tarfile
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -75,13 +76,25 @@ def cases(pkg: Any) -> dict[str, tuple[Callable[[], Any], int, int]]:
     for name in ("sr", "sr+null"):
         law = pkg.laws.get(name)
         seq = states(pkg, name)
-        out[f"rates {name} (us/step)"] = (lambda law=law, seq=seq: [law.rates(arr, th, h) for th, h in seq], 1, len(seq))
+        out[f"rates {name} (us/step)"] = (
+            lambda law=law, seq=seq: [law.rates(arr, th, h) for th, h in seq],
+            1,
+            len(seq),
+        )
     qp = pkg.laws.get("qp-sr+null")
     seq = states(pkg, "qp-sr+null")
     inactive = [(th, h) for th, h in seq if qp.rates(arr, th, h).status.startswith("closed-form")]
     active = [(th, h) for th, h in seq if not qp.rates(arr, th, h).status.startswith("closed-form")]
-    out["rates qp-sr+null, box inactive (us/step)"] = (lambda: [qp.rates(arr, th, h) for th, h in inactive], 1, len(inactive))
-    out["rates qp-sr+null, box active (us/step)"] = (lambda: [qp.rates(arr, th, h) for th, h in active], 1, len(active))
+    out["rates qp-sr+null, box inactive (us/step)"] = (
+        lambda: [qp.rates(arr, th, h) for th, h in inactive],
+        1,
+        len(inactive),
+    )
+    out["rates qp-sr+null, box active (us/step)"] = (
+        lambda: [qp.rates(arr, th, h) for th, h in active],
+        1,
+        len(active),
+    )
     rng = np.random.default_rng(0)
     theta = rng.uniform(-np.pi, np.pi, (20000, 4))
     hdot = rng.normal(size=(20000, 3))
@@ -98,7 +111,11 @@ def cases(pkg: Any) -> dict[str, tuple[Callable[[], Any], int, int]]:
 
     out["rates_batch sr+null, numpy (ns/state)"] = (numpy_batch, 5, 20000)
     qpb = pkg.laws.get("qp-sr+null")
-    out["rates_batch qp-sr+null (ns/state)"] = (lambda: qpb.rates_batch(arr, theta[:5000], 3.0 * hdot[:5000]), 3, 5000)
+    out["rates_batch qp-sr+null (ns/state)"] = (
+        lambda: qpb.rates_batch(arr, theta[:5000], 3.0 * hdot[:5000]),
+        3,
+        5000,
+    )
     return out
 
 
