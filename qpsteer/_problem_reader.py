@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from qpsteer._validate import FloatArray, real_number
-from qpsteer.errors import InputTypeError, ParameterError, ProblemFileError, UnknownNameError
+from qpsteer.errors import InputTypeError, ParameterError, ProblemFileError, UnknownNameError, did_you_mean
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -102,7 +102,8 @@ class Reader:
     def only(self, allowed: set[str]) -> None:
         unknown = sorted(set(self.data) - allowed)
         if unknown:
-            raise self.fail(unknown[0], f"one of the keys {', '.join(sorted(allowed))} (unknown key)")
+            hint = did_you_mean(unknown[0], allowed)
+            raise self.fail(unknown[0], f"one of the keys {', '.join(sorted(allowed))} (unknown key{hint})")
 
     def table(self, key: str, required: bool = True) -> Reader:
         v = self.data.get(key, None if required else {})
@@ -191,4 +192,7 @@ def shipped_path(name: str, folder: str, what: str) -> Path:
     for p in files:
         if p.stem == name:
             return p
-    raise UnknownNameError(f"unknown built-in {what} {name!r}; valid: {', '.join(p.stem for p in files)}")
+    stems = [p.stem for p in files]
+    raise UnknownNameError(
+        f"unknown built-in {what} {name!r}{did_you_mean(name, stems)}; valid: {', '.join(stems)}"
+    )

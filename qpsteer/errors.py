@@ -7,6 +7,8 @@ as in python-control.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 __all__ = [
     "CodegenUnavailableError",
     "CompileError",
@@ -19,6 +21,7 @@ __all__ = [
     "MagnitudeError",
     "MethodError",
     "NonFiniteError",
+    "OptionalDependencyError",
     "ParameterError",
     "ProblemFileError",
     "QpsteerError",
@@ -31,7 +34,26 @@ __all__ = [
     "TorqueRequestError",
     "UnknownKeywordError",
     "UnknownNameError",
+    "did_you_mean",
 ]
+
+
+def did_you_mean(name: object, valid: Iterable[str]) -> str:
+    """``" (did you mean 'sr+null'?)"`` for the valid names closest to ``name``, or ``""`` if none is close.
+
+    For the messages of :class:`UnknownNameError` and :class:`UnknownKeywordError`: a misspelled law,
+    parameter or key gets the likely name (``difflib``'s closeness, case ignored).
+    """
+    import difflib
+
+    names = list(valid)
+    if not isinstance(name, str) or not names:
+        return ""
+    lowered = {n.lower(): n for n in names}
+    close = difflib.get_close_matches(name.lower(), list(lowered), n=2, cutoff=0.6)
+    if not close:
+        return ""
+    return " (did you mean " + " or ".join(repr(lowered[c]) for c in close) + "?)"
 
 
 class QpsteerError(Exception):
@@ -68,6 +90,10 @@ class UnknownNameError(QpsteerError, ValueError):
 
 class SolverUnavailableError(QpsteerError, ImportError):
     """A known QP solver whose Python package is not installed; the message lists installed ones."""
+
+
+class OptionalDependencyError(QpsteerError, ImportError):
+    """An optional package a call needs (pandas for ``to_pandas``) is missing; the message names it."""
 
 
 class MethodError(QpsteerError, ValueError):

@@ -118,6 +118,8 @@ def output_dir(path: str | Path) -> Path:
         ParameterError: It cannot be created; the message says why.
     """
     out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise ParameterError(f"output directory {out} is a file; name a directory (it is created if missing)")
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:

@@ -34,7 +34,7 @@ import inspect
 from collections.abc import Callable
 from typing import Any
 
-from qpsteer.errors import ParameterError, UnknownKeywordError, UnknownNameError
+from qpsteer.errors import ParameterError, UnknownKeywordError, UnknownNameError, did_you_mean
 from qpsteer.laws.dsea import DSEA
 from qpsteer.laws.extended_jacobian import ExtendedJacobian
 from qpsteer.laws.gradient import GradientNull
@@ -194,10 +194,15 @@ def available() -> list[str]:
 
 
 def _factory(name: str) -> Callable[..., SteeringLaw]:
+    """The factory of ``name``; names are case-insensitive (``"SR+Null"`` is ``"sr+null"``)."""
     try:
         return _REGISTRY[name]
     except (KeyError, TypeError):
-        raise UnknownNameError(f"unknown steering law {name!r}; valid: {', '.join(_REGISTRY)}") from None
+        pass
+    if isinstance(name, str) and name.lower() in _REGISTRY:
+        return _REGISTRY[name.lower()]
+    hint = did_you_mean(name, _REGISTRY)
+    raise UnknownNameError(f"unknown steering law {name!r}{hint}; valid: {', '.join(_REGISTRY)}") from None
 
 
 def parameters(name: str) -> list[str]:
@@ -216,19 +221,37 @@ def parameters(name: str) -> list[str]:
 def get(name: str, **params: Any) -> SteeringLaw:
     """A new instance of the law registered as ``name``, with keyword ``params``.
 
+    The names (case-insensitive) are those of :func:`available`: ``mp``, ``sr``, ``null``,
+    ``sr+null``, ``qp-sr``, ``qp-sr+null``, ``qp-sr+lg``, ``extended-jacobian``, ``gsr``, ``o-dsr``,
+    ``sda``, ``lg``, ``sr+lg``, ``dsea`` (:data:`DESCRIPTIONS` says what each is).
+    :func:`parameters` lists a law's keywords; they are documented on its class
+    (:class:`SRInverse`, :class:`PseudoInverse` with :class:`NondirectionalNull` or
+    :class:`GradientNull`, :class:`QPSteering`, :class:`GeneralizedSR`, :class:`OffDiagonalSR`,
+    :class:`SingularDirectionAvoidance`, :class:`DSEA`, :class:`ExtendedJacobian`). A QP law passes
+    keywords that are not its own to its solver as settings.
+
     Raises:
-        UnknownNameError: ``name`` is not registered; the message lists the valid names.
-        UnknownKeywordError: A parameter the law does not take; the message lists the valid ones.
+        UnknownNameError: ``name`` is not registered; the message suggests the likely name and lists
+            the valid ones.
+        UnknownKeywordError: A parameter the law does not take; the message suggests the likely one
+            and lists the law's own.
     """
     factory = _factory(name)
+    name = name if name in _REGISTRY else name.lower()
     sig = inspect.signature(factory)
     accepts_any = any(p.kind is inspect.Parameter.VAR_KEYWORD for p in sig.parameters.values())
-    if not accepts_any:
-        bad = sorted(set(params) - set(sig.parameters))
-        if bad:
-            raise UnknownKeywordError(
-                f"law {name!r} got unknown parameter(s) {', '.join(bad)}; valid: {', '.join(sig.parameters)}"
-            )
+    own = [p for p in sig.parameters if sig.parameters[p].kind is not inspect.Parameter.VAR_KEYWORD]
+    if accepts_any:  # the QP laws: their own keywords, QPSteering's, then the solver's settings
+        more = inspect.signature(QPSteering).parameters  # less what the factory sets itself (null)
+        own += [p for p in more if p not in own and p not in ("null", "solver_settings")]
+    bad = sorted(set(params) - set(own))
+    close = [b for b in bad if did_you_mean(b, own)]
+    if bad and (not accepts_any or close):
+        hints = "".join(did_you_mean(b, own) for b in bad)
+        raise UnknownKeywordError(
+            f"law {name!r} got unknown parameter(s) {', '.join(bad)}{hints}; its parameters: {', '.join(own)}"
+            + ("; a QP law passes any other keyword to its solver as a setting" if accepts_any else "")
+        )
     law = factory(**params)
     law.name = name
     return law

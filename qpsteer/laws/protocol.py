@@ -294,6 +294,11 @@ class SteeringLaw(ABC):
                 (1e12 times the largest rotor momentum, N m).
         """
         check_array(array)
+        if np.ndim(theta) == 2:
+            raise ShapeError(
+                f"theta must have shape ({array.n},) rad for one step, got shape {np.shape(theta)}: "
+                "for many states at once use law.rates_batch(array, theta, hdot)"
+            )
         th = as_vector(theta, array.n, "theta", " rad")
         hd = as_vector(hdot, 3, "hdot", " N m")
         return self._step_at(array, th, hd, real_number(t, "t", unit="s"))

@@ -18,7 +18,26 @@ from numpy.typing import NDArray
 from qpsteer._validate import FloatArray
 from qpsteer.qp.limits import DEFAULT_RATE_LIMIT
 
-__all__ = ["BoolArray", "Trajectory", "write_npz", "write_series_csv"]
+__all__ = ["BoolArray", "Trajectory", "pandas_module", "write_npz", "write_series_csv"]
+
+#: The text fields a trajectory file keeps beside its arrays.
+_TEXT = ("status", "message", "law", "maneuver", "method")
+
+
+def pandas_module() -> Any:
+    """pandas, imported on use (an optional dependency of ``to_pandas``).
+
+    Raises:
+        OptionalDependencyError: pandas is not installed.
+    """
+    try:
+        import pandas
+    except ImportError:
+        from qpsteer.errors import OptionalDependencyError
+
+        raise OptionalDependencyError("to_pandas needs pandas: pip install pandas") from None
+    return pandas
+
 
 #: A boolean array (the per-sample flags ``singular`` and ``fallback``).
 BoolArray = NDArray[np.bool_]
@@ -152,9 +171,52 @@ class Trajectory:
         return write_series_csv(path, comment + f"message={self.message}", self.columns())
 
     def to_npz(self, path: str | Path) -> Path:
-        """Write all arrays and the status to a compressed ``.npz``; returns the path."""
-        names = (*self._ARRAYS, "status", "message", "law", "maneuver", "method")
-        return write_npz(path, {name: getattr(self, name) for name in names})
+        """Write all arrays, the status and the run's settings to a compressed ``.npz``; returns the path.
+
+        :meth:`from_npz` reads it back (``meta`` as JSON; ``error`` is not kept).
+        """
+        import json
+
+        names = (*self._ARRAYS, *_TEXT, "t_end", "wall_time")
+        data = {name: getattr(self, name) for name in names}
+        data["meta_json"] = json.dumps(self.meta, default=str)
+        return write_npz(path, data)
+
+    @classmethod
+    def from_npz(cls, path: str | Path) -> Trajectory:
+        """The Trajectory :meth:`to_npz` wrote (also one written before ``t_end`` was kept).
+
+        Raises:
+            ParameterError: The file is not a trajectory's ``.npz`` (an array is missing).
+        """
+        import json
+
+        from qpsteer.errors import ParameterError
+
+        with np.load(Path(path), allow_pickle=False) as data:
+            missing = [n for n in (*cls._ARRAYS, "status") if n not in data.files]
+            if missing:
+                raise ParameterError(f"{path} is not a trajectory .npz (no {', '.join(missing)})")
+            values: dict[str, Any] = {n: np.array(data[n]) for n in cls._ARRAYS}
+            values.update({n: str(data[n]) for n in _TEXT if n in data.files})
+            values["t_end"] = float(data["t_end"]) if "t_end" in data.files else float(values["t"][-1])
+            values["wall_time"] = float(data["wall_time"]) if "wall_time" in data.files else 0.0
+            values["meta"] = json.loads(str(data["meta_json"])) if "meta_json" in data.files else {}
+        for flag in ("singular", "fallback"):
+            values[flag] = values[flag].astype(bool)
+        return cls(**values)
+
+    def to_pandas(self) -> Any:
+        """The samples as a :class:`pandas.DataFrame` (the :meth:`columns`, indexed by ``t``).
+
+        The run's ``status``, ``message``, ``law``, ``maneuver`` and ``method`` are in ``df.attrs``.
+
+        Raises:
+            OptionalDependencyError: pandas is not installed (an ImportError).
+        """
+        frame = pandas_module().DataFrame(self.columns()).set_index("t")
+        frame.attrs.update({name: getattr(self, name) for name in _TEXT})
+        return frame
 
 
 def write_series_csv(path: str | Path, comment: str, columns: Mapping[str, NDArray[Any]]) -> Path:

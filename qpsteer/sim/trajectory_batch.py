@@ -145,6 +145,16 @@ class TrajectoryBatch:
         count = int(self.n_samples[i])
         return {name: np.asarray(getattr(self, name))[i, :count] for name in self.SERIES}
 
+    def to_pandas(self) -> Any:
+        """The runs as a :class:`pandas.DataFrame`, one row per run (the :meth:`columns`).
+
+        Raises:
+            OptionalDependencyError: pandas is not installed (an ImportError).
+        """
+        from qpsteer.sim.trajectory import pandas_module
+
+        return pandas_module().DataFrame(self.columns())
+
     def to_npz(self, path: str | Path) -> Path:
         """Write the columns, ``final_theta``, ``final_h`` and any series to a compressed ``.npz``.
 
