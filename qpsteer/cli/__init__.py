@@ -58,8 +58,12 @@ from qpsteer.cli.common import (
     QpsteerParser,
     add_array_option,
     add_figure_options,
+    add_verbosity,
     array_option,
+    configure_logging,
+    log,
     out_option,
+    progress_stream,
     split_list,
     timeout_option,
     writable_dir,
@@ -98,6 +102,56 @@ output file names: <maneuver>_<law>.<fmt>, with '+' in a law name spelt '_plus_'
 (x_axis_sr_plus_null.png); <maneuver>_overview.<fmt>; summary.csv; summary.md; data/*.npz.
 Each run is scored and drawn against its problem file's rate_limit (default 2 rad/s).
 """
+
+
+#: The exit statuses and outputs of each command's ``--help`` (its own, not ``reproduce``'s).
+_RUNS_OUTPUT = """
+output files in --out: <maneuver>_<law>.<fmt> (one per run; '+' in a law name spelt '_plus_'),
+{extra}summary.csv, summary.md, data/*.npz (--save-data).
+Each run is scored and drawn against its problem file's rate_limit (default 2 rad/s).
+A law that does not apply to the array is left out and listed (stderr and summary.md);
+-q/--quiet prints warnings and errors only, -v/--verbose more.
+"""
+_BAD_INPUT = (
+    "  2  bad input, before any run: unknown law, maneuver or method, malformed problem file or array\n"
+    "     spec, bad option, an output directory that cannot be written, a law named that does not apply,\n"
+    "     or a selection with no runs.\n"
+)
+COMMAND_EPILOGS = {
+    "reproduce": "exit status:\n"
+    '  0  every run completed, with status "success" or "singular" (the pseudoinverse ending at the\n'
+    "     elliptic singularity on x_axis is the paper's result, not a failure)\n"
+    '  1  a run failed (status "failed", it raised, or it exceeded --timeout)\n'
+    + _BAD_INPUT
+    + _RUNS_OUTPUT.format(extra="<maneuver>_overview.<fmt>, "),
+    "compare": 'exit status:\n  0  every run completed ("success" or "singular")\n  1  a run failed\n'
+    + _BAD_INPUT
+    + _RUNS_OUTPUT.format(extra="<maneuver>_overview.<fmt>, "),
+    "run": "exit status:\n  0  the run reached t_end\n"
+    '  1  it failed (status "failed", it raised or timed out)\n'
+    + _BAD_INPUT
+    + '  3  the run ended early with status "singular"\n'
+    + _RUNS_OUTPUT.format(extra="<maneuver>_<law>.csv (the trajectory), "),
+    "optimize": "exit status:\n  0  the IKP and every local law ran\n"
+    "  1  a method failed (its row says how)\n"
+    + _BAD_INPUT
+    + "\noutput files in --out: optimize_summary.csv, optimize_summary.md, optimize_<maneuver>.png\n"
+    "(every method overlaid: m, the largest rate with the limit, one panel per gimbal),\n"
+    "ikp_<maneuver>.csv.\n",
+    "atlas": "exit status:\n  0  the atlas was written\n"
+    "  2  bad input: an array spec, file or option that is "
+    "not valid, an\n     output directory that cannot be written\n\noutput files in --out: atlas_3d.<fmt>, "
+    "atlas_cuts.<fmt>, atlas.npz (every singular state: points,\ndirections, signs, angles, kind, m).\n",
+    "laws": "exit status:\n  0  always (--check: also when a law cannot be built; its line says why)\n"
+    "  2  bad input: an array spec that is not valid\n",
+}
+
+
+def _builtin_problems() -> str:
+    """The shipped problem names, for ``run --help``."""
+    from qpsteer._problem_reader import shipped_files
+
+    return ", ".join(p.stem for p in shipped_files(""))
 
 
 def _output_options(args: argparse.Namespace) -> dict[str, Any]:
@@ -141,9 +195,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     if args.laws is None:
         law_names, left = _compare_laws(args.method)
         for name in left:
-            sys.stderr.write(
-                f"qpsteer: note: law {name!r} is stateful and runs only with --method sampled; left out\n"
-            )
+            log.info(f"note: law {name!r} is stateful and runs only with --method sampled; left out")
     else:
         law_names = split_list(args.laws, "laws")
     plan = plan_runs([man], law_names, ikp=IKP in law_names, ikp_maneuvers=(man.name,))
@@ -153,23 +205,22 @@ def cmd_compare(args: argparse.Namespace) -> int:
 def _run_plan(plan: Plan, args: argparse.Namespace, nothing: str) -> int:
     """Run a plan for ``reproduce`` or ``compare``: checks, the campaign, the summary lines."""
     for name, why in plan.skipped.items():
-        sys.stderr.write(f"qpsteer: warning: skipping law {name!r}: {why}\n")
+        log.warning(f"warning: skipping law {name!r}: {why}")
     for man, name, why in plan.left_out:
-        sys.stderr.write(f"qpsteer: note: law {name!r} does not apply to {man}; left out: {why}\n")
+        log.info(f"note: law {name!r} does not apply to {man}; left out: {why}")
     if not plan.runs:
         reasons = "".join(f"; {name!r} on {man}: {why}" for man, name, why in plan.left_out)
         raise ParameterError(f"nothing to run: {nothing}{reasons}")
     check_first_steps(plan.runs)
     writable_dir(args.out)
-    result = run_campaign(plan, args.out, method=args.method, stream=sys.stderr, **_output_options(args))
+    stream = progress_stream(args)
+    result = run_campaign(plan, args.out, method=args.method, stream=stream, **_output_options(args))
     failed = result.failed
-    sys.stderr.write(
-        f"qpsteer: {len(result.runs)} runs in {result.elapsed:.1f} s, {len(failed)} failed; "
-        f"wrote {result.out}/summary.md\n"
-    )
+    runs = f"{len(result.runs)} runs in {result.elapsed:.1f} s, {len(failed)} failed"
+    log.info(f"{runs}; wrote {result.out}/summary.md")
     for r in failed:
         why = r.error or (r.trajectory.message if r.trajectory is not None else "")
-        sys.stderr.write(f"qpsteer: failed: {r.maneuver} / {r.law}: {why}\n")
+        log.warning(f"failed: {r.maneuver} / {r.law}: {why}")
     return EXIT_FAILED if failed else EXIT_OK
 
 
@@ -190,13 +241,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     check_first_steps([planned])
     writable_dir(args.out)
     run = run_single(
-        planned, args.out, method=args.method, stream=sys.stderr,
+        planned, args.out, method=args.method, stream=progress_stream(args),
         **_output_options(args),
     )  # fmt: skip
     if run.trajectory is not None and not run.error:
-        sys.stderr.write(f"qpsteer: {run.trajectory.message}; wrote {Path(args.out) / run.figure}\n")
+        log.info(f"{run.trajectory.message}; wrote {Path(args.out) / run.figure}")
     else:
-        sys.stderr.write(f"qpsteer: failed: {run.error}\n")
+        log.warning(f"failed: {run.error}")
     if run.failed:
         return EXIT_FAILED
     return EXIT_SINGULAR if run.status == "singular" else EXIT_OK
@@ -224,10 +275,9 @@ def cmd_optimize(args: argparse.Namespace) -> int:
     from qpsteer.offline import optimize_maneuver
 
     def report(message: str) -> None:
-        sys.stderr.write(f"  ... {message}\n")
-        sys.stderr.flush()
+        log.info(f"  ... {message}")
 
-    sys.stderr.write(f"qpsteer: optimising {man.name} offline (CasADi/IPOPT), writing to {out}\n")
+    log.info(f"optimising {man.name} offline (CasADi/IPOPT), writing to {out}")
     t0 = time.perf_counter()
     rows = optimize_maneuver(man, out, local, progress=report, n_samples=args.samples, warm_start=starts)
     elapsed = time.perf_counter() - t0
@@ -236,7 +286,7 @@ def cmd_optimize(args: argparse.Namespace) -> int:
         failed += str(row["status"]) not in ("success", "singular")
         shown = ", ".join(f"{k}={format_number(v)}" for k, v in row.items() if k != "message")
         sys.stdout.write(f"{shown}\n")
-    sys.stderr.write(f"qpsteer: {len(rows)} result(s) in {elapsed:.1f} s, {failed} failed; wrote {out}\n")
+    log.info(f"{len(rows)} result(s) in {elapsed:.1f} s, {failed} failed; wrote {out}")
     return EXIT_FAILED if failed else EXIT_OK
 
 
@@ -255,13 +305,36 @@ def cmd_atlas(args: argparse.Namespace) -> int:
     failure = failure_note(array)
     label = describe_array(array) + (f"; {failure}" if failure else "")
     out = writable_dir(args.out)
-    sys.stderr.write(f"qpsteer: atlas of {label}, {args.directions} directions, writing to {out}\n")
+    log.info(f"atlas of {label}, {args.directions} directions, writing to {out}")
     t0 = time.perf_counter()
-    files = run_atlas(array, out, args.directions, args.format, args.dpi, label=label)
+    bar = None
+    if progress_stream(args) is not None:
+        from tqdm import tqdm
+
+        bar = tqdm(total=args.directions, desc="atlas", unit="direction", file=sys.stderr, leave=False)
+
+    def advance(done: int, total: int) -> None:
+        if bar is not None:
+            bar.total = total
+            bar.update(done - bar.n)
+
+    try:
+        files = run_atlas(array, out, args.directions, args.format, args.dpi, label=label, progress=advance)
+    finally:
+        if bar is not None:
+            bar.close()
     for path in files:
         sys.stdout.write(f"{path}\n")
-    sys.stderr.write(f"qpsteer: {len(files)} file(s) in {time.perf_counter() - t0:.1f} s\n")
+    log.info(f"{len(files)} file(s) in {time.perf_counter() - t0:.1f} s")
     return EXIT_OK
+
+
+def _cannot_build(name: str) -> bool:
+    try:
+        laws.get(name)
+    except QpsteerError:
+        return True
+    return False
 
 
 def cmd_laws(args: argparse.Namespace) -> int:
@@ -287,6 +360,13 @@ def cmd_laws(args: argparse.Namespace) -> int:
                 desc += f"  [{type(exc).__name__}: {exc}]"
         sys.stdout.write(f"{name:<{width}}  {desc}".rstrip() + "\n")
     sys.stdout.write(f"{IKP:<{width}}  offline inverse-kinematics optimum (qpsteer.offline; run/reproduce)\n")
+    if args.check:
+        bad = [n for n in names if _cannot_build(n)]
+        sys.stdout.write(
+            f"checked {len(names)} laws: each built with its default parameters; "
+            + ("all built" if not bad else f"{len(names) - len(bad)} built, not: {', '.join(bad)}")
+            + "\n"
+        )
     return EXIT_OK
 
 
@@ -325,7 +405,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run every maneuver under every law and write one figure per run "
         "(<maneuver>_<law>.png), one overview per maneuver (<maneuver>_overview.png), "
         "summary.csv and summary.md into --out. Progress goes to stderr, one line per run.",
-        epilog=EPILOG,
+        epilog=COMMAND_EPILOGS["reproduce"],
         formatter_class=fmt,
     )
     _add_output(p, "results")
@@ -348,13 +428,15 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "run",
         help="one problem under one law",
-        description="Simulate PROBLEM (a .toml file or a built-in name: x_axis, xy_axis, corner) under "
+        description=f"Simulate PROBLEM (a .toml file or a built-in name: {_builtin_problems()}) under "
         "one law with the problem file's law parameters; write <maneuver>_<law>.png, the trajectory "
         "<maneuver>_<law>.csv, summary.csv and summary.md into --out.",
-        epilog=EPILOG,
+        epilog=COMMAND_EPILOGS["run"],
         formatter_class=fmt,
     )
-    p.add_argument("problem", metavar="PROBLEM", help="problem .toml file or built-in maneuver name")
+    p.add_argument(
+        "problem", metavar="PROBLEM", help=f"problem .toml file or built-in name ({_builtin_problems()})"
+    )
     p.add_argument("--law", required=True, metavar="NAME", help="law name (see 'qpsteer laws')")
     add_array_option(p)
     _add_output(p, "results")
@@ -366,7 +448,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run PROBLEM under every law in --laws (default: every registered law that can run "
         "with --method; 'ikp' in the list adds the offline IKP on PROBLEM) and write one figure per law, "
         "<maneuver>_overview.<fmt>, summary.csv and summary.md into --out, as 'reproduce' does.",
-        epilog=EPILOG,
+        epilog=COMMAND_EPILOGS["compare"],
         formatter_class=fmt,
     )
     p.add_argument("problem", metavar="PROBLEM", help="problem .toml file or built-in maneuver name")
@@ -384,9 +466,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "optimize",
         help="offline optimisation of one problem (CasADi/IPOPT)",
-        description="Solve PROBLEM offline with qpsteer.offline.optimize_maneuver and write its "
-        "results into --out.",
-        epilog=EPILOG,
+        description="Solve PROBLEM's global inverse-kinematics problem offline (CasADi/IPOPT, "
+        "qpsteer.offline.optimize_maneuver), run the pointwise IKP and the local laws on the same request, "
+        "and write the comparison into --out.",
+        epilog=COMMAND_EPILOGS["optimize"],
         formatter_class=fmt,
     )
     p.add_argument("problem", metavar="PROBLEM", help="problem .toml file or built-in maneuver name")
@@ -418,7 +501,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Find the singular states of an array for directions on a Fibonacci sphere and every "
         "sign set (qpsteer.model.singularity.singular_surfaces), classify them (external, elliptic, "
         "hyperbolic) and write atlas_3d.<fmt>, atlas_cuts.<fmt> and atlas.npz into --out.",
-        epilog=EPILOG,
+        epilog=COMMAND_EPILOGS["atlas"],
         formatter_class=fmt,
     )
     p.add_argument(
@@ -441,6 +524,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="The registered laws, one a line: the name, what it is, and the arrays it is defined "
         "on (the nondirectional null motion of eq. (5) needs four free CMGs). With --array, whether each "
         "applies to that array (and why not).",
+        epilog=COMMAND_EPILOGS["laws"],
         formatter_class=fmt,
     )
     p.add_argument("--check", action="store_true", help="also try to construct each law")
@@ -448,6 +532,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_laws)
     for module in PLUGINS:
         module.register(sub)
+    for command in sub.choices.values():
+        add_verbosity(command)
     return parser
 
 
@@ -459,20 +545,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as exc:  # --help, --version, usage errors
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else EXIT_USAGE)
     func: Callable[[argparse.Namespace], int] | None = getattr(args, "func", None)
+    configure_logging(args)
     if func is None:
         parser.print_help(sys.stderr)
         return EXIT_USAGE
     try:
         return func(args)
     except QpsteerError as exc:
-        sys.stderr.write(f"qpsteer: error: {exc}\n")
+        log.error(f"error: {exc}")
         return EXIT_USAGE
     except OSError as exc:  # writing the results (a full disk, permissions changed during the run)
         where = f" {exc.filename}" if exc.filename else ""
-        sys.stderr.write(f"qpsteer: error: cannot write{where}: {exc.strerror or exc}\n")
+        log.error(f"error: cannot write{where}: {exc.strerror or exc}")
         return EXIT_USAGE
     except KeyboardInterrupt:
-        sys.stderr.write("qpsteer: interrupted\n")
+        log.error("interrupted")
         return 130
 
 

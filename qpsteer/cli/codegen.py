@@ -15,7 +15,15 @@ import argparse
 import re
 from typing import Any
 
-from qpsteer.cli.common import EXIT_FAILED, EXIT_OK, add_array_option, array_option, out_option, writable_dir
+from qpsteer.cli.common import (
+    EXIT_FAILED,
+    EXIT_OK,
+    add_array_option,
+    array_option,
+    log,
+    out_option,
+    writable_dir,
+)
 from qpsteer.errors import CompileError, ParameterError
 
 __all__ = ["cmd_codegen", "load_problem_maneuver", "register"]
@@ -69,8 +77,6 @@ def register(subparsers: Any) -> None:
 
 def cmd_codegen(args: argparse.Namespace) -> int:
     """Run ``qpsteer codegen``; returns the exit status (:data:`EPILOG`)."""
-    import sys
-
     from qpsteer import laws
     from qpsteer.campaign import make_law
     from qpsteer.campaign.lawspec import IKP, split_law_spec
@@ -107,7 +113,7 @@ def cmd_codegen(args: argparse.Namespace) -> int:
             try:
                 print(f"built {load_failover(out).library}")
             except CompileError as exc:
-                sys.stderr.write(f"qpsteer: error: {exc}\n")
+                log.error(f"error: {exc}")
                 return EXIT_FAILED
         return EXIT_OK
     gen = generate(law, array, out, prefix=args.prefix, theta0=theta0)
@@ -116,7 +122,7 @@ def cmd_codegen(args: argparse.Namespace) -> int:
         try:
             lib = build_shared(out)
         except CompileError as exc:
-            sys.stderr.write(f"qpsteer: error: {exc}\n")
+            log.error(f"error: {exc}")
             return EXIT_FAILED
         print(f"built {lib}")
     return EXIT_OK

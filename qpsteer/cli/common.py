@@ -9,6 +9,7 @@ exits with the same codes.
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 import sys
 import tempfile
@@ -18,10 +19,14 @@ from typing import Any
 from qpsteer.errors import ParameterError
 from qpsteer.report import output_dir
 
+#: The command line's messages (``qpsteer: ...`` on stderr), through :mod:`logging`: ``--quiet``
+#: shows warnings and errors only, ``--verbose`` debug messages too.
+log = logging.getLogger("qpsteer.cli")
+
 __all__ = [
     "DPI_RANGE", "EXIT_FAILED", "EXIT_OK", "EXIT_SINGULAR", "EXIT_USAGE", "FORMATS", "QpsteerParser",
-    "add_array_option", "add_figure_options", "add_format", "array_option", "dpi_option", "out_option",
-    "split_list",
+    "add_array_option", "add_figure_options", "add_format", "add_verbosity", "array_option",
+    "configure_logging", "dpi_option", "log", "out_option", "progress_stream", "split_list",
     "timeout_option", "writable_dir",
 ]  # fmt: skip
 
@@ -45,6 +50,30 @@ class QpsteerParser(argparse.ArgumentParser):
         """Print the usage and ``qpsteer: error: MESSAGE`` on stderr; exit with status 2."""
         self.print_usage(sys.stderr)
         self.exit(EXIT_USAGE, f"qpsteer: error: {message}\n")
+
+
+def add_verbosity(p: argparse.ArgumentParser) -> None:
+    """Add ``-q/--quiet`` and ``-v/--verbose`` (every subcommand has them)."""
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("-q", "--quiet", action="store_true", help="warnings and errors only (no progress)")
+    group.add_argument("-v", "--verbose", action="store_true", help="also print debug messages")
+
+
+def configure_logging(args: argparse.Namespace) -> None:
+    """Send :data:`log` to the current stderr, at the level ``--quiet`` / ``--verbose`` ask for."""
+    level = logging.WARNING if getattr(args, "quiet", False) else logging.INFO
+    if getattr(args, "verbose", False):
+        level = logging.DEBUG
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("qpsteer: %(message)s"))
+    log.handlers[:] = [handler]
+    log.setLevel(level)
+    log.propagate = False
+
+
+def progress_stream(args: argparse.Namespace) -> Any:
+    """Where a command's progress lines go: stderr, or nowhere with ``--quiet``."""
+    return None if getattr(args, "quiet", False) else sys.stderr
 
 
 def add_format(p: argparse.ArgumentParser) -> None:

@@ -17,7 +17,6 @@ law is left out and listed with the reason, on stderr and in ``slew_summary.md``
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,6 +37,8 @@ from qpsteer.cli.common import (
     add_array_option,
     add_figure_options,
     array_option,
+    log,
+    progress_stream,
     split_list,
     writable_dir,
 )
@@ -143,7 +144,7 @@ def cmd_slew(args: argparse.Namespace) -> int:
         names = None
     plan = plan_slew(problem, names)
     for name, why in plan.skipped.items():
-        sys.stderr.write(f"qpsteer: note: law {name!r} does not apply to {problem.name}: {why}\n")
+        log.info(f"note: law {name!r} does not apply to {problem.name}: {why}")
     if not plan.laws:
         raise ParameterError(f"nothing to run: no law applies to {problem.name!r}")
     out = writable_dir(args.out)
@@ -152,14 +153,18 @@ def cmd_slew(args: argparse.Namespace) -> int:
     failed = 0
     h_ref, limit = problem.array.h_ref, problem.rate_limit
     for i, (name, law) in enumerate(plan.laws, start=1):
-        sys.stderr.write(f"[{i}/{len(plan.laws)}] {problem.name} / {name} ... ")
-        sys.stderr.flush()
+        stream = progress_stream(args)
+        if stream is not None:
+            stream.write(f"[{i}/{len(plan.laws)}] {problem.name} / {name} ... ")
+            stream.flush()
         start = time.perf_counter()
         traj, error = _fly(problem, name, law)
         if traj is None:
             failed += 1
             rows.append(error_row(problem.name, name, limit, error))
-            sys.stderr.write(f"error: {error}\n")
+            if stream is not None:
+                stream.write("error\n")
+            log.error(f"error: {problem.name} / {name}: {error}")
             continue
         stem = f"{problem.name}_{safe_name(name)}"
         figure = f"{stem}.{args.format}"
@@ -172,7 +177,8 @@ def cmd_slew(args: argparse.Namespace) -> int:
         failed += traj.status == "failed"
         trajs.append(traj)
         rows.append(attitude_summary(traj, limit, problem=problem.name, h_ref=h_ref, figure=figure))
-        sys.stderr.write(f"{traj.status} ({time.perf_counter() - start:.2f} s)\n")
+        if stream is not None:
+            stream.write(f"{traj.status} ({time.perf_counter() - start:.2f} s)\n")
     notes = [f"law `{name}` does not apply: {why}" for name, why in plan.skipped.items()]
     failure = failure_note(problem.array)
     notes.insert(0, f"array: {describe_array(problem.array)}" + (f"; {failure}" if failure else ""))
@@ -185,7 +191,7 @@ def cmd_slew(args: argparse.Namespace) -> int:
     rows, notes, earlier = merge_summaries(out, problem.name, rows, notes)
     _, md = write_attitude_summary(out, rows, notes)
     kept = f" (with {earlier} earlier run(s) of other problems or laws kept)" if earlier else ""
-    sys.stderr.write(f"qpsteer: {len(rows) - earlier} runs, {failed} failed; wrote {Path(md)}{kept}\n")
+    log.info(f"{len(rows) - earlier} runs, {failed} failed; wrote {Path(md)}{kept}")
     return EXIT_FAILED if failed else EXIT_OK
 
 

@@ -8,7 +8,6 @@ an unreachable scheduler print ``qpsteer: error: ...`` and exit with status 2 be
 from __future__ import annotations
 
 import argparse
-import sys
 from typing import Any
 
 from qpsteer.cli.common import (
@@ -17,6 +16,8 @@ from qpsteer.cli.common import (
     add_array_option,
     add_figure_options,
     array_option,
+    log,
+    progress_stream,
     writable_dir,
 )
 from qpsteer.sweep.runner import run_sweep
@@ -61,31 +62,32 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if array is not None:
         spec = spec.with_array(array)
     for group, why in spec.left_out:
-        sys.stderr.write(f"qpsteer: note: law {group.label!r} does not apply to the array; left out: {why}\n")
+        log.info(f"note: law {group.label!r} does not apply to the array; left out: {why}")
     out = writable_dir(args.out)
     scheduler: Any = args.scheduler
     where = "locally" if scheduler is None else f"on Dask ({scheduler})"
-    sys.stderr.write(
-        f"qpsteer: sweep {spec.name}: {spec.n_cases} cases ({len(spec.groups)} law groups x "
-        f"{len(spec.theta0)} states x {len(spec.directions)} directions) {where}, writing to {out}\n"
+    log.info(
+        f"sweep {spec.name}: {spec.n_cases} cases ({len(spec.groups)} law groups x "
+        f"{len(spec.theta0)} states x {len(spec.directions)} directions) {where}, writing to {out}"
     )
     result = run_sweep(
-        spec, scheduler, out, workers=args.workers, batch_size=args.batch_size, progress=True,
+        spec, scheduler, out, workers=args.workers, batch_size=args.batch_size,
+        progress=progress_stream(args) is not None,
         fmt=args.format, dpi=args.dpi,
     )  # fmt: skip
     failed = sum(s == "failed" for s in result.table.column("status").to_pylist())
     if result.computed == 0:
-        sys.stderr.write(
-            f"qpsteer: all {result.resumed} cases were already done (found in {out / 'chunks'}): "
+        log.info(
+            f"all {result.resumed} cases were already done (found in {out / 'chunks'}): "
             f"table, summaries and figures brought up to date in {result.elapsed:.1f} s, {failed} "
-            f"failed; wrote {out / 'summary.md'}\n"
+            f"failed; wrote {out / 'summary.md'}"
         )
         return EXIT_FAILED if failed else EXIT_OK
     rate = result.computed / result.compute_time if result.compute_time > 0 else 0.0
-    sys.stderr.write(
-        f"qpsteer: {result.computed} cases computed ({result.resumed} found in {out / 'chunks'}) in "
+    log.info(
+        f"{result.computed} cases computed ({result.resumed} found in {out / 'chunks'}) in "
         f"{result.compute_time:.1f} s ({rate:.0f} cases/s; {result.elapsed:.1f} s with the table and "
-        f"figures), {failed} failed; wrote {out / 'summary.md'}\n"
+        f"figures), {failed} failed; wrote {out / 'summary.md'}"
     )
     return EXIT_FAILED if failed else EXIT_OK
 

@@ -72,6 +72,7 @@ from __future__ import annotations
 
 import itertools
 import numbers
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -230,6 +231,7 @@ def singular_surfaces(
     directions: Any = None,
     signs: Any = None,
     label: str | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> SingularSurfaces:
     """Every singular state for directions on a Fibonacci sphere (or given ones) and every sign set.
 
@@ -241,6 +243,7 @@ def singular_surfaces(
         signs: Sign sets to use, shape (S, n), entries +1 or -1; default all ``2**n``
             (:func:`sign_sets`).
         label: Name of the array for figure titles (default ``"<n>-CMG array"``).
+        progress: Called with (directions done, directions in all) after each block of directions.
 
     Returns:
         The :class:`SingularSurfaces`, rows ordered direction-major (``k * S + s``), degenerate
@@ -268,7 +271,11 @@ def singular_surfaces(
     keep = np.min(cross, axis=1) >= DIRECTION_TOL
     u_all = u_all[keep]
     block = max(1, _BLOCK_STATES // eps.shape[0])
-    parts = [_block(arr, u_all[i : i + block], eps) for i in range(0, u_all.shape[0], block)]
+    parts = []
+    for i in range(0, u_all.shape[0], block):
+        parts.append(_block(arr, u_all[i : i + block], eps))
+        if progress is not None:
+            progress(min(i + block, u_all.shape[0]), u_all.shape[0])
     if not parts:  # every direction degenerate: an empty atlas
         parts = [
             (

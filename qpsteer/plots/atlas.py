@@ -301,10 +301,13 @@ def run_atlas(
     fmt: str = "png",
     dpi: int = 100,
     label: str | None = None,
+    progress: Any = None,
 ) -> list[Path]:
     """Compute the atlas of ``array`` and write its files: the entry point of ``qpsteer atlas``.
 
-    :func:`~qpsteer.model.atlas.singular_surfaces` with ``n_directions`` and ``label``, then
-    :func:`write_atlas` into ``out`` with ``fmt`` and ``dpi``. Raises what those two functions raise.
+    :func:`~qpsteer.model.atlas.singular_surfaces` with ``n_directions``, ``label`` and
+    ``progress`` (called with directions done and in all), then :func:`write_atlas` into ``out``
+    with ``fmt`` and ``dpi``. Raises what those two functions raise.
     """
-    return write_atlas(singular_surfaces(array, n_directions, label=label), out, fmt=fmt, dpi=dpi)
+    surfaces = singular_surfaces(array, n_directions, label=label, progress=progress)
+    return write_atlas(surfaces, out, fmt=fmt, dpi=dpi)
