@@ -36,3 +36,13 @@ def test_every_block_runs(page: Path, tmp_path: Path, monkeypatch: pytest.Monkey
             exec(compile(code, f"{page.name}[{i}]", "exec"), namespace)
         except Exception as exc:  # pragma: no cover - the failure message names the block
             pytest.fail(f"{page.name} block {i} fails as written: {type(exc).__name__}: {exc}\n{code}")
+
+
+def test_the_quoted_error_is_what_the_command_prints(capsys) -> None:
+    """docs/cli.md quotes the message and exit status of a misspelled law: they are the command's."""
+    from qpsteer import cli
+
+    text = (ROOT / "docs" / "cli.md").read_text(encoding="utf-8")
+    block = text[text.index("$ qpsteer run x_axis --law sr-null") :].split("```")[0].splitlines()
+    assert cli.main(["run", "x_axis", "--law", "sr-null"]) == int(block[3])
+    assert capsys.readouterr().err.strip() == block[1]

@@ -11,7 +11,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from qpsteer import laws
-from qpsteer.errors import UnknownNameError
+from qpsteer.errors import UnknownNameError, did_you_mean
 
 __all__ = ["IKP", "VARIANTS", "check_law_names", "split_law_spec"]
 
@@ -35,8 +35,11 @@ def split_law_spec(spec: str) -> tuple[str, dict[str, Any]]:
     """
     name, sep, variant = spec.partition(":")
     valid = [*laws.available(), IKP]
+    if name not in valid and name.lower() in valid:
+        name = name.lower()  # law names are case-insensitive, as in qpsteer.laws.get
     if name not in valid:
-        raise UnknownNameError(f"unknown steering law {name!r}; valid: {', '.join(valid)}")
+        hint = did_you_mean(name, valid)
+        raise UnknownNameError(f"unknown steering law {name!r}{hint}; valid: {', '.join(valid)}")
     if not sep:
         return name, {}
     params = VARIANTS.get(variant)
