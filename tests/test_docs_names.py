@@ -73,3 +73,11 @@ def test_every_link_of_a_page_leads_somewhere(page):
         if not dest.exists() or (anchor and dest.suffix == ".md" and anchor not in _anchors(dest)):
             bad.append(target)
     assert bad == [], f"{page.name}: {bad}"
+
+
+def test_the_site_lists_every_page() -> None:
+    """mkdocs.yml's nav holds every page of docs/ (the README is the home page, index.md)."""
+    text = (ROOT / "mkdocs.yml").read_text(encoding="utf-8")
+    listed = set(re.findall(r":\s*([\w\-]+\.md)\s*$", text, re.M))
+    pages = {p.name for p in (ROOT / "docs").glob("*.md")}
+    assert pages - listed == set() and listed - pages == {"index.md"}

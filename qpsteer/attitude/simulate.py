@@ -222,8 +222,8 @@ def simulate_attitude(
             ``theta_dot0`` or ``external_moment`` (a callable's value at t = 0).
         SignatureError: ``external_moment`` is a callable that cannot be called as ``f(t)``.
         TorqueRequestError: ``external_moment(0)`` raised (its exception is the ``__cause__``).
-        UnknownNameError: An unknown law name or ``method``.
-        The law's or the controller's own error at t = 0.
+        UnknownNameError: An unknown law name or ``method``; and the law's or the controller's own
+            error at t = 0 is raised as it is.
     """
     law, servo, grid = _checked(spacecraft, law, controller, servo, method, t_end, control_dt, dt)
     t_end, control_dt, dt, substeps, samples = grid

@@ -54,7 +54,11 @@ class OffDiagonalSR(SteeringLaw):
     """Wie's o-DSR inverse, ``W J^T (J W J^T + lambda E)^-1 hdot`` (normalised), with a dither.
 
     Args:
-        lam0, mu, eps0, omega, phases: As for :class:`~qpsteer.laws.gsr.GeneralizedSR`.
+        lam0: As for :class:`~qpsteer.laws.gsr.GeneralizedSR` (the damping scale).
+        mu: As for GeneralizedSR (how fast the damping falls with m).
+        eps0: As for GeneralizedSR (the dither's amplitude).
+        omega: As for GeneralizedSR (the dither's frequency, rad/s).
+        phases: As for GeneralizedSR (the three dither phases, rad).
         weights: The diagonal weights W_i (n numbers > 0), or None: all 1. Checked against n at
             the first step (:class:`~qpsteer.errors.ShapeError`).
 

@@ -81,7 +81,9 @@ class QPSteering(BackendSolving, SteeringLaw):
 
     Args:
         rate_limit: Gimbal-rate limit, rad/s, > 0: a scalar or one value per gimbal.
-        k0, k_max, m_cr: The paper's SR schedule for k (:func:`~qpsteer.laws.sr_gain`).
+        k0: The paper's SR schedule for k (:func:`~qpsteer.laws.sr_gain`): ``k0 / m`` below ``m_cr``.
+        k_max: The schedule's cap on k.
+        m_cr: The measure below which the schedule acts (k = 0 above it).
         null: Null-motion preference :math:`x_{ref}`, e.g. ``NondirectionalNull()``; None for zero.
         solver: A name from :func:`qpsteer.qp.available_solvers`: ``"osqp"`` (persistent workspace,
             default), ``"daqp"``, ``"quadprog"`` (direct), any qpsolvers backend (``"proxqp"``,

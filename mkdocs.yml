@@ -1,0 +1,58 @@
+site_name: qpsteer
+site_description: Steering laws for redundant single-gimbal CMG arrays
+docs_dir: docs
+site_dir: site
+strict: true
+exclude_docs: |
+  _hooks.py
+theme:
+  name: readthedocs
+nav:
+  - Home: index.md
+  - Conventions: conventions.md
+  - Arrays and failed gimbals: arrays.md
+  - Reproducing the paper: paper.md
+  - The steering laws: laws.md
+  - Per-step QP steering: qp.md
+  - Offline steering: offline.md
+  - Batched laws: batch.md
+  - Sweeps: sweeps.md
+  - The atlas: atlas.md
+  - Closed-loop attitude: attitude.md
+  - Flight code: codegen.md
+  - Command line: cli.md
+  - Notebooks: notebooks.md
+  - Benchmarks: benchmarks.md
+  - Reliability: reliability.md
+  - Architecture: architecture.md
+  - Development: development.md
+  - API reference: api.md
+markdown_extensions:
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.arithmatex:
+      generic: true
+  - pymdownx.superfences
+extra_javascript:
+  - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js
+plugins:
+  - search
+  - mkdocstrings:
+      handlers:
+        python:
+          paths: [.]
+          options:
+            docstring_style: google
+            show_source: false
+            show_root_heading: false
+            heading_level: 3
+            merge_init_into_class: true
+hooks:
+  - docs/_hooks.py
+validation:
+  links:
+    not_found: warn
+    anchors: warn
+    absolute_links: info
+    unrecognized_links: warn
