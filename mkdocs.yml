@@ -9,6 +9,7 @@ theme:
   name: readthedocs
 nav:
   - Home: index.md
+  - Steps and simulations: simulation.md
   - Conventions: conventions.md
   - Arrays and failed gimbals: arrays.md
   - Reproducing the paper: paper.md
