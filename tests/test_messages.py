@@ -35,7 +35,8 @@ def test_a_misspelled_parameter_lists_the_laws_own_first() -> None:
         laws.get("qp-sr", ratelimit=1.5)
     text = str(err.value)
     assert "did you mean 'rate_limit'" in text and "its parameters: rate_limit, k0" in text
-    assert "solver 'osqp'" not in text  # not blamed on the solver
+    assert "eps_abs" not in text  # not the solver's 30 settings
+    assert text.index("its parameters") < text.index("setting of its solver")
     with pytest.raises(UnknownKeywordError, match="did you mean 'k_max'"):
         laws.get("sr", kmax=0.3)
     laws.get("qp-sr", max_iter=50)  # a real solver setting still passes through

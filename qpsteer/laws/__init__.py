@@ -241,17 +241,26 @@ def get(name: str, **params: Any) -> SteeringLaw:
     sig = inspect.signature(factory)
     accepts_any = any(p.kind is inspect.Parameter.VAR_KEYWORD for p in sig.parameters.values())
     own = [p for p in sig.parameters if sig.parameters[p].kind is not inspect.Parameter.VAR_KEYWORD]
-    if accepts_any:  # the QP laws: their own keywords, QPSteering's, then the solver's settings
+    if accepts_any:  # the QP laws: their own keywords, QPSteering's; any other goes to the solver
         more = inspect.signature(QPSteering).parameters  # less what the factory sets itself (null)
         own += [p for p in more if p not in own and p not in ("null", "solver_settings")]
     bad = sorted(set(params) - set(own))
-    close = [b for b in bad if did_you_mean(b, own)]
-    if bad and (not accepts_any or close):
+    if bad and not accepts_any:
         hints = "".join(did_you_mean(b, own) for b in bad)
         raise UnknownKeywordError(
             f"law {name!r} got unknown parameter(s) {', '.join(bad)}{hints}; its parameters: {', '.join(own)}"
-            + ("; a QP law passes any other keyword to its solver as a setting" if accepts_any else "")
         )
+    if bad:
+        try:
+            factory(**params)
+        except UnknownKeywordError:  # not a solver setting either: name the law's own first
+            hints = "".join(did_you_mean(b, own) for b in bad)
+            solver = params.get("solver", "osqp")
+            raise UnknownKeywordError(
+                f"law {name!r} got unknown parameter(s) {', '.join(bad)}{hints}; its parameters: "
+                f"{', '.join(own)}; nor is it a setting of its solver {solver!r} "
+                "(qpsteer.qp.backends.make_backend lists those)"
+            ) from None
     law = factory(**params)
     law.name = name
     return law

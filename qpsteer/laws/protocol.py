@@ -209,6 +209,14 @@ def as_batch(theta: Any, hdot: Any, n: int) -> tuple[FloatArray, FloatArray]:
     return th, hd
 
 
+def _is_many_states(theta: Any) -> bool:
+    """Whether ``theta`` is a 2-D array of numbers (N states), for the hint to use ``rates_batch``."""
+    try:
+        return bool(np.ndim(theta) == 2)
+    except (ValueError, TypeError):  # ragged or odd input: the usual checks name it
+        return False
+
+
 class NullMotion(ABC):
     """A null-motion term added to a law's torque-producing rates (``J null = 0``)."""
 
@@ -294,7 +302,7 @@ class SteeringLaw(ABC):
                 (1e12 times the largest rotor momentum, N m).
         """
         check_array(array)
-        if np.ndim(theta) == 2:
+        if _is_many_states(theta):
             raise ShapeError(
                 f"theta must have shape ({array.n},) rad for one step, got shape {np.shape(theta)}: "
                 "for many states at once use law.rates_batch(array, theta, hdot)"
