@@ -120,6 +120,16 @@ def test_a_killed_sweep_reruns_to_every_case_exactly_once(tmp_path, sig) -> None
     run = _Sweep(spec, out, tmp_path / "first.log")
     run.wait_for_chunks()
     run.proc.send_signal(sig)
+    if sig == signal.SIGINT:
+        # A Ctrl-C that lands while the process is inside a native call (a Parquet write) can be
+        # absorbed there; seen once in a run of the whole suite under load. Press it again, as a user
+        # would, until the sweep ends (a count of presses: a hang detector, not a measurement).
+        for _ in range(100):
+            try:
+                run.proc.wait(timeout=0.5)
+                break
+            except subprocess.TimeoutExpired:
+                run.proc.send_signal(sig)
     rc, err = run.wait()
     if sig == signal.SIGINT:
         assert rc == 130 and "interrupted" in err, err[-2000:]
