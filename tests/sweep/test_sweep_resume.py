@@ -121,15 +121,22 @@ def test_a_killed_sweep_reruns_to_every_case_exactly_once(tmp_path, sig) -> None
     run.wait_for_chunks()
     run.proc.send_signal(sig)
     if sig == signal.SIGINT:
-        # A Ctrl-C that lands while the process is inside a native call (a Parquet write) can be
-        # absorbed there; seen once in a run of the whole suite under load. Press it again, as a user
-        # would, until the sweep ends (a count of presses: a hang detector, not a measurement).
-        for _ in range(100):
+        # A Ctrl-C that lands while the process is inside a native call can be absorbed there (seen
+        # once in a run of the whole suite under load: the sweep ran to its end). An absorbed one
+        # shows as chunks still being written; a handled one writes none (the pool only finishes the
+        # batches it runs, which takes its time under load). Press again only after an absorbed one.
+        def chunks() -> int:
+            return len(list((out / "chunks").glob("part-*.parquet")))
+
+        seen = chunks()
+        for _ in range(300):  # a count of polls: a hang detector, not a measurement
             try:
-                run.proc.wait(timeout=0.5)
+                run.proc.wait(timeout=1.0)
                 break
             except subprocess.TimeoutExpired:
-                run.proc.send_signal(sig)
+                if chunks() >= seen + 2:
+                    run.proc.send_signal(sig)
+                    seen = chunks()
     rc, err = run.wait()
     if sig == signal.SIGINT:
         assert rc == 130 and "interrupted" in err, err[-2000:]
