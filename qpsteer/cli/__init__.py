@@ -13,7 +13,9 @@ Subcommands (``qpsteer COMMAND --help`` for each):
 ``laws``
     The registered law names.
 
-This module parses arguments and dispatches: the runs are :mod:`qpsteer.campaign`, the summary
+This module builds the parser and runs ``reproduce``, ``run`` and ``compare``; the other commands
+are the modules in :data:`PLUGINS` (``optimize``, ``atlas``, ``law_list`` for ``laws``, ``sweep``,
+``slew``, ``codegen``). It parses arguments and dispatches: the runs are :mod:`qpsteer.campaign`, the summary
 files :mod:`qpsteer.report`, the figures :mod:`qpsteer.plots`. Errors in the input (an unknown law,
 a malformed problem file, an option out of range, an output directory that cannot be written, a
 law that rejects the problem's first state, a selection with no runs) print
@@ -25,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import ModuleType
@@ -47,10 +48,14 @@ from qpsteer.campaign import (
     run_campaign,
     run_single,
 )
+from qpsteer.cli import atlas as atlas_cli
 from qpsteer.cli import codegen as codegen_cli
+from qpsteer.cli import law_list as laws_cli
+from qpsteer.cli import optimize as optimize_cli
 from qpsteer.cli import slew as slew_cli
 from qpsteer.cli import sweep as sweep_cli
 from qpsteer.cli.common import (
+    BAD_INPUT_EPILOG,
     EXIT_FAILED,
     EXIT_OK,
     EXIT_SINGULAR,
@@ -59,19 +64,16 @@ from qpsteer.cli.common import (
     add_array_option,
     add_figure_options,
     add_verbosity,
-    array_option,
     configure_logging,
     log,
-    out_option,
+    maneuvers_on_array,
     progress_stream,
     split_list,
     timeout_option,
     writable_dir,
 )
 from qpsteer.errors import ParameterError, QpsteerError, SolverUnavailableError
-from qpsteer.maneuvers import PAPER_MANEUVERS, Maneuver, load_array, load_maneuver
-from qpsteer.model.array import describe_array, failure_note
-from qpsteer.report import format_number
+from qpsteer.maneuvers import PAPER_MANEUVERS, load_maneuver
 from qpsteer.sim.simulator import METHODS
 
 __all__ = [
@@ -80,7 +82,7 @@ __all__ = [
 
 #: Modules that add subcommands: each has ``register(subparsers)``, which adds its parsers (built
 #: with :mod:`qpsteer.cli.common`) and sets ``func`` on them when the parser is built.
-PLUGINS: tuple[ModuleType, ...] = (sweep_cli, slew_cli, codegen_cli)
+PLUGINS: tuple[ModuleType, ...] = (optimize_cli, atlas_cli, laws_cli, sweep_cli, slew_cli, codegen_cli)
 
 #: Laws run by ``qpsteer reproduce`` by default: :data:`qpsteer.campaign.REPRODUCE_LAWS`.
 DEFAULT_LAWS = REPRODUCE_LAWS
@@ -112,38 +114,21 @@ Each run is scored and drawn against its problem file's rate_limit (default 2 ra
 A law that does not apply to the array is left out and listed (stderr and summary.md);
 -q/--quiet prints warnings and errors only, -v/--verbose more.
 """
-_BAD_INPUT = (
-    "  2  bad input, before any run: unknown law, maneuver or method, malformed problem file or array\n"
-    "     spec, bad option, an output directory that cannot be written, a law named that does not apply,\n"
-    "     or a selection with no runs.\n"
-)
 COMMAND_EPILOGS = {
     "reproduce": "exit status:\n"
     '  0  every run completed, with status "success" or "singular" (the pseudoinverse ending at the\n'
     "     elliptic singularity on x_axis is the paper's result, not a failure)\n"
     '  1  a run failed (status "failed", it raised, or it exceeded --timeout)\n'
-    + _BAD_INPUT
+    + BAD_INPUT_EPILOG
     + _RUNS_OUTPUT.format(extra="<maneuver>_overview.<fmt>, "),
     "compare": 'exit status:\n  0  every run completed ("success" or "singular")\n  1  a run failed\n'
-    + _BAD_INPUT
+    + BAD_INPUT_EPILOG
     + _RUNS_OUTPUT.format(extra="<maneuver>_overview.<fmt>, "),
     "run": "exit status:\n  0  the run reached t_end\n"
     '  1  it failed (status "failed", it raised or timed out)\n'
-    + _BAD_INPUT
+    + BAD_INPUT_EPILOG
     + '  3  the run ended early with status "singular"\n'
     + _RUNS_OUTPUT.format(extra="<maneuver>_<law>.csv (the trajectory), "),
-    "optimize": "exit status:\n  0  the IKP and every local law ran\n"
-    "  1  a method failed (its row says how)\n"
-    + _BAD_INPUT
-    + "\noutput files in --out: optimize_summary.csv, optimize_summary.md, optimize_<maneuver>.png\n"
-    "(every method overlaid: m, the largest rate with the limit, one panel per gimbal),\n"
-    "ikp_<maneuver>.csv.\n",
-    "atlas": "exit status:\n  0  the atlas was written\n"
-    "  2  bad input: an array spec, file or option that is "
-    "not valid, an\n     output directory that cannot be written\n\noutput files in --out: atlas_3d.<fmt>, "
-    "atlas_cuts.<fmt>, atlas.npz (every singular state: points,\ndirections, signs, angles, kind, m).\n",
-    "laws": "exit status:\n  0  always (--check: also when a law cannot be built; its line says why)\n"
-    "  2  bad input: an array spec that is not valid\n",
 }
 
 
@@ -161,19 +146,13 @@ def _output_options(args: argparse.Namespace) -> dict[str, Any]:
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """``qpsteer reproduce``: every maneuver under every law; figures and the summary."""
     law_names = split_list(args.laws, "laws")
-    maneuvers = _with_array([load_maneuver(m) for m in split_list(args.maneuvers, "maneuvers")], args)
+    maneuvers = maneuvers_on_array([load_maneuver(m) for m in split_list(args.maneuvers, "maneuvers")], args)
     plan = plan_runs(maneuvers, law_names, ikp=not args.no_ikp)
     nothing = (
         f"--laws {args.laws} on --maneuvers {args.maneuvers} gives 0 runs "
         f"({IKP!r} runs on {IKP_MANEUVER!r} only, and laws whose solver is missing are skipped)"
     )
     return _run_plan(plan, args, nothing)
-
-
-def _with_array(maneuvers: list[Maneuver], args: argparse.Namespace) -> list[Maneuver]:
-    """The maneuvers on ``--array``'s array, if given (:meth:`~qpsteer.Maneuver.with_array`)."""
-    array = array_option(args)
-    return maneuvers if array is None else [m.with_array(array) for m in maneuvers]
 
 
 def _compare_laws(method: str) -> tuple[list[str], list[str]]:
@@ -191,7 +170,7 @@ def _compare_laws(method: str) -> tuple[list[str], list[str]]:
 
 def cmd_compare(args: argparse.Namespace) -> int:
     """``qpsteer compare``: any set of laws on one problem; figures, overview and the summary."""
-    (man,) = _with_array([load_maneuver(args.problem)], args)
+    (man,) = maneuvers_on_array([load_maneuver(args.problem)], args)
     if args.laws is None:
         law_names, left = _compare_laws(args.method)
         for name in left:
@@ -227,7 +206,7 @@ def _run_plan(plan: Plan, args: argparse.Namespace, nothing: str) -> int:
 def cmd_run(args: argparse.Namespace) -> int:
     """``qpsteer run``: one problem under one law."""
     check_law_names([args.law])
-    (man,) = _with_array([load_maneuver(args.problem)], args)
+    (man,) = maneuvers_on_array([load_maneuver(args.problem)], args)
     law = None
     if args.law != IKP:
         try:
@@ -251,123 +230,6 @@ def cmd_run(args: argparse.Namespace) -> int:
     if run.failed:
         return EXIT_FAILED
     return EXIT_SINGULAR if run.status == "singular" else EXIT_OK
-
-
-def cmd_optimize(args: argparse.Namespace) -> int:
-    """``qpsteer optimize``: the offline optimisation of one problem (qpsteer.offline)."""
-    (man,) = _with_array([load_maneuver(args.problem)], args)
-    if args.samples is not None and args.samples < 2:
-        raise ParameterError(f"--samples must be an integer >= 2, got {args.samples}")
-    local = None if args.laws is None else split_list(args.laws, "laws")
-    if local is not None:
-        check_law_names(local)
-        for name in local:
-            why = laws.applies(make_law(man, name), man.array)
-            if why is not None:
-                raise ParameterError(f"law {name!r} does not apply to {man.name}: {why}")
-    from qpsteer.offline.warm_start import DEFAULT_WARM_STARTS  # the CLI loads CasADi only here
-
-    starts: Any = DEFAULT_WARM_STARTS
-    if args.warm_start is not None:
-        starts = split_list(args.warm_start, "warm-start")
-        check_law_names([s for s in starts if s != "zeros"])
-    out = writable_dir(args.out)
-    from qpsteer.offline import optimize_maneuver
-
-    def report(message: str) -> None:
-        log.info(f"  ... {message}")
-
-    log.info(f"optimising {man.name} offline (CasADi/IPOPT), writing to {out}")
-    t0 = time.perf_counter()
-    rows = optimize_maneuver(man, out, local, progress=report, n_samples=args.samples, warm_start=starts)
-    elapsed = time.perf_counter() - t0
-    failed = 0
-    for row in rows:
-        failed += str(row["status"]) not in ("success", "singular")
-        shown = ", ".join(f"{k}={format_number(v)}" for k, v in row.items() if k != "message")
-        sys.stdout.write(f"{shown}\n")
-    log.info(f"{len(rows)} result(s) in {elapsed:.1f} s, {failed} failed; wrote {out}")
-    return EXIT_FAILED if failed else EXIT_OK
-
-
-def cmd_atlas(args: argparse.Namespace) -> int:
-    """``qpsteer atlas``: the singular surfaces of an array (figures and NPZ)."""
-    from qpsteer.plots.atlas import run_atlas
-
-    if args.directions < 1:
-        raise ParameterError(f"--directions must be an integer >= 1, got {args.directions}")
-    if args.array is not None and args.target is not None:
-        raise ParameterError(
-            f"give the array once: ARRAY_OR_PROBLEM {args.target!r} or --array {args.array!r}"
-        )
-    target = args.array if args.array is not None else args.target
-    array, _ = (qpsteer.pyramid(), "") if target is None else load_array(target)
-    failure = failure_note(array)
-    label = describe_array(array) + (f"; {failure}" if failure else "")
-    out = writable_dir(args.out)
-    log.info(f"atlas of {label}, {args.directions} directions, writing to {out}")
-    t0 = time.perf_counter()
-    bar = None
-    if progress_stream(args) is not None:
-        from tqdm import tqdm
-
-        bar = tqdm(total=args.directions, desc="atlas", unit="direction", file=sys.stderr, leave=False)
-
-    def advance(done: int, total: int) -> None:
-        if bar is not None:
-            bar.total = total
-            bar.update(done - bar.n)
-
-    try:
-        files = run_atlas(array, out, args.directions, args.format, args.dpi, label=label, progress=advance)
-    finally:
-        if bar is not None:
-            bar.close()
-    for path in files:
-        sys.stdout.write(f"{path}\n")
-    log.info(f"{len(files)} file(s) in {time.perf_counter() - t0:.1f} s")
-    return EXIT_OK
-
-
-def _cannot_build(name: str) -> bool:
-    try:
-        laws.get(name)
-    except QpsteerError:
-        return True
-    return False
-
-
-def cmd_laws(args: argparse.Namespace) -> int:
-    """``qpsteer laws``: the registered law names, one a line, with a description."""
-    names = laws.available()
-    width = max(len(n) for n in [*names, IKP])
-    array = array_option(args)
-    for name in names:
-        desc = laws.DESCRIPTIONS.get(name, "")
-        try:
-            desc += f"; arrays: {laws.applies_to(name)}"
-            if array is not None:
-                why = laws.applies(name, array)
-                desc += "  [applies]" if why is None else "  [does not apply]"
-        except SolverUnavailableError as exc:
-            desc += f"  [unavailable: {exc}]"
-        if args.check:
-            try:
-                laws.get(name)
-            except SolverUnavailableError as exc:
-                desc += f"  [unavailable: {exc}]"
-            except QpsteerError as exc:
-                desc += f"  [{type(exc).__name__}: {exc}]"
-        sys.stdout.write(f"{name:<{width}}  {desc}".rstrip() + "\n")
-    sys.stdout.write(f"{IKP:<{width}}  offline inverse-kinematics optimum (qpsteer.offline; run/reproduce)\n")
-    if args.check:
-        bad = [n for n in names if _cannot_build(n)]
-        sys.stdout.write(
-            f"checked {len(names)} laws: each built with its default parameters; "
-            + ("all built" if not bad else f"{len(names) - len(bad)} built, not: {', '.join(bad)}")
-            + "\n"
-        )
-    return EXIT_OK
 
 
 def _add_output(p: argparse.ArgumentParser, default: str) -> None:
@@ -463,73 +325,6 @@ def build_parser() -> argparse.ArgumentParser:
     _add_output(p, "results/compare")
     p.set_defaults(func=cmd_compare)
 
-    p = sub.add_parser(
-        "optimize",
-        help="offline optimisation of one problem (CasADi/IPOPT)",
-        description="Solve PROBLEM's global inverse-kinematics problem offline (CasADi/IPOPT, "
-        "qpsteer.offline.optimize_maneuver), run the pointwise IKP and the local laws on the same request, "
-        "and write the comparison into --out.",
-        epilog=COMMAND_EPILOGS["optimize"],
-        formatter_class=fmt,
-    )
-    p.add_argument("problem", metavar="PROBLEM", help="problem .toml file or built-in maneuver name")
-    p.add_argument(
-        "--out", type=out_option, default="results/offline", metavar="DIR", help="output directory"
-    )
-    p.add_argument("--samples", type=int, default=None, metavar="N", help="number of time samples")
-    p.add_argument(
-        "--laws",
-        default=None,
-        metavar="LIST",
-        help="comma-separated local laws to compare with the IKP (default: mp, sr, the null-motion laws "
-        "of eq. (5) or, where they do not apply, their gradient twins lg/sr+lg/qp-sr+lg, qp-sr)",
-    )
-    p.add_argument(
-        "--warm-start",
-        default=None,
-        metavar="LIST",
-        help="local laws whose trajectories start the IKP, tried in turn, or 'zeros' (default: "
-        "qpsteer.offline.DEFAULT_WARM_STARTS, sr+null,sr+lg,sr,null, less those that do not apply to the "
-        "array)",
-    )
-    add_array_option(p)
-    p.set_defaults(func=cmd_optimize)
-
-    p = sub.add_parser(
-        "atlas",
-        help="the singular surfaces of an array: 3D views, plane cuts, data (NPZ)",
-        description="Find the singular states of an array for directions on a Fibonacci sphere and every "
-        "sign set (qpsteer.model.singularity.singular_surfaces), classify them (external, elliptic, "
-        "hyperbolic) and write atlas_3d.<fmt>, atlas_cuts.<fmt> and atlas.npz into --out.",
-        epilog=COMMAND_EPILOGS["atlas"],
-        formatter_class=fmt,
-    )
-    p.add_argument(
-        "target",
-        nargs="?",
-        default=None,
-        metavar="ARRAY_OR_PROBLEM",
-        help="an array spec (pyramid, cone:6,locked=5, ...; default: the 54.73 deg pyramid, h0 = 1) or a "
-        "file with an [array] table (a problem, attitude problem, sweep spec, or that table alone) or a "
-        "shipped one's name, whose array is used",
-    )
-    add_array_option(p, "the pyramid")
-    add_figure_options(p, "results/atlas")
-    p.add_argument("--directions", type=int, default=20_000, metavar="N", help="directions (default 20000)")
-    p.set_defaults(func=cmd_atlas)
-
-    p = sub.add_parser(
-        "laws",
-        help="list the registered steering laws and the arrays each applies to",
-        description="The registered laws, one a line: the name, what it is, and the arrays it is defined "
-        "on (the nondirectional null motion of eq. (5) needs four free CMGs). With --array, whether each "
-        "applies to that array (and why not).",
-        epilog=COMMAND_EPILOGS["laws"],
-        formatter_class=fmt,
-    )
-    p.add_argument("--check", action="store_true", help="also try to construct each law")
-    add_array_option(p, "none")
-    p.set_defaults(func=cmd_laws)
     for module in PLUGINS:
         module.register(sub)
     for command in sub.choices.values():

@@ -24,10 +24,10 @@ from qpsteer.report import output_dir
 log = logging.getLogger("qpsteer.cli")
 
 __all__ = [
-    "DPI_RANGE", "EXIT_FAILED", "EXIT_OK", "EXIT_SINGULAR", "EXIT_USAGE", "FORMATS", "QpsteerParser",
-    "add_array_option", "add_figure_options", "add_format", "add_verbosity", "array_option",
-    "configure_logging", "dpi_option", "log", "out_option", "progress_stream", "split_list",
-    "timeout_option", "writable_dir",
+    "BAD_INPUT_EPILOG", "DPI_RANGE", "EXIT_FAILED", "EXIT_OK", "EXIT_SINGULAR", "EXIT_USAGE", "FORMATS",
+    "QpsteerParser", "add_array_option", "add_figure_options", "add_format", "add_verbosity",
+    "array_option", "configure_logging", "dpi_option", "log", "maneuvers_on_array", "out_option",
+    "progress_stream", "split_list", "timeout_option", "writable_dir",
 ]  # fmt: skip
 
 #: Figure formats of every command that draws.
@@ -173,3 +173,17 @@ def writable_dir(path: str) -> Path:
     except OSError as exc:
         raise ParameterError(f"cannot write to output directory {out}: {exc.strerror or exc}") from exc
     return out
+
+
+#: The exit-status-2 paragraph every command's epilog shares.
+BAD_INPUT_EPILOG = (
+    "  2  bad input, before any run: unknown law, maneuver or method, malformed problem file or array\n"
+    "     spec, bad option, an output directory that cannot be written, a law named that does not apply,\n"
+    "     or a selection with no runs.\n"
+)
+
+
+def maneuvers_on_array(maneuvers: list[Any], args: argparse.Namespace) -> list[Any]:
+    """The maneuvers on ``--array``'s array, if given (:meth:`~qpsteer.Maneuver.with_array`)."""
+    array = array_option(args)
+    return maneuvers if array is None else [m.with_array(array) for m in maneuvers]

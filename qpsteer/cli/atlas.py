@@ -1,0 +1,95 @@
+"""``qpsteer atlas [SPEC]``: the singular surfaces of an array (figures and data)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from typing import Any
+
+import qpsteer
+from qpsteer.cli.common import (
+    EXIT_OK,
+    add_array_option,
+    add_figure_options,
+    log,
+    progress_stream,
+    writable_dir,
+)
+from qpsteer.errors import ParameterError
+from qpsteer.maneuvers import load_array
+from qpsteer.model.array import describe_array, failure_note
+
+EPILOG = (
+    "exit status:\n  0  the atlas was written\n"
+    "  2  bad input: an array spec, file or option that is "
+    "not valid, an\n     output directory that cannot be written\n\noutput files in --out: atlas_3d.<fmt>, "
+    "atlas_cuts.<fmt>, atlas.npz (every singular state: points,\ndirections, signs, angles, kind, m).\n"
+)
+
+__all__ = ["EPILOG", "cmd_atlas", "register"]
+
+
+def cmd_atlas(args: argparse.Namespace) -> int:
+    """``qpsteer atlas``: the singular surfaces of an array (figures and NPZ)."""
+    from qpsteer.plots.atlas import run_atlas
+
+    if args.directions < 1:
+        raise ParameterError(f"--directions must be an integer >= 1, got {args.directions}")
+    if args.array is not None and args.target is not None:
+        raise ParameterError(
+            f"give the array once: ARRAY_OR_PROBLEM {args.target!r} or --array {args.array!r}"
+        )
+    target = args.array if args.array is not None else args.target
+    array, _ = (qpsteer.pyramid(), "") if target is None else load_array(target)
+    failure = failure_note(array)
+    label = describe_array(array) + (f"; {failure}" if failure else "")
+    out = writable_dir(args.out)
+    log.info(f"atlas of {label}, {args.directions} directions, writing to {out}")
+    t0 = time.perf_counter()
+    bar = None
+    if progress_stream(args) is not None:
+        from tqdm import tqdm
+
+        bar = tqdm(total=args.directions, desc="atlas", unit="direction", file=sys.stderr, leave=False)
+
+    def advance(done: int, total: int) -> None:
+        if bar is not None:
+            bar.total = total
+            bar.update(done - bar.n)
+
+    try:
+        files = run_atlas(array, out, args.directions, args.format, args.dpi, label=label, progress=advance)
+    finally:
+        if bar is not None:
+            bar.close()
+    for path in files:
+        sys.stdout.write(f"{path}\n")
+    log.info(f"{len(files)} file(s) in {time.perf_counter() - t0:.1f} s")
+    return EXIT_OK
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``atlas`` subcommand to ``qpsteer``'s subparsers."""
+    p = subparsers.add_parser(
+        "atlas",
+        help="the singular surfaces of an array: 3D views, plane cuts, data (NPZ)",
+        description="Find the singular states of an array for directions on a Fibonacci sphere and every "
+        "sign set (qpsteer.model.singularity.singular_surfaces), classify them (external, elliptic, "
+        "hyperbolic) and write atlas_3d.<fmt>, atlas_cuts.<fmt> and atlas.npz into --out.",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "target",
+        nargs="?",
+        default=None,
+        metavar="ARRAY_OR_PROBLEM",
+        help="an array spec (pyramid, cone:6,locked=5, ...; default: the 54.73 deg pyramid, h0 = 1) or a "
+        "file with an [array] table (a problem, attitude problem, sweep spec, or that table alone) or a "
+        "shipped one's name, whose array is used",
+    )
+    add_array_option(p, "the pyramid")
+    add_figure_options(p, "results/atlas")
+    p.add_argument("--directions", type=int, default=20_000, metavar="N", help="directions (default 20000)")
+    p.set_defaults(func=cmd_atlas)
