@@ -5,6 +5,7 @@ site_dir: site
 strict: true
 exclude_docs: |
   _hooks.py
+  _numbers.py
 theme:
   name: readthedocs
 nav:

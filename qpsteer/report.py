@@ -65,6 +65,7 @@ __all__ = [
     "optimize_markdown",
     "optimize_row",
     "summary_markdown",
+    "summary_table",
     "summary_row",
     "write_csv",
     "write_optimize_summary",
@@ -196,27 +197,13 @@ def _limit_text(rows: Sequence[Mapping[str, Any]]) -> tuple[str, str]:
     return f"rate limits {listed or 'none'}", "time > limit (s)"
 
 
-def summary_markdown(
-    rows: Sequence[Mapping[str, Any]],
-    method: str,
-    notes: Sequence[str] = (),
-    overviews: Sequence[str] = (),
-) -> str:
-    """``summary.md``: the rows of :func:`summary_row` as a table, early ends, notes and figure links.
+def summary_table(rows: Sequence[Mapping[str, Any]]) -> list[str]:
+    """The table of ``summary.md``: one Markdown line per row of :func:`summary_row`, under a header.
 
-    Args:
-        rows: Summary rows, in run order.
-        method: The integration method (named in the header).
-        notes: Lines for a "Notes" section (skipped laws, ...).
-        overviews: Overview figure file names, linked at the end.
+    The documentation quotes these lines as they are (``docs/_numbers.py`` regenerates them).
     """
-    limit_line, limit_column = _limit_text(rows)
+    _, limit_column = _limit_text(rows)
     lines = [
-        "# qpsteer summary",
-        "",
-        f"qpsteer {qpsteer.__version__}, integration method `{method}`, {limit_line}. "
-        "Units: time s, rates rad/s, momentum N m s, torque error integral N m s.",
-        "",
         "| maneuver | law | status | min m | t(min m) (s) | max \\|rate\\| (rad/s) | "
         f"{limit_column} | final h (N m s) | ∫‖ΔT‖dt (N m s) | fallbacks |",
         "|---|---|---|---:|---:|---:|---:|---|---:|---:|",
@@ -235,6 +222,32 @@ def summary_markdown(
             f"| {row['t_min_m']:.3f} | {format_number(row['max_rate'])} | {row['time_above_limit']:.2f} "
             f"| {h} | {format_number(err) if err > _EXACT_INTEGRAL else '0'} | {row['fallbacks']} |"
         )
+    return lines
+
+
+def summary_markdown(
+    rows: Sequence[Mapping[str, Any]],
+    method: str,
+    notes: Sequence[str] = (),
+    overviews: Sequence[str] = (),
+) -> str:
+    """``summary.md``: the rows of :func:`summary_row` as a table, early ends, notes and figure links.
+
+    Args:
+        rows: Summary rows, in run order.
+        method: The integration method (named in the header).
+        notes: Lines for a "Notes" section (skipped laws, ...).
+        overviews: Overview figure file names, linked at the end.
+    """
+    limit_line, _ = _limit_text(rows)
+    lines = [
+        "# qpsteer summary",
+        "",
+        f"qpsteer {qpsteer.__version__}, integration method `{method}`, {limit_line}. "
+        "Units: time s, rates rad/s, momentum N m s, torque error integral N m s.",
+        "",
+        *summary_table(rows),
+    ]
     lines += markdown_sections(rows, "maneuver", notes, ("Overview figures", list(overviews)))
     return "\n".join(lines) + "\n"
 

@@ -1,0 +1,135 @@
+"""The numbers the documentation quotes, regenerated from runs: ``python docs/_numbers.py [--check]``.
+
+A page quotes a result between two comments, the first naming the generator and its arguments::
+
+    <!-- generated: reproduce x_axis=mp,sr xy_axis=null -->
+    | maneuver | law | ... |
+    <!-- end generated -->
+
+Without ``--check`` every such block of README.md and docs/*.md is rewritten from its run; with
+``--check`` nothing is written, and the exit status is 1 (with a diff on stdout) when a page no
+longer says what the code prints. ``tests/test_docs_numbers.py`` runs the check, so a change to a
+law that moves a quoted number fails the suite until the page is regenerated.
+
+Generators (:data:`GENERATORS`):
+
+``reproduce [method=sampled] MANEUVER=LAW,LAW,...``
+    Rows of ``summary.md`` (:func:`qpsteer.report.summary_table`) for those runs, exactly as
+    ``qpsteer reproduce`` writes them (the problem files' parameters, the continuous method unless
+    ``method=`` says otherwise; ``ikp`` is the offline IKP).
+``laws``
+    The table of registered laws and the arrays each applies to, as ``qpsteer laws`` knows them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import difflib
+import re
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+
+_BLOCK = re.compile(r"(<!-- generated: (?P<args>[^>]*?) -->\n)(?P<body>.*?)(<!-- end generated -->)", re.S)
+
+
+def reproduce(*args: str) -> list[str]:
+    """``summary.md`` rows of the runs ``MANEUVER=LAW,LAW`` (in the order given)."""
+    import qpsteer
+    from qpsteer.campaign import IKP, execute, plan_runs
+    from qpsteer.report import summary_table
+
+    rows = []
+    method = "continuous"
+    for arg in args:
+        maneuver, _, names = arg.partition("=")
+        if maneuver == "method":
+            method = names
+            continue
+        man = qpsteer.load_maneuver(maneuver)
+        wanted = names.split(",")
+        plan = plan_runs([man], [n for n in wanted if n != IKP], ikp=IKP in wanted, ikp_maneuvers=[maneuver])
+        if plan.left_out or plan.skipped:
+            raise SystemExit(f"reproduce {arg}: cannot run {plan.left_out or plan.skipped}")
+        by_name = {p.law_name: p for p in plan.runs}
+        rows += [execute(by_name[name], method).row() for name in wanted]
+    return summary_table(rows)
+
+
+def law_table() -> list[str]:
+    """The registered laws: name, description, the arrays each is defined on."""
+    from qpsteer import laws
+
+    lines = ["| law | what it is | applies to |", "|---|---|---|"]
+    for name in laws.available():
+        lines.append(f"| `{name}` | {laws.DESCRIPTIONS.get(name, '')} | {laws.applies_to(name)} |")
+    return lines
+
+
+#: Generator name -> function of the block's arguments, returning the block's lines.
+GENERATORS: dict[str, Callable[..., list[str]]] = {"reproduce": reproduce, "laws": law_table}
+
+
+def blocks(text: str) -> list[tuple[str, list[str], str]]:
+    """The generated blocks of a page: ``(generator, arguments, body)`` each."""
+    found = []
+    for match in _BLOCK.finditer(text):
+        name, *args = match.group("args").split()
+        if name not in GENERATORS:
+            raise SystemExit(f"unknown generator {name!r}; valid: {', '.join(GENERATORS)}")
+        found.append((name, args, match.group("body")))
+    return found
+
+
+def regenerate(text: str) -> str:
+    """The page with every generated block rewritten from its run."""
+
+    def fill(match: re.Match[str]) -> str:
+        name, *args = match.group("args").split()
+        body = "\n".join(GENERATORS[name](*args)) + "\n"
+        return match.group(1) + body + match.group(4)
+
+    return _BLOCK.sub(fill, text)
+
+
+def check(pages: list[Path] = PAGES) -> list[str]:
+    """The diff of every page whose generated blocks no longer match (empty: all match)."""
+    diffs: list[str] = []
+    for page in pages:
+        text = page.read_text(encoding="utf-8")
+        if not _BLOCK.search(text):
+            continue
+        new = regenerate(text)
+        if new != text:
+            name = str(page.relative_to(ROOT)) if page.is_relative_to(ROOT) else page.name
+            diffs += difflib.unified_diff(
+                text.splitlines(), new.splitlines(), name, f"{name} (regenerated)", lineterm=""
+            )
+    return diffs
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Rewrite (or ``--check``) the generated blocks of README.md and docs/*.md."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--check", action="store_true", help="write nothing; exit 1 with a diff on a mismatch"
+    )
+    args = parser.parse_args(argv)
+    if args.check:
+        diffs = check()
+        print("\n".join(diffs) if diffs else "every generated block matches")
+        return 1 if diffs else 0
+    for page in PAGES:
+        text = page.read_text(encoding="utf-8")
+        new = regenerate(text)
+        if new != text:
+            page.write_text(new, encoding="utf-8")
+            print(f"rewrote {page.relative_to(ROOT)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,55 @@
+"""The results the docs quote are what the code prints now (``docs/_numbers.py``)."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+from conftest import ROOT
+
+
+def _numbers():  # type: ignore[no-untyped-def]
+    spec = importlib.util.spec_from_file_location("docs_numbers", ROOT / "docs" / "_numbers.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+numbers = _numbers()
+
+
+def test_the_pages_have_generated_blocks_with_known_generators() -> None:
+    found = {}
+    for page in numbers.PAGES:
+        for name, args, body in numbers.blocks(page.read_text(encoding="utf-8")):
+            found.setdefault(name, []).append(page.name)
+            assert body.strip(), f"{page.name}: the block '{name} {' '.join(args)}' is empty: regenerate it"
+    # paper.md's reproduce excerpt, laws.md's canon runs and its law list today
+    assert sorted(found) == ["laws", "reproduce"]
+    assert {"paper.md", "laws.md"} <= set(found["reproduce"])
+
+
+def test_every_generated_block_matches_what_the_code_prints() -> None:
+    diffs = numbers.check()
+    assert not diffs, (
+        "the docs no longer say what the code prints; run python docs/_numbers.py:\n" + "\n".join(diffs)
+    )
+
+
+def test_a_changed_number_is_found(tmp_path: Path) -> None:
+    """The check can fail: a page whose quoted rate differs by one digit gives a diff naming it."""
+    text = (ROOT / "docs" / "paper.md").read_text(encoding="utf-8")
+    row = next(line for line in text.splitlines() if line.startswith("| x_axis | null | success |"))
+    wrong = row.replace("| 2.93 |", "| 2.94 |")
+    assert wrong != row
+    page = tmp_path / "paper.md"
+    page.write_text(text.replace(row, wrong), encoding="utf-8")
+    diff = numbers.check([page])
+    assert f"-{wrong}" in diff and f"+{row}" in diff
+
+
+def test_an_unknown_generator_is_named() -> None:
+    with pytest.raises(SystemExit, match="unknown generator 'reproduc'; valid: reproduce, laws"):
+        numbers.blocks("<!-- generated: reproduc x_axis=mp -->\n<!-- end generated -->")
