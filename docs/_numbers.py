@@ -17,6 +17,10 @@ Generators (:data:`GENERATORS`):
     Rows of ``summary.md`` (:func:`qpsteer.report.summary_table`) for those runs, exactly as
     ``qpsteer reproduce`` writes them (the problem files' parameters, the continuous method unless
     ``method=`` says otherwise; ``ikp`` is the offline IKP).
+``sensitivity TABLE [robust]``
+    A table of ``examples/paper_sensitivity.py`` (``fig5_conventions``, ``fig6_integrators``,
+    ``fig7_forms``); ``robust`` leaves out the rows set by the last bits of the arithmetic (they
+    differ between machines, and the page says so in words).
 ``laws``
     The table of registered laws and the arrays each applies to, as ``qpsteer laws`` knows them.
 """
@@ -59,6 +63,24 @@ def reproduce(*args: str) -> list[str]:
     return summary_table(rows)
 
 
+def sensitivity(table: str, *options: str) -> list[str]:
+    """A table of ``examples/paper_sensitivity.py`` at full size."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "paper_sensitivity", ROOT / "examples" / "paper_sensitivity.py"
+    )
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    tables = {"fig5_conventions", "fig6_integrators", "fig7_forms"}
+    if table not in tables:
+        raise SystemExit(f"sensitivity: unknown table {table!r}; valid: {', '.join(sorted(tables))}")
+    kwargs = {"robust": True} if "robust" in options else {}
+    lines: list[str] = getattr(module, table)(**kwargs)
+    return lines
+
+
 def law_table() -> list[str]:
     """The registered laws: name, description, the arrays each is defined on."""
     from qpsteer import laws
@@ -70,7 +92,11 @@ def law_table() -> list[str]:
 
 
 #: Generator name -> function of the block's arguments, returning the block's lines.
-GENERATORS: dict[str, Callable[..., list[str]]] = {"reproduce": reproduce, "laws": law_table}
+GENERATORS: dict[str, Callable[..., list[str]]] = {
+    "reproduce": reproduce,
+    "sensitivity": sensitivity,
+    "laws": law_table,
+}
 
 
 def blocks(text: str) -> list[tuple[str, list[str], str]]:

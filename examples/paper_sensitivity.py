@@ -14,7 +14,7 @@ Prints four Markdown tables:
 
 Run from the repository root::
 
-    .venv/bin/python examples/paper_sensitivity.py            # all tables, about 30 s
+    .venv/bin/python examples/paper_sensitivity.py            # all tables, a few seconds
     .venv/bin/python examples/paper_sensitivity.py --quick    # fewer rows (what the tests run)
 """
 
@@ -108,8 +108,12 @@ def fig5_perturbations(quick: bool = False) -> list[str]:
     return lines
 
 
-def fig6_integrators(quick: bool = False) -> list[str]:
-    """Table 2: the Fig. 6 switch-time rate jump under different integrators."""
+def fig6_integrators(quick: bool = False, robust: bool = False) -> list[str]:
+    """Table 2: the Fig. 6 switch-time rate jump under different integrators.
+
+    ``robust`` leaves out rtol 1e-12, whose landing point next to the singular state is set by the
+    last bits of the linear algebra (1.6e5 rad/s on one machine, 121 on another).
+    """
     man = qpsteer.load_maneuver("corner")
     setups: list[tuple[str, dict]] = [
         ("continuous", {}),
@@ -122,6 +126,8 @@ def fig6_integrators(quick: bool = False) -> list[str]:
     ]
     if quick:
         setups = [setups[0], setups[4]]
+    if robust:
+        setups = [(method, kw) for method, kw in setups if kw.get("rtol") != 1e-12]
     lines = [
         "| method | settings | m at 0.79 s | peak rate, rad/s | at t, s | time above 6 rad/s, s "
         "| status (cut-off 100 rad/s) |",
@@ -142,8 +148,13 @@ def fig6_integrators(quick: bool = False) -> list[str]:
     return lines
 
 
-def fig7_forms(quick: bool = False) -> list[str]:
-    """Table 3: SR + null on the corner with both forms of the null term."""
+def fig7_forms(quick: bool = False, robust: bool = False) -> list[str]:
+    """Table 3: SR + null on the corner with both forms of the null term.
+
+    ``robust`` leaves out lambda n / m under the continuous method: it chatters on the SR
+    schedule's switching surface m = 1, and where the integrator stalls (or not) depends on the
+    last bits (t = 2.77 s on one machine; it ran to 3 s with 2.41 rad/s on another).
+    """
     man = qpsteer.load_maneuver("corner")
     lines = [
         "| null term | method | status | t final, s | min m | max rate, rad/s | max torque error, N m |",
@@ -151,6 +162,8 @@ def fig7_forms(quick: bool = False) -> list[str]:
     ]
     for normalize in (False, True):
         for method in ("continuous", "sampled"):
+            if robust and normalize and method == "continuous":
+                continue
             traj = qpsteer.simulate(man.array, laws.get("sr+null", normalize=normalize), man, method=method)
             s = traj.summary()
             form = "lambda n / m" if normalize else "lambda n (printed)"

@@ -27,7 +27,7 @@ def test_the_pages_have_generated_blocks_with_known_generators() -> None:
             found.setdefault(name, []).append(page.name)
             assert body.strip(), f"{page.name}: the block '{name} {' '.join(args)}' is empty: regenerate it"
     # paper.md's reproduce excerpt, laws.md's canon runs and its law list today
-    assert sorted(found) == ["laws", "reproduce"]
+    assert sorted(found) == ["laws", "reproduce", "sensitivity"]
     assert {"paper.md", "laws.md"} <= set(found["reproduce"])
 
 
@@ -51,5 +51,5 @@ def test_a_changed_number_is_found(tmp_path: Path) -> None:
 
 
 def test_an_unknown_generator_is_named() -> None:
-    with pytest.raises(SystemExit, match="unknown generator 'reproduc'; valid: reproduce, laws"):
+    with pytest.raises(SystemExit, match="unknown generator 'reproduc'; valid: reproduce, sensitivity, laws"):
         numbers.blocks("<!-- generated: reproduc x_axis=mp -->\n<!-- end generated -->")

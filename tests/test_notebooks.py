@@ -8,6 +8,7 @@ different environment), with ``QPSTEER_NOTEBOOK_SIZE=small``. Any cell error fai
 from __future__ import annotations
 
 import os
+import re
 import sys
 from pathlib import Path
 from typing import Any
@@ -31,6 +32,11 @@ def _read(path: Path) -> Any:
 
 def _tagged(nb: Any, tag: str) -> list[Any]:
     return [c for c in nb.cells if c.cell_type == "code" and tag in c.get("metadata", {}).get("tags", [])]
+
+
+def _tagged_source(nb: Any, needle: str) -> Any:
+    """The first code cell whose output contains ``needle``."""
+    return next(c for c in nb.cells if c.cell_type == "code" and needle in _text(c))
 
 
 def _text(cell: Any) -> str:
@@ -112,7 +118,38 @@ def test_executes_at_small_size(path: Path, jupyter_dir: Path, monkeypatch: pyte
         text = _text(conclusion)
         assert "Fastest exact backend" in text
         assert "Persistent OSQP workspace vs qpsolvers' one-shot OSQP" in text
+        # what docs/notebooks.md states beyond its timings (which are a machine's, not checked)
+        rows = re.search(
+            r"(\d+) of (\d+) QP-law rows match the exact solution to 1e-06 rad/s with no fallback", text
+        )
+        assert rows and rows.group(1) == rows.group(2) and int(rows.group(1)) >= 2, text
+        assert "Fallbacks or errors: none." in text
+        far = re.search(
+            r"\| random, far from singular \| \d+ \| [^|]* \| (\d+) \(",
+            _text(_tagged_source(nb, "box active")),
+        )
+        assert far and int(far.group(1)) > 0, "the step set no longer exercises the box on far requests"
     if path.name == "law_comparison.ipynb":
         (diff,) = _tagged(nb, "differences")
         text = _text(diff)
         assert "xy_axis" in text and "corner" in text and "reconstruction" in text
+        # docs/notebooks.md states these verdicts (the runs are the same at both sizes)
+        lines = text.splitlines()
+        for start, verdict in [
+            ("- `mp` on x_axis", "**agrees**"),
+            ("- Fig. 2, `null` ", "**agrees**"),
+            ("- Fig. 3, `sr` ", "**agrees**"),
+            ("- Fig. 4, `sr+null` ", "**agrees**"),
+            ("- Fig. 5, `null` ", "**agrees**"),
+            ("- Fig. 6, `null` ", "**agrees**"),
+            ("- Fig. 7, `sr+null` on", "**agrees**"),
+            ("- Fig. 5, `null:normalized`", "**differs**"),
+            ("- Fig. 6, `null:normalized`", "**differs**"),
+            ("- Fig. 7, `sr+null:normalized`", "**differs**"),
+        ]:
+            found = [x for x in lines if x.startswith(start)]
+            assert len(found) == 1, f"no single line {start!r} in the notebook's list:\n{text}"
+            (line,) = found
+            assert verdict in line, f"docs/notebooks.md says {start!r} {verdict}; the notebook: {line}"
+        assert "stay within 2 rad/s" in text
+        assert "Offline IKP at 2 rad/s: solved for x_axis" in text and "not solved" not in text
