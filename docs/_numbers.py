@@ -21,6 +21,9 @@ Generators (:data:`GENERATORS`):
     A table of ``examples/paper_sensitivity.py`` (``fig5_conventions``, ``fig6_integrators``,
     ``fig7_forms``); ``robust`` leaves out the rows set by the last bits of the arithmetic (they
     differ between machines, and the page says so in words).
+``slew PROBLEM [LAW,LAW,...]``
+    Rows of ``slew_summary.md`` (:func:`qpsteer.attitude.summary.attitude_table`) for the attitude
+    problem under those laws (default: every law that applies), as ``qpsteer slew`` writes them.
 ``laws``
     The table of registered laws and the arrays each applies to, as ``qpsteer laws`` knows them.
 """
@@ -81,6 +84,25 @@ def sensitivity(table: str, *options: str) -> list[str]:
     return lines
 
 
+def slew(problem_name: str, names: str = "") -> list[str]:
+    """``slew_summary.md`` rows of an attitude problem under the laws ``names`` (comma-separated)."""
+    from qpsteer.attitude.problem import load_attitude_problem
+    from qpsteer.attitude.summary import attitude_summary, attitude_table, error_row
+    from qpsteer.cli.slew import fly, plan_slew
+
+    problem = load_attitude_problem(problem_name)
+    plan = plan_slew(problem, names.split(",") if names else None)
+    h_ref, limit = problem.array.h_ref, problem.rate_limit
+    rows = []
+    for name, law in plan.laws:
+        traj, error = fly(problem, name, law)
+        if traj is None:
+            rows.append(error_row(problem.name, name, limit, error))
+        else:
+            rows.append(attitude_summary(traj, limit, problem=problem.name, h_ref=h_ref))
+    return attitude_table(rows)
+
+
 def law_table() -> list[str]:
     """The registered laws: name, description, the arrays each is defined on."""
     from qpsteer import laws
@@ -95,6 +117,7 @@ def law_table() -> list[str]:
 GENERATORS: dict[str, Callable[..., list[str]]] = {
     "reproduce": reproduce,
     "sensitivity": sensitivity,
+    "slew": slew,
     "laws": law_table,
 }
 
@@ -110,25 +133,30 @@ def blocks(text: str) -> list[tuple[str, list[str], str]]:
     return found
 
 
-def regenerate(text: str) -> str:
-    """The page with every generated block rewritten from its run."""
+def regenerate(text: str, only: set[str] | None = None) -> str:
+    """The page with every generated block rewritten from its run (``only``: these generators')."""
 
     def fill(match: re.Match[str]) -> str:
         name, *args = match.group("args").split()
+        if only is not None and name not in only:
+            return match.group(0)
         body = "\n".join(GENERATORS[name](*args)) + "\n"
         return match.group(1) + body + match.group(4)
 
     return _BLOCK.sub(fill, text)
 
 
-def check(pages: list[Path] = PAGES) -> list[str]:
-    """The diff of every page whose generated blocks no longer match (empty: all match)."""
+def check(pages: list[Path] = PAGES, only: set[str] | None = None) -> list[str]:
+    """The diff of every page whose generated blocks no longer match (empty: all match).
+
+    ``only``: check the blocks of these generators only (the others are left as they are).
+    """
     diffs: list[str] = []
     for page in pages:
         text = page.read_text(encoding="utf-8")
         if not _BLOCK.search(text):
             continue
-        new = regenerate(text)
+        new = regenerate(text, only)
         if new != text:
             name = str(page.relative_to(ROOT)) if page.is_relative_to(ROOT) else page.name
             diffs += difflib.unified_diff(

@@ -27,15 +27,24 @@ def test_the_pages_have_generated_blocks_with_known_generators() -> None:
             found.setdefault(name, []).append(page.name)
             assert body.strip(), f"{page.name}: the block '{name} {' '.join(args)}' is empty: regenerate it"
     # paper.md's reproduce excerpt, laws.md's canon runs and its law list today
-    assert sorted(found) == ["laws", "reproduce", "sensitivity"]
+    assert sorted(found) == ["laws", "reproduce", "sensitivity", "slew"]
     assert {"paper.md", "laws.md"} <= set(found["reproduce"])
 
 
 def test_every_generated_block_matches_what_the_code_prints() -> None:
-    diffs = numbers.check()
+    """The open-loop blocks (a few seconds of runs); the closed-loop ones below."""
+    diffs = numbers.check(only={"reproduce", "sensitivity", "laws"})
     assert not diffs, (
         "the docs no longer say what the code prints; run python docs/_numbers.py:\n" + "\n".join(diffs)
     )
+
+
+@pytest.mark.slow
+def test_every_closed_loop_block_matches_what_the_code_prints() -> None:
+    """The ``slew`` blocks: every law flown in closed loop at the problem's full settings."""
+    diffs = numbers.check(only={"slew"})
+    hint = "the docs no longer say what qpsteer slew prints; run python docs/_numbers.py:\n"
+    assert not diffs, hint + "\n".join(diffs)
 
 
 def test_a_changed_number_is_found(tmp_path: Path) -> None:
@@ -51,5 +60,6 @@ def test_a_changed_number_is_found(tmp_path: Path) -> None:
 
 
 def test_an_unknown_generator_is_named() -> None:
-    with pytest.raises(SystemExit, match="unknown generator 'reproduc'; valid: reproduce, sensitivity, laws"):
+    valid = "reproduce, sensitivity, slew, laws"
+    with pytest.raises(SystemExit, match=f"unknown generator 'reproduc'; valid: {valid}"):
         numbers.blocks("<!-- generated: reproduc x_axis=mp -->\n<!-- end generated -->")

@@ -30,6 +30,7 @@ __all__ = [
     "ATTITUDE_FIELDS",
     "SETTLE_DEG",
     "attitude_markdown",
+    "attitude_table",
     "attitude_summary",
     "check_runs",
     "error_row",
@@ -92,10 +93,12 @@ def settling_time(traj: AttitudeTrajectory, band_deg: float = SETTLE_DEG) -> flo
     """The first time (s) from which the attitude stays within ``band_deg`` of the target to the end.
 
     The target is the final reference attitude (:func:`target_error_deg`): for a slew the attitude
-    it ends in, for a PD its fixed reference. None when the last sample is outside the band, or
-    when the run has no reference attitude (``traj.meta["has_reference"]`` False: a moment reference).
+    it ends in, for a PD its fixed reference. None when the last sample is outside the band, when
+    the run ended early (a status other than ``"success"``: its last reference is not the target),
+    or when the run has no reference attitude (``traj.meta["has_reference"]`` False: a moment
+    reference).
     """
-    if not traj.meta.get("has_reference", True):
+    if not traj.meta.get("has_reference", True) or traj.status != "success":
         return None
     err = target_error_deg(traj)
     outside = np.flatnonzero(err > band_deg)
@@ -176,17 +179,12 @@ def _cell(value: Any, digits: int = 3) -> str:
     return "-" if value is None else format_number(value, digits)
 
 
-def attitude_markdown(rows: Sequence[Mapping[str, Any]], notes: Sequence[str] = ()) -> str:
-    """``slew_summary.md``: the rows as a table, the message of every run that ended early, notes, figures."""
+def attitude_table(rows: Sequence[Mapping[str, Any]]) -> list[str]:
+    """The table of ``slew_summary.md``: a header and one line per row of :func:`attitude_summary`.
+
+    The documentation quotes these lines as they are (``docs/_numbers.py`` regenerates them).
+    """
     lines = [
-        "# qpsteer slew summary",
-        "",
-        f"Settling: from then on the attitude stays within {SETTLE_DEG:g} deg of the target (the final "
-        "reference); peak error: the largest tracking error against the moving reference. Commanded "
-        "gimbal rates are the law's, before the servo clips them to the rate limit. ∫‖Δτ‖dt: commanded "
-        "against delivered internal moment (servo lag included); law ∫: the law's own torque error. "
-        "Momentum residual: drift of the inertial angular momentum over its scale.",
-        "",
         "| problem | law | status | settling (s) | peak error (deg) | final error (deg) "
         "| peak cmd rate (rad/s) | peak rate (rad/s) | time > limit (s) | min m / h0^3 "
         "| ∫‖Δτ‖dt (N m s) | law ∫ (N m s) | momentum residual |",
@@ -204,6 +202,22 @@ def attitude_markdown(rows: Sequence[Mapping[str, Any]], notes: Sequence[str] = 
             _cell(r["law_torque_error_integral"]), _cell(r["momentum_residual"], 2),
         ]  # fmt: skip
         lines.append(f"| {r['problem']} | {r['law']} | {status} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def attitude_markdown(rows: Sequence[Mapping[str, Any]], notes: Sequence[str] = ()) -> str:
+    """``slew_summary.md``: the rows as a table, the message of every run that ended early, notes, figures."""
+    lines = [
+        "# qpsteer slew summary",
+        "",
+        f"Settling: from then on the attitude stays within {SETTLE_DEG:g} deg of the target (the final "
+        "reference); peak error: the largest tracking error against the moving reference. Commanded "
+        "gimbal rates are the law's, before the servo clips them to the rate limit. ∫‖Δτ‖dt: commanded "
+        "against delivered internal moment (servo lag included); law ∫: the law's own torque error. "
+        "Momentum residual: drift of the inertial angular momentum over its scale.",
+        "",
+        *attitude_table(rows),
+    ]
     lines += markdown_sections(rows, "problem", notes)
     return "\n".join(lines) + "\n"
 

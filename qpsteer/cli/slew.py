@@ -45,7 +45,7 @@ from qpsteer.cli.common import (
 from qpsteer.errors import ParameterError, QpsteerError, SolverUnavailableError
 from qpsteer.model.array import describe_array, failure_note
 
-__all__ = ["SlewPlan", "cmd_slew", "plan_slew", "register"]
+__all__ = ["SlewPlan", "cmd_slew", "fly", "plan_slew", "register"]
 
 _EPILOG = """\
 exit status:
@@ -122,7 +122,7 @@ def _rejects(problem: AttitudeProblem, name: str) -> laws.SteeringLaw | str:
     return law
 
 
-def _fly(problem: AttitudeProblem, name: str, law: laws.SteeringLaw) -> tuple[AttitudeTrajectory | None, str]:
+def fly(problem: AttitudeProblem, name: str, law: laws.SteeringLaw) -> tuple[AttitudeTrajectory | None, str]:
     """One run; a law or controller error at t = 0 gives ``(None, message)`` instead of raising."""
     try:
         return run_problem(problem, law), ""
@@ -158,7 +158,7 @@ def cmd_slew(args: argparse.Namespace) -> int:
             stream.write(f"[{i}/{len(plan.laws)}] {problem.name} / {name} ... ")
             stream.flush()
         start = time.perf_counter()
-        traj, error = _fly(problem, name, law)
+        traj, error = fly(problem, name, law)
         if traj is None:
             failed += 1
             rows.append(error_row(problem.name, name, limit, error))

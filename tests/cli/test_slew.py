@@ -114,6 +114,9 @@ def test_summary_against_closed_forms(tmp_path: Path):
     never = _synthetic(t, np.radians(5.0) + 0 * t)
     assert settling_time(never) is None
     assert settling_time(_synthetic(t, angle, has_reference=False)) is None
+    stopped = _synthetic(t, angle)
+    stopped.status = "singular"  # an early end: its last reference is not the target
+    assert settling_time(stopped) is None and attitude_summary(stopped, 2.0)["settling_time"] is None
     csv_path, md_path = write_attitude_summary(tmp_path, [row, attitude_summary(never, 2.0)])
     header, _, second = csv_path.read_text().splitlines()[:3]
     assert header.split(",") == list(ATTITUDE_FIELDS)
