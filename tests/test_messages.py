@@ -70,3 +70,15 @@ def test_out_naming_a_file_says_it_is_a_file(tmp_path, capsys) -> None:
 def test_an_unknown_builtin_problem_gets_the_likely_name(capsys) -> None:
     with pytest.raises(UnknownNameError, match="did you mean 'x_axis'"):
         qpsteer.maneuvers.load_maneuver("x_axes")
+
+
+def test_help_of_get_names_every_registered_law() -> None:
+    """``help(qpsteer.laws.get)`` lists the names; a law registered without updating it fails here."""
+    import re
+
+    from qpsteer import laws
+
+    names = laws.get.__doc__.split("are those of :func:`available`:")[1].split("(:data:`DESCRIPTIONS`")[0]
+    listed = re.findall(r"``([a-z+-]+)``", names)
+    assert listed == laws.available()
+    assert set(laws.DESCRIPTIONS) == set(laws.available())
