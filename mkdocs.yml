@@ -23,6 +23,7 @@ nav:
   - Closed-loop attitude: attitude.md
   - Flight code: codegen.md
   - Command line: cli.md
+  - The interactive report: report.md
   - Notebooks: notebooks.md
   - Benchmarks: benchmarks.md
   - Reliability: reliability.md

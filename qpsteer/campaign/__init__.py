@@ -392,6 +392,7 @@ def run_campaign(
     save_data: bool = False,
     timeout: float = DEFAULT_TIMEOUT,
     stream: TextIO | None = None,
+    report: bool = True,
 ) -> CampaignResult:
     """Run a plan: one figure per run, one overview per maneuver, ``summary.csv`` and ``summary.md``.
 
@@ -404,6 +405,8 @@ def run_campaign(
         save_data: Also write each trajectory as ``data/<stem>.npz``.
         timeout: Time limit per run, s (0: none).
         stream: Where the progress lines go (None: nowhere).
+        report: Also write ``report.html`` (:mod:`qpsteer.htmlreport`): the runs' table and time
+            histories, interactive, offline.
 
     Raises:
         UnknownNameError: An unknown ``method``.
@@ -443,7 +446,23 @@ def run_campaign(
         if man.array.locked
     ]
     write_summary(folder, [r.row() for r in runs], method, notes, overviews)
+    if report:
+        _write_report(folder, runs, {n: m.array for n, m in maneuvers.items()})
     return CampaignResult(runs, notes, overviews, time.perf_counter() - t_start, folder)
+
+
+def _write_report(folder: Path, runs: Sequence[RunResult], arrays: dict[str, Any]) -> None:
+    """``report.html`` of the runs with a trajectory (:mod:`qpsteer.htmlreport`)."""
+    from qpsteer.htmlreport import write_report
+    from qpsteer.htmlreport.runs import runs_section
+
+    pairs = []
+    for r in runs:
+        if r.trajectory is not None:
+            r.trajectory.law, r.trajectory.maneuver = r.law, r.maneuver
+            pairs.append((r.trajectory, r.rate_limit))
+    if pairs:
+        write_report(folder, [runs_section(pairs, arrays)])
 
 
 def run_single(
@@ -456,6 +475,7 @@ def run_single(
     save_data: bool = False,
     timeout: float = DEFAULT_TIMEOUT,
     stream: TextIO | None = None,
+    report: bool = True,
 ) -> RunResult:
     """One run (``qpsteer run``): its figure, its trajectory as CSV, ``summary.csv``, ``summary.md``.
 
@@ -472,4 +492,6 @@ def run_single(
     man = planned.maneuver
     notes = [f"maneuver `{man.name}`: {locked_note(locked_meta(man.array))}"] if man.array.locked else []
     write_summary(folder, [result.row()], method, notes)
+    if report:
+        _write_report(folder, [result], {man.name: man.array})
     return result

@@ -15,10 +15,11 @@ Subcommands (``qpsteer COMMAND --help`` for each):
 
 This module builds the parser and runs ``reproduce``, ``run`` and ``compare``; the other commands
 are the modules in :data:`PLUGINS` (``optimize``, ``atlas``, ``law_list`` for ``laws``, ``sweep``,
-``slew``, ``codegen``). It parses arguments and dispatches: the runs are :mod:`qpsteer.campaign`, the summary
-files :mod:`qpsteer.report`, the figures :mod:`qpsteer.plots`. Errors in the input (an unknown law,
-a malformed problem file, an option out of range, an output directory that cannot be written, a
-law that rejects the problem's first state, a selection with no runs) print
+``slew``, ``codegen``, ``report``). It parses arguments and dispatches: the runs are
+:mod:`qpsteer.campaign`, the summary files :mod:`qpsteer.report`, the figures :mod:`qpsteer.plots`,
+the interactive page :mod:`qpsteer.htmlreport`. Errors in the input (an unknown law, a malformed
+problem file, an option out of range, an output directory that cannot be written, a law that
+rejects the problem's first state, a selection with no runs) print
 ``qpsteer: error: ...`` and exit with status 2, before any run starts; see :data:`EPILOG` for the
 other exit codes.
 """
@@ -52,6 +53,7 @@ from qpsteer.cli import atlas as atlas_cli
 from qpsteer.cli import codegen as codegen_cli
 from qpsteer.cli import law_list as laws_cli
 from qpsteer.cli import optimize as optimize_cli
+from qpsteer.cli import report as report_cli
 from qpsteer.cli import slew as slew_cli
 from qpsteer.cli import sweep as sweep_cli
 from qpsteer.cli.common import (
@@ -82,7 +84,9 @@ __all__ = [
 
 #: Modules that add subcommands: each has ``register(subparsers)``, which adds its parsers (built
 #: with :mod:`qpsteer.cli.common`) and sets ``func`` on them when the parser is built.
-PLUGINS: tuple[ModuleType, ...] = (optimize_cli, atlas_cli, laws_cli, sweep_cli, slew_cli, codegen_cli)
+PLUGINS: tuple[ModuleType, ...] = (
+    optimize_cli, atlas_cli, laws_cli, sweep_cli, slew_cli, codegen_cli, report_cli,
+)  # fmt: skip
 
 #: Laws run by ``qpsteer reproduce`` by default: :data:`qpsteer.campaign.REPRODUCE_LAWS`.
 DEFAULT_LAWS = REPRODUCE_LAWS
@@ -109,7 +113,8 @@ Each run is scored and drawn against its problem file's rate_limit (default 2 ra
 #: The exit statuses and outputs of each command's ``--help`` (its own, not ``reproduce``'s).
 _RUNS_OUTPUT = """
 output files in --out: <maneuver>_<law>.<fmt> (one per run; '+' in a law name spelt '_plus_'),
-{extra}summary.csv, summary.md, data/*.npz (--save-data).
+{extra}summary.csv, summary.md, data/*.npz (--save-data), report.html with plotly.min.js (the
+interactive report: a table of the runs and their time histories; --no-report leaves it out).
 Each run is scored and drawn against its problem file's rate_limit (default 2 rad/s).
 A law that does not apply to the array is left out and listed (stderr and summary.md);
 -q/--quiet prints warnings and errors only, -v/--verbose more.
@@ -140,7 +145,10 @@ def _builtin_problems() -> str:
 
 
 def _output_options(args: argparse.Namespace) -> dict[str, Any]:
-    return {"fmt": args.format, "dpi": args.dpi, "save_data": args.save_data, "timeout": args.timeout}
+    return {
+        "fmt": args.format, "dpi": args.dpi, "save_data": args.save_data, "timeout": args.timeout,
+        "report": args.report,
+    }  # fmt: skip
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:

@@ -16,18 +16,31 @@ from qpsteer.cli.common import (
     progress_stream,
     writable_dir,
 )
-from qpsteer.errors import ParameterError
-from qpsteer.maneuvers import load_array
+from qpsteer.errors import ParameterError, QpsteerError
+from qpsteer.maneuvers import load_array, load_maneuver
 from qpsteer.model.array import describe_array, failure_note
 
 EPILOG = (
     "exit status:\n  0  the atlas was written\n"
     "  2  bad input: an array spec, file or option that is "
     "not valid, an\n     output directory that cannot be written\n\noutput files in --out: atlas_3d.<fmt>, "
-    "atlas_cuts.<fmt>, atlas.npz (every singular state: points,\ndirections, signs, angles, kind, m).\n"
+    "atlas_cuts.<fmt>, atlas.npz (every singular state: points,\ndirections, signs, angles, kind, m), "
+    "report.html with plotly.min.js (turn, toggle and cut\nthe surfaces in a browser; "
+    "--no-report leaves it out).\n"
 )
 
 __all__ = ["EPILOG", "cmd_atlas", "register"]
+
+
+def _start_state(target: str | None, array: Any) -> Any:
+    """The problem file's ``theta0`` when the target is a maneuver with this array, else None."""
+    if target is None:
+        return None
+    try:
+        man = load_maneuver(target)
+    except QpsteerError:
+        return None  # an array spec, a sweep or an attitude problem: zero angles
+    return man.theta0 if man.array.n == array.n else None
 
 
 def cmd_atlas(args: argparse.Namespace) -> int:
@@ -42,6 +55,7 @@ def cmd_atlas(args: argparse.Namespace) -> int:
         )
     target = args.array if args.array is not None else args.target
     array, _ = (qpsteer.pyramid(), "") if target is None else load_array(target)
+    theta0 = _start_state(target, array)
     failure = failure_note(array)
     label = describe_array(array) + (f"; {failure}" if failure else "")
     out = writable_dir(args.out)
@@ -59,7 +73,10 @@ def cmd_atlas(args: argparse.Namespace) -> int:
             bar.update(done - bar.n)
 
     try:
-        files = run_atlas(array, out, args.directions, args.format, args.dpi, label=label, progress=advance)
+        files = run_atlas(
+            array, out, args.directions, args.format, args.dpi, label=label, progress=advance,
+            report=args.report, theta0=theta0,
+        )  # fmt: skip
     finally:
         if bar is not None:
             bar.close()

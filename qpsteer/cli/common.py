@@ -81,12 +81,13 @@ def add_format(p: argparse.ArgumentParser) -> None:
     p.add_argument("--format", default="png", choices=FORMATS, help="figure format (default: png)")
 
 
-def add_figure_options(p: argparse.ArgumentParser, out: str) -> None:
-    """Add the options of every command that writes figures: ``--out DIR``, ``--format`` and ``--dpi``.
+def add_figure_options(p: argparse.ArgumentParser, out: str, report: bool = True) -> None:
+    """Add the options of every command that draws: ``--out DIR``, ``--format``, ``--dpi``, ``--no-report``.
 
     Args:
         p: The subcommand's parser.
         out: The default output directory.
+        report: Add ``--no-report`` (the command writes ``report.html``).
     """
     p.add_argument(
         "--out", type=out_option, default=out, metavar="DIR", help=f"output directory (default: {out})"
@@ -98,6 +99,13 @@ def add_figure_options(p: argparse.ArgumentParser, out: str) -> None:
         default=100,
         help=f"figure resolution for png, {DPI_RANGE[0]}..{DPI_RANGE[1]} (default: 100)",
     )
+    if report:
+        p.add_argument(
+            "--no-report",
+            dest="report",
+            action="store_false",
+            help="do not write report.html (the interactive page of the results; plotly.min.js beside it)",
+        )
 
 
 def add_array_option(p: argparse.ArgumentParser, what: str = "the problem's array") -> None:

@@ -268,6 +268,6 @@ def register(subparsers: Any) -> None:
         "--laws", default=None, metavar="LIST", help="comma-separated law names, or 'all' (the default)"
     )
     add_array_option(p, "the problem's CMG array (its body, servo and controller stay)")
-    add_figure_options(p, "results/slew")
+    add_figure_options(p, "results/slew", report=False)
     p.add_argument("--save-data", action="store_true", help="also write each trajectory as .npz")
     p.set_defaults(func=cmd_slew)

@@ -8,6 +8,8 @@ an unreachable scheduler print ``qpsteer: error: ...`` and exit with status 2 be
 from __future__ import annotations
 
 import argparse
+import shlex
+import sys
 from typing import Any
 
 from qpsteer.cli.common import (
@@ -38,7 +40,9 @@ output: DIR/sweep.parquet (one row per case), DIR/summary.csv and DIR/summary.md
 worst per law), DIR/map_<law>.<fmt> per law group, DIR/compare.<fmt>, DIR/chunks/ (one Parquet
 file per finished batch: a rerun into DIR computes only the missing cases, and with none missing
 rewrites the table, summaries and figures), DIR/sweep.json, DIR/sweep.lock (held while a sweep
-writes DIR: a second one is refused).
+writes DIR: a second one is refused), DIR/report.html with plotly.min.js (the ranking, a reach map
+per law, a click on a direction shows its worst case; --no-report leaves it out).
+--case ID: DIR/case_<ID>.<fmt>, .csv and report.html of that one case.
 
 on a cluster: start 'dask scheduler' on one machine and 'dask worker tcp://HOST:8786' on each
 of the others (each with qpsteer installed), then: qpsteer sweep SPEC --scheduler tcp://HOST:8786
@@ -55,12 +59,56 @@ def _positive(text: str) -> int:
     return value
 
 
+def _source(args: argparse.Namespace) -> str:
+    """The spec's arguments as the report's re-run command gives them."""
+    text = shlex.quote(args.spec)
+    return text + (f" --array {shlex.quote(args.array)}" if args.array is not None else "")
+
+
+def cmd_case(spec: Any, args: argparse.Namespace) -> int:
+    """``qpsteer sweep SPEC --case ID``: re-run one case, write its figure, CSV and report."""
+    import numpy as np
+
+    from qpsteer.htmlreport import write_report
+    from qpsteer.htmlreport.runs import runs_section
+    from qpsteer.plots import plot_trajectory
+    from qpsteer.sim.simulator import simulate
+    from qpsteer.sweep.engine import case_histories, case_numbers
+
+    (entry,) = case_histories(spec, [args.case])
+    row = entry["row"]
+    out = writable_dir(args.out)
+    number = int(case_numbers(spec, [args.case])[0])
+    k, s = len(spec.directions), len(spec.theta0)
+    group = spec.groups[number // (k * s)]
+    direction, theta0 = spec.directions[number % k], spec.theta0[(number // k) % s]
+    # the one run as a full Trajectory (per step, law.rates), for the paper-style figure and the CSV;
+    # the metrics printed are the batched run's, the sweep's own (its row in the table)
+    traj = simulate(
+        spec.array, group.make(spec.rate_limit), spec.torque * np.asarray(direction), spec.t_end, spec.dt,
+        theta0, method="sampled",
+    )  # fmt: skip
+    traj.law, traj.maneuver = group.label, f"{spec.name} case {row['case_id']}"
+    stem = "case_" + "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in str(row["case_id"]))
+    fig = plot_trajectory(traj, rate_limit=spec.rate_limit)
+    fig.savefig(out / f"{stem}.{args.format}", dpi=args.dpi)
+    traj.to_csv(out / f"{stem}.csv")
+    if args.report:
+        write_report(out, [runs_section([(traj, spec.rate_limit)])])
+    keys = ("status", "reach_singular", "reach_rate", "min_m", "max_rate", "torque_error_integral")
+    sys.stdout.write("".join(f"{k}: {row[k]}\n" for k in keys))
+    log.info(f"case {row['case_id']} re-run as the sweep ran it; wrote {out / stem}.{args.format}, .csv")
+    return EXIT_FAILED if row["status"] == "failed" else EXIT_OK
+
+
 def cmd_sweep(args: argparse.Namespace) -> int:
     """``qpsteer sweep``: load the spec, run the missing cases, write the table, summaries, figures."""
     spec = load_spec(args.spec)
     array = array_option(args)
     if array is not None:
         spec = spec.with_array(array)
+    if args.case is not None:
+        return cmd_case(spec, args)
     for group, why in spec.left_out:
         log.info(f"note: law {group.label!r} does not apply to the array; left out: {why}")
     out = writable_dir(args.out)
@@ -73,7 +121,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     result = run_sweep(
         spec, scheduler, out, workers=args.workers, batch_size=args.batch_size,
         progress=progress_stream(args) is not None,
-        fmt=args.format, dpi=args.dpi,
+        fmt=args.format, dpi=args.dpi, report=args.report, report_source=_source(args),
     )  # fmt: skip
     failed = sum(s == "failed" for s in result.table.column("status").to_pylist())
     if result.computed == 0:
@@ -121,5 +169,10 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--batch-size", type=_positive, default=None, metavar="B",
         help="cases per simulate_batch call (default: up to 2000, fewer so each worker gets batches)",
+    )  # fmt: skip
+    p.add_argument(
+        "--case", default=None, metavar="ID",
+        help="re-run the one case ID (<law group>/s<state>/d<direction>, as the table and the report "
+        "name it) as the sweep ran it: its figure, CSV and report into --out, its metrics on stdout",
     )  # fmt: skip
     p.set_defaults(func=cmd_sweep)

@@ -168,7 +168,11 @@ class SingularSurfaces:
         return self.subset(self.signs[:, 0] > 0)
 
     def as_dict(self) -> dict[str, np.ndarray]:
-        """The arrays (and the array geometry) by name, as written to ``atlas.npz``."""
+        """The arrays (and the array geometry) by name, as written to ``atlas.npz``.
+
+        ``locked_momentum`` is the constant momentum of any locked (failed) rotors, N m s (zero
+        without): ``points`` include it.
+        """
         return {
             "points": self.points,
             "directions": self.directions,
@@ -181,6 +185,7 @@ class SingularSurfaces:
             "gimbal_axes": np.asarray(self.array.gimbal_axes),
             "rotor_axes": np.asarray(self.array.rotor_axes),
             "h0": np.asarray(self.array.h0),
+            "locked_momentum": np.asarray(self.array.locked_momentum, dtype=float),
             "label": np.array(self.label),
         }
 

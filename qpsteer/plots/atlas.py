@@ -3,8 +3,8 @@ r"""Figures and files of the singular-surface atlas (:mod:`qpsteer.model.atlas`)
 :func:`plot_atlas` draws the singular states in 3D from a few viewpoints, coloured by kind;
 :func:`plot_atlas_cuts` draws the cuts through the coordinate planes (the states in a thin slab
 around each plane: the classic XY-plane picture of elliptic and hyperbolic curves inside the
-envelope); :func:`write_atlas` writes both figures and the data (``atlas.npz``), and an interactive
-``atlas.html`` when plotly is installed (it is not a dependency); :func:`run_atlas` computes and
+envelope); :func:`write_atlas` writes both figures, the data (``atlas.npz``) and the interactive
+``report.html`` (:mod:`qpsteer.htmlreport`); :func:`run_atlas` computes and
 writes the atlas of an array in one call (for ``qpsteer atlas``)::
 
     import qpsteer
@@ -21,7 +21,6 @@ headless. Momentum in N m s. By default every singular state is drawn once
 
 from __future__ import annotations
 
-import importlib.util
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -211,9 +210,19 @@ def plot_atlas_cuts(
 
 
 def write_atlas(
-    surfaces: SingularSurfaces, out_dir: str | Path, fmt: str = "png", dpi: int = 100
+    surfaces: SingularSurfaces,
+    out_dir: str | Path,
+    fmt: str = "png",
+    dpi: int = 100,
+    *,
+    report: bool = True,
+    theta0: Any = None,
 ) -> list[Path]:
-    """Write ``atlas_3d.<fmt>``, ``atlas_cuts.<fmt>``, ``atlas.npz`` and (with plotly) ``atlas.html``.
+    """Write ``atlas_3d.<fmt>``, ``atlas_cuts.<fmt>``, ``atlas.npz`` and ``report.html``.
+
+    ``report.html`` (:mod:`qpsteer.htmlreport`, with ``plotly.min.js`` beside it) turns the surfaces
+    in 3-D, toggles the kinds, marks the start state (the momentum at ``theta0``, default zero
+    angles) and any locked rotors' momentum, and cuts the surfaces by a plane you move.
 
     ``atlas.npz`` holds every row (:meth:`~qpsteer.model.atlas.SingularSurfaces.as_dict`: points,
     directions, signs, theta, kind, m, q_eigenvalues, the array geometry); load it with
@@ -224,6 +233,8 @@ def write_atlas(
         out_dir: Directory, created if missing.
         fmt: Image format: ``"png"``, ``"pdf"`` or ``"svg"``.
         dpi: Resolution of PNG images, an integer >= 1.
+        report: Write ``report.html``.
+        theta0: The start state the report marks, rad (default zero angles).
 
     Returns:
         The paths written.
@@ -245,53 +256,12 @@ def write_atlas(
     npz = out / "atlas.npz"
     np.savez_compressed(npz, allow_pickle=False, **s.as_dict())
     written.append(npz)
-    if importlib.util.find_spec("plotly") is not None:
-        written.append(_write_html(s, out / "atlas.html"))
+    if report:
+        from qpsteer.htmlreport import write_report
+        from qpsteer.htmlreport.atlas import atlas_section
+
+        written.append(write_report(out, [atlas_section(s, theta0)]))
     return written
-
-
-def _write_html(surfaces: SingularSurfaces, path: Path, max_points: int = 20_000) -> Path:
-    """A self-contained interactive 3D view (plotly, its JavaScript embedded)."""
-    import plotly.graph_objects as go  # optional: only when installed
-
-    s = surfaces.canonical()
-    counts = s.counts()
-    traces = []
-    for kind in KINDS:
-        idx = _sample(np.flatnonzero(s.kind == kind), max_points)
-        if idx.size == 0:
-            continue
-        p = s.points[idx]
-        traces.append(
-            go.Scatter3d(
-                x=p[:, 0],
-                y=p[:, 1],
-                z=p[:, 2],
-                mode="markers",
-                name=f"{kind} ({counts[kind]:,})",
-                marker={"size": 1.5, "color": _HTML_COLORS[kind]},
-            )
-        )
-    fig = go.Figure(traces)
-    fig.update_layout(
-        title=_title(s, "Singular surfaces"),
-        scene={
-            "xaxis_title": _AXES[0],
-            "yaxis_title": _AXES[1],
-            "zaxis_title": _AXES[2],
-            "aspectmode": "cube",
-        },
-    )
-    fig.write_html(str(path), include_plotlyjs=True, full_html=True)
-    return path
-
-
-_HTML_COLORS = {
-    "external": "#999999",
-    "elliptic": "#d62728",
-    "hyperbolic": "#1f77b4",
-    "degenerate": "#000000",
-}
 
 
 def run_atlas(
@@ -302,6 +272,8 @@ def run_atlas(
     dpi: int = 100,
     label: str | None = None,
     progress: Any = None,
+    report: bool = True,
+    theta0: Any = None,
 ) -> list[Path]:
     """Compute the atlas of ``array`` and write its files: the entry point of ``qpsteer atlas``.
 
@@ -310,4 +282,4 @@ def run_atlas(
     with ``fmt`` and ``dpi``. Raises what those two functions raise.
     """
     surfaces = singular_surfaces(array, n_directions, label=label, progress=progress)
-    return write_atlas(surfaces, out, fmt=fmt, dpi=dpi)
+    return write_atlas(surfaces, out, fmt=fmt, dpi=dpi, report=report, theta0=theta0)

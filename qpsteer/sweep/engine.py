@@ -39,6 +39,8 @@ __all__ = [
     "CONNECT_TIMEOUT",
     "DEFAULT_BATCH",
     "Batch",
+    "case_histories",
+    "case_numbers",
     "default_batch_size",
     "execute",
     "make_batches",
@@ -135,8 +137,7 @@ def _inputs(batch: Batch) -> dict[str, Any]:
     return cols
 
 
-def simulate_cases(batch: Batch) -> dict[str, np.ndarray]:
-    """The batch's :func:`qpsteer.simulate_batch` run: its ``TrajectoryBatch.columns()``."""
+def _simulate(batch: Batch, keep_steps: bool = False) -> Any:
     from qpsteer.sim.batch import simulate_batch
 
     kwargs: dict[str, Any] = {"rate_limit": batch.rate_limit}
@@ -144,10 +145,77 @@ def simulate_cases(batch: Batch) -> dict[str, np.ndarray]:
         kwargs["m_threshold"] = batch.m_threshold
     law = batch.group.make(batch.rate_limit)
     hdot: FloatArray = batch.torque * batch.directions
-    result = simulate_batch(
-        batch.array, law, hdot, batch.t_end, batch.dt, batch.theta0, method="sampled", **kwargs
-    )
-    return result.columns()
+    return simulate_batch(
+        batch.array, law, hdot, batch.t_end, batch.dt, batch.theta0, method="sampled",
+        keep_steps=keep_steps, **kwargs,
+    )  # fmt: skip
+
+
+def simulate_cases(batch: Batch) -> dict[str, np.ndarray]:
+    """The batch's :func:`qpsteer.simulate_batch` run: its ``TrajectoryBatch.columns()``."""
+    result: dict[str, np.ndarray] = _simulate(batch).columns()
+    return result
+
+
+def case_numbers(spec: SweepSpec, ids: Sequence[str]) -> np.ndarray:
+    """The case numbers of case ids (``"<group>/s<state>/d<direction>"``, as the table has them).
+
+    Raises:
+        UnknownNameError: An id names no case of the spec (the message suggests the likely one).
+    """
+    from qpsteer.errors import UnknownNameError, did_you_mean
+
+    k, s = len(spec.directions), len(spec.theta0)
+    labels = [g.label for g in spec.groups]
+    out = []
+    for text in ids:
+        label, _, rest = str(text).rpartition("/s")
+        state, _, direction = rest.partition("/d")
+        try:
+            g, si, di = labels.index(label), int(state), int(direction)
+            if not (0 <= si < s and 0 <= di < k):
+                raise ValueError
+        except ValueError:
+            example = case_id(labels[0], 0, 0)
+            hint = did_you_mean(label, labels) if label not in labels else ""
+            raise UnknownNameError(
+                f"no case {text!r} in sweep {spec.name!r}{hint}: a case id is "
+                f"<law group>/s<state>/d<direction> (e.g. {example!r}) with a law group of "
+                f"{', '.join(labels)}, states 0..{s - 1}, "
+                f"directions 0..{k - 1}"
+            ) from None
+        out.append((g * s + si) * k + di)
+    return np.asarray(out, dtype=np.int64)
+
+
+def case_histories(spec: SweepSpec, ids: Sequence[str]) -> list[dict[str, Any]]:
+    """Re-run the cases ``ids`` as the sweep ran them, keeping their time series.
+
+    The same :func:`qpsteer.simulate_batch` call as the sweep's (sampled, the spec's settings), on a
+    batch of these cases alone: each case's metrics equal its row in the table to round-off (a batch
+    of another size may take other vectorised paths through numpy, so not always to the last bit).
+    Returns, per id in order, its row (the table's columns) and ``steps``: the series of
+    :attr:`qpsteer.sim.TrajectoryBatch.SERIES`.
+
+    Raises:
+        UnknownNameError: An id names no case of the spec.
+    """
+    numbers = case_numbers(spec, ids)
+    order = np.argsort(numbers, kind="stable")
+    found: dict[int, dict[str, Any]] = {}
+    for batch in make_batches(spec, numbers[order], DEFAULT_BATCH):
+        result = _simulate(batch, keep_steps=True)
+        inputs = {
+            name: col.to_pylist() if isinstance(col, pa.Array) else list(col)
+            for name, col in _inputs(batch).items()
+        }
+        cols = result.columns()
+        for j, c in enumerate(batch.cases.tolist()):
+            row = {name: col[j] for name, col in inputs.items()}
+            row.update({name: col[j] for name, col in cols.items()})
+            row = {name: v.item() if isinstance(v, np.generic) else v for name, v in row.items()}
+            found[int(c)] = {"row": row, "steps": result.steps(j)}
+    return [found[int(c)] for c in numbers]
 
 
 def run_batch(batch: Batch) -> pa.Table:

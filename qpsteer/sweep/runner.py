@@ -78,8 +78,14 @@ def run_sweep(
     figures: bool = True,
     fmt: str = "png",
     dpi: int = 100,
+    report: bool = True,
+    report_source: str | None = None,
 ) -> SweepRun:
     """:func:`run`, returning a :class:`SweepRun` (how many cases were computed, the files).
+
+    With ``out`` and ``report``, ``report.html`` (:mod:`qpsteer.htmlreport`) is written there too:
+    the ranking, a reach map per law and the worst cases' time histories; ``report_source`` is how
+    its re-run command names the spec (default: its file or name).
 
     With ``out``, the call holds ``out``'s writer lock (:func:`qpsteer.sweep.table.writer_lock`)
     from before it reads the directory until the table, summaries and figures are written.
@@ -125,6 +131,11 @@ def run_sweep(
                 from qpsteer.sweep.figures import write_figures
 
                 files += write_figures(root, sp, result, fmt, dpi)
+            if report:
+                from qpsteer.htmlreport import write_report
+                from qpsteer.htmlreport.sweeps import sweeps_section
+
+                files.append(write_report(root, [sweeps_section(sp, result, report_source)]))
         else:
             result = table.sort_cases(pa.concat_tables(kept, promote_options="default"))
     return SweepRun(result, len(todo), len(done), files, time.perf_counter() - t0, t_compute)

@@ -234,6 +234,8 @@ def open_out(out: str | Path, spec: SweepSpec) -> Path:
     (root / _CHUNKS).mkdir(parents=True, exist_ok=True)
     manifest = root / MANIFEST
     mine = {"name": spec.name, "fingerprint": spec.fingerprint(), "cases": spec.n_cases}
+    if spec.source is not None:
+        mine["source"] = str(spec.source)  # for qpsteer report DIR
     if manifest.exists():
         try:
             theirs = json.loads(manifest.read_text(encoding="utf-8"))

@@ -359,7 +359,7 @@ def test_atlas_writes_figures_and_data(tmp_path, capsys):
     assert cli.main(["atlas", "--directions", "300", "--out", str(out)]) == cli.EXIT_OK
     printed = capsys.readouterr().out.split()
     names = sorted(Path(p).name for p in printed)
-    assert names == ["atlas.npz", "atlas_3d.png", "atlas_cuts.png"]
+    assert names == ["atlas.npz", "atlas_3d.png", "atlas_cuts.png", "report.html"]
     assert all((out / n).stat().st_size > 0 for n in names)
     data = np.load(out / "atlas.npz")
     assert set(np.unique(data["kind"])) >= {"external", "elliptic", "hyperbolic"}
