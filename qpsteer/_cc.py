@@ -6,6 +6,8 @@ multiply-add, so compiled C rounds as the Python (numpy) arithmetic does.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import os
 import shlex
 import shutil
@@ -16,7 +18,10 @@ from pathlib import Path
 
 from qpsteer.errors import CompileError
 
-__all__ = ["BUILD_TIMEOUT", "CFLAGS", "SHARED_FLAGS", "compile_shared", "find_compiler"]
+__all__ = [
+    "BUILD_TIMEOUT", "CFLAGS", "MANIFEST_SUFFIX", "SHARED_FLAGS", "build_verified", "compile_shared",
+    "find_compiler", "verified", "write_manifest",
+]  # fmt: skip
 
 #: Flags of every build: optimised, C99, and no contraction of a * b + c into a fused multiply-add.
 CFLAGS = ("-O2", "-std=c99", "-ffp-contract=off")
@@ -66,4 +71,59 @@ def compile_shared(
         Path(tmp).unlink(missing_ok=True)
         raise CompileError(f"{shlex.join(cmd)} failed (exit {done.returncode}):\n{done.stderr.strip()}")
     os.replace(tmp, lib)
+    return lib
+
+
+#: The manifest beside a built library: ``<library>.sha256``, JSON with the SHA-256 of the
+#: library's bytes and of what it was built from.
+MANIFEST_SUFFIX = ".sha256"
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def write_manifest(lib: Path, inputs: str) -> None:
+    """Record that ``lib`` was built from ``inputs`` (a digest of the sources, compiler and flags).
+
+    Written after the library, through a temporary name and a rename.
+    """
+    manifest = lib.with_name(lib.name + MANIFEST_SUFFIX)
+    tmp = manifest.with_name(f".{manifest.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps({"library": _sha256(lib), "inputs": inputs}) + "\n", encoding="utf-8")
+    os.replace(tmp, manifest)
+
+
+def verified(lib: Path, inputs: str) -> bool:
+    """Whether ``lib`` is the library this process (or another) built from ``inputs``, byte for byte.
+
+    False for a library without its manifest, one cut short or changed after it was built (a full
+    disk, an interrupted copy, a planted file), or one built from other inputs: load only a
+    verified library, and build again otherwise.
+    """
+    manifest = lib.with_name(lib.name + MANIFEST_SUFFIX)
+    try:
+        recorded = json.loads(manifest.read_text(encoding="utf-8"))
+        return (
+            isinstance(recorded, dict)
+            and recorded.get("inputs") == inputs
+            and recorded.get("library") == _sha256(lib)
+        )
+    except (OSError, ValueError):
+        return False
+
+
+def build_verified(
+    cc: str, sources: Sequence[Path], lib: Path, inputs: str, include: Sequence[Path] = (),
+    timeout: float = BUILD_TIMEOUT,
+) -> Path:  # fmt: skip
+    """``lib`` if it is verified for ``inputs`` (:func:`verified`), else compiled again, with its manifest.
+
+    Raises:
+        CompileError: The compiler could not run or failed.
+    """
+    if lib.is_file() and verified(lib, inputs):
+        return lib
+    compile_shared(cc, sources, lib, include=include, timeout=timeout)
+    write_manifest(lib, inputs)
     return lib

@@ -84,12 +84,20 @@ def real_array(value: Any, name: str, expected: str) -> FloatArray:
         expected: What was expected (``"shape (4,) rad"``), for the message.
 
     Raises:
-        InputTypeError: Strings, bools, complex numbers, dates, None or other objects.
+        InputTypeError: Strings, bools, complex numbers, dates, None or other objects; a numpy
+            masked array with masked entries (an unmasked one is taken as its data).
         ShapeError: A ragged nesting (rows of different lengths).
         NonFiniteError: An integer too large for a float.
     """
+    if isinstance(value, np.ma.MaskedArray):
+        if np.ma.getmaskarray(value).any():
+            raise InputTypeError(
+                f"{name} must be real numbers ({expected}), got a masked array with "
+                f"{int(np.ma.count_masked(value))} masked entries: fill them first (value.filled(x))"
+            )
+        value = np.asarray(value.data)
     if isinstance(value, np.ndarray):
-        arr = value
+        arr = value if type(value) is np.ndarray else np.asarray(value)
     else:
         if isinstance(value, (bool, np.bool_)) or (isinstance(value, (list, tuple)) and _has_bool(value)):
             raise InputTypeError(

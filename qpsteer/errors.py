@@ -29,6 +29,8 @@ __all__ = [
     "SignatureError",
     "SolverError",
     "SolverUnavailableError",
+    "StepError",
+    "SweepIncompleteError",
     "SweepLockedError",
     "SweepMismatchError",
     "TorqueRequestError",
@@ -154,6 +156,17 @@ class SweepMismatchError(QpsteerError, ValueError):
 
 class SweepLockedError(QpsteerError, RuntimeError):
     """Another sweep is writing to the same output directory (a second writer is refused)."""
+
+
+class StepError(QpsteerError, TypeError):
+    """A steering law (a user-written one) returned no valid Step; the message names the law and field.
+
+    Not a :class:`~qpsteer.laws.Step`, a field of the wrong length or type, or a NaN or inf value.
+    """
+
+
+class SweepIncompleteError(QpsteerError, RuntimeError):
+    """A sweep's table does not hold exactly its spec's cases (missing or extra ones): not written."""
 
 
 class CompileError(QpsteerError, RuntimeError):

@@ -22,7 +22,6 @@ import math
 from collections.abc import Callable
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from qpsteer._validate import FloatArray
 from qpsteer.attitude.quaternion import normalize
@@ -138,6 +137,8 @@ class Plant:
 
         def fun(t: float, y: FloatArray) -> FloatArray:
             return np.array(self.rhs(t, y.tolist(), u))
+
+        from scipy.integrate import solve_ivp  # on first use (scipy.integrate is slow to import)
 
         sol = solve_ivp(fun, (t0, t1), x, method=method, rtol=rtol, atol=atol)
         if not sol.success:

@@ -61,6 +61,10 @@ METHODS = ("rk4", *ADAPTIVE_METHODS)
 def _multiple(big: float, small: float, big_name: str, small_name: str) -> int:
     """``big / small`` as an int, or ParameterError when it is not one (to 1e-9 relative)."""
     ratio = big / small
+    if not math.isfinite(ratio) or ratio > MAX_STEPS:
+        raise ParameterError(
+            f"{big_name} / {small_name} = {big!r} / {small!r} is more than MAX_STEPS = {MAX_STEPS} steps"
+        )
     count = round(ratio)
     if count < 1 or abs(ratio - count) > 1e-9 * max(1.0, ratio):
         raise ParameterError(f"{big_name} = {big!r} s must be a multiple of {small_name} = {small!r} s")

@@ -27,8 +27,11 @@ other exit codes.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import signal
 import sys
-from collections.abc import Callable, Sequence
+import threading
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -353,7 +356,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return EXIT_USAGE
     try:
-        return func(args)
+        with _terminate_as_interrupt():
+            return func(args)
     except QpsteerError as exc:
         log.error(f"error: {exc}")
         return EXIT_USAGE
@@ -364,6 +368,35 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         log.error("interrupted")
         return 130
+    except _Terminated:
+        log.error("terminated (SIGTERM): the finished work is kept; the same command resumes")
+        return 143
+
+
+class _Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that a command stops as it does on Ctrl-C."""
+
+
+@contextlib.contextmanager
+def _terminate_as_interrupt() -> Iterator[None]:
+    """While a command runs, SIGTERM (a job scheduler's stop) ends it as Ctrl-C does.
+
+    The sweep's pool is shut down and its lock released, the finished chunks kept (their workers
+    also end with their parent, :func:`qpsteer.sweep.engine._exit_with_parent`); exit status 143.
+    Only in the main thread of the main interpreter, where Python can set signal handlers.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def stop(signum: int, frame: object) -> None:
+        raise _Terminated()
+
+    previous = signal.signal(signal.SIGTERM, stop)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":  # pragma: no cover

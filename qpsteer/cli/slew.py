@@ -25,7 +25,6 @@ from typing import Any
 import numpy as np
 
 from qpsteer import laws
-from qpsteer.attitude.plots import plot_attitude, plot_attitude_comparison
 from qpsteer.attitude.problem import AttitudeProblem, load_attitude_problem, run_problem
 from qpsteer.attitude.summary import attitude_summary, error_row, write_attitude_summary
 from qpsteer.attitude.trajectory import AttitudeTrajectory
@@ -168,6 +167,8 @@ def cmd_slew(args: argparse.Namespace) -> int:
             continue
         stem = f"{problem.name}_{safe_name(name)}"
         figure = f"{stem}.{args.format}"
+        from qpsteer.attitude.plots import plot_attitude  # matplotlib on first use, not for --help
+
         fig = plot_attitude(traj, limit, h_ref=h_ref, t_end=problem.t_end, problem=problem.name)
         fig.savefig(out / figure, dpi=args.dpi)
         if args.law is not None:
@@ -184,6 +185,8 @@ def cmd_slew(args: argparse.Namespace) -> int:
     notes.insert(0, f"array: {describe_array(problem.array)}" + (f"; {failure}" if failure else ""))
     if len(trajs) > 1:
         comparison = out / f"{problem.name}_comparison.{args.format}"
+        from qpsteer.attitude.plots import plot_attitude_comparison
+
         plot_attitude_comparison(trajs, limit, h_ref=h_ref, t_end=problem.t_end, title=problem.name).savefig(
             comparison, dpi=args.dpi
         )

@@ -35,6 +35,7 @@ exit status:
      sweep's results, --out being written by another sweep right now, a bad option, an unreachable
      --scheduler. Checked before any case runs.
   130  interrupted (Ctrl-C): the finished batches are kept; the same command resumes.
+  143  terminated (SIGTERM, a job scheduler's stop): as Ctrl-C; the pool's workers end too.
 
 output: DIR/sweep.parquet (one row per case), DIR/summary.csv and DIR/summary.md (median and
 worst per law), DIR/map_<law>.<fmt> per law group, DIR/compare.<fmt>, DIR/chunks/ (one Parquet

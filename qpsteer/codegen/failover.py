@@ -267,14 +267,34 @@ def load_metadata(out_dir: str | Path) -> dict[str, Any]:
     """The ``<prefix>failover.json`` of a failover folder.
 
     Raises:
-        ParameterError: The folder holds none (or more than one).
+        ParameterError: The folder holds none (or more than one), or a malformed one: not JSON, a
+            prefix that is not a C identifier, a source or variant folder outside the folder.
     """
+    from qpsteer.codegen.build import PREFIX, check_files
+
     folder = Path(out_dir)
     found = sorted(folder.glob(f"*{FAILOVER_METADATA}")) if folder.is_dir() else []
     if len(found) != 1:
         raise ParameterError(f"{folder} holds {len(found) or 'no'} failover law (a *{FAILOVER_METADATA})")
-    meta: dict[str, Any] = json.loads(found[0].read_text())
-    return meta
+    try:
+        meta: Any = json.loads(found[0].read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise ParameterError(f"{found[0]} is not a failover file qpsteer wrote: {exc}") from exc
+    if not isinstance(meta, dict) or not isinstance(meta.get("variants"), list):
+        raise ParameterError(f"{found[0]} is not a failover file qpsteer wrote: no list of variants")
+    if not isinstance(meta.get("prefix"), str) or not PREFIX.match(meta["prefix"]):
+        raise ParameterError(f"{found[0]}: prefix must be a C identifier, got {meta.get('prefix')!r}")
+    if not isinstance(meta.get("n"), int) or isinstance(meta.get("n"), bool):
+        raise ParameterError(f"{found[0]}: key 'n' must be an int, got {meta.get('n')!r}")
+    check_files(folder, meta.get("sources"), "sources", found[0])
+    for v in meta["variants"]:
+        sub = v.get("folder") if isinstance(v, dict) else None
+        plain = isinstance(sub, str) and sub not in ("", ".", "..") and not set(sub) & {"/", "\\"}
+        if not plain or not (folder / str(sub)).is_dir():
+            raise ParameterError(
+                f"{found[0]}: a variant's folder must be a sub-folder of {folder}, got {sub!r}"
+            )
+    return dict(meta)
 
 
 class FailoverLibrary:
@@ -289,21 +309,23 @@ class FailoverLibrary:
         import ctypes
         import hashlib
 
-        from qpsteer._cc import compile_shared, find_compiler
+        from qpsteer._cc import CFLAGS, SHARED_FLAGS, build_verified, find_compiler
 
         folder = Path(out_dir).resolve()
         self.meta = load_metadata(folder)
         prefix, n = str(self.meta["prefix"]), int(self.meta["n"])
         cc = compiler or find_compiler()
-        digest = hashlib.sha256(cc.encode())
+        digest = hashlib.sha256(json.dumps([cc, [*CFLAGS, *SHARED_FLAGS]]).encode())
         for name in self.meta["sources"]:
-            digest.update(name.encode() + (folder / name).read_bytes())
+            digest.update(name.encode() + b"\0" + (folder / name).read_bytes())
         for header in sorted(folder.rglob("*.h")):
-            digest.update(header.read_bytes())
-        self.library = folder / "build" / f"lib{prefix}failover-{digest.hexdigest()[:16]}.so"
-        if not self.library.is_file():
-            includes = [folder / str(v["folder"]) for v in self.meta["variants"]] + [folder]
-            compile_shared(cc, [folder / s for s in self.meta["sources"]], self.library, include=includes)
+            digest.update(str(header.relative_to(folder)).encode() + b"\0" + header.read_bytes())
+        inputs = digest.hexdigest()
+        self.library = folder / "build" / f"lib{prefix}failover-{inputs[:16]}.so"
+        # reused only when built from exactly these sources (its manifest), else compiled again
+        includes = [folder / str(v["folder"]) for v in self.meta["variants"]] + [folder]
+        sources = [folder / s for s in self.meta["sources"]]
+        build_verified(cc, sources, self.library, inputs, include=includes)
         lib = ctypes.CDLL(str(self.library))
         self._fn = getattr(lib, f"{prefix}rates_failover")
         d = ctypes.c_double

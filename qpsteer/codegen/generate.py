@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from qpsteer._validate import HDOT_MAX_RATIO
+from qpsteer.codegen.build import PREFIX
 from qpsteer.errors import CodegenUnavailableError, ParameterError
 from qpsteer.laws.protocol import SteeringLaw
 from qpsteer.model.array import CMGArray, check_array
@@ -34,7 +35,9 @@ __all__ = ["METADATA", "Generated", "generate", "geometry_digest", "is_qp_law"]
 #: The file :func:`generate` writes last, naming the rest (``<prefix>`` prepended).
 METADATA = "law.json"
 
-_PREFIX = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,30}\Z")
+#: The characters a law's name may have: it is written into C comments, a printf format, the
+#: Makefile and CMakeLists.txt (the registered names, variants and sweep labels fit).
+LAW_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_+\-:.=,() ]{0,63}\Z")
 
 
 @dataclass(frozen=True)
@@ -110,8 +113,14 @@ def generate(
     check_array(array)
     if not isinstance(law, SteeringLaw):
         raise ParameterError(f"law must be a SteeringLaw (qpsteer.laws.get(NAME)), got {law!r}")
-    if not isinstance(prefix, str) or not _PREFIX.match(prefix):
+    if not isinstance(prefix, str) or not PREFIX.match(prefix):
         raise ParameterError(f"prefix must be a C identifier of at most 31 characters, got {prefix!r}")
+    if not isinstance(law.name, str) or not LAW_NAME.match(law.name):
+        raise ParameterError(
+            f"the law's name is written into the C, the Makefile and CMakeLists.txt: it must be 1 to 64 "
+            f"letters, digits and _ + - : . = , ( ) or spaces, starting with a letter or digit; got "
+            f"{law.name!r} (set law.name)"
+        )
     th0 = np.zeros(array.n) if theta0 is None else as_vector(theta0, array.n, "theta0", " rad")
     hd0 = as_vector(hdot0, 3, "hdot0", " N m")
     out = Path(out_dir)

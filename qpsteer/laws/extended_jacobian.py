@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from qpsteer._validate import FloatArray
+from qpsteer._validate import FloatArray, check_request
 from qpsteer.errors import ParameterError
 from qpsteer.laws.protocol import SteeringLaw, Step
 from qpsteer.model.array import CMGArray
@@ -98,6 +98,8 @@ class ExtendedJacobian(SteeringLaw):
         return self._kin
 
     def _step(self, array: CMGArray, theta: FloatArray, hdot: FloatArray) -> Step:
+        # the request bound of every closed-form law: beyond it the solve overflows to inf and NaN
+        check_request(hdot.tolist(), array.h_ref)
         kin = self._kinematics(array)
         assert kin.extended is not None
         J_dm, Dc_dm, c_dm, m2_dm = kin.extended(theta)

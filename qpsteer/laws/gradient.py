@@ -62,12 +62,20 @@ class GradientNull(NullMotion, BatchedNull):
         return (g2 / denom).tolist()
 
     def compute(self, state: ArrayState) -> tuple[list[float], float]:
-        """Null rates ``gamma (I - J^+ J) grad m_n``, rad/s, and gamma."""
+        """Null rates ``gamma (I - J^+ J) grad m_n``, rad/s, and gamma.
+
+        With three free gimbals there is no null space: the rates are exactly zero (the projection
+        would leave round-off of 1e-14..1e-11 rad/s, differing between the per-step and batched forms).
+        """
+        if state.n <= 3:
+            return [0.0] * state.n, self.gamma
         proj = state.null_part(self.gradient(state))
         return [self.gamma * p for p in proj], self.gamma
 
     def compute_batch(self, state: BatchState) -> tuple[FloatArray, FloatArray]:
         """:meth:`compute` for N states: null rates (n, N), rad/s, and gamma (N,)."""
+        if state.array.n <= 3:  # no null space: exactly zero, as in compute
+            return np.zeros((state.array.n, state.size)), np.full(state.size, self.gamma)
         scale3 = state.scale3
         g2 = det_gradient(state.array, state.theta).T  # type: ignore[arg-type]
         denom = 2.0 * np.maximum(state.m / scale3, M_FLOOR) * scale3 * scale3

@@ -31,7 +31,7 @@ from qpsteer.model.array import CMGArray, check_array
 from qpsteer.model.kinematics import ArrayState
 from qpsteer.model.kinematics_batch import BatchState
 
-__all__ = ["BatchedNull", "NullMotion", "SteeringLaw", "Step", "StepBatch", "as_batch"]
+__all__ = ["BatchedNull", "NullMotion", "SteeringLaw", "Step", "StepBatch", "as_batch", "check_step"]
 
 
 @dataclass(frozen=True)
@@ -94,6 +94,38 @@ _STEP_DEFAULTS: dict[str, Any] = {
     "solve_time": 0.0,
     "bound_active": False,
 }
+
+
+def check_step(step: Any, n: int, law: str) -> Step:
+    """``step`` if it is a valid :class:`Step` for ``n`` gimbals, else :class:`StepError` naming ``law``.
+
+    Checked: the type; ``theta_dot``, ``particular``, ``null`` (n,) and ``torque_error`` (3,) float
+    arrays; ``m``, ``k`` and ``lam`` real numbers; all finite. The simulators check every Step of a
+    law written outside qpsteer with it, so nothing they store is NaN or inf.
+
+    Raises:
+        StepError: What is wrong, and with which law.
+    """
+    from qpsteer.errors import StepError
+
+    if not isinstance(step, Step):
+        raise StepError(f"law {law!r} returned {type(step).__name__}, not a qpsteer.laws.Step")
+    for name, size in (("theta_dot", n), ("particular", n), ("null", n), ("torque_error", 3)):
+        value = getattr(step, name)
+        if not isinstance(value, np.ndarray) or value.shape != (size,) or value.dtype.kind not in "fiu":
+            raise StepError(
+                f"law {law!r} returned a Step whose {name} is {type(value).__name__} "
+                f"{getattr(value, 'shape', '')}, not a float array of shape ({size},)"
+            )
+        if not np.isfinite(value).all():
+            raise StepError(f"law {law!r} returned a Step whose {name} is not finite: {value.tolist()}")
+    for name in ("m", "k", "lam"):
+        value = getattr(step, name)
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+            raise StepError(f"law {law!r} returned a Step whose {name} is {value!r}, not a real number")
+        if not np.isfinite(value):
+            raise StepError(f"law {law!r} returned a Step whose {name} is not finite: {value!r}")
+    return step
 
 
 #: The Step fields that become (N, n) or (N, 3) arrays, and the scalar ones that become (N,).

@@ -35,6 +35,7 @@ import stat
 import sys
 import tempfile
 import threading
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,7 +43,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from qpsteer._cc import CFLAGS, SHARED_FLAGS, compile_shared, find_compiler
+from qpsteer._cc import CFLAGS, SHARED_FLAGS, build_verified, find_compiler
 from qpsteer.errors import CompileError, ShapeError
 from qpsteer.model.kinematics_batch import trig
 
@@ -233,25 +234,38 @@ def cache_dir() -> Path:
     return base / "qpsteer" / "native"
 
 
-def _library_name(cc: str) -> str:
-    """``libqpsteer_damped-<hash>.so``, the hash of the source, the compiler, the flags and the platform."""
+def _inputs(cc: str) -> str:
+    """The SHA-256 of what the kernel is built from: the sources, the compiler, the flags, the platform."""
     digest = hashlib.sha256(json.dumps([cc, CFLAGS, SHARED_FLAGS, sys.platform, KERNEL_VERSION]).encode())
     for path in SOURCES:
         digest.update(path.read_bytes())
-    return f"libqpsteer_damped-{digest.hexdigest()[:16]}.so"
+    return digest.hexdigest()
+
+
+def _library_name(cc: str) -> str:
+    """``libqpsteer_damped-<hash>.so``, the hash of the source, the compiler, the flags and the platform."""
+    return f"libqpsteer_damped-{_inputs(cc)[:16]}.so"
 
 
 def _private_folder(folder: Path) -> None:
     """Create ``folder`` (mode 0700) if needed; refuse one that another user could write to.
 
     A library loaded from a folder that others can write is code they chose: the temporary
-    folder's ``qpsteer-<uid>`` (a predictable name) and a shared ``QPSTEER_CACHE`` are checked.
+    folder's ``qpsteer-<uid>`` (a predictable name) and a shared ``QPSTEER_CACHE`` are checked,
+    and so is every parent folder (writable by others only with the sticky bit, as ``/tmp``).
 
     Raises:
         OSError: The folder cannot be created, is not a folder, is not owned by this user, or is
             writable by its group or by others.
     """
     folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+    for parent in folder.resolve().parents:  # whoever can rename a parent can replace the folder
+        pst = parent.stat()
+        sticky = bool(pst.st_mode & stat.S_ISVTX)  # /tmp: others may not rename what is ours
+        if pst.st_mode & (stat.S_IWGRP | stat.S_IWOTH) and not sticky:
+            raise OSError(f"{parent}, a parent of {folder}, is writable by its group or by others")
+        if hasattr(os, "getuid") and pst.st_uid not in (0, os.getuid()) and not sticky:
+            raise OSError(f"{parent}, a parent of {folder}, belongs to another user (uid {pst.st_uid})")
     st = folder.stat()
     if not stat.S_ISDIR(st.st_mode):
         raise OSError(f"{folder} is not a folder")
@@ -269,6 +283,7 @@ def _load() -> DampedKernel:
         OSError: A built library could not be loaded.
     """
     cc = find_compiler()
+    inputs = _inputs(cc)
     name = _library_name(cc)
     folders = [
         cache_dir(),
@@ -279,14 +294,16 @@ def _load() -> DampedKernel:
         lib = folder / name
         try:
             _private_folder(folder)
-            if lib.is_file():
-                try:
-                    return DampedKernel(lib)
-                except OSError:  # a damaged or foreign file: build it again
-                    pass
-            compile_shared(cc, [SOURCE], lib)
-            return DampedKernel(lib)
-        except (OSError, CompileError) as exc:
+            # only a library whose bytes are those built from these sources is loaded (one cut
+            # short by a full disk passes dlopen's checks and dies of SIGBUS when called)
+            build_verified(cc, [SOURCE], lib, inputs)
+            try:
+                return DampedKernel(lib)
+            except (OSError, AttributeError):  # verified but unloadable (a missing symbol): rebuild
+                lib.unlink(missing_ok=True)
+                build_verified(cc, [SOURCE], lib, inputs)
+                return DampedKernel(lib)
+        except (OSError, AttributeError, CompileError) as exc:
             errors.append(f"{folder}: {exc}")
     raise CompileError("could not build the native kernel: " + "; ".join(errors))
 
@@ -308,7 +325,22 @@ def damped_kernel() -> DampedKernel | None:
                 _STATE["kernel"] = _load()
             except (OSError, CompileError) as exc:
                 _STATE["error"] = str(exc)
+                if find_compiler_quietly() is not None:  # a compiler but no kernel: say it once
+                    warnings.warn(
+                        f"qpsteer's native kernel could not be built or loaded; the batched laws use "
+                        f"numpy (same results, slower): {exc}",
+                        RuntimeWarning,
+                        stacklevel=3,
+                    )
         return _STATE.get("kernel")  # type: ignore[return-value]
+
+
+def find_compiler_quietly() -> str | None:
+    """The C compiler, or None without one (no compiler is not worth a warning: numpy is the path)."""
+    try:
+        return find_compiler()
+    except CompileError:
+        return None
 
 
 def available() -> bool:

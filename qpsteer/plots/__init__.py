@@ -81,6 +81,10 @@ def _limit_line(ax: Axes, rate_limit: float) -> None:
     ax.axhline(rate_limit, color=_LIMIT_COLOR, ls="--", lw=1.2, label=f"{rate_limit:g} rad/s limit")
 
 
+#: Line dashes of consecutive laws in an overlay (solid, dashed, dotted, dash-dot).
+_DASHES: tuple[Any, ...] = ("-", (0, (6, 2)), (0, (1.5, 1.5)), (0, (8, 2, 2, 2)))
+
+
 def _style_line(n: int) -> dict[str, Any]:
     """Markers for very short trajectories, where a line would not show."""
     return {"marker": "o", "ms": 4} if n < 3 else {}
@@ -304,8 +308,9 @@ def plot_comparison(
 ) -> Figure:
     r"""Several laws on one maneuver, overlaid: a per-maneuver overview.
 
-    Runs are drawn in order, each a little thinner than the one before, so a law that retraces
-    another (``qp-sr`` and ``sr`` far from the rate limit) shows as a thin line inside a wide one.
+    Runs are drawn in order, each a little thinner than the one before and with the next of four
+    dashes (solid, dashed, dotted, dash-dot), so a law that retraces another (``qp-sr`` and ``sr``
+    far from the rate limit) shows as a thin broken line over a wide one.
 
     Panels: singularity measure m vs t; largest absolute gimbal rate vs t with the rate limit
     (dashed); torque-error norm :math:`\|\Delta T\|`, N m; momentum components, N m s (one colour
@@ -339,12 +344,14 @@ def plot_comparison(
         # Earlier runs drawn wider, so a law that retraces another (qp-sr and sr) stays visible.
         lw = 1.2 + 1.8 * (n_runs - 1 - i) / max(n_runs - 1, 1)
         style = {"lw": lw, **_style_line(t.size)}
+        # and each of four consecutive laws has its own dash: a thin dashed line over a wide solid one
+        dashed = {**style, "ls": _DASHES[i % len(_DASHES)]}
         ended = tr.status != "success"
         label = f"{_law_label(tr)} ({tr.status}" + (f" at {t[-1]:.3g} s)" if ended else ")")
-        ax_m.plot(t, tr.m, color=color, label=label, **style)
-        ax_rate.plot(t, tr.max_rate, color=color, **style)
+        ax_m.plot(t, tr.m, color=color, label=label, **dashed)
+        ax_rate.plot(t, tr.max_rate, color=color, **dashed)
         err = np.linalg.norm(tr.torque_error, axis=1)
-        ax_err.plot(t, err, color=color, **style)
+        ax_err.plot(t, err, color=color, **dashed)
         for j, ls in enumerate(("-", "--", ":")):
             ax_h.plot(t, tr.h[:, j], color=color, ls=ls, **style)
         if ended:

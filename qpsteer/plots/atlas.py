@@ -47,6 +47,39 @@ _AXES = ("h_x (N m s)", "h_y (N m s)", "h_z (N m s)")
 _FORMATS = ("png", "pdf", "svg")
 
 
+#: How opaque each kind is drawn: light enough that the structure behind shows through.
+_ALPHA = {"external": 0.2, "elliptic": 0.35, "hyperbolic": 0.5, "degenerate": 0.9}
+
+
+def _legend(counts: dict[str, int], locked: bool) -> list[Any]:
+    """Legend entries of :func:`plot_atlas`: the kinds drawn, the start state, the locked rotors."""
+    from matplotlib.lines import Line2D
+
+    mark: dict[str, Any] = {"ls": "none", "mec": "black"}
+    handles = [
+        Line2D([], [], ls="none", marker="o", ms=6, color=KIND_COLORS[k], label=f"{k} ({counts[k]:,})")
+        for k in KINDS
+        if counts[k]
+    ]
+    handles.append(Line2D([], [], marker="D", ms=7, mfc="gold", label="start state", **mark))
+    if locked:
+        handles.append(Line2D([], [], marker="P", ms=8, mfc="magenta", label="locked rotors", **mark))
+    return handles
+
+
+def _view_axis(elev: float, azim: float) -> int | None:
+    """The coordinate axis a view looks along (0 x, 1 y, 2 z), or None for an oblique view."""
+    if abs(abs(elev) - 90.0) < 1.0:
+        return 2
+    if abs(elev) < 1.0:
+        a = azim % 180.0
+        if a < 1.0 or a > 179.0:
+            return 0
+        if abs(a - 90.0) < 1.0:
+            return 1
+    return None
+
+
 def _check(surfaces: Any) -> SingularSurfaces:
     if not isinstance(surfaces, SingularSurfaces):
         raise ParameterError(
@@ -77,7 +110,9 @@ def _title(surfaces: SingularSurfaces, what: str) -> str:
     """``"<what>: <the array in words>"``, with its rotor momentum and any failed CMG."""
     array = surfaces.array
     failure = failure_note(array)
-    text = surfaces.label or describe_array(array) + (f"; {failure}" if failure else "")
+    text = surfaces.label or describe_array(array)
+    if failure and failure not in text:
+        text += f"; {failure}"
     if "h0 =" not in text:
         text += f", h0 = {float(np.max(array.h0)):g} N m s"
     return f"{what}: {text}"
@@ -87,17 +122,24 @@ def plot_atlas(
     surfaces: SingularSurfaces,
     *,
     views: Sequence[tuple[float, float, str]] = DEFAULT_VIEWS,
-    max_points: int = 40_000,
+    max_points: int = 15_000,
     canonical: bool = True,
     title: str | None = None,
+    theta0: Any = None,
 ) -> Figure:
     """The singular states in 3D from a few viewpoints, coloured by kind.
+
+    The start state (the momentum at ``theta0``, default zero angles) is a gold diamond; on an array
+    with locked gimbals, their rotors' constant momentum (the offset of every surface) a magenta
+    cross. The kinds are drawn light enough that the ones behind show through; in a view along an
+    axis that axis's labels are left out (they would print over each other).
 
     Args:
         surfaces: From :func:`qpsteer.model.atlas.singular_surfaces`.
         views: ``(elevation, azimuth, panel title)`` per panel, degrees (one to six panels).
         max_points: Most states drawn per kind (a fixed random subset beyond it; the legend still
             counts them all).
+        theta0: The start state's gimbal angles, rad (default zero).
         canonical: Draw each state once (sign sets with ``eps_1 = +1``); False draws every row.
         title: Figure title (default names the array).
 
@@ -120,6 +162,9 @@ def plot_atlas(
     fig = Figure(figsize=(6.0 * ncol, 5.4 * nrow + 0.6), layout="constrained")
     reach = float(np.max(np.abs(s.points))) if len(s) else 1.0
     counts = s.counts()
+    array = s.array
+    start = array.momentum(np.zeros(array.n) if theta0 is None else np.asarray(theta0, dtype=float))
+    locked = np.asarray(array.locked_momentum, dtype=float) if array.locked else None
     for j, (elev, azim, name) in enumerate(views):
         ax: Any = fig.add_subplot(nrow, ncol, j + 1, projection="3d")
         for kind in KINDS:
@@ -135,18 +180,35 @@ def plot_atlas(
                 c=KIND_COLORS[kind],
                 depthshade=False,
                 label=f"{kind} ({counts[kind]:,})",
-                alpha=0.25 if kind == "external" else 0.8,
+                alpha=_ALPHA.get(kind, 0.6),
             )
+        ax.scatter(*start, s=70, marker="D", c="gold", edgecolors="black", label="start state", zorder=5)
+        if locked is not None:
+            ax.scatter(
+                *locked, s=90, marker="P", c="magenta", edgecolors="black", zorder=5,
+                label=f"locked rotors' momentum ({failure_note(array).split(';')[0]})",
+            )  # fmt: skip
         ax.view_init(elev=elev, azim=azim)
         for setter in (ax.set_xlim, ax.set_ylim, ax.set_zlim):
             setter(-reach, reach)
-        ax.set_xlabel(_AXES[0])
-        ax.set_ylabel(_AXES[1])
-        ax.set_zlabel(_AXES[2])
+        along = _view_axis(elev, azim)
+        for k, (label, ticks) in enumerate(
+            zip((ax.set_xlabel, ax.set_ylabel, ax.set_zlabel), (ax.set_xticks, ax.set_yticks, ax.set_zticks))
+        ):
+            if k == along:
+                label("")
+                ticks([])
+            else:
+                label(_AXES[k])
         ax.set_box_aspect((1.0, 1.0, 1.0))
         ax.set_title(name, fontsize=10)
         if j == 0:
-            ax.legend(loc="upper left", fontsize=8, markerscale=8, title="kind (states)")
+            ax.legend(
+                handles=_legend(counts, locked is not None),
+                loc="upper left",
+                fontsize=8,
+                title="kind (states)",
+            )
     fig.suptitle(title or _title(s, "Singular surfaces"), fontsize=12, fontweight="bold")
     return fig
 
@@ -249,7 +311,7 @@ def write_atlas(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    for name, fig in (("atlas_3d", plot_atlas(s)), ("atlas_cuts", plot_atlas_cuts(s))):
+    for name, fig in (("atlas_3d", plot_atlas(s, theta0=theta0)), ("atlas_cuts", plot_atlas_cuts(s))):
         path = out / f"{name}.{fmt}"
         fig.savefig(path, dpi=res)
         written.append(path)

@@ -16,9 +16,9 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
-from scipy.integrate import DOP853
 
 from qpsteer._validate import FloatArray
 from qpsteer.laws.protocol import SteeringLaw, Step
@@ -187,6 +187,8 @@ class _Continuous:
             last[0] = (th, hd, step, t)
             return step.theta_dot
 
+        from scipy.integrate import DOP853  # on first use: scipy.integrate is most of import qpsteer
+
         solver = DOP853(rhs, a, y, outputs[0] if outputs else b, rtol=self.rtol, atol=self.atol)
         every = max(1, len(self.grid) // 20)
         try:
@@ -223,7 +225,7 @@ class _Continuous:
             step = evaluate(th, hd, b)
         return th, hd, step
 
-    def _stop(self, run: Run, solver: DOP853, blocked_step: Step, seg_hd: FloatArray | None) -> Run:
+    def _stop(self, run: Run, solver: Any, blocked_step: Step, seg_hd: FloatArray | None) -> Run:
         """End the run at the first blocked state of the solver's last step.
 
         The law was not blocked at the step's start and is at its end (``blocked_step``): bisect on

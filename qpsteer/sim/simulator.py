@@ -55,7 +55,7 @@ from numpy.typing import ArrayLike
 from qpsteer import laws as _laws
 from qpsteer._validate import FloatArray, as_vector, positive_number, reject_unknown
 from qpsteer.errors import MethodError, ParameterError, ShapeError, UnknownNameError
-from qpsteer.laws.protocol import SteeringLaw
+from qpsteer.laws.protocol import SteeringLaw, check_step
 from qpsteer.maneuvers import MAX_SAMPLES, Maneuver, check_grid
 from qpsteer.model.array import CMGArray
 from qpsteer.sim.continuous import EVALUATIONS_PER_DT, STALL_EVALUATIONS, Evaluate, run_continuous
@@ -88,6 +88,9 @@ def resolve_law(law: SteeringLaw | str) -> SteeringLaw:
 def law_evaluator(law: SteeringLaw, array: CMGArray) -> Evaluate:
     """The law as ``(theta, hdot, t) -> Step`` for inputs the simulator has checked.
 
+    A law defined outside qpsteer has every Step checked (:func:`~qpsteer.laws.protocol.check_step`):
+    what it returns is stored, and no NaN or inf may be.
+
     :meth:`SteeringLaw.rates` checks shapes and finiteness on every call; the simulator checks
     ``theta0`` and the request once, and its gimbal angles stay finite (finite rates, finite steps),
     so it calls the law's validated internal path ``_step_at`` directly, with the sample's or the
@@ -95,11 +98,21 @@ def law_evaluator(law: SteeringLaw, array: CMGArray) -> Evaluate:
     with t when its ``rates`` takes a ``t`` parameter (the protocol's), without it otherwise.
     """
     if type(law).rates is SteeringLaw.rates:
-        return partial(law._step_at, array)
-    if "t" in inspect.signature(law.rates).parameters:
-        return partial(law.rates, array)
-    rates = law.rates
-    return lambda theta, hdot, t: rates(array, theta, hdot)
+        evaluate: Evaluate = partial(law._step_at, array)
+    elif "t" in inspect.signature(law.rates).parameters:
+        evaluate = partial(law.rates, array)
+    else:
+        rates = law.rates
+        evaluate = lambda theta, hdot, t: rates(array, theta, hdot)  # noqa: E731
+    if type(law).__module__.split(".")[0] == "qpsteer":
+        return evaluate  # qpsteer's laws: their Steps are held to the protocol by the tests
+    name = getattr(law, "name", "") or type(law).__name__
+    return lambda theta, hdot, t: check_step(evaluate(theta, hdot, t), array.n, name)
+
+
+#: The largest gimbal turn of one sampled step, rad: beyond it (a dt of 1e300 s) the angles would
+#: leave the float range and the kinematics fail; the run ends ``"failed"`` instead.
+_ANGLE_STEP_MAX = 1e15
 
 
 def time_grid(t_end: float, dt: float) -> tuple[list[float], float]:
@@ -275,7 +288,16 @@ def _run_sampled(
                 return run.end("singular", f"{law.name}: stopped at t = {t:.4f} s: {reason}")
             if i == last:
                 break
-            th = th + (dt if i + 1 < last else final) * step.theta_dot
+            h = dt if i + 1 < last else final
+            if h > _ANGLE_STEP_MAX:  # only absurd grids: rate x dt could leave the float range
+                peak = max(map(abs, step.theta_dot.tolist()))
+                if h * peak > _ANGLE_STEP_MAX:
+                    return run.end(
+                        "failed",
+                        f"{law.name}: stopped at t = {t:.4g} s: a step of {peak:.3g} rad/s held for "
+                        f"dt = {h:.3g} s turns a gimbal by more than {_ANGLE_STEP_MAX:g} rad",
+                    )
+            th = th + h * step.theta_dot
             if progress is not None and i % every == 0:
                 progress(t, t_end)
     except RequestFailed as exc:

@@ -50,14 +50,22 @@ _GRID = (181, 91)  # longitude x latitude cell edges of a map: 2 deg cells
 
 
 def _per_direction(spec: SweepSpec, rows: pa.Table, column: str) -> FloatArray:
-    """The median of ``column`` over the initial states, per direction (NaN if none), shape (K,)."""
-    d_idx = rows.column("direction_index").to_numpy()
+    """The median of ``column`` over the initial states, per direction (NaN if none), shape (K,).
+
+    Vectorised: the rows sorted by (direction, value), each direction's median taken from its middle
+    one or two (the same number as ``np.median`` of each direction's values).
+    """
+    d_idx = rows.column("direction_index").to_numpy().astype(np.int64)
     values = rows.column(column).to_numpy().astype(float)
-    order = np.argsort(d_idx, kind="stable")
-    keys, starts = np.unique(d_idx[order], return_index=True)
     out = np.full(len(spec.directions), np.nan)
-    for key, part in zip(keys, np.split(values[order], starts[1:])):
-        out[key] = np.median(part)
+    if len(values) == 0:
+        return out
+    order = np.lexsort((values, d_idx))
+    d_sorted, v_sorted = d_idx[order], values[order]
+    keys, starts, counts = np.unique(d_sorted, return_index=True, return_counts=True)
+    low = v_sorted[starts + (counts - 1) // 2]
+    high = v_sorted[starts + counts // 2]
+    out[keys] = 0.5 * (low + high)
     return out
 
 
@@ -65,8 +73,19 @@ def _lonlat(d: FloatArray) -> tuple[FloatArray, FloatArray]:
     return np.arctan2(d[:, 1], d[:, 0]), np.arcsin(np.clip(d[:, 2], -1.0, 1.0))
 
 
-def _nearest_grid(dirs: FloatArray, values: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Cell edges (lon, lat, rad) and each cell's value: that of the nearest direction."""
+_NEAREST: dict[bytes, np.ndarray] = {}
+
+
+def _nearest_cells(dirs: FloatArray) -> np.ndarray:
+    """For each map cell, the index of the nearest of ``dirs``: one search per set of directions.
+
+    Every map of a sweep (each law group, each metric) uses the same directions: the cell map is
+    computed once and kept (the last few sets).
+    """
+    key = np.ascontiguousarray(dirs).tobytes()
+    found = _NEAREST.get(key)
+    if found is not None:
+        return found
     lon_e = np.linspace(-np.pi, np.pi, _GRID[0])
     lat_e = np.linspace(-np.pi / 2, np.pi / 2, _GRID[1])
     lon_c = 0.5 * (lon_e[1:] + lon_e[:-1])
@@ -77,7 +96,17 @@ def _nearest_grid(dirs: FloatArray, values: FloatArray) -> tuple[FloatArray, Flo
     nearest = np.empty(len(flat), dtype=int)
     for start in range(0, len(flat), 4096):
         nearest[start : start + 4096] = np.argmax(flat[start : start + 4096] @ dirs.T, axis=1)
-    return lon_e, lat_e, values[nearest].reshape(lon.shape)
+    if len(_NEAREST) >= 4:
+        _NEAREST.pop(next(iter(_NEAREST)))
+    _NEAREST[key] = nearest.reshape(lon.shape)
+    return _NEAREST[key]
+
+
+def _nearest_grid(dirs: FloatArray, values: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Cell edges (lon, lat, rad) and each cell's value: that of the nearest direction."""
+    lon_e = np.linspace(-np.pi, np.pi, _GRID[0])
+    lat_e = np.linspace(-np.pi / 2, np.pi / 2, _GRID[1])
+    return lon_e, lat_e, values[_nearest_cells(dirs)]
 
 
 def _mapped(spec: SweepSpec, values: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -161,7 +190,13 @@ def plot_reach_map(spec: SweepSpec, table: pa.Table, group: str) -> Figure:
         ax.set_title(f"{title}\nmedian {med}, worst {worst}")
         ax.set_xticks(np.radians(np.arange(-120, 121, 60)))
         ax.grid(True, alpha=0.4)
-        ax.tick_params(labelsize=7, labelcolor="0.25")
+        ax.tick_params(labelsize=9)
+        # the longitude labels sit on the colour field: white with a black outline reads on any colour
+        from matplotlib import patheffects
+
+        for tick in ax.get_xticklabels():
+            tick.set_color("white")
+            tick.set_path_effects([patheffects.withStroke(linewidth=2.5, foreground="black")])
         ax.set_xlabel("azimuth of the torque direction (deg)")
         ax.set_ylabel("elevation (deg)")
     if mesh is not None:
@@ -191,10 +226,10 @@ def plot_law_comparison(spec: SweepSpec, table: pa.Table) -> Figure:
     labels = list(dict.fromkeys(table.column("group").to_pylist()))
     groups = np.asarray(table.column("group").to_pylist(), dtype=object)
     present = [(c, lab) for c, lab in _COMPARED if c in table.column_names]
-    cols = 3
+    # two columns at a review page's width (12 in at 100 dpi: 1200 px), fonts that read at 100 %
+    cols = 2
     rows_n = max(1, -(-len(present) // cols))
-    width = max(10.0, 1.1 * len(labels) * cols)
-    fig = Figure(figsize=(width, 3.4 * rows_n), layout="constrained")
+    fig = Figure(figsize=(12.0, 3.3 * rows_n + 0.6), layout="constrained")
     for i, (column, label) in enumerate(present):
         ax = fig.add_subplot(rows_n, cols, i + 1)
         values = table.column(column).to_numpy().astype(float)
@@ -205,8 +240,9 @@ def plot_law_comparison(spec: SweepSpec, table: pa.Table) -> Figure:
             labels,
             rotation=30 if len(labels) > 4 else 0,
             ha="right" if len(labels) > 4 else "center",
-            fontsize=8,
+            fontsize=10,
         )
+        ax.tick_params(axis="y", labelsize=9)
         if column == "max_rate":
             ax.set_yscale("log")
             ax.axhline(
@@ -216,8 +252,8 @@ def plot_law_comparison(spec: SweepSpec, table: pa.Table) -> Figure:
                 ls="--",
                 label=f"limit {format_number(spec.rate_limit)} rad/s",
             )
-            ax.legend(fontsize=7)
-        ax.set_ylabel(label, fontsize=8)
+            ax.legend(fontsize=9)
+        ax.set_title(label, fontsize=11)
         ax.grid(True, axis="y", alpha=0.3)
     fig.suptitle(
         f"Sweep {spec.name}: {spec.n_cases} cases, {len(spec.directions)} directions x "

@@ -184,6 +184,12 @@ def _grid(path: str, name: str, table: Any, top: Reader) -> list[LawGroup]:
         v = v if isinstance(v, list) else [v]
         if not v:
             raise ProblemFileError(f"{path}: key 'laws.{name}.{key}': expected a value or a non-empty list")
+        for item in v:  # TOML dates, times and tables are no law parameter (and no JSON for the label)
+            if isinstance(item, (dict, list)) or not isinstance(item, (bool, int, float, str)):
+                raise ProblemFileError(
+                    f"{path}: key 'laws.{name}.{key}': expected a number, a bool, a string or a list of "
+                    f"them, got {type(item).__name__} {item!r}"
+                )
         values.append(v)
     groups = [LawGroup(name, dict(zip(keys, combo))) for combo in itertools.product(*values)]
     for g in groups:
@@ -291,7 +297,10 @@ def _initial(r: Reader, n: int) -> FloatArray:
     count = r.integer("count")
     if not 1 <= count <= 100_000:
         raise r.fail("count", "an integer in 1..100,000", count)
-    return random_states(count, n, r.integer("seed", 0))
+    seed = r.integer("seed", 0)
+    if not 0 <= seed < 2**64:  # numpy's generator takes a non-negative integer below 2^64
+        raise r.fail("seed", "an integer in 0..2^64 - 1", seed)
+    return random_states(count, n, seed)
 
 
 def _parse(path: str, data: dict[str, Any], default_name: str) -> SweepSpec:

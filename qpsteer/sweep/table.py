@@ -33,7 +33,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from qpsteer.errors import SweepLockedError, SweepMismatchError
+from qpsteer.errors import SweepIncompleteError, SweepLockedError, SweepMismatchError
 from qpsteer.model.array import describe_array, failure_note
 from qpsteer.report import format_number, write_csv
 from qpsteer.sweep.spec import SweepSpec
@@ -276,7 +276,7 @@ def _named_cases(path: Path) -> tuple[int, int] | None:
     return int(parts[1]), int(parts[2])
 
 
-def _problem(path: Path, table: pa.Table) -> str | None:
+def _problem(path: Path, table: pa.Table, n_cases: int) -> str | None:
     """Why the chunk at ``path`` cannot be trusted, or None when it holds the cases its name says."""
     named = _named_cases(path)
     if "case" not in table.column_names or named is None:
@@ -285,6 +285,8 @@ def _problem(path: Path, table: pa.Table) -> str | None:
     first, count = named
     if len(cases) != count or int(cases[0]) != first or len(np.unique(cases)) != count:
         return f"holds {len(cases)} rows, not the {count} distinct cases from {first} its name says"
+    if int(cases.min()) < 0 or int(cases.max()) >= n_cases:
+        return f"holds case numbers outside the spec's 0..{n_cases - 1}"
     return None
 
 
@@ -302,7 +304,7 @@ def done_cases(root: Path, spec: SweepSpec, warn: Callable[[str], None] | None =
     parts: list[np.ndarray] = []
     for path in _chunks(root):
         table = _read(path, fp)
-        problem = "cannot be read whole" if table is None else _problem(path, table)
+        problem = "cannot be read whole" if table is None else _problem(path, table, spec.n_cases)
         if table is not None and problem is None:
             parts.append(table.column("case").to_numpy())
             continue
@@ -329,9 +331,15 @@ def assemble(root: Path, spec: SweepSpec, warn: Callable[[str], None] | None = N
 
     A case that two chunks hold (a chunk copied under another name) is taken from the first of them
     in name order, and ``warn`` says how many were.
+
+    Raises:
+        SweepIncompleteError: The chunks do not hold exactly the spec's cases (one missing, or a
+            case number outside the spec): nothing is written.
     """
     fp = spec.fingerprint()
     tables = [t for t in (_read(p, fp) for p in _chunks(root)) if t is not None]
+    if not tables:
+        raise SweepIncompleteError(f"{root / _CHUNKS} holds none of the spec's {spec.n_cases} cases")
     table = pa.concat_tables(tables, promote_options="default")
     cases = table.column("case").to_numpy()
     _, first = np.unique(cases, return_index=True)
@@ -341,6 +349,14 @@ def assemble(root: Path, spec: SweepSpec, warn: Callable[[str], None] | None = N
             warn(f"{repeated} rows of {root / _CHUNKS} repeat cases of other chunks: each case counted once")
         table = table.take(np.sort(first))
     table = sort_cases(table)
+    cases = table.column("case").to_numpy()
+    if len(cases) != spec.n_cases or (len(cases) and (cases[0] != 0 or cases[-1] != spec.n_cases - 1)):
+        missing = np.setdiff1d(np.arange(spec.n_cases), cases)
+        extra = np.setdiff1d(cases, np.arange(spec.n_cases))
+        raise SweepIncompleteError(
+            f"{root / _CHUNKS} holds {len(cases)} of the spec's {spec.n_cases} cases ({len(missing)} "
+            f"missing, {len(extra)} outside it): {root / TABLE} not written; rerun the same command"
+        )
     tmp = root / (TABLE + ".tmp")
     pq.write_table(table, tmp)
     os.replace(tmp, root / TABLE)

@@ -121,13 +121,13 @@ def test_slew_on_the_failed_cone_and_a_second_slew_merges(tmp_path: Path, capsys
     problem.write_text(text, encoding="utf-8")
     from matplotlib.figure import Figure
 
-    from qpsteer.cli import slew as slew_module
+    from qpsteer.attitude import plots as attitude_plots
 
     def tiny(*args, **kwargs):  # the figures have their own tests; matplotlib's layout takes seconds
         return Figure(figsize=(1, 1))
 
-    monkeypatch.setattr(slew_module, "plot_attitude", tiny)
-    monkeypatch.setattr(slew_module, "plot_attitude_comparison", tiny)
+    monkeypatch.setattr(attitude_plots, "plot_attitude", tiny)
+    monkeypatch.setattr(attitude_plots, "plot_attitude_comparison", tiny)
     out = tmp_path / "slew"
     assert cli.main(["slew", str(problem), "--laws", "sr,qp-sr+lg", "--out", str(out)]) == EXIT_OK
     assert (

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from qpsteer import cli, laws
+from qpsteer.attitude import plots as attitude_plots
 from qpsteer.attitude.plots import plot_attitude, plot_attitude_comparison
 from qpsteer.attitude.problem import attitude_problem_path, load_attitude_problem, run_problem
 from qpsteer.attitude.summary import (
@@ -170,8 +171,8 @@ def cheap_figures(monkeypatch):
     def tiny(*args, **kwargs):
         return Figure(figsize=(1, 1))
 
-    monkeypatch.setattr(slew_module, "plot_attitude", tiny)
-    monkeypatch.setattr(slew_module, "plot_attitude_comparison", tiny)
+    monkeypatch.setattr(attitude_plots, "plot_attitude", tiny)
+    monkeypatch.setattr(attitude_plots, "plot_attitude_comparison", tiny)
 
 
 def _short(tmp_path: Path, name: str, t_end: str, extra: tuple[tuple[str, str], ...] = ()) -> Path:

@@ -331,7 +331,8 @@ def test_a_failing_build_falls_back(monkeypatch, tmp_path):
     monkeypatch.setattr("tempfile.tempdir", str(tmp_path / "tmp"))
     (tmp_path / "tmp").mkdir()
     native.reset()
-    assert native.damped_kernel() is None
+    with pytest.warns(RuntimeWarning, match="the batched laws use numpy"):  # a compiler that fails: said
+        assert native.damped_kernel() is None
     assert "refusing" in native.status()
 
 
@@ -446,7 +447,8 @@ def test_a_folder_others_can_write_is_refused(monkeypatch, tmp_path):
     assert (kernel.path.parent.stat().st_mode & 0o077) == 0
     native.reset()
     kernel.path.parent.chmod(0o777)  # now both are writable by others: numpy, and status says why
-    assert native.damped_kernel() is None
+    with pytest.warns(RuntimeWarning, match="the batched laws use numpy"):
+        assert native.damped_kernel() is None
     assert "writable by its group or by others" in native.status()
     kernel.path.parent.chmod(0o700)
 

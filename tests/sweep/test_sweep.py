@@ -251,6 +251,7 @@ def test_files_written_where_out_says(paper_small: tuple[Path, qpsteer.sweep.Swe
         "summary.csv",
         "ranking.csv",
         "summary.md",
+        "report.html",  # the interactive page (plotly.min.js beside it, not listed: shared)
     }  # figures=False (the CLI test draws)
     assert names == expected and all((out / n).stat().st_size > 0 for n in names)
     assert pq.read_table(out / "sweep.parquet").equals(result.table)

@@ -2,7 +2,7 @@
 
 Each run ends with every case exactly once in ``sweep.parquet``; a second writer is refused before it
 writes anything. The killed runs are real processes (``python -m qpsteer sweep``) stopped by SIGINT
-and SIGKILL part way through; timeouts here only detect a hang, nothing is timed.
+SIGTERM and SIGKILL part way through; timeouts here only detect a hang, nothing is timed.
 """
 
 from __future__ import annotations
@@ -113,7 +113,9 @@ def _processes_writing(out: Path) -> list[int]:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL], ids=["SIGINT", "SIGKILL"])
+@pytest.mark.parametrize(
+    "sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL], ids=["SIGINT", "SIGTERM", "SIGKILL"]
+)
 def test_a_killed_sweep_reruns_to_every_case_exactly_once(tmp_path, sig) -> None:
     spec, out = tmp_path / "long.toml", tmp_path / "out"
     spec.write_text(LONG)
@@ -140,6 +142,8 @@ def test_a_killed_sweep_reruns_to_every_case_exactly_once(tmp_path, sig) -> None
     rc, err = run.wait()
     if sig == signal.SIGINT:
         assert rc == 130 and "interrupted" in err, err[-2000:]
+    elif sig == signal.SIGTERM:  # a job scheduler's stop: as Ctrl-C, the lock released, chunks kept
+        assert rc == 143 and "terminated (SIGTERM)" in err, err[-2000:]
     else:
         assert rc == -signal.SIGKILL
     if Path("/proc/self/cmdline").exists():  # the pool's workers end with the sweep, killed or not

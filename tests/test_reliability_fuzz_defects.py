@@ -1,0 +1,241 @@
+"""Defects a fuzz of the whole library found, each reproduced, and the fuzz drivers that found them.
+
+Laws: the extended Jacobian without a request bound (inf and NaN out), masked arrays as inputs (a raw
+TypeError), the gradient null motion on an array with no null space (round-off that differs between
+the per-step and batched forms). Simulators: a user-written law's invalid Step stored, absurd time
+grids (a raw math error). Sweep specs: values that are raw tracebacks. Sweep tables that do not hold
+exactly the spec's cases. The fuzz drivers run small here and 20 times larger under
+``QPSTEER_FUZZ=slow`` (``tests/conftest.py``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import TINY_SWEEP, fuzz_examples
+
+import qpsteer
+from qpsteer import laws
+from qpsteer.errors import (
+    InputTypeError,
+    MagnitudeError,
+    ParameterError,
+    ProblemFileError,
+    StepError,
+    SweepIncompleteError,
+)
+from qpsteer.laws.protocol import SteeringLaw, check_step
+from qpsteer.sweep import table
+from qpsteer.sweep.spec import loads_spec
+
+PYRAMID = qpsteer.pyramid()
+
+
+# ---- laws -------------------------------------------------------------------------------------
+
+
+def test_the_extended_jacobian_refuses_a_request_beyond_the_range() -> None:
+    law = laws.get("extended-jacobian")
+    theta = np.array([-1.7132, -1.1513, 1.8684, 1.1074])
+    with pytest.raises(MagnitudeError):
+        law.rates(PYRAMID, theta, [1.7e308, 3.0e307, 1.45e308])
+    with pytest.raises(MagnitudeError):
+        law.rates(PYRAMID, theta, [2e12, 0.0, 0.0])  # the closed-form laws' bound, 1e12 h_ref
+    assert np.isfinite(law.rates(PYRAMID, theta, [1e11, 0.0, 0.0]).theta_dot).all()
+
+
+@pytest.mark.parametrize("name", ["mp", "sr", "sr+null", "qp-sr", "dsea", "extended-jacobian"])
+def test_a_masked_array_is_refused_or_taken_as_its_data(name: str) -> None:
+    law = laws.get(name)
+    masked = np.ma.masked_array(np.zeros(4), mask=[0, 1, 0, 0])
+    with pytest.raises(InputTypeError, match="masked array with 1 masked entries"):
+        law.rates(PYRAMID, masked, [1.0, 0.0, 0.0])
+    with pytest.raises(InputTypeError, match="masked"):
+        law.rates(PYRAMID, np.zeros(4), np.ma.masked_array([1.0, 0.0, 0.0], mask=[0, 0, 1]))
+    law.reset()
+    plain = law.rates(PYRAMID, np.ma.masked_array(np.full(4, 0.1), mask=False), [1.0, 0.0, 0.0])
+    law.reset()
+    assert np.array_equal(plain.theta_dot, law.rates(PYRAMID, np.full(4, 0.1), [1.0, 0.0, 0.0]).theta_dot)
+
+
+@pytest.mark.parametrize("name", ["lg", "sr+lg"])
+def test_gradient_null_motion_is_exactly_zero_without_a_null_space(name: str) -> None:
+    array = PYRAMID.with_locked([3], [0.0])
+    rng = np.random.default_rng(7)
+    theta, hdot = rng.uniform(-2, 2, (50, 3)), rng.standard_normal((50, 3))
+    law = laws.get(name)
+    batch = law.rates_batch(array, theta, hdot)
+    assert not np.any(batch.null)  # not round-off: zero
+    for i in range(50):
+        step = law.rates(array, theta[i], hdot[i])
+        assert not np.any(step.null)
+        np.testing.assert_allclose(step.theta_dot, batch.theta_dot[i], rtol=1e-12, atol=1e-14)
+
+
+def test_simulate_batch_equals_simulate_for_lg_on_a_failed_pyramid() -> None:
+    """The fuzz's symptom: 0.013 rad apart after 1.5 s near singular states; now the same law."""
+    array = PYRAMID.with_locked([3], [0.0])
+    hdot = np.array([[0.4, -0.2, 0.3]])
+    one = qpsteer.simulate(array, "lg", hdot[0], 1.5, 0.01, np.zeros(3), method="sampled")
+    many = qpsteer.simulate_batch(array, laws.get("lg"), hdot, 1.5, 0.01, np.zeros((1, 3)))
+    np.testing.assert_allclose(many.final_theta[0], one.theta[-1], atol=1e-9)
+
+
+# ---- simulators -------------------------------------------------------------------------------
+
+
+class _UserLaw(SteeringLaw):
+    """A user-written law that returns ``fault(step)`` from the step ``after`` on."""
+
+    name = "user"
+
+    def __init__(self, fault, after: int = 0) -> None:
+        self.fault, self.after, self.calls = fault, after, 0
+
+    def _step(self, array, theta, hdot):
+        self.calls += 1
+        step = laws.get("sr")._step(array, theta, hdot)
+        return self.fault(step) if self.calls > self.after else step
+
+
+FAULTS = {
+    "m inf": lambda s: dataclasses.replace(s, m=float("inf")),
+    "torque_error nan": lambda s: dataclasses.replace(s, torque_error=np.array([np.nan, 0.0, 0.0])),
+    "theta_dot too short": lambda s: dataclasses.replace(s, theta_dot=s.theta_dot[:3]),
+    "theta_dot a list": lambda s: dataclasses.replace(s, theta_dot=s.theta_dot.tolist()),
+    "None": lambda s: None,
+    "k a string": lambda s: dataclasses.replace(s, k="0"),
+}
+
+
+@pytest.mark.parametrize("fault", list(FAULTS), ids=list(FAULTS))
+@pytest.mark.parametrize("method", ["sampled", "continuous"])
+def test_a_user_laws_invalid_step_is_a_named_error_never_stored(fault: str, method: str) -> None:
+    with pytest.raises(StepError, match="law 'user' returned"):
+        qpsteer.simulate(PYRAMID, _UserLaw(FAULTS[fault]), [1.0, 0.0, 0.0], 0.2, 0.01, method=method)
+    # after t = 0 the run ends "failed" with what it had, none of it NaN or inf
+    traj = qpsteer.simulate(
+        PYRAMID, _UserLaw(FAULTS[fault], after=5), [1.0, 0.0, 0.0], 0.2, 0.01, method=method
+    )
+    assert traj.status == "failed" and "StepError" in traj.message
+    for series in (traj.theta, traj.theta_dot, traj.m, traj.torque_error, traj.k):
+        assert np.isfinite(series).all()
+
+
+def test_check_step_passes_a_valid_step_through() -> None:
+    step = laws.get("sr+null").rates(PYRAMID, np.zeros(4), [1.0, 0.0, 0.0])
+    assert check_step(step, 4, "sr+null") is step
+    with pytest.raises(StepError, match="particular is ndarray"):
+        check_step(dataclasses.replace(step, particular=np.zeros(5)), 4, "x")
+
+
+def test_an_absurd_grid_ends_failed_not_in_a_math_error() -> None:
+    traj = qpsteer.simulate(PYRAMID, "mp", [3, 0, 0], t_end=1e308, dt=1e307, method="sampled")
+    assert traj.status == "failed" and "turns a gimbal by more than" in traj.message
+    assert np.isfinite(traj.theta).all()
+
+
+def test_an_attitude_step_too_small_for_its_control_interval_is_a_parameter_error() -> None:
+    from qpsteer.attitude.problem import load_attitude_problem, run_problem
+
+    problem = load_attitude_problem("valk_x")
+    with pytest.raises(ParameterError, match="is more than MAX_STEPS"):
+        run_problem(dataclasses.replace(problem, dt=5e-324), laws.get("sr"))
+
+
+# ---- sweep specs and tables -------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("edit", "key"),
+    [
+        (('[initial]\nkind = "zero"', '[initial]\nkind = "random"\ncount = 2\nseed = -1'), "initial.seed"),
+        (
+            (
+                '[initial]\nkind = "zero"',
+                '[initial]\nkind = "random"\ncount = 2\nseed = 18446744073709551616',
+            ),
+            "initial.seed",
+        ),
+        (("[laws.mp]", "[laws.mp]\n[laws.sr]\nk0 = 1979-05-27T07:32:00Z"), "laws.sr.k0"),
+        (("[laws.mp]", "[laws.mp]\n[laws.sr]\nk0 = 07:32:00"), "laws.sr.k0"),
+        (("[laws.mp]", "[laws.mp]\n[laws.sr]\nk0 = {a = 1}"), "laws.sr.k0"),
+    ],
+)
+def test_spec_values_that_were_raw_tracebacks_are_named(edit: tuple[str, str], key: str) -> None:
+    text = TINY_SWEEP.replace(*edit)
+    assert text != TINY_SWEEP
+    with pytest.raises(ProblemFileError, match=f"key '{key}'"):
+        loads_spec(text, "spec.toml")
+
+
+def test_a_table_without_every_case_is_not_written(tmp_path: Path) -> None:
+    spec = loads_spec(TINY_SWEEP, "tiny.toml", "tiny")
+    qpsteer.sweep.run_sweep(spec, out=tmp_path, workers=1, batch_size=6, progress=False, figures=False)
+    chunks = sorted((tmp_path / "chunks").glob("part-*.parquet"))
+    chunks[1].unlink()  # as if a chunk were lost after the cases were counted
+    (tmp_path / table.TABLE).unlink()
+    with pytest.raises(SweepIncompleteError, match=r"holds 18 of the spec's 24 cases \(6 missing"):
+        table.assemble(tmp_path, spec)
+    assert not (tmp_path / table.TABLE).exists()
+    again = qpsteer.sweep.run_sweep(
+        spec, out=tmp_path, workers=1, batch_size=6, progress=False, figures=False
+    )
+    assert again.computed == 6 and again.table.column("case").to_pylist() == list(range(24))
+
+
+def test_a_chunk_with_cases_outside_the_spec_is_recomputed(tmp_path: Path) -> None:
+    import pyarrow.compute as pc
+    import pyarrow.parquet as pq
+
+    spec = loads_spec(TINY_SWEEP, "tiny.toml", "tiny")
+    qpsteer.sweep.run_sweep(spec, out=tmp_path, workers=1, batch_size=6, progress=False, figures=False)
+    path = sorted((tmp_path / "chunks").glob("part-*.parquet"))[-1]
+    rows = pq.read_table(path)
+    shifted = rows.set_column(0, "case", pc.add(rows.column("case"), 100))
+    pq.write_table(shifted, path)  # the metadata is kept, the name still says cases 18..23
+    warnings: list[str] = []
+    done = table.done_cases(tmp_path, spec, warnings.append)
+    assert len(done) == 18 and any("its cases are computed again" in w for w in warnings)
+
+
+# ---- the fuzz drivers -------------------------------------------------------------------------
+
+
+def _fuzz_requests(rng: np.random.Generator, count: int) -> list[np.ndarray]:
+    scales = 10.0 ** rng.uniform(-3, 308, count)
+    return [rng.standard_normal(3) * s for s in scales]
+
+
+@pytest.mark.parametrize("name", laws.available())
+def test_fuzz_every_law_returns_finite_rates_or_a_named_error(name: str) -> None:
+    """Random states and requests up to the float maximum: finite rates, or MagnitudeError."""
+    count = fuzz_examples(25)
+    rng = np.random.default_rng(abs(hash(name)) % 2**32)
+    law = laws.get(name)
+    for hdot in _fuzz_requests(rng, count):
+        theta = rng.uniform(-np.pi, np.pi, 4)
+        try:
+            step = law.rates(PYRAMID, theta, hdot)
+        except MagnitudeError:
+            assert np.max(np.abs(hdot)) > 1e12 * PYRAMID.h_ref
+            continue
+        check_step(step, 4, name)  # every field finite, the right shapes
+        law.reset()
+
+
+def test_fuzz_odd_array_types_are_refused_with_a_named_error() -> None:
+    law = laws.get("sr")
+    odd = [
+        np.ma.masked_array(np.zeros(4), mask=[1, 0, 0, 0]),
+        np.zeros(4, dtype=complex),
+        np.array(["0"] * 4),
+        np.zeros(4, dtype="datetime64[s]"),
+    ]
+    for theta in odd:
+        with pytest.raises((InputTypeError, ValueError)) as info:
+            law.rates(PYRAMID, theta, [1.0, 0.0, 0.0])
+        assert type(info.value).__module__ == "qpsteer.errors", type(info.value)
