@@ -121,6 +121,14 @@ def rotate(q: FloatArray, v: FloatArray) -> FloatArray:
     """
     q = np.asarray(q, dtype=float)
     v = np.asarray(v, dtype=float)
+    if q.shape == (4,) and v.shape == (3,):  # one vector (every control step): scalar arithmetic
+        w, x, y, z = q.tolist()
+        a, b, c = v.tolist()
+        # the same operations as np.cross below, in the same order: the same bits
+        t0, t1, t2 = 2.0 * (y * c - z * b), 2.0 * (z * a - x * c), 2.0 * (x * b - y * a)
+        return np.array(
+            [a + w * t0 + (y * t2 - z * t1), b + w * t1 + (z * t0 - x * t2), c + w * t2 + (x * t1 - y * t0)]
+        )
     w = q[..., :1]
     u = q[..., 1:]
     t = 2.0 * np.cross(u, v)

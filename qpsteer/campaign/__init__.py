@@ -36,11 +36,10 @@ from qpsteer.report import output_dir, summary_row, write_summary
 from qpsteer.sim.simulator import METHODS, Trajectory, simulate
 
 __all__ = [
-    "DEFAULT_TIMEOUT", "IKP", "IKP_MANEUVER", "REPRODUCE_LAWS", "VARIANTS", "CampaignResult", "Plan",
-    "PlannedRun", "Progress", "RunResult", "RunTimeoutError", "check_first_steps", "check_law_names",
-    "execute", "make_law",
-    "plan_runs", "run_campaign", "run_ikp", "run_single", "safe_name", "save_run",
-    "split_law_spec", "time_limit",
+    "DEFAULT_TIMEOUT", "IKP", "IKP_MANEUVER", "REPRODUCE_LAWS", "VARIANTS",
+    "CampaignResult", "Plan", "PlannedRun", "Progress", "RunResult", "RunTimeoutError",
+    "check_first_steps", "check_law_names", "draw_figures", "execute", "make_law", "plan_runs",
+    "run_campaign", "run_ikp", "run_single", "safe_name", "save_run", "split_law_spec", "time_limit",
 ]  # fmt: skip
 
 #: The maneuver :func:`plan_runs` adds the IKP to.
@@ -326,6 +325,41 @@ def execute(
     return result
 
 
+def _draw(job: tuple[str, Any, str, int]) -> str:
+    """Draw one figure and save it; ``""``, or why it failed (in a worker process or here).
+
+    ``job``: ``("run", (trajectory, rate limit), path, dpi)`` or
+    ``("overview", (trajectories, rate limit, title), path, dpi)``.
+    """
+    from qpsteer import plots
+
+    kind, payload, path, dpi = job
+    try:
+        if kind == "run":
+            traj, limit = payload
+            fig = plots.plot_trajectory(traj, rate_limit=limit)
+        else:
+            trajs, limit, title = payload
+            fig = plots.plot_comparison(trajs, rate_limit=limit, title=title)
+        fig.savefig(path, dpi=dpi)
+    except Exception as exc:  # a plotting bug must not lose the other runs
+        return f"figure failed: {type(exc).__name__}: {exc}"
+    return ""
+
+
+def draw_figures(jobs: Sequence[tuple[str, Any, str, int]], workers: int | None = None) -> list[str]:
+    """Draw the figures of ``jobs`` (see :func:`_draw`), in parallel where it pays; one error text each.
+
+    With ``workers`` (default: the number of cores) above 1 and enough figures per worker, the
+    figures are drawn by that many processes (:func:`qpsteer.plots.parallel.map_figures`):
+    matplotlib's layout and rendering are most of ``reproduce``'s time, and each figure is
+    independent.
+    """
+    from qpsteer.plots.parallel import map_figures
+
+    return map_figures(_draw, jobs, workers)
+
+
 def save_run(
     result: RunResult,
     out: Path,
@@ -334,6 +368,7 @@ def save_run(
     dpi: int = 100,
     data_dir: Path | None = None,
     trajectory_csv: bool = False,
+    draw: bool = True,
 ) -> None:
     """Write a run's figure ``<stem>.<fmt>`` into ``out`` and set ``result.figure``.
 
@@ -346,18 +381,18 @@ def save_run(
         dpi: Figure resolution, for ``png``.
         data_dir: Also write the trajectory as ``<stem>.npz`` here.
         trajectory_csv: Also write the trajectory as ``<stem>.csv`` into ``out``.
+        draw: Draw the figure (False: the caller draws it, :func:`draw_figures`).
     """
-    from qpsteer.plots import plot_trajectory
-
     traj = result.trajectory
     if traj is None:
         return
-    name = f"{result.stem}.{fmt}"
-    try:
-        plot_trajectory(traj, rate_limit=result.rate_limit).savefig(out / name, dpi=dpi)
-        result.figure = name
-    except Exception as exc:  # a plotting bug must not lose the other runs
-        result.error = f"figure failed: {type(exc).__name__}: {exc}"
+    if draw:
+        name = f"{result.stem}.{fmt}"
+        error = _draw(("run", (traj, result.rate_limit), str(out / name), dpi))
+        if error:
+            result.error = error
+        else:
+            result.figure = name
     if trajectory_csv:
         traj.to_csv(out / f"{result.stem}.csv")
     if data_dir is not None:
@@ -412,8 +447,6 @@ def run_campaign(
         UnknownNameError: An unknown ``method``.
         ParameterError: ``out`` cannot be created.
     """
-    from qpsteer.plots import plot_comparison
-
     _check_method(method)
     folder = output_dir(out)
     t_start = time.perf_counter()
@@ -423,21 +456,39 @@ def run_campaign(
     progress = Progress(len(plan.runs), stream)
     runs = [
         _run_and_save(
-            planned, folder, progress, _IKP_NOTE, method, timeout, fmt=fmt, dpi=dpi, data_dir=data_dir
+            planned, folder, progress, _IKP_NOTE, method, timeout, fmt=fmt, dpi=dpi, data_dir=data_dir,
+            draw=False,
         )
         for planned in plan.runs
-    ]
+    ]  # fmt: skip
 
-    overviews: list[str] = []
+    # every figure at the end, in parallel where it pays (they are most of the command's time)
+    jobs: list[tuple[str, Any, str, int]] = []
+    drawn: list[RunResult | str] = []
+    for r in runs:
+        if r.trajectory is not None:
+            jobs.append(("run", (r.trajectory, r.rate_limit), str(folder / f"{r.stem}.{fmt}"), dpi))
+            drawn.append(r)
     maneuvers = {p.maneuver.name: p.maneuver for p in plan.runs}
     for name, man in maneuvers.items():
         trajs = [r.trajectory for r in runs if r.maneuver == name and r.trajectory is not None]
-        if not trajs:
-            continue
-        overview = f"{safe_name(name)}_overview.{fmt}"
-        fig = plot_comparison(trajs, rate_limit=man.rate_limit, title=f"{name} — law comparison")
-        fig.savefig(folder / overview, dpi=dpi)
-        overviews.append(overview)
+        if trajs:
+            overview = f"{safe_name(name)}_overview.{fmt}"
+            title = f"{name} — law comparison"
+            jobs.append(("overview", (trajs, man.rate_limit, title), str(folder / overview), dpi))
+            drawn.append(overview)
+    if jobs and stream is not None:
+        stream.write(f"drawing {len(jobs)} figures ...\n")
+        stream.flush()
+    overviews: list[str] = []
+    for target, error in zip(drawn, draw_figures(jobs), strict=True):
+        if isinstance(target, RunResult):
+            if error:
+                target.error = error
+            else:
+                target.figure = f"{target.stem}.{fmt}"
+        elif not error:
+            overviews.append(target)
     notes = [f"law `{name}` skipped: {why}" for name, why in plan.skipped.items()]
     notes += [f"law `{law}` left out on `{man}`: {why}" for man, law, why in plan.left_out]
     notes += [

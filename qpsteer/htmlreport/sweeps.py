@@ -25,6 +25,7 @@ from qpsteer.htmlreport.page import Section, rounded, table_html
 from qpsteer.htmlreport.runs import history
 from qpsteer.model.array import describe_array, failure_note
 from qpsteer.sweep.cases import PAPER_DIRECTIONS
+from qpsteer.sweep.figures import median_per_direction
 from qpsteer.sweep.spec import SweepSpec
 from qpsteer.sweep.table import SATURATION, ranking_rows
 
@@ -143,42 +144,47 @@ def sweeps_section(spec: SweepSpec, table: pa.Table, source: str | Path | None =
     all_dirs = np.concatenate([dirs, dirs @ spec.symmetry.rotation.T]) if mirror and spec.symmetry else dirs
     x, y = mollweide(all_dirs)
     maps = []
+    k = len(dirs)
+    reps = 2 if mirror else 1
+    xs, ys, dir_t = rounded(x, 5), rounded(y, 5), rounded(np.tile(dirs, (reps, 1)).T, 3)
     for label in dict.fromkeys(groups.tolist()):
-        mine = np.flatnonzero(groups == label)
-        k = len(dirs)
-        med = {name: np.full(k, np.nan) for name in ("either", "sing", "rate")}
+        mine = groups == label
+        # the medians over the initial states, as the PNG maps take them (one source)
+        med = {
+            name: median_per_direction(d_idx[mine], values[mine], k)
+            for name, values in (("either", either), ("sing", sing), ("rate", rate))
+        }
+        # each direction's worst case over the initial states: the lowest reach before either stop
+        idx = np.flatnonzero(mine)
+        order = idx[np.lexsort((either[idx], d_idx[idx]))]
+        first = np.unique(d_idx[order], return_index=True)
         worst = np.full(k, -1)
-        for d in range(k):
-            rows = mine[d_idx[mine] == d]
-            if rows.size == 0:
-                continue
-            med["either"][d] = np.median(either[rows])
-            med["sing"][d] = np.median(sing[rows])
-            med["rate"][d] = np.median(rate[rows])
-            worst[d] = rows[np.argmin(either[rows])]
-        reps = 2 if mirror else 1
-        cases = [
-            {
-                "id": str(ids[w]),
-                "stop": _STOPS[int(codes[w])],
-                "min_m": rounded(metrics["min_m"][w], 4),
-                "max_rate": rounded(metrics["max_rate"][w], 4),
-                "torque_error": rounded(metrics["torque_error_integral"][w], 4),
-                "either": rounded(either[w], 4),
-            }
-            if w >= 0 else None
-            for w in worst.tolist()
-        ]  # fmt: skip
+        worst[first[0]] = order[first[1]]
+        found = worst >= 0
+        w = worst[found]
+        columns: dict[str, Any] = {
+            "id": ids[w].tolist(),
+            "stop": [_STOPS[c] for c in codes[w].tolist()],
+            "min_m": rounded(metrics["min_m"][w], 4),
+            "max_rate": rounded(metrics["max_rate"][w], 4),
+            "torque_error": rounded(metrics["torque_error_integral"][w], 4),
+            "either": rounded(either[w], 4),
+        }
+        rows_out = [dict(zip(columns, values)) for values in zip(*columns.values())]
+        cases: list[dict[str, Any] | None] = [None] * k
+        for d, row in zip(np.flatnonzero(found).tolist(), rows_out):
+            cases[d] = row
+        stops = [c["stop"] if c is not None else "" for c in cases]
         maps.append(
             {
                 "group": label,
-                "x": rounded(x, 5),
-                "y": rounded(y, 5),
-                "dir": rounded(np.tile(dirs, (reps, 1)).T, 3),
+                "x": xs,
+                "y": ys,
+                "dir": dir_t,
                 "either": rounded(np.tile(med["either"], reps), 4),
                 "sing": rounded(np.tile(med["sing"], reps), 4),
                 "rate": rounded(np.tile(med["rate"], reps), 4),
-                "stop": [_STOPS[int(codes[w])] if w >= 0 else "" for w in worst.tolist()] * reps,
+                "stop": stops * reps,
                 "cases": cases,
             }
         )

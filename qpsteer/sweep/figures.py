@@ -50,14 +50,21 @@ _GRID = (181, 91)  # longitude x latitude cell edges of a map: 2 deg cells
 
 
 def _per_direction(spec: SweepSpec, rows: pa.Table, column: str) -> FloatArray:
-    """The median of ``column`` over the initial states, per direction (NaN if none), shape (K,).
+    """The median of ``column`` over the initial states, per direction (NaN if none), shape (K,)."""
+    d_idx = rows.column("direction_index").to_numpy()
+    values = rows.column(column).to_numpy()
+    return median_per_direction(d_idx, values, len(spec.directions))
 
-    Vectorised: the rows sorted by (direction, value), each direction's median taken from its middle
-    one or two (the same number as ``np.median`` of each direction's values).
+
+def median_per_direction(d_idx: np.ndarray, values: np.ndarray, k: int) -> FloatArray:
+    """The median of ``values`` per direction index in ``0..k-1`` (NaN where none), shape (k,).
+
+    The same numbers as ``np.median`` of each direction's values, without a loop over directions:
+    the values sorted by (direction, value), each median taken from its middle one or two.
     """
-    d_idx = rows.column("direction_index").to_numpy().astype(np.int64)
-    values = rows.column(column).to_numpy().astype(float)
-    out = np.full(len(spec.directions), np.nan)
+    d_idx = np.asarray(d_idx).astype(np.int64)
+    values = np.asarray(values).astype(float)
+    out = np.full(k, np.nan)
     if len(values) == 0:
         return out
     order = np.lexsort((values, d_idx))
@@ -267,13 +274,28 @@ def plot_law_comparison(spec: SweepSpec, table: pa.Table) -> Figure:
 def write_figures(
     root: Path, spec: SweepSpec, table: pa.Table, fmt: str = "png", dpi: int = 100
 ) -> list[Path]:
-    """``map_<group>.<fmt>`` per law group and ``compare.<fmt>`` in ``root``; returns the paths."""
-    paths: list[Path] = []
-    for group in dict.fromkeys(table.column("group").to_pylist()):
-        p = root / f"map_{safe_name(group)}.{fmt}"
-        plot_reach_map(spec, table, group).savefig(p, dpi=dpi)
-        paths.append(p)
-    p = root / f"compare.{fmt}"
-    plot_law_comparison(spec, table).savefig(p, dpi=dpi)
-    paths.append(p)
+    """``map_<group>.<fmt>`` per law group and ``compare.<fmt>`` in ``root``; returns the paths.
+
+    The figures are drawn by several processes when there are enough of them
+    (:func:`qpsteer.plots.parallel.map_figures`).
+    """
+    from qpsteer.plots.parallel import map_figures
+
+    groups = list(dict.fromkeys(table.column("group").to_pylist()))
+    paths = [root / f"map_{safe_name(g)}.{fmt}" for g in groups] + [root / f"compare.{fmt}"]
+    jobs = [(spec, table, g, p, dpi) for g, p in zip([*groups, None], paths, strict=True)]
+    for error in map_figures(_draw_one, jobs):
+        if error is not None:
+            raise error
     return paths
+
+
+def _draw_one(job: tuple[SweepSpec, pa.Table, str | None, Path, int]) -> BaseException | None:
+    """Draw one figure of :func:`write_figures` (a group's map, or the comparison for None)."""
+    spec, table, group, path, dpi = job
+    try:
+        fig = plot_law_comparison(spec, table) if group is None else plot_reach_map(spec, table, group)
+        fig.savefig(path, dpi=dpi)
+    except Exception as exc:  # raised by the caller, not lost in a worker
+        return exc
+    return None

@@ -277,3 +277,16 @@ def test_eigenaxis_profile_known_values():
     assert short.peak_rate == pytest.approx(math.sqrt(0.01 * 0.01))
     q_end = slew.reference(100.0)
     np.testing.assert_allclose(quaternion.to_matrix(q_end), rodrigues([1, 1, 1], math.pi / 3), atol=1e-14)
+
+
+def test_rotating_one_vector_is_the_batched_rotation_bit_for_bit() -> None:
+    """The one-vector path (every control step) does the batched form's operations, in its order."""
+    from qpsteer.attitude import quaternion
+
+    rng = np.random.default_rng(11)
+    q = rng.standard_normal((500, 4))
+    q /= np.linalg.norm(q, axis=1)[:, None]
+    v = rng.standard_normal((500, 3)) * 10.0 ** rng.uniform(-3, 3, (500, 1))
+    batched = quaternion.rotate(q, v)
+    one = np.array([quaternion.rotate(q[i], v[i]) for i in range(500)])
+    assert np.array_equal(one, batched)

@@ -150,3 +150,19 @@ def test_problem_file_law_table_sets_the_null_form(tmp_path):
     path.write_text(text.replace("normalize = false", 'normalize = "yes"', 1))
     with pytest.raises(ParameterError, match="normalize"):
         campaign.make_law(qpsteer.load_maneuver(path), "null")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("workers", [1, 2])
+def test_draw_figures_draws_each_in_order_and_names_a_failure(tmp_path, short, workers):
+    """In worker processes (2) or here (1): every figure written, a bad one named, the order kept."""
+    traj = qpsteer.simulate(short.array, "sr", short)
+    jobs = [("run", (traj, 1.5), str(tmp_path / f"run{i}.png"), 20) for i in range(7)]
+    jobs.insert(3, ("run", (None, 1.5), str(tmp_path / "bad.png"), 20))  # not a trajectory
+    jobs.append(("overview", ([traj, traj], 1.5, "two"), str(tmp_path / "overview.png"), 20))
+    errors = campaign.draw_figures(jobs, workers=workers)
+    assert len(errors) == 9 and errors[3].startswith("figure failed: ")
+    assert [e for i, e in enumerate(errors) if i != 3] == [""] * 8
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        [f"run{i}.png" for i in range(7)] + ["overview.png"]
+    )
