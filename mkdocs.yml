@@ -21,6 +21,7 @@ nav:
   - Sweeps: sweeps.md
   - The atlas: atlas.md
   - Closed-loop attitude: attitude.md
+  - Valk et al.'s runs: valk.md
   - Flight code: codegen.md
   - Command line: cli.md
   - The interactive report: report.md

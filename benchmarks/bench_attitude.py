@@ -24,7 +24,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--problems", default="valk_x,slew_60deg", help="comma-separated attitude problems")
+    parser.add_argument(
+        "--problems", default="valk_x_clipped,slew_60deg", help="comma-separated attitude problems"
+    )
     parser.add_argument(
         "--laws", default=None, help="comma-separated law names (default: every registered law)"
     )

@@ -26,6 +26,11 @@ Generators (:data:`GENERATORS`):
     problem under those laws (default: every law that applies), as ``qpsteer slew`` writes them.
 ``laws``
     The table of registered laws and the arrays each applies to, as ``qpsteer laws`` knows them.
+``valk PROBLEM``
+    The published features of Valk et al.'s figure against qpsteer's run of ``PROBLEM``, per law
+    (:func:`qpsteer.attitude.valk.feature_rows`).
+``valk-inertia PROBLEM``
+    The same run with the gimbal and wheel inertias on and off: what the inertias change.
 """
 
 from __future__ import annotations
@@ -113,12 +118,57 @@ def law_table() -> list[str]:
     return lines
 
 
+def valk(problem_name: str) -> list[str]:
+    """The published features of ``problem_name`` against its runs (``qpsteer.attitude.valk.PUBLISHED``)."""
+    from qpsteer.attitude.problem import load_attitude_problem, run_problem
+    from qpsteer.attitude.valk import PUBLISHED, feature_rows
+
+    problem = load_attitude_problem(problem_name)
+    lines = [
+        "| problem | law | feature | paper (± reading) | qpsteer | within the reading |",
+        "|---|---|---|---:|---:|---|",
+    ]
+    for law in PUBLISHED[problem_name]:
+        lines += feature_rows(problem_name, law, run_problem(problem, law), float(problem.array.h_ref))
+    return lines
+
+
+def valk_inertia(problem_name: str) -> list[str]:
+    """Each published law on ``problem_name`` with the CMG inertias on and off, side by side."""
+    import numpy as np
+
+    from qpsteer.attitude.problem import load_attitude_problem, run_problem
+    from qpsteer.attitude.valk import PUBLISHED, manipulability, moment_along
+
+    problem = load_attitude_problem(problem_name)
+    h0 = float(problem.array.h_ref)
+    lines = [
+        "| law | moment at t = 0, on / off (N m) | largest moment difference (N m, at t) "
+        "| largest gimbal-angle difference (rad) | largest δ_man difference | momentum residual, on / off |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    for law in PUBLISHED[problem_name]:
+        on, off = run_problem(problem, law), run_problem(problem.without_cmg_inertia(), law)
+        dm = np.linalg.norm(on.torque - off.torque, axis=1)
+        i = int(np.argmax(dm))
+        lines.append(
+            f"| {law} | {moment_along(on)[0]:.3g} / {moment_along(off)[0]:.3g} "
+            f"| {dm[i]:.3g} at {on.t[i]:.3g} s "
+            f"| {np.max(np.abs(on.theta - off.theta)):.2g} "
+            f"| {np.max(np.abs(manipulability(on, h0) - manipulability(off, h0))):.2g} "
+            f"| {on.momentum_residual():.1e} / {off.momentum_residual():.1e} |"
+        )
+    return lines
+
+
 #: Generator name -> function of the block's arguments, returning the block's lines.
 GENERATORS: dict[str, Callable[..., list[str]]] = {
     "reproduce": reproduce,
     "sensitivity": sensitivity,
     "slew": slew,
     "laws": law_table,
+    "valk": valk,
+    "valk-inertia": valk_inertia,
 }
 
 

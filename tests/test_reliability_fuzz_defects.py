@@ -141,7 +141,7 @@ def test_an_absurd_grid_ends_failed_not_in_a_math_error() -> None:
 def test_an_attitude_step_too_small_for_its_control_interval_is_a_parameter_error() -> None:
     from qpsteer.attitude.problem import load_attitude_problem, run_problem
 
-    problem = load_attitude_problem("valk_x")
+    problem = load_attitude_problem("valk_x_clipped")
     with pytest.raises(ParameterError, match="is more than MAX_STEPS"):
         run_problem(dataclasses.replace(problem, dt=5e-324), laws.get("sr"))
 

@@ -12,12 +12,13 @@ from qpsteer.attitude import quaternion
 from qpsteer.attitude.controllers import Controller, MomentReference, QuaternionPD
 from qpsteer.attitude.eigenaxis import EigenaxisSlew
 from qpsteer.attitude.plant import ADAPTIVE_METHODS
-from qpsteer.attitude.servo import GimbalServo, IdealServo, Servo
+from qpsteer.attitude.servo import ComputedTorqueServo, GimbalServo, IdealServo, Servo
 from qpsteer.attitude.simulate import METHODS, simulate_attitude
-from qpsteer.attitude.spacecraft import Spacecraft
+from qpsteer.attitude.spacecraft import CMGInertia, Spacecraft
 from qpsteer.attitude.trajectory import AttitudeTrajectory
 
 __all__ = [
-    "ADAPTIVE_METHODS", "METHODS", "AttitudeTrajectory", "Controller", "EigenaxisSlew", "GimbalServo",
-    "IdealServo", "MomentReference", "QuaternionPD", "Servo", "Spacecraft", "quaternion", "simulate_attitude",
+    "ADAPTIVE_METHODS", "METHODS", "AttitudeTrajectory", "CMGInertia", "ComputedTorqueServo", "Controller",
+    "EigenaxisSlew", "GimbalServo", "IdealServo", "MomentReference", "QuaternionPD", "Servo", "Spacecraft",
+    "quaternion", "simulate_attitude",
 ]  # fmt: skip

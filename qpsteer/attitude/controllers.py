@@ -8,13 +8,16 @@ the attitude error, or None when the controller has none (then the error is meas
 initial attitude). ``reset()`` forgets any state; :func:`~qpsteer.attitude.simulate_attitude`
 calls it before a run.
 
-- :class:`QuaternionPD`: a quaternion-feedback PD to a fixed attitude.
+- :class:`QuaternionPD`: a PD to a fixed attitude, in three forms (:data:`FORMS`): Valk et al.'s on
+  modified Rodrigues parameters (``"mrp"``), the same gains on the quaternion's vector part
+  (``"inertia"``) and Wie's quaternion feedback (``"wie"``).
 - :class:`MomentReference`: a prescribed internal moment, no feedback.
 - :class:`~qpsteer.attitude.eigenaxis.EigenaxisSlew`: a rest-to-rest eigenaxis slew tracked with the PD.
 """
 
 from __future__ import annotations
 
+import warnings
 from abc import ABC, abstractmethod
 from typing import Any
 
@@ -27,8 +30,12 @@ from qpsteer.errors import NonFiniteError, ParameterError, ShapeError, UnknownNa
 
 __all__ = ["Controller", "MomentReference", "QuaternionPD", "pd_form", "pd_gain", "pd_torque"]
 
-#: The two PD forms: ``"valk"`` scales by the inertia, ``"wie"`` does not.
-FORMS = ("valk", "wie")
+#: The PD forms: ``"inertia"`` (the gains times J_B on the quaternion error), ``"mrp"`` (Valk et
+#: al.'s: times J_B on the MRP error), ``"wie"`` (Wie's: N m gains on the quaternion error).
+FORMS = ("inertia", "mrp", "wie")
+
+#: Old form names: ``"valk"`` was the ``"inertia"`` form (it is not Valk's law, which is ``"mrp"``).
+_RENAMED = {"valk": "inertia"}
 
 
 class Controller(ABC):
@@ -74,7 +81,18 @@ def pd_gain(value: Any, name: str) -> FloatArray:
 
 
 def pd_form(form: Any) -> str:
-    """``form`` if it is one of :data:`FORMS`, else an UnknownNameError listing them."""
+    """``form`` if it is one of :data:`FORMS`, else an UnknownNameError listing them.
+
+    ``"valk"``, the old name of ``"inertia"``, is accepted with a DeprecationWarning.
+    """
+    if isinstance(form, str) and form in _RENAMED:
+        new = _RENAMED[form]
+        warnings.warn(
+            f"PD form {form!r} is now called {new!r} (Valk et al.'s own law, on MRPs, is form 'mrp')",
+            DeprecationWarning,
+            stacklevel=3,
+        )
+        return new
     if form not in FORMS:
         raise UnknownNameError(f"form must be one of {', '.join(map(repr, FORMS))}, got {form!r}")
     return str(form)
@@ -93,54 +111,116 @@ def pd_torque(
     """The PD law's moment (N m, (3,)) for the errors of ``(q, omega)`` against ``(q_ref, omega_ref)``.
 
     ``q_e = q_ref* (x) q`` with ``q_e[0] >= 0``; ``omega_e = omega - C(q_e)^T omega_ref`` (the
-    reference rate, given in the reference frame, in body components). ``form="valk"``:
-    ``-J_B (kp q_e_vec + kv omega_e)``; ``form="wie"``: ``-kp q_e_vec - kv omega_e``.
+    reference rate, given in the reference frame, in body components). ``form="inertia"``:
+    ``-J_B (kp q_e_vec + kv omega_e)``; ``form="mrp"``: ``-J_B (kp sigma_e + kv omega_e)`` with the
+    error MRP ``sigma_e = q_e_vec / (1 + q_e0)`` (``q_e0 >= 0``: the shadow set, ``|sigma_e| <= 1``);
+    ``form="wie"``: ``-kp q_e_vec - kv omega_e``.
     """
     qe = error(q, q_ref)
     omega_e = omega - rotate(conjugate(qe), omega_ref)
-    u = -(kp @ qe[1:] + kv @ omega_e)
-    return inertia @ u if form == "valk" else u
+    e = qe[1:] / (1.0 + qe[0]) if form == "mrp" else qe[1:]
+    u = -(kp @ e + kv @ omega_e)
+    return u if form == "wie" else inertia @ u
 
 
 class QuaternionPD(Controller):
-    r"""Quaternion-feedback PD to a fixed attitude ``q_ref`` (rest: ``omega_ref = 0``).
+    r"""A PD to a fixed attitude ``q_ref`` (rest: ``omega_ref = 0``), in one of three forms.
 
-    ``form="valk"`` (default) is the law of Valk, Berry and Vallery (J. Guid. Control Dyn. 41(5),
-    2018, Sec. VI): :math:`\tau = -J_B (k_p q_{e,vec} + k_v \omega_e)`, with :math:`k_p` in 1/s^2
-    and :math:`k_v` in 1/s (their Table 2: 7 and 3). ``form="wie"`` is Wie's quaternion feedback
-    (Space Vehicle Dynamics and Control, 2nd ed., 2008): :math:`\tau = -K q_{e,vec} -
-    C\omega_e`, K in N m, C in N m s. No gyroscopic term is compensated.
+    With the error rotation :math:`q_e = q_{ref}^* \otimes q` (:math:`q_{e,0} \ge 0`), its MRP
+    :math:`\sigma_e = q_{e,vec}/(1 + q_{e,0})` and the rate error :math:`\omega_e`:
 
-    Linearised about the reference (small rotation vector :math:`\phi` of the body relative to it,
-    :math:`q_{e,vec} \approx \phi/2`, :math:`\omega_e \approx \dot\phi`), the Valk form gives
-    :math:`\ddot\phi + k_v\dot\phi + \tfrac{k_p}{2}\phi = 0` on every axis: natural frequency
-    :math:`\omega_n = \sqrt{k_p/2}` (1.87 rad/s for kp = 7) and damping ratio
-    :math:`\zeta = k_v / (2\omega_n)` (0.80 for kv = 3).
+    - ``form="mrp"``: Valk, Berry and Vallery's moment generator (J. Guid. Control Dyn. 41(5), 2018,
+      eq. 64; their code's ``get_Mref_maneuver.m``): :math:`	au = -J_B (k_p \sigma_e + k_v \omega_e)`,
+      kp in 1/s^2, kv in 1/s (their 7 and 3). Their code subtracts MRPs (``sigma - sigma_target``),
+      which is :math:`\sigma_e` for a target at the identity (their Figs. 6 and 7) and to first order
+      otherwise; here the error is composed exactly.
+    - ``form="inertia"`` (default; called ``"valk"`` before, which it is not): the same gains on the
+      quaternion's vector part, :math:`	au = -J_B (k_p q_{e,vec} + k_v \omega_e)`.
+    - ``form="wie"``: Wie's quaternion feedback (Space Vehicle Dynamics and Control, 2nd ed., 2008):
+      :math:`	au = -K q_{e,vec} - C\omega_e`, K in N m, C in N m s.
+
+    No gyroscopic term is compensated. Linearised about the reference (a small rotation vector
+    :math:`\phi`: :math:`\sigma_e pprox \phi/4`, :math:`q_{e,vec} pprox \phi/2`,
+    :math:`\omega_e pprox \dot\phi`), each axis obeys :math:`\ddot\phi + 2\zeta\omega_n\dot\phi +
+    \omega_n^2\phi = 0` with
+
+    - ``"mrp"``: :math:`\omega_n = \sqrt{k_p/4}`, :math:`\zeta = k_v/(2\omega_n)`: 1.32 rad/s and
+      1.13 for kp = 7, kv = 3 (overdamped: no overshoot);
+    - ``"inertia"``: :math:`\omega_n = \sqrt{k_p/2}`, :math:`\zeta = k_v/(2\omega_n)`: 1.87 rad/s
+      and 0.80 (twice the stiffness of ``"mrp"``);
+    - ``"wie"``: :math:`\omega_n = \sqrt{K/(2 J)}`, :math:`\zeta = C/(2 J \omega_n)` on an axis of
+      inertia J (:meth:`natural_frequency`, :meth:`damping_ratio`).
 
     Args:
-        kp: Attitude gain, > 0: a number or a (3, 3) positive-definite matrix (1/s^2 for "valk",
-            N m for "wie").
-        kv: Rate gain, > 0, same shapes (1/s for "valk", N m s for "wie").
+        kp: Attitude gain, > 0: a number or a (3, 3) positive-definite matrix (1/s^2 for "mrp" and
+            "inertia", N m for "wie").
+        kv: Rate gain, > 0, same shapes (1/s, or N m s for "wie").
         q_ref: Reference attitude (4,), scalar first, reference frame to inertial; renormalised.
-        form: ``"valk"`` or ``"wie"``.
+        form: ``"mrp"``, ``"inertia"`` or ``"wie"`` (:data:`FORMS`).
+        max_moment: None (default), or the largest moment, N m, > 0: a larger one is scaled down to
+            it, direction kept (Valk et al.'s ``tauref_max`` = 10 N m).
+        bias: A constant internal moment added (N m, (3,)), before ``max_moment``: Valk et al.'s
+            disturbance rejection adds the known disturbance (their Fig. 7: ``-M_ext``).
 
     Raises:
-        ParameterError: A gain is not > 0 or not positive definite.
-        ShapeError, NonFiniteError, InputTypeError: ``q_ref`` or a gain matrix is malformed.
-        UnknownNameError: ``form`` is not one of the two.
+        ParameterError: A gain is not > 0 or not positive definite; ``max_moment`` not > 0.
+        ShapeError, NonFiniteError, InputTypeError: ``q_ref``, ``bias`` or a gain matrix is malformed.
+        UnknownNameError: ``form`` is not one of :data:`FORMS`.
     """
 
-    def __init__(self, kp: Any = 7.0, kv: Any = 3.0, q_ref: Any = IDENTITY, form: str = "valk") -> None:
+    def __init__(
+        self,
+        kp: Any = 7.0,
+        kv: Any = 3.0,
+        q_ref: Any = IDENTITY,
+        form: str = "inertia",
+        max_moment: float | None = None,
+        bias: Any = None,
+    ) -> None:
         self.kp = pd_gain(kp, "kp")
         self.kv = pd_gain(kv, "kv")
         self.q_ref = as_quaternion(q_ref, "q_ref")
         self.form = pd_form(form)
+        self.max_moment = None if max_moment is None else real_number(max_moment, "max_moment", unit="N m")
+        if self.max_moment is not None and not self.max_moment > 0.0:
+            raise ParameterError(f"max_moment must be > 0 N m (or None), got {self.max_moment!r}")
+        self.bias = None if bias is None else as_vector(bias, 3, "bias", " N m")
 
     def torque(
         self, t: float, q: FloatArray, omega: FloatArray, h: FloatArray, spacecraft: Spacecraft
     ) -> FloatArray:
-        """``-J_B (kp q_e_vec + kv omega)`` ("valk") or ``-kp q_e_vec - kv omega`` ("wie"), N m (3,)."""
-        return pd_torque(self.kp, self.kv, self.form, q, omega, self.q_ref, np.zeros(3), spacecraft.inertia)
+        """The form's moment (class docstring) plus ``bias``, scaled to ``max_moment``, N m (3,)."""
+        tau = pd_torque(self.kp, self.kv, self.form, q, omega, self.q_ref, np.zeros(3), spacecraft.inertia)
+        if self.bias is not None:
+            tau = tau + self.bias
+        if self.max_moment is not None:
+            size = float(np.linalg.norm(tau))
+            if size > self.max_moment:
+                tau = tau * (self.max_moment / size)
+        return tau
+
+    def natural_frequency(self, inertia: Any = None) -> FloatArray:
+        """The linearised natural frequency per body axis, rad/s, (3,) (class docstring).
+
+        ``inertia`` (kg m^2, (3,) or (3, 3); its diagonal is used) is needed for ``"wie"`` only.
+        Diagonal gains are read on the diagonal.
+        """
+        kp = np.diag(self.kp)
+        if self.form == "wie":
+            if inertia is None:
+                raise ParameterError("the 'wie' form's natural frequency needs the inertia (kg m^2)")
+            J = np.asarray(inertia, dtype=float)
+            return np.sqrt(kp / (2.0 * (np.diag(J) if J.ndim == 2 else J)))
+        return np.sqrt(kp / (4.0 if self.form == "mrp" else 2.0))
+
+    def damping_ratio(self, inertia: Any = None) -> FloatArray:
+        """The linearised damping ratio per body axis, (3,) (class docstring)."""
+        wn = self.natural_frequency(inertia)
+        kv = np.diag(self.kv)
+        if self.form == "wie":
+            J = np.asarray(inertia, dtype=float)
+            return kv / (2.0 * (np.diag(J) if J.ndim == 2 else J) * wn)
+        return kv / (2.0 * wn)
 
     def reference(self, t: float) -> FloatArray:
         """The fixed reference attitude ``q_ref`` (4,)."""
@@ -153,6 +233,8 @@ class QuaternionPD(Controller):
             "kv": self.kv.tolist(),
             "q_ref": self.q_ref.tolist(),
             "form": self.form,
+            "max_moment": self.max_moment,
+            "bias": None if self.bias is None else self.bias.tolist(),
         }
 
 

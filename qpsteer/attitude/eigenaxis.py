@@ -10,7 +10,7 @@ deceleration at -a to rest at the final angle :math:`\phi_f` (a triangle, peak r
 .. math:: q_{ref}(t) = q_{start} \otimes (\cos\tfrac{\phi}{2}, \hat e \sin\tfrac{\phi}{2}),\quad
           \omega_{ref} = \hat e\,\dot\phi,\quad \dot\omega_{ref} = \hat e\,\ddot\phi ,
 
-tracked with the PD of :class:`~qpsteer.attitude.controllers.QuaternionPD` (the same two forms).
+tracked with the PD of :class:`~qpsteer.attitude.controllers.QuaternionPD` (the same forms).
 With ``feedforward=True`` the moment adds :math:`J_B\,C(q_e)^T\dot\omega_{ref} + \omega \times
 J_B \omega`, what a rigid body needs to follow the reference exactly (the internal moment
 already contains the array's gyroscopic term, see :mod:`qpsteer.attitude.spacecraft`).
@@ -52,7 +52,7 @@ class EigenaxisSlew(Controller):
         kp: The tracking PD's attitude gain, as in :class:`~qpsteer.attitude.controllers.QuaternionPD`
             (Valk's 7 1/s^2 by default).
         kv: Its rate gain (Valk's 3 1/s by default).
-        form: ``"valk"`` or ``"wie"``, as in QuaternionPD.
+        form: ``"inertia"``, ``"mrp"`` or ``"wie"``, as in QuaternionPD.
         q_start: Attitude at the start (4,), scalar first, body to inertial (default: identity).
         t_start: When the slew begins, s (>= 0); the reference holds ``q_start`` until then.
         feedforward: Add the reference's acceleration and the rigid body's gyroscopic moment.
@@ -73,7 +73,7 @@ class EigenaxisSlew(Controller):
         q_start: Any = IDENTITY,
         t_start: float = 0.0,
         feedforward: bool = False,
-        form: str = "valk",
+        form: str = "inertia",
     ) -> None:
         phi = real_number(angle, "angle", unit="rad")
         e, norm = unit_vector(as_vector(axis, 3, "axis"))

@@ -10,10 +10,14 @@ Over one control interval the servo's clipped command :math:`u` (rad/s, (n,)) is
     J_B \dot\omega = -\omega \times (J_B\omega + h(\theta)) - J(\theta)\dot\theta + M_{ext}(t), \quad
     \dot\theta = \theta_{dot}, \quad \ddot\theta = \text{servo}(u, \dot\theta),
 
-(:mod:`qpsteer.attitude.spacecraft`, :mod:`qpsteer.attitude.servo`). :meth:`Plant.rk4` integrates
-it with the classical fourth-order Runge-Kutta method at a fixed step and renormalises q after every
-step; :meth:`Plant.adaptive` uses :func:`scipy.integrate.solve_ivp` over the interval and
-renormalises q at its end.
+(:mod:`qpsteer.attitude.spacecraft`, :mod:`qpsteer.attitude.servo`). With the gimbal and wheel
+inertias (``Spacecraft(..., cmg_inertia=...)``) the body's equation is the multibody one of
+:mod:`qpsteer.attitude.spacecraft`: a computed-torque servo makes :math:`\ddot\theta` its command,
+a speed loop (:class:`~qpsteer.attitude.GimbalServo`) applies the motor torque
+:math:`I_g\,\text{servo}(u, \dot\theta)` and the gimbal's equation gives :math:`\ddot\theta`.
+:meth:`Plant.rk4` integrates it with the classical fourth-order Runge-Kutta method at a fixed
+step and renormalises q after every step; :meth:`Plant.adaptive` uses
+:func:`scipy.integrate.solve_ivp` over the interval and renormalises q at its end.
 """
 
 from __future__ import annotations
@@ -27,7 +31,8 @@ from qpsteer._validate import FloatArray
 from qpsteer.attitude.quaternion import normalize
 from qpsteer.attitude.servo import Servo
 from qpsteer.attitude.spacecraft import Spacecraft
-from qpsteer.errors import NonFiniteError, SolverError
+from qpsteer.errors import NonFiniteError, ParameterError, SolverError
+from qpsteer.model.kinematics import cramer3
 
 __all__ = ["ADAPTIVE_METHODS", "ExternalMoment", "Plant"]
 
@@ -60,6 +65,37 @@ class Plant:
         self._Jinv = spacecraft.inertia_inverse.tolist()
         self._servo = servo
         self._external = external
+        inertia = spacecraft.per_cmg_inertia
+        self.multibody = inertia is not None
+        if inertia is not None:
+            self._setup_multibody(spacecraft, servo, inertia)
+            self.rhs = self._rhs_multibody  # type: ignore[method-assign]
+
+    def _setup_multibody(self, spacecraft: Spacecraft, servo: Servo, inertia: dict[str, FloatArray]) -> None:
+        """The per-CMG constants of the multibody right-hand side (floats)."""
+        if servo.ideal:
+            raise ParameterError(
+                "an ideal servo (rates that jump) would need an infinite gimbal torque on a gimbal with "
+                "inertia: use ComputedTorqueServo or GimbalServo with cmg_inertia"
+            )
+        self._torque_loop = bool(getattr(servo, "torque_loop", False))
+        if self._torque_loop and float(np.min(inertia["gimbal"])) <= 0.0:
+            raise ParameterError(
+                "GimbalServo with cmg_inertia drives each gimbal with a motor torque I_g servo(u, rate): "
+                "every CMG needs an inertia > 0 about its gimbal axis (or use ComputedTorqueServo)"
+            )
+        array = spacecraft.array
+        g = array.gimbal_axes
+        self._cmgs = tuple(
+            zip(
+                array.rotor_axes.tolist(), array.torque_axes.tolist(), g.tolist(), array.h0.tolist(),
+                inertia["spin"].tolist(), inertia["transverse"].tolist(), inertia["gimbal"].tolist(),
+            )
+        )  # fmt: skip
+        # The constant part of the inertia matrix: J_B + sum I_g g g^T (the torque loop's Schur
+        # complement leaves the gimbal terms out).
+        base = spacecraft.inertia if self._torque_loop else spacecraft.inertia + (g.T * inertia["gimbal"]) @ g
+        self._base = (base[0, 0], base[0, 1], base[0, 2], base[1, 1], base[1, 2], base[2, 2])
 
     def split(self, x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """``(q (4,), omega (3,), theta (n,), theta_dot (n,))`` views of the state ``x``."""
@@ -104,6 +140,98 @@ class Plant:
             *theta_dot,
             *self._servo.acceleration(command, theta_dot),
         ]
+
+    def _rhs_multibody(self, t: float, x: list[float], command: list[float]) -> list[float]:
+        """``dx/dt`` with the gimbal and wheel inertias (the multibody body equation; floats)."""
+        n = self.n
+        q0, q1, q2, q3, w1, w2, w3 = x[:7]
+        theta_dot = x[7 + n :]
+        accel = self._servo.acceleration(command, theta_dot)
+        torque_loop = self._torque_loop
+        j00, j01, j02, j11, j12, j22 = self._base
+        H1, H2, H3 = self._offset  # the array momentum, then the total momentum H
+        (a11, a12, a13), (a21, a22, a23), (a31, a32, a33) = self._J
+        H1 += a11 * w1 + a12 * w2 + a13 * w3
+        H2 += a21 * w1 + a22 * w2 + a23 * w3
+        H3 += a31 * w1 + a32 * w2 + a33 * w3
+        f1 = f2 = f3 = 0.0  # the gimbal-rate terms and the gimbals' reactions
+        assemblies = []
+        for ((r01, r02, r03), (t01, t02, t03), (g1, g2, g3), h0, js, jt, jg), th, td, a in zip(
+            self._cmgs, x[7 : 7 + n], theta_dot, accel
+        ):
+            c = math.cos(th)
+            s = math.sin(th)
+            r1, r2, r3 = r01 * c + t01 * s, r02 * c + t02 * s, r03 * c + t03 * s
+            p1, p2, p3 = t01 * c - r01 * s, t02 * c - r02 * s, t03 * c - r03 * s
+            wr = r1 * w1 + r2 * w2 + r3 * w3
+            wt = p1 * w1 + p2 * w2 + p3 * w3
+            wg = g1 * w1 + g2 * w2 + g3 * w3
+            # the assembly's momentum h_A = I_s w_r r + I_t w_t t + I_g (w_g + theta_dot) g + h0 r
+            cr = js * wr + h0
+            ct = jt * wt
+            cg = jg * (wg + td)
+            e1 = cr * r1 + ct * p1 + cg * g1
+            e2 = cr * r2 + ct * p2 + cg * g2
+            e3 = cr * r3 + ct * p3 + cg * g3
+            H1 += e1
+            H2 += e2
+            H3 += e3
+            d = (js - jt) * td
+            cr = d * wt
+            ct = d * wr + h0 * td
+            f1 += cr * r1 + ct * p1
+            f2 += cr * r2 + ct * p2
+            f3 += cr * r3 + ct * p3
+            if torque_loop:
+                # I_g (g . omega_dot + theta_ddot) = I_g a - g . (omega x h_A): the gimbal's reaction
+                react = g1 * (w2 * e3 - w3 * e2) + g2 * (w3 * e1 - w1 * e3) + g3 * (w1 * e2 - w2 * e1)
+                k = jg * a - react
+                assemblies.append((g1, g2, g3, jg, a, react))
+            else:
+                k = jg * a
+            f1 += k * g1
+            f2 += k * g2
+            f3 += k * g3
+            # J_s += I_s r r^T + I_t t t^T (I_g g g^T is in the base)
+            j00 += js * r1 * r1 + jt * p1 * p1
+            j01 += js * r1 * r2 + jt * p1 * p2
+            j02 += js * r1 * r3 + jt * p1 * p3
+            j11 += js * r2 * r2 + jt * p2 * p2
+            j12 += js * r2 * r3 + jt * p2 * p3
+            j22 += js * r3 * r3 + jt * p3 * p3
+        m1, m2, m3 = (0.0, 0.0, 0.0) if self._external is None else self._external(t).tolist()
+        b1 = m1 - f1 - (w2 * H3 - w3 * H2)
+        b2 = m2 - f2 - (w3 * H1 - w1 * H3)
+        b3 = m3 - f3 - (w1 * H2 - w2 * H1)
+        o1, o2, o3 = cramer3((j00, j01, j02, j11, j12, j22), (b1, b2, b3))
+        if torque_loop:
+            accel = [
+                u - (g1 * o1 + g2 * o2 + g3 * o3) - react / jg for g1, g2, g3, jg, u, react in assemblies
+            ]
+        return [
+            0.5 * (-q1 * w1 - q2 * w2 - q3 * w3),
+            0.5 * (q0 * w1 + q2 * w3 - q3 * w2),
+            0.5 * (q0 * w2 - q1 * w3 + q3 * w1),
+            0.5 * (q0 * w3 + q1 * w2 - q2 * w1),
+            o1,
+            o2,
+            o3,
+            *theta_dot,
+            *accel,
+        ]
+
+    def hub_moment(self, t: float, x: FloatArray, command: FloatArray) -> FloatArray:
+        """The moment the CMG assemblies put on the hub at ``(t, x)`` under ``command``, N m (3,).
+
+        ``J_B omega_dot + omega x J_B omega - M_ext`` (Euler's equation of the hub alone): the internal
+        moment the array delivers, with every inertial reaction in it.
+        """
+        y = x.tolist()
+        d = self.rhs(t, y, command.tolist())
+        J = np.array(self._J)
+        w = np.array(y[4:7])
+        external = np.zeros(3) if self._external is None else np.asarray(self._external(t), dtype=float)
+        return J @ np.array(d[4:7]) + np.cross(w, J @ w) - external
 
     def rk4(self, t: float, x: FloatArray, command: FloatArray, dt: float, steps: int) -> FloatArray:
         """``steps`` RK4 steps of ``dt`` (s) from ``(t, x)``; q renormalised after each step."""

@@ -18,13 +18,24 @@ errors) plus the spacecraft, its servos, its controller and the loop's timing::
     beta_deg = 54.73
     h0 = 10.0
 
+    compare = ["dsea", "o-dsr"]     # optional: the laws `qpsteer slew` flies by default
+    external_moment = [0.5, 0.0, 0.0]   # optional: a constant external moment, N m, body frame
+
     [spacecraft]
     inertia = [214.0, 201.0, 50.0]   # kg m^2: principal moments, or [[...], [...], [...]]
 
+    [spacecraft.cmg_inertia]         # optional: gimbal and wheel inertias (CMGInertia), kg m^2
+    gimbal_spin = 0.0
+    gimbal_transverse = 0.0
+    gimbal_axis = 0.0
+    wheel_spin = 0.02
+    wheel_transverse = 0.01
+
     [servo]
-    type = "first-order"    # GimbalServo(bandwidth, rate_limit, accel_limit), or "ideal"
+    type = "first-order"    # GimbalServo(...), "computed-torque" (ComputedTorqueServo) or "ideal"
     bandwidth = 40.0        # 1/s
     accel_limit = 50.0      # rad/s^2, optional
+    clip = true             # optional (default true): false, the servo does not clip to rate_limit
 
     [controller]
     type = "pd"             # or "moment-reference", "eigenaxis" (keys: CONTROLLER_KEYS)
@@ -33,16 +44,19 @@ errors) plus the spacecraft, its servos, its controller and the loop's timing::
 
     [initial]
     q0 = [1.0, 0.0, 0.0, 0.0]   # scalar first, body to inertial
-    omega0 = [0.0, 0.0, 0.0]    # rad/s
+    omega0 = [0.0, 0.0, 0.0]    # rad/s, or "zero-momentum": the rate that makes the total momentum 0
 
 The servo has no ``rate_limit`` key: the problem's ``rate_limit`` is its limit (one fact in one
-place). A malformed file raises :class:`~qpsteer.errors.ProblemFileError` naming the file and the
-key (``'controller.kp'``, ``'array.h0'``, ``'laws.qp_sr'``, ...).
+place); ``clip = false`` (Valk et al.'s runs: no limit in the servo) keeps it for the figures, the
+summary's time above it and the QP laws' box. A malformed file raises
+:class:`~qpsteer.errors.ProblemFileError` naming the file and the key (``'controller.kp'``,
+``'array.h0'``, ``'laws.qp_sr'``, ...).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -55,9 +69,9 @@ from qpsteer._problem_reader import Reader, parse_toml, read_toml, shipped_files
 from qpsteer._validate import FloatArray, check_request
 from qpsteer.attitude.controllers import Controller, MomentReference, QuaternionPD
 from qpsteer.attitude.eigenaxis import EigenaxisSlew
-from qpsteer.attitude.servo import GimbalServo, IdealServo, Servo
+from qpsteer.attitude.servo import ComputedTorqueServo, GimbalServo, IdealServo, Servo
 from qpsteer.attitude.simulate import simulate_attitude
-from qpsteer.attitude.spacecraft import Spacecraft
+from qpsteer.attitude.spacecraft import CMGInertia, Spacecraft
 from qpsteer.attitude.trajectory import AttitudeTrajectory
 from qpsteer.errors import ProblemFileError, QpsteerError
 from qpsteer.maneuvers import MAX_SAMPLES, Maneuver, Segment, parse_maneuver
@@ -75,15 +89,21 @@ __all__ = [
 
 _TOP_KEYS = {
     "name", "description", "source", "note", "t_end", "control_dt", "dt", "theta0", "rate_limit",
-    "array", "laws", "spacecraft", "servo", "controller", "initial",
+    "array", "laws", "spacecraft", "servo", "controller", "initial", "compare", "external_moment",
 }  # fmt: skip
+
+#: Old names of built-in problems, and what they are called now (loaded with a DeprecationWarning).
+RENAMED = {"valk_x": "valk_x_clipped", "valk_xy": "valk_xy_clipped"}
 
 #: The keys each ``[controller]`` type takes besides ``type``, and how each is read. ``angle_deg``
 #: (degrees) becomes the slew's ``angle`` (rad); an eigenaxis slew starts from ``[initial] q0``. The
 #: eigenaxis ``rate_limit`` and ``accel_limit`` are the reference's body rate (rad/s) and angular
 #: acceleration (rad/s^2), not the gimbals'.
 CONTROLLER_KEYS: dict[str, dict[str, str]] = {
-    "pd": {"kp": "gain", "kv": "gain", "q_ref": "quaternion", "form": "string"},
+    "pd": {
+        "kp": "gain", "kv": "gain", "q_ref": "quaternion", "form": "string", "max_moment": "number",
+        "bias": "vector3",
+    },
     "moment-reference": {"moment": "vector3", "t_end": "number"},
     "eigenaxis": {
         "axis": "vector3", "angle_deg": "number", "rate_limit": "number", "accel_limit": "number",
@@ -104,7 +124,14 @@ _CONTROLLERS: dict[str, Callable[..., Controller]] = {
     "eigenaxis": EigenaxisSlew,
 }
 
-_SERVOS = {"first-order": {"bandwidth", "accel_limit"}, "ideal": set()}
+_SERVOS = {
+    "first-order": {"bandwidth", "accel_limit", "clip"},
+    "computed-torque": {"bandwidth", "accel_limit", "clip"},
+    "ideal": {"clip"},
+}
+_SERVO_CLASSES: dict[str, type[Servo]] = {
+    "first-order": GimbalServo, "computed-torque": ComputedTorqueServo, "ideal": IdealServo,
+}  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -120,8 +147,12 @@ class AttitudeProblem:
         spacecraft: The rigid body with the array (:class:`~qpsteer.attitude.Spacecraft`).
         controller_type: A key of :data:`CONTROLLER_KEYS`.
         controller_params: Its keyword parameters (angles converted: ``angle_deg`` -> ``angle``, rad).
-        servo_type: ``"first-order"`` or ``"ideal"``.
+        servo_type: ``"first-order"``, ``"computed-torque"`` or ``"ideal"``.
         servo_params: Its keyword parameters besides the rate limit.
+        servo_clips: Whether the servo clips its command to ``rate_limit`` (``[servo] clip``).
+        compare: The laws ``qpsteer slew`` flies without ``--law``/``--laws`` (empty: every law).
+        omega0_rule: ``"zero-momentum"`` when ``omega0`` was computed so, else ``""``.
+        external_moment: A constant external moment (3,), N m, body frame, or None.
         t_end: Final time, s.
         control_dt: Controller and steering-law interval, s.
         dt: Plant integration step, s.
@@ -147,6 +178,10 @@ class AttitudeProblem:
     description: str = ""
     source_text: str = ""
     path: Path | None = field(default=None)
+    servo_clips: bool = True
+    compare: tuple[str, ...] = ()
+    omega0_rule: str = ""
+    external_moment: FloatArray | None = None
 
     @property
     def array(self) -> CMGArray:
@@ -171,17 +206,26 @@ class AttitudeProblem:
                 (:meth:`~qpsteer.Maneuver.with_array`).
         """
         maneuver = self.maneuver.with_array(array)
-        return replace(self, maneuver=maneuver, spacecraft=Spacecraft(self.spacecraft.inertia, array))
+        spacecraft = self.spacecraft.with_array(array)
+        omega0 = _zero_momentum(spacecraft, maneuver.theta0) if self.omega0_rule else self.omega0
+        return replace(self, maneuver=maneuver, spacecraft=spacecraft, omega0=omega0)
+
+    def without_cmg_inertia(self) -> AttitudeProblem:
+        """The same problem with the gimbal and wheel inertias neglected (the default model).
+
+        The hub's inertia, the servo (a computed-torque servo is then the first-order one), the
+        controller and the initial rate stay.
+        """
+        return replace(self, spacecraft=Spacecraft(self.spacecraft.inertia, self.array))
 
     def controller(self) -> Controller:
         """A new controller instance (controllers may keep state between steps)."""
         return _CONTROLLERS[self.controller_type](**self.controller_params)
 
     def servo(self) -> Servo:
-        """A new servo with the problem's rate limit."""
-        if self.servo_type == "ideal":
-            return IdealServo(rate_limit=self.rate_limit)
-        return GimbalServo(rate_limit=self.rate_limit, **self.servo_params)
+        """A new servo with the problem's rate limit (none with ``clip = false``)."""
+        limit = self.rate_limit if self.servo_clips else None
+        return _SERVO_CLASSES[self.servo_type](rate_limit=limit, **self.servo_params)
 
     def law(self, name: str) -> laws.SteeringLaw:
         """The registered law ``name`` with this problem's ``[laws.NAME]`` parameters (and rate limit).
@@ -212,6 +256,7 @@ def run_problem(problem: AttitudeProblem, law: str | laws.SteeringLaw) -> Attitu
         q0=problem.q0,
         omega0=problem.omega0,
         theta0=problem.theta0,
+        external_moment=problem.external_moment,
     )
     traj.meta["problem"] = problem.name
     traj.meta["has_reference"] = controller.reference(0.0) is not None
@@ -268,15 +313,39 @@ def _controller(r: Reader, q0: FloatArray) -> tuple[str, dict[str, Any]]:
     return kind, params
 
 
-def _servo(r: Reader, rate_limit: float) -> tuple[str, dict[str, Any]]:
+def _servo(r: Reader, rate_limit: float) -> tuple[str, dict[str, Any], bool]:
     kind = r.string("type", "first-order")
     if kind not in _SERVOS:
-        raise r.fail("type", "'first-order' or 'ideal'", kind)
+        raise r.fail("type", f"one of {', '.join(map(repr, _SERVOS))}", kind)
     r.only(_SERVOS[kind] | {"type"})
-    params = {k: r.number(k, positive=True) for k in sorted(_SERVOS[kind]) if k in r.data}
-    if kind == "first-order":
-        GimbalServo(rate_limit=rate_limit, **params)  # the reader has checked every value
-    return kind, params
+    clip = r.data.get("clip", True)
+    if not isinstance(clip, bool):
+        raise r.fail("clip", "true or false", clip)
+    params = {k: r.number(k, positive=True) for k in sorted(_SERVOS[kind] - {"clip"}) if k in r.data}
+    _SERVO_CLASSES[kind](rate_limit=rate_limit if clip else None, **params)  # every value is checked
+    return kind, params, clip
+
+
+def _cmg_inertia(r: Reader) -> CMGInertia | None:
+    """The ``[spacecraft.cmg_inertia]`` table as a CMGInertia, or None without one."""
+    if "cmg_inertia" not in r.data:
+        return None
+    t = r.table("cmg_inertia")
+    keys = {f.name for f in dataclasses.fields(CMGInertia)}
+    t.only(keys)
+    values = {k: t.scalar_or_vector(k, 0.0) for k in keys if k in t.data}
+    try:
+        return CMGInertia(**values)
+    except QpsteerError as exc:
+        raise ProblemFileError(f"{r.path}: table 'spacecraft.cmg_inertia': {exc}") from exc
+
+
+def _zero_momentum(spacecraft: Spacecraft, theta0: FloatArray) -> FloatArray:
+    """The body rate that makes the total momentum zero at rest gimbals: ``-J_s(theta0)^-1 h(theta0)``."""
+    h = spacecraft.array.momentum(theta0)
+    omega = 0.0 - np.linalg.solve(spacecraft.total_inertia(theta0), h)  # 0.0 -: no negative zeros
+    omega.setflags(write=False)
+    return omega
 
 
 def _parse_problem(path: str, data: dict[str, Any], default_name: str) -> AttitudeProblem:
@@ -309,16 +378,22 @@ def _parse_problem(path: str, data: dict[str, Any], default_name: str) -> Attitu
         path, {**shared, "t_end": t_end, "dt": control_dt, "segments": zero}, default_name
     )
     sc_t = top.table("spacecraft")
-    sc_t.only({"inertia"})
+    sc_t.only({"inertia", "cmg_inertia"})
     raw = sc_t.data.get("inertia")
     inertia = sc_t.matrix("inertia") if isinstance(raw, list) and raw and isinstance(raw[0], list) else None
     if inertia is None:
         inertia = sc_t.vector("inertia", 3)
+    cmg_inertia = _cmg_inertia(sc_t)
     try:
-        spacecraft = Spacecraft(inertia, maneuver.array)
+        spacecraft = Spacecraft(inertia, maneuver.array, cmg_inertia)
     except QpsteerError as exc:
         raise sc_t.fail("inertia", f"a symmetric positive-definite inertia, kg m^2 ({exc})", raw) from exc
-    omega0 = init.vector("omega0", 3, default=[0.0, 0.0, 0.0])
+    rule = ""
+    if init.data.get("omega0") == "zero-momentum":
+        rule = "zero-momentum"
+        omega0 = _zero_momentum(spacecraft, maneuver.theta0)
+    else:
+        omega0 = init.vector("omega0", 3, default=[0.0, 0.0, 0.0])
     h = maneuver.array.momentum(maneuver.theta0)
     try:
         tau = _CONTROLLERS[kind](**params).torque(0.0, q0, omega0, h, spacecraft)
@@ -328,7 +403,19 @@ def _parse_problem(path: str, data: dict[str, Any], default_name: str) -> Attitu
         raise ProblemFileError(f"{path}: table 'controller' (type {kind!r}) at t = 0: {exc}") from exc
     hdot0.setflags(write=False)
     maneuver = dataclasses.replace(maneuver, segments=(Segment(0.0, t_end, hdot0),))
-    servo_kind, servo_params = _servo(top.table("servo", required=False), maneuver.rate_limit)
+    servo_kind, servo_params, clip = _servo(top.table("servo", required=False), maneuver.rate_limit)
+    if cmg_inertia is not None and servo_kind == "ideal":
+        raise top.fail(
+            "servo.type", "'computed-torque' or 'first-order' with [spacecraft.cmg_inertia]", "ideal"
+        )
+    compare = data.get("compare", [])
+    if not isinstance(compare, list) or not all(isinstance(x, str) for x in compare):
+        raise top.fail("compare", "an array of law names", compare)
+    for name in compare:
+        try:
+            laws.parameters(name)
+        except QpsteerError as exc:
+            raise top.fail("compare", f"registered law names ({exc})", name) from exc
     return AttitudeProblem(
         name=maneuver.name,
         maneuver=maneuver,
@@ -345,11 +432,18 @@ def _parse_problem(path: str, data: dict[str, Any], default_name: str) -> Attitu
         description=maneuver.description,
         source_text=top.string("source", ""),
         path=Path(path) if Path(path).exists() else None,
+        servo_clips=clip,
+        compare=tuple(compare),
+        omega0_rule=rule,
+        external_moment=top.vector("external_moment", 3) if "external_moment" in data else None,
     )
 
 
 def load_attitude_problem(path: str | Path) -> AttitudeProblem:
-    """Load an attitude problem file (TOML), or a built-in one by name (``"valk_x"``, ``"slew_60deg"``).
+    """Load an attitude problem file (TOML), or a built-in one by name (``"valk_fig5"``, ``"slew_60deg"``).
+
+    The old names ``valk_x`` and ``valk_xy`` load ``valk_x_clipped`` and ``valk_xy_clipped`` with a
+    DeprecationWarning.
 
     Raises:
         ProblemFileError: The file is missing, not UTF-8, not valid TOML, or a key is missing or
@@ -357,6 +451,14 @@ def load_attitude_problem(path: str | Path) -> AttitudeProblem:
         UnknownNameError: ``path`` is neither a file nor a built-in problem name.
         InputTypeError: ``path`` is neither a str nor a Path.
     """
+    if isinstance(path, str) and path in RENAMED and not Path(path).exists():
+        warnings.warn(
+            f"the attitude problem {path!r} is now called {RENAMED[path]!r} (its servo clips at 2 rad/s; "
+            f"Valk et al.'s own runs are valk_fig4 and valk_fig5)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        path = RENAMED[path]
     data, p = read_toml(path, attitude_problem_path)
     return _parse_problem(str(p), data, p.stem)
 

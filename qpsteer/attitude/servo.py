@@ -11,7 +11,15 @@ A servo is sampled with the controller: at each control step it receives the com
   with the bandwidth :math:`\omega_s` (1/s; Valk et al. 2018, Table 2: 40 1/s), the command clipped
   to the rate limit r (rad/s) and the acceleration clipped to a (rad/s^2) when given. The rates
   approach the clipped command, so they never leave [-r, r] once inside.
+- :class:`ComputedTorqueServo`: the same acceleration, exactly, whatever the spacecraft model:
+  with the gimbal and wheel inertias (``Spacecraft(cmg_inertia=...)``) its motor torque cancels
+  every reaction on the gimbal (Valk et al.'s servo, their ``get_u.m``).
 - :class:`IdealServo`: the rates equal the (optionally clipped) command from the step on.
+
+Without the inertias :class:`GimbalServo` and :class:`ComputedTorqueServo` are the same model.
+With them, :class:`GimbalServo` is a speed loop whose motor torque is :math:`I_g` times the
+acceleration above, and the gimbal's reaction torques (:mod:`qpsteer.attitude.spacecraft`) make its
+actual acceleration differ from it. An ideal servo cannot drive a gimbal with inertia.
 """
 
 from __future__ import annotations
@@ -24,7 +32,7 @@ from qpsteer._validate import FloatArray, real_number
 from qpsteer.errors import ParameterError
 from qpsteer.qp.limits import DEFAULT_RATE_LIMIT
 
-__all__ = ["GimbalServo", "IdealServo", "Servo"]
+__all__ = ["ComputedTorqueServo", "GimbalServo", "IdealServo", "Servo"]
 
 
 def _limit(value: Any, name: str, unit: str) -> float | None:
@@ -41,6 +49,8 @@ class Servo:
 
     #: True when the rates jump to the command (no servo dynamics).
     ideal: bool = True
+    #: True when, with gimbal inertia, the servo sets the motor torque, not the acceleration.
+    torque_loop: bool = False
 
     def __init__(self, rate_limit: float | None = None) -> None:
         self.rate_limit = _limit(rate_limit, "rate_limit", "rad/s")
@@ -94,6 +104,7 @@ class GimbalServo(Servo):
     """
 
     ideal = False
+    torque_loop = True
 
     def __init__(
         self,
@@ -120,3 +131,14 @@ class GimbalServo(Servo):
     def params(self) -> dict[str, Any]:
         """The parameters, for reprs and trajectory metadata."""
         return {"bandwidth": self.bandwidth, "rate_limit": self.rate_limit, "accel_limit": self.accel_limit}
+
+
+class ComputedTorqueServo(GimbalServo):
+    """A computed-torque gimbal servo: the acceleration ``sat_a(bandwidth (command - rate))``, exactly.
+
+    Its motor cancels every reaction torque (Valk, Berry and Vallery 2018, ``get_u.m``).
+
+    Without the CMG inertias it is :class:`GimbalServo`. Args and Raises as for :class:`GimbalServo`.
+    """
+
+    torque_loop = False

@@ -122,7 +122,7 @@ class _Record:
             for name in (
                 "t", "q", "q_ref", "omega", "torque_cmd", "torque", "theta", "theta_dot_cmd", "theta_dot",
                 "theta_dot_null", "h", "hdot", "m", "k", "lam", "torque_error", "singular", "fallback",
-                "bound_active", "iterations", "step_status",
+                "bound_active", "iterations", "step_status", "body_momentum",
             )
         }  # fmt: skip
 
@@ -275,10 +275,16 @@ def simulate_attitude(
                 theta_dot = command
                 x[7 + n :] = command
             ref = controller.reference(t)
+            if plant.multibody:
+                delivered = plant.hub_moment(t, x, command)
+                momentum = spacecraft.body_momentum(omega, theta, theta_dot)
+            else:
+                delivered = spacecraft.internal_moment(omega, h, J @ theta_dot)
+                momentum = omega @ spacecraft.inertia + h
             rec.add(
                 t=t, q=q, q_ref=q_initial if ref is None else np.asarray(ref, dtype=float), omega=omega,
-                torque_cmd=tau, torque=spacecraft.internal_moment(omega, h, J @ theta_dot), theta=theta,
-                theta_dot=theta_dot, h=h, hdot=hdot,
+                torque_cmd=tau, torque=delivered, theta=theta, theta_dot=theta_dot, h=h, hdot=hdot,
+                body_momentum=momentum,
             )  # fmt: skip
             rec.add_step(step)
             if why is not None:
@@ -340,6 +346,7 @@ def _pack(
             "dt": dt,
             "servo": repr(servo),
             "law_params": law.params(),
+            "cmg_inertia": None if spacecraft.cmg_inertia is None else spacecraft.cmg_inertia.params(),
             "has_reference": controller.reference(0.0) is not None,
             **locked_meta(spacecraft.array),
         },

@@ -41,7 +41,8 @@ class AttitudeTrajectory:
     - ``omega`` (N, 3) body rate, rad/s, body frame;
     - ``torque_cmd`` (N, 3) the internal moment the controller asked for, N m, body frame;
       ``torque`` (N, 3) the internal moment the array delivers at t_k, ``-J(theta) theta_dot -
-      omega x h``, N m;
+      omega x h``, N m (with the CMG inertias: the moment on the hub, ``J_B omega_dot + omega x
+      J_B omega - M_ext``, every inertial reaction in it);
     - ``theta`` (N, n) rad; ``theta_dot_cmd`` (N, n) the law's commanded rates (before the servo's
       rate limit); ``theta_dot`` (N, n) the actual gimbal rates, rad/s (for an ideal servo the rate
       held from t_k on);
@@ -56,7 +57,10 @@ class AttitudeTrajectory:
     cannot leave: rates beyond ``max_rate`` or an exact law blocked by a singular Jacobian) or
     ``"failed"`` (the law or the controller raised, or the state became non-finite); ``message``
     says what and when, and ``error`` holds the exception, if any. Every stored value is finite.
-    ``inertia`` is the body inertia (3, 3), kg m^2; ``meta`` the run's settings.
+    ``inertia`` is the body inertia (3, 3), kg m^2 (the hub's with the CMG inertias);
+    ``body_momentum`` (N, 3) the total angular momentum in the body frame, N m s (``J_B omega + h``,
+    or with the CMG inertias ``J_s(theta) omega + sum I_g theta_dot_i g_i + h``), None in a
+    trajectory made without it; ``meta`` the run's settings.
     """
 
     t: FloatArray
@@ -90,6 +94,7 @@ class AttitudeTrajectory:
     error: BaseException | None = None
     wall_time: float = 0.0
     meta: dict[str, Any] = field(default_factory=dict)
+    body_momentum: FloatArray | None = None
 
     @property
     def success(self) -> bool:
@@ -107,7 +112,13 @@ class AttitudeTrajectory:
         return np.degrees(self.omega)
 
     def inertial_momentum(self) -> FloatArray:
-        """Total angular momentum in the inertial frame, ``R(q) (J_B omega + h)``, N m s, (N, 3)."""
+        """Total angular momentum in the inertial frame, ``R(q) H``, N m s, (N, 3).
+
+        ``H`` is :attr:`body_momentum` (gimbal and wheel momentum included with the CMG inertias),
+        or ``J_B omega + h`` for a trajectory without it.
+        """
+        if self.body_momentum is not None:
+            return rotate(self.q, self.body_momentum)
         return rotate(self.q, self.omega @ self.inertia + self.h)
 
     def momentum_residual(self) -> float:
@@ -149,4 +160,7 @@ class AttitudeTrajectory:
     def to_npz(self, path: str | Path) -> Path:
         """Write every array, the inertia and the status to a compressed ``.npz``; returns the path."""
         names = (*_ARRAYS, "step_status", "inertia", "status", "message", "law", "controller", "method")
-        return write_npz(path, {name: getattr(self, name) for name in names})
+        data = {name: getattr(self, name) for name in names}
+        if self.body_momentum is not None:
+            data["body_momentum"] = self.body_momentum
+        return write_npz(path, data)

@@ -3,11 +3,12 @@
 ``qpsteer slew PROBLEM --law NAME`` flies one law and writes its figure ``<problem>_<law>.<fmt>``,
 its trajectory ``<problem>_<law>.csv`` and ``slew_summary.csv`` / ``slew_summary.md``;
 ``qpsteer slew PROBLEM --laws a,b,c`` flies several (``--laws all``, or neither option: every
-registered law that applies) and adds ``<problem>_comparison.<fmt>``. ``PROBLEM`` is an attitude
-problem file or a built-in name (``valk_x``, ``valk_xy``, ``slew_60deg``).
+registered law that applies, or the problem's ``compare`` list when it has one) and adds
+``<problem>_comparison.<fmt>``. ``PROBLEM`` is an attitude problem file or a built-in name
+(``valk_fig4``, ``valk_fig5``, ``slew_60deg``, ...).
 
 Exit status: 0 every run completed (``success``, or ``singular``: a law reaching a state it cannot
-leave, the pseudoinverse's result on ``valk_x``); 1 a run failed (status ``failed``, or it raised);
+leave, the pseudoinverse's result on ``valk_x_clipped``); 1 a run failed (status ``failed``, or it raised);
 2 bad input, before any run: an unknown law, a malformed problem file (the message names the file
 and the key), an option out of range, an output directory that cannot be written, or a law named
 in ``--law`` / ``--laws`` that rejects the problem's first state. With every law (no list) such a
@@ -25,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from qpsteer import laws
+from qpsteer._problem_reader import shipped_files
 from qpsteer.attitude.problem import AttitudeProblem, load_attitude_problem, run_problem
 from qpsteer.attitude.summary import attitude_summary, error_row, write_attitude_summary
 from qpsteer.attitude.trajectory import AttitudeTrajectory
@@ -54,7 +56,8 @@ exit status:
      directory that cannot be written, or a listed law that rejects the problem's first state
 
 output: <problem>_<law>.<fmt> (one per law, '+' spelt '_plus_'), <problem>_<law>.csv (--law),
-<problem>_comparison.<fmt> (several laws), slew_summary.csv, slew_summary.md (a second slew into
+<problem>_comparison.<fmt> (several laws), <problem>_published.<fmt> (Valk et al.'s runs: their panels),
+slew_summary.csv, slew_summary.md (a second slew into
 the same --out merges: other problems' and laws' rows are kept, the same problem and law replaced),
 slew_notes.json (the notes of each problem).
 """
@@ -129,6 +132,30 @@ def fly(problem: AttitudeProblem, name: str, law: laws.SteeringLaw) -> tuple[Att
         return None, f"{type(exc).__name__}: {exc}"
 
 
+def _published(
+    problem: AttitudeProblem, trajs: list[AttitudeTrajectory], out: Path, args: argparse.Namespace
+) -> list[str]:
+    """For Valk et al.'s runs: their panels with the published features, and how many match (notes)."""
+    from qpsteer.attitude.valk import PUBLISHED, measure
+
+    known = PUBLISHED.get(problem.name, {})
+    runs = {t.law: t for t in trajs if t.law in known}
+    if not runs:
+        return []
+    from qpsteer.attitude.valk import plot_published
+
+    h0 = float(problem.array.h_ref)
+    figure = out / f"{problem.name}_published.{args.format}"
+    plot_published(problem.name, runs, h0, problem.rate_limit).savefig(figure, dpi=args.dpi)
+    notes = []
+    for law, traj in runs.items():
+        found = measure(problem.name, law, traj, h0)
+        within = sum(abs(v - f.paper) <= f.reading for f, v in found)
+        notes.append(f"`{law}`: {within} of {len(found)} published features within their reading accuracy")
+    notes.append(f"the paper's panels: [{figure.name}]({figure.name})")
+    return notes
+
+
 def cmd_slew(args: argparse.Namespace) -> int:
     """``qpsteer slew``: fly the laws, write the figures and the summary; the exit status."""
     problem = load_attitude_problem(args.problem)
@@ -139,6 +166,8 @@ def cmd_slew(args: argparse.Namespace) -> int:
         names: list[str] | None = [args.law]
     elif args.laws is not None and args.laws.strip() != "all":
         names = split_list(args.laws, "laws")
+    elif args.laws is None and problem.compare:
+        names = list(problem.compare)
     else:
         names = None
     plan = plan_slew(problem, names)
@@ -191,6 +220,7 @@ def cmd_slew(args: argparse.Namespace) -> int:
             comparison, dpi=args.dpi
         )
         notes.append(f"comparison figure: [{comparison.name}]({comparison.name})")
+    notes += _published(problem, trajs, out, args)
     rows, notes, earlier = merge_summaries(out, problem.name, rows, notes)
     _, md = write_attitude_summary(out, rows, notes)
     kept = f" (with {earlier} earlier run(s) of other problems or laws kept)" if earlier else ""
@@ -257,10 +287,11 @@ def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "slew",
         help="closed-loop attitude runs: a spacecraft, its CMG array, servos and a controller",
-        description="Fly PROBLEM (an attitude problem .toml or a built-in name: valk_x, valk_xy, "
-        "slew_60deg) in closed loop under one law (--law) or several (--laws; default: every "
-        "registered law that applies), and write one figure per law, slew_summary.csv and "
-        "slew_summary.md (and, for several laws, a comparison figure) into --out.",
+        description="Fly PROBLEM (an attitude problem .toml or a built-in name: "
+        + ", ".join(sorted(p.stem for p in shipped_files("attitude")))
+        + ") in closed loop under one law (--law) or several (--laws; default: the problem's "
+        "'compare' list, or every registered law that applies), and write one figure per law, "
+        "slew_summary.csv and slew_summary.md (and, for several laws, a comparison figure) into --out.",
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -268,7 +299,10 @@ def register(subparsers: Any) -> None:
     which = p.add_mutually_exclusive_group()
     which.add_argument("--law", default=None, metavar="NAME", help="one law (see 'qpsteer laws')")
     which.add_argument(
-        "--laws", default=None, metavar="LIST", help="comma-separated law names, or 'all' (the default)"
+        "--laws",
+        default=None,
+        metavar="LIST",
+        help="comma-separated law names, or 'all' (the default, unless the problem lists its 'compare' laws)",
     )
     add_array_option(p, "the problem's CMG array (its body, servo and controller stay)")
     add_figure_options(p, "results/slew", report=False)

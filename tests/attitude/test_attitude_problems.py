@@ -31,14 +31,23 @@ ELLIPTIC_HX = 2.0 * VALK_COS_BETA * VALK_H0  # 12 N m s: the elliptic singular s
 
 
 @pytest.fixture(scope="module")
-def valk_x():
-    return load_attitude_problem("valk_x")
+def valk_x_clipped():
+    return load_attitude_problem("valk_x_clipped")
 
 
 def test_shipped_problems_load_with_their_published_numbers():
     problems = builtin_attitude_problems()
-    assert set(problems) == {"valk_x", "valk_xy", "slew_60deg", "slew_cone6_failed"}
-    for name in ("valk_x", "valk_xy"):
+    assert set(problems) == {
+        "valk_x_clipped",
+        "valk_xy_clipped",
+        "slew_60deg",
+        "slew_cone6_failed",
+        "valk_fig4",
+        "valk_fig5",
+        "valk_fig6",
+        "valk_fig7",
+    }
+    for name in ("valk_x_clipped", "valk_xy_clipped"):
         p = problems[name]
         assert p.array.n == 4 and p.array.h_ref == VALK_H0
         # the pyramid's gimbal axes make the skew angle with the base plane: cos(beta) = 0.6
@@ -50,8 +59,10 @@ def test_shipped_problems_load_with_their_published_numbers():
         # the law is asked for 10 N m of momentum rate along the reference direction
         assert np.linalg.norm(p.maneuver.hdot(0.0)) == pytest.approx(10.0)
         assert p.source_text and p.description
-    np.testing.assert_allclose(problems["valk_x"].maneuver.hdot(0.0), [10.0, 0.0, 0.0], atol=1e-12)
-    np.testing.assert_allclose(problems["valk_xy"].maneuver.hdot(0.0), [50**0.5, 50**0.5, 0.0], atol=1e-12)
+    np.testing.assert_allclose(problems["valk_x_clipped"].maneuver.hdot(0.0), [10.0, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(
+        problems["valk_xy_clipped"].maneuver.hdot(0.0), [50**0.5, 50**0.5, 0.0], atol=1e-12
+    )
 
 
 def test_slew_is_feasible_within_the_momentum_envelope():
@@ -76,13 +87,13 @@ def test_slew_is_feasible_within_the_momentum_envelope():
 
 
 def test_builtin_names_and_paths():
-    assert attitude_problem_path("valk_x").name == "valk_x.toml"
-    with pytest.raises(UnknownNameError, match="valk_x"):
+    assert attitude_problem_path("valk_x_clipped").name == "valk_x_clipped.toml"
+    with pytest.raises(UnknownNameError, match="valk_x_clipped"):
         load_attitude_problem("valk_z")
     with pytest.raises(InputTypeError):
         load_attitude_problem(3)  # type: ignore[arg-type]
-    p = load_attitude_problem(attitude_problem_path("valk_xy"))
-    assert p.name == "valk_xy" and p.path is not None
+    p = load_attitude_problem(attitude_problem_path("valk_xy_clipped"))
+    assert p.name == "valk_xy_clipped" and p.path is not None
 
 
 def _edit(text: str, old: str, new: str) -> str:
@@ -91,7 +102,7 @@ def _edit(text: str, old: str, new: str) -> str:
 
 
 SLEW = attitude_problem_path("slew_60deg").read_text(encoding="utf-8")
-VALK = attitude_problem_path("valk_x").read_text(encoding="utf-8")
+VALK = attitude_problem_path("valk_x_clipped").read_text(encoding="utf-8")
 
 MALFORMED = [
     (VALK, "t_end = 3.0 ", "t_end = -3.0 ", "'t_end'"),
@@ -159,9 +170,9 @@ def _open_loop(problem, law):
     )
 
 
-def test_pseudoinverse_stops_at_the_elliptic_singular_state(valk_x):
-    cl = run_problem(valk_x, "mp")
-    ol = _open_loop(valk_x, "mp")
+def test_pseudoinverse_stops_at_the_elliptic_singular_state(valk_x_clipped):
+    cl = run_problem(valk_x_clipped, "mp")
+    ol = _open_loop(valk_x_clipped, "mp")
     assert cl.status == ol.status == "singular"
     # h reaches 2 cos(beta) h0 = 12 N m s along X, where the request is along the singular direction
     np.testing.assert_allclose(cl.h[-1], [ELLIPTIC_HX, 0.0, 0.0], atol=0.02)
@@ -177,8 +188,8 @@ def test_pseudoinverse_stops_at_the_elliptic_singular_state(valk_x):
 
 
 @pytest.mark.parametrize("law", ["sr", "qp-sr"])
-def test_sr_inverse_is_trapped_there_as_in_the_open_loop(valk_x, law):
-    cl, ol = run_problem(valk_x, law), _open_loop(valk_x, law)
+def test_sr_inverse_is_trapped_there_as_in_the_open_loop(valk_x_clipped, law):
+    cl, ol = run_problem(valk_x_clipped, law), _open_loop(valk_x_clipped, law)
     assert cl.status == ol.status == "success"
     for traj in (cl, ol):
         np.testing.assert_allclose(traj.h[-1], [ELLIPTIC_HX, 0.0, 0.0], atol=0.05)
@@ -187,8 +198,8 @@ def test_sr_inverse_is_trapped_there_as_in_the_open_loop(valk_x, law):
 
 
 @pytest.mark.parametrize("law", ["null", "sr+null", "qp-sr+null", "dsea"])
-def test_null_motion_laws_escape_as_in_the_open_loop(valk_x, law):
-    cl, ol = run_problem(valk_x, law), _open_loop(valk_x, law)
+def test_null_motion_laws_escape_as_in_the_open_loop(valk_x_clipped, law):
+    cl, ol = run_problem(valk_x_clipped, law), _open_loop(valk_x_clipped, law)
     assert cl.status == ol.status == "success"
     for traj in (cl, ol):
         assert np.min(traj.m) / VALK_H0**3 > 0.1  # never near the singular state
@@ -196,10 +207,10 @@ def test_null_motion_laws_escape_as_in_the_open_loop(valk_x, law):
     assert cl.momentum_residual() < 1e-9  # no external moment: the inertial momentum is conserved
 
 
-def test_servo_lag_is_visible_in_the_delivered_torque(valk_x):
-    short = dataclasses.replace(valk_x, t_end=0.2)
+def test_servo_lag_is_visible_in_the_delivered_torque(valk_x_clipped):
+    short = dataclasses.replace(valk_x_clipped, t_end=0.2)
     lagged = run_problem(short, "mp")
-    bw = valk_x.servo().bandwidth
+    bw = valk_x_clipped.servo().bandwidth
     # The first-order speed loop's step response: delivered = commanded (1 - exp(-bandwidth t))
     # while J(theta) barely changes (first 50 ms).
     early = lagged.t <= 0.05

@@ -133,18 +133,24 @@ def test_slew_on_the_failed_cone_and_a_second_slew_merges(tmp_path: Path, capsys
     assert (
         cli.main(["slew", str(problem), "--laws", "sr+null", "--out", str(out)]) == EXIT_USAGE
     )  # named: refused
-    valk = (ROOT / "problems/attitude/valk_x.toml").read_text().replace("t_end = 3.0", "t_end = 0.3")
-    (tmp_path / "valk_x.toml").write_text(valk, encoding="utf-8")
-    assert cli.main(["slew", str(tmp_path / "valk_x.toml"), "--laws", "sr", "--out", str(out)]) == EXIT_OK
+    valk = (ROOT / "problems/attitude/valk_x_clipped.toml").read_text().replace("t_end = 3.0", "t_end = 0.3")
+    (tmp_path / "valk_x_clipped.toml").write_text(valk, encoding="utf-8")
+    assert (
+        cli.main(["slew", str(tmp_path / "valk_x_clipped.toml"), "--laws", "sr", "--out", str(out)])
+        == EXIT_OK
+    )
     rows = list(csv.DictReader((out / "slew_summary.csv").open()))
     assert [(r["problem"], r["law"]) for r in rows] == [
-        ("slew_cone6_failed", "sr"), ("slew_cone6_failed", "qp-sr+lg"), ("valk_x", "sr"),
+        ("slew_cone6_failed", "sr"), ("slew_cone6_failed", "qp-sr+lg"), ("valk_x_clipped", "sr"),
     ]  # fmt: skip
     md = (out / "slew_summary.md").read_text()
     assert "`slew_cone6_failed`: array: 6-CMG cone" in md and "CMG 6 locked at 0 rad (failed)" in md
-    assert set(json.loads((out / "slew_notes.json").read_text())) == {"slew_cone6_failed", "valk_x"}
+    assert set(json.loads((out / "slew_notes.json").read_text())) == {"slew_cone6_failed", "valk_x_clipped"}
     # the same problem and law again replaces its row
-    assert cli.main(["slew", str(tmp_path / "valk_x.toml"), "--laws", "sr", "--out", str(out)]) == EXIT_OK
+    assert (
+        cli.main(["slew", str(tmp_path / "valk_x_clipped.toml"), "--laws", "sr", "--out", str(out)])
+        == EXIT_OK
+    )
     assert len(list(csv.DictReader((out / "slew_summary.csv").open()))) == 3
 
 

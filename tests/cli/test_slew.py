@@ -200,18 +200,18 @@ def test_help_and_register(slew_cli, capsys):
 
 @pytest.mark.slow
 def test_one_law_writes_where_out_says(slew_cli, tmp_path: Path, capsys):
-    problem = _short(tmp_path, "valk_x", "0.3")
+    problem = _short(tmp_path, "valk_x_clipped", "0.3")
     out = tmp_path / "deep" / "out"
     assert slew_cli(["slew", str(problem), "--law", "sr+null", "--out", str(out), "--dpi", "20"]) == 0
     names = sorted(p.name for p in out.iterdir())
     assert names == [
-        "slew_notes.json", "slew_summary.csv", "slew_summary.md", "valk_x_sr_plus_null.csv",
-        "valk_x_sr_plus_null.png",
+        "slew_notes.json", "slew_summary.csv", "slew_summary.md", "valk_x_clipped_sr_plus_null.csv",
+        "valk_x_clipped_sr_plus_null.png",
     ]  # fmt: skip
     row = (out / "slew_summary.csv").read_text().splitlines()[1]
-    assert row.startswith("valk_x,sr+null,success,0.3")
+    assert row.startswith("valk_x_clipped,sr+null,success,0.3")
     assert slew_cli(["slew", str(problem), "--law", "mp", "--out", str(out), "--format", "pdf"]) == 0
-    assert (out / "valk_x_mp.pdf").read_bytes().startswith(b"%PDF")
+    assert (out / "valk_x_clipped_mp.pdf").read_bytes().startswith(b"%PDF")
 
 
 def test_every_law_that_applies_and_the_ones_that_do_not(slew_cli, cheap_figures, tmp_path: Path, capsys):
@@ -252,13 +252,13 @@ def test_every_law_that_applies_and_the_ones_that_do_not(slew_cli, cheap_figures
     ],
 )
 def test_bad_options_exit_2(slew_cli, tmp_path: Path, capsys, argv, needle):
-    problem = _short(tmp_path, "valk_x", "0.1")
+    problem = _short(tmp_path, "valk_x_clipped", "0.1")
     assert slew_cli(["slew", str(problem), *argv]) == 2
     assert needle in capsys.readouterr().err
 
 
 def test_malformed_problem_exits_2_naming_the_key(slew_cli, tmp_path: Path, capsys):
-    problem = _short(tmp_path, "valk_x", "0.1", (("bandwidth = 40.0 ", "bandwidth = -40.0 "),))
+    problem = _short(tmp_path, "valk_x_clipped", "0.1", (("bandwidth = 40.0 ", "bandwidth = -40.0 "),))
     assert slew_cli(["slew", str(problem), "--law", "mp", "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert "qpsteer: error:" in err and "'servo.bandwidth'" in err and problem.name in err
@@ -269,7 +269,7 @@ def test_malformed_problem_exits_2_naming_the_key(slew_cli, tmp_path: Path, caps
 def test_unwritable_out_exits_2(slew_cli, tmp_path: Path, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("x")
-    problem = _short(tmp_path, "valk_x", "0.1")
+    problem = _short(tmp_path, "valk_x_clipped", "0.1")
     assert slew_cli(["slew", str(problem), "--law", "mp", "--out", str(blocker / "sub")]) == 2
     assert "cannot create output directory" in capsys.readouterr().err
 
@@ -285,7 +285,7 @@ class _FailsLater(PseudoInverse):
 
 def test_a_failed_run_exits_1(register_law, slew_cli, cheap_figures, tmp_path: Path, capsys, monkeypatch):
     register_law("fails-later", _FailsLater)
-    problem = _short(tmp_path, "valk_x", "0.2")
+    problem = _short(tmp_path, "valk_x_clipped", "0.2")
     out = tmp_path / "f"
     assert slew_cli(["slew", str(problem), "--laws", "mp,fails-later", "--out", str(out), "--dpi", "10"]) == 1
     assert "1 failed" in capsys.readouterr().err
