@@ -326,6 +326,19 @@ def _servo(r: Reader, rate_limit: float) -> tuple[str, dict[str, Any], bool]:
     return kind, params, clip
 
 
+def _compare(top: Reader) -> list[str]:
+    """The ``compare`` list: registered law names (empty without one)."""
+    compare = top.data.get("compare", [])
+    if not isinstance(compare, list) or not all(isinstance(x, str) for x in compare):
+        raise top.fail("compare", "an array of law names", compare)
+    for name in compare:
+        try:
+            laws.parameters(name)
+        except QpsteerError as exc:
+            raise top.fail("compare", f"registered law names ({exc})", name) from exc
+    return compare
+
+
 def _cmg_inertia(r: Reader) -> CMGInertia | None:
     """The ``[spacecraft.cmg_inertia]`` table as a CMGInertia, or None without one."""
     if "cmg_inertia" not in r.data:
@@ -338,6 +351,20 @@ def _cmg_inertia(r: Reader) -> CMGInertia | None:
         return CMGInertia(**values)
     except QpsteerError as exc:
         raise ProblemFileError(f"{r.path}: table 'spacecraft.cmg_inertia': {exc}") from exc
+
+
+def _spacecraft(sc_t: Reader, array: CMGArray) -> Spacecraft:
+    """The ``[spacecraft]`` table: the inertia (3 numbers or rows) and the optional CMG inertias."""
+    sc_t.only({"inertia", "cmg_inertia"})
+    raw = sc_t.data.get("inertia")
+    inertia = sc_t.matrix("inertia") if isinstance(raw, list) and raw and isinstance(raw[0], list) else None
+    if inertia is None:
+        inertia = sc_t.vector("inertia", 3)
+    cmg_inertia = _cmg_inertia(sc_t)
+    try:
+        return Spacecraft(inertia, array, cmg_inertia)
+    except QpsteerError as exc:
+        raise sc_t.fail("inertia", f"a symmetric positive-definite inertia, kg m^2 ({exc})", raw) from exc
 
 
 def _zero_momentum(spacecraft: Spacecraft, theta0: FloatArray) -> FloatArray:
@@ -377,17 +404,8 @@ def _parse_problem(path: str, data: dict[str, Any], default_name: str) -> Attitu
     maneuver = parse_maneuver(
         path, {**shared, "t_end": t_end, "dt": control_dt, "segments": zero}, default_name
     )
-    sc_t = top.table("spacecraft")
-    sc_t.only({"inertia", "cmg_inertia"})
-    raw = sc_t.data.get("inertia")
-    inertia = sc_t.matrix("inertia") if isinstance(raw, list) and raw and isinstance(raw[0], list) else None
-    if inertia is None:
-        inertia = sc_t.vector("inertia", 3)
-    cmg_inertia = _cmg_inertia(sc_t)
-    try:
-        spacecraft = Spacecraft(inertia, maneuver.array, cmg_inertia)
-    except QpsteerError as exc:
-        raise sc_t.fail("inertia", f"a symmetric positive-definite inertia, kg m^2 ({exc})", raw) from exc
+    spacecraft = _spacecraft(top.table("spacecraft"), maneuver.array)
+    cmg_inertia = spacecraft.cmg_inertia
     rule = ""
     if init.data.get("omega0") == "zero-momentum":
         rule = "zero-momentum"
@@ -408,14 +426,7 @@ def _parse_problem(path: str, data: dict[str, Any], default_name: str) -> Attitu
         raise top.fail(
             "servo.type", "'computed-torque' or 'first-order' with [spacecraft.cmg_inertia]", "ideal"
         )
-    compare = data.get("compare", [])
-    if not isinstance(compare, list) or not all(isinstance(x, str) for x in compare):
-        raise top.fail("compare", "an array of law names", compare)
-    for name in compare:
-        try:
-            laws.parameters(name)
-        except QpsteerError as exc:
-            raise top.fail("compare", f"registered law names ({exc})", name) from exc
+    compare = _compare(top)
     return AttitudeProblem(
         name=maneuver.name,
         maneuver=maneuver,

@@ -156,21 +156,22 @@ def _published(
     return notes
 
 
+def _names(args: argparse.Namespace, problem: AttitudeProblem) -> list[str] | None:
+    """The laws asked for: ``--law``, ``--laws`` (``all``: None), else the problem's ``compare`` or None."""
+    if args.law is not None:
+        return [args.law]
+    if args.laws is not None:
+        return None if args.laws.strip() == "all" else split_list(args.laws, "laws")
+    return list(problem.compare) or None
+
+
 def cmd_slew(args: argparse.Namespace) -> int:
     """``qpsteer slew``: fly the laws, write the figures and the summary; the exit status."""
     problem = load_attitude_problem(args.problem)
     array = array_option(args)
     if array is not None:
         problem = problem.with_array(array)
-    if args.law is not None:
-        names: list[str] | None = [args.law]
-    elif args.laws is not None and args.laws.strip() != "all":
-        names = split_list(args.laws, "laws")
-    elif args.laws is None and problem.compare:
-        names = list(problem.compare)
-    else:
-        names = None
-    plan = plan_slew(problem, names)
+    plan = plan_slew(problem, _names(args, problem))
     for name, why in plan.skipped.items():
         log.info(f"note: law {name!r} does not apply to {problem.name}: {why}")
     if not plan.laws:
