@@ -216,7 +216,7 @@ def plot_published(
     """Valk et al.'s panels (their Figs. 4 and 5) of qpsteer's runs, the published features marked.
 
     One column per law, four rows as in the paper: the moment the array delivers per body axis
-    (N m, the reference dashed), delta_man, the gimbal angles (rad) and the gimbal rates (rad/s,
+    (N m, the reference dotted), delta_man, the gimbal angles (rad) and the gimbal rates (rad/s,
     Bedrossian et al.'s limit dashed red: Valk et al.'s servo has none). Each published feature is
     drawn where the paper has it: a time as a grey band of its reading accuracy, a value as a
     horizontal band, both labelled "paper".
@@ -235,7 +235,7 @@ def plot_published(
     names = list(trajs)
     for law in names:
         _features(problem, law)
-    fig = Figure(figsize=(5.2 * len(names) + 0.6, 10.0), layout="constrained")
+    fig = Figure(figsize=(max(9.0, 5.2 * len(names) + 0.6), 10.0), layout="constrained")
     axes = fig.subplots(4, len(names), sharex=True, squeeze=False)
     colors = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
     for col, law in enumerate(names):
@@ -244,10 +244,11 @@ def plot_published(
         ax_m, ax_d, ax_g, ax_r = axes[:, col]
         reference = tr.hdot[0] + np.cross(tr.omega[0], tr.h[0])  # the array's output asked at rest
         for j, axis in enumerate("XYZ"):
-            ax_m.plot(t, -tr.torque[:, j], color=colors[j], lw=1.4, label=f"M_{axis}")
-            ax_m.axhline(reference[j], color=colors[j], lw=0.9, ls="--")
+            style = ("-", "--", "-.")[j]
+            ax_m.plot(t, -tr.torque[:, j], color=colors[j], lw=1.6, ls=style, label=f"M_{axis}")
+            ax_m.axhline(reference[j], color=colors[j], lw=0.9, ls=":")
         ax_m.set_ylabel("array moment M (N m)")
-        ax_m.set_title(f"{law}: moment delivered (dashed: reference)", fontsize=10)
+        ax_m.set_title(f"{law}: moment delivered (dotted: reference)", fontsize=10)
         ax_m.legend(loc="best", fontsize=8, ncol=3)
         ax_d.plot(t, manipulability(tr, h0), color="k", lw=1.4)
         ax_d.set_ylim(-0.02, 1.02)
