@@ -30,7 +30,7 @@ import numpy as np
 from qpsteer._validate import FloatArray
 from qpsteer.attitude.quaternion import normalize
 from qpsteer.attitude.servo import Servo
-from qpsteer.attitude.spacecraft import Spacecraft
+from qpsteer.attitude.spacecraft import Spacecraft, cross
 from qpsteer.errors import NonFiniteError, ParameterError, SolverError
 from qpsteer.model.kinematics import cramer3
 
@@ -231,7 +231,7 @@ class Plant:
         J = np.array(self._J)
         w = np.array(y[4:7])
         external = np.zeros(3) if self._external is None else np.asarray(self._external(t), dtype=float)
-        return J @ np.array(d[4:7]) + np.cross(w, J @ w) - external
+        return J @ np.array(d[4:7]) + cross(w, J @ w) - external
 
     def rk4(self, t: float, x: FloatArray, command: FloatArray, dt: float, steps: int) -> FloatArray:
         """``steps`` RK4 steps of ``dt`` (s) from ``(t, x)``; q renormalised after each step."""

@@ -275,16 +275,14 @@ def simulate_attitude(
                 theta_dot = command
                 x[7 + n :] = command
             ref = controller.reference(t)
-            if plant.multibody:
+            if plant.multibody:  # the rigid model's H = J_B omega + h is the trajectory's own formula
                 delivered = plant.hub_moment(t, x, command)
-                momentum = spacecraft.body_momentum(omega, theta, theta_dot)
+                rec.add(body_momentum=spacecraft.body_momentum(omega, theta, theta_dot))
             else:
                 delivered = spacecraft.internal_moment(omega, h, J @ theta_dot)
-                momentum = omega @ spacecraft.inertia + h
             rec.add(
                 t=t, q=q, q_ref=q_initial if ref is None else np.asarray(ref, dtype=float), omega=omega,
                 torque_cmd=tau, torque=delivered, theta=theta, theta_dot=theta_dot, h=h, hdot=hdot,
-                body_momentum=momentum,
             )  # fmt: skip
             rec.add_step(step)
             if why is not None:
@@ -324,6 +322,8 @@ def _pack(
 ) -> AttitudeTrajectory:
     rows = rec.rows
     arrays = {name: np.array(values, dtype=float) for name, values in rows.items() if name != "step_status"}
+    if not rows["body_momentum"]:  # the rigid model: inertial_momentum() uses J_B omega + h
+        del arrays["body_momentum"]
     if status == "success":
         message = f"reached t = {arrays['t'][-1]:.4f} s"
     return AttitudeTrajectory(
