@@ -26,6 +26,18 @@ Generators (:data:`GENERATORS`):
     problem under those laws (default: every law that applies), as ``qpsteer slew`` writes them.
 ``laws``
     The table of registered laws and the arrays each applies to, as ``qpsteer laws`` knows them.
+``closed-open PROBLEM LAW,LAW,...``
+    Each law on an attitude problem in closed loop and, open loop, on the same array and request
+    (``qpsteer.simulate(..., method="sampled")`` at the control interval): status, min m, final h.
+``offline MANEUVER``
+    ``optimize_summary.md``'s comparison of the global IKP with the local laws
+    (:func:`qpsteer.offline.optimize_maneuver`), without its compute-time column (a machine figure).
+``atlas ARRAY [ARRAY ...]``
+    The singular-surface atlas's counts for ``--array`` specs (``pyramid``, ``cone:6,beta_deg=60``):
+    sign sets, states and states per kind (the timings are the benchmark's).
+``sweep SPEC``
+    The "every metric" table of a sweep's ``summary.md`` (:func:`qpsteer.sweep.run_sweep`, no
+    figures); values below 1e-6 (round-off) print as ``< 1e-6``.
 ``valk PROBLEM``
     The published features of Valk et al.'s figure against qpsteer's run of ``PROBLEM``, per law
     (:func:`qpsteer.attitude.valk.feature_rows`).
@@ -41,6 +53,7 @@ import re
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
@@ -118,6 +131,110 @@ def law_table() -> list[str]:
     return lines
 
 
+def _status(status: str, t_final: float) -> str:
+    return status if status == "success" else f"{status} at t = {t_final:.3g} s"
+
+
+def _vector(h: Any) -> str:
+    return "[" + ", ".join("0" if abs(v) < 0.005 else f"{v:.2f}" for v in h) + "]"
+
+
+def closed_open(problem_name: str, names: str) -> list[str]:
+    """Closed loop against open loop on an attitude problem's array and request, per law."""
+    import numpy as np
+
+    import qpsteer
+    from qpsteer.attitude.problem import load_attitude_problem, run_problem
+
+    problem = load_attitude_problem(problem_name)
+    scale = float(problem.array.h_ref) ** 3
+    lines = [
+        "| law | closed loop | min m | final h (N m s) | open loop | min m | final h (N m s) |",
+        "|---|---|---:|---|---|---:|---|",
+    ]
+    for law in names.split(","):
+        cl = run_problem(problem, law)
+        ol = qpsteer.simulate(
+            problem.array, problem.law(law), problem.maneuver.hdot(0.0), problem.t_end,
+            dt=problem.control_dt, method="sampled",
+        )  # fmt: skip
+        cells = []
+        for run in (cl, ol):
+            cells += [
+                _status(run.status, float(run.t[-1])),
+                f"{float(np.min(run.m)) / scale:.3g}",
+                _vector(run.h[-1]),
+            ]
+        lines.append(f"| {law} | " + " | ".join(cells) + " |")
+    return lines
+
+
+#: Below this a torque error is round-off or solver tolerance: its digits differ between machines.
+_ROUND_OFF = 1e-6
+
+
+def offline(maneuver_name: str) -> list[str]:
+    """The IKP-against-local-laws table of ``optimize_summary.md``, without the compute time.
+
+    Torque errors below :data:`_ROUND_OFF` print as ``< 1e-6`` (their digits are the machine's).
+    """
+    import tempfile
+
+    import qpsteer
+    from qpsteer.offline import optimize_maneuver
+    from qpsteer.report import format_number
+
+    with tempfile.TemporaryDirectory() as tmp:
+        rows = optimize_maneuver(qpsteer.load_maneuver(maneuver_name), tmp, figure=False)
+    lines = [
+        "| method | status | t final (s) | min m | max rate (rad/s) | time > limit (s) "
+        "| max torque error (N m) |",
+        "|---|---|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        cells = [r["method"], r["status"]]
+        cells += [format_number(r[k], 4) for k in ("t_final", "min_m", "max_rate", "time_above_limit")]
+        error = float(r["max_torque_error"])
+        cells.append("< 1e-6" if error < _ROUND_OFF else format_number(error, 4))
+        lines.append("| " + " | ".join(map(str, cells)) + " |")
+    return lines
+
+
+def sweep(spec_name: str) -> list[str]:
+    """The per-law table of a sweep's ``summary.md``, round-off written as ``< 1e-6``."""
+    import tempfile
+
+    from qpsteer.sweep import run_sweep
+
+    with tempfile.TemporaryDirectory() as tmp:
+        run_sweep(spec_name, out=tmp, progress=False, figures=False, report=False)
+        text = (Path(tmp) / "summary.md").read_text(encoding="utf-8")
+    table = text.split("## Every metric", 1)[1].splitlines()
+    rows = [line for line in table if line.startswith("|")]
+
+    def cell(match: re.Match[str]) -> str:
+        return "< 1e-6" if 0.0 < abs(float(match.group(0))) < _ROUND_OFF else match.group(0)
+
+    return [re.sub(r"-?\d+(\.\d+)?e[-+]\d+", cell, row) for row in rows]
+
+
+def atlas(*targets: str) -> list[str]:
+    """The atlas's counts per kind over 20,000 directions, one row per ``--array`` value or file."""
+    from qpsteer.maneuvers import load_array
+    from qpsteer.model.atlas import KINDS, singular_surfaces
+
+    lines = [
+        "| array | sign sets | states | " + " | ".join(KINDS) + " |",
+        "|---|---:|---:|" + "---:|" * len(KINDS),
+    ]
+    for target in targets:
+        array, where = load_array(target)
+        surfaces = singular_surfaces(array)
+        counts = " | ".join(f"{v:,}" for v in surfaces.counts().values())
+        lines.append(f"| `{where}` | {2**array.n} | {len(surfaces):,} | {counts} |")
+    return lines
+
+
 def valk(problem_name: str) -> list[str]:
     """The published features of ``problem_name`` against its runs (``qpsteer.attitude.valk.PUBLISHED``)."""
     from qpsteer.attitude.problem import load_attitude_problem, run_problem
@@ -167,6 +284,10 @@ GENERATORS: dict[str, Callable[..., list[str]]] = {
     "sensitivity": sensitivity,
     "slew": slew,
     "laws": law_table,
+    "closed-open": closed_open,
+    "offline": offline,
+    "atlas": atlas,
+    "sweep": sweep,
     "valk": valk,
     "valk-inertia": valk_inertia,
 }
