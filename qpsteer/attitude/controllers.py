@@ -51,6 +51,15 @@ class Controller(ABC):
         """The reference attitude (4,), scalar first, reference frame to inertial; or None."""
         return None
 
+    def hdot_preview(self, t: float, spacecraft: Spacecraft) -> FloatArray | None:
+        """The momentum rate this controller will ask the array for at time ``t`` (s), N m (3,), or None.
+
+        What a planning law (``qp-mpc``) previews in the loop: the reference's part, without the
+        feedback and the gyroscopic term the controller cannot know ahead. None: no preview (the
+        law holds the present request).
+        """
+        return None
+
     def reset(self) -> None:  # noqa: B027 - optional hook, stateless controllers need nothing
         """Forget any state carried between steps (none here)."""
 
@@ -259,6 +268,10 @@ class MomentReference(Controller):
         self.t_end = None if t_end is None else real_number(t_end, "t_end", unit="s")
         if self.t_end is not None and self.t_end < 0.0:
             raise ParameterError(f"t_end must be >= 0 s, got {self.t_end!r}")
+
+    def hdot_preview(self, t: float, spacecraft: Spacecraft) -> FloatArray:
+        """``-moment`` before ``t_end``, zero after (the request without ``omega x h``), N m (3,)."""
+        return -self.torque(t, np.zeros(4), np.zeros(3), np.zeros(3), spacecraft)
 
     def torque(
         self, t: float, q: FloatArray, omega: FloatArray, h: FloatArray, spacecraft: Spacecraft

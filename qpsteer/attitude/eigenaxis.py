@@ -145,6 +145,17 @@ class EigenaxisSlew(Controller):
             tau = tau + J @ alpha + cross(omega, J @ omega)
         return tau
 
+    def hdot_preview(self, t: float, spacecraft: Spacecraft) -> FloatArray:
+        """The profile's request at ``t``: ``-J_B alpha_ref + omega_ref x J_B omega_ref``, N m (3,).
+
+        The reference's moment (``J_B alpha_ref``, body along the eigenaxis) and, for a slew from zero
+        total momentum, the array's ``h = -J_B omega_ref`` turned with the body (``-omega x h``).
+        """
+        _, rate, accel = self.profile(t)
+        J = spacecraft.inertia
+        w = self.axis * rate
+        return -(J @ (self.axis * accel)) + cross(w, J @ w)
+
     def params(self) -> dict[str, Any]:
         """The parameters, for reprs and trajectory metadata."""
         return {

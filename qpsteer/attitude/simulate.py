@@ -45,7 +45,7 @@ from qpsteer.errors import (
     UnknownNameError,
 )
 from qpsteer.laws import get as get_law
-from qpsteer.laws.protocol import SteeringLaw, Step
+from qpsteer.laws.protocol import SteeringLaw, Step, previewing
 from qpsteer.model.array import locked_meta
 from qpsteer.sim.sampled import LAW_FAILURES, blocked
 
@@ -248,10 +248,13 @@ def simulate_attitude(
     plant = Plant(spacecraft, servo, _external(external_moment))
     law.reset()
     controller.reset()
+    preview = None
+    if controller.hdot_preview(0.0, spacecraft) is not None:
+        preview = lambda s: controller.hdot_preview(s, spacecraft)  # noqa: E731 - one use
     rec = _Record()
     status, message, error = "success", "", None
     start = time.perf_counter()
-    with np.errstate(over="ignore", invalid="ignore"):
+    with np.errstate(over="ignore", invalid="ignore"), previewing(law, preview):
         for k in range(samples + 1):
             t = t_end if k == samples else k * control_dt
             q, omega, theta, theta_dot = (v.copy() for v in plant.split(x))

@@ -39,6 +39,7 @@ from qpsteer.laws.dsea import DSEA
 from qpsteer.laws.extended_jacobian import ExtendedJacobian
 from qpsteer.laws.gradient import GradientNull
 from qpsteer.laws.gsr import GeneralizedSR
+from qpsteer.laws.mpc import PredictiveQP
 from qpsteer.laws.null import NondirectionalNull
 from qpsteer.laws.odsr import OffDiagonalSR
 from qpsteer.laws.protocol import NullMotion, SteeringLaw, Step, StepBatch
@@ -61,6 +62,7 @@ __all__ = [
     "NondirectionalNull",
     "NullMotion",
     "OffDiagonalSR",
+    "PredictiveQP",
     "PseudoInverse",
     "QPSteering",
     "SRInverse",
@@ -117,7 +119,11 @@ _REGISTRY: dict[str, Callable[..., SteeringLaw]] = {
     "lg": _lg_law,
     "sr+lg": _sr_lg_law,
     "dsea": DSEA,
+    "qp-mpc": PredictiveQP,
 }
+
+#: The factories that build a QPSteering (their ``**settings`` also take QPSteering's keywords).
+_QP_FACTORIES = (make_qp_sr, make_qp_sr_null, make_qp_sr_lg)
 
 #: The paper's four laws, in the order of its figures.
 PAPER_LAWS = ("mp", "sr", "null", "sr+null")
@@ -161,6 +167,7 @@ DESCRIPTIONS = {
     "lg": "pseudoinverse + local gradient null motion",
     "sr+lg": "SR inverse + local gradient null motion",
     "dsea": "Valk et al.'s directional singularity escape and avoidance (2018; stateful: sampled only)",
+    "qp-mpc": "receding-horizon QP over the previewed request (stateful: sampled only)",
 }
 
 
@@ -223,12 +230,12 @@ def get(name: str, **params: Any) -> SteeringLaw:
 
     The names (case-insensitive) are those of :func:`available`: ``mp``, ``sr``, ``null``,
     ``sr+null``, ``qp-sr``, ``qp-sr+null``, ``qp-sr+lg``, ``extended-jacobian``, ``gsr``, ``o-dsr``,
-    ``sda``, ``lg``, ``sr+lg``, ``dsea`` (:data:`DESCRIPTIONS` says what each is).
+    ``sda``, ``lg``, ``sr+lg``, ``dsea``, ``qp-mpc`` (:data:`DESCRIPTIONS` says what each is).
     :func:`parameters` lists a law's keywords; they are documented on its class
     (:class:`SRInverse`, :class:`PseudoInverse` with :class:`NondirectionalNull` or
     :class:`GradientNull`, :class:`QPSteering`, :class:`GeneralizedSR`, :class:`OffDiagonalSR`,
-    :class:`SingularDirectionAvoidance`, :class:`DSEA`, :class:`ExtendedJacobian`). A QP law passes
-    keywords that are not its own to its solver as settings.
+    :class:`SingularDirectionAvoidance`, :class:`DSEA`, :class:`ExtendedJacobian`,
+    :class:`PredictiveQP`). A QP law passes keywords that are not its own to its solver as settings.
 
     Raises:
         UnknownNameError: ``name`` is not registered; the message suggests the likely name and lists
@@ -241,7 +248,7 @@ def get(name: str, **params: Any) -> SteeringLaw:
     sig = inspect.signature(factory)
     accepts_any = any(p.kind is inspect.Parameter.VAR_KEYWORD for p in sig.parameters.values())
     own = [p for p in sig.parameters if sig.parameters[p].kind is not inspect.Parameter.VAR_KEYWORD]
-    if accepts_any:  # the QP laws: their own keywords, QPSteering's; any other goes to the solver
+    if accepts_any and factory in _QP_FACTORIES:  # their own keywords, QPSteering's; others: the solver
         more = inspect.signature(QPSteering).parameters  # less what the factory sets itself (null)
         own += [p for p in more if p not in own and p not in ("null", "solver_settings")]
     bad = sorted(set(params) - set(own))

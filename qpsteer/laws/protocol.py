@@ -17,7 +17,8 @@ a vectorised form is also a :class:`BatchedNull`. The shared kernels that comput
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field, fields
 from typing import Any, ClassVar
 
@@ -31,7 +32,9 @@ from qpsteer.model.array import CMGArray, check_array
 from qpsteer.model.kinematics import ArrayState
 from qpsteer.model.kinematics_batch import BatchState
 
-__all__ = ["BatchedNull", "NullMotion", "SteeringLaw", "Step", "StepBatch", "as_batch", "check_step"]
+__all__ = [
+    "BatchedNull", "NullMotion", "SteeringLaw", "Step", "StepBatch", "as_batch", "check_step", "previewing",
+]  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -386,6 +389,25 @@ class SteeringLaw(ABC):
     def __repr__(self) -> str:
         args = ", ".join(f"{k}={v!r}" for k, v in self.params().items())
         return f"{type(self).__name__}({args})"
+
+
+@contextmanager
+def previewing(law: SteeringLaw, preview: Callable[[float], Any] | None) -> Iterator[None]:
+    """Give a law that plans ahead (one with ``set_preview``: ``qp-mpc``) the future request for a run.
+
+    Inside the block ``law`` previews ``preview`` (``t -> (3,)`` N m); after it, whatever it had
+    before. A law without ``set_preview``, or ``preview=None``, is left as it is.
+    """
+    set_preview = getattr(law, "set_preview", None)
+    if preview is None or not callable(set_preview):
+        yield
+        return
+    earlier = getattr(law, "preview", None)
+    set_preview(preview)
+    try:
+        yield
+    finally:
+        set_preview(earlier)
 
 
 class BatchedNull(ABC):

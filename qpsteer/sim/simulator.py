@@ -55,7 +55,7 @@ from numpy.typing import ArrayLike
 from qpsteer import laws as _laws
 from qpsteer._validate import FloatArray, as_vector, positive_number, reject_unknown
 from qpsteer.errors import MethodError, ParameterError, ShapeError, UnknownNameError
-from qpsteer.laws.protocol import SteeringLaw, check_step
+from qpsteer.laws.protocol import SteeringLaw, check_step, previewing
 from qpsteer.maneuvers import MAX_SAMPLES, Maneuver, check_grid
 from qpsteer.model.array import CMGArray
 from qpsteer.sim.continuous import EVALUATIONS_PER_DT, STALL_EVALUATIONS, Evaluate, run_continuous
@@ -233,12 +233,15 @@ def simulate(
     grid, tol = time_grid(t_end, dt)
     evaluate = law_evaluator(steer, array)
     steer.reset()
+    none = np.zeros(3)
     wall = time.perf_counter()
+    # A law that plans ahead (qp-mpc) is given the request to come (none after t_end: the run ends).
     try:
-        if kind == "continuous":
-            run = run_continuous(evaluate, steer, request, grid, tol, th0, max_rate, rtol, atol, progress)
-        else:
-            run = _run_sampled(evaluate, steer, request, grid, dt, th0, max_rate, progress)
+        with previewing(steer, lambda s: request.at(s) if s <= t_end else none):
+            if kind == "continuous":
+                run = run_continuous(evaluate, steer, request, grid, tol, th0, max_rate, rtol, atol, progress)
+            else:
+                run = _run_sampled(evaluate, steer, request, grid, dt, th0, max_rate, progress)
     finally:
         steer.reset()
     traj = assemble(array, steer.name, run, t_end)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from qpsteer import cli
+from qpsteer import cli, laws
 from qpsteer._problem_reader import shipped_files
 
 COMMANDS = ["reproduce", "run", "compare", "optimize", "atlas", "laws", "sweep", "slew", "codegen"]
@@ -45,7 +45,7 @@ def test_quiet_prints_no_progress_and_verbose_is_accepted(tmp_path, capsys) -> N
 def test_laws_check_says_what_it_checked(capsys) -> None:
     assert cli.main(["laws", "--check"]) == 0
     last = capsys.readouterr().out.strip().splitlines()[-1]
-    assert last.startswith("checked 14 laws: each built with its default parameters;")
+    assert last.startswith(f"checked {len(laws.available())} laws: each built with its default parameters;")
 
 
 def test_atlas_shows_progress(tmp_path, capsys) -> None:

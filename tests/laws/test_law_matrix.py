@@ -59,6 +59,7 @@ def test_every_law_runs_on_every_array_or_says_why(name, array_name):
     # Far from singular states (normalised m >= 1.2: the SR schedule's k is 0 there, GSR's and DSEA's
     # damping is tiny) every law meets a modest request. A three-gimbal array never gets there.
     for theta in _states(array):
+        law.reset()  # unrelated states: a stateful law's state belongs to one trajectory
         step = law.rates(array, theta, hdot)
         bound = 0.01 * np.linalg.norm(hdot)
         if name == "sda":  # SDA damps the weakest direction always: |error| <= lam / (s3^2 + lam) |hdot|
@@ -136,25 +137,28 @@ def test_figures_and_summaries_show_the_locked_cmgs(tmp_path):
     assert "locked" not in plain.meta
 
 
-@pytest.mark.parametrize("name", laws.available())
+# qp-mpc's QP has a condition number near 1e9 (its torque weight against its rate weight) and OSQP
+# solves it to 1e-5: its normalisation is tested on the QP itself (tests/laws/test_mpc.py).
+@pytest.mark.parametrize("name", [n for n in laws.available() if n != "qp-mpc"])
 def test_ten_times_the_rotor_momentum_moves_as_the_unit_array(name):
     # Issue 10: every law's parameters refer to J / h_ref, so an array with ten times the rotor
     # momentum under a ten times larger request has the unit array's rates and trajectory (to round-off,
     # amplified near singular states by the conditioning of the solve).
+    params: dict = {}
     unit, big = qpsteer.pyramid(h0=1.0), qpsteer.pyramid(h0=10.0)
     rng = np.random.default_rng(11)
     for _ in range(20):
         theta, hdot = rng.uniform(-3, 3, 4), rng.normal(size=3)
-        a = laws.get(name).rates(unit, theta, hdot, t=0.7).theta_dot
-        b = laws.get(name).rates(big, theta, 10.0 * hdot, t=0.7).theta_dot
+        a = laws.get(name, **params).rates(unit, theta, hdot, t=0.7).theta_dot
+        b = laws.get(name, **params).rates(big, theta, 10.0 * hdot, t=0.7).theta_dot
         np.testing.assert_allclose(b, a, rtol=1e-10, atol=1e-12 * np.abs(a).max())
-    law = laws.get(name)
+    law = laws.get(name, **params)
     method = "sampled" if law.stateful else "continuous"
     # Not from zero angles: there the pyramid's two smallest singular values are equal, so DSEA's
     # weakest direction (and with it its rates) is decided by round-off, differently at each scale.
     theta0 = [0.1, 0.2, -0.3, 0.4]
-    ta = qpsteer.simulate(unit, laws.get(name), [1.0, 0.5, 0.0], 1.0, theta0=theta0, method=method)
-    tb = qpsteer.simulate(big, laws.get(name), [10.0, 5.0, 0.0], 1.0, theta0=theta0, method=method)
+    ta = qpsteer.simulate(unit, laws.get(name, **params), [1.0, 0.5, 0.0], 1.0, theta0=theta0, method=method)
+    tb = qpsteer.simulate(big, laws.get(name, **params), [10.0, 5.0, 0.0], 1.0, theta0=theta0, method=method)
     assert ta.status == tb.status and ta.t.shape == tb.t.shape
     np.testing.assert_allclose(tb.theta, ta.theta, atol=1e-8)
     np.testing.assert_allclose(tb.h, 10.0 * ta.h, atol=1e-7)

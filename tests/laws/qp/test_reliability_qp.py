@@ -115,6 +115,8 @@ def test_every_law_pickles_and_deep_copies(name, params):
         assert not got.fallback, got.status
         # Equal to a fresh instance's rates (a copied workspace is rebuilt cold; the answer is exact).
         np.testing.assert_allclose(got.theta_dot, expected, rtol=0.0, atol=1e-9)
+    if law.stateful:  # its next step starts from its state (qp-mpc's plan): reset, it is a fresh law
+        law.reset()
     np.testing.assert_allclose(law.rates(ARRAY, theta, hdot).theta_dot, expected, rtol=0.0, atol=1e-9)
 
 
