@@ -22,6 +22,7 @@ nav:
   - The atlas: atlas.md
   - Closed-loop attitude: attitude.md
   - Valk et al.'s runs: valk.md
+  - Predictive steering: mpc.md
   - Flight code: codegen.md
   - Command line: cli.md
   - The interactive report: report.md

@@ -38,6 +38,9 @@ Generators (:data:`GENERATORS`):
 ``sweep SPEC``
     The "every metric" table of a sweep's ``summary.md`` (:func:`qpsteer.sweep.run_sweep`, no
     figures); values below 1e-6 (round-off) print as ``< 1e-6``.
+``mpc MANEUVER ...``
+    ``qp-mpc`` against ``qp-sr+null`` on the maneuvers (sampled at their dt): status, min m and peak
+    rate to two decimals (OSQP solves the plan to 1e-5), time above the limit, torque error.
 ``valk PROBLEM``
     The published features of Valk et al.'s figure against qpsteer's run of ``PROBLEM``, per law
     (:func:`qpsteer.attitude.valk.feature_rows`).
@@ -218,6 +221,33 @@ def sweep(spec_name: str) -> list[str]:
     return [re.sub(r"-?\d+(\.\d+)?e[-+]\d+", cell, row) for row in rows]
 
 
+def mpc(*maneuvers: str) -> list[str]:
+    """``qp-mpc`` beside ``qp-sr+null`` on each maneuver: the figures of issue 31's targets."""
+    import numpy as np
+
+    import qpsteer
+    from qpsteer import laws
+
+    lines = [
+        "| maneuver | law | status | min m | peak rate (rad/s) | time > limit (s) | torque error (N m s) |",
+        "|---|---|---|---:|---:|---:|---:|",
+    ]
+    for name in maneuvers:
+        man = qpsteer.load_maneuver(name)
+        for law in ("qp-mpc", "qp-sr+null"):
+            traj = qpsteer.simulate(man.array, laws.get(law, **man.params_for(law)), man, method="sampled")
+            rates = np.max(np.abs(traj.theta_dot[:-1]), axis=1)
+            above = float(np.sum(rates > man.rate_limit + 1e-9) * man.dt)
+            error = float(np.sum(np.linalg.norm(traj.torque_error[:-1], axis=1)) * man.dt)
+            shown = "< 1e-6" if error < _ROUND_OFF else f"{error:.2g}"
+            lines.append(
+                f"| {name} | {law} | {traj.status} | {np.min(traj.m):.2f} | {np.max(rates):.2f} "
+                f"| {above:.2f} "
+                f"| {shown} |"
+            )
+    return lines
+
+
 def atlas(*targets: str) -> list[str]:
     """The atlas's counts per kind over 20,000 directions, one row per ``--array`` value or file."""
     from qpsteer.maneuvers import load_array
@@ -288,6 +318,7 @@ GENERATORS: dict[str, Callable[..., list[str]]] = {
     "offline": offline,
     "atlas": atlas,
     "sweep": sweep,
+    "mpc": mpc,
     "valk": valk,
     "valk-inertia": valk_inertia,
 }

@@ -29,8 +29,8 @@ def test_the_pages_have_generated_blocks_with_known_generators() -> None:
     # paper.md's reproduce excerpt, laws.md's canon runs and its law list, valk.md's comparisons,
     # attitude.md's closed/open-loop table, offline.md's IKP table, atlas.md's counts, batch.md's sweep
     assert sorted(found) == [
-        "atlas", "closed-open", "laws", "offline", "reproduce", "sensitivity", "slew", "sweep", "valk",
-        "valk-inertia",
+        "atlas", "closed-open", "laws", "mpc", "offline", "reproduce", "sensitivity", "slew", "sweep",
+        "valk", "valk-inertia",
     ]  # fmt: skip
     assert {"paper.md", "laws.md"} <= set(found["reproduce"])
 
@@ -46,7 +46,7 @@ def test_every_generated_block_matches_what_the_code_prints() -> None:
 @pytest.mark.slow
 def test_every_offline_atlas_and_sweep_block_matches_what_the_code_prints() -> None:
     """The IKP table, the atlas's counts and the paper_2000 sweep (a few seconds each)."""
-    diffs = numbers.check(only={"offline", "atlas", "sweep"})
+    diffs = numbers.check(only={"offline", "atlas", "sweep", "mpc"})
     assert not diffs, (
         "the docs no longer say what the code prints; run python docs/_numbers.py:\n" + "\n".join(diffs)
     )
@@ -73,6 +73,6 @@ def test_a_changed_number_is_found(tmp_path: Path) -> None:
 
 
 def test_an_unknown_generator_is_named() -> None:
-    valid = "reproduce, sensitivity, slew, laws, closed-open, offline, atlas, sweep, valk, valk-inertia"
+    valid = "reproduce, sensitivity, slew, laws, closed-open, offline, atlas, sweep, mpc, valk, valk-inertia"
     with pytest.raises(SystemExit, match=f"unknown generator 'reproduc'; valid: {valid}"):
         numbers.blocks("<!-- generated: reproduc x_axis=mp -->\n<!-- end generated -->")

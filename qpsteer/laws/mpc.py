@@ -61,7 +61,7 @@ from typing import Any
 
 import numpy as np
 
-from qpsteer._validate import FloatArray, as_vector
+from qpsteer._validate import FloatArray, as_vector, check_request
 from qpsteer.errors import InputTypeError, ParameterError
 from qpsteer.laws.base import check_positive
 from qpsteer.laws.protocol import SteeringLaw, Step
@@ -226,6 +226,7 @@ class PredictiveQP(SteeringLaw):
         return self._step_at(array, theta, hdot, 0.0)
 
     def _step_at(self, array: CMGArray, theta: FloatArray, hdot: FloatArray, t: float) -> Step:
+        check_request(hdot.tolist(), float(array.h_ref))
         with self._mutex:
             return self._plan_and_fly(array, theta, hdot, t)
 

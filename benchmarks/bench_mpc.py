@@ -1,0 +1,152 @@
+"""The predictive law ``qp-mpc`` side by side with the IKP and the local laws, and its frontier.
+
+Three tables, Markdown, in one run (so the ratios compare like with like):
+
+1. the paper's X, XY and corner maneuvers: the offline global IKP (the yardstick), ``qp-mpc`` and
+   the local laws ``qp-sr+null``, ``sr+null`` and ``sr`` (every law sampled at the maneuver's dt,
+   as a flight loop runs them): status, min m, peak rate, time above the limit, the integrated
+   torque error, and the per-step time (median and p99 over the run's steps, ms; the IKP: its one
+   solve);
+2. the 60 deg slew in the attitude loop (``slew_60deg``, the eigenaxis reference as the preview);
+3. the frontier on X: horizon length (0.1 s intervals but the first) against min m, torque error
+   and step time.
+
+    .venv/bin/python benchmarks/bench_mpc.py
+    .venv/bin/python benchmarks/bench_mpc.py --maneuvers x_axis --horizons 0.6,1.2 --no-slew
+
+Timings are of this machine; ``qp-mpc``'s median / ``qp-sr+null``'s median is the ratio to read.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+import qpsteer
+from qpsteer import laws
+from qpsteer.attitude.problem import load_attitude_problem, run_problem
+from qpsteer.attitude.summary import attitude_summary
+from qpsteer.offline import ikp_for_maneuver
+
+LOCAL = ("qp-mpc", "qp-sr+null", "sr+null", "sr")
+
+
+def _timed_run(man: qpsteer.Maneuver, name: str, **params: float) -> tuple[qpsteer.Trajectory, np.ndarray]:
+    law = laws.get(name, **{**man.params_for(name), **params})
+    times: list[float] = []
+    step = law._step_at
+
+    def timed(array, theta, hdot, t):  # type: ignore[no-untyped-def]
+        start = time.perf_counter()
+        out = step(array, theta, hdot, t)
+        times.append(time.perf_counter() - start)
+        return out
+
+    law._step_at = timed  # type: ignore[method-assign]
+    traj = qpsteer.simulate(man.array, law, man, method="sampled")
+    return traj, 1e3 * np.array(times)
+
+
+def _row(label: str, status: str, m: np.ndarray, rates: np.ndarray, limit: float, dt: float, error: float,
+         times: np.ndarray) -> str:  # fmt: skip
+    above = float(np.sum(np.max(np.abs(rates), axis=1) > limit + 1e-9) * dt)
+    timing = (
+        f"{np.median(times):.3f} | {np.percentile(times, 99):.3f}"
+        if times.size > 1
+        else f"{times[0]:.0f} (one solve) | -"
+    )
+    peak = float(np.max(np.abs(rates)))
+    return f"| {label} | {status} | {np.min(m):.3f} | {peak:.3f} | {above:.2f} | {error:.1e} | {timing} |"
+
+
+def maneuvers(names: list[str]) -> None:
+    print("| maneuver / method | status | min m | peak rate (rad/s) | time > limit (s) | torque error (N m s) "  # noqa: E501
+          "| step median (ms) | step p99 (ms) |")  # fmt: skip
+    print("|---|---|---:|---:|---:|---:|---:|---:|")
+    for name in names:
+        man = qpsteer.load_maneuver(name)
+        start = time.perf_counter()
+        ikp = ikp_for_maneuver(man)
+        spent = 1e3 * (time.perf_counter() - start)
+        error = float(np.sum(np.linalg.norm(np.diff(ikp.h, axis=0) - np.diff(ikp.h_ref, axis=0), axis=1)))
+        print(
+            _row(
+                f"{name} / ikp",
+                ikp.status,
+                ikp.m,
+                ikp.theta_dot,
+                man.rate_limit,
+                man.dt,
+                error,
+                np.array([spent]),
+            )
+        )
+        for law in LOCAL:
+            traj, times = _timed_run(man, law)
+            error = float(np.sum(np.linalg.norm(traj.torque_error[:-1], axis=1)) * man.dt)
+            print(
+                _row(
+                    f"{name} / {law}",
+                    traj.status,
+                    traj.m,
+                    traj.theta_dot[:-1],
+                    man.rate_limit,
+                    man.dt,
+                    error,
+                    times,
+                )
+            )
+
+
+def slew() -> None:
+    problem = load_attitude_problem("slew_60deg")
+    print("\n| slew_60deg / law | status | settling (s) | peak error (deg) | peak rate (rad/s) | min m / h0^3 "  # noqa: E501
+          "| law torque error (N m s) | wall s |")  # fmt: skip
+    print("|---|---|---:|---:|---:|---:|---:|---:|")
+    for law in LOCAL:
+        start = time.perf_counter()
+        traj = run_problem(problem, law)
+        wall = time.perf_counter() - start
+        row = attitude_summary(traj, problem.rate_limit, problem=problem.name, h_ref=problem.array.h_ref)
+        settle = row["settling_time"]
+        print(
+            f"| {law} | {traj.status} | {'-' if settle is None else f'{settle:.1f}'} | {row['peak_error_deg']:.3g} "  # noqa: E501
+            f"| {np.max(np.abs(traj.theta_dot)):.3g} | {np.min(traj.m) / problem.array.h_ref**3:.3g} "
+            f"| {row['law_torque_error_integral']:.3g} | {wall:.2f} |"
+        )
+
+
+def frontier(horizons: list[float]) -> None:
+    man = qpsteer.load_maneuver("x_axis")
+    print(
+        "\n| horizon (s) | intervals | min m | peak rate (rad/s) | torque error (N m s) | step median (ms) | step p99 (ms) |"  # noqa: E501
+    )
+    print("|---:|---:|---:|---:|---:|---:|---:|")
+    for horizon in horizons:
+        steps = max(2, round(horizon / 0.1))
+        traj, times = _timed_run(man, "qp-mpc", horizon=horizon, steps=steps)
+        error = float(np.sum(np.linalg.norm(traj.torque_error[:-1], axis=1)) * man.dt)
+        print(
+            f"| {horizon:g} | {steps} | {np.min(traj.m):.3f} | {np.max(np.abs(traj.theta_dot)):.3f} | {error:.1e} "  # noqa: E501
+            f"| {np.median(times):.3f} | {np.percentile(times, 99):.3f} |"
+        )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--maneuvers", default="x_axis,xy_axis,corner", help="comma-separated maneuvers")
+    parser.add_argument("--horizons", default="0.4,0.8,1.0,1.2,1.6,2.0", help="comma-separated horizons, s")
+    parser.add_argument("--no-slew", action="store_true", help="leave out the attitude-loop slew")
+    args = parser.parse_args()
+    maneuvers(args.maneuvers.split(","))
+    if not args.no_slew:
+        slew()
+    frontier([float(h) for h in args.horizons.split(",")])
+
+
+if __name__ == "__main__":
+    main()
