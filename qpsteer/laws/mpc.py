@@ -95,13 +95,13 @@ class PredictiveQP(SteeringLaw):
             first, like every rate-command law's, is not; a call whose t does not advance counts as
             ``dt`` later). Without it the
             plan can switch between the two mirror escapes of a null motion from one step to the next
-            (up to 3.6 rad/s in 10 ms on a test request); 50 rad/s^2 bounds that to 0.5 rad/s and
-            costs the X maneuver nothing (min m 0.736).
+            (3.7 rad/s in 10 ms on a test request); 50 rad/s^2 bounds that to 0.5 rad/s, at a cost of
+            0.01 in min m on the X maneuver (docs/mpc.md).
         m_ref: The normalised measure ``m / h_ref^3`` the plan keeps above where it can (default 1.5,
             above the pyramid's 1.09 at rest, so the term is always active: it pushes m up).
         singularity_weight: w_m (default 200).
         momentum_weight: w_h (default 1e3).
-        torque_weight: w_0, on this step's request (default 1e5).
+        torque_weight: w_0, on this step's request (default 1e3; the flown step is made exact after).
         trust_weight: w_t (default 1e-2).
         rate_weight: w_u (default 1e-4).
         smoothing_weight: w_s, on the change of rate from step to step and from the rate flown last
@@ -134,7 +134,7 @@ class PredictiveQP(SteeringLaw):
         m_ref: float = 1.5,
         singularity_weight: float = 200.0,
         momentum_weight: float = 1e3,
-        torque_weight: float = 1e5,
+        torque_weight: float = 1e3,
         trust_weight: float = 1e-2,
         rate_weight: float = 1e-4,
         smoothing_weight: float = 1e-2,

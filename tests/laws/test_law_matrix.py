@@ -137,7 +137,7 @@ def test_figures_and_summaries_show_the_locked_cmgs(tmp_path):
     assert "locked" not in plain.meta
 
 
-# qp-mpc's QP has a condition number near 1e9 (its torque weight against its rate weight) and OSQP
+# qp-mpc's QP has a condition number near 1e7 (its torque weight against its rate weight) and OSQP
 # solves it to 1e-5: its normalisation is tested on the QP itself (tests/laws/test_mpc.py).
 @pytest.mark.parametrize("name", [n for n in laws.available() if n != "qp-mpc"])
 def test_ten_times_the_rotor_momentum_moves_as_the_unit_array(name):
