@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import copy
 import pickle
+import threading
 
 import numpy as np
 import pytest
@@ -208,3 +209,41 @@ def test_the_slew_is_flown_with_the_reference_as_preview():
     assert np.max(np.abs(traj.theta_dot_cmd)) <= problem.rate_limit
     assert traj.error_angle_deg[-1] < 0.1
     assert traj.momentum_residual() < 1e-8
+
+
+def test_threads_each_with_their_own_law_fly_the_single_threaded_run():
+    """No state outside the instance: laws in parallel threads give the rates of a run alone; one
+    instance shared by two threads (its lock serialises them) returns valid steps only."""
+    man = qpsteer.load_maneuver("x_axis")
+    alone = qpsteer.simulate(man.array, laws.get("qp-mpc"), man, t_end=0.5, method="sampled")
+    results: list = [None] * 3
+    errors: list[str] = []
+
+    def fly(i: int) -> None:
+        try:
+            results[i] = qpsteer.simulate(man.array, laws.get("qp-mpc"), man, t_end=0.5, method="sampled")
+        except Exception as exc:
+            errors.append(f"{type(exc).__name__}: {exc}")
+
+    shared = laws.get("qp-mpc")
+    rng = np.random.default_rng(9)
+    states = [(rng.uniform(-3, 3, 4), rng.normal(size=3)) for _ in range(40)]
+
+    def hammer() -> None:
+        try:
+            for k, (th, hd) in enumerate(states):
+                step = shared.rates(ARRAY, th, hd, t=0.01 * k)
+                if not (np.all(np.isfinite(step.theta_dot)) and np.max(np.abs(step.theta_dot)) <= 2.0):
+                    errors.append(f"bad step {step.theta_dot}")
+        except Exception as exc:
+            errors.append(f"{type(exc).__name__}: {exc}")
+
+    threads = [threading.Thread(target=fly, args=(i,)) for i in range(3)]
+    threads += [threading.Thread(target=hammer) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=120)
+    assert not any(t.is_alive() for t in threads) and errors == [], errors[:3]
+    for traj in results:
+        np.testing.assert_array_equal(traj.theta_dot, alone.theta_dot)
