@@ -13,6 +13,7 @@ Three tables, Markdown, in one run (so the ratios compare like with like):
 
     .venv/bin/python benchmarks/bench_mpc.py
     .venv/bin/python benchmarks/bench_mpc.py --maneuvers x_axis --horizons 0.6,1.2 --no-slew
+    .venv/bin/python benchmarks/bench_mpc.py --figure docs/img/mpc_x_axis.png
 
 Timings are of this machine; ``qp-mpc``'s median / ``qp-sr+null``'s median is the ratio to read.
 """
@@ -134,6 +135,18 @@ def frontier(horizons: list[float]) -> None:
         )
 
 
+def figure(path: str) -> None:
+    """The IKP, qp-mpc, qp-sr+null and sr+null on x_axis, overlaid (``docs/img/mpc_x_axis.png``)."""
+    from qpsteer.plots import plot_offline_comparison
+
+    man = qpsteer.load_maneuver("x_axis")
+    runs = [ikp_for_maneuver(man).to_trajectory(man.array)]
+    runs += [_timed_run(man, name)[0] for name in ("qp-mpc", "qp-sr+null", "sr+null")]
+    title = "x_axis (local laws sampled at 10 ms; qp-mpc previews the maneuver)"
+    plot_offline_comparison(runs, title, man.rate_limit).savefig(path, dpi=90)
+    print(f"\nwrote {path}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -141,11 +154,14 @@ def main() -> None:
     parser.add_argument("--maneuvers", default="x_axis,xy_axis,corner", help="comma-separated maneuvers")
     parser.add_argument("--horizons", default="0.4,0.8,1.0,1.2,1.6,2.0", help="comma-separated horizons, s")
     parser.add_argument("--no-slew", action="store_true", help="leave out the attitude-loop slew")
+    parser.add_argument("--figure", default=None, metavar="PATH", help="also draw the X overlay here")
     args = parser.parse_args()
     maneuvers(args.maneuvers.split(","))
     if not args.no_slew:
         slew()
     frontier([float(h) for h in args.horizons.split(",")])
+    if args.figure:
+        figure(args.figure)
 
 
 if __name__ == "__main__":
