@@ -23,6 +23,7 @@ nav:
   - Closed-loop attitude: attitude.md
   - Valk et al.'s runs: valk.md
   - Predictive steering: mpc.md
+  - Inside Basilisk: basilisk.md
   - Flight code: codegen.md
   - Command line: cli.md
   - The interactive report: report.md
