@@ -185,22 +185,11 @@ def offline(maneuver_name: str) -> list[str]:
 
     import qpsteer
     from qpsteer.offline import optimize_maneuver
-    from qpsteer.report import format_number
+    from qpsteer.report import optimize_table
 
     with tempfile.TemporaryDirectory() as tmp:
         rows = optimize_maneuver(qpsteer.load_maneuver(maneuver_name), tmp, figure=False)
-    lines = [
-        "| method | status | t final (s) | min m | max rate (rad/s) | time > limit (s) "
-        "| max torque error (N m) |",
-        "|---|---|---:|---:|---:|---:|---:|",
-    ]
-    for r in rows:
-        cells = [r["method"], r["status"]]
-        cells += [format_number(r[k], 4) for k in ("t_final", "min_m", "max_rate", "time_above_limit")]
-        error = float(r["max_torque_error"])
-        cells.append("< 1e-6" if error < _ROUND_OFF else format_number(error, 4))
-        lines.append("| " + " | ".join(map(str, cells)) + " |")
-    return lines
+    return optimize_table(rows, compute_time=False, round_off=_ROUND_OFF)
 
 
 def sweep(spec_name: str) -> list[str]:

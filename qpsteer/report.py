@@ -323,6 +323,38 @@ def optimize_row(traj: Trajectory, rate_limit: float, note: str = "") -> dict[st
     return row
 
 
+def optimize_table(
+    rows: Sequence[Mapping[str, Any]], compute_time: bool = True, round_off: float | None = None
+) -> list[str]:
+    """The comparison table of ``optimize_summary.md``: a header and one line per row.
+
+    Args:
+        rows: Rows of :func:`optimize_row`, IKP first.
+        compute_time: With the compute-time column (a machine figure; the docs leave it out).
+        round_off: None, or a torque error below it prints as ``< round_off`` (its digits are the
+            machine's round-off or the solver's tolerance).
+    """
+    head = "| method | status | t final (s) | min m | max rate (rad/s) | time > limit (s) "
+    head += "| max torque error (N m) |"
+    lines = [
+        head + (" compute time (s) |" if compute_time else ""),
+        "|---|---|---|---|---|---|---|" + "---|" * compute_time,
+    ]
+    for r in rows:
+        cells = [r["method"], r["status"]]
+        cells += [format_number(r[k], 4) for k in ("t_final", "min_m", "max_rate", "time_above_limit")]
+        error = float(r["max_torque_error"])
+        cells.append(
+            f"< {round_off:g}"
+            if round_off is not None and error < round_off
+            else format_number(r["max_torque_error"], 4)
+        )
+        if compute_time:
+            cells.append(format_number(r["compute_time"], 3))
+        lines.append("| " + " | ".join(map(str, cells)) + " |")
+    return lines
+
+
 def optimize_markdown(
     rows: Sequence[Mapping[str, Any]],
     maneuver: Maneuver,
@@ -349,15 +381,8 @@ def optimize_markdown(
         "requested minus delivered mean torque per sample interval for the IKP rows (momentum exact "
         "at the samples). Compute time: wall time of the run (IKP: build, warm start and IPOPT).",
         "",
-        "| method | status | t final (s) | min m | max rate (rad/s) | time > limit (s) "
-        "| max torque error (N m) | compute time (s) |",
-        "|---|---|---|---|---|---|---|---|",
+        *optimize_table(rows),
     ]
-    for r in rows:
-        cells = [r["method"], r["status"]]
-        cells += [format_number(r[k], 4) for k in ("t_final", "min_m", "max_rate", "time_above_limit")]
-        cells += [format_number(r["max_torque_error"], 4), format_number(r["compute_time"], 3)]
-        lines.append("| " + " | ".join(map(str, cells)) + " |")
     local = [r for r in rows if r["method"] not in _OFFLINE_METHODS]
     if ikp is not None and local:
         best = max(local, key=lambda r: float(r["min_m"]))

@@ -214,12 +214,7 @@ def simulate(
             'use method="sampled"'
         )
     man = hdot if isinstance(hdot, Maneuver) else None
-    if man is not None:
-        if man.array.n != array.n:
-            raise ShapeError(f"maneuver {man.name!r} is for {man.array.n} CMGs, the array has {array.n}")
-        t_end = man.t_end if t_end is None else t_end
-        dt = man.dt if dt is None else dt
-        theta0 = man.theta0 if theta0 is None else theta0
+    t_end, dt, theta0 = _maneuver_defaults(man, array, t_end, dt, theta0)
     if t_end is None:
         raise ParameterError("t_end is required unless hdot is a Maneuver")
     t_end, dt = check_grid(t_end, 0.01 if dt is None else dt)
@@ -253,6 +248,25 @@ def simulate(
     if progress is not None:
         progress(float(traj.t[-1]), t_end)
     return traj
+
+
+def _maneuver_defaults(
+    man: Maneuver | None, array: CMGArray, t_end: Any, dt: Any, theta0: Any
+) -> tuple[Any, Any, Any]:
+    """``t_end``, ``dt`` and ``theta0``, each the maneuver's where not given (unchanged without one).
+
+    Raises:
+        ShapeError: The maneuver is for another number of CMGs.
+    """
+    if man is None:
+        return t_end, dt, theta0
+    if man.array.n != array.n:
+        raise ShapeError(f"maneuver {man.name!r} is for {man.array.n} CMGs, the array has {array.n}")
+    return (
+        man.t_end if t_end is None else t_end,
+        man.dt if dt is None else dt,
+        man.theta0 if theta0 is None else theta0,
+    )
 
 
 def _run_sampled(
