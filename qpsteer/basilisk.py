@@ -3,8 +3,8 @@ r"""qpsteer's steering laws inside Basilisk (AVSLab): a drop-in for ``vscmgVeloc
 Basilisk (``pip install bsk``; the ``basilisk`` extra) models a spacecraft with variable-speed CMGs
 (``vscmgStateEffector``); its only CMG steering module, ``vscmgVelocitySteering``, is a gimbal-only
 Moore-Penrose inverse. :class:`CMGSteering` is a Basilisk module that runs any qpsteer law instead.
-Basilisk is imported on first use, never by ``import qpsteer``; without it these functions raise
-:class:`~qpsteer.errors.OptionalDependencyError` (an ImportError) saying how to install it.
+``import qpsteer`` never imports Basilisk; ``import qpsteer.basilisk`` does, and without it raises
+:class:`~qpsteer.errors.OptionalDependencyError` (an ImportError) naming the extra.
 
 **Conventions** (one to one, held by tests to 1e-12): qpsteer's CMG i is Basilisk's VSCMG with
 
@@ -24,7 +24,6 @@ around the generated C, the benchmark and the docs comparison against ``vscmgVel
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Sequence
 from typing import Any
 
@@ -35,26 +34,19 @@ from qpsteer._validate import FloatArray, as_vector, positive_number
 from qpsteer.errors import OptionalDependencyError, ParameterError, QpsteerError, UnknownNameError
 from qpsteer.model.array import CMGArray, check_array
 
-__all__ = ["GYROSCOPIC", "ON_ERROR", "CMGSteering", "array_from_vscmgs", "basilisk", "vscmg_configs"]
+try:
+    from Basilisk.architecture import bskLogging, messaging, sysModel
+except ImportError as _exc:  # pragma: no cover - the Basilisk environment has it, the main one not
+    raise OptionalDependencyError(
+        f'qpsteer.basilisk needs Basilisk: pip install "qpsteer[basilisk]" (Basilisk, about 75 MB) ({_exc})'
+    ) from _exc
+
+__all__ = ["GYROSCOPIC", "ON_ERROR", "CMGSteering", "array_from_vscmgs", "vscmg_configs"]
 
 #: ``CMGSteering(gyroscopic=...)``: cancel omega x h in the request (qpsteer's loop) or not (Basilisk's).
 GYROSCOPIC = ("cancel", "none")
 #: ``CMGSteering(on_error=...)``: what a step does when the law raises.
 ON_ERROR = ("hold", "zero", "raise")
-
-_INSTALL = 'pip install "qpsteer[basilisk]" (Basilisk, about 75 MB)'
-
-
-def basilisk(module: str = "architecture.messaging") -> Any:
-    """``Basilisk.<module>``, imported on first use.
-
-    Raises:
-        OptionalDependencyError: Basilisk is not installed (the message says how to install it).
-    """
-    try:
-        return importlib.import_module(f"Basilisk.{module}")
-    except ImportError as exc:
-        raise OptionalDependencyError(f"this needs Basilisk: {_INSTALL} ({exc})") from exc
 
 
 def _vector(v: FloatArray) -> list[list[float]]:
@@ -77,10 +69,8 @@ def vscmg_configs(
         gimbal_inertia: The gimbal frame's inertias IG1 = IG2 = IG3, kg m^2, >= 0.
 
     Raises:
-        OptionalDependencyError: Basilisk is not installed.
         ParameterError, ShapeError: A bad inertia or ``theta0``.
     """
-    messaging = basilisk()
     whole = check_array(array)
     whole = whole.parent if whole.parent is not None else whole
     theta = np.zeros(whole.n) if theta0 is None else as_vector(theta0, whole.n, "theta0", " rad")
@@ -121,11 +111,7 @@ def array_from_vscmgs(configs: Sequence[Any]) -> CMGArray:
     return CMGArray(g, r, h0)
 
 
-def _steering_base() -> type:
-    return basilisk("architecture.sysModel").SysModel  # type: ignore[no-any-return]
-
-
-class CMGSteering:
+class CMGSteering(sysModel.SysModel):  # type: ignore[misc]
     """A Basilisk module that steers the VSCMG gimbals with a qpsteer law (for ``vscmgVelocitySteering``).
 
     Messages (Basilisk's names): ``vehControlInMsg`` (CmdTorqueBodyMsg: the internal moment wanted),
@@ -134,106 +120,99 @@ class CMGSteering:
     rate commands, rad/s; wheel accelerations zero) out. ``Reset`` resets the law; ``UpdateState``
     evaluates it once.
 
-    Create it with :meth:`create` (it subclasses Basilisk's ``SysModel``, so Basilisk must be
-    importable): ``steering = CMGSteering.create(array, "sr+null")``.
-
-    Args (of :meth:`create`):
+    Args:
         array: The CMG array; a ``with_locked`` array steers its free gimbals (the locked ones get 0).
         law: A qpsteer law or a registered name.
         rate_limit: Commands are clipped to it, rad/s (default 2), or None.
         gyroscopic: ``"cancel"`` (default) or ``"none"`` (:data:`GYROSCOPIC`).
-        on_error: ``"hold"`` (default: the last command, and an error logged), ``"zero"`` or
+        on_error: ``"hold"`` (default: the last command, and a warning logged), ``"zero"`` or
             ``"raise"`` (:data:`ON_ERROR`; an exception inside ``UpdateState`` aborts a Basilisk run
             with "SWIG director method error").
 
-    ``last_step`` is the law's last :class:`~qpsteer.laws.Step` (m, k, singular, fallback, torque
-    error), ``last_error`` the last exception a step raised (None otherwise).
+    Attributes:
+        last_step: The law's last :class:`~qpsteer.laws.Step` (m, k, singular, fallback, torque
+            error), or None.
+        last_error: The last exception a step raised, or None.
+
+    Raises:
+        UnknownNameError: An unknown law, ``gyroscopic`` or ``on_error``.
+        ParameterError: ``rate_limit`` not > 0.
     """
 
-    @staticmethod
-    def create(
+    def __init__(
+        self,
         array: CMGArray,
         law: _laws.SteeringLaw | str,
         rate_limit: float | None = 2.0,
         gyroscopic: str = "cancel",
         on_error: str = "hold",
-    ) -> Any:
-        """A new steering module (see the class docstring).
-
-        Raises:
-            OptionalDependencyError: Basilisk is not installed.
-            UnknownNameError: An unknown law, ``gyroscopic`` or ``on_error``.
-            ParameterError: ``rate_limit`` not > 0.
-        """
-        messaging = basilisk()
-        base = _steering_base()
-        steer = _laws.get(law) if isinstance(law, str) else law
-        arr = check_array(array)
+    ) -> None:
         if gyroscopic not in GYROSCOPIC:
             raise UnknownNameError(f"gyroscopic must be one of {', '.join(GYROSCOPIC)}, got {gyroscopic!r}")
         if on_error not in ON_ERROR:
             raise UnknownNameError(f"on_error must be one of {', '.join(ON_ERROR)}, got {on_error!r}")
-        limit = None if rate_limit is None else positive_number(rate_limit, "rate_limit", "rad/s")
+        super().__init__()
+        self.ModelTag = "qpsteerCMGSteering"
+        self.array = check_array(array)
+        self.law = _laws.get(law) if isinstance(law, str) else law
+        self.rate_limit = None if rate_limit is None else positive_number(rate_limit, "rate_limit", "rad/s")
+        self.gyroscopic, self.on_error = gyroscopic, on_error
+        whole = self.array.parent if self.array.parent is not None else self.array
+        self.n_total = whole.n
+        self.free = list(self.array.free) if self.array.parent is not None else list(range(self.array.n))
+        self.vehControlInMsg = messaging.CmdTorqueBodyMsgReader()
+        self.attNavInMsg = messaging.NavAttMsgReader()
+        self.speedsInMsg = messaging.VSCMGSpeedMsgReader()
+        self.vscmgRefStatesOutMsg = messaging.VSCMGRefStatesMsg()
+        self.last_step: _laws.Step | None = None
+        self.last_error: BaseException | None = None
+        self._command = np.zeros(self.n_total)
+        if getattr(self, "bskLogger", None) is None:  # a Python module gets none of its own
+            self.bskLogger = bskLogging.BSKLogger()
 
-        class _Module(base):  # type: ignore[misc, valid-type]
-            def __init__(self) -> None:
-                super().__init__()
-                self.ModelTag = "qpsteerCMGSteering"
-                self.array, self.law, self.rate_limit = arr, steer, limit
-                self.gyroscopic, self.on_error = gyroscopic, on_error
-                whole = arr.parent if arr.parent is not None else arr
-                self.n_total = whole.n
-                self.free = list(arr.free) if arr.parent is not None else list(range(arr.n))
-                self.vehControlInMsg = messaging.CmdTorqueBodyMsgReader()
-                self.attNavInMsg = messaging.NavAttMsgReader()
-                self.speedsInMsg = messaging.VSCMGSpeedMsgReader()
-                self.vscmgRefStatesOutMsg = messaging.VSCMGRefStatesMsg()
-                self.last_step: _laws.Step | None = None
-                self.last_error: BaseException | None = None
+    def Reset(self, CurrentSimNanos: int) -> None:
+        """Reset the law and the held command (Basilisk calls it at initialisation)."""
+        self.law.reset()
+        self._command = np.zeros(self.n_total)
+        self.last_step, self.last_error = None, None
+
+    def command(self, tau: FloatArray, omega: FloatArray, angles: FloatArray, t: float) -> FloatArray:
+        """The gimbal-rate commands, rad/s, (n_total,).
+
+        For the internal moment tau (N m), the body rate omega (rad/s) and the gimbal angles (rad,
+        n_total) at time t (s).
+        """
+        theta = angles[self.free]
+        h = self.array.momentum(theta)
+        hdot = -tau - (np.cross(omega, h) if self.gyroscopic == "cancel" else 0.0)
+        step = self.law.rates(self.array, theta, hdot, t)
+        rates = step.theta_dot
+        if self.rate_limit is not None:
+            rates = np.clip(rates, -self.rate_limit, self.rate_limit)
+        out = np.zeros(self.n_total)
+        out[self.free] = rates
+        self.last_step = step
+        return out
+
+    def UpdateState(self, CurrentSimNanos: int) -> None:
+        """Read the messages, evaluate the law once, write the gimbal-rate commands."""
+        tau = np.array(self.vehControlInMsg().torqueRequestBody, dtype=float)
+        nav = self.attNavInMsg() if self.attNavInMsg.isLinked() else None
+        omega = np.zeros(3) if nav is None else np.array(nav.omega_BN_B, dtype=float)
+        angles = np.array(self.speedsInMsg().gimbalAngles, dtype=float)[: self.n_total]
+        try:
+            self._command = self.command(tau, omega, angles, CurrentSimNanos * 1e-9)
+            self.last_error = None
+        except (QpsteerError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            self.last_error = exc
+            if self.on_error == "raise":
+                raise
+            # BSK_ERROR raises a BasiliskError, which would end the run: a warning
+            self.bskLogger.bskLog(bskLogging.BSK_WARNING, f"qpsteer: {exc}")
+            if self.on_error == "zero":
                 self._command = np.zeros(self.n_total)
-                logging = basilisk("architecture.bskLogging")
-                self._error_level = logging.BSK_WARNING  # BSK_ERROR raises: it would end the run
-                if getattr(self, "bskLogger", None) is None:  # a Python module gets none of its own
-                    self.bskLogger = logging.BSKLogger()
-
-            def Reset(self, CurrentSimNanos: int) -> None:
-                self.law.reset()
-                self._command = np.zeros(self.n_total)
-                self.last_step, self.last_error = None, None
-
-            def command(self, tau: FloatArray, omega: FloatArray, angles: FloatArray, t: float) -> FloatArray:
-                """The gimbal-rate commands (n_total,) for internal moment tau at body rate omega."""
-                theta = angles[self.free]
-                h = self.array.momentum(theta)
-                hdot = -tau - (np.cross(omega, h) if self.gyroscopic == "cancel" else 0.0)
-                step = self.law.rates(self.array, theta, hdot, t)
-                rates = step.theta_dot
-                if self.rate_limit is not None:
-                    rates = np.clip(rates, -self.rate_limit, self.rate_limit)
-                out = np.zeros(self.n_total)
-                out[self.free] = rates
-                self.last_step = step
-                return out
-
-            def UpdateState(self, CurrentSimNanos: int) -> None:
-                tau = np.array(self.vehControlInMsg().torqueRequestBody, dtype=float)
-                nav = self.attNavInMsg() if self.attNavInMsg.isLinked() else None
-                omega = np.zeros(3) if nav is None else np.array(nav.omega_BN_B, dtype=float)
-                angles = np.array(self.speedsInMsg().gimbalAngles, dtype=float)[: self.n_total]
-                try:
-                    self._command = self.command(tau, omega, angles, CurrentSimNanos * 1e-9)
-                    self.last_error = None
-                except (QpsteerError, ArithmeticError, np.linalg.LinAlgError) as exc:
-                    self.last_error = exc
-                    if self.on_error == "raise":
-                        raise
-                    self.bskLogger.bskLog(self._error_level, f"qpsteer: {exc}")
-                    if self.on_error == "zero":
-                        self._command = np.zeros(self.n_total)
-                payload = messaging.VSCMGRefStatesMsgPayload()
-                rates = list(payload.gimbalRates)
-                rates[: self.n_total] = self._command.tolist()
-                payload.gimbalRates = rates
-                self.vscmgRefStatesOutMsg.write(payload, CurrentSimNanos, self.moduleID)
-
-        return _Module()
+        payload = messaging.VSCMGRefStatesMsgPayload()
+        rates = list(payload.gimbalRates)
+        rates[: self.n_total] = self._command.tolist()
+        payload.gimbalRates = rates
+        self.vscmgRefStatesOutMsg.write(payload, CurrentSimNanos, self.moduleID)

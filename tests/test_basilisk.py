@@ -90,7 +90,7 @@ def _messages(module, tau, omega, angles):
 @pytest.mark.parametrize("gyroscopic", ["cancel", "none"])
 @pytest.mark.parametrize("scale", [1.0, 40.0])  # 40 N m: the commands are clipped to 2 rad/s
 def test_one_step_is_the_law_s_rates(gyroscopic, scale):
-    module = CMGSteering.create(ARRAY, "sr+null", gyroscopic=gyroscopic)
+    module = CMGSteering(ARRAY, "sr+null", gyroscopic=gyroscopic)
     tau, omega = scale * np.array([1.0, -0.5, 0.2]), np.array([0.01, 0.02, -0.03])
     keep = _messages(module, tau, omega, THETA)
     module.Reset(0)
@@ -105,7 +105,7 @@ def test_one_step_is_the_law_s_rates(gyroscopic, scale):
 
 def test_a_failed_gimbal_is_steered_by_index():
     locked = ARRAY.with_locked([2], [0.5])
-    module = CMGSteering.create(locked, "sr+lg")
+    module = CMGSteering(locked, "sr+lg")
     angles = np.array([0.1, 0.2, 0.5, 0.4])
     keep = _messages(module, [0.3, 0.1, -0.2], np.zeros(3), angles)
     module.Reset(0)
@@ -118,7 +118,7 @@ def test_a_failed_gimbal_is_steered_by_index():
 
 @pytest.mark.parametrize("on_error", ["hold", "zero", "raise"])
 def test_a_law_error_holds_zeros_or_raises(on_error):
-    module = CMGSteering.create(ARRAY, "sr", on_error=on_error)
+    module = CMGSteering(ARRAY, "sr", on_error=on_error)
     keep = _messages(module, [1.0, 0.0, 0.0], np.zeros(3), THETA)
     module.Reset(0)
     module.UpdateState(0)

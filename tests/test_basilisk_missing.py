@@ -1,20 +1,31 @@
-"""Without Basilisk, :mod:`qpsteer.basilisk` says how to install it (an ImportError, named)."""
+"""Without Basilisk: ``import qpsteer`` never imports it, ``import qpsteer.basilisk`` names the extra."""
 
 from __future__ import annotations
 
+import importlib
+import subprocess
 import sys
 
 import pytest
 
-import qpsteer
 from qpsteer.errors import OptionalDependencyError
 
 
-def test_without_basilisk_the_error_says_how_to_install_it(monkeypatch):
-    from qpsteer import basilisk as qb
+def test_importing_qpsteer_does_not_import_basilisk():
+    code = "import qpsteer, qpsteer.laws, qpsteer.attitude, sys; print('Basilisk' in sys.modules)"
+    assert (
+        subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, check=True
+        ).stdout.strip()
+        == "False"
+    )
 
+
+def test_without_basilisk_importing_the_module_says_how_to_install_it(monkeypatch):
+    for name in [m for m in sys.modules if m == "Basilisk" or m.startswith("Basilisk.")]:
+        monkeypatch.delitem(sys.modules, name)
     monkeypatch.setitem(sys.modules, "Basilisk", None)  # an import of it fails
-    monkeypatch.delitem(sys.modules, "Basilisk.architecture.messaging", raising=False)
-    monkeypatch.delitem(sys.modules, "Basilisk.architecture", raising=False)
-    with pytest.raises(OptionalDependencyError, match=r"qpsteer\[basilisk\]"):
-        qb.vscmg_configs(qpsteer.pyramid())
+    monkeypatch.delitem(sys.modules, "qpsteer.basilisk", raising=False)
+    with pytest.raises(OptionalDependencyError, match=r"qpsteer\[basilisk\]") as info:
+        importlib.import_module("qpsteer.basilisk")
+    assert isinstance(info.value, ImportError)
