@@ -2,22 +2,61 @@
 
 from __future__ import annotations
 
+import ast
 import importlib
+import importlib.util
 import re
 from pathlib import Path
 
 import pytest
 from conftest import ROOT
 
+from qpsteer.errors import OptionalDependencyError
+
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 
 
+def _top_level_names(module: str) -> set[str] | None:
+    """The names a module's source defines at its top level, read without importing it."""
+    spec = importlib.util.find_spec(module)
+    if spec is None or spec.origin is None or not spec.origin.endswith(".py"):
+        return None
+    tree = ast.parse(Path(spec.origin).read_text(encoding="utf-8"))
+    names = set()
+    for node in tree.body:
+        if isinstance(node, (ast.FunctionDef, ast.ClassDef)):
+            names.add(node.name)
+        elif isinstance(node, ast.Assign):
+            names |= {t.id for t in node.targets if isinstance(t, ast.Name)}
+    return names
+
+
+def _optional_parent(parts: list[str]) -> bool:
+    """Whether importing the parent package of ``parts`` already fails for a missing extra."""
+    try:
+        importlib.import_module(".".join(parts[:-1]))
+    except OptionalDependencyError:
+        return True
+    except ImportError:
+        return False
+    return False
+
+
 def _resolves(dotted: str) -> bool:
-    """Whether ``dotted`` is a module, or an attribute path from the longest module it starts with."""
+    """Whether ``dotted`` is a module, or an attribute path from the longest module it starts with.
+
+    A module that needs an optional extra which is not installed (``qpsteer.basilisk`` without
+    Basilisk) is read as source: its top-level names count.
+    """
     parts = dotted.split(".")
     for i in range(len(parts), 0, -1):
         try:
             obj = importlib.import_module(".".join(parts[:i]))
+        except OptionalDependencyError:
+            if _optional_parent(parts[:i]):  # the optional module is further up: a shorter prefix
+                continue
+            names = _top_level_names(".".join(parts[:i]))
+            return names is not None and (len(parts) == i or (len(parts) == i + 1 and parts[i] in names))
         except ImportError:
             continue
         for name in parts[i:]:
@@ -48,6 +87,8 @@ def test_every_name_a_page_uses_exists(page):
 def test_a_missing_name_is_found():
     assert not _resolves("qpsteer.laws.base.Geometry") and not _resolves("qpsteer.no_such_module")
     assert _resolves("qpsteer.laws.QPSteering") and _resolves("qpsteer.model.kinematics.ArrayState")
+    # an optional module (Basilisk's) is checked with or without its extra
+    assert _resolves("qpsteer.basilisk.CMGSteering") and not _resolves("qpsteer.basilisk.NoSuchName")
 
 
 def _anchors(page: Path) -> set[str]:
