@@ -6,7 +6,8 @@ A page quotes a result between two comments, the first naming the generator and 
     | maneuver | law | ... |
     <!-- end generated -->
 
-Without ``--check`` every such block of README.md and docs/*.md is rewritten from its run; with
+Without ``--check`` every such block of README.md and docs/*.md is rewritten from its run
+(``--only G,G``: the blocks of those generators); with
 ``--check`` nothing is written, and the exit status is 1 (with a diff on stdout) when a page no
 longer says what the code prints. ``tests/test_docs_numbers.py`` runs the check, so a change to a
 law that moves a quoted number fails the suite until the page is regenerated.
@@ -46,6 +47,11 @@ Generators (:data:`GENERATORS`):
     (:func:`qpsteer.attitude.valk.feature_rows`).
 ``valk-inertia PROBLEM``
     The same run with the gimbal and wheel inertias on and off: what the inertias change.
+``basilisk PROBLEM LAW,LAW,...``
+    The laws flown in Basilisk (:func:`qpsteer.basilisk.run_problem`, matched rotors;
+    ``vscmgVelocitySteering`` is Basilisk's own module) against qpsteer's plant. Needs the
+    ``basilisk`` extra: without it the block is left as it is (:data:`NEEDS`), and
+    ``tests/test_basilisk.py`` checks it in Basilisk's environment.
 """
 
 from __future__ import annotations
@@ -297,6 +303,54 @@ def valk_inertia(problem_name: str) -> list[str]:
     return lines
 
 
+def basilisk(problem_name: str, names: str) -> list[str]:
+    """The ``basilisk`` block: each law in Basilisk, and how far its run is from qpsteer's plant's."""
+    import numpy as np
+
+    from qpsteer.attitude.problem import load_attitude_problem, run_problem
+    from qpsteer.attitude.quaternion import error_angle
+    from qpsteer.basilisk import VELOCITY_STEERING
+    from qpsteer.basilisk import run_problem as run_in_basilisk
+
+    problem = load_attitude_problem(problem_name)
+    scale = float(problem.array.h_ref) ** 3
+    lines = [
+        "| law | status in Basilisk | peak command, rad/s | min m / h0^3 | final error, deg "
+        "| largest attitude difference from qpsteer's plant, deg | largest gimbal-angle difference, rad "
+        "| Basilisk's momentum drift |",
+        "|---|---|---:|---:|---:|---:|---:|---|",
+    ]
+    for name in names.split(","):
+        theirs = run_in_basilisk(problem, name)
+        status = _status(theirs.status, float(theirs.t[-1]))
+        row = (
+            f"| `{name}` | {status} | {np.max(np.abs(theirs.theta_dot_cmd)):.3g} "
+            f"| {np.min(theirs.m) / scale:.3g} | {np.degrees(theirs.error_angle[-1]):.3f} "
+        )
+        if name == VELOCITY_STEERING:
+            row += "| - | - "
+        else:
+            ours = run_problem(problem, name)
+            n = min(len(ours.t), len(theirs.t))
+            angle = float(np.max(error_angle(theirs.q[:n], ours.q[:n])))
+            row += f"| {np.degrees(angle):.3f} | {np.max(np.abs(theirs.theta[:n] - ours.theta[:n])):.3f} "
+        drift = theirs.momentum_residual()
+        lines.append(row + ("| < 1e-9 |" if drift < 1e-9 else f"| {drift:.1e} |"))
+    return lines
+
+
+#: Generators that need an optional extra, and the module that says it is installed: without it
+#: their blocks are left as they are.
+NEEDS = {"basilisk": "Basilisk"}
+
+
+def _available(name: str) -> bool:
+    import importlib.util
+
+    module = NEEDS.get(name)
+    return module is None or importlib.util.find_spec(module) is not None
+
+
 #: Generator name -> function of the block's arguments, returning the block's lines.
 GENERATORS: dict[str, Callable[..., list[str]]] = {
     "reproduce": reproduce,
@@ -310,6 +364,7 @@ GENERATORS: dict[str, Callable[..., list[str]]] = {
     "mpc": mpc,
     "valk": valk,
     "valk-inertia": valk_inertia,
+    "basilisk": basilisk,
 }
 
 
@@ -329,7 +384,7 @@ def regenerate(text: str, only: set[str] | None = None) -> str:
 
     def fill(match: re.Match[str]) -> str:
         name, *args = match.group("args").split()
-        if only is not None and name not in only:
+        if (only is not None and name not in only) or not _available(name):
             return match.group(0)
         body = "\n".join(GENERATORS[name](*args)) + "\n"
         return match.group(1) + body + match.group(4)
@@ -362,14 +417,21 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--check", action="store_true", help="write nothing; exit 1 with a diff on a mismatch"
     )
+    parser.add_argument(
+        "--only", default=None, metavar="LIST", help="comma-separated generators (default: every one)"
+    )
     args = parser.parse_args(argv)
+    only = None if args.only is None else {name.strip() for name in args.only.split(",") if name.strip()}
+    unknown = sorted((only or set()) - set(GENERATORS))
+    if unknown:
+        raise SystemExit(f"unknown generator(s) {', '.join(unknown)}; valid: {', '.join(GENERATORS)}")
     if args.check:
-        diffs = check()
+        diffs = check(only=only)
         print("\n".join(diffs) if diffs else "every generated block matches")
         return 1 if diffs else 0
     for page in PAGES:
         text = page.read_text(encoding="utf-8")
-        new = regenerate(text)
+        new = regenerate(text, only)
         if new != text:
             page.write_text(new, encoding="utf-8")
             print(f"rewrote {page.relative_to(ROOT)}")

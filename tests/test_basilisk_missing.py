@@ -25,7 +25,21 @@ def test_without_basilisk_importing_the_module_says_how_to_install_it(monkeypatc
     for name in [m for m in sys.modules if m == "Basilisk" or m.startswith("Basilisk.")]:
         monkeypatch.delitem(sys.modules, name)
     monkeypatch.setitem(sys.modules, "Basilisk", None)  # an import of it fails
-    monkeypatch.delitem(sys.modules, "qpsteer.basilisk", raising=False)
+    for name in [m for m in sys.modules if m.startswith("qpsteer.basilisk")]:
+        monkeypatch.delitem(sys.modules, name)
     with pytest.raises(OptionalDependencyError, match=r"qpsteer\[basilisk\]") as info:
         importlib.import_module("qpsteer.basilisk")
     assert isinstance(info.value, ImportError)
+
+
+def test_without_basilisk_slew_on_basilisk_exits_2_naming_the_extra(monkeypatch, tmp_path, capsys):
+    from qpsteer.cli import main
+
+    for name in [
+        m for m in sys.modules if m == "Basilisk" or m.startswith(("Basilisk.", "qpsteer.basilisk"))
+    ]:
+        monkeypatch.delitem(sys.modules, name)
+    monkeypatch.setitem(sys.modules, "Basilisk", None)
+    assert main(["slew", "slew_60deg", "--law", "sr", "--engine", "basilisk", "--out", str(tmp_path)]) == 2
+    assert "qpsteer[basilisk]" in capsys.readouterr().err
+    assert not (tmp_path / "slew_summary.md").exists()

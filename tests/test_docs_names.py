@@ -28,6 +28,8 @@ def _top_level_names(module: str) -> set[str] | None:
             names.add(node.name)
         elif isinstance(node, ast.Assign):
             names |= {t.id for t in node.targets if isinstance(t, ast.Name)}
+        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("qpsteer"):
+            names |= {alias.asname or alias.name for alias in node.names}  # a package's re-exports
     return names
 
 

@@ -29,8 +29,8 @@ def test_the_pages_have_generated_blocks_with_known_generators() -> None:
     # paper.md's reproduce excerpt, laws.md's canon runs and its law list, valk.md's comparisons,
     # attitude.md's closed/open-loop table, offline.md's IKP table, atlas.md's counts, batch.md's sweep
     assert sorted(found) == [
-        "atlas", "closed-open", "laws", "mpc", "offline", "reproduce", "sensitivity", "slew", "sweep",
-        "valk", "valk-inertia",
+        "atlas", "basilisk", "closed-open", "laws", "mpc", "offline", "reproduce", "sensitivity", "slew",
+        "sweep", "valk", "valk-inertia",
     ]  # fmt: skip
     assert {"paper.md", "laws.md"} <= set(found["reproduce"])
 

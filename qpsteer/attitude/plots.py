@@ -46,6 +46,8 @@ def attitude_title(traj: AttitudeTrajectory, problem: str = "") -> str:
         else f"{traj.status} at t = {t_last:.4g} s"
     )
     failure = locked_note(traj.meta)
+    if traj.meta.get("engine") == "basilisk":
+        name += f" in Basilisk ({traj.meta.get('rotors', 'matched')} rotors)"
     return f"{traj.law or 'law'} — {name}: {how}" + (f"\n{failure}" if failure else "")
 
 

@@ -46,7 +46,7 @@ from qpsteer.cli.common import (
 from qpsteer.errors import ParameterError, QpsteerError, SolverUnavailableError
 from qpsteer.model.array import describe_array, failure_note
 
-__all__ = ["SlewPlan", "cmd_slew", "fly", "plan_slew", "register"]
+__all__ = ["ENGINES", "SlewPlan", "cmd_slew", "fly", "plan_slew", "register"]
 
 _EPILOG = """\
 exit status:
@@ -124,9 +124,26 @@ def _rejects(problem: AttitudeProblem, name: str) -> laws.SteeringLaw | str:
     return law
 
 
-def fly(problem: AttitudeProblem, name: str, law: laws.SteeringLaw) -> tuple[AttitudeTrajectory | None, str]:
-    """One run; a law or controller error at t = 0 gives ``(None, message)`` instead of raising."""
+#: ``qpsteer slew --engine``: qpsteer's own plant, or Basilisk's spacecraft (the ``basilisk`` extra).
+ENGINES = ("qpsteer", "basilisk")
+
+
+def fly(
+    problem: AttitudeProblem,
+    name: str,
+    law: laws.SteeringLaw,
+    engine: str = "qpsteer",
+    rotors: str = "matched",
+) -> tuple[AttitudeTrajectory | None, str]:
+    """One run; a law or controller error at t = 0 gives ``(None, message)`` instead of raising.
+
+    ``engine="basilisk"`` flies it in Basilisk (:func:`qpsteer.basilisk.run_problem`, ``rotors``).
+    """
     try:
+        if engine == "basilisk":
+            from qpsteer.basilisk import run_problem as run_in_basilisk
+
+            return run_in_basilisk(problem, law, rotors=rotors), ""
         return run_problem(problem, law), ""
     except (QpsteerError, ArithmeticError, np.linalg.LinAlgError) as exc:
         return None, f"{type(exc).__name__}: {exc}"
@@ -171,6 +188,11 @@ def cmd_slew(args: argparse.Namespace) -> int:
     array = array_option(args)
     if array is not None:
         problem = problem.with_array(array)
+    if args.engine == "basilisk":
+        import qpsteer.basilisk  # noqa: F401 - without the extra: OptionalDependencyError, exit 2, before any run
+        from qpsteer.basilisk import check_hub, rotor_model
+
+        check_hub(rotor_model(problem, args.rotors, problem.dt)[1], repr(problem.name))
     plan = plan_slew(problem, _names(args, problem))
     for name, why in plan.skipped.items():
         log.info(f"note: law {name!r} does not apply to {problem.name}: {why}")
@@ -187,7 +209,7 @@ def cmd_slew(args: argparse.Namespace) -> int:
             stream.write(f"[{i}/{len(plan.laws)}] {problem.name} / {name} ... ")
             stream.flush()
         start = time.perf_counter()
-        traj, error = fly(problem, name, law)
+        traj, error = fly(problem, name, law, args.engine, args.rotors)
         if traj is None:
             failed += 1
             rows.append(error_row(problem.name, name, limit, error))
@@ -213,6 +235,11 @@ def cmd_slew(args: argparse.Namespace) -> int:
     notes = [f"law `{name}` does not apply: {why}" for name, why in plan.skipped.items()]
     failure = failure_note(problem.array)
     notes.insert(0, f"array: {describe_array(problem.array)}" + (f"; {failure}" if failure else ""))
+    if args.engine == "basilisk":
+        notes.insert(
+            1,
+            f"flown in Basilisk (qpsteer.basilisk.run_problem, {args.rotors} rotors): Basilisk is the plant",
+        )
     if len(trajs) > 1:
         comparison = out / f"{problem.name}_comparison.{args.format}"
         from qpsteer.attitude.plots import plot_attitude_comparison
@@ -308,4 +335,17 @@ def register(subparsers: Any) -> None:
     add_array_option(p, "the problem's CMG array (its body, servo and controller stay)")
     add_figure_options(p, "results/slew", report=False)
     p.add_argument("--save-data", action="store_true", help="also write each trajectory as .npz")
+    p.add_argument(
+        "--engine",
+        choices=ENGINES,
+        default="qpsteer",
+        help="the plant: qpsteer's own (default) or Basilisk's spacecraft and VSCMG effector "
+        "(pip install 'qpsteer[basilisk]'; docs/basilisk.md)",
+    )
+    p.add_argument(
+        "--rotors",
+        choices=("matched", "realistic"),
+        default="matched",
+        help="with --engine basilisk: the VSCMGs' inertias (qpsteer.basilisk.rotor_model; default matched)",
+    )
     p.set_defaults(func=cmd_slew)
