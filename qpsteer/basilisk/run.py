@@ -291,10 +291,10 @@ def run_problem(
     gyroscopic: str = "cancel",
     max_rate: float = 100.0,
 ) -> AttitudeTrajectory:
-    """Fly ``problem`` in Basilisk under ``law``: the trajectory :func:`qpsteer.attitude.problem.run_problem` gives.
+    """Fly ``problem`` in Basilisk under ``law``: the trajectory qpsteer's own run_problem gives.
 
-    The same :class:`~qpsteer.attitude.AttitudeTrajectory`, so every summary, figure and report
-    works on it.
+    The same :class:`~qpsteer.attitude.AttitudeTrajectory` as
+    :func:`qpsteer.attitude.problem.run_problem`, so every summary, figure and report works on it.
 
     Basilisk's spacecraft and VSCMG effector are the truth model (the module docstring); qpsteer's
     controller, law (in a :class:`CMGSteering`) and servo fly it. The trajectory's ``torque`` is
