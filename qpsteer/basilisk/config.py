@@ -109,10 +109,10 @@ def vscmg_configs(
         raise ParameterError(f"Basilisk's messages hold at most {MAX_VSCMG} VSCMGs, the array has {whole.n}")
     theta = whole_angles(array, theta0)
     inertia = cmg_inertia(rotor_inertia, gimbal_inertia)
+    inertia.per_cmg(whole.n)  # first: a per-CMG value of the wrong length is a ShapeError, not numpy's
     each = {
         name: np.broadcast_to(np.asarray(v, dtype=float), (whole.n,)) for name, v in inertia.params().items()
     }
-    inertia.per_cmg(whole.n)  # a per-CMG value of the wrong length: ShapeError
     torque = whole.torque_axes
     configs = []
     for i in range(whole.n):

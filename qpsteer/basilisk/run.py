@@ -141,6 +141,8 @@ class BasiliskLoop(sysModel.SysModel):  # type: ignore[misc]
         gyroscopic: str,
         torque_loop: bool,
         max_rate: float = 100.0,
+        q0: Any = (1.0, 0.0, 0.0, 0.0),
+        t_end: float = math.inf,
     ) -> None:
         super().__init__()
         self.ModelTag = "qpsteerLoop"
@@ -173,7 +175,10 @@ class BasiliskLoop(sysModel.SysModel):  # type: ignore[misc]
         self.status, self.message = "success", ""
         self.error: BaseException | None = None
         self.stopped = False
-        self.control_dt, self.t_end, self.samples = step * control_every, math.inf, -1
+        # the control instants t_k = k control_dt, the last one t_end, as simulate_attitude has them
+        self.control_dt, self.t_end = step * control_every, t_end
+        self.samples = round(t_end / self.control_dt) if math.isfinite(t_end) else -1
+        self._q0 = np.asarray(q0, dtype=float)
         self._calls = 0
         self._command = [0.0] * whole.n
         self._q: FloatArray | None = None
@@ -328,6 +333,7 @@ def run_problem(
     t_end = problem.t_end if t_end is None else positive_number(t_end, "t_end", "s")
     step = problem.dt if step is None else positive_number(step, "step", "s")
     every = _multiple(problem.control_dt, step, "control_dt", "step")
+    _multiple(t_end, problem.control_dt, "t_end", "control_dt")
     servo = problem.servo()
     if servo.ideal:
         raise ParameterError(
@@ -343,12 +349,11 @@ def run_problem(
         steering = CMGSteering(
             problem.array, steering_law, rate_limit=servo.rate_limit, gyroscopic=gyroscopic
         )
-    sim, loop, configs = _build(problem, steering, controller, servo, inertia, hub, every, step, max_rate)
+    sim, loop, configs = _build(
+        problem, steering, controller, servo, inertia, hub, every, step, max_rate, t_end
+    )
     steering_law.reset()
     controller.reset()
-    loop._q0 = np.asarray(problem.q0, dtype=float)
-    loop.control_dt, loop.t_end = problem.control_dt, t_end
-    loop.samples = _multiple(t_end, problem.control_dt, "t_end", "control_dt")
     preview = None
     if controller.hdot_preview(0.0, problem.spacecraft) is not None:
         preview = lambda s: controller.hdot_preview(s, problem.spacecraft)  # noqa: E731 - one use
@@ -393,6 +398,7 @@ def _build(
     every: int,
     step: float,
     max_rate: float,
+    t_end: float,
 ) -> tuple[Any, BasiliskLoop, list[Any]]:
     """The Basilisk simulation of ``problem``: spacecraft, VSCMGs, qpsteer's loop, in zero-delay order."""
     sim = SimulationBaseClass.SimBaseClass()
@@ -418,7 +424,7 @@ def _build(
     torque_loop = problem.spacecraft.cmg_inertia is not None and bool(getattr(servo, "torque_loop", False))
     loop = BasiliskLoop(
         body, effector, problem.spacecraft, steering, controller, servo, inertia, every, step,
-        steering.gyroscopic, torque_loop, max_rate,
+        steering.gyroscopic, torque_loop, max_rate, problem.q0, t_end,
     )  # fmt: skip
     loop.stateInMsg.subscribeTo(body.scStateOutMsg)
     effector.cmdsInMsg.subscribeTo(loop.cmdsOutMsg)

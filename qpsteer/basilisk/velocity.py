@@ -76,6 +76,7 @@ class VelocitySteering:
         module.Reset(0)
         self.module = module
         self._pad = [0.0] * (MAX_VSCMG - array.n)
+        self._speeds0 = list(self._params.read().Omega0List)  # read once, not every step
 
     def command(self, tau: Any, omega: Any, angles: Any, t: float, speeds: Any = None) -> list[float]:
         """Basilisk's gimbal-rate commands, rad/s, clipped to ``rate_limit``; sets :attr:`last_step`.
@@ -95,7 +96,7 @@ class VelocitySteering:
         if speeds is not None:
             state.wheelSpeeds = [float(x) for x in speeds[:n]] + self._pad
         else:
-            state.wheelSpeeds = list(self._params.read().Omega0List)
+            state.wheelSpeeds = self._speeds0
         self._speeds.write(state, nanos)
         self.module.UpdateState(nanos)
         rates = np.array(self.module.vscmgRefStatesOutMsg.read().gimbalRates[:n], dtype=float)
