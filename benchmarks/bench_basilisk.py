@@ -8,10 +8,15 @@ Markdown tables from one run:
    difference) as a multiple of the law's; Basilisk's ``vscmgVelocitySteering`` (C++) stepped the
    same way is the baseline;
 2. per law, ``qpsteer.basilisk.run_problem`` on the 60 deg slew for ``--seconds`` of simulated time:
-   CPU ms per simulated second, against qpsteer's own plant (``qpsteer.attitude.run_problem``).
+   CPU ms per simulated second, against qpsteer's own plant (``qpsteer.attitude.run_problem``);
+3. with ``bsk-sdk`` (the ``basilisk-native`` extra), the ``--native`` law built as a C++ module
+   (``qpsteer.basilisk.native``): its ``UpdateState`` in table 1, and Basilisk's own message chain
+   (``qpsteer.basilisk.chain.fly_chain``: nav, steering, servo, spacecraft) per simulated second for
+   the Python module, the C++ module and Basilisk's ``vscmgVelocitySteering`` (the baseline).
 
     .venv-bsk/bin/python benchmarks/bench_basilisk.py
     .venv-bsk/bin/python benchmarks/bench_basilisk.py --laws sr,qp-sr --repeats 2000 --seconds 5
+    .venv-bsk/bin/python benchmarks/bench_basilisk.py --native sr+null   # builds it (about a minute)
 
 Timings are of this machine; the ratios, measured in the same run, are what to read.
 """
@@ -19,6 +24,8 @@ Timings are of this machine; the ratios, measured in the same run, are what to r
 from __future__ import annotations
 
 import argparse
+import importlib.util
+import tempfile
 import time
 from dataclasses import replace
 
@@ -59,7 +66,16 @@ def _inputs(module: object) -> list[object]:
     return keep
 
 
-def _step_table(names: list[str], repeats: int) -> list[str]:
+def _timed(step, repeats: int) -> tuple[float, float]:
+    times = []
+    for i in range(repeats):
+        start = time.perf_counter()
+        step(10_000_000 * i)
+        times.append(time.perf_counter() - start)
+    return _percentiles(times)
+
+
+def _step_table(names: list[str], repeats: int, native: tuple[str, object] | None) -> list[str]:
     problem = load_attitude_problem("slew_60deg")
     array = problem.array
     theta = np.array(THETA)
@@ -85,6 +101,23 @@ def _step_table(names: list[str], repeats: int) -> list[str]:
         (lm, lp), (mm, mp) = _percentiles(law_times), _percentiles(module_times)
         lines.append(f"| `{name}` | {lm:.1f} | {lp:.1f} | {mm:.1f} | {mp:.1f} | {(mm - lm) / lm:.2f} |")
         del keep
+    if native is not None:
+        name, module = native
+        keep = _inputs(module)
+        module.Reset(0)
+        law = problem.law(name)
+        law_times = []
+        for i in range(repeats):
+            start = time.perf_counter()
+            law.rates(array, theta, hdot, 0.01 * i)
+            law_times.append(time.perf_counter() - start)
+        lm, _ = _percentiles(law_times)
+        mm, mp = _timed(module.UpdateState, repeats)  # type: ignore[attr-defined]
+        lines.append(
+            f"| `{name}` as a C++ module (its whole call; the Python law's median {lm:.1f} us) | - | - | "
+            f"{mm:.2f} | {mp:.2f} | - |"
+        )
+        del keep
     steer = vscmgVelocitySteering.VscmgVelocitySteering()
     steer.setW0_s([0.0] * 4)
     steer.setW_g([1.0] * 4)
@@ -95,12 +128,7 @@ def _step_table(names: list[str], repeats: int) -> list[str]:
     steer.attGuideInMsg.subscribeTo(keep[-1])
     steer.SelfInit()
     steer.Reset(0)
-    times = []
-    for i in range(repeats):
-        start = time.perf_counter()
-        steer.UpdateState(10_000_000 * i)
-        times.append(time.perf_counter() - start)
-    bm, bp = _percentiles(times)
+    bm, bp = _timed(steer.UpdateState, repeats)
     lines.append(
         f"| Basilisk's `vscmgVelocitySteering` (C++, the baseline) | - | - | {bm:.1f} | {bp:.1f} | - |"
     )
@@ -125,18 +153,62 @@ def _run_table(names: list[str], seconds: float) -> list[str]:
     return lines
 
 
+def _chain_table(name: str, native: object, seconds: float) -> list[str]:
+    """Basilisk's own chain on a free body, 1 ms steps: the steering module's share of a run."""
+    from qpsteer.attitude.spacecraft import CMGInertia
+    from qpsteer.basilisk import VelocitySteering
+    from qpsteer.basilisk.chain import fly_chain
+
+    problem = load_attitude_problem("slew_60deg")
+    array, theta = problem.array, np.array(THETA)
+    own = VelocitySteering(array, CMGInertia.valk(), theta, None).module
+    modules = [
+        (f"`{name}` in Python (`CMGSteering`)", CMGSteering(array, problem.law(name))),
+        (f"`{name}` as a C++ module (`qpsteer.basilisk.native`)", native),
+        ("Basilisk's `vscmgVelocitySteering` (C++, the baseline)", own),
+    ]
+    lines = [
+        f"| steering module ({seconds:g} s, 1 ms steps, Basilisk's chain) | CPU ms per sim. s | / baseline |",
+        "|---|---:|---:|",
+    ]
+    costs = []
+    for label, module in modules:
+        start = time.process_time()
+        fly_chain(array, module, TAU, seconds, theta0=theta, step=0.001)
+        costs.append((label, 1e3 * (time.process_time() - start) / seconds))
+    base = costs[-1][1]
+    lines += [f"| {label} | {cost:.0f} | {cost / base:.2f} |" for label, cost in costs]
+    return lines
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--laws", default=",".join(LAWS), help="comma-separated law names")
     parser.add_argument("--repeats", type=int, default=3000, help="calls per law (table 1)")
     parser.add_argument("--seconds", type=float, default=4.0, help="simulated seconds per run (table 2)")
+    parser.add_argument(
+        "--native", default="sr+null", metavar="LAW", help="law built as a C++ module (bsk-sdk); none: skip"
+    )
     args = parser.parse_args(argv)
     names = [n.strip() for n in args.laws.split(",") if n.strip()]
     for name in names:
         laws.get(name)  # an unknown name: UnknownNameError, with the valid ones
-    print("\n".join(_step_table(names, args.repeats)))
+    native = None
+    if args.native != "none" and importlib.util.find_spec("bsk_sdk") is None:
+        print("(bsk-sdk is not installed: no C++ module; pip install 'qpsteer[basilisk-native]')\n")
+    elif args.native != "none":
+        from qpsteer.basilisk.native import build_steering, load_steering
+
+        folder = build_steering(
+            args.native, load_attitude_problem("slew_60deg").array, tempfile.mkdtemp(), module="qpsteerBench"
+        )
+        native = (args.native, load_steering(folder))
+    print("\n".join(_step_table(names, args.repeats, native)))
     print()
     print("\n".join(_run_table(names, args.seconds)))
+    if native is not None:
+        print()
+        print("\n".join(_chain_table(native[0], load_steering(folder), args.seconds)))
     return 0
 
 

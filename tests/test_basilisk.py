@@ -396,6 +396,18 @@ def test_slew_flies_in_basilisk_from_the_command_line(tmp_path):
     assert main(["slew", "valk_fig4", "--engine", "basilisk", "--out", str(tmp_path), "-q"]) == 2
 
 
+def test_basilisk_s_own_module_flies_from_the_command_line(tmp_path):
+    """``--law vscmgVelocitySteering``: Basilisk's module, in the summary; refused in qpsteer's plant."""
+    from qpsteer.cli import main
+
+    argv = ["slew", "slew_60deg", "--law", "vscmgVelocitySteering", "--out", str(tmp_path), "-q"]
+    assert main([*argv, "--engine", "basilisk"]) == 0
+    rows = (tmp_path / "slew_summary.csv").read_text().splitlines()
+    assert len(rows) == 2 and ",vscmgVelocitySteering,success," in rows[1]
+    assert (tmp_path / "slew_60deg_vscmgVelocitySteering.png").stat().st_size > 0
+    assert main(argv) == 2  # qpsteer's own plant has no Basilisk module
+
+
 @pytest.mark.slow
 def test_the_basilisk_page_says_what_the_code_prints():
     """docs/basilisk.md's comparison tables (regenerate: python docs/_numbers.py --only basilisk)."""

@@ -18,10 +18,15 @@ PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 
 def _top_level_names(module: str) -> set[str] | None:
     """The names a module's source defines at its top level, read without importing it."""
-    spec = importlib.util.find_spec(module)
-    if spec is None or spec.origin is None or not spec.origin.endswith(".py"):
+    try:
+        spec = importlib.util.find_spec(module)
+        origin = None if spec is None else spec.origin
+    except OptionalDependencyError:  # a submodule of an optional package: its file in the repository
+        path = ROOT.joinpath(*module.split("."))
+        origin = str(path.with_suffix(".py")) if path.with_suffix(".py").is_file() else None
+    if origin is None or not origin.endswith(".py"):
         return None
-    tree = ast.parse(Path(spec.origin).read_text(encoding="utf-8"))
+    tree = ast.parse(Path(origin).read_text(encoding="utf-8"))
     names = set()
     for node in tree.body:
         if isinstance(node, (ast.FunctionDef, ast.ClassDef)):
@@ -55,8 +60,11 @@ def _resolves(dotted: str) -> bool:
         try:
             obj = importlib.import_module(".".join(parts[:i]))
         except OptionalDependencyError:
-            if _optional_parent(parts[:i]):  # the optional module is further up: a shorter prefix
-                continue
+            if _optional_parent(parts[:i]):  # the optional package is further up: its module's source
+                names = _top_level_names(".".join(parts[:i]))
+                if names is None:
+                    continue
+                return len(parts) == i or (len(parts) == i + 1 and parts[i] in names)
             names = _top_level_names(".".join(parts[:i]))
             return names is not None and (len(parts) == i or (len(parts) == i + 1 and parts[i] in names))
         except ImportError:

@@ -22,7 +22,10 @@ choice visible: ``gyroscopic="cancel"`` (default, qpsteer's request) or ``"none"
 
 Modules: :mod:`qpsteer.basilisk.config` (configurations, hub inertia, the servo's configuration
 message, MRPs), :mod:`qpsteer.basilisk.steering` (:class:`CMGSteering`), :mod:`qpsteer.basilisk.run`
-(:func:`run_problem`).
+(:func:`run_problem`), :mod:`qpsteer.basilisk.chain` (:func:`fly_chain`: a steering module in
+Basilisk's own message chain), :mod:`qpsteer.basilisk.velocity` (Basilisk's own module behind the
+same interface) and :mod:`qpsteer.basilisk.native` (the law's generated C as a C++ module, built
+with ``bsk-sdk``: the ``basilisk-native`` extra).
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ except ImportError as _exc:  # pragma: no cover - the Basilisk environment has i
         f'qpsteer.basilisk needs Basilisk: pip install "qpsteer[basilisk]" (Basilisk, about 75 MB) ({_exc})'
     ) from _exc
 
+from qpsteer.basilisk.chain import fly_chain
 from qpsteer.basilisk.config import (
     MAX_VSCMG,
     add_vscmgs,
@@ -67,6 +71,7 @@ __all__ = [
     "array_from_vscmgs",
     "check_hub",
     "cmg_inertia",
+    "fly_chain",
     "hub_inertia",
     "mrp_to_quaternion",
     "quaternion_to_mrp",

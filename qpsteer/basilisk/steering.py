@@ -20,7 +20,7 @@ from qpsteer.model.array import CMGArray, check_array
 
 from Basilisk.architecture import bskLogging, messaging, sysModel  # isort: skip
 
-__all__ = ["GYROSCOPIC", "HISTORY", "ON_ERROR", "CMGSteering"]
+__all__ = ["GYROSCOPIC", "HISTORY", "ON_ERROR", "CMGSteering", "history_arrays"]
 
 #: ``CMGSteering(gyroscopic=...)``: cancel omega x h in the request (qpsteer's loop) or not (Basilisk's).
 GYROSCOPIC = ("cancel", "none")
@@ -90,6 +90,8 @@ class CMGSteering(sysModel.SysModel):  # type: ignore[misc]
         self.hold_gain = gain
         self.whole = whole_array(array)
         self.n_total = self.whole.n
+        self._rotor = [tuple(v) for v in self.whole.R.T.tolist()]  # h0_i r_i
+        self._torque = [tuple(v) for v in self.whole.T.T.tolist()]  # h0_i t_i
         self._held: dict[int, float | None] = dict(zip(array.locked, array.locked_angles.tolist()))
         self._initial_held = dict(self._held)
         self._set_steered()
@@ -117,10 +119,6 @@ class CMGSteering(sysModel.SysModel):  # type: ignore[misc]
         else:
             self.steered = self.whole
         self.free = list(self.steered.free)
-        arr = self.steered
-        self._rotor = [tuple(v) for v in arr.R.T.tolist()]  # h0_i r_i
-        self._torque = [tuple(v) for v in arr.T.T.tolist()]  # h0_i t_i
-        self._offset = tuple(arr.locked_momentum.tolist())
 
     @property
     def locked(self) -> dict[int, float | None]:
@@ -177,10 +175,14 @@ class CMGSteering(sysModel.SysModel):  # type: ignore[misc]
         self._history = {name: [] for name in HISTORY}
 
     def momentum(self, angles: list[float]) -> tuple[float, float, float]:
-        """The array momentum at the whole array's ``angles`` (rad), N m s: scalar code, (3,) floats."""
-        h1, h2, h3 = self._offset
-        for (r1, r2, r3), (p1, p2, p3), i in zip(self._rotor, self._torque, self.free):
-            c, s = math.cos(angles[i]), math.sin(angles[i])
+        """The whole array's momentum at its ``angles`` (rad; a held gimbal's where it is), N m s.
+
+        Scalar code on 3-vectors, (3,) floats: ``sum h0_i (r_i cos + t_i sin)``, the sum in the
+        order of ``qpsteer.model.symbolic.momentum_expr`` (the native module's, to rounding).
+        """
+        h1 = h2 = h3 = 0.0
+        for (r1, r2, r3), (p1, p2, p3), th in zip(self._rotor, self._torque, angles):
+            c, s = math.cos(th), math.sin(th)
             h1 += r1 * c + p1 * s
             h2 += r2 * c + p2 * s
             h3 += r3 * c + p3 * s
@@ -269,8 +271,13 @@ class CMGSteering(sysModel.SysModel):  # type: ignore[misc]
         torque_error are 0 there, the command held or zeroed) booleans; ``torque_error`` the
         norm of ``hdot - J theta_dot``, N m; ``locked`` the number of held gimbals.
         """
-        out = {name: np.array(values, dtype=float) for name, values in self._history.items()}
-        for name in ("singular", "fallback", "failed"):
-            out[name] = out[name].astype(bool)
-        out["locked"] = out["locked"].astype(np.int64)
-        return out
+        return history_arrays(self._history)
+
+
+def history_arrays(columns: dict[str, Any]) -> dict[str, FloatArray]:
+    """The :data:`HISTORY` columns as arrays: floats, booleans for the flags, ints for ``locked``."""
+    out: dict[str, Any] = {name: np.array(columns[name], dtype=float) for name in HISTORY}
+    for name in ("singular", "fallback", "failed"):
+        out[name] = out[name].astype(bool)
+    out["locked"] = out["locked"].astype(np.int64)
+    return out

@@ -6,7 +6,9 @@ file or an attitude problem file, the flight case) the law takes the file's para
 (the one array syntax of every command, :data:`qpsteer.maneuvers.ARRAY_SPEC_HELP`) sets or
 replaces the array. ``--failures single`` writes the nominal law and one variant per single CMG
 failure with a run-time dispatcher (:func:`qpsteer.codegen.failover.generate_failover`).
-``--build`` also compiles the folder's shared library.
+``--build`` also compiles the folder's shared library. ``--basilisk`` writes the law as a Basilisk
+C++ module instead (:func:`qpsteer.codegen.basilisk.generate_basilisk`); with ``--build`` it is
+compiled with bsk-sdk and CMake (:func:`qpsteer.basilisk.native.build_steering`).
 """
 
 from __future__ import annotations
@@ -31,9 +33,15 @@ __all__ = ["cmd_codegen", "load_problem_maneuver", "register"]
 EPILOG = """\
 exit status:
   0  the folder was written (and built, with --build)
-  1  --build: the C compiler is missing or failed (its output is printed)
-  2  usage error: unknown law or variant, a law with no C generator, a bad problem file or prefix,
-     an unwritable --out
+  1  --build: the C compiler (or, with --basilisk, CMake or the C++ compiler) is missing or failed
+     (its output is printed)
+  2  usage error: unknown law or variant, a law with no C generator, a bad problem file, prefix or
+     module name, an unwritable --out; --basilisk --build without the basilisk-native extra
+
+--basilisk writes a Basilisk C++ module (a drop-in for vscmgVelocitySteering, the C form of
+qpsteer.basilisk.CMGSteering): the law in law/, MODULE.h, MODULE.cpp, MODULE.i, CMakeLists.txt.
+--build compiles it with bsk-sdk (pip install "qpsteer[basilisk-native]"; about a minute on
+2 cores) into DIR/build/module; load it with qpsteer.basilisk.native.load_steering(DIR).
 """
 
 
@@ -71,7 +79,18 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("--out", type=out_option, required=True, metavar="DIR", help="output folder")
     p.add_argument("--prefix", type=_prefix, default="qpsteer_", help="C name prefix (default: qpsteer_)")
-    p.add_argument("--build", action="store_true", help="also compile the shared library")
+    p.add_argument(
+        "--basilisk",
+        action="store_true",
+        help="write a Basilisk C++ module around the law (see below; --prefix is then the module's)",
+    )
+    p.add_argument(
+        "--module",
+        default="qpsteerSteering",
+        metavar="NAME",
+        help="--basilisk: the module's name, lower camel case (default: qpsteerSteering)",
+    )
+    p.add_argument("--build", action="store_true", help="also compile the shared library (or the module)")
     p.set_defaults(func=cmd_codegen)
 
 
@@ -101,6 +120,8 @@ def cmd_codegen(args: argparse.Namespace) -> int:
     why = laws.applies(law, array)
     if why is not None:
         raise ParameterError(f"law {law.name!r} does not apply to the array: {why}")
+    if args.basilisk:
+        return _basilisk(args, law, array, out)
     if args.failures == "single":
         from qpsteer.codegen.failover import generate_failover, load_failover
 
@@ -125,6 +146,39 @@ def cmd_codegen(args: argparse.Namespace) -> int:
             log.error(f"error: {exc}")
             return EXIT_FAILED
         print(f"built {lib}")
+    return EXIT_OK
+
+
+def _basilisk(args: argparse.Namespace, law: Any, array: Any, out: Any) -> int:
+    """``--basilisk``: write (and with ``--build`` compile) the Basilisk C++ module."""
+    from qpsteer.codegen.basilisk import generate_basilisk
+
+    limit = getattr(law, "rate_limit", None) or 2.0
+    mod = generate_basilisk(law, array, out, module=args.module, failures=args.failures, rate_limit=limit)
+    print(
+        f"wrote {law.name} ({mod.n_total} VSCMGs, free {list(mod.free)}) as the Basilisk module "
+        f"{mod.module} (class {mod.class_name}) to {out}"
+    )
+    if args.build:
+        import importlib.util
+
+        from qpsteer.errors import OptionalDependencyError
+
+        missing = [m for m in ("Basilisk", "bsk_sdk") if importlib.util.find_spec(m) is None]
+        if missing:
+            raise OptionalDependencyError(
+                f'--basilisk --build needs {" and ".join(missing)}: pip install "qpsteer[basilisk-native]" '
+                f"(the folder is written: build it later with qpsteer.basilisk.native.build_steering)"
+            )
+        from qpsteer.basilisk.native import build_steering
+
+        log.info("building with bsk-sdk and CMake (about a minute on 2 cores)")
+        try:
+            folder = build_steering(None, None, out)
+        except CompileError as exc:
+            log.error(f"error: {exc}")
+            return EXIT_FAILED
+        print(f"built {folder / 'build' / 'module'}: qpsteer.basilisk.native.load_steering({str(folder)!r})")
     return EXIT_OK
 
 

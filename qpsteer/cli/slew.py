@@ -72,7 +72,9 @@ class SlewPlan:
     skipped: dict[str, str] = field(default_factory=dict)
 
 
-def plan_slew(problem: AttitudeProblem, names: list[str] | None) -> SlewPlan:
+def plan_slew(
+    problem: AttitudeProblem, names: list[str] | None, engine_laws: tuple[str, ...] = ()
+) -> SlewPlan:
     """Build every law in ``names`` (None: every registered law) and evaluate it at the first state.
 
     The first state is ``theta0`` with the law's closed-loop request at t = 0
@@ -85,14 +87,21 @@ def plan_slew(problem: AttitudeProblem, names: list[str] | None) -> SlewPlan:
     Raises:
         UnknownNameError: A name is not registered.
         ParameterError: ``ikp`` was named (no closed-loop form), or a named law does not apply.
+
+    ``engine_laws`` are laws of the engine rather than of qpsteer's registry (Basilisk's
+    ``vscmgVelocitySteering``): flown only when named, planned with ``mp`` (the engine's own law
+    replaces it in :func:`fly`).
     """
     explicit = names is not None
     chosen = list(names) if names is not None else laws.available()
-    check_law_names(chosen)
+    check_law_names([name for name in chosen if name not in engine_laws])
     if IKP in chosen:
         raise ParameterError(f"{IKP!r} is an offline optimum of a momentum path, not a closed-loop law")
     plan = SlewPlan(problem)
     for name in chosen:
+        if name in engine_laws:
+            plan.laws.append((name, make_law(problem.maneuver, "mp")))
+            continue
         why = _rejects(problem, name)
         if not isinstance(why, str):
             reason = laws.applies(why, problem.array)
@@ -141,9 +150,11 @@ def fly(
     """
     try:
         if engine == "basilisk":
+            from qpsteer.basilisk import VELOCITY_STEERING
             from qpsteer.basilisk import run_problem as run_in_basilisk
 
-            return run_in_basilisk(problem, law, rotors=rotors), ""
+            flown: Any = VELOCITY_STEERING if name == VELOCITY_STEERING else law  # Basilisk's own module
+            return run_in_basilisk(problem, flown, rotors=rotors), ""
         return run_problem(problem, law), ""
     except (QpsteerError, ArithmeticError, np.linalg.LinAlgError) as exc:
         return None, f"{type(exc).__name__}: {exc}"
@@ -188,12 +199,14 @@ def cmd_slew(args: argparse.Namespace) -> int:
     array = array_option(args)
     if array is not None:
         problem = problem.with_array(array)
+    own: tuple[str, ...] = ()
     if args.engine == "basilisk":
         import qpsteer.basilisk  # noqa: F401 - without the extra: OptionalDependencyError, exit 2, before any run
-        from qpsteer.basilisk import check_hub, rotor_model
+        from qpsteer.basilisk import VELOCITY_STEERING, check_hub, rotor_model
 
         check_hub(rotor_model(problem, args.rotors, problem.dt)[1], repr(problem.name))
-    plan = plan_slew(problem, _names(args, problem))
+        own = (VELOCITY_STEERING,)  # --law vscmgVelocitySteering: Basilisk's own steering module
+    plan = plan_slew(problem, _names(args, problem), own)
     for name, why in plan.skipped.items():
         log.info(f"note: law {name!r} does not apply to {problem.name}: {why}")
     if not plan.laws:
@@ -325,7 +338,12 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("problem", metavar="PROBLEM", help="attitude problem .toml file or built-in name")
     which = p.add_mutually_exclusive_group()
-    which.add_argument("--law", default=None, metavar="NAME", help="one law (see 'qpsteer laws')")
+    which.add_argument(
+        "--law",
+        default=None,
+        metavar="NAME",
+        help="one law (see 'qpsteer laws'); --engine basilisk: also vscmgVelocitySteering (Basilisk's)",
+    )
     which.add_argument(
         "--laws",
         default=None,

@@ -15,8 +15,9 @@ prefix, so all of them link into one program), and a dispatcher over them::
 array's angles and ``failed`` (-1: none; else the 0-based index of the failed CMG in this array),
 runs that variant on the free gimbals' angles and returns the whole array's rates, 0 for the failed
 gimbal (its angle, wherever it stuck, does not enter the law: the free gimbals' Jacobian does not
-depend on it). A failure no variant covers (the law does not apply to what is left, as the
-nondirectional null motion on three CMGs) returns ``<PU>FAILOVER_UNSUPPORTED`` with zero rates.
+depend on it); ``void <prefix>reset_failover(void)`` resets every variant. A failure no variant
+covers (the law does not apply to what is left, as the nondirectional null motion on three CMGs)
+returns ``<PU>FAILOVER_UNSUPPORTED`` with zero rates.
 Each variant is the law on ``array.with_locked([i], [angle])`` to rounding, as a generated law is
 (``tests/codegen/test_failover.py`` checks every variant and the dispatcher against Python).
 """
@@ -183,6 +184,9 @@ typedef struct {{
 int {prefix}rates_failover(int failed, const double theta[{pu}FAILOVER_N], const double hdot[3], double t,
     double theta_dot[{pu}FAILOVER_N], {prefix}failover_info *info);
 
+/* Forget the state every variant carries between steps (a no-op for closed-form laws). */
+void {prefix}reset_failover(void);
+
 #endif /* {pu}FAILOVER_H */
 """
 
@@ -213,6 +217,7 @@ def _dispatcher(prefix: str, array: CMGArray, variants: list[Variant]) -> str:
     }}"""
         )
     body = "\n".join(cases)
+    resets = "\n".join(f"    {v.generated.prefix}reset();" for v in variants)
     return f"""/* {prefix}failover.c: the dispatcher over the nominal law and its single-failure variants. */
 #include <string.h>
 
@@ -240,6 +245,10 @@ int {prefix}rates_failover(int failed, const double theta[{pu}FAILOVER_N], const
         break;
     }}
     return status;
+}}
+
+void {prefix}reset_failover(void) {{
+{resets}
 }}
 """
 
