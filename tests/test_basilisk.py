@@ -26,6 +26,7 @@ from dataclasses import replace
 from Basilisk.architecture import messaging
 from Basilisk.simulation import spacecraft, vscmgStateEffector
 from Basilisk.utilities import SimulationBaseClass, macros
+from basilisk_messages import subscribe_messages
 
 from qpsteer.attitude.problem import load_attitude_problem
 from qpsteer.attitude.problem import run_problem as qpsteer_run
@@ -186,32 +187,12 @@ def test_the_servo_s_configuration_message_drives_basilisk_s_servo():
     np.testing.assert_allclose(got, expected, rtol=1e-12)
 
 
-def _messages(module, tau, omega, angles):
-    t = messaging.CmdTorqueBodyMsgPayload()
-    t.torqueRequestBody = list(tau)
-    s = messaging.VSCMGSpeedMsgPayload()
-    g = list(s.gimbalAngles)
-    g[: len(angles)] = list(angles)
-    s.gimbalAngles = g
-    n = messaging.NavAttMsgPayload()
-    n.omega_BN_B = list(omega)
-    keep = [
-        messaging.CmdTorqueBodyMsg().write(t),
-        messaging.VSCMGSpeedMsg().write(s),
-        messaging.NavAttMsg().write(n),
-    ]
-    module.vehControlInMsg.subscribeTo(keep[0])
-    module.speedsInMsg.subscribeTo(keep[1])
-    module.attNavInMsg.subscribeTo(keep[2])
-    return keep  # the messages must outlive the step
-
-
 @pytest.mark.parametrize("gyroscopic", ["cancel", "none"])
 @pytest.mark.parametrize("scale", [1.0, 40.0])  # 40 N m: the commands are clipped to 2 rad/s
 def test_one_step_is_the_law_s_rates(gyroscopic, scale):
     module = CMGSteering(ARRAY, "sr+null", gyroscopic=gyroscopic)
     tau, omega = scale * np.array([1.0, -0.5, 0.2]), np.array([0.01, 0.02, -0.03])
-    keep = _messages(module, tau, omega, THETA)
+    keep = subscribe_messages(module, tau, omega, THETA)
     module.Reset(0)
     module.UpdateState(0)
     got = np.array(module.vscmgRefStatesOutMsg.read().gimbalRates[:4])
@@ -226,7 +207,7 @@ def test_a_failed_gimbal_is_steered_by_index():
     locked = ARRAY.with_locked([2], [0.5])
     module = CMGSteering(locked, "sr+lg")
     angles = np.array([0.1, 0.2, 0.5, 0.4])
-    keep = _messages(module, [0.3, 0.1, -0.2], np.zeros(3), angles)
+    keep = subscribe_messages(module, [0.3, 0.1, -0.2], np.zeros(3), angles)
     module.Reset(0)
     module.UpdateState(0)
     got = np.array(module.vscmgRefStatesOutMsg.read().gimbalRates[:4])
@@ -238,11 +219,12 @@ def test_a_failed_gimbal_is_steered_by_index():
 @pytest.mark.parametrize("on_error", ["hold", "zero", "raise"])
 def test_a_law_error_holds_zeros_or_raises(on_error):
     module = CMGSteering(ARRAY, "sr", on_error=on_error)
-    keep = _messages(module, [1.0, 0.0, 0.0], np.zeros(3), THETA)
+    keep = subscribe_messages(module, [1.0, 0.0, 0.0], np.zeros(3), THETA)
     module.Reset(0)
     module.UpdateState(0)
     first = np.array(module.vscmgRefStatesOutMsg.read().gimbalRates[:4])
-    keep += _messages(module, [1e20, 0.0, 0.0], np.zeros(3), THETA)  # beyond any request: MagnitudeError
+    # beyond any request: MagnitudeError
+    keep += subscribe_messages(module, [1e20, 0.0, 0.0], np.zeros(3), THETA)
     if on_error == "raise":
         with pytest.raises(MagnitudeError):
             module.UpdateState(10_000_000)
@@ -255,7 +237,7 @@ def test_a_law_error_holds_zeros_or_raises(on_error):
 
 def test_lock_holds_a_gimbal_and_the_law_steers_the_others():
     module = CMGSteering(ARRAY, "sr", record=True, hold_gain=10.0)
-    keep = _messages(module, [0.3, 0.1, -0.2], np.zeros(3), THETA)
+    keep = subscribe_messages(module, [0.3, 0.1, -0.2], np.zeros(3), THETA)
     module.Reset(0)
     module.lock(1, angle=0.25)
     module.UpdateState(0)

@@ -25,7 +25,8 @@ else:
     )
     pytest.importorskip("bsk_sdk", reason="bsk-sdk (pip install 'qpsteer[basilisk-native]') is not installed")
 
-from Basilisk.architecture import bskLogging, messaging
+from Basilisk.architecture import bskLogging
+from basilisk_messages import subscribe_messages
 
 from qpsteer.basilisk import CMGSteering
 from qpsteer.basilisk.chain import fly_chain
@@ -52,28 +53,8 @@ def built(tmp_path_factory):
     return {"sr": sr, "qp": qp}
 
 
-def _messages(module, tau, omega, angles):
-    t = messaging.CmdTorqueBodyMsgPayload()
-    t.torqueRequestBody = list(tau)
-    s = messaging.VSCMGSpeedMsgPayload()
-    g = list(s.gimbalAngles)
-    g[: len(angles)] = list(angles)
-    s.gimbalAngles = g
-    n = messaging.NavAttMsgPayload()
-    n.omega_BN_B = list(omega)
-    keep = [
-        messaging.CmdTorqueBodyMsg().write(t),
-        messaging.VSCMGSpeedMsg().write(s),
-        messaging.NavAttMsg().write(n),
-    ]
-    module.vehControlInMsg.subscribeTo(keep[0])
-    module.speedsInMsg.subscribeTo(keep[1])
-    module.attNavInMsg.subscribeTo(keep[2])
-    return keep
-
-
 def _step(module, tau, omega=(0.01, 0.02, -0.03), angles=THETA, nanos=0):
-    keep = _messages(module, tau, omega, angles)
+    keep = subscribe_messages(module, tau, omega, angles)
     module.UpdateState(nanos)
     assert keep
     return np.array(module.vscmgRefStatesOutMsg.read().gimbalRates[:4])
