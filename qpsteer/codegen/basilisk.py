@@ -102,45 +102,13 @@ def generate_basilisk(
     """
     from qpsteer import __version__
 
-    check_array(array)
-    if not isinstance(module, str) or not MODULE_NAME.match(module):
-        raise ParameterError(
-            f"module must be a lower-camel-case identifier of at most 40 letters and digits (as "
-            f"Basilisk's module names, e.g. 'qpsteerSteering'), got {module!r}"
-        )
-    if failures not in FAILURES:
-        raise ParameterError(f"failures must be one of {', '.join(FAILURES)}, got {failures!r}")
-    if not isinstance(rate_limit, (int, float)) or isinstance(rate_limit, bool) or not rate_limit > 0:
-        raise ParameterError(f"rate_limit must be a number > 0 rad/s (inf: none), got {rate_limit!r}")
-    whole = _whole(array)
-    if whole.n > _MAX_VSCMG:
-        raise ParameterError(
-            f"Basilisk's messages carry at most {_MAX_VSCMG} VSCMGs; the array has {whole.n}"
-        )
+    whole = _check(array, module, failures, rate_limit)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     law_dir = out / "law"
     if law_dir.exists():
         shutil.rmtree(law_dir)
-    prefix = f"{module}_"
-    if failures == "single":
-        from qpsteer.codegen.failover import generate_failover
-
-        fo = generate_failover(law, array, law_dir, prefix=prefix)
-        c_sources = [f"law/{s}" for s in fo.sources]
-        include_dirs = ["law", *(f"law/{v.folder.name}" for v in fo.variants)]
-        law_include = f'#include "law/{prefix}failover.h"'
-        info_type = f"{prefix}failover_info"
-        law_call = f"return {prefix}rates_failover(failed, theta, hdot, t, rates, info)"
-        law_reset = f"{prefix}reset_failover()"
-    else:
-        gen = generate(law, array, law_dir, prefix=prefix)
-        c_sources = [f"law/{s}" for s in gen.sources]
-        include_dirs = ["law"]
-        law_include = f'#include "law/{prefix}steer.h"'
-        info_type = f"{prefix}info"
-        law_call = f"(void)failed; return {prefix}rates(theta, hdot, t, rates, info)"
-        law_reset = f"{prefix}reset()"
+    c_sources, include_dirs, law_values = _law(law, array, law_dir, f"{module}_", failures)
     sizes = _momentum(whole, out, module)
     c_sources.append(f"{module}_momentum.c")
     class_name = module[0].upper() + module[1:]
@@ -160,10 +128,7 @@ def generate_basilisk(
         "LOCKED_ANGLES": ", ".join(repr(float(a)) for a in array.locked_angles) or "0.0",
         "CAN_LOCK": "true" if failures == "single" else "false",
         "RATE_LIMIT": _INFINITY if math.isinf(rate_limit) else repr(float(rate_limit)),
-        "LAW_INCLUDE": law_include,
-        "INFO_TYPE": info_type,
-        "LAW_CALL": law_call,
-        "LAW_RESET": law_reset,
+        **law_values,
         "C_SOURCES": " ".join(c_sources),
         "INCLUDE_DIRS": " ".join(f"${{CMAKE_CURRENT_SOURCE_DIR}}/{d}" for d in include_dirs),
         **sizes,
@@ -187,6 +152,57 @@ def generate_basilisk(
     }
     (out / BASILISK_METADATA).write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
     return BasiliskModule(out, module, class_name, law.name, whole.n, tuple(free), failures)
+
+
+def _check(array: CMGArray, module: str, failures: str, rate_limit: float) -> CMGArray:
+    """The whole array, after :func:`generate_basilisk`'s checks of its arguments."""
+    check_array(array)
+    if not isinstance(module, str) or not MODULE_NAME.match(module):
+        raise ParameterError(
+            f"module must be a lower-camel-case identifier of at most 40 letters and digits (as "
+            f"Basilisk's module names, e.g. 'qpsteerSteering'), got {module!r}"
+        )
+    if failures not in FAILURES:
+        raise ParameterError(f"failures must be one of {', '.join(FAILURES)}, got {failures!r}")
+    if not isinstance(rate_limit, (int, float)) or isinstance(rate_limit, bool) or not rate_limit > 0:
+        raise ParameterError(f"rate_limit must be a number > 0 rad/s (inf: none), got {rate_limit!r}")
+    whole = _whole(array)
+    if whole.n > _MAX_VSCMG:
+        raise ParameterError(
+            f"Basilisk's messages carry at most {_MAX_VSCMG} VSCMGs; the array has {whole.n}"
+        )
+    return whole
+
+
+def _law(
+    law: SteeringLaw, array: CMGArray, law_dir: Path, prefix: str, failures: str
+) -> tuple[list[str], list[str], dict[str, str]]:
+    """Generate the law into ``law_dir``: its C sources, include folders and the module's call of it."""
+    if failures == "single":
+        from qpsteer.codegen.failover import generate_failover
+
+        fo = generate_failover(law, array, law_dir, prefix=prefix)
+        return (
+            [f"law/{s}" for s in fo.sources],
+            ["law", *(f"law/{v.folder.name}" for v in fo.variants)],
+            {
+                "LAW_INCLUDE": f'#include "law/{prefix}failover.h"',
+                "INFO_TYPE": f"{prefix}failover_info",
+                "LAW_CALL": f"return {prefix}rates_failover(failed, theta, hdot, t, rates, info)",
+                "LAW_RESET": f"{prefix}reset_failover()",
+            },
+        )
+    gen = generate(law, array, law_dir, prefix=prefix)
+    return (
+        [f"law/{s}" for s in gen.sources],
+        ["law"],
+        {
+            "LAW_INCLUDE": f'#include "law/{prefix}steer.h"',
+            "INFO_TYPE": f"{prefix}info",
+            "LAW_CALL": f"(void)failed; return {prefix}rates(theta, hdot, t, rates, info)",
+            "LAW_RESET": f"{prefix}reset()",
+        },
+    )
 
 
 def _momentum(whole: CMGArray, out: Path, module: str) -> dict[str, str]:
