@@ -4,7 +4,10 @@
     python benchmarks/bench_ikp.py --samples 50 200 --repeat 3
 
 Prints a markdown table: samples, dt, build time (problem + sr+null warm start), IPOPT solve time
-(median of --repeat), iterations, status, min m, max rate, constraint violation.
+(median of --repeat), iterations, status, min m, max rate, constraint violation; then the CPU time
+of the whole call (``ikp_for_maneuver``, median of --repeat) with the block Hessian of the
+Lagrangian (``hessian="blocks"``, the default) against CasADi's own (``"casadi"``, the baseline),
+measured in the same run, and whether the two took the same iterates.
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ import argparse
 import os
 import platform
 import statistics
+import time
 
 from qpsteer import load_maneuver
 from qpsteer.errors import SolverError
@@ -48,6 +52,30 @@ def main(argv: list[str] | None = None) -> int:
             f"| {res.iterations} "
             f"| {res.status} | {res.min_m:.4f} | {res.max_rate:.4f} | {res.constraint_violation:.1e} |"
         )
+    print()
+    print(
+        "| samples | CPU s, block Hessian | CPU s, CasADi's (baseline) | ratio | iterations | same optimum |"
+    )
+    print("|---:|---:|---:|---:|---:|---|")
+    for n in args.samples:
+        cpu: dict[str, list[float]] = {"blocks": [], "casadi": []}
+        found = {}
+        for _ in range(args.repeat):
+            for hessian in ("casadi", "blocks"):
+                start = time.process_time()
+                try:
+                    found[hessian] = ikp_for_maneuver(
+                        man, n_samples=n, objective=args.objective, hessian=hessian
+                    )
+                except SolverError as exc:
+                    found[hessian] = exc.result
+                cpu[hessian].append(time.process_time() - start)
+        b, c = statistics.median(cpu["blocks"]), statistics.median(cpu["casadi"])
+        same = abs(found["blocks"].objective - found["casadi"].objective) <= 1e-9 * abs(
+            found["casadi"].objective
+        )
+        its = f"{found['blocks'].iterations} / {found['casadi'].iterations}"
+        print(f"| {n} | {b:.3f} | {c:.3f} | {b / c:.2f} | {its} | {'yes' if same else 'no'} |")
     return 0
 
 
