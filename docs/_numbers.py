@@ -47,6 +47,10 @@ Generators (:data:`GENERATORS`):
     (:func:`qpsteer.attitude.valk.feature_rows`).
 ``valk-inertia PROBLEM``
     The same run with the gimbal and wheel inertias on and off: what the inertias change.
+``ikp-bench SAMPLES ... [repeat=R]``
+    ``benchmarks/bench_ikp.py``'s tables: the IKP against the sample count, and the block Hessian
+    against CasADi's. Its timing columns are headed "this machine" (:data:`MACHINE`): ``--check``
+    compares every other column and masks those, which hold the last run's timings.
 ``basilisk PROBLEM LAW,LAW,...``
     The laws flown in Basilisk (:func:`qpsteer.basilisk.run_problem`, matched rotors;
     ``vscmgVelocitySteering`` is Basilisk's own module) against qpsteer's plant. Needs the
@@ -66,6 +70,10 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+
+#: A table column whose header says this holds the machine's timings: the check compares every
+#: other column (the results, the same on any machine) and leaves these cells to the last run.
+MACHINE = "this machine"
 
 _BLOCK = re.compile(r"(<!-- generated: (?P<args>[^>]*?) -->\n)(?P<body>.*?)(<!-- end generated -->)", re.S)
 
@@ -93,16 +101,20 @@ def reproduce(*args: str) -> list[str]:
     return summary_table(rows)
 
 
-def sensitivity(table: str, *options: str) -> list[str]:
-    """A table of ``examples/paper_sensitivity.py`` at full size."""
+def _script(path: Path) -> Any:
+    """A script of the repository (an example, a benchmark) imported as a module, its main not run."""
     import importlib.util
 
-    spec = importlib.util.spec_from_file_location(
-        "paper_sensitivity", ROOT / "examples" / "paper_sensitivity.py"
-    )
+    spec = importlib.util.spec_from_file_location(path.stem, path)
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
+    return module
+
+
+def sensitivity(table: str, *options: str) -> list[str]:
+    """A table of ``examples/paper_sensitivity.py`` at full size."""
+    module = _script(ROOT / "examples" / "paper_sensitivity.py")
     tables = {"fig5_conventions", "fig6_integrators", "fig7_forms"}
     if table not in tables:
         raise SystemExit(f"sensitivity: unknown table {table!r}; valid: {', '.join(sorted(tables))}")
@@ -344,6 +356,48 @@ def basilisk(problem_name: str, names: str) -> list[str]:
 NEEDS = {"basilisk": "Basilisk"}
 
 
+def ikp_bench(*args: str) -> list[str]:
+    """``benchmarks/bench_ikp.py``'s two tables for the sample counts given (``repeat=R``: median of R)."""
+    repeat = 1
+    samples = []
+    for arg in args:
+        if arg.startswith("repeat="):
+            repeat = int(arg.split("=", 1)[1])
+        else:
+            samples.append(int(arg))
+    lines: list[str] = _script(ROOT / "benchmarks" / "bench_ikp.py").tables(samples, repeat)
+    return lines
+
+
+def _masked_lines(lines: list[str]) -> list[str]:
+    """Table rows with the cells of columns headed "this machine" replaced by ``*``."""
+    out: list[str] = []
+    columns: set[int] | None = None
+    for line in lines:
+        if not line.startswith("|"):
+            columns = None
+            out.append(line)
+            continue
+        cells = line.strip().strip("|").split("|")
+        if columns is None:  # the header
+            columns = {i for i, cell in enumerate(cells) if MACHINE in cell}
+            out.append(line)
+        elif set(line) <= set("|-: "):  # the separator
+            out.append(line)
+        else:
+            out.append("|" + "|".join(" * " if i in columns else c for i, c in enumerate(cells)) + "|")
+    return out
+
+
+def masked(text: str) -> str:
+    """The page with every generated block's machine figures (:data:`MACHINE` columns) masked."""
+
+    def mask(match: re.Match[str]) -> str:
+        return match.group(1) + "\n".join(_masked_lines(match.group("body").split("\n"))) + match.group(4)
+
+    return _BLOCK.sub(mask, text)
+
+
 def _available(name: str) -> bool:
     import importlib.util
 
@@ -365,6 +419,7 @@ GENERATORS: dict[str, Callable[..., list[str]]] = {
     "valk": valk,
     "valk-inertia": valk_inertia,
     "basilisk": basilisk,
+    "ikp-bench": ikp_bench,
 }
 
 
@@ -402,11 +457,11 @@ def check(pages: list[Path] = PAGES, only: set[str] | None = None) -> list[str]:
         text = page.read_text(encoding="utf-8")
         if not _BLOCK.search(text):
             continue
-        new = regenerate(text, only)
-        if new != text:
+        old, new = masked(text), masked(regenerate(text, only))
+        if new != old:
             name = str(page.relative_to(ROOT)) if page.is_relative_to(ROOT) else page.name
             diffs += difflib.unified_diff(
-                text.splitlines(), new.splitlines(), name, f"{name} (regenerated)", lineterm=""
+                old.splitlines(), new.splitlines(), name, f"{name} (regenerated)", lineterm=""
             )
     return diffs
 

@@ -29,10 +29,21 @@ def test_the_pages_have_generated_blocks_with_known_generators() -> None:
     # paper.md's reproduce excerpt, laws.md's canon runs and its law list, valk.md's comparisons,
     # attitude.md's closed/open-loop table, offline.md's IKP table, atlas.md's counts, batch.md's sweep
     assert sorted(found) == [
-        "atlas", "basilisk", "closed-open", "laws", "mpc", "offline", "reproduce", "sensitivity", "slew",
-        "sweep", "valk", "valk-inertia",
+        "atlas", "basilisk", "closed-open", "ikp-bench", "laws", "mpc", "offline", "reproduce", "sensitivity",
+        "slew", "sweep", "valk", "valk-inertia",
     ]  # fmt: skip
     assert {"paper.md", "laws.md"} <= set(found["reproduce"])
+
+
+def test_machine_figures_are_masked_and_results_are_not() -> None:
+    """Columns headed "this machine" are timings: the check masks them and compares the rest."""
+    page = (
+        "<!-- generated: ikp-bench 50 -->\n| n | solve (s, this machine) | iterations |\n|---:|---:|---:|\n"
+        "| 50 | 0.024 | 30 |\n<!-- end generated -->\n"
+    )
+    assert numbers.masked(page) == numbers.masked(page.replace("0.024", "0.031"))
+    assert numbers.masked(page) != numbers.masked(page.replace("| 30 |", "| 31 |"))
+    assert "| 50 | * | 30 |" in numbers.masked(page)
 
 
 def test_every_generated_block_matches_what_the_code_prints() -> None:
@@ -45,8 +56,8 @@ def test_every_generated_block_matches_what_the_code_prints() -> None:
 
 @pytest.mark.slow
 def test_every_offline_atlas_and_sweep_block_matches_what_the_code_prints() -> None:
-    """The IKP table, the atlas's counts and the paper_2000 sweep (a few seconds each)."""
-    diffs = numbers.check(only={"offline", "atlas", "sweep", "mpc"})
+    """The IKP tables, the atlas's counts and the paper_2000 sweep (a few seconds each)."""
+    diffs = numbers.check(only={"offline", "ikp-bench", "atlas", "sweep", "mpc"})
     assert not diffs, (
         "the docs no longer say what the code prints; run python docs/_numbers.py:\n" + "\n".join(diffs)
     )
