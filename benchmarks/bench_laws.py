@@ -1,6 +1,8 @@
 """Per-step cost of the closed-form steering laws, and what the simulator adds on top of them.
 
-Usage: ``python benchmarks/bench_laws.py [--steps N] [--repeat R] [--no-table]``. Prints markdown:
+Usage: ``python benchmarks/bench_laws.py [--steps N] [--repeat R] [--no-table]``. Prints markdown
+(:func:`tables`; ``docs/_numbers.py``'s ``laws-bench`` block quotes it, its timing columns headed
+"this machine"):
 
 - median and p99 microseconds per ``law.rates`` call, on the state sequence of a real x_axis run,
   for each closed-form law (mp, sr, null, sr+null, gsr, o-dsr, sda, lg, sr+lg, extended-jacobian;
@@ -112,6 +114,51 @@ def simulator_ratios(man: qpsteer.Maneuver, name: str, repeat: int) -> dict[str,
     return out
 
 
+def tables(steps: int = 300, repeat: int = 5, speed_table: bool = True) -> list[str]:
+    """The benchmark's tables as markdown lines (columns headed "this machine" are timings)."""
+    man = qpsteer.load_maneuver("x_axis")
+    ref = qpsteer.simulate(man.array, "sr+null", man)
+    idx = np.linspace(0, ref.t.size - 1, min(steps, ref.t.size)).astype(int)
+    thetas = [np.ascontiguousarray(ref.theta[i]) for i in idx]
+    hdots = [np.ascontiguousarray(ref.hdot[i]) for i in idx]
+    times = [float(ref.t[i]) for i in idx]
+    tm = "(this machine)"
+    lines = [
+        f"| law ({len(idx)} states of an x_axis sr+null run, best of {repeat}) | median us {tm} "
+        f"| p99 us {tm} |",
+        "|---|---:|---:|",
+    ]
+    for name in CLOSED_FORM_LAWS:
+        law = qpsteer.laws.get(name, **man.params_for(name))
+        for th, hd in zip(thetas[:20], hdots[:20]):  # warm-up (CasADi builds its functions here)
+            law.rates(man.array, th, hd)
+        us = step_times(law, man.array, thetas, hdots, times, repeat)
+        lines.append(f"| {name} | {np.median(us):.1f} | {np.percentile(us, 99):.1f} |")
+    lines += [
+        "",
+        f"| method (x_axis, sr+null, median of {repeat}) | samples | law evaluations "
+        f"| integrator evaluations | simulate ms {tm} | rates() us {tm} | ratio {tm} |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for method, r in simulator_ratios(man, "sr+null", repeat).items():
+        integ = r["integrator_evaluations"] if r["integrator_evaluations"] is not None else "-"
+        lines.append(
+            f"| {method} | {r['samples']} | {r['law_evaluations']} | {integ} | {r['sim_ms']:.2f} | "
+            f"{r['per_call_us']:.2f} | {r['ratio']:.2f} |"
+        )
+    if speed_table:
+        lines += ["", f"| maneuver | law | method | status | sim s / wall s {tm} |", "|---|---|---|---|---:|"]
+        for mname, m in qpsteer.builtin_maneuvers().items():
+            for name in PAPER_LAWS:
+                for method in ("continuous", "sampled"):
+                    law = qpsteer.laws.get(name, **m.params_for(name))
+                    t0 = time.perf_counter()
+                    traj = qpsteer.simulate(m.array, law, m, method=method)
+                    wall = time.perf_counter() - t0
+                    lines.append(f"| {mname} | {name} | {method} | {traj.status} | {traj.t[-1] / wall:.1f} |")
+    return lines
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -126,54 +173,11 @@ def main(argv: list[str] | None = None) -> int:
         "--no-table", action="store_true", help="skip the simulated-seconds-per-wall-second table"
     )
     args = parser.parse_args(argv)
-    man = qpsteer.load_maneuver("x_axis")
-    ref = qpsteer.simulate(man.array, "sr+null", man)
-    idx = np.linspace(0, ref.t.size - 1, min(args.steps, ref.t.size)).astype(int)
-    thetas = [np.ascontiguousarray(ref.theta[i]) for i in idx]
-    hdots = [np.ascontiguousarray(ref.hdot[i]) for i in idx]
-    times = [float(ref.t[i]) for i in idx]
     print(
         f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}, "
-        f"numpy {np.__version__}"
+        f"numpy {np.__version__}\n"
     )
-    print(f"\n### Closed-form law step, {len(idx)} states from x_axis (sr+null run), best of {args.repeat}\n")
-    print("| law | median us | p99 us |")
-    print("|---|---:|---:|")
-    for name in CLOSED_FORM_LAWS:
-        law = qpsteer.laws.get(name, **man.params_for(name))
-        for th, hd in zip(thetas[:20], hdots[:20]):  # warm-up (CasADi builds its functions here)
-            law.rates(man.array, th, hd)
-        us = step_times(law, man.array, thetas, hdots, times, args.repeat)
-        print(f"| {name} | {np.median(us):.1f} | {np.percentile(us, 99):.1f} |")
-
-    print(f"\n### Simulator overhead, x_axis sr+null, median of {args.repeat} runs\n")
-    print(
-        "Sampled: simulate wall / (samples x rates() per call). Continuous: simulate wall / "
-        "(integrator evaluations x rates() per call).\n"
-    )
-    print(
-        "| method | samples | law evaluations | integrator evaluations | simulate ms | rates() us | ratio |"
-    )
-    print("|---|---:|---:|---:|---:|---:|---:|")
-    for method, r in simulator_ratios(man, "sr+null", args.repeat).items():
-        integ = r["integrator_evaluations"] if r["integrator_evaluations"] is not None else "-"
-        print(
-            f"| {method} | {r['samples']} | {r['law_evaluations']} | {integ} | {r['sim_ms']:.2f} | "
-            f"{r['per_call_us']:.2f} | {r['ratio']:.2f} |"
-        )
-
-    if not args.no_table:
-        print("\n### Simulated seconds per wall second\n")
-        print("| maneuver | law | method | status | sim s / wall s |")
-        print("|---|---|---|---|---:|")
-        for mname, m in qpsteer.builtin_maneuvers().items():
-            for name in PAPER_LAWS:
-                for method in ("continuous", "sampled"):
-                    law = qpsteer.laws.get(name, **m.params_for(name))
-                    t0 = time.perf_counter()
-                    traj = qpsteer.simulate(m.array, law, m, method=method)
-                    wall = time.perf_counter() - t0
-                    print(f"| {mname} | {name} | {method} | {traj.status} | {traj.t[-1] / wall:.1f} |")
+    print("\n".join(tables(args.steps, args.repeat, not args.no_table)))
     return 0
 
 

@@ -12,9 +12,9 @@ kinematics, the closed-form check, QP set-up, solve, refinement, Step); backend 
 Prints a markdown table of median and p99 microseconds per step, over all steps and split by
 whether the box is active (the closed-form ``sr+null`` rates exceed 2 rad/s) or inactive (they stay
 within it), the accuracy against the exact solution (``qpsteer.qp.solve_exact``), and the target
-ratios, each measured in this one run against the closed-form ``sr+null`` step on the same states:
-box inactive, ``qp-sr+null`` within 1.5x; box active, the OSQP law within 6x and the DAQP law
-within 3x.
+ratios, each measured in this one run against the closed-form ``sr+null`` step on the same states
+(:data:`TARGETS`). :func:`tables` returns both tables; ``docs/_numbers.py``'s ``qp-bench`` block
+quotes them (columns headed "this machine" are timings, the others results).
 """
 
 from __future__ import annotations
@@ -59,29 +59,19 @@ def us(times: np.ndarray) -> tuple[float, float]:
     return float(np.median(times)) / 1e3, float(np.quantile(times, 0.99)) / 1e3
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=300, help="steps taken from the maneuver (default 300)")
-    ap.add_argument("--repeat", type=int, default=5, help="passes over the steps per row (default 5)")
-    args = ap.parse_args(argv)
+#: The ratios ``tables`` checks: (which steps, the law's row, the column, the largest ratio to the
+#: closed-form ``sr+null`` step on the same states). Box inactive: the QP law's closed-form check;
+#: box active: issue 29's targets (OSQP within 3x, DAQP within 2x).
+TARGETS = (
+    ("box inactive", "qp-sr+null, solver='osqp'", 1, 1.5),
+    ("box active", "qp-sr+null, solver='osqp'", 2, 3.0),
+    ("box active", "qp-sr+null, solver='daqp'", 2, 2.0),
+)
 
-    array = qpsteer.pyramid()
-    man = qpsteer.builtin_maneuvers()["x_axis"]
-    traj = qpsteer.simulate(array, QPSteering(null=NondirectionalNull()), man, method="sampled")
-    n_steps = min(args.steps, len(traj.t))
-    thetas = [np.array(th) for th in traj.theta[:n_steps]]
-    hdots = [np.array(hd) for hd in traj.hdot[:n_steps]]
 
-    closed_law = SRInverse(null=NondirectionalNull())
-    active = np.array([np.max(np.abs(closed_law.rates(array, th, hd).theta_dot)) > 2.0
-                       for th, hd in zip(thetas, hdots, strict=True)])  # fmt: skip
-    ref_law = QPSteering(null=NondirectionalNull())
-    problems = [ref_law.box_qp(array, th, hd) for th, hd in zip(thetas, hdots, strict=True)]
-    exact = [solve_exact(p) for p in problems]
-    active_problems = [p for p, a in zip(problems, active, strict=True) if a]
-
+def _rows() -> dict[str, dict[str, Any]]:
     rows: dict[str, dict[str, Any]] = {}
-    rows[CLOSED] = {"kind": "closed", "law": closed_law}
+    rows[CLOSED] = {"kind": "closed", "law": SRInverse(null=NondirectionalNull())}
     rows["closed-form SR (`sr`)"] = {"kind": "closed", "law": SRInverse()}
     for name in available_solvers():
         rows[f"qp-sr+null, solver={name!r}"] = {
@@ -96,8 +86,15 @@ def main(argv: list[str] | None = None) -> int:
         rows[f"backend only: {name}"] = {"kind": "backend", "backend": make_backend(name)}
     for row in rows.values():
         row["times"] = []
+    return rows
 
-    # Per-row accuracy, fallbacks, iterations and closed-form (solver-free) steps from one untimed pass.
+
+def _accuracy(
+    rows: dict[str, dict[str, Any]], array: Any, thetas: list, hdots: list, problems: list, active: Any
+) -> None:
+    """Per-row accuracy, fallbacks, iterations and closed-form (solver-free) steps: one untimed pass."""
+    exact = [solve_exact(p) for p in problems]
+    active_problems = [p for p, a in zip(problems, active, strict=True) if a]
     for row in rows.values():
         errs, fallbacks, iters, fast = [], 0, [], 0
         if row["kind"] == "backend":
@@ -117,41 +114,61 @@ def main(argv: list[str] | None = None) -> int:
         row.update(err=max(errs), fallbacks=fallbacks, fast=fast,
                    iters=float(np.median(iters)) if iters else float("nan"))  # fmt: skip
 
+
+def _time(
+    rows: dict[str, dict[str, Any]], array: Any, thetas: list, hdots: list, active_problems: list, repeat: int
+) -> None:
     clock = time.perf_counter_ns
     gc.collect()
     gc.disable()  # as timeit does: no collector pauses inside the timed steps
-    for _ in range(args.repeat):
-        for row in rows.values():
-            times = row["times"]
-            if row["kind"] == "backend":
-                backend = row["backend"]
-                backend.reset()
-                for p in active_problems:
-                    t0 = clock()
-                    backend.solve(p.P, p.q, p.lb, p.ub)
-                    times.append(clock() - t0)
-            else:
-                law = row["law"]
-                law.reset()
-                law.rates(array, thetas[0], hdots[0])  # the workspace set-up is not a step
-                law.reset()
-                for th, hd in zip(thetas, hdots, strict=True):
-                    t0 = clock()
-                    law.rates(array, th, hd)
-                    times.append(clock() - t0)
-    gc.enable()
+    try:
+        for _ in range(repeat):
+            for row in rows.values():
+                times = row["times"]
+                if row["kind"] == "backend":
+                    backend = row["backend"]
+                    backend.reset()
+                    for p in active_problems:
+                        t0 = clock()
+                        backend.solve(p.P, p.q, p.lb, p.ub)
+                        times.append(clock() - t0)
+                else:
+                    law = row["law"]
+                    law.reset()
+                    law.rates(array, thetas[0], hdots[0])  # the workspace set-up is not a step
+                    law.reset()
+                    for th, hd in zip(thetas, hdots, strict=True):
+                        t0 = clock()
+                        law.rates(array, th, hd)
+                        times.append(clock() - t0)
+    finally:
+        gc.enable()
 
-    mask = np.tile(active, args.repeat)
-    print(f"Machine: {machine()}")
-    print(
-        f"Steps: {n_steps} of the x_axis maneuver (qp-sr+null, sampled, dt = 0.01 s); the closed-form "
-        f"sr+null rates exceed 2 rad/s (box active) on {int(active.sum())}; {args.repeat} passes per row.\n"
-    )
-    print(
-        "| step | all: median us | p99 us | box inactive: median | p99 | box active: median | p99 "
-        "| max abs error vs exact, rad/s | fallbacks | solver-free steps | median iterations |"
-    )
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+
+def tables(steps: int = 300, repeat: int = 5) -> list[str]:
+    """The per-step table and the targets table (a blank line between them), measured now."""
+    array = qpsteer.pyramid()
+    man = qpsteer.builtin_maneuvers()["x_axis"]
+    traj = qpsteer.simulate(array, QPSteering(null=NondirectionalNull()), man, method="sampled")
+    n_steps = min(steps, len(traj.t))
+    thetas = [np.array(th) for th in traj.theta[:n_steps]]
+    hdots = [np.array(hd) for hd in traj.hdot[:n_steps]]
+    closed_law = SRInverse(null=NondirectionalNull())
+    active = np.array([np.max(np.abs(closed_law.rates(array, th, hd).theta_dot)) > 2.0
+                       for th, hd in zip(thetas, hdots, strict=True)])  # fmt: skip
+    ref_law = QPSteering(null=NondirectionalNull())
+    problems = [ref_law.box_qp(array, th, hd) for th, hd in zip(thetas, hdots, strict=True)]
+    rows = _rows()
+    _accuracy(rows, array, thetas, hdots, problems, active)
+    _time(rows, array, thetas, hdots, [p for p, a in zip(problems, active, strict=True) if a], repeat)
+    mask = np.tile(active, repeat)
+    tm = "(this machine)"
+    lines = [
+        f"| step ({n_steps} steps, box active on {int(active.sum())}) | all: median us {tm} | p99 {tm} "
+        f"| box inactive: median {tm} | p99 {tm} | box active: median {tm} | p99 {tm} "
+        "| max abs error vs exact, rad/s | fallbacks | solver-free steps | median iterations |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
     med: dict[str, tuple[float, float, float]] = {}
     for label, row in rows.items():
         t = np.array(row["times"], dtype=float)
@@ -164,23 +181,32 @@ def main(argv: list[str] | None = None) -> int:
             extra = [str(row["fallbacks"]), str(row["fast"]),
                      "" if row["kind"] == "closed" else f"{row['iters']:g}"]  # fmt: skip
         err = "(reference law)" if row["kind"] == "closed" else f"{row['err']:.1e}"
-        print(f"| {label} | {' | '.join(cells)} | {err} | {' | '.join(extra)} |")
-
-    closed_in, closed_act = med[CLOSED][1], med[CLOSED][2]
-    targets = [
-        ("box inactive", "qp-sr+null, solver='osqp'", 1, closed_in, 1.5),
-        ("box active", "qp-sr+null, solver='osqp'", 2, closed_act, 6.0),
-        ("box active", "qp-sr+null, solver='daqp'", 2, closed_act, 3.0),
+        lines.append(f"| {label} | {' | '.join(cells)} | {err} | {' | '.join(extra)} |")
+    lines += [
+        "",
+        f"| steps | law | median us {tm} | closed-form `sr+null` us {tm} | ratio {tm} | target | met {tm} |",
+        "|---|---|---:|---:|---:|---:|---|",
     ]
-    print()
-    for what, label, col, ref, limit in targets:
+    for what, label, col, limit in TARGETS:
         if label not in med:
-            print(f"{what}: {label} not installed")
+            lines.append(f"| {what} | {label} (not installed) | | | | <= {limit:g}x | |")
             continue
+        ref = med[CLOSED][col]
         ratio = med[label][col] / ref
-        verdict = "met" if ratio <= limit else "NOT met"
-        print(f"{what}: {label} median {med[label][col]:.1f} us vs closed-form sr+null {ref:.1f} us: "
-              f"{ratio:.2f}x (target <= {limit:g}x) -> {verdict}")  # fmt: skip
+        lines.append(
+            f"| {what} | {label} | {med[label][col]:.1f} | {ref:.1f} | {ratio:.2f}x | <= {limit:g}x "
+            f"| {'yes' if ratio <= limit else 'no'} |"
+        )
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=300, help="steps taken from the maneuver (default 300)")
+    ap.add_argument("--repeat", type=int, default=5, help="passes over the steps per row (default 5)")
+    args = ap.parse_args(argv)
+    print(f"Machine: {machine()}\n")
+    print("\n".join(tables(args.steps, args.repeat)))
     return 0
 
 

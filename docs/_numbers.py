@@ -51,6 +51,12 @@ Generators (:data:`GENERATORS`):
     ``benchmarks/bench_ikp.py``'s tables: the IKP against the sample count, and the block Hessian
     against CasADi's. Its timing columns are headed "this machine" (:data:`MACHINE`): ``--check``
     compares every other column and masks those, which hold the last run's timings.
+``laws-bench STEPS REPEAT``
+    ``benchmarks/bench_laws.py``'s tables: each closed-form law's step, and the simulator against
+    the law's own cost (timing columns headed "this machine").
+``qp-bench STEPS REPEAT``
+    ``benchmarks/bench_qp.py``'s tables: the QP law per backend against the closed-form step, and
+    the target ratios (their timing columns headed "this machine", as ``ikp-bench``'s).
 ``basilisk PROBLEM LAW,LAW,...``
     The laws flown in Basilisk (:func:`qpsteer.basilisk.run_problem`, matched rotors;
     ``vscmgVelocitySteering`` is Basilisk's own module) against qpsteer's plant. Needs the
@@ -369,6 +375,18 @@ def ikp_bench(*args: str) -> list[str]:
     return lines
 
 
+def laws_bench(steps: str = "300", repeat: str = "5") -> list[str]:
+    """``benchmarks/bench_laws.py``'s per-law and simulator tables (not its simulated-seconds table)."""
+    lines: list[str] = _script(ROOT / "benchmarks" / "bench_laws.py").tables(int(steps), int(repeat), False)
+    return lines
+
+
+def qp_bench(steps: str = "300", repeat: str = "5") -> list[str]:
+    """``benchmarks/bench_qp.py``'s two tables: the per-step costs and the target ratios."""
+    lines: list[str] = _script(ROOT / "benchmarks" / "bench_qp.py").tables(int(steps), int(repeat))
+    return lines
+
+
 def _masked_lines(lines: list[str]) -> list[str]:
     """Table rows with the cells of columns headed "this machine" replaced by ``*``."""
     out: list[str] = []
@@ -420,6 +438,8 @@ GENERATORS: dict[str, Callable[..., list[str]]] = {
     "valk-inertia": valk_inertia,
     "basilisk": basilisk,
     "ikp-bench": ikp_bench,
+    "qp-bench": qp_bench,
+    "laws-bench": laws_bench,
 }
 
 

@@ -29,8 +29,8 @@ def test_the_pages_have_generated_blocks_with_known_generators() -> None:
     # paper.md's reproduce excerpt, laws.md's canon runs and its law list, valk.md's comparisons,
     # attitude.md's closed/open-loop table, offline.md's IKP table, atlas.md's counts, batch.md's sweep
     assert sorted(found) == [
-        "atlas", "basilisk", "closed-open", "ikp-bench", "laws", "mpc", "offline", "reproduce", "sensitivity",
-        "slew", "sweep", "valk", "valk-inertia",
+        "atlas", "basilisk", "closed-open", "ikp-bench", "laws", "laws-bench", "mpc", "offline", "qp-bench",
+        "reproduce", "sensitivity", "slew", "sweep", "valk", "valk-inertia",
     ]  # fmt: skip
     assert {"paper.md", "laws.md"} <= set(found["reproduce"])
 
@@ -57,7 +57,7 @@ def test_every_generated_block_matches_what_the_code_prints() -> None:
 @pytest.mark.slow
 def test_every_offline_atlas_and_sweep_block_matches_what_the_code_prints() -> None:
     """The IKP tables, the atlas's counts and the paper_2000 sweep (a few seconds each)."""
-    diffs = numbers.check(only={"offline", "ikp-bench", "atlas", "sweep", "mpc"})
+    diffs = numbers.check(only={"offline", "ikp-bench", "qp-bench", "laws-bench", "atlas", "sweep", "mpc"})
     assert not diffs, (
         "the docs no longer say what the code prints; run python docs/_numbers.py:\n" + "\n".join(diffs)
     )
