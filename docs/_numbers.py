@@ -51,6 +51,9 @@ Generators (:data:`GENERATORS`):
     ``benchmarks/bench_ikp.py``'s tables: the IKP against the sample count, and the block Hessian
     against CasADi's. Its timing columns are headed "this machine" (:data:`MACHINE`): ``--check``
     compares every other column and masks those, which hold the last run's timings.
+``attitude-bench``
+    ``benchmarks/bench_attitude.py``'s tables: each law's closed loop on the shipped problems, and
+    closed / open loop on the slew (timing columns headed "this machine").
 ``laws-bench STEPS REPEAT``
     ``benchmarks/bench_laws.py``'s tables: each closed-form law's step, and the simulator against
     the law's own cost (timing columns headed "this machine").
@@ -375,6 +378,12 @@ def ikp_bench(*args: str) -> list[str]:
     return lines
 
 
+def attitude_bench() -> list[str]:
+    """``benchmarks/bench_attitude.py``'s tables: every law's closed loop, and closed / open loop."""
+    lines: list[str] = _script(ROOT / "benchmarks" / "bench_attitude.py").tables()
+    return lines
+
+
 def laws_bench(steps: str = "300", repeat: str = "5") -> list[str]:
     """``benchmarks/bench_laws.py``'s per-law and simulator tables (not its simulated-seconds table)."""
     lines: list[str] = _script(ROOT / "benchmarks" / "bench_laws.py").tables(int(steps), int(repeat), False)
@@ -440,6 +449,7 @@ GENERATORS: dict[str, Callable[..., list[str]]] = {
     "ikp-bench": ikp_bench,
     "qp-bench": qp_bench,
     "laws-bench": laws_bench,
+    "attitude-bench": attitude_bench,
 }
 
 

@@ -29,8 +29,8 @@ def test_the_pages_have_generated_blocks_with_known_generators() -> None:
     # paper.md's reproduce excerpt, laws.md's canon runs and its law list, valk.md's comparisons,
     # attitude.md's closed/open-loop table, offline.md's IKP table, atlas.md's counts, batch.md's sweep
     assert sorted(found) == [
-        "atlas", "basilisk", "closed-open", "ikp-bench", "laws", "laws-bench", "mpc", "offline", "qp-bench",
-        "reproduce", "sensitivity", "slew", "sweep", "valk", "valk-inertia",
+        "atlas", "attitude-bench", "basilisk", "closed-open", "ikp-bench", "laws", "laws-bench", "mpc",
+        "offline", "qp-bench", "reproduce", "sensitivity", "slew", "sweep", "valk", "valk-inertia",
     ]  # fmt: skip
     assert {"paper.md", "laws.md"} <= set(found["reproduce"])
 
@@ -66,7 +66,7 @@ def test_every_offline_atlas_and_sweep_block_matches_what_the_code_prints() -> N
 @pytest.mark.slow
 def test_every_closed_loop_block_matches_what_the_code_prints() -> None:
     """The ``slew`` and ``valk`` blocks: closed-loop runs at the problems' full settings."""
-    diffs = numbers.check(only={"slew", "valk", "valk-inertia", "closed-open"})
+    diffs = numbers.check(only={"slew", "valk", "valk-inertia", "closed-open", "attitude-bench"})
     hint = "the docs no longer say what qpsteer slew prints; run python docs/_numbers.py:\n"
     assert not diffs, hint + "\n".join(diffs)
 

@@ -70,6 +70,40 @@ class Plant:
         if inertia is not None:
             self._setup_multibody(spacecraft, servo, inertia)
             self.rhs = self._rhs_multibody  # type: ignore[method-assign]
+        #: Whether :meth:`rk4` runs the compiled kernel (``qpsteer/native/plant.c``: the rigid plant with
+        #: an ideal or first-order servo and no external moment; the same bits as the Python code).
+        self.native = False
+        if inertia is None and external is None:
+            self._setup_native(array, servo)
+
+    def _setup_native(self, array: object, servo: Servo) -> None:
+        """Use the compiled RK4 when the kernel is available and covers this servo."""
+        from qpsteer.attitude.servo import GimbalServo
+        from qpsteer.native import plant_kernel
+
+        kind = type(servo).acceleration
+        if kind is Servo.acceleration:
+            first_order, bandwidth, limit = 0, 0.0, None
+        elif kind is GimbalServo.acceleration:
+            first_order, bandwidth, limit = 1, float(servo.bandwidth), servo.accel_limit  # type: ignore[attr-defined]
+        else:
+            return  # a servo of the caller's: its Python acceleration
+        kernel = plant_kernel()
+        if kernel is None or self.n > kernel.maxn:
+            return
+        self._kernel = kernel
+        self._arrays = tuple(
+            np.ascontiguousarray(a, dtype=float)
+            for a in (self._rotor, self._torque, self._offset, self._J, self._Jinv)
+        )
+        self._servo_args = (
+            first_order,
+            bandwidth,
+            int(limit is not None),
+            0.0 if limit is None else float(limit),
+        )
+        self.native = True
+        self.rk4 = self._rk4_native  # type: ignore[method-assign]
 
     def _setup_multibody(self, spacecraft: Spacecraft, servo: Servo, inertia: dict[str, FloatArray]) -> None:
         """The per-CMG constants of the multibody right-hand side (floats)."""
@@ -252,6 +286,21 @@ class Plant:
                 raise NonFiniteError(f"the attitude quaternion has norm {norm!r} at t = {ti + dt:.6g} s")
             y[:4] = [v / norm for v in y[:4]]
         return np.array(y)
+
+    def _rk4_native(self, t: float, x: FloatArray, command: FloatArray, dt: float, steps: int) -> FloatArray:
+        """:meth:`rk4` in C (``qpsteer/native/plant.c``): the same steps, the same bits."""
+        y = np.array(x, dtype=float)  # a contiguous copy, written in place
+        u = np.ascontiguousarray(command, dtype=float)
+        rotor, torque, offset, J, Jinv = self._arrays
+        failed = self._kernel.rk4(
+            self.n, rotor.ctypes.data, torque.ctypes.data, offset.ctypes.data, J.ctypes.data,
+            Jinv.ctypes.data, *self._servo_args, u.ctypes.data, float(dt), int(steps), y.ctypes.data,
+        )  # fmt: skip
+        if failed:
+            norm = math.sqrt(y[0] * y[0] + y[1] * y[1] + y[2] * y[2] + y[3] * y[3])
+            ti = t + (failed - 1) * dt
+            raise NonFiniteError(f"the attitude quaternion has norm {norm!r} at t = {ti + dt:.6g} s")
+        return y
 
     def adaptive(
         self, t0: float, t1: float, x: FloatArray, command: FloatArray, method: str, rtol: float, atol: float

@@ -1,4 +1,9 @@
-r"""Compiled kernels for the batched laws: C built with the system compiler on first use, cached, optional.
+r"""Compiled kernels: C built with the system compiler on first use, cached, optional.
+
+Two kernels: the batched laws' damped step (``damped.c``, below) and the attitude loop's rigid
+plant (``plant.c``: :func:`plant_kernel`, the RK4 of :meth:`qpsteer.attitude.plant.Plant.rk4` with
+the Python code's operations in the same order and the same libm ``cos``, ``sin`` and ``sqrt`` that
+Python's math module calls, so every step gives Python's bits; without it the plant runs in Python).
 
 ``law.rates_batch`` of ``mp``, ``sr``, ``null`` and ``sr+null`` (the paper's four laws, and the
 ``null:normalized`` variants) runs :func:`damped_kernel`, a C loop over the states (``damped.c``
@@ -51,11 +56,16 @@ __all__ = [
     "ENABLED",
     "KERNEL_VERSION",
     "LIBM_CALLS",
+    "PLANT_LIBM_CALLS",
+    "PLANT_SOURCE",
+    "PLANT_VERSION",
     "DampedKernel",
     "DampedOutputs",
+    "PlantKernel",
     "available",
     "cache_dir",
     "damped_kernel",
+    "plant_kernel",
     "reset",
     "status",
 ]
@@ -283,8 +293,15 @@ def _load() -> DampedKernel:
         OSError: A built library could not be loaded.
     """
     cc = find_compiler()
-    inputs = _inputs(cc)
-    name = _library_name(cc)
+    return _load_library(SOURCE, _inputs(cc), _library_name(cc), DampedKernel, cc)
+
+
+def _load_library(source: Path, inputs: str, name: str, factory: Callable[[Path], Any], cc: str) -> Any:
+    """``factory(library)`` of ``source`` built (verified by ``inputs``) as ``name`` in the cache, else /tmp.
+
+    Raises:
+        CompileError: Every build failed (each folder's reason in the message).
+    """
     folders = [
         cache_dir(),
         Path(tempfile.gettempdir()) / f"qpsteer-{os.getuid() if hasattr(os, 'getuid') else 0}",
@@ -296,16 +313,16 @@ def _load() -> DampedKernel:
             _private_folder(folder)
             # only a library whose bytes are those built from these sources is loaded (one cut
             # short by a full disk passes dlopen's checks and dies of SIGBUS when called)
-            build_verified(cc, [SOURCE], lib, inputs)
+            build_verified(cc, [source], lib, inputs)
             try:
-                return DampedKernel(lib)
+                return factory(lib)
             except (OSError, AttributeError):  # verified but unloadable (a missing symbol): rebuild
                 lib.unlink(missing_ok=True)
-                build_verified(cc, [SOURCE], lib, inputs)
-                return DampedKernel(lib)
+                build_verified(cc, [source], lib, inputs)
+                return factory(lib)
         except (OSError, AttributeError, CompileError) as exc:
             errors.append(f"{folder}: {exc}")
-    raise CompileError("could not build the native kernel: " + "; ".join(errors))
+    raise CompileError(f"could not build the native kernel {source.name}: " + "; ".join(errors))
 
 
 def damped_kernel() -> DampedKernel | None:
@@ -333,6 +350,72 @@ def damped_kernel() -> DampedKernel | None:
                         stacklevel=3,
                     )
         return _STATE.get("kernel")  # type: ignore[return-value]
+
+
+#: The ABI version of ``plant.c`` (``qpsteer_plant_version()`` must return it).
+PLANT_VERSION = 1
+#: The rigid plant's RK4 (:meth:`qpsteer.attitude.plant.Plant.rk4`) in C.
+PLANT_SOURCE = Path(__file__).with_name("plant.c")
+#: The functions of libm that ``plant.c`` may call: those Python's ``math.cos``, ``math.sin`` and
+#: ``math.sqrt`` call, so the kernel's bits are the Python plant's (``tests/native/test_plant_kernel.py``).
+PLANT_LIBM_CALLS = ("cos", "sin", "sqrt")
+
+
+class PlantKernel:
+    """The loaded ``qpsteer_plant_rk4`` of ``plant.c``: the rigid plant's RK4 steps, Python's bits.
+
+    Attributes:
+        path: The shared library.
+        maxn: The most CMGs it takes.
+    """
+
+    def __init__(self, path: Path) -> None:
+        lib = ctypes.CDLL(str(path))
+        version = int(lib.qpsteer_plant_version())
+        if version != PLANT_VERSION:
+            raise OSError(f"{path} is plant kernel version {version}, expected {PLANT_VERSION}")
+        self.path = path
+        self.maxn = int(lib.qpsteer_plant_maxn())
+        fn = lib.qpsteer_plant_rk4
+        fn.argtypes = [_I, _P, _P, _P, _P, _P, _I, _D, _I, _D, _P, _D, _I, _P]
+        fn.restype = _I
+        self.rk4 = fn
+        self._lib = lib
+
+
+def _plant_inputs(cc: str) -> str:
+    digest = hashlib.sha256(json.dumps([cc, CFLAGS, SHARED_FLAGS, sys.platform, PLANT_VERSION]).encode())
+    digest.update(PLANT_SOURCE.read_bytes())
+    return digest.hexdigest()
+
+
+def plant_kernel() -> PlantKernel | None:
+    """The compiled plant kernel, built and loaded on first use; None if unavailable (see damped_kernel).
+
+    Without it :class:`~qpsteer.attitude.plant.Plant` integrates in Python (the same bits, slower).
+    """
+    if not ENABLED:
+        return None
+    kernel = _STATE.get("plant")
+    if kernel is not None or "plant_error" in _STATE:
+        return kernel  # type: ignore[return-value]
+    with _LOCK:
+        if "plant" not in _STATE and "plant_error" not in _STATE:
+            try:
+                cc = find_compiler()
+                inputs = _plant_inputs(cc)
+                name = f"libqpsteer_plant-{inputs[:16]}.so"
+                _STATE["plant"] = _load_library(PLANT_SOURCE, inputs, name, PlantKernel, cc)
+            except (OSError, CompileError) as exc:
+                _STATE["plant_error"] = str(exc)
+                if find_compiler_quietly() is not None:
+                    warnings.warn(
+                        f"qpsteer's plant kernel could not be built or loaded; the attitude loop integrates "
+                        f"in Python (same results, slower): {exc}",
+                        RuntimeWarning,
+                        stacklevel=3,
+                    )
+        return _STATE.get("plant")  # type: ignore[return-value]
 
 
 def find_compiler_quietly() -> str | None:
