@@ -62,3 +62,16 @@ def test_to_pandas_with_pandas(traj: qpsteer.Trajectory) -> None:
     frame = traj.to_pandas()
     assert isinstance(frame, pd.DataFrame) and len(frame) == len(traj.t)
     np.testing.assert_array_equal(frame["theta_1"].to_numpy(), traj.theta[:, 0])
+
+
+def test_a_batch_to_pandas_is_its_columns() -> None:
+    pandas = pytest.importorskip("pandas")
+    from qpsteer.sim.batch import simulate_batch
+
+    batch = simulate_batch(qpsteer.pyramid(), "sr+null", [[1.0, 0.0, 0.0], [0.0, 1.0, 1.0]], 1.0)
+    frame = batch.to_pandas()
+    columns = batch.columns()
+    assert isinstance(frame, pandas.DataFrame) and list(frame.columns) == list(columns)
+    assert len(frame) == 2
+    for name, values in columns.items():
+        assert frame[name].tolist() == list(values), name
