@@ -28,9 +28,9 @@ from qpsteer.attitude.controllers import Controller, pd_form, pd_gain, pd_torque
 from qpsteer.attitude.quaternion import (
     IDENTITY,
     as_quaternion,
+    axis_angle,
     conjugate,
     error,
-    from_axis_angle,
     multiply,
     rotate,
 )
@@ -101,6 +101,8 @@ class EigenaxisSlew(Controller):
             self._t_accel = w / a
             self._t_coast = (self.angle - w * w / a) / w
         self._peak = a * self._t_accel
+        self._axis_norm = math.sqrt(float(self.axis @ self.axis))  # from_axis_angle's, computed once
+        self._last: tuple[float, FloatArray] | None = None  # (t, q_ref): torque and reference share it
 
     @property
     def duration(self) -> float:
@@ -130,14 +132,30 @@ class EigenaxisSlew(Controller):
 
     def reference(self, t: float) -> FloatArray:
         """``q_ref(t) = q_start (x) (cos(phi/2), axis sin(phi/2))`` (4,)."""
-        return multiply(self.q_start, from_axis_angle(self.axis, self.profile(t)[0]))
+        return self._reference(t, self.profile(t)[0]).copy()
+
+    def _reference(self, t: float, phi: float) -> FloatArray:
+        """:meth:`reference` at ``t`` (angle ``phi``), the last one kept.
+
+        The loop asks at one instant for the torque, then for the reference: one computation.
+        """
+        last = self._last  # one tuple: read and written whole
+        if last is not None and last[0] == t:
+            return last[1]
+        q_ref = multiply(self.q_start, axis_angle(self.axis, self._axis_norm, phi))
+        self._last = (t, q_ref)
+        return q_ref
+
+    def reset(self) -> None:
+        """Forget the kept reference."""
+        self._last = None
 
     def torque(
         self, t: float, q: FloatArray, omega: FloatArray, h: FloatArray, spacecraft: Spacecraft
     ) -> FloatArray:
         """The PD on the errors against the reference, plus the feed-forward when asked, N m (3,)."""
         phi, rate, accel = self.profile(t)
-        q_ref = multiply(self.q_start, from_axis_angle(self.axis, phi))
+        q_ref = self._reference(t, phi)
         J = spacecraft.inertia
         tau = pd_torque(self.kp, self.kv, self.form, q, omega, q_ref, self.axis * rate, J)
         if self.feedforward:

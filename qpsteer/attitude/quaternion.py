@@ -31,8 +31,8 @@ from qpsteer._validate import FloatArray, as_vector
 from qpsteer.errors import NonFiniteError, ParameterError
 
 __all__ = [
-    "IDENTITY", "as_quaternion", "conjugate", "derivative", "error", "error_angle", "from_axis_angle",
-    "multiply", "normalize", "rotate", "to_matrix",
+    "IDENTITY", "as_quaternion", "axis_angle", "conjugate", "derivative", "error", "error_angle",
+    "from_axis_angle", "multiply", "normalize", "rotate", "to_matrix",
 ]  # fmt: skip
 
 #: The identity rotation, scalar first.
@@ -171,5 +171,13 @@ def from_axis_angle(axis: Any, angle: float) -> FloatArray:
     norm = math.sqrt(float(e @ e))
     if norm < 1e-12:
         raise NonFiniteError(f"axis must be a nonzero vector, got {e.tolist()}")
+    return axis_angle(e, norm, angle)
+
+
+def axis_angle(axis: FloatArray, norm: float, angle: float) -> FloatArray:
+    """:func:`from_axis_angle` of a checked float ``axis`` (3,) whose norm is ``norm`` (> 0): no checks.
+
+    For a caller that turns about one axis many times (:class:`~qpsteer.attitude.EigenaxisSlew`).
+    """
     half = 0.5 * float(angle)
-    return np.concatenate([[math.cos(half)], math.sin(half) * e / norm])
+    return np.concatenate([[math.cos(half)], math.sin(half) * axis / norm])
