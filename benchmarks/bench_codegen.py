@@ -9,7 +9,9 @@ built with its own Makefile (``-O2``), and its ``bench.c`` steps the states of a
 sample, and the table gives the median and p99 over the states. The Python law's ``rates`` is
 timed on the same states the same way (mean of R calls per state), and so is the C through ctypes
 (:func:`qpsteer.codegen.load`, what ``simulate`` calls). Prints a markdown table and the goals:
-a closed-form C step at least 20x faster than Python and under 1 us; a QP C step at least 5x.
+a closed-form C step at least 20x faster than Python and under 1 us; a QP C step at least 5x
+(:func:`tables`; the ``codegen-bench`` block of docs/codegen.md quotes it, its timing columns
+headed "this machine").
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ import numpy as np
 
 import qpsteer
 from qpsteer.codegen import generate, load
-from qpsteer.codegen.expressions import registered
+from qpsteer.codegen.builders import registered
 from qpsteer.errors import QpsteerError
 
 #: The laws tried, in table order.
@@ -56,6 +58,53 @@ def c_times(folder: Path, states: Path, repeat: int) -> tuple[float, float]:
     return float(m.group(1)), float(m.group(2))
 
 
+def tables(
+    laws: tuple[str, ...] = LAWS, repeat: int = 2000, py_repeat: int = 20, keep: str | None = None
+) -> list[str]:
+    """The cost table and the goals table (columns headed "this machine" are timings)."""
+    man = qpsteer.load_maneuver("x_axis")
+    array = man.array
+    traj = qpsteer.simulate(array, qpsteer.laws.get("sr+null", **man.params_for("sr+null")), man)
+    thetas = traj.theta
+    hdots = np.array([man.hdot(float(t)) for t in traj.t])
+    root = Path(keep) if keep else Path(tempfile.mkdtemp(prefix="bench_codegen_"))
+    root.mkdir(parents=True, exist_ok=True)
+    states = root / "states.bin"
+    np.ascontiguousarray(np.concatenate([thetas, hdots], axis=1), dtype="<f8").tofile(states)
+    tm = "(this machine)"
+    lines = [
+        f"| law ({len(thetas)} x_axis states) | C median ns {tm} | C p99 ns {tm} | Python median us {tm} "
+        f"| Python p99 us {tm} | Python / C {tm} | C via ctypes us {tm} |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    results = {}
+    for name in laws:
+        law = qpsteer.laws.get(name, **man.params_for(name))
+        folder = root / name.replace("+", "_")
+        try:
+            generate(law, array, folder, theta0=man.theta0)
+        except QpsteerError as exc:
+            lines.append(f"| {name} | not generated: {exc} | | | | | |")
+            continue
+        c_med, c_p99 = c_times(folder, states, repeat)
+        py = python_times(law, array, thetas, hdots, py_repeat)
+        via = python_times(load(folder), array, thetas, hdots, py_repeat)
+        ratio = np.median(py) * 1e3 / c_med
+        results[name] = (c_med, ratio, registered(law))
+        lines.append(
+            f"| {name} | {c_med:.0f} | {c_p99:.0f} | {np.median(py):.1f} | {np.percentile(py, 99):.1f} | "
+            f"{ratio:.0f}x | {np.median(via):.1f} |"
+        )
+    lines += ["", f"| law | goal | met {tm} |", "|---|---|---|"]
+    for name, (c_med, ratio, closed) in results.items():
+        if closed:
+            ok = ratio >= 20 and c_med < 1000
+            lines.append(f"| {name} | >= 20x faster than Python, under 1 us | {'yes' if ok else 'no'} |")
+        else:
+            lines.append(f"| {name} | >= 5x faster than Python | {'yes' if ratio >= 5 else 'no'} |")
+    return lines
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=2000, help="C calls per state (default 2000)")
@@ -65,48 +114,9 @@ def main() -> None:
         "--keep", default=None, metavar="DIR", help="write the folders here (default: a temp dir)"
     )
     args = parser.parse_args()
-
-    man = qpsteer.load_maneuver("x_axis")
-    array = man.array
-    traj = qpsteer.simulate(array, qpsteer.laws.get("sr+null", **man.params_for("sr+null")), man)
-    thetas = traj.theta
-    hdots = np.array([man.hdot(float(t)) for t in traj.t])
-    root = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="bench_codegen_"))
-    root.mkdir(parents=True, exist_ok=True)
-    states = root / "states.bin"
-    np.ascontiguousarray(np.concatenate([thetas, hdots], axis=1), dtype="<f8").tofile(states)
-
-    print(f"# generated C vs Python, {len(thetas)} x_axis states; {platform.python_version()}, "
-          f"{platform.machine()}, {platform.processor() or 'cpu'}\n")  # fmt: skip
-    print(
-        "| law | C median ns | C p99 ns | Python median us | Python p99 us | Python / C | C via ctypes us |"
-    )
-    print("|---|---:|---:|---:|---:|---:|---:|")
-    results = {}
-    for name in args.laws.split(","):
-        law = qpsteer.laws.get(name, **man.params_for(name))
-        folder = root / name.replace("+", "_")
-        try:
-            generate(law, array, folder, theta0=man.theta0)
-        except QpsteerError as exc:
-            print(f"| {name} | not generated: {exc} | | | | | |")
-            continue
-        c_med, c_p99 = c_times(folder, states, args.repeat)
-        py = python_times(law, array, thetas, hdots, args.py_repeat)
-        via = python_times(load(folder), array, thetas, hdots, args.py_repeat)
-        ratio = np.median(py) * 1e3 / c_med
-        results[name] = (c_med, ratio, registered(law))
-        print(f"| {name} | {c_med:.0f} | {c_p99:.0f} | {np.median(py):.1f} | {np.percentile(py, 99):.1f} | "
-              f"{ratio:.0f}x | {np.median(via):.1f} |")  # fmt: skip
-    print()
-    for name, (c_med, ratio, closed) in results.items():
-        if closed:
-            ok = ratio >= 20 and c_med < 1000
-            print(f"- {name}: {ratio:.0f}x faster than Python, {c_med:.0f} ns (goal >= 20x and < 1 us): "
-                  f"{'met' if ok else 'NOT met'}")  # fmt: skip
-        else:
-            verdict = "met" if ratio >= 5 else "NOT met"
-            print(f"- {name}: {ratio:.0f}x faster than Python (goal >= 5x): {verdict}")
+    print(f"# generated C vs Python; {platform.python_version()}, {platform.machine()}, "
+          f"{platform.processor() or 'cpu'}\n")  # fmt: skip
+    print("\n".join(tables(tuple(args.laws.split(",")), args.repeat, args.py_repeat, args.keep)))
 
 
 if __name__ == "__main__":

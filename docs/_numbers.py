@@ -51,6 +51,9 @@ Generators (:data:`GENERATORS`):
     ``benchmarks/bench_ikp.py``'s tables: the IKP against the sample count, and the block Hessian
     against CasADi's. Its timing columns are headed "this machine" (:data:`MACHINE`): ``--check``
     compares every other column and masks those, which hold the last run's timings.
+``codegen-bench``
+    ``benchmarks/bench_codegen.py``'s tables: the generated C step of each law against its Python
+    step, and the goals (timing columns headed "this machine"; builds every folder, about 12 s).
 ``attitude-bench``
     ``benchmarks/bench_attitude.py``'s tables: each law's closed loop on the shipped problems, and
     closed / open loop on the slew (timing columns headed "this machine").
@@ -378,6 +381,12 @@ def ikp_bench(*args: str) -> list[str]:
     return lines
 
 
+def codegen_bench() -> list[str]:
+    """``benchmarks/bench_codegen.py``'s tables: each generated C law's step against Python's, the goals."""
+    lines: list[str] = _script(ROOT / "benchmarks" / "bench_codegen.py").tables()
+    return lines
+
+
 def attitude_bench() -> list[str]:
     """``benchmarks/bench_attitude.py``'s tables: every law's closed loop, and closed / open loop."""
     lines: list[str] = _script(ROOT / "benchmarks" / "bench_attitude.py").tables()
@@ -450,6 +459,7 @@ GENERATORS: dict[str, Callable[..., list[str]]] = {
     "qp-bench": qp_bench,
     "laws-bench": laws_bench,
     "attitude-bench": attitude_bench,
+    "codegen-bench": codegen_bench,
 }
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import shutil
 from pathlib import Path
 
 import pytest
@@ -29,8 +30,9 @@ def test_the_pages_have_generated_blocks_with_known_generators() -> None:
     # paper.md's reproduce excerpt, laws.md's canon runs and its law list, valk.md's comparisons,
     # attitude.md's closed/open-loop table, offline.md's IKP table, atlas.md's counts, batch.md's sweep
     assert sorted(found) == [
-        "atlas", "attitude-bench", "basilisk", "closed-open", "ikp-bench", "laws", "laws-bench", "mpc",
-        "offline", "qp-bench", "reproduce", "sensitivity", "slew", "sweep", "valk", "valk-inertia",
+        "atlas", "attitude-bench", "basilisk", "closed-open", "codegen-bench", "ikp-bench", "laws",
+        "laws-bench", "mpc", "offline", "qp-bench", "reproduce", "sensitivity", "slew", "sweep", "valk",
+        "valk-inertia",
     ]  # fmt: skip
     assert {"paper.md", "laws.md"} <= set(found["reproduce"])
 
@@ -87,3 +89,20 @@ def test_an_unknown_generator_is_named() -> None:
     valid = "reproduce, sensitivity, slew, laws, closed-open, offline, atlas, sweep, mpc, valk, valk-inertia"
     with pytest.raises(SystemExit, match=f"unknown generator 'reproduc'; valid: {valid}"):
         numbers.blocks("<!-- generated: reproduc x_axis=mp -->\n<!-- end generated -->")
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("make") is None or shutil.which("cc") is None, reason="no make or cc")
+def test_the_generated_c_cost_block_matches_what_the_code_prints() -> None:
+    """docs/codegen.md's cost table: every generated folder built with its Makefile (about 12 s)."""
+    diffs = numbers.check(only={"codegen-bench"})
+    assert not diffs, "run python docs/_numbers.py --only codegen-bench:\n" + "\n".join(diffs)
+
+
+def test_every_benchmark_imports() -> None:
+    """A benchmark that no longer imports (a name moved) fails here, not the day someone runs it."""
+    for path in sorted((ROOT / "benchmarks").glob("bench_*.py")):
+        if path.stem == "bench_basilisk" and importlib.util.find_spec("Basilisk") is None:
+            continue  # the basilisk extra's own environment imports it (tests/test_basilisk.py)
+        module = numbers._script(path)
+        assert callable(getattr(module, "main", None)), f"{path.name} has no main()"
