@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import os
 import signal
 import sys
 import threading
@@ -373,6 +374,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 143
 
 
+#: Seconds after which a SIGTERM or Ctrl-C that a finalizer swallowed is sent again.
+RESEND_DELAY = 0.01
+
+
 class _Terminated(BaseException):
     """SIGTERM, raised in the main thread so that a command stops as it does on Ctrl-C."""
 
@@ -392,10 +397,27 @@ def _terminate_as_interrupt() -> Iterator[None]:
     def stop(signum: int, frame: object) -> None:
         raise _Terminated()
 
+    previous_hook = sys.unraisablehook
+
+    def resend(unraisable: Any) -> None:
+        # A signal that lands while a finalizer runs (a ParquetWriter's __del__) raises there, where
+        # Python ignores the exception: send it again a moment later, from another thread, so that it
+        # is raised once the finalizer is over (and again, should it land in another one).
+        exc = unraisable.exc_value
+        if isinstance(exc, (_Terminated, KeyboardInterrupt)):
+            sig = signal.SIGTERM if isinstance(exc, _Terminated) else signal.SIGINT
+            again = threading.Timer(RESEND_DELAY, os.kill, (os.getpid(), sig))
+            again.daemon = True
+            again.start()
+            return
+        previous_hook(unraisable)
+
     previous = signal.signal(signal.SIGTERM, stop)
+    sys.unraisablehook = resend
     try:
         yield
     finally:
+        sys.unraisablehook = previous_hook
         signal.signal(signal.SIGTERM, previous)
 
 

@@ -410,3 +410,29 @@ def test_python_dash_m_runs_the_cli_in_process(monkeypatch, capsys):
         runpy.run_module("qpsteer", run_name="__main__", alter_sys=True)
     assert done.value.code == 0
     assert capsys.readouterr().out.strip() == f"qpsteer {qpsteer.__version__}"
+
+
+def test_a_signal_swallowed_by_a_finalizer_still_stops_the_command() -> None:
+    """SIGTERM or Ctrl-C landing in a __del__ (a ParquetWriter's, seen in CI) is raised again outside it."""
+    import os
+    import signal
+
+    from qpsteer.cli import _terminate_as_interrupt, _Terminated
+
+    class Finalized:
+        def __init__(self, sig: int) -> None:
+            self.sig = sig
+
+        def __del__(self) -> None:
+            os.kill(os.getpid(), self.sig)
+            for _ in range(1000):  # bytecodes: the handler runs here, inside the finalizer
+                pass
+
+    import time
+
+    for sig, exc in ((signal.SIGTERM, _Terminated), (signal.SIGINT, KeyboardInterrupt)):
+        with pytest.raises(exc), _terminate_as_interrupt():
+            obj = Finalized(sig)
+            del obj  # the finalizer swallows the first raise; the re-sent signal raises below
+            for _ in range(2000):  # a hang detector (10 s), not a measurement: it ends at the signal
+                time.sleep(0.005)
