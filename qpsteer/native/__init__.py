@@ -331,25 +331,33 @@ def damped_kernel() -> DampedKernel | None:
     Unavailable means :data:`ENABLED` is False, or no C compiler was found, or the build or the load
     failed (:func:`status` says which). A failure is remembered: :func:`reset` tries again.
     """
+    return _kernel("kernel", "error", _load, "the batched laws use numpy")  # type: ignore[no-any-return]
+
+
+def _kernel(key: str, error_key: str, load: Callable[[], Any], fallback: str) -> Any:
+    """The kernel ``_STATE[key]``, loaded once by ``load``; a failure remembered in ``_STATE[error_key]``.
+
+    A failure while a compiler exists is worth one warning, saying what runs instead (``fallback``).
+    """
     if not ENABLED:
         return None
-    kernel = _STATE.get("kernel")
-    if kernel is not None or "error" in _STATE:
-        return kernel  # type: ignore[return-value]
+    kernel = _STATE.get(key)
+    if kernel is not None or error_key in _STATE:
+        return kernel
     with _LOCK:
-        if "kernel" not in _STATE and "error" not in _STATE:
+        if key not in _STATE and error_key not in _STATE:
             try:
-                _STATE["kernel"] = _load()
+                _STATE[key] = load()
             except (OSError, CompileError) as exc:
-                _STATE["error"] = str(exc)
+                _STATE[error_key] = str(exc)
                 if find_compiler_quietly() is not None:  # a compiler but no kernel: say it once
                     warnings.warn(
-                        f"qpsteer's native kernel could not be built or loaded; the batched laws use "
-                        f"numpy (same results, slower): {exc}",
+                        f"qpsteer's native kernel could not be built or loaded; {fallback} "
+                        f"(same results, slower): {exc}",
                         RuntimeWarning,
-                        stacklevel=3,
+                        stacklevel=4,
                     )
-        return _STATE.get("kernel")  # type: ignore[return-value]
+        return _STATE.get(key)
 
 
 #: The ABI version of ``plant.c`` (``qpsteer_plant_version()`` must return it).
@@ -394,28 +402,13 @@ def plant_kernel() -> PlantKernel | None:
 
     Without it :class:`~qpsteer.attitude.plant.Plant` integrates in Python (the same bits, slower).
     """
-    if not ENABLED:
-        return None
-    kernel = _STATE.get("plant")
-    if kernel is not None or "plant_error" in _STATE:
-        return kernel  # type: ignore[return-value]
-    with _LOCK:
-        if "plant" not in _STATE and "plant_error" not in _STATE:
-            try:
-                cc = find_compiler()
-                inputs = _plant_inputs(cc)
-                name = f"libqpsteer_plant-{inputs[:16]}.so"
-                _STATE["plant"] = _load_library(PLANT_SOURCE, inputs, name, PlantKernel, cc)
-            except (OSError, CompileError) as exc:
-                _STATE["plant_error"] = str(exc)
-                if find_compiler_quietly() is not None:
-                    warnings.warn(
-                        f"qpsteer's plant kernel could not be built or loaded; the attitude loop integrates "
-                        f"in Python (same results, slower): {exc}",
-                        RuntimeWarning,
-                        stacklevel=3,
-                    )
-        return _STATE.get("plant")  # type: ignore[return-value]
+
+    def load() -> PlantKernel:
+        cc = find_compiler()
+        inputs = _plant_inputs(cc)
+        return _load_library(PLANT_SOURCE, inputs, f"libqpsteer_plant-{inputs[:16]}.so", PlantKernel, cc)  # type: ignore[no-any-return]
+
+    return _kernel("plant", "plant_error", load, "the attitude loop integrates in Python")  # type: ignore[no-any-return]
 
 
 def find_compiler_quietly() -> str | None:
