@@ -14,7 +14,7 @@ import pytest
 
 import qpsteer
 from qpsteer.model.symbolic import kinematics
-from qpsteer.offline.ikp import _ikp_opti
+from qpsteer.offline.ikp_problem import ikp_opti
 
 
 @pytest.mark.parametrize("objective", ["maxmin", "barrier"])
@@ -27,7 +27,7 @@ def test_the_block_hessian_is_casadi_s(objective, fixed_start, array) -> None:
     thetas = rng.uniform(-1.0, 1.0, (N, array.n))
     h = np.array([array.momentum(th) for th in thetas])
     th0 = thetas[0] if fixed_start else None
-    opti, _, hess = _ikp_opti(kin, h, dt, th0, thetas, 2.0, 0.3, 0.02, objective)
+    opti, _, hess = ikp_opti(kin, h, dt, th0, thetas, 2.0, 0.3, 0.02, objective)
     x, lam_f = opti.x, ca.MX.sym("lam_f")
     lam_g = ca.MX.sym("lam_g", opti.g.shape[0])
     lagrangian = lam_f * opti.f + ca.dot(lam_g, opti.g)
