@@ -6,8 +6,8 @@ Prints a markdown table, one row per registered law, all measured in this one ru
 - ``loop us``: the mean cost of one ``law.rates(array, theta, hdot)`` call over ``--loop`` states
   (a user's Python loop over states), and the evaluations per second it gives;
 - ``batch N``: evaluations per second of one ``law.rates_batch`` call on N states (best of
-  ``--repeat``); the laws that loop (``vectorized`` False: dsea, extended-jacobian) are timed at
-  the smallest N only;
+  ``--repeat``); the laws that loop (``vectorized`` False: dsea, extended-jacobian, qp-mpc) are
+  timed at the smallest N only, and over at most 300 loop steps;
 - ``ratio``: batched evaluations per second at the largest N over the loop's;
 - ``kernel``: what evaluated the batch (``StepBatch.kernel``): ``c`` (the compiled kernel of
   ``qpsteer.native``), ``numpy`` or ``loop``. The laws the kernel computes get a second row with it
@@ -65,6 +65,56 @@ def batch_rate(law, array, theta, hdot, t: float, repeat: int) -> tuple[float, o
     return theta.shape[0] / best, out
 
 
+def tables(
+    sizes: tuple[int, ...] = SIZES,
+    n_loop: int = 3000,
+    repeat: int = 3,
+    names: list[str] | None = None,
+    qp_torque: float = 4.0,
+) -> list[str]:
+    """The benchmark's table as markdown lines (columns headed "this machine" are timings)."""
+    names = names or qpsteer.laws.available()
+    array = qpsteer.pyramid()
+    t = 0.3
+    theta, unit = states(array.n, max(sizes))
+    tm = "(this machine)"
+    head = " | ".join(f"batch N={N:,} /s {tm}" for N in sizes)
+    lines = [
+        f"| law | kernel | loop us {tm} | loop /s {tm} | {head} | ratio {tm} | box active |",
+        "|---|---|---:|---:|" + "---:|" * len(sizes) + "---:|---:|",
+    ]
+    rows = [(name, 1.0, True) for name in names]
+    rows += [(name, qp_torque, True) for name in names if name.startswith("qp")]
+    rows += [(name, 1.0, False) for name in names if name in NATIVE_LAWS and native.available()]
+    try:
+        for name, torque, use_native in rows:
+            native.ENABLED = use_native
+            law = qpsteer.laws.get(name)
+            hdot = unit * torque
+            cells, last, active, kernel, slow = [], np.nan, "", "loop", False
+            for N in sizes:
+                if slow:  # a loop inside rates_batch (StepBatch.vectorized False): the smallest N only
+                    cells.append("-")
+                    continue
+                rate, out = batch_rate(law, array, theta[:N], hdot[:N], t, repeat)
+                kernel, slow = out.kernel, not out.vectorized
+                cells.append(f"{rate:,.0f}")
+                last = rate
+                if name.startswith("qp"):
+                    active = f"{100 * np.mean(out.status != 'closed-form (box inactive)'):.0f} %"
+            per_s = loop_rate(law, array, theta[: min(n_loop, 300) if slow else n_loop], hdot, t)
+            label = name if torque == 1.0 else f"{name} ({torque:g} N m)"
+            loop = f"{1e6 / per_s:.1f} | {per_s:,.0f}"
+            lines.append(
+                f"| {label} | {kernel} | {loop} | "
+                + " | ".join(cells)
+                + f" | {last / per_s:.0f} | {active} |"
+            )
+    finally:
+        native.ENABLED = True
+    return lines
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="small smoke run (not a measurement)")
@@ -81,10 +131,6 @@ def main() -> None:
         tuple(int(s) for s in args.sizes.split(",")) if args.sizes else (QUICK_SIZES if args.quick else SIZES)
     )
     n_loop = args.loop or (300 if args.quick else 3000)
-    names = args.laws.split(",") if args.laws else qpsteer.laws.available()
-    array = qpsteer.pyramid()
-    t = 0.3
-    theta, unit = states(array.n, max(sizes))
     print(
         f"Machine: {platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}, "
         f"numpy {np.__version__}; load average {os.getloadavg()[0]:.2f} at start"
@@ -93,35 +139,8 @@ def main() -> None:
         f"States: unit pyramid, uniform angles, 1 N m requests; loop {n_loop} steps; best of {args.repeat}\n"
     )
     print(native.status() + "\n")
-    head = " | ".join(f"batch N={N:,} /s" for N in sizes)
-    print(f"| law | kernel | loop us | loop /s | {head} | ratio | note |")
-    print("|---|---|---:|---:|" + "---:|" * len(sizes) + "---:|---|")
-    rows = [(name, 1.0, True) for name in names]
-    rows += [(name, args.qp_torque, True) for name in names if name.startswith("qp")]
-    rows += [(name, 1.0, False) for name in names if name in NATIVE_LAWS and native.available()]
-    for name, torque, use_native in rows:
-        native.ENABLED = use_native
-        law = qpsteer.laws.get(name)
-        hdot = unit * torque
-        slow = name in ("dsea", "extended-jacobian")
-        loop_n = min(n_loop, 300) if slow else n_loop
-        per_s = loop_rate(law, array, theta[:loop_n], hdot[:loop_n], t)
-        cells, last, note = [], np.nan, ""
-        for N in sizes:
-            if slow and N > sizes[0]:
-                cells.append("-")
-                continue
-            rate, out = batch_rate(law, array, theta[:N], hdot[:N], t, args.repeat)
-            kernel = out.kernel
-            cells.append(f"{rate:,.0f}")
-            last = rate
-            if name.startswith("qp"):
-                active = np.mean(out.status != "closed-form (box inactive)")
-                note = f"box active on {100 * active:.0f} % of the states"
-        label = name if torque == 1.0 else f"{name} ({torque:g} N m)"
-        loop = f"{1e6 / per_s:.1f} | {per_s:,.0f}"
-        print(f"| {label} | {kernel} | {loop} | " + " | ".join(cells) + f" | {last / per_s:.1f} | {note} |")
-    native.ENABLED = True
+    names = args.laws.split(",") if args.laws else None
+    print("\n".join(tables(sizes, n_loop, args.repeat, names, args.qp_torque)))
     if not args.no_sweep:
         sweep_rates(2_000 if not args.quick else 100, os.cpu_count() or 1)
     print(f"\nload average {os.getloadavg()[0]:.2f} at the end")

@@ -5,7 +5,8 @@ Usage: ``python benchmarks/bench_laws.py [--steps N] [--repeat R] [--no-table]``
 "this machine"):
 
 - median and p99 microseconds per ``law.rates`` call, on the state sequence of a real x_axis run,
-  for each closed-form law (mp, sr, null, sr+null, gsr, o-dsr, sda, lg, sr+lg, extended-jacobian;
+  for each closed-form law (mp, sr, null, sr+null, gsr, o-dsr, sda, lg, sr+lg, extended-jacobian,
+  dsea (stateful: its calls follow the run's states in order);
   the timed laws, gsr and o-dsr, at each state's sample time);
 - the simulator's overhead, as ratios measured in this one run on an x_axis ``sr+null`` run:
   a sampled run's wall time over the wall time of the law's own ``rates()`` calls for the same
@@ -28,7 +29,7 @@ import qpsteer
 from qpsteer.laws import PAPER_LAWS, SteeringLaw
 
 #: The closed-form laws timed per step.
-CLOSED_FORM_LAWS = (*PAPER_LAWS, "gsr", "o-dsr", "sda", "lg", "sr+lg", "extended-jacobian")
+CLOSED_FORM_LAWS = (*PAPER_LAWS, "gsr", "o-dsr", "sda", "lg", "sr+lg", "extended-jacobian", "dsea")
 
 
 class Counting(SteeringLaw):

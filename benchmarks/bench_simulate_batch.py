@@ -63,33 +63,39 @@ def bench(law: str, n_runs: int, loop_runs: int) -> dict[str, float | bool | str
     }
 
 
+def tables(sizes: tuple[int, ...] = (100, 1000, 10000), loop_runs: int = 200) -> list[str]:
+    """The benchmark's table as markdown lines (columns headed "this machine" are timings)."""
+    tm = "(this machine)"
+    lines = [
+        f"| law | N | batch wall s {tm} | batch runs/s {tm} | batch law steps/s {tm} | loop runs timed "
+        f"| loop runs/s {tm} | loop law steps/s {tm} | speed-up {tm} | vectorised | runs equal |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|---|",
+    ]
+    for law in LAWS:
+        for n_runs in sizes:
+            r = bench(law, n_runs, loop_runs)
+            lines.append(
+                f"| `{r['law']}` | {r['N']:,} | {r['batch_s']:.2f} | {r['batch_runs_per_s']:,.0f} "
+                f"| {r['batch_steps_per_s']:,.0f} | {r['loop_runs']} | {r['loop_runs_per_s']:,.1f} "
+                f"| {r['loop_steps_per_s']:,.0f} | {r['speedup']:.1f}x | {r['vectorized']} | {r['equal']} |"
+            )
+    return lines
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="N = 100, 1000 and a 50-run loop")
     parser.add_argument("--sizes", default="100,1000,10000", help="comma-separated N")
     parser.add_argument("--loop-runs", type=int, default=200, help="runs timed in the simulate() loop")
     args = parser.parse_args()
-    sizes = [100, 1000] if args.quick else [int(s) for s in args.sizes.split(",")]
+    sizes = (100, 1000) if args.quick else tuple(int(s) for s in args.sizes.split(","))
     loop_runs = 50 if args.quick else args.loop_runs
     print(
         f"Machine: {platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}, "
         f"numpy {np.__version__}; {T_END:g} s at dt = {DT:g} s ({int(T_END / DT) + 1} samples), unit pyramid"
     )
     print()
-    print(
-        "| law | N | batch wall (s) | batch runs/s | batch law steps/s | loop runs timed | loop runs/s "
-        "| loop law steps/s | speed-up | vectorised | runs equal |"
-    )
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---|---|")
-    for law in LAWS:
-        for n_runs in sizes:
-            r = bench(law, n_runs, loop_runs)
-            print(
-                f"| `{r['law']}` | {r['N']:,} | {r['batch_s']:.2f} | {r['batch_runs_per_s']:,.0f} "
-                f"| {r['batch_steps_per_s']:,.0f} | {r['loop_runs']} | {r['loop_runs_per_s']:,.1f} "
-                f"| {r['loop_steps_per_s']:,.0f} | {r['speedup']:.1f}x | {r['vectorized']} | {r['equal']} |",
-                flush=True,
-            )
+    print("\n".join(tables(sizes, loop_runs)))
 
 
 if __name__ == "__main__":

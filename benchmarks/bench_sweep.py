@@ -46,6 +46,38 @@ def timed(label: str, spec: qpsteer.sweep.SweepSpec, **kwargs: object) -> tuple[
     return label, wall, spec.n_cases / wall
 
 
+def tables(
+    directions: int = 10_000,
+    law: str = "sr+null",
+    t_end: float = 3.0,
+    workers: int = 2,
+    batch_size: int | None = None,
+    batch_sizes: tuple[int, ...] = (500, 2000, 5000),
+) -> list[str]:
+    """The benchmark's two tables as markdown lines (columns headed "this machine" are timings)."""
+    spec = loads_spec(SPEC.format(t_end=t_end, k=directions, law=law), "bench.toml")
+    runs = [
+        timed("one process (`workers=1`)", spec, workers=1, batch_size=batch_size),
+        timed(f"process pool, {workers} workers", spec, workers=workers, batch_size=batch_size),
+        timed(
+            f"Dask LocalCluster, {workers} workers (its start included)",
+            spec,
+            scheduler="local",
+            workers=workers,
+            batch_size=batch_size,
+        ),
+    ]
+    tm = "(this machine)"
+    what = f"`{law}`, {spec.n_cases:,} directions x {t_end:g} s"
+    lines = [f"| execution ({what}) | wall s {tm} | cases/s {tm} |", "|---|---:|---:|"]
+    lines += [f"| {label} | {wall:.1f} | {rate:.0f} |" for label, wall, rate in runs]
+    lines += ["", f"| batch size (one process) | wall s {tm} | cases/s {tm} |", "|---:|---:|---:|"]
+    for size in batch_sizes:
+        _, wall, rate = timed("", spec, workers=1, batch_size=size)
+        lines.append(f"| {size} | {wall:.1f} | {rate:.0f} |")
+    return lines
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--directions", type=int, default=10_000)
@@ -56,34 +88,10 @@ def main() -> None:
     parser.add_argument("--batch-sizes", default="500,2000,5000", help="one-process runs per batch size")
     parser.add_argument("--paper-2000", action="store_true")
     args = parser.parse_args()
-    spec = loads_spec(SPEC.format(t_end=args.t_end, k=args.directions, law=args.law), "bench.toml")
-    runs = [
-        timed("one process (workers=1)", spec, workers=1, batch_size=args.batch_size),
-        timed(
-            f"process pool, {args.workers} workers", spec, workers=args.workers, batch_size=args.batch_size
-        ),
-        timed(
-            f"Dask LocalCluster, {args.workers} workers (start included)",
-            spec,
-            scheduler="local",
-            workers=args.workers,
-            batch_size=args.batch_size,
-        ),
-    ]
     machine = platform.processor() or platform.machine()
-    print(f"{machine}, {os.cpu_count()} cores, Python {platform.python_version()}")
-    print(
-        f"\n{args.law}: {spec.n_cases} directions x {args.t_end:g} s (dt 0.01 s), from zero gimbal angles\n"
-    )
-    print("| execution | wall s | cases/s |")
-    print("|---|---:|---:|")
-    for label, wall, rate in runs:
-        print(f"| {label} | {wall:.1f} | {rate:.0f} |")
-    print("\n| batch size (one process) | wall s | cases/s |")
-    print("|---:|---:|---:|")
-    for size in (int(x) for x in args.batch_sizes.split(",") if x.strip()):
-        _, wall, rate = timed("", spec, workers=1, batch_size=size)
-        print(f"| {size} | {wall:.1f} | {rate:.0f} |")
+    print(f"{machine}, {os.cpu_count()} cores, Python {platform.python_version()}\n")
+    sizes = tuple(int(x) for x in args.batch_sizes.split(",") if x.strip())
+    print("\n".join(tables(args.directions, args.law, args.t_end, args.workers, args.batch_size, sizes)))
     if args.paper_2000:
         with tempfile.TemporaryDirectory() as out:
             t0 = time.perf_counter()

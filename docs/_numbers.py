@@ -63,6 +63,27 @@ Generators (:data:`GENERATORS`):
 ``qp-bench STEPS REPEAT``
     ``benchmarks/bench_qp.py``'s tables: the QP law per backend against the closed-form step, and
     the target ratios (their timing columns headed "this machine", as ``ikp-bench``'s).
+Numbers inside sentences are *facts*, one value between two comments on one line::
+
+    the null law's min m is <!-- fact: run x_axis null min_m .3g -->0.583<!-- /fact -->
+
+Fact generators (:data:`FACTS`):
+
+``run MANEUVER LAW QUANTITY[@A:B] FORMAT [method=sampled]``
+    One quantity of the run ``qpsteer reproduce`` makes (:data:`RUN_QUANTITIES`: a key of
+    :meth:`qpsteer.Trajectory.summary`, or one of the trajectory's peaks), over the samples with
+    A <= t <= B when ``@A:B`` is given, written with the Python format ``FORMAT`` (``.3g``,
+    ``.2f``; ``s`` for a status). ``t_Q>V`` is the first sample time at which quantity Q exceeds V.
+
+``batch-bench SIZES LOOP REPEAT``
+    ``benchmarks/bench_batch.py``'s table: each law's ``rates_batch`` at the batch sizes against
+    its per-call loop, with the box-active share of the QP laws (timing columns "this machine").
+``simulate-batch-bench SIZES LOOP_RUNS``
+    ``benchmarks/bench_simulate_batch.py``'s table: ``simulate_batch`` over N runs against a loop of
+    ``simulate`` (timed on ``LOOP_RUNS`` of them), and whether every timed run equals its batched run.
+``sweep-bench DIRECTIONS BATCH_SIZES``
+    ``benchmarks/bench_sweep.py``'s tables: a ``sr+null`` sweep in one process, on a 2-worker pool and
+    on a 2-worker LocalCluster, then in one process per batch size (timing columns "this machine").
 ``basilisk PROBLEM LAW,LAW,...``
     The laws flown in Basilisk (:func:`qpsteer.basilisk.run_problem`, matched rotors;
     ``vscmgVelocitySteering`` is Basilisk's own module) against qpsteer's plant. Needs the
@@ -74,6 +95,7 @@ from __future__ import annotations
 
 import argparse
 import difflib
+import functools
 import re
 import sys
 from collections.abc import Callable
@@ -87,6 +109,7 @@ PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 #: other column (the results, the same on any machine) and leaves these cells to the last run.
 MACHINE = "this machine"
 
+_FACT = re.compile(r"(<!-- fact: (?P<args>[^>]*?) -->)(?P<body>[^<\n]*)(<!-- /fact -->)")
 _BLOCK = re.compile(r"(<!-- generated: (?P<args>[^>]*?) -->\n)(?P<body>.*?)(<!-- end generated -->)", re.S)
 
 
@@ -405,6 +428,127 @@ def qp_bench(steps: str = "300", repeat: str = "5") -> list[str]:
     return lines
 
 
+@functools.cache
+def _reproduced(maneuver: str, law: str, method: str) -> Any:
+    """The trajectory of one run exactly as ``qpsteer reproduce`` makes it (cached per check)."""
+    import qpsteer
+    from qpsteer.campaign import execute, plan_runs
+
+    plan = plan_runs([qpsteer.load_maneuver(maneuver)], [law], ikp=False)
+    if plan.left_out or plan.skipped or len(plan.runs) != 1:
+        raise SystemExit(f"run {maneuver} {law}: cannot run it ({plan.left_out or plan.skipped})")
+    result = execute(plan.runs[0], method)
+    if result.trajectory is None:
+        raise SystemExit(f"run {maneuver} {law}: {result.error}")
+    return result.trajectory
+
+
+def _angle_to_request(maneuver: str, traj: Any, final: bool = False) -> Any:
+    """Per sample: the angle, deg, between the singular direction and the request (90 = orthogonal).
+
+    ``final``: the angle to the last sample's request instead (the corner's second leg).
+    """
+    import numpy as np
+
+    import qpsteer
+    from qpsteer.model.singularity import singular_direction
+
+    array = qpsteer.load_maneuver(maneuver).array
+    out = []
+    for theta, hdot in zip(traj.theta, traj.hdot, strict=True):
+        hdot = traj.hdot[-1] if final else hdot
+        u = singular_direction(array.jacobian(theta))
+        c = abs(float(u @ hdot)) / (float(np.linalg.norm(u)) * float(np.linalg.norm(hdot)) or 1.0)
+        out.append(np.degrees(np.arccos(min(1.0, c))))
+    return np.asarray(out)
+
+
+#: ``run`` fact quantities beyond :meth:`qpsteer.Trajectory.summary`'s keys: name -> (samples of
+#: the trajectory, reduction). ``t_min_m`` is the time of the window's smallest m.
+RUN_QUANTITIES: dict[str, tuple[Callable[[Any], Any], str]] = {
+    "min_m": (lambda traj: traj.m, "min"),
+    "t_min_m": (lambda traj: traj.m, "argmin"),
+    "max_rate": (lambda traj: traj.max_rate, "max"),
+    "max_null_rate": (lambda traj: abs(traj.theta_dot_null).max(axis=1), "max"),
+    "max_torque_error": (lambda traj: (traj.torque_error**2).sum(axis=1) ** 0.5, "max"),
+    "max_off_axis_error": (lambda traj: abs(traj.torque_error[:, 1:]).max(axis=1), "max"),
+    "angle_at_min_m": (lambda traj: traj.m, "angle"),
+    "angle_to_final_request_at_min_m": (lambda traj: traj.m, "angle_final"),
+    "m": (lambda traj: traj.m, "last"),
+    "rate": (lambda traj: traj.max_rate, "last"),
+    "h_x": (lambda traj: traj.h[:, 0], "last"),
+}
+
+
+def run_fact(maneuver: str, law: str, quantity: str, fmt: str, *options: str) -> str:
+    """One quantity of a ``reproduce`` run, formatted (the ``run`` fact)."""
+    import numpy as np
+
+    method = "continuous"
+    for option in options:
+        key, _, value = option.partition("=")
+        if key != "method":
+            raise SystemExit(f"run: unknown option {option!r}; valid: method=continuous|sampled")
+        method = value
+    traj = _reproduced(maneuver, law, method)
+    name, _, window = quantity.partition("@")
+    if name.startswith("t_") and ">" in name:  # the first time a quantity passes a value
+        field, _, level = name[2:].partition(">")
+        if field not in RUN_QUANTITIES:
+            raise SystemExit(
+                f"run: unknown quantity {field!r} in {name!r}; valid: {', '.join(RUN_QUANTITIES)}"
+            )
+        passed = np.flatnonzero(np.asarray(RUN_QUANTITIES[field][0](traj)) > float(level))
+        return format(float(traj.t[passed[0]]) if passed.size else float("nan"), fmt)
+    if not window:
+        summary = traj.summary(rate_limit=2.0)
+        if name in summary and name not in RUN_QUANTITIES:
+            return format(summary[name], fmt)
+    if name not in RUN_QUANTITIES:
+        valid = sorted({*RUN_QUANTITIES, *traj.summary(rate_limit=2.0)})
+        raise SystemExit(f"run: unknown quantity {name!r}; valid: {', '.join(valid)}")
+    samples, reduction = RUN_QUANTITIES[name]
+    a, b = (float(v) for v in window.split(":")) if window else (-np.inf, np.inf)
+    inside = (traj.t >= a - 1e-9) & (traj.t <= b + 1e-9)
+    values = np.asarray(samples(traj))[inside]
+    if reduction == "argmin":
+        value = float(traj.t[inside][int(np.argmin(values))])
+    elif reduction in ("angle", "angle_final"):
+        angles = _angle_to_request(maneuver, traj, final=reduction == "angle_final")
+        value = float(angles[inside][int(np.argmin(values))])
+    elif reduction == "last":
+        value = float(values[-1])
+    else:
+        value = float(getattr(np, reduction)(values))
+    return format(value, fmt)
+
+
+#: Fact generator name -> function of the fact's arguments, returning its text.
+FACTS: dict[str, Callable[..., str]] = {"run": run_fact}
+
+
+def batch_bench(sizes: str = "1000,10000,100000", loop: str = "1000", repeat: str = "3") -> list[str]:
+    """``benchmarks/bench_batch.py``'s table: every law batched against its per-call loop."""
+    bench = _script(ROOT / "benchmarks" / "bench_batch.py")
+    lines: list[str] = bench.tables(tuple(int(n) for n in sizes.split(",")), int(loop), int(repeat))
+    return lines
+
+
+def simulate_batch_bench(sizes: str = "100,1000,10000", loop_runs: str = "200") -> list[str]:
+    """``benchmarks/bench_simulate_batch.py``'s table: ``simulate_batch`` against a loop of runs."""
+    bench = _script(ROOT / "benchmarks" / "bench_simulate_batch.py")
+    lines: list[str] = bench.tables(tuple(int(n) for n in sizes.split(",")), int(loop_runs))
+    return lines
+
+
+def sweep_bench(directions: str = "10000", batch_sizes: str = "500,2000,5000") -> list[str]:
+    """``benchmarks/bench_sweep.py``'s tables: sweep cases per second per execution and batch size."""
+    bench = _script(ROOT / "benchmarks" / "bench_sweep.py")
+    sizes = tuple(int(n) for n in batch_sizes.split(","))
+    lines: list[str] = bench.tables(int(directions), workers=2, batch_sizes=sizes)
+    return lines
+
+
 def _masked_lines(lines: list[str]) -> list[str]:
     """Table rows with the cells of columns headed "this machine" replaced by ``*``."""
     out: list[str] = []
@@ -460,6 +604,9 @@ GENERATORS: dict[str, Callable[..., list[str]]] = {
     "laws-bench": laws_bench,
     "attitude-bench": attitude_bench,
     "codegen-bench": codegen_bench,
+    "batch-bench": batch_bench,
+    "simulate-batch-bench": simulate_batch_bench,
+    "sweep-bench": sweep_bench,
 }
 
 
@@ -474,6 +621,17 @@ def blocks(text: str) -> list[tuple[str, list[str], str]]:
     return found
 
 
+def facts(text: str) -> list[tuple[str, list[str], str]]:
+    """The facts of a page: ``(generator, arguments, text)`` each."""
+    found = []
+    for match in _FACT.finditer(text):
+        name, *args = match.group("args").split()
+        if name not in FACTS:
+            raise SystemExit(f"unknown fact generator {name!r}; valid: {', '.join(FACTS)}")
+        found.append((name, args, match.group("body")))
+    return found
+
+
 def regenerate(text: str, only: set[str] | None = None) -> str:
     """The page with every generated block rewritten from its run (``only``: these generators')."""
 
@@ -484,7 +642,13 @@ def regenerate(text: str, only: set[str] | None = None) -> str:
         body = "\n".join(GENERATORS[name](*args)) + "\n"
         return match.group(1) + body + match.group(4)
 
-    return _BLOCK.sub(fill, text)
+    def fill_fact(match: re.Match[str]) -> str:
+        name, *args = match.group("args").split()
+        if only is not None and name not in only:
+            return match.group(0)
+        return match.group(1) + FACTS[name](*args) + match.group(4)
+
+    return _FACT.sub(fill_fact, _BLOCK.sub(fill, text))
 
 
 def check(pages: list[Path] = PAGES, only: set[str] | None = None) -> list[str]:
@@ -495,7 +659,7 @@ def check(pages: list[Path] = PAGES, only: set[str] | None = None) -> list[str]:
     diffs: list[str] = []
     for page in pages:
         text = page.read_text(encoding="utf-8")
-        if not _BLOCK.search(text):
+        if not _BLOCK.search(text) and not _FACT.search(text):
             continue
         old, new = masked(text), masked(regenerate(text, only))
         if new != old:
@@ -517,9 +681,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     only = None if args.only is None else {name.strip() for name in args.only.split(",") if name.strip()}
-    unknown = sorted((only or set()) - set(GENERATORS))
+    unknown = sorted((only or set()) - set(GENERATORS) - set(FACTS))
     if unknown:
-        raise SystemExit(f"unknown generator(s) {', '.join(unknown)}; valid: {', '.join(GENERATORS)}")
+        valid = ", ".join([*GENERATORS, *FACTS])
+        raise SystemExit(f"unknown generator(s) {', '.join(unknown)}; valid: {valid}")
     if args.check:
         diffs = check(only=only)
         print("\n".join(diffs) if diffs else "every generated block matches")

@@ -30,9 +30,9 @@ def test_the_pages_have_generated_blocks_with_known_generators() -> None:
     # paper.md's reproduce excerpt, laws.md's canon runs and its law list, valk.md's comparisons,
     # attitude.md's closed/open-loop table, offline.md's IKP table, atlas.md's counts, batch.md's sweep
     assert sorted(found) == [
-        "atlas", "attitude-bench", "basilisk", "closed-open", "codegen-bench", "ikp-bench", "laws",
-        "laws-bench", "mpc", "offline", "qp-bench", "reproduce", "sensitivity", "slew", "sweep", "valk",
-        "valk-inertia",
+        "atlas", "attitude-bench", "basilisk", "batch-bench", "closed-open", "codegen-bench",
+        "ikp-bench", "laws", "laws-bench", "mpc", "offline", "qp-bench", "reproduce", "sensitivity",
+        "simulate-batch-bench", "slew", "sweep", "sweep-bench", "valk", "valk-inertia",
     ]  # fmt: skip
     assert {"paper.md", "laws.md"} <= set(found["reproduce"])
 
@@ -66,6 +66,16 @@ def test_every_offline_atlas_and_sweep_block_matches_what_the_code_prints() -> N
 
 
 @pytest.mark.slow
+def test_every_batched_benchmark_block_matches_what_the_code_prints() -> None:
+    """batch.md's three benchmark tables (about 30 s): their labels, kernels, box-active shares, checks."""
+    diffs = numbers.check(only={"batch-bench", "simulate-batch-bench", "sweep-bench"})
+    assert not diffs, (
+        "run python docs/_numbers.py --only batch-bench,simulate-batch-bench,sweep-bench:\n"
+        + "\n".join(diffs)
+    )
+
+
+@pytest.mark.slow
 def test_every_closed_loop_block_matches_what_the_code_prints() -> None:
     """The ``slew`` and ``valk`` blocks: closed-loop runs at the problems' full settings."""
     diffs = numbers.check(only={"slew", "valk", "valk-inertia", "closed-open", "attitude-bench"})
@@ -83,6 +93,54 @@ def test_a_changed_number_is_found(tmp_path: Path) -> None:
     page.write_text(text.replace(row, wrong), encoding="utf-8")
     diff = numbers.check([page])
     assert f"-{wrong}" in diff and f"+{row}" in diff
+
+
+def test_the_facts_in_sentences_are_what_the_runs_give() -> None:
+    """Numbers inside sentences (``<!-- fact: run ... -->``): the open-loop runs they quote."""
+    found = [fact for page in numbers.PAGES for fact in numbers.facts(page.read_text(encoding="utf-8"))]
+    assert len(found) >= 40 and {name for name, _, _ in found} == {"run"}
+    assert all(body.strip() for _, _, body in found)
+    diffs = numbers.check(only={"run"})
+    assert not diffs, (
+        "a sentence no longer says what the run gives; run python docs/_numbers.py:\n" + "\n".join(diffs)
+    )
+
+
+def test_a_changed_fact_is_found(tmp_path: Path) -> None:
+    """The fact check can fail: Fig. 2's quoted peak rate one digit off gives a diff naming it."""
+    fact = "<!-- fact: run x_axis null max_rate .3g -->"
+    text = (ROOT / "docs" / "paper.md").read_text(encoding="utf-8")
+    assert f"{fact}2.93<!-- /fact -->" in text
+    page = tmp_path / "paper.md"
+    page.write_text(text.replace(f"{fact}2.93<", f"{fact}2.94<"), encoding="utf-8")
+    diff = "\n".join(numbers.check([page], only={"run"}))
+    assert f"{fact}2.94<" in diff and f"{fact}2.93<" in diff
+
+
+def test_fact_quantities_follow_the_trajectory() -> None:
+    """Windows, crossings and reductions of the ``run`` fact, against the trajectory itself."""
+    import numpy as np
+
+    traj = numbers._reproduced("x_axis", "null", "continuous")
+    assert numbers.run_fact("x_axis", "null", "max_rate", ".6g") == format(float(traj.max_rate.max()), ".6g")
+    early = traj.t <= 0.5 + 1e-9
+    assert numbers.run_fact("x_axis", "null", "max_rate@0:0.5", ".6g") == format(
+        float(traj.max_rate[early].max()), ".6g"
+    )
+    i = int(np.argmin(traj.m))
+    assert numbers.run_fact("x_axis", "null", "t_min_m", ".6g") == format(float(traj.t[i]), ".6g")
+    first = float(traj.t[np.flatnonzero(traj.h[:, 0] > 1.0)[0]])
+    assert numbers.run_fact("x_axis", "null", "t_h_x>1.0", ".6g") == format(first, ".6g")
+    assert numbers.run_fact("x_axis", "null", "status", "s") == traj.status
+
+
+def test_an_unknown_fact_quantity_or_option_is_named() -> None:
+    with pytest.raises(SystemExit, match=r"unknown quantity 'max_rat'; valid: .*max_rate"):
+        numbers.run_fact("x_axis", "null", "max_rat", ".3g")
+    with pytest.raises(SystemExit, match="unknown option 'methd=sampled'; valid: method="):
+        numbers.run_fact("x_axis", "null", "max_rate", ".3g", "methd=sampled")
+    with pytest.raises(SystemExit, match="unknown fact generator 'rn'; valid: run"):
+        numbers.facts("<!-- fact: rn x_axis null min_m .3g -->1<!-- /fact -->")
 
 
 def test_an_unknown_generator_is_named() -> None:
