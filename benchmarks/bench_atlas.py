@@ -3,15 +3,14 @@
 Usage: ``python benchmarks/bench_atlas.py [--directions N] [--repeat R] [--no-files]``. Prints markdown:
 
 - median and p99 seconds of ``singular_surfaces(array, N)`` over ``R`` repeats (after one warm-up
-  call) for the 54.73 deg pyramid (16 sign sets) and a six-CMG cone (64 sign sets), with the number
-  of states and the count of each kind;
-- the time of ``write_atlas`` (two figures and ``atlas.npz``) for the pyramid's atlas, once.
+  call) for the 54.73 deg pyramid (16 sign sets) and a six-CMG cone at 60 deg (64 sign sets), with
+  the number of states (the counts of each kind are ``docs/_numbers.py``'s ``atlas`` block);
+- the time of ``write_atlas`` (two figures, ``atlas.npz`` and ``report.html``) for the pyramid's atlas, once.
 """
 
 from __future__ import annotations
 
 import argparse
-import math
 import platform
 import tempfile
 import time
@@ -19,19 +18,9 @@ import time
 import numpy as np
 
 import qpsteer
+from qpsteer.maneuvers import load_array
 from qpsteer.model.atlas import singular_surfaces
 from qpsteer.plots.atlas import write_atlas
-
-
-def six_cmg_cone(beta_deg: float = 60.0) -> qpsteer.CMGArray:
-    """Six CMGs, gimbal axes equally spaced in azimuth at ``beta_deg`` from z (as tests/conftest.py)."""
-    b = math.radians(beta_deg)
-    gimbal, rotor = [], []
-    for i in range(6):
-        a = 2 * math.pi * i / 6
-        gimbal.append([math.sin(b) * math.cos(a), math.sin(b) * math.sin(a), math.cos(b)])
-        rotor.append([-math.sin(a), math.cos(a), 0.0])
-    return qpsteer.CMGArray(gimbal, rotor, 1.0)
 
 
 def atlas_times(
@@ -47,6 +36,40 @@ def atlas_times(
     return np.array(times), s.counts(), len(s)
 
 
+#: The arrays timed (``--array`` specs, :func:`qpsteer.maneuvers.load_array`).
+ARRAYS = ("pyramid", "cone:6,beta_deg=60")
+
+
+def tables(
+    n_directions: int = 20_000, repeat: int = 5, files: bool = True, arrays: tuple[str, ...] = ARRAYS
+) -> list[str]:
+    """The benchmark's tables as markdown lines (columns headed "this machine" are timings)."""
+    tm = "(this machine)"
+    lines = [
+        f"| array | sign sets | states | median s {tm} | p99 s {tm} |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for spec in arrays:
+        arr, where = load_array(spec)
+        t, _, size = atlas_times(arr, n_directions, repeat)
+        lines.append(
+            f"| `{where}` | {2**arr.n} | {size:,} | {np.median(t):.3f} | {np.percentile(t, 99):.3f} |"
+        )
+    if files:
+        s = singular_surfaces(qpsteer.pyramid(), n_directions, label="54.73 deg pyramid")
+        with tempfile.TemporaryDirectory() as out:
+            t0 = time.perf_counter()
+            written = write_atlas(s, out)
+            wall = time.perf_counter() - t0
+        lines += [
+            "",
+            f"| `write_atlas` of the pyramid's atlas | files | wall s {tm} |",
+            "|---|---:|---:|",
+            f"| two figures at dpi 100, `atlas.npz`, `report.html` | {len(written)} | {wall:.2f} |",
+        ]
+    return lines
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -60,24 +83,7 @@ def main(argv: list[str] | None = None) -> int:
         f"numpy {np.__version__}"
     )
     print(f"\n### singular_surfaces, {args.directions} directions, {args.repeat} calls after a warm-up\n")
-    print("| array | sign sets | states | median s | p99 s | external | elliptic | hyperbolic | degenerate |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for name, arr in (("pyramid 54.73 deg", qpsteer.pyramid()), ("six-CMG cone 60 deg", six_cmg_cone())):
-        t, counts, size = atlas_times(arr, args.directions, args.repeat)
-        print(
-            f"| {name} | {2**arr.n} | {size:,} | {np.median(t):.3f} | {np.percentile(t, 99):.3f} | "
-            + " | ".join(f"{counts[k]:,}" for k in ("external", "elliptic", "hyperbolic", "degenerate"))
-            + " |"
-        )
-    if not args.no_files:
-        s = singular_surfaces(qpsteer.pyramid(), args.directions, label="54.73 deg pyramid")
-        with tempfile.TemporaryDirectory() as out:
-            t0 = time.perf_counter()
-            written = write_atlas(s, out)
-            wall = time.perf_counter() - t0
-        print(
-            f"\nwrite_atlas (pyramid, {len(written)} files: figures at dpi 100 and atlas.npz): {wall:.2f} s"
-        )
+    print("\n".join(tables(args.directions, args.repeat, not args.no_files)))
     return 0
 
 

@@ -45,6 +45,10 @@ TAU = [1.0, -0.5, 0.2]
 OMEGA = [0.01, 0.02, -0.03]
 
 
+#: Timing columns are headed "this machine" (docs/_numbers.py masks them in its check).
+TM = "(this machine)"
+
+
 def _percentiles(samples: list[float]) -> tuple[float, float]:
     us = 1e6 * np.array(samples)
     return float(np.median(us)), float(np.percentile(us, 99))
@@ -82,7 +86,8 @@ def _step_table(names: list[str], repeats: int, native: tuple[str, object] | Non
     h = array.momentum(theta)
     hdot = -np.array(TAU) - np.cross(OMEGA, h)
     lines = [
-        "| law | law.rates median, us | p99 | UpdateState median, us | p99 | module's own cost / law's |",
+        f"| law | law.rates median, us {TM} | p99 {TM} | UpdateState median, us {TM} | p99 {TM} "
+        f"| module's own cost / law's {TM} |",
         "|---|---:|---:|---:|---:|---:|",
     ]
     for name in names:
@@ -114,8 +119,7 @@ def _step_table(names: list[str], repeats: int, native: tuple[str, object] | Non
         lm, _ = _percentiles(law_times)
         mm, mp = _timed(module.UpdateState, repeats)  # type: ignore[attr-defined]
         lines.append(
-            f"| `{name}` as a C++ module (its whole call; the Python law's median {lm:.1f} us) | - | - | "
-            f"{mm:.2f} | {mp:.2f} | - |"
+            f"| `{name}` as a C++ module (its whole call) | {lm:.1f} | - | {mm:.2f} | {mp:.2f} | - |"
         )
         del keep
     steer = vscmgVelocitySteering.VscmgVelocitySteering()
@@ -139,7 +143,8 @@ def _run_table(names: list[str], seconds: float) -> list[str]:
     problem = load_attitude_problem("slew_60deg")
     short = replace(problem, t_end=seconds)
     lines = [
-        f"| law ({seconds:g} s of slew_60deg) | Basilisk CPU ms per simulated s | qpsteer's plant | ratio |",
+        f"| law ({seconds:g} s of slew_60deg) | Basilisk CPU ms per simulated s {TM} | qpsteer's plant {TM} "
+        f"| ratio {TM} |",
         "|---|---:|---:|---:|",
     ]
     for name in names:
@@ -168,7 +173,8 @@ def _chain_table(name: str, native: object, seconds: float) -> list[str]:
         ("Basilisk's `vscmgVelocitySteering` (C++, the baseline)", own),
     ]
     lines = [
-        f"| steering module ({seconds:g} s, 1 ms steps, Basilisk's chain) | CPU ms per sim. s | / baseline |",
+        f"| steering module ({seconds:g} s, 1 ms steps, Basilisk's chain) | CPU ms per sim. s {TM} "
+        f"| / baseline {TM} |",
         "|---|---:|---:|",
     ]
     costs = []
@@ -178,6 +184,24 @@ def _chain_table(name: str, native: object, seconds: float) -> list[str]:
         costs.append((label, 1e3 * (time.process_time() - start) / seconds))
     base = costs[-1][1]
     lines += [f"| {label} | {cost:.0f} | {cost / base:.2f} |" for label, cost in costs]
+    return lines
+
+
+def tables(
+    names: list[str] | None = None, repeats: int = 3000, seconds: float = 4.0, native: str | None = None
+) -> list[str]:
+    """The benchmark's tables as markdown lines; ``native``: also that law built as a C++ module."""
+    names = list(LAWS) if names is None else names
+    module = folder = None
+    if native is not None:
+        from qpsteer.basilisk.native import build_steering, load_steering
+
+        array = load_attitude_problem("slew_60deg").array
+        folder = build_steering(native, array, tempfile.mkdtemp(), module="qpsteerBench")
+        module = (native, load_steering(folder))
+    lines = [*_step_table(names, repeats, module), "", *_run_table(names, seconds)]
+    if native is not None:
+        lines += ["", *_chain_table(native, load_steering(folder), seconds)]
     return lines
 
 
@@ -193,22 +217,11 @@ def main(argv: list[str] | None = None) -> int:
     names = [n.strip() for n in args.laws.split(",") if n.strip()]
     for name in names:
         laws.get(name)  # an unknown name: UnknownNameError, with the valid ones
-    native = None
-    if args.native != "none" and importlib.util.find_spec("bsk_sdk") is None:
+    native: str | None = args.native
+    if native != "none" and importlib.util.find_spec("bsk_sdk") is None:
         print("(bsk-sdk is not installed: no C++ module; pip install 'qpsteer[basilisk-native]')\n")
-    elif args.native != "none":
-        from qpsteer.basilisk.native import build_steering, load_steering
-
-        folder = build_steering(
-            args.native, load_attitude_problem("slew_60deg").array, tempfile.mkdtemp(), module="qpsteerBench"
-        )
-        native = (args.native, load_steering(folder))
-    print("\n".join(_step_table(names, args.repeats, native)))
-    print()
-    print("\n".join(_run_table(names, args.seconds)))
-    if native is not None:
-        print()
-        print("\n".join(_chain_table(native[0], load_steering(folder), args.seconds)))
+        native = None
+    print("\n".join(tables(names, args.repeats, args.seconds, None if native == "none" else native)))
     return 0
 
 

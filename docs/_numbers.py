@@ -84,6 +84,14 @@ Fact generators (:data:`FACTS`):
 ``sweep-bench DIRECTIONS BATCH_SIZES``
     ``benchmarks/bench_sweep.py``'s tables: a ``sr+null`` sweep in one process, on a 2-worker pool and
     on a 2-worker LocalCluster, then in one process per batch size (timing columns "this machine").
+``atlas-bench DIRECTIONS REPEAT``
+    ``benchmarks/bench_atlas.py``'s tables: ``singular_surfaces`` per array, and ``write_atlas``
+    (timing columns "this machine").
+``basilisk-bench [laws=L,L] [repeats=R] [seconds=S]``, ``basilisk-native-bench native=LAW ...``
+    ``benchmarks/bench_basilisk.py``'s tables: a module's ``UpdateState`` against ``law.rates``, and
+    CPU time per simulated second in Basilisk against qpsteer's plant; the second also builds LAW as
+    a C++ module and times it in Basilisk's chain. They need the ``basilisk`` (the second
+    ``basilisk-native``) extra, as the ``basilisk`` block does.
 ``basilisk PROBLEM LAW,LAW,...``
     The laws flown in Basilisk (:func:`qpsteer.basilisk.run_problem`, matched rotors;
     ``vscmgVelocitySteering`` is Basilisk's own module) against qpsteer's plant. Needs the
@@ -388,7 +396,7 @@ def basilisk(problem_name: str, names: str) -> list[str]:
 
 #: Generators that need an optional extra, and the module that says it is installed: without it
 #: their blocks are left as they are.
-NEEDS = {"basilisk": "Basilisk"}
+NEEDS = {"basilisk": "Basilisk", "basilisk-bench": "Basilisk", "basilisk-native-bench": "bsk_sdk"}
 
 
 def ikp_bench(*args: str) -> list[str]:
@@ -549,6 +557,26 @@ def sweep_bench(directions: str = "10000", batch_sizes: str = "500,2000,5000") -
     return lines
 
 
+def atlas_bench(directions: str = "20000", repeat: str = "5") -> list[str]:
+    """``benchmarks/bench_atlas.py``'s tables: the atlas's time per array, and writing its files."""
+    lines: list[str] = _script(ROOT / "benchmarks" / "bench_atlas.py").tables(int(directions), int(repeat))
+    return lines
+
+
+def basilisk_bench(*options: str) -> list[str]:
+    """``benchmarks/bench_basilisk.py``'s tables (``laws=``, ``repeats=``, ``seconds=``; ``native=LAW``)."""
+    settings = dict(option.partition("=")[::2] for option in options)
+    unknown = sorted(set(settings) - {"laws", "repeats", "seconds", "native"})
+    if unknown:
+        valid = "laws, repeats, seconds, native"
+        raise SystemExit(f"basilisk-bench: unknown option(s) {', '.join(unknown)}; valid: {valid}")
+    bench = _script(ROOT / "benchmarks" / "bench_basilisk.py")
+    names = settings["laws"].split(",") if "laws" in settings else None
+    repeats, seconds = int(settings.get("repeats", 3000)), float(settings.get("seconds", 4.0))
+    lines: list[str] = bench.tables(names, repeats, seconds, settings.get("native"))
+    return lines
+
+
 def _masked_lines(lines: list[str]) -> list[str]:
     """Table rows with the cells of columns headed "this machine" replaced by ``*``."""
     out: list[str] = []
@@ -607,6 +635,9 @@ GENERATORS: dict[str, Callable[..., list[str]]] = {
     "batch-bench": batch_bench,
     "simulate-batch-bench": simulate_batch_bench,
     "sweep-bench": sweep_bench,
+    "atlas-bench": atlas_bench,
+    "basilisk-bench": basilisk_bench,
+    "basilisk-native-bench": basilisk_bench,
 }
 
 

@@ -30,7 +30,8 @@ def test_the_pages_have_generated_blocks_with_known_generators() -> None:
     # paper.md's reproduce excerpt, laws.md's canon runs and its law list, valk.md's comparisons,
     # attitude.md's closed/open-loop table, offline.md's IKP table, atlas.md's counts, batch.md's sweep
     assert sorted(found) == [
-        "atlas", "attitude-bench", "basilisk", "batch-bench", "closed-open", "codegen-bench",
+        "atlas", "atlas-bench", "attitude-bench", "basilisk", "basilisk-bench", "basilisk-native-bench",
+        "batch-bench", "closed-open", "codegen-bench",
         "ikp-bench", "laws", "laws-bench", "mpc", "offline", "qp-bench", "reproduce", "sensitivity",
         "simulate-batch-bench", "slew", "sweep", "sweep-bench", "valk", "valk-inertia",
     ]  # fmt: skip
@@ -59,7 +60,9 @@ def test_every_generated_block_matches_what_the_code_prints() -> None:
 @pytest.mark.slow
 def test_every_offline_atlas_and_sweep_block_matches_what_the_code_prints() -> None:
     """The IKP tables, the atlas's counts and the paper_2000 sweep (a few seconds each)."""
-    diffs = numbers.check(only={"offline", "ikp-bench", "qp-bench", "laws-bench", "atlas", "sweep", "mpc"})
+    diffs = numbers.check(
+        only={"offline", "ikp-bench", "qp-bench", "laws-bench", "atlas", "atlas-bench", "sweep", "mpc"}
+    )
     assert not diffs, (
         "the docs no longer say what the code prints; run python docs/_numbers.py:\n" + "\n".join(diffs)
     )
