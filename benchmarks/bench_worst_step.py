@@ -63,30 +63,32 @@ def fuzz_states(count: int, seed: int = 15) -> list[tuple[str, dict, np.ndarray,
     return out[:count]
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run the benchmark and print the table."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--states", type=int, default=2000)
-    parser.add_argument("--budget", type=float, default=FLIGHT_STEP_BUDGET)
-    parser.add_argument("--repeat", type=int, default=3)
-    args = parser.parse_args(argv)
+def tables(n_states: int = 2000, budget: float | None = FLIGHT_STEP_BUDGET, repeat: int = 3) -> list[str]:
+    """The benchmark's table as markdown lines.
+
+    The timings, and the fallbacks and steps over budget (they depend on the machine's load through
+    the time limit), are in columns headed "this machine".
+    """
     array = qpsteer.pyramid()
-    states = fuzz_states(args.states)
-    print(f"{len(states)} fuzz states, step_budget = {args.budget * 1e3:g} ms\n")
-    print("| backend | median us | p99 us | max us | max us, any pass | fallbacks | over budget | flight |")
-    print("|---|---:|---:|---:|---:|---:|---:|---|")
+    states = fuzz_states(n_states)
+    tm = "(this machine)"
+    lines = [
+        f"| backend | median us {tm} | p99 us {tm} | max us {tm} | max us, any pass {tm} | fallbacks {tm} "
+        f"| over budget {tm} | flight |",
+        "|---|---:|---:|---:|---:|---:|---:|---|",
+    ]
     for solver in available_solvers():
         cache: dict[tuple, laws.SteeringLaw] = {}
-        passes = np.zeros((args.repeat, len(states)))
+        passes = np.zeros((repeat, len(states)))
         fallbacks = 0
-        for rep in range(args.repeat):
+        for rep in range(repeat):
             for law in cache.values():
                 law.reset()
             for i, (name, params, theta, hdot) in enumerate(states):
                 key = (name, repr(sorted(params.items())))
                 law = cache.get(key)
                 if law is None:
-                    law = cache[key] = laws.get(name, solver=solver, step_budget=args.budget, **params)
+                    law = cache[key] = laws.get(name, solver=solver, step_budget=budget, **params)
                 t0 = time.perf_counter_ns()
                 step = law.rates(array, theta, hdot)
                 passes[rep, i] = time.perf_counter_ns() - t0
@@ -94,13 +96,24 @@ def main(argv: list[str] | None = None) -> int:
                 if not (np.all(np.isfinite(step.theta_dot)) and np.all(np.isfinite(step.torque_error))):
                     raise SystemExit(f"{solver}: non-finite step at {name} {params} {theta} {hdot}")
         t = passes.min(axis=0) / 1e3  # per state, the fastest pass: the step's cost, not the machine's load
-        over = int(np.count_nonzero(t > args.budget * 1e6))
+        over = int(np.count_nonzero(t > (budget or np.inf) * 1e6))
         flight = "no" if solver in UNSAFE_FOR_FLIGHT else "yes"
-        print(
+        lines.append(
             f"| {solver} | {np.median(t):.1f} | {np.quantile(t, 0.99):.1f} | {t.max():.1f} "
-            f"| {passes.max() / 1e3:.1f} | {fallbacks} | {over} | {flight} |",
-            flush=True,
+            f"| {passes.max() / 1e3:.1f} | {fallbacks} | {over} | {flight} |"
         )
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark and print the table."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--states", type=int, default=2000)
+    parser.add_argument("--budget", type=float, default=FLIGHT_STEP_BUDGET)
+    parser.add_argument("--repeat", type=int, default=3)
+    args = parser.parse_args(argv)
+    print(f"{args.states} fuzz states, step_budget = {args.budget * 1e3:g} ms\n")
+    print("\n".join(tables(args.states, args.budget, args.repeat)))
     return 0
 
 

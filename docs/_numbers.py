@@ -70,10 +70,15 @@ Numbers inside sentences are *facts*, one value between two comments on one line
 Fact generators (:data:`FACTS`):
 
 ``run MANEUVER LAW QUANTITY[@A:B] FORMAT [method=sampled]``
-    One quantity of the run ``qpsteer reproduce`` makes (:data:`RUN_QUANTITIES`: a key of
-    :meth:`qpsteer.Trajectory.summary`, or one of the trajectory's peaks), over the samples with
+    One quantity of the run ``qpsteer reproduce`` makes (``ikp``: its offline IKP;
+    :data:`RUN_QUANTITIES`: a key of :meth:`qpsteer.Trajectory.summary`, or one of the
+    trajectory's peaks), over the samples with
     A <= t <= B when ``@A:B`` is given, written with the Python format ``FORMAT`` (``.3g``,
     ``.2f``; ``s`` for a status). ``t_Q>V`` is the first sample time at which quantity Q exceeds V.
+``slew PROBLEM LAW[,LAW...]|* FIELD FORMAT``
+    A field of the ``slew_summary.md`` row of the law on the attitude problem, as ``qpsteer slew``
+    flies it (:func:`qpsteer.attitude.summary.attitude_summary`); over several laws (``*``: every
+    law that applies) the range ``low-high`` of its finite values.
 
 ``batch-bench SIZES LOOP REPEAT``
     ``benchmarks/bench_batch.py``'s table: each law's ``rates_batch`` at the batch sizes against
@@ -87,6 +92,10 @@ Fact generators (:data:`FACTS`):
 ``atlas-bench DIRECTIONS REPEAT``
     ``benchmarks/bench_atlas.py``'s tables: ``singular_surfaces`` per array, and ``write_atlas``
     (timing columns "this machine").
+``worst-step-bench STATES REPEAT``
+    ``benchmarks/bench_worst_step.py``'s table: every backend's QP step on fuzz states (timings,
+    fallbacks and steps over budget, which depend on the load through the time limit, are "this
+    machine").
 ``basilisk-bench [laws=L,L] [repeats=R] [seconds=S]``, ``basilisk-native-bench native=LAW ...``
     ``benchmarks/bench_basilisk.py``'s tables: a module's ``UpdateState`` against ``law.rates``, and
     CPU time per simulated second in Basilisk against qpsteer's plant; the second also builds LAW as
@@ -442,7 +451,10 @@ def _reproduced(maneuver: str, law: str, method: str) -> Any:
     import qpsteer
     from qpsteer.campaign import execute, plan_runs
 
-    plan = plan_runs([qpsteer.load_maneuver(maneuver)], [law], ikp=False)
+    if law == "ikp":  # the offline IKP, as reproduce runs it
+        plan = plan_runs([qpsteer.load_maneuver(maneuver)], [], ikp=True, ikp_maneuvers=[maneuver])
+    else:
+        plan = plan_runs([qpsteer.load_maneuver(maneuver)], [law], ikp=False)
     if plan.left_out or plan.skipped or len(plan.runs) != 1:
         raise SystemExit(f"run {maneuver} {law}: cannot run it ({plan.left_out or plan.skipped})")
     result = execute(plan.runs[0], method)
@@ -531,8 +543,48 @@ def run_fact(maneuver: str, law: str, quantity: str, fmt: str, *options: str) ->
     return format(value, fmt)
 
 
+@functools.cache
+def _flown(problem_name: str, law_name: str) -> dict[str, Any]:
+    """The ``slew_summary.md`` row of one law on an attitude problem, as ``qpsteer slew`` flies it."""
+    from qpsteer.attitude.problem import load_attitude_problem
+    from qpsteer.attitude.summary import attitude_summary
+    from qpsteer.cli.slew import fly, plan_slew
+
+    problem = load_attitude_problem(problem_name)
+    plan = plan_slew(problem, [law_name])
+    ((name, law),) = plan.laws
+    traj, error = fly(problem, name, law)
+    if traj is None:
+        raise SystemExit(f"slew {problem_name} {law_name}: {error}")
+    return attitude_summary(traj, problem.rate_limit, problem=problem.name, h_ref=problem.array.h_ref)
+
+
+def slew_fact(problem_name: str, names: str, field: str, fmt: str) -> str:
+    """One field of an attitude problem's summary row (the ``slew`` fact); over several laws, its range."""
+    import math
+
+    from qpsteer.attitude.problem import load_attitude_problem
+    from qpsteer.cli.slew import plan_slew
+
+    if names == "*":
+        wanted = [name for name, _ in plan_slew(load_attitude_problem(problem_name), None).laws]
+    else:
+        wanted = names.split(",")
+    rows = [_flown(problem_name, name) for name in wanted]
+    if field not in rows[0]:
+        raise SystemExit(f"slew: unknown field {field!r}; valid: {', '.join(rows[0])}")
+    values = [row[field] for row in rows]
+    if len(values) == 1:
+        return format(values[0], fmt)
+    finite = [v for v in values if isinstance(v, float) and math.isfinite(v)]
+    if not finite:
+        raise SystemExit(f"slew {problem_name} {names} {field}: no finite value to give a range of")
+    low, high = format(min(finite), fmt), format(max(finite), fmt)
+    return low if low == high else f"{low}-{high}"
+
+
 #: Fact generator name -> function of the fact's arguments, returning its text.
-FACTS: dict[str, Callable[..., str]] = {"run": run_fact}
+FACTS: dict[str, Callable[..., str]] = {"run": run_fact, "slew": slew_fact}
 
 
 def batch_bench(sizes: str = "1000,10000,100000", loop: str = "1000", repeat: str = "3") -> list[str]:
@@ -574,6 +626,13 @@ def basilisk_bench(*options: str) -> list[str]:
     names = settings["laws"].split(",") if "laws" in settings else None
     repeats, seconds = int(settings.get("repeats", 3000)), float(settings.get("seconds", 4.0))
     lines: list[str] = bench.tables(names, repeats, seconds, settings.get("native"))
+    return lines
+
+
+def worst_step_bench(states: str = "2000", repeat: str = "3") -> list[str]:
+    """``benchmarks/bench_worst_step.py``'s table: the QP law's worst step per backend on fuzz states."""
+    bench = _script(ROOT / "benchmarks" / "bench_worst_step.py")
+    lines: list[str] = bench.tables(int(states), repeat=int(repeat))
     return lines
 
 
@@ -636,6 +695,7 @@ GENERATORS: dict[str, Callable[..., list[str]]] = {
     "simulate-batch-bench": simulate_batch_bench,
     "sweep-bench": sweep_bench,
     "atlas-bench": atlas_bench,
+    "worst-step-bench": worst_step_bench,
     "basilisk-bench": basilisk_bench,
     "basilisk-native-bench": basilisk_bench,
 }

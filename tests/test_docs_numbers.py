@@ -33,7 +33,7 @@ def test_the_pages_have_generated_blocks_with_known_generators() -> None:
         "atlas", "atlas-bench", "attitude-bench", "basilisk", "basilisk-bench", "basilisk-native-bench",
         "batch-bench", "closed-open", "codegen-bench",
         "ikp-bench", "laws", "laws-bench", "mpc", "offline", "qp-bench", "reproduce", "sensitivity",
-        "simulate-batch-bench", "slew", "sweep", "sweep-bench", "valk", "valk-inertia",
+        "simulate-batch-bench", "slew", "sweep", "sweep-bench", "valk", "valk-inertia", "worst-step-bench",
     ]  # fmt: skip
     assert {"paper.md", "laws.md"} <= set(found["reproduce"])
 
@@ -70,8 +70,8 @@ def test_every_offline_atlas_and_sweep_block_matches_what_the_code_prints() -> N
 
 @pytest.mark.slow
 def test_every_batched_benchmark_block_matches_what_the_code_prints() -> None:
-    """batch.md's three benchmark tables (about 30 s): their labels, kernels, box-active shares, checks."""
-    diffs = numbers.check(only={"batch-bench", "simulate-batch-bench", "sweep-bench"})
+    """batch.md's three benchmark tables and the worst QP step's (about 40 s): labels, kernels, checks."""
+    diffs = numbers.check(only={"batch-bench", "simulate-batch-bench", "sweep-bench", "worst-step-bench"})
     assert not diffs, (
         "run python docs/_numbers.py --only batch-bench,simulate-batch-bench,sweep-bench:\n"
         + "\n".join(diffs)
@@ -80,7 +80,7 @@ def test_every_batched_benchmark_block_matches_what_the_code_prints() -> None:
 
 @pytest.mark.slow
 def test_every_closed_loop_block_matches_what_the_code_prints() -> None:
-    """The ``slew`` and ``valk`` blocks: closed-loop runs at the problems' full settings."""
+    """The ``slew`` and ``valk`` blocks and the ``slew`` facts: closed-loop runs at full settings."""
     diffs = numbers.check(only={"slew", "valk", "valk-inertia", "closed-open", "attitude-bench"})
     hint = "the docs no longer say what qpsteer slew prints; run python docs/_numbers.py:\n"
     assert not diffs, hint + "\n".join(diffs)
@@ -101,7 +101,7 @@ def test_a_changed_number_is_found(tmp_path: Path) -> None:
 def test_the_facts_in_sentences_are_what_the_runs_give() -> None:
     """Numbers inside sentences (``<!-- fact: run ... -->``): the open-loop runs they quote."""
     found = [fact for page in numbers.PAGES for fact in numbers.facts(page.read_text(encoding="utf-8"))]
-    assert len(found) >= 40 and {name for name, _, _ in found} == {"run"}
+    assert len(found) >= 60 and {name for name, _, _ in found} == {"run", "slew"}  # slew: closed loop, below
     assert all(body.strip() for _, _, body in found)
     diffs = numbers.check(only={"run"})
     assert not diffs, (
