@@ -92,6 +92,10 @@ Fact generators (:data:`FACTS`):
 ``atlas-bench DIRECTIONS REPEAT``
     ``benchmarks/bench_atlas.py``'s tables: ``singular_surfaces`` per array, and ``write_atlas``
     (timing columns "this machine").
+``notebook NAME TAG``
+    The Markdown that the cell tagged ``TAG`` of ``examples/NAME.ipynb`` displays, the notebook
+    executed at full size in a kernel of this interpreter (``solver_comparison step-set``: the step
+    set and where its rate box is active).
 ``worst-step-bench STATES REPEAT``
     ``benchmarks/bench_worst_step.py``'s table: every backend's QP step on fuzz states (timings,
     fallbacks and steps over budget, which depend on the load through the time limit, are "this
@@ -636,6 +640,49 @@ def worst_step_bench(states: str = "2000", repeat: str = "3") -> list[str]:
     return lines
 
 
+def notebook(name: str, tag: str) -> list[str]:
+    """The Markdown a notebook's cell tagged ``tag`` displays, the notebook executed at full size.
+
+    The kernel is this interpreter's (a kernelspec written to a temporary ``JUPYTER_PATH`` entry, as
+    ``tests/test_notebooks.py`` does), so the run is the environment's, not another ``python3``'s.
+    """
+    import os
+    import tempfile
+
+    import nbclient
+    import nbformat
+    from ipykernel.kernelspec import install
+
+    path = ROOT / "examples" / f"{name}.ipynb"
+    nb = nbformat.read(path, as_version=4)
+    cells = [c for c in nb.cells if c.cell_type == "code" and tag in c.get("metadata", {}).get("tags", [])]
+    if len(cells) != 1:
+        raise SystemExit(f"notebook {name}: {len(cells)} cells tagged {tag!r} (one expected)")
+    old = {key: os.environ.get(key) for key in ("JUPYTER_PATH", "QPSTEER_NOTEBOOK_SIZE")}
+    with tempfile.TemporaryDirectory() as prefix:
+        install(kernel_name="qpsteer-docs", display_name=f"qpsteer docs ({sys.executable})", prefix=prefix)
+        os.environ["JUPYTER_PATH"] = os.pathsep.join(
+            filter(None, [f"{prefix}/share/jupyter", old["JUPYTER_PATH"]])
+        )
+        os.environ["QPSTEER_NOTEBOOK_SIZE"] = "full"
+        try:
+            client = nbclient.NotebookClient(
+                nb,
+                kernel_name="qpsteer-docs",
+                timeout=600,
+                resources={"metadata": {"path": str(path.parent)}},
+            )
+            client.execute()
+        finally:
+            for key, value in old.items():
+                if value is None:
+                    os.environ.pop(key, None)
+                else:
+                    os.environ[key] = value
+    text = "".join(out.get("data", {}).get("text/markdown", "") for out in cells[0].outputs if "data" in out)
+    return text.strip("\n").splitlines()
+
+
 def _masked_lines(lines: list[str]) -> list[str]:
     """Table rows with the cells of columns headed "this machine" replaced by ``*``."""
     out: list[str] = []
@@ -696,6 +743,7 @@ GENERATORS: dict[str, Callable[..., list[str]]] = {
     "sweep-bench": sweep_bench,
     "atlas-bench": atlas_bench,
     "worst-step-bench": worst_step_bench,
+    "notebook": notebook,
     "basilisk-bench": basilisk_bench,
     "basilisk-native-bench": basilisk_bench,
 }

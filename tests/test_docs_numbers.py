@@ -31,8 +31,8 @@ def test_the_pages_have_generated_blocks_with_known_generators() -> None:
     # attitude.md's closed/open-loop table, offline.md's IKP table, atlas.md's counts, batch.md's sweep
     assert sorted(found) == [
         "atlas", "atlas-bench", "attitude-bench", "basilisk", "basilisk-bench", "basilisk-native-bench",
-        "batch-bench", "closed-open", "codegen-bench",
-        "ikp-bench", "laws", "laws-bench", "mpc", "offline", "qp-bench", "reproduce", "sensitivity",
+        "batch-bench", "closed-open", "codegen-bench", "ikp-bench", "laws", "laws-bench", "mpc",
+        "notebook", "offline", "qp-bench", "reproduce", "sensitivity",
         "simulate-batch-bench", "slew", "sweep", "sweep-bench", "valk", "valk-inertia", "worst-step-bench",
     ]  # fmt: skip
     assert {"paper.md", "laws.md"} <= set(found["reproduce"])
