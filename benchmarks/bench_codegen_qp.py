@@ -359,6 +359,36 @@ def bench_qp_c(
     return rows_out
 
 
+def tables(repeat: int = 5, random: int = 300) -> list[str]:
+    """The benchmark's table as markdown lines (columns headed "this machine" are timings)."""
+    rows = bench_qp_c(repeat=repeat, random=random)
+    tm = "(this machine)"
+    lines = [
+        f"| law | row | steps (box active) | median us {tm} | p99 us {tm} | box active: median {tm} "
+        f"| p99 {tm} | max diff rad/s | iterations (mean when active, max) |",
+        "|---|---|---|---:|---:|---:|---:|---:|---|",
+    ]
+    for r in rows:
+        its = f"{r['mean_iterations']:.2f}, {r['max_iterations']}" if "max_iterations" in r else ""
+        lines.append(
+            f"| {r['law']} | {r['row']} | {r['steps']} ({r['active_steps']}) | {r['median_us']:.3f} "
+            f"| {r['p99_us']:.3f} | {r['active_median_us']:.3f} | {r['active_p99_us']:.3f} "
+            f"| {r['max_diff']:.2g} | {its} |"
+        )
+    lines += [
+        "",
+        f"| law | Python / C, median {tm} | box active {tm} | goal | met {tm} |",
+        "|---|---:|---:|---|---|",
+    ]
+    for name in dict.fromkeys(r["law"] for r in rows):
+        py = next(r for r in rows if r["law"] == name and r["row"] == "python")
+        c = next(r for r in rows if r["law"] == name and r["row"] == "C")
+        ratio, active = py["median_us"] / c["median_us"], py["active_median_us"] / c["active_median_us"]
+        met = "yes" if min(ratio, active) >= 5 else "no"
+        lines.append(f"| {name} | {ratio:.0f}x | {active:.0f}x | >= 5x | {met} |")
+    return lines
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5, help="passes over the states per row (default 5)")

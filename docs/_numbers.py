@@ -54,6 +54,10 @@ Generators (:data:`GENERATORS`):
 ``codegen-bench``
     ``benchmarks/bench_codegen.py``'s tables: the generated C step of each law against its Python
     step, and the goals (timing columns headed "this machine"; builds every folder, about 12 s).
+``codegen-qp-bench [REPEAT] [RANDOM]``
+    ``benchmarks/bench_codegen_qp.py``'s tables: the generated C QP step (cold and warm-started
+    active set) against the Python law and OSQP's own generated solver, on the x_axis and corner
+    samples and random states: times ("this machine"), the largest difference and the iterations.
 ``attitude-bench``
     ``benchmarks/bench_attitude.py``'s tables: each law's closed loop on the shipped problems, and
     closed / open loop on the slew (timing columns headed "this machine").
@@ -683,6 +687,12 @@ def notebook(name: str, tag: str) -> list[str]:
     return text.strip("\n").splitlines()
 
 
+def codegen_qp_bench(repeat: str = "5", random: str = "300") -> list[str]:
+    """``benchmarks/bench_codegen_qp.py``'s tables: the generated C QP law, the Python law, OSQP's C."""
+    lines: list[str] = _script(ROOT / "benchmarks" / "bench_codegen_qp.py").tables(int(repeat), int(random))
+    return lines
+
+
 def _masked_lines(lines: list[str]) -> list[str]:
     """Table rows with the cells of columns headed "this machine" replaced by ``*``."""
     out: list[str] = []
@@ -738,6 +748,7 @@ GENERATORS: dict[str, Callable[..., list[str]]] = {
     "laws-bench": laws_bench,
     "attitude-bench": attitude_bench,
     "codegen-bench": codegen_bench,
+    "codegen-qp-bench": codegen_qp_bench,
     "batch-bench": batch_bench,
     "simulate-batch-bench": simulate_batch_bench,
     "sweep-bench": sweep_bench,

@@ -28,11 +28,12 @@ def test_the_pages_have_generated_blocks_with_known_generators() -> None:
             found.setdefault(name, []).append(page.name)
             assert body.strip(), f"{page.name}: the block '{name} {' '.join(args)}' is empty: regenerate it"
     # paper.md's reproduce excerpt, laws.md's canon runs and its law list, valk.md's comparisons,
-    # attitude.md's closed/open-loop table, offline.md's IKP table, atlas.md's counts, batch.md's sweep
+    # attitude.md's closed/open-loop table, offline.md's IKP table, atlas.md's counts, batch.md's sweep,
+    # and every benchmark table the pages quote
     assert sorted(found) == [
         "atlas", "atlas-bench", "attitude-bench", "basilisk", "basilisk-bench", "basilisk-native-bench",
-        "batch-bench", "closed-open", "codegen-bench", "ikp-bench", "laws", "laws-bench", "mpc",
-        "notebook", "offline", "qp-bench", "reproduce", "sensitivity",
+        "batch-bench", "closed-open", "codegen-bench", "codegen-qp-bench", "ikp-bench", "laws",
+        "laws-bench", "mpc", "notebook", "offline", "qp-bench", "reproduce", "sensitivity",
         "simulate-batch-bench", "slew", "sweep", "sweep-bench", "valk", "valk-inertia", "worst-step-bench",
     ]  # fmt: skip
     assert {"paper.md", "laws.md"} <= set(found["reproduce"])
@@ -155,9 +156,11 @@ def test_an_unknown_generator_is_named() -> None:
 @pytest.mark.slow
 @pytest.mark.skipif(shutil.which("make") is None or shutil.which("cc") is None, reason="no make or cc")
 def test_the_generated_c_cost_block_matches_what_the_code_prints() -> None:
-    """docs/codegen.md's cost table: every generated folder built with its Makefile (about 12 s)."""
-    diffs = numbers.check(only={"codegen-bench"})
-    assert not diffs, "run python docs/_numbers.py --only codegen-bench:\n" + "\n".join(diffs)
+    """docs/codegen.md's cost tables: every generated folder built, and the QP laws' (about 20 s)."""
+    diffs = numbers.check(only={"codegen-bench", "codegen-qp-bench"})
+    assert not diffs, "run python docs/_numbers.py --only codegen-bench,codegen-qp-bench:\n" + "\n".join(
+        diffs
+    )
 
 
 def test_every_benchmark_imports() -> None:
