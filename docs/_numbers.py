@@ -98,8 +98,8 @@ Fact generators (:data:`FACTS`):
     (timing columns "this machine").
 ``notebook NAME TAG``
     The Markdown that the cell tagged ``TAG`` of ``examples/NAME.ipynb`` displays, the notebook
-    executed at full size in a kernel of this interpreter (``solver_comparison step-set``: the step
-    set and where its rate box is active).
+    executed at full size up to that cell in a kernel of this interpreter
+    (``solver_comparison step-set``: the step set and where its rate box is active).
 ``worst-step-bench STATES REPEAT``
     ``benchmarks/bench_worst_step.py``'s table: every backend's QP step on fuzz states (timings,
     fallbacks and steps over budget, which depend on the load through the time limit, are "this
@@ -186,19 +186,17 @@ def sensitivity(table: str, *options: str) -> list[str]:
 def slew(problem_name: str, names: str = "") -> list[str]:
     """``slew_summary.md`` rows of an attitude problem under the laws ``names`` (comma-separated)."""
     from qpsteer.attitude.problem import load_attitude_problem
-    from qpsteer.attitude.summary import attitude_summary, attitude_table, error_row
-    from qpsteer.cli.slew import fly, plan_slew
+    from qpsteer.attitude.summary import attitude_table, error_row
+    from qpsteer.cli.slew import plan_slew
 
     problem = load_attitude_problem(problem_name)
     plan = plan_slew(problem, names.split(",") if names else None)
-    h_ref, limit = problem.array.h_ref, problem.rate_limit
     rows = []
-    for name, law in plan.laws:
-        traj, error = fly(problem, name, law)
-        if traj is None:
-            rows.append(error_row(problem.name, name, limit, error))
-        else:
-            rows.append(attitude_summary(traj, limit, problem=problem.name, h_ref=h_ref))
+    for name, _ in plan.laws:
+        try:
+            rows.append(_flown(problem_name, name))
+        except _NotFlown as exc:
+            rows.append(error_row(problem.name, name, problem.rate_limit, str(exc)))
     return attitude_table(rows)
 
 
@@ -551,6 +549,10 @@ def run_fact(maneuver: str, law: str, quantity: str, fmt: str, *options: str) ->
     return format(value, fmt)
 
 
+class _NotFlown(Exception):
+    """A law that did not fly an attitude problem (its error row's message)."""
+
+
 @functools.cache
 def _flown(problem_name: str, law_name: str) -> dict[str, Any]:
     """The ``slew_summary.md`` row of one law on an attitude problem, as ``qpsteer slew`` flies it."""
@@ -563,7 +565,7 @@ def _flown(problem_name: str, law_name: str) -> dict[str, Any]:
     ((name, law),) = plan.laws
     traj, error = fly(problem, name, law)
     if traj is None:
-        raise SystemExit(f"slew {problem_name} {law_name}: {error}")
+        raise _NotFlown(error)
     return attitude_summary(traj, problem.rate_limit, problem=problem.name, h_ref=problem.array.h_ref)
 
 
@@ -578,7 +580,10 @@ def slew_fact(problem_name: str, names: str, field: str, fmt: str) -> str:
         wanted = [name for name, _ in plan_slew(load_attitude_problem(problem_name), None).laws]
     else:
         wanted = names.split(",")
-    rows = [_flown(problem_name, name) for name in wanted]
+    try:
+        rows = [_flown(problem_name, name) for name in wanted]
+    except _NotFlown as exc:
+        raise SystemExit(f"slew {problem_name} {names}: {exc}") from exc
     if field not in rows[0]:
         raise SystemExit(f"slew: unknown field {field!r}; valid: {', '.join(rows[0])}")
     values = [row[field] for row in rows]
@@ -662,6 +667,7 @@ def notebook(name: str, tag: str) -> list[str]:
     cells = [c for c in nb.cells if c.cell_type == "code" and tag in c.get("metadata", {}).get("tags", [])]
     if len(cells) != 1:
         raise SystemExit(f"notebook {name}: {len(cells)} cells tagged {tag!r} (one expected)")
+    nb.cells = nb.cells[: nb.cells.index(cells[0]) + 1]  # the cells after it cannot change its output
     old = {key: os.environ.get(key) for key in ("JUPYTER_PATH", "QPSTEER_NOTEBOOK_SIZE")}
     with tempfile.TemporaryDirectory() as prefix:
         install(kernel_name="qpsteer-docs", display_name=f"qpsteer docs ({sys.executable})", prefix=prefix)
@@ -760,6 +766,30 @@ GENERATORS: dict[str, Callable[..., list[str]]] = {
 }
 
 
+def _fewer_repeats(position: int, value: str = "1") -> Callable[[list[str]], list[str]]:
+    def cheaper(args: list[str]) -> list[str]:
+        return [value if i == position else arg for i, arg in enumerate(args)]
+
+    return cheaper
+
+
+def _basilisk_repeats(args: list[str]) -> list[str]:
+    return ["repeats=50" if arg.startswith("repeats=") else arg for arg in args]
+
+
+#: Generator -> the arguments ``--check`` regenerates its block with: fewer timed repetitions (or
+#: fewer timed states), which change only the columns the check masks ("this machine"), so the
+#: check costs a fraction of the benchmark. Writing a page always uses the block's own arguments.
+CHECK_ARGS: dict[str, Callable[[list[str]], list[str]]] = {
+    "batch-bench": lambda args: [args[0], "50", "1"],
+    "worst-step-bench": lambda args: ["100", "1"],
+    "atlas-bench": _fewer_repeats(1),
+    "qp-bench": _fewer_repeats(1),
+    "basilisk-bench": _basilisk_repeats,
+    "basilisk-native-bench": _basilisk_repeats,
+}
+
+
 def blocks(text: str) -> list[tuple[str, list[str], str]]:
     """The generated blocks of a page: ``(generator, arguments, body)`` each."""
     found = []
@@ -782,13 +812,19 @@ def facts(text: str) -> list[tuple[str, list[str], str]]:
     return found
 
 
-def regenerate(text: str, only: set[str] | None = None) -> str:
-    """The page with every generated block rewritten from its run (``only``: these generators')."""
+def regenerate(text: str, only: set[str] | None = None, checking: bool = False) -> str:
+    """The page with every generated block rewritten from its run (``only``: these generators').
+
+    ``checking``: with the cheaper arguments of :data:`CHECK_ARGS` (for a comparison of the
+    unmasked columns only).
+    """
 
     def fill(match: re.Match[str]) -> str:
         name, *args = match.group("args").split()
         if (only is not None and name not in only) or not _available(name):
             return match.group(0)
+        if checking and name in CHECK_ARGS:
+            args = CHECK_ARGS[name](args)
         body = "\n".join(GENERATORS[name](*args)) + "\n"
         return match.group(1) + body + match.group(4)
 
@@ -811,7 +847,7 @@ def check(pages: list[Path] = PAGES, only: set[str] | None = None) -> list[str]:
         text = page.read_text(encoding="utf-8")
         if not _BLOCK.search(text) and not _FACT.search(text):
             continue
-        old, new = masked(text), masked(regenerate(text, only))
+        old, new = masked(text), masked(regenerate(text, only, checking=True))
         if new != old:
             name = str(page.relative_to(ROOT)) if page.is_relative_to(ROOT) else page.name
             diffs += difflib.unified_diff(
