@@ -18,10 +18,30 @@ import time
 import numpy as np
 
 CASES = {
-    "baseline: import numpy, scipy.linalg": [sys.executable, "-c", "import numpy, scipy.linalg"],
+    "import numpy, scipy.linalg (baseline)": [sys.executable, "-c", "import numpy, scipy.linalg"],
     "import qpsteer": [sys.executable, "-c", "import qpsteer"],
     "qpsteer --help": [sys.executable, "-m", "qpsteer", "--help"],
 }
+
+
+def tables(repeat: int = 15) -> list[str]:
+    """The benchmark's table as markdown lines (timings "this machine"; ``repeat=0``: rows only)."""
+    times: dict[str, list[float]] = {name: [] for name in CASES}
+    for _ in range(repeat):
+        for name, cmd in CASES.items():
+            t0 = time.perf_counter()
+            subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+            times[name].append(time.perf_counter() - t0)
+    tm = "(this machine)"
+    lines = [f"| command | median s {tm} | p99 s {tm} | / baseline {tm} |", "|---|---:|---:|---:|"]
+    base = statistics.median(next(iter(times.values()))) if repeat else float("nan")
+    for name, values in times.items():
+        if not values:
+            lines.append(f"| `{name}` | - | - | - |")
+            continue
+        med = statistics.median(values)
+        lines.append(f"| `{name}` | {med:.3f} | {np.percentile(values, 99):.3f} | {med / base:.2f} |")
+    return lines
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -29,18 +49,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=15, help="runs of each command (default: 15)")
     args = parser.parse_args(argv)
-    times: dict[str, list[float]] = {name: [] for name in CASES}
-    for _ in range(args.repeat):
-        for name, cmd in CASES.items():
-            t0 = time.perf_counter()
-            subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
-            times[name].append(time.perf_counter() - t0)
-    base = statistics.median(next(iter(times.values())))
-    print("| command | median s | p99 s | / baseline |")
-    print("|---|---:|---:|---:|")
-    for name, values in times.items():
-        med = statistics.median(values)
-        print(f"| {name} | {med:.3f} | {np.percentile(values, 99):.3f} | {med / base:.2f} |")
+    print("\n".join(tables(args.repeat)))
     return 0
 
 

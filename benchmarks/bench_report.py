@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import shutil
 import statistics
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -31,6 +30,80 @@ def _stats(values: list[float]) -> tuple[float, float]:
     return statistics.median(values), float(np.percentile(values, 99))
 
 
+def tables(spec_name: str = "paper_2000", repeat: int = 5, progress: bool = False) -> list[str]:
+    """The benchmark's table as markdown lines (timings "this machine"; ``repeat=0``: rows only)."""
+    import qpsteer.sweep as sweep
+    from qpsteer.htmlreport import write_report
+    from qpsteer.htmlreport.sweeps import sweeps_section
+    from qpsteer.sweep.figures import write_figures
+
+    spec = sweep.load_spec(spec_name)
+    build: list[float] = []
+    draw: list[float] = []
+    draw_all: list[float] = []
+    figures: list[float] = []
+    size = float("nan")
+    exe = shutil.which("chromium") or shutil.which("chromium-browser")
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        sync_playwright = None  # type: ignore[assignment]
+    if repeat:
+        table = sweep.run(spec, progress=progress)
+        folder = Path(tempfile.mkdtemp(prefix="bench_report_"))
+        browser_ctx = sync_playwright() if (sync_playwright is not None and exe) else None
+        p = browser_ctx.__enter__() if browser_ctx is not None else None
+        browser = p.chromium.launch(executable_path=exe, args=FLAGS) if p is not None else None
+        try:
+            for _ in range(repeat):
+                t0 = time.perf_counter()
+                page_path = write_report(folder, [sweeps_section(spec, table)])
+                build.append(time.perf_counter() - t0)
+                t0 = time.perf_counter()
+                write_figures(folder, spec, table)
+                figures.append(time.perf_counter() - t0)
+                if browser is not None:
+                    page = browser.new_page(viewport={"width": 1400, "height": 1000})
+                    t0 = time.perf_counter()
+                    page.goto(page_path.as_uri())
+                    page.wait_for_selector("body[data-ready=true]", timeout=120_000)
+                    draw.append(time.perf_counter() - t0)
+                    t0 = time.perf_counter()
+                    page.locator("#map-all").check()
+                    n = 3 * len(spec.groups)
+                    page.wait_for_function(f"document.getElementById('sweep-map').data.length === {n}")
+                    draw_all.append(time.perf_counter() - t0)
+                    page.close()
+            size = page_path.stat().st_size / 1e6
+        finally:
+            if browser is not None:
+                browser.close()
+            if browser_ctx is not None:
+                browser_ctx.__exit__(None, None, None)
+            shutil.rmtree(folder, ignore_errors=True)
+    tm = "(this machine)"
+    what = f"{spec.name}: {len(spec.directions):,} directions x {len(spec.groups)} laws"
+    lines = [
+        f"| step ({what}) | median s {tm} | p99 s {tm} | / PNG figures {tm} |",
+        "|---|---:|---:|---:|",
+    ]
+    rows = [
+        ("the sweep's PNG figures (baseline)", figures),
+        ("write `report.html` (the Sweeps section)", build),
+        ("Chromium: load until drawn", draw),
+        ("Chromium: every law side by side", draw_all),
+    ]
+    base = statistics.median(figures) if figures else float("nan")
+    for name, values in rows:
+        if not values:
+            lines.append(f"| {name} | - | - | - |")
+            continue
+        med, p99 = _stats(values)
+        lines.append(f"| {name} | {med:.3f} | {p99:.3f} | {med / base:.2f} |")
+    lines += ["", f"| page | MB {tm} |", "|---|---:|", f"| `report.html` | {size:.2f} |"]
+    return lines
+
+
 def main(argv: list[str] | None = None) -> int:
     """Measure and print the table."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -38,66 +111,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeat", type=int, default=5, help="repetitions (default: 5)")
     parser.add_argument("-q", "--quiet", action="store_true", help="the table only")
     args = parser.parse_args(argv)
-
-    import qpsteer.sweep as sweep
-    from qpsteer.htmlreport import write_report
-    from qpsteer.htmlreport.sweeps import sweeps_section
-    from qpsteer.sweep.figures import write_figures
-
-    spec = sweep.load_spec(args.spec)
-    if not args.quiet:
-        print(f"sweep {spec.name}: {spec.n_cases} cases ...", file=sys.stderr)
-    table = sweep.run(spec, progress=not args.quiet)
-    folder = Path(tempfile.mkdtemp(prefix="bench_report_"))
-    build, draw, draw_all, figures = [], [], [], []
-    exe = shutil.which("chromium") or shutil.which("chromium-browser")
-    try:
-        from playwright.sync_api import sync_playwright
-    except ImportError:
-        sync_playwright = None  # type: ignore[assignment]
-    browser_ctx = sync_playwright() if (sync_playwright is not None and exe) else None
-    p = browser_ctx.__enter__() if browser_ctx is not None else None
-    browser = p.chromium.launch(executable_path=exe, args=FLAGS) if p is not None else None
-    try:
-        for _ in range(args.repeat):
-            t0 = time.perf_counter()
-            page_path = write_report(folder, [sweeps_section(spec, table)])
-            build.append(time.perf_counter() - t0)
-            t0 = time.perf_counter()
-            write_figures(folder, spec, table)
-            figures.append(time.perf_counter() - t0)
-            if browser is not None:
-                page = browser.new_page(viewport={"width": 1400, "height": 1000})
-                t0 = time.perf_counter()
-                page.goto(page_path.as_uri())
-                page.wait_for_selector("body[data-ready=true]", timeout=120_000)
-                draw.append(time.perf_counter() - t0)
-                t0 = time.perf_counter()
-                page.locator("#map-all").check()
-                n = 3 * len(spec.groups)
-                page.wait_for_function(f"document.getElementById('sweep-map').data.length === {n}")
-                draw_all.append(time.perf_counter() - t0)
-                page.close()
-        size = page_path.stat().st_size
-    finally:
-        if browser is not None:
-            browser.close()
-        if browser_ctx is not None:
-            browser_ctx.__exit__(None, None, None)
-    rows = [("write report.html (Sweeps section)", build), ("baseline: the sweep's PNG figures", figures)]
-    if draw:
-        rows += [("Chromium: load until drawn", draw), ("Chromium: every law side by side", draw_all)]
-    base = statistics.median(figures)
-    print(f"\n{spec.name}: {len(spec.directions)} directions x {len(spec.groups)} laws; "
-          f"report.html {size / 1e6:.2f} MB (+ plotly.min.js 4.8 MB, shared)\n")  # fmt: skip
-    print("| step | median s | p99 s | / PNG figures |")
-    print("|---|---:|---:|---:|")
-    for name, values in rows:
-        med, p99 = _stats(values)
-        print(f"| {name} | {med:.3f} | {p99:.3f} | {med / base:.2f} |")
-    if not draw:
-        print("\n(no Chromium or playwright: the browser times are left out)")
-    shutil.rmtree(folder, ignore_errors=True)
+    print("\n".join(tables(args.spec, args.repeat, progress=not args.quiet)))
     return 0
 
 

@@ -23,41 +23,55 @@ from qpsteer import campaign
 from qpsteer.maneuvers import PAPER_MANEUVERS
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Measure and print the table."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeat", type=int, default=3, help="repetitions (default: 3)")
-    args = parser.parse_args(argv)
+def tables(repeat: int = 3) -> list[str]:
+    """The benchmark's table as markdown lines (columns headed "this machine" are timings).
+
+    ``repeat=0`` measures nothing and prints the rows with ``-`` (what ``docs/_numbers.py --check``
+    compares: the rows, not the times).
+    """
     mans = [qpsteer.load_maneuver(m) for m in PAPER_MANEUVERS]
     plan = campaign.plan_runs(mans, list(campaign.REPRODUCE_LAWS))
-    times: dict[str, list[float]] = {"baseline: the runs alone": [], "reproduce, figures in 1 process": []}
     cores = os.cpu_count() or 1
-    times[f"reproduce, figures in {cores} processes"] = []
+    names = {
+        "baseline": f"`qpsteer reproduce`'s {len(plan.runs)} runs alone (baseline)",
+        "one": "the whole campaign, its figures drawn by one process",
+        "all": "the same, figures drawn by one process per core (what `reproduce` does)",
+    }
+    times: dict[str, list[float]] = {key: [] for key in names}
     real = campaign.draw_figures
-    for _ in range(args.repeat):
+    for _ in range(repeat):
         t0 = time.perf_counter()
         for planned in plan.runs:
             campaign.execute(planned)
-        times["baseline: the runs alone"].append(time.perf_counter() - t0)
-        for workers, name in (
-            (1, "reproduce, figures in 1 process"),
-            (cores, f"reproduce, figures in {cores} processes"),
-        ):
+        times["baseline"].append(time.perf_counter() - t0)
+        for workers, key in ((1, "one"), (cores, "all")):
             out = tempfile.mkdtemp(prefix="bench_reproduce_")
             campaign.draw_figures = lambda jobs, w=workers: real(jobs, workers=w)  # type: ignore[misc]
             try:
                 t0 = time.perf_counter()
                 campaign.run_campaign(plan, out)
-                times[name].append(time.perf_counter() - t0)
+                times[key].append(time.perf_counter() - t0)
             finally:
                 campaign.draw_figures = real
                 shutil.rmtree(out, ignore_errors=True)
-    base = statistics.median(times["baseline: the runs alone"])
-    print("| step | median s | p99 s | / baseline |")
-    print("|---|---:|---:|---:|")
-    for name, values in times.items():
+    tm = "(this machine)"
+    lines = [f"| step | median s {tm} | p99 s {tm} | / baseline {tm} |", "|---|---:|---:|---:|"]
+    base = statistics.median(times["baseline"]) if repeat else float("nan")
+    for key, values in times.items():
+        if not values:
+            lines.append(f"| {names[key]} | - | - | - |")
+            continue
         med = statistics.median(values)
-        print(f"| {name} | {med:.2f} | {np.percentile(values, 99):.2f} | {med / base:.1f} |")
+        lines.append(f"| {names[key]} | {med:.2f} | {np.percentile(values, 99):.2f} | {med / base:.1f} |")
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Measure and print the table."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=3, help="repetitions (default: 3)")
+    args = parser.parse_args(argv)
+    print("\n".join(tables(args.repeat)))
     return 0
 
 

@@ -96,6 +96,11 @@ Fact generators (:data:`FACTS`):
 ``atlas-bench DIRECTIONS REPEAT``
     ``benchmarks/bench_atlas.py``'s tables: ``singular_surfaces`` per array, and ``write_atlas``
     (timing columns "this machine").
+``reproduce-bench REPEAT``, ``import-bench REPEAT``, ``report-bench SPEC REPEAT``
+    ``benchmarks/bench_reproduce.py``'s, ``bench_import.py``'s and ``bench_report.py``'s tables: the
+    main job against its own computation, start-up against ``import numpy, scipy.linalg``, a sweep's
+    report against its PNG figures (every number a timing: the check measures nothing and compares
+    the rows, :data:`CHECK_ARGS`).
 ``notebook NAME TAG``
     The Markdown that the cell tagged ``TAG`` of ``examples/NAME.ipynb`` displays, the notebook
     executed at full size up to that cell in a kernel of this interpreter
@@ -699,6 +704,24 @@ def codegen_qp_bench(repeat: str = "5", random: str = "300") -> list[str]:
     return lines
 
 
+def reproduce_bench(repeat: str = "3") -> list[str]:
+    """``benchmarks/bench_reproduce.py``'s table: ``qpsteer reproduce`` against its own computation."""
+    lines: list[str] = _script(ROOT / "benchmarks" / "bench_reproduce.py").tables(int(repeat))
+    return lines
+
+
+def import_bench(repeat: str = "15") -> list[str]:
+    """``benchmarks/bench_import.py``'s table: start-up against ``import numpy, scipy.linalg``."""
+    lines: list[str] = _script(ROOT / "benchmarks" / "bench_import.py").tables(int(repeat))
+    return lines
+
+
+def report_bench(spec: str = "paper_2000", repeat: str = "5") -> list[str]:
+    """``benchmarks/bench_report.py``'s tables: a sweep's ``report.html`` written and drawn in Chromium."""
+    lines: list[str] = _script(ROOT / "benchmarks" / "bench_report.py").tables(spec, int(repeat))
+    return lines
+
+
 def _masked_lines(lines: list[str]) -> list[str]:
     """Table rows with the cells of columns headed "this machine" replaced by ``*``."""
     out: list[str] = []
@@ -761,6 +784,9 @@ GENERATORS: dict[str, Callable[..., list[str]]] = {
     "atlas-bench": atlas_bench,
     "worst-step-bench": worst_step_bench,
     "notebook": notebook,
+    "reproduce-bench": reproduce_bench,
+    "import-bench": import_bench,
+    "report-bench": report_bench,
     "basilisk-bench": basilisk_bench,
     "basilisk-native-bench": basilisk_bench,
 }
@@ -784,6 +810,9 @@ CHECK_ARGS: dict[str, Callable[[list[str]], list[str]]] = {
     "batch-bench": lambda args: [args[0], "50", "1"],
     "worst-step-bench": lambda args: ["100", "1"],
     "atlas-bench": _fewer_repeats(1),
+    "reproduce-bench": _fewer_repeats(0, "0"),
+    "import-bench": _fewer_repeats(0, "0"),
+    "report-bench": _fewer_repeats(1, "0"),
     "qp-bench": _fewer_repeats(1),
     "basilisk-bench": _basilisk_repeats,
     "basilisk-native-bench": _basilisk_repeats,

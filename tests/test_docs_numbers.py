@@ -32,9 +32,10 @@ def test_the_pages_have_generated_blocks_with_known_generators() -> None:
     # and every benchmark table the pages quote
     assert sorted(found) == [
         "atlas", "atlas-bench", "attitude-bench", "basilisk", "basilisk-bench", "basilisk-native-bench",
-        "batch-bench", "closed-open", "codegen-bench", "codegen-qp-bench", "ikp-bench", "laws",
-        "laws-bench", "mpc", "notebook", "offline", "qp-bench", "reproduce", "sensitivity",
-        "simulate-batch-bench", "slew", "sweep", "sweep-bench", "valk", "valk-inertia", "worst-step-bench",
+        "batch-bench", "closed-open", "codegen-bench", "codegen-qp-bench", "ikp-bench", "import-bench",
+        "laws", "laws-bench", "mpc", "notebook", "offline", "qp-bench", "report-bench", "reproduce",
+        "reproduce-bench", "sensitivity", "simulate-batch-bench", "slew", "sweep", "sweep-bench", "valk",
+        "valk-inertia", "worst-step-bench",
     ]  # fmt: skip
     assert {"paper.md", "laws.md"} <= set(found["reproduce"])
 
@@ -52,7 +53,9 @@ def test_machine_figures_are_masked_and_results_are_not() -> None:
 
 def test_every_generated_block_matches_what_the_code_prints() -> None:
     """The open-loop blocks (a few seconds of runs); the closed-loop ones below."""
-    diffs = numbers.check(only={"reproduce", "sensitivity", "laws"})
+    diffs = numbers.check(
+        only={"reproduce", "sensitivity", "laws", "reproduce-bench", "import-bench", "report-bench"}
+    )
     assert not diffs, (
         "the docs no longer say what the code prints; run python docs/_numbers.py:\n" + "\n".join(diffs)
     )
