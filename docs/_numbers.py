@@ -83,6 +83,11 @@ Fact generators (:data:`FACTS`):
     A field of the ``slew_summary.md`` row of the law on the attitude problem, as ``qpsteer slew``
     flies it (:func:`qpsteer.attitude.summary.attitude_summary`); over several laws (``*``: every
     law that applies) the range ``low-high`` of its finite values.
+``sweep SPEC LAW[,LAW...] STAT FORMAT``
+    A statistic of a sweep's cases (:func:`qpsteer.sweep.run`, no files) for a law: ``median:C``,
+    ``min:C``, ``max:C`` of column C, ``share:C<V`` (per cent of the directions with C < V),
+    either with ``|elev<E`` or ``|elev>E`` (directions within, or beyond, E deg of the x-y plane),
+    or ``at:x:C`` / ``at:xy:C`` (the direction nearest to X or XY); over several laws, the range.
 
 ``batch-bench SIZES LOOP REPEAT``
     ``benchmarks/bench_batch.py``'s table: each law's ``rates_batch`` at the batch sizes against
@@ -139,7 +144,7 @@ PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 #: other column (the results, the same on any machine) and leaves these cells to the last run.
 MACHINE = "this machine"
 
-_FACT = re.compile(r"(<!-- fact: (?P<args>[^>]*?) -->)(?P<body>[^<\n]*)(<!-- /fact -->)")
+_FACT = re.compile(r"(<!-- fact: (?P<args>[^\n]*?) -->)(?P<body>[^<\n]*)(<!-- /fact -->)")
 _BLOCK = re.compile(r"(<!-- generated: (?P<args>[^>]*?) -->\n)(?P<body>.*?)(<!-- end generated -->)", re.S)
 
 
@@ -601,8 +606,59 @@ def slew_fact(problem_name: str, names: str, field: str, fmt: str) -> str:
     return low if low == high else f"{low}-{high}"
 
 
+@functools.cache
+def _swept(spec_name: str) -> Any:
+    """The case table of a sweep (:func:`qpsteer.sweep.run`, no files), cached per check."""
+    import qpsteer.sweep
+
+    return qpsteer.sweep.run(qpsteer.sweep.load_spec(spec_name), progress=False)
+
+
+#: Where ``at:DIR:COLUMN`` looks: the sweep direction nearest to each of these unit vectors.
+SWEEP_DIRECTIONS = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "xy": (0.5**0.5, 0.5**0.5, 0.0)}
+
+
+def _sweep_value(table: Any, group: str, stat: str) -> float:
+    import numpy as np
+
+    rows = table.filter(table.column("group").to_numpy(zero_copy_only=False) == group)
+    if rows.num_rows == 0:
+        valid = sorted(set(table.column("group").to_pylist()))
+        raise SystemExit(f"sweep: no cases of law {group!r}; valid: {', '.join(valid)}")
+    u = np.column_stack([rows.column(f"dir_{c}").to_numpy() for c in "xyz"])
+    kind, _, rest = stat.partition(":")
+    if kind == "at":
+        where, _, column = rest.partition(":")
+        if where not in SWEEP_DIRECTIONS:
+            raise SystemExit(f"sweep: unknown direction {where!r}; valid: {', '.join(SWEEP_DIRECTIONS)}")
+        i = int(np.argmax(u @ np.asarray(SWEEP_DIRECTIONS[where])))
+        return float(rows.column(column).to_numpy()[i])
+    column, _, band = rest.partition("|")
+    keep = np.ones(rows.num_rows, dtype=bool)
+    if band:  # |elev<E or |elev>E: directions within (beyond) E deg of the x-y plane
+        elevation = np.degrees(np.arcsin(np.clip(np.abs(u[:, 2]), 0.0, 1.0)))
+        level = float(band[5:])
+        keep = elevation < level if band.startswith("elev<") else elevation > level
+    if kind == "share":  # per cent of the directions with COLUMN < V
+        name, _, level = column.partition("<")
+        values = rows.column(name).to_numpy()[keep]
+        return 100.0 * float(np.mean(values < float(level)))
+    reductions = {"median": np.median, "min": np.min, "max": np.max}
+    if kind not in reductions:
+        raise SystemExit(f"sweep: unknown statistic {stat!r}; valid: median:, min:, max:, share:C<V, at:DIR:")
+    return float(reductions[kind](rows.column(column).to_numpy()[keep]))
+
+
+def sweep_fact(spec_name: str, groups: str, stat: str, fmt: str) -> str:
+    """A statistic of a sweep's cases for a law (the ``sweep`` fact); over several laws, its range."""
+    table = _swept(spec_name)
+    values = [_sweep_value(table, group, stat) for group in groups.split(",")]
+    low, high = format(min(values), fmt), format(max(values), fmt)
+    return low if low == high else f"{low}-{high}"
+
+
 #: Fact generator name -> function of the fact's arguments, returning its text.
-FACTS: dict[str, Callable[..., str]] = {"run": run_fact, "slew": slew_fact}
+FACTS: dict[str, Callable[..., str]] = {"run": run_fact, "slew": slew_fact, "sweep": sweep_fact}
 
 
 def batch_bench(sizes: str = "1000,10000,100000", loop: str = "1000", repeat: str = "3") -> list[str]:

@@ -104,8 +104,14 @@ def test_a_changed_number_is_found(tmp_path: Path) -> None:
 
 def test_the_facts_in_sentences_are_what_the_runs_give() -> None:
     """Numbers inside sentences (``<!-- fact: run ... -->``): the open-loop runs they quote."""
-    found = [fact for page in numbers.PAGES for fact in numbers.facts(page.read_text(encoding="utf-8"))]
-    assert len(found) >= 60 and {name for name, _, _ in found} == {"run", "slew"}  # slew: closed loop, below
+    found = []
+    for page in numbers.PAGES:
+        text = page.read_text(encoding="utf-8")
+        facts = numbers.facts(text)
+        assert text.count("<!-- fact:") == len(facts), f"{page.name}: a fact that does not parse"
+        found += facts
+    # slew (closed loop) and sweep facts are checked with their blocks, below
+    assert len(found) >= 120 and {name for name, _, _ in found} == {"run", "slew", "sweep"}
     assert all(body.strip() for _, _, body in found)
     diffs = numbers.check(only={"run"})
     assert not diffs, (
@@ -139,6 +145,32 @@ def test_fact_quantities_follow_the_trajectory() -> None:
     first = float(traj.t[np.flatnonzero(traj.h[:, 0] > 1.0)[0]])
     assert numbers.run_fact("x_axis", "null", "t_h_x>1.0", ".6g") == format(first, ".6g")
     assert numbers.run_fact("x_axis", "null", "status", "s") == traj.status
+
+
+def test_sweep_fact_statistics_follow_the_case_table() -> None:
+    """``share``, bands, ``at:`` and reductions of the ``sweep`` fact, against the table itself."""
+    import numpy as np
+
+    table = numbers._swept("paper_2000")
+    mine = table.filter(np.asarray(table.column("group").to_pylist()) == "sr")
+    reach = mine.column("reach_singular").to_numpy()
+    u = np.column_stack([mine.column(f"dir_{c}").to_numpy() for c in "xyz"])
+    share = 100 * np.mean(reach < 0.5)
+    assert numbers.sweep_fact("paper_2000", "sr", "share:reach_singular<0.5", ".6g") == format(share, ".6g")
+    low = np.abs(u[:, 2]) < np.sin(np.radians(15))
+    band = 100 * np.mean(reach[low] < 0.5)
+    got = numbers.sweep_fact("paper_2000", "sr", "share:reach_singular<0.5|elev<15", ".6g")
+    assert got == format(band, ".6g")
+    at_x = reach[int(np.argmax(u[:, 0]))]
+    assert numbers.sweep_fact("paper_2000", "sr", "at:x:reach_singular", ".6g") == format(at_x, ".6g")
+    both = [np.median(table.filter(np.asarray(table.column("group").to_pylist()) == g).column("max_rate"))
+            for g in ("mp", "sr")]  # fmt: skip
+    expected = f"{min(both):.3g}-{max(both):.3g}"
+    assert numbers.sweep_fact("paper_2000", "mp,sr", "median:max_rate", ".3g") == expected
+    with pytest.raises(SystemExit, match="unknown statistic 'mean:max_rate'"):
+        numbers.sweep_fact("paper_2000", "sr", "mean:max_rate", ".3g")
+    with pytest.raises(SystemExit, match="no cases of law 'sr-null'; valid: mp, null"):
+        numbers.sweep_fact("paper_2000", "sr-null", "median:max_rate", ".3g")
 
 
 def test_an_unknown_fact_quantity_or_option_is_named() -> None:
