@@ -78,7 +78,8 @@ Fact generators (:data:`FACTS`):
     :data:`RUN_QUANTITIES`: a key of :meth:`qpsteer.Trajectory.summary`, or one of the
     trajectory's peaks), over the samples with
     A <= t <= B when ``@A:B`` is given, written with the Python format ``FORMAT`` (``.3g``,
-    ``.2f``; ``s`` for a status). ``t_Q>V`` is the first sample time at which quantity Q exceeds V.
+    ``.2f``; ``s`` for a status, ``code`` for it as inline code). ``t_Q>V`` is the first sample
+    time at which quantity Q exceeds V.
 ``slew PROBLEM LAW[,LAW...]|* FIELD FORMAT``
     A field of the ``slew_summary.md`` row of the law on the attitude problem, as ``qpsteer slew``
     flies it (:func:`qpsteer.attitude.summary.attitude_summary`); over several laws (``*``: every
@@ -516,6 +517,11 @@ RUN_QUANTITIES: dict[str, tuple[Callable[[Any], Any], str]] = {
 }
 
 
+def _formatted(value: Any, fmt: str) -> str:
+    """A fact's text: ``format(value, fmt)``, or with ``fmt`` = ``code`` the value as inline code."""
+    return f"`{value}`" if fmt == "code" else format(value, fmt)
+
+
 def run_fact(maneuver: str, law: str, quantity: str, fmt: str, *options: str) -> str:
     """One quantity of a ``reproduce`` run, formatted (the ``run`` fact)."""
     import numpy as np
@@ -535,11 +541,11 @@ def run_fact(maneuver: str, law: str, quantity: str, fmt: str, *options: str) ->
                 f"run: unknown quantity {field!r} in {name!r}; valid: {', '.join(RUN_QUANTITIES)}"
             )
         passed = np.flatnonzero(np.asarray(RUN_QUANTITIES[field][0](traj)) > float(level))
-        return format(float(traj.t[passed[0]]) if passed.size else float("nan"), fmt)
+        return _formatted(float(traj.t[passed[0]]) if passed.size else float("nan"), fmt)
     if not window:
         summary = traj.summary(rate_limit=2.0)
         if name in summary and name not in RUN_QUANTITIES:
-            return format(summary[name], fmt)
+            return _formatted(summary[name], fmt)
     if name not in RUN_QUANTITIES:
         valid = sorted({*RUN_QUANTITIES, *traj.summary(rate_limit=2.0)})
         raise SystemExit(f"run: unknown quantity {name!r}; valid: {', '.join(valid)}")
@@ -556,7 +562,7 @@ def run_fact(maneuver: str, law: str, quantity: str, fmt: str, *options: str) ->
         value = float(values[-1])
     else:
         value = float(getattr(np, reduction)(values))
-    return format(value, fmt)
+    return _formatted(value, fmt)
 
 
 class _NotFlown(Exception):
@@ -598,7 +604,7 @@ def slew_fact(problem_name: str, names: str, field: str, fmt: str) -> str:
         raise SystemExit(f"slew: unknown field {field!r}; valid: {', '.join(rows[0])}")
     values = [row[field] for row in rows]
     if len(values) == 1:
-        return format(values[0], fmt)
+        return _formatted(values[0], fmt)
     finite = [v for v in values if isinstance(v, float) and math.isfinite(v)]
     if not finite:
         raise SystemExit(f"slew {problem_name} {names} {field}: no finite value to give a range of")

@@ -119,6 +119,18 @@ def test_the_facts_in_sentences_are_what_the_runs_give() -> None:
     )
 
 
+def test_no_fact_shows_as_text_on_the_site() -> None:
+    """A fact inside inline code would render its comment literally: every page renders without one."""
+    markdown = pytest.importorskip("markdown")
+    for page in numbers.PAGES:
+        html = markdown.markdown(
+            page.read_text(encoding="utf-8"), extensions=["tables", "pymdownx.superfences"]
+        )
+        assert "&lt;!-- fact" not in html and "&lt;!-- /fact" not in html, page.name
+    wrong = markdown.markdown("ends `<!-- fact: run x_axis mp status s -->singular<!-- /fact -->`")
+    assert "&lt;!-- fact" in wrong  # what the test finds
+
+
 def test_a_changed_fact_is_found(tmp_path: Path) -> None:
     """The fact check can fail: Fig. 2's quoted peak rate one digit off gives a diff naming it."""
     fact = "<!-- fact: run x_axis null max_rate .3g -->"
