@@ -50,6 +50,16 @@ def _timed_run(man: qpsteer.Maneuver, name: str, **params: float) -> tuple[qpste
     return traj, 1e3 * np.array(times)
 
 
+#: Timing columns are headed "this machine" (docs/_numbers.py masks them in its check).
+TM = "(this machine)"
+#: Torque errors below this (N m s) are round-off and print as "< 1e-6" (their digits vary by machine).
+ROUND_OFF = 1e-6
+
+
+def _error(value: float) -> str:
+    return "< 1e-6" if value < ROUND_OFF else f"{value:.2g}"
+
+
 def _row(label: str, status: str, m: np.ndarray, rates: np.ndarray, limit: float, dt: float, error: float,
          times: np.ndarray) -> str:  # fmt: skip
     above = float(np.sum(np.max(np.abs(rates), axis=1) > limit + 1e-9) * dt)
@@ -59,20 +69,23 @@ def _row(label: str, status: str, m: np.ndarray, rates: np.ndarray, limit: float
         else f"{times[0]:.0f} (one solve) | -"
     )
     peak = float(np.max(np.abs(rates)))
-    return f"| {label} | {status} | {np.min(m):.3f} | {peak:.3f} | {above:.2f} | {error:.1e} | {timing} |"
+    return f"| {label} | {status} | {np.min(m):.3f} | {peak:.3f} | {above:.2f} | {_error(error)} | {timing} |"
 
 
-def maneuvers(names: list[str]) -> None:
-    print("| maneuver / method | status | min m | peak rate (rad/s) | time > limit (s) | torque error (N m s) "  # noqa: E501
-          "| step median (ms) | step p99 (ms) |")  # fmt: skip
-    print("|---|---|---:|---:|---:|---:|---:|---:|")
+def maneuvers(names: list[str]) -> list[str]:
+    """Each maneuver under the IKP and the local laws: results, and the step times ("this machine")."""
+    lines = [
+        "| maneuver / method | status | min m | peak rate (rad/s) | time > limit (s) | torque error (N m s) "
+        f"| step median (ms) {TM} | step p99 (ms) {TM} |",
+        "|---|---|---:|---:|---:|---:|---:|---:|",
+    ]
     for name in names:
         man = qpsteer.load_maneuver(name)
         start = time.perf_counter()
         ikp = ikp_for_maneuver(man)
         spent = 1e3 * (time.perf_counter() - start)
         error = float(np.sum(np.linalg.norm(np.diff(ikp.h, axis=0) - np.diff(ikp.h_ref, axis=0), axis=1)))
-        print(
+        lines.append(
             _row(
                 f"{name} / ikp",
                 ikp.status,
@@ -87,7 +100,7 @@ def maneuvers(names: list[str]) -> None:
         for law in LOCAL:
             traj, times = _timed_run(man, law)
             error = float(np.sum(np.linalg.norm(traj.torque_error[:-1], axis=1)) * man.dt)
-            print(
+            lines.append(
                 _row(
                     f"{name} / {law}",
                     traj.status,
@@ -99,40 +112,57 @@ def maneuvers(names: list[str]) -> None:
                     times,
                 )
             )
+    return lines
 
 
-def slew() -> None:
+def slew() -> list[str]:
+    """The laws on slew_60deg in the attitude loop (wall time "this machine")."""
     problem = load_attitude_problem("slew_60deg")
-    print("\n| slew_60deg / law | status | settling (s) | peak error (deg) | peak rate (rad/s) | min m / h0^3 "  # noqa: E501
-          "| law torque error (N m s) | wall s |")  # fmt: skip
-    print("|---|---|---:|---:|---:|---:|---:|---:|")
+    lines = [
+        "| slew_60deg / law | status | settling (s) | peak error (deg) | peak rate (rad/s) | min m / h0^3 "
+        f"| law torque error (N m s) | wall s {TM} |",
+        "|---|---|---:|---:|---:|---:|---:|---:|",
+    ]
     for law in LOCAL:
         start = time.perf_counter()
         traj = run_problem(problem, law)
         wall = time.perf_counter() - start
         row = attitude_summary(traj, problem.rate_limit, problem=problem.name, h_ref=problem.array.h_ref)
-        settle = row["settling_time"]
-        print(
-            f"| {law} | {traj.status} | {'-' if settle is None else f'{settle:.1f}'} | {row['peak_error_deg']:.3g} "  # noqa: E501
+        settle = "-" if row["settling_time"] is None else f"{row['settling_time']:.1f}"
+        lines.append(
+            f"| {law} | {traj.status} | {settle} | {row['peak_error_deg']:.3g} "
             f"| {np.max(np.abs(traj.theta_dot)):.3g} | {np.min(traj.m) / problem.array.h_ref**3:.3g} "
             f"| {row['law_torque_error_integral']:.3g} | {wall:.2f} |"
         )
+    return lines
 
 
-def frontier(horizons: list[float]) -> None:
+def frontier(horizons: list[float]) -> list[str]:
+    """qp-mpc on x_axis against its horizon (0.1 s intervals after the first)."""
     man = qpsteer.load_maneuver("x_axis")
-    print(
-        "\n| horizon (s) | intervals | min m | peak rate (rad/s) | torque error (N m s) | step median (ms) | step p99 (ms) |"  # noqa: E501
-    )
-    print("|---:|---:|---:|---:|---:|---:|---:|")
+    lines = [
+        "| horizon (s) | intervals | min m | peak rate (rad/s) | torque error (N m s) "
+        f"| step median (ms) {TM} | step p99 (ms) {TM} |",
+        "|---:|---:|---:|---:|---:|---:|---:|",
+    ]
     for horizon in horizons:
         steps = max(2, round(horizon / 0.1))
         traj, times = _timed_run(man, "qp-mpc", horizon=horizon, steps=steps)
         error = float(np.sum(np.linalg.norm(traj.torque_error[:-1], axis=1)) * man.dt)
-        print(
-            f"| {horizon:g} | {steps} | {np.min(traj.m):.3f} | {np.max(np.abs(traj.theta_dot)):.3f} | {error:.1e} "  # noqa: E501
+        peak = float(np.max(np.abs(traj.theta_dot)))
+        lines.append(
+            f"| {horizon:g} | {steps} | {np.min(traj.m):.3f} | {peak:.3f} | {_error(error)} "
             f"| {np.median(times):.3f} | {np.percentile(times, 99):.3f} |"
         )
+    return lines
+
+
+def tables(names: list[str], horizons: list[float], with_slew: bool = True) -> list[str]:
+    """The benchmark's tables as markdown lines."""
+    lines = maneuvers(names)
+    if with_slew:
+        lines += ["", *slew()]
+    return [*lines, "", *frontier(horizons)]
 
 
 def figure(path: str) -> None:
@@ -156,10 +186,8 @@ def main() -> None:
     parser.add_argument("--no-slew", action="store_true", help="leave out the attitude-loop slew")
     parser.add_argument("--figure", default=None, metavar="PATH", help="also draw the X overlay here")
     args = parser.parse_args()
-    maneuvers(args.maneuvers.split(","))
-    if not args.no_slew:
-        slew()
-    frontier([float(h) for h in args.horizons.split(",")])
+    horizons = [float(h) for h in args.horizons.split(",")]
+    print("\n".join(tables(args.maneuvers.split(","), horizons, not args.no_slew)))
     if args.figure:
         figure(args.figure)
 

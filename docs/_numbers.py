@@ -107,6 +107,9 @@ Fact generators (:data:`FACTS`):
     main job against its own computation, start-up against ``import numpy, scipy.linalg``, a sweep's
     report against its PNG figures (every number a timing: the check measures nothing and compares
     the rows, :data:`CHECK_ARGS`).
+``mpc-bench MANEUVERS HORIZONS``
+    ``benchmarks/bench_mpc.py``'s tables without the slew: each maneuver under the IKP, ``qp-mpc``
+    and the local laws (results, and step times "this machine"), and ``qp-mpc`` against its horizon.
 ``notebook NAME TAG``
     The Markdown that the cell tagged ``TAG`` of ``examples/NAME.ipynb`` displays, the notebook
     executed at full size up to that cell in a kernel of this interpreter
@@ -784,6 +787,13 @@ def report_bench(spec: str = "paper_2000", repeat: str = "5") -> list[str]:
     return lines
 
 
+def mpc_bench(maneuvers: str = "x_axis", horizons: str = "0.4,0.8,1.0,1.2,1.6,2.0") -> list[str]:
+    """``benchmarks/bench_mpc.py``'s tables: qp-mpc beside the IKP and local laws, and its horizon."""
+    bench = _script(ROOT / "benchmarks" / "bench_mpc.py")
+    lines: list[str] = bench.tables(maneuvers.split(","), [float(h) for h in horizons.split(",")], False)
+    return lines
+
+
 def _masked_lines(lines: list[str]) -> list[str]:
     """Table rows with the cells of columns headed "this machine" replaced by ``*``."""
     out: list[str] = []
@@ -849,6 +859,7 @@ GENERATORS: dict[str, Callable[..., list[str]]] = {
     "reproduce-bench": reproduce_bench,
     "import-bench": import_bench,
     "report-bench": report_bench,
+    "mpc-bench": mpc_bench,
     "basilisk-bench": basilisk_bench,
     "basilisk-native-bench": basilisk_bench,
 }

@@ -33,9 +33,9 @@ def test_the_pages_have_generated_blocks_with_known_generators() -> None:
     assert sorted(found) == [
         "atlas", "atlas-bench", "attitude-bench", "basilisk", "basilisk-bench", "basilisk-native-bench",
         "batch-bench", "closed-open", "codegen-bench", "codegen-qp-bench", "ikp-bench", "import-bench",
-        "laws", "laws-bench", "mpc", "notebook", "offline", "qp-bench", "report-bench", "reproduce",
-        "reproduce-bench", "sensitivity", "simulate-batch-bench", "slew", "sweep", "sweep-bench", "valk",
-        "valk-inertia", "worst-step-bench",
+        "laws", "laws-bench", "mpc", "mpc-bench", "notebook", "offline", "qp-bench", "report-bench",
+        "reproduce", "reproduce-bench", "sensitivity", "simulate-batch-bench", "slew", "sweep",
+        "sweep-bench", "valk", "valk-inertia", "worst-step-bench",
     ]  # fmt: skip
     assert {"paper.md", "laws.md"} <= set(found["reproduce"])
 
@@ -65,7 +65,17 @@ def test_every_generated_block_matches_what_the_code_prints() -> None:
 def test_every_offline_atlas_and_sweep_block_matches_what_the_code_prints() -> None:
     """The IKP tables, the atlas's counts and the paper_2000 sweep (a few seconds each)."""
     diffs = numbers.check(
-        only={"offline", "ikp-bench", "qp-bench", "laws-bench", "atlas", "atlas-bench", "sweep", "mpc"}
+        only={
+            "offline",
+            "ikp-bench",
+            "qp-bench",
+            "laws-bench",
+            "atlas",
+            "atlas-bench",
+            "sweep",
+            "mpc",
+            "mpc-bench",
+        }
     )
     assert not diffs, (
         "the docs no longer say what the code prints; run python docs/_numbers.py:\n" + "\n".join(diffs)
