@@ -2,6 +2,7 @@ import math
 import os
 import time
 from pathlib import Path
+from typing import Any
 
 # No test may depend on the machine's load: the QP laws the suite builds without a step_budget get
 # no wall-clock limit (their solves stay bounded by iteration limits), here and in every process
@@ -58,6 +59,17 @@ settings.register_profile(
 )
 FUZZ_PROFILE = os.environ.get("QPSTEER_FUZZ", "ci")
 settings.load_profile(FUZZ_PROFILE)
+
+
+def docs_numbers() -> Any:
+    """``docs/_numbers.py`` imported as a module (the generators and the check of the docs' numbers)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("docs_numbers", ROOT / "docs" / "_numbers.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def fuzz_examples(n: int) -> int:

@@ -393,14 +393,9 @@ def test_basilisk_s_own_module_flies_from_the_command_line(tmp_path):
 @pytest.mark.slow
 def test_the_basilisk_page_says_what_the_code_prints():
     """docs/basilisk.md's comparison tables and its cost tables' rows (python docs/_numbers.py there)."""
-    import importlib.util
+    from conftest import docs_numbers
 
-    from conftest import ROOT
-
-    spec = importlib.util.spec_from_file_location("docs_numbers", ROOT / "docs" / "_numbers.py")
-    assert spec is not None and spec.loader is not None
-    numbers = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(numbers)
+    numbers = docs_numbers()
     diffs = numbers.check(only={"basilisk", "basilisk-bench"})
     hint = "run python docs/_numbers.py --only basilisk,basilisk-bench in Basilisk's environment:\n"
     assert not diffs, hint + "\n".join(diffs)

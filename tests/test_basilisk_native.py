@@ -191,16 +191,11 @@ def test_a_second_module_of_the_same_name_is_refused(built, tmp_path):
 
 def test_the_cost_table_of_the_module_is_what_the_benchmark_prints():
     """docs/basilisk.md's C++ cost block: its rows regenerate (the benchmark builds its own module)."""
-    import importlib.util
-
-    from conftest import ROOT
+    from conftest import docs_numbers
 
     if shutil.which("cmake") is None and not REQUIRED:
         pytest.skip("CMake is not on the PATH")
-    spec = importlib.util.spec_from_file_location("docs_numbers", ROOT / "docs" / "_numbers.py")
-    assert spec is not None and spec.loader is not None
-    numbers = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(numbers)
+    numbers = docs_numbers()
     diffs = numbers.check(only={"basilisk-native-bench"})
     hint = "run python docs/_numbers.py --only basilisk-native-bench with qpsteer[basilisk-native]:\n"
     assert not diffs, hint + "\n".join(diffs)

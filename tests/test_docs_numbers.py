@@ -7,18 +7,9 @@ import shutil
 from pathlib import Path
 
 import pytest
-from conftest import ROOT
+from conftest import ROOT, docs_numbers
 
-
-def _numbers():  # type: ignore[no-untyped-def]
-    spec = importlib.util.spec_from_file_location("docs_numbers", ROOT / "docs" / "_numbers.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-numbers = _numbers()
+numbers = docs_numbers()
 
 
 def test_the_pages_have_generated_blocks_with_known_generators() -> None:

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from conftest import ROOT
+from conftest import ROOT, docs_numbers
 
 nbformat = pytest.importorskip("nbformat")
 nbclient = pytest.importorskip("nbclient")
@@ -158,11 +158,6 @@ def test_executes_at_small_size(path: Path, jupyter_dir: Path, monkeypatch: pyte
 @pytest.mark.slow
 def test_the_step_set_quoted_in_the_docs_is_the_notebook_s() -> None:
     """docs/notebooks.md's step-set table: the notebook executed at full size (about 20 s)."""
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("docs_numbers", ROOT / "docs" / "_numbers.py")
-    assert spec is not None and spec.loader is not None
-    numbers = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(numbers)
+    numbers = docs_numbers()
     diffs = numbers.check(only={"notebook"})
     assert not diffs, "run python docs/_numbers.py --only notebook:\n" + "\n".join(diffs)
