@@ -148,6 +148,7 @@ PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 #: other column (the results, the same on any machine) and leaves these cells to the last run.
 MACHINE = "this machine"
 
+#: A fact: one value between two comments on one line.
 _FACT = re.compile(r"(<!-- fact: (?P<args>[^\n]*?) -->)(?P<body>[^<\n]*)(<!-- /fact -->)")
 _BLOCK = re.compile(r"(<!-- generated: (?P<args>[^>]*?) -->\n)(?P<body>.*?)(<!-- end generated -->)", re.S)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import re
 import shutil
 from pathlib import Path
 
@@ -124,9 +125,9 @@ def test_no_fact_shows_as_text_on_the_site() -> None:
     """A fact inside inline code would render its comment literally: every page renders without one."""
     markdown = pytest.importorskip("markdown")
     for page in numbers.PAGES:
-        html = markdown.markdown(
-            page.read_text(encoding="utf-8"), extensions=["tables", "pymdownx.superfences"]
-        )
+        # a fenced block shows its facts as they are written (an example; its value is still checked)
+        text = re.sub(r"```.*?```", "", page.read_text(encoding="utf-8"), flags=re.S)
+        html = markdown.markdown(text, extensions=["tables", "pymdownx.superfences"])
         assert "&lt;!-- fact" not in html and "&lt;!-- /fact" not in html, page.name
     wrong = markdown.markdown("ends `<!-- fact: run x_axis mp status s -->singular<!-- /fact -->`")
     assert "&lt;!-- fact" in wrong  # what the test finds
