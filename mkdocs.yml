@@ -6,6 +6,7 @@ strict: true
 exclude_docs: |
   _hooks.py
   _numbers.py
+  _facts.py
 theme:
   name: readthedocs
 nav:
