@@ -8,6 +8,9 @@ Usage: ``python benchmarks/bench_laws.py [--steps N] [--repeat R] [--no-table]``
   for each closed-form law (mp, sr, null, sr+null, gsr, o-dsr, sda, lg, sr+lg, extended-jacobian,
   dsea (stateful: its calls follow the run's states in order);
   the timed laws, gsr and o-dsr, at each state's sample time);
+- ``sr+null``'s whole step against its own arithmetic (``ArrayState``, the schedule, the solve
+  and the null term without the checks, the call chain and the ``Step``): issue 29's floor, target
+  within 2x;
 - the simulator's overhead, as ratios measured in this one run on an x_axis ``sr+null`` run:
   a sampled run's wall time over the wall time of the law's own ``rates()`` calls for the same
   states (one call per sample), and a continuous run's wall time over (law evaluations made by
@@ -115,6 +118,33 @@ def simulator_ratios(man: qpsteer.Maneuver, name: str, repeat: int) -> dict[str,
     return out
 
 
+#: Issue 29's target for one closed-form step: ``law.rates`` within 2x its own arithmetic.
+FLOOR_TARGET = 2.0
+
+
+def arithmetic_times(law: SteeringLaw, array, thetas, hdots, repeat: int) -> np.ndarray:
+    """Microseconds per state of the law's own plain-float arithmetic: the floor of its step.
+
+    ``ArrayState`` (J, J J^T, m), the SR schedule, the damped solve and the null term, exactly what
+    ``law.rates`` computes, without the input checks, the call chain and the ``Step`` it returns.
+    """
+    from qpsteer.model.kinematics import ArrayState
+
+    gain, null, h_ref = law.gain, law.null, array.h_ref  # type: ignore[attr-defined]
+    per_step = []
+    for th, hd in zip(thetas, hdots):
+        best = np.inf
+        for _ in range(repeat):
+            t0 = time.perf_counter_ns()
+            state = ArrayState(array, th)
+            k = gain(state.m / state.scale3)
+            state.solve(hd.tolist(), k * h_ref * h_ref)
+            null.compute(state)
+            best = min(best, time.perf_counter_ns() - t0)
+        per_step.append(best / 1e3)
+    return np.array(per_step)
+
+
 def tables(steps: int = 300, repeat: int = 5, speed_table: bool = True) -> list[str]:
     """The benchmark's tables as markdown lines (columns headed "this machine" are timings)."""
     man = qpsteer.load_maneuver("x_axis")
@@ -135,6 +165,18 @@ def tables(steps: int = 300, repeat: int = 5, speed_table: bool = True) -> list[
             law.rates(man.array, th, hd)
         us = step_times(law, man.array, thetas, hdots, times, repeat)
         lines.append(f"| {name} | {np.median(us):.1f} | {np.percentile(us, 99):.1f} |")
+    law = qpsteer.laws.get("sr+null", **man.params_for("sr+null"))
+    whole = float(np.median(step_times(law, man.array, thetas, hdots, times, repeat)))
+    floor = float(np.median(arithmetic_times(law, man.array, thetas, hdots, repeat)))
+    met = "yes" if whole <= FLOOR_TARGET * floor else "no"
+    lines += [
+        "",
+        f"| `sr+null` step | median us {tm} | / its arithmetic {tm} | target | met {tm} |",
+        "|---|---:|---:|---:|---|",
+        f"| `law.rates` (checks, call chain, `Step`) | {whole:.2f} | {whole / floor:.2f}x "
+        f"| <= {FLOOR_TARGET:g}x | {met} |",
+        f"| its arithmetic alone (`ArrayState`, schedule, solve, null term) | {floor:.2f} | 1.00x | | |",
+    ]
     lines += [
         "",
         f"| method (x_axis, sr+null, median of {repeat}) | samples | law evaluations "

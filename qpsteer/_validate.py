@@ -154,6 +154,8 @@ def real_number(value: Any, name: str, error: type[QpsteerError] = ParameterErro
         error: Not a real number, or not finite (``error`` is the caller's kind of error:
             :class:`~qpsteer.errors.ParameterError` by default).
     """
+    if type(value) is float and value - value == 0.0:  # the usual case, a finite Python float
+        return value
     if isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in _REAL_KINDS:
         value = value.item()
     unit = f" ({unit.strip()})" if unit.strip() else ""

@@ -114,14 +114,22 @@ def finish_step(
         ]
     # One allocation for all four vectors; each field is its own non-overlapping slice.
     flat = np.array(total + particular + null + error)
-    return Step._fast(
-        theta_dot=flat[:n],
-        particular=flat[n : 2 * n],
-        null=flat[2 * n : 3 * n],
-        m=geometry.m,
-        k=k,
-        torque_error=flat[3 * n :],
-        singular=singular,
-        lam=lam,
-        **fields,
-    )
+    step = {
+        "theta_dot": flat[:n],
+        "particular": flat[n : 2 * n],
+        "null": flat[2 * n : 3 * n],
+        "m": geometry.m,
+        "k": k,
+        "torque_error": flat[3 * n :],
+        "singular": singular,
+        "lam": lam,
+        "fallback": False,
+        "status": "closed-form",
+        "iterations": 0,
+        "solve_time": 0.0,
+        "bound_active": False,
+        "extras": {},
+    }
+    if fields:
+        step.update(fields)
+    return Step._of(step)

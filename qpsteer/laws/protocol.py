@@ -78,11 +78,16 @@ class Step:
     extras: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
+    def _of(cls, fields: dict[str, Any]) -> Step:
+        """A Step whose ``__dict__`` is ``fields``, which must hold every field (hot path, no copy)."""
+        obj = object.__new__(cls)
+        object.__setattr__(obj, "__dict__", fields)
+        return obj
+
+    @classmethod
     def _fast(cls, **values: Any) -> Step:
         """Build a Step without the frozen dataclass' per-field ``__setattr__`` (hot path)."""
-        d = dict(_STEP_DEFAULTS)
-        d["extras"] = {}
-        d.update(values)
+        d = {**_STEP_DEFAULTS, "extras": {}, **values}
         obj = object.__new__(cls)
         object.__setattr__(obj, "__dict__", d)
         return obj
@@ -246,6 +251,8 @@ def as_batch(theta: Any, hdot: Any, n: int) -> tuple[FloatArray, FloatArray]:
 
 def _is_many_states(theta: Any) -> bool:
     """Whether ``theta`` is a 2-D array of numbers (N states), for the hint to use ``rates_batch``."""
+    if type(theta) is np.ndarray:  # the usual case: no conversion to ask
+        return theta.ndim == 2
     try:
         return bool(np.ndim(theta) == 2)
     except (ValueError, TypeError):  # ragged or odd input: the usual checks name it
