@@ -374,12 +374,58 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 143
 
 
-#: Seconds after which a SIGTERM or Ctrl-C that a finalizer swallowed is sent again.
+#: Seconds between the re-sends of a SIGTERM or Ctrl-C that a finalizer swallowed.
 RESEND_DELAY = 0.01
 
 
 class _Terminated(BaseException):
     """SIGTERM, raised in the main thread so that a command stops as it does on Ctrl-C."""
+
+
+class _Resender:
+    """Raises a swallowed SIGTERM or Ctrl-C again until it is raised where it can propagate.
+
+    A signal that lands while a finalizer runs (a ParquetWriter's ``__del__``) raises there, where
+    Python ignores the exception and hands it to ``sys.unraisablehook``. The hook marks the signal
+    pending, and a thread sends it again every :data:`RESEND_DELAY` s until a handler raises it
+    outside the hook (a raise inside the hook would be ignored too, so the handlers leave it
+    pending there). Should it land in another finalizer, the hook marks it again.
+    """
+
+    def __init__(self, previous_hook: Any) -> None:
+        self.previous_hook = previous_hook
+        self.pending: int | None = None
+        self.in_hook = False
+        self.done = threading.Event()
+        self.thread: threading.Thread | None = None
+
+    def hook(self, unraisable: Any) -> None:
+        exc = unraisable.exc_value
+        if not isinstance(exc, (_Terminated, KeyboardInterrupt)):
+            self.previous_hook(unraisable)
+            return
+        self.in_hook = True
+        try:
+            self.pending = signal.SIGTERM if isinstance(exc, _Terminated) else signal.SIGINT
+            if self.thread is None:
+                self.thread = threading.Thread(target=self._send, name="qpsteer-resend", daemon=True)
+                self.thread.start()
+        finally:
+            self.in_hook = False
+
+    def _send(self) -> None:
+        while not self.done.wait(RESEND_DELAY):
+            sig = self.pending
+            if sig is not None:
+                os.kill(os.getpid(), sig)
+
+    def raise_for(self, signum: int, exc: type[BaseException]) -> None:
+        """The handlers' body: raise ``exc``, unless inside the hook (then it stays pending)."""
+        if self.in_hook:
+            self.pending = signum
+            return
+        self.pending = None
+        raise exc()
 
 
 @contextlib.contextmanager
@@ -388,37 +434,34 @@ def _terminate_as_interrupt() -> Iterator[None]:
 
     The sweep's pool is shut down and its lock released, the finished chunks kept (their workers
     also end with their parent, :func:`qpsteer.sweep.engine._exit_with_parent`); exit status 143.
-    Only in the main thread of the main interpreter, where Python can set signal handlers.
+    A SIGTERM or Ctrl-C that a finalizer swallows is raised again (:class:`_Resender`). Only in
+    the main thread of the main interpreter, where Python can set signal handlers.
     """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
+    resender = _Resender(sys.unraisablehook)
 
     def stop(signum: int, frame: object) -> None:
-        raise _Terminated()
+        resender.raise_for(signum, _Terminated)
 
-    previous_hook = sys.unraisablehook
-
-    def resend(unraisable: Any) -> None:
-        # A signal that lands while a finalizer runs (a ParquetWriter's __del__) raises there, where
-        # Python ignores the exception: send it again a moment later, from another thread, so that it
-        # is raised once the finalizer is over (and again, should it land in another one).
-        exc = unraisable.exc_value
-        if isinstance(exc, (_Terminated, KeyboardInterrupt)):
-            sig = signal.SIGTERM if isinstance(exc, _Terminated) else signal.SIGINT
-            again = threading.Timer(RESEND_DELAY, os.kill, (os.getpid(), sig))
-            again.daemon = True
-            again.start()
-            return
-        previous_hook(unraisable)
+    def interrupt(signum: int, frame: object) -> None:
+        resender.raise_for(signum, KeyboardInterrupt)
 
     previous = signal.signal(signal.SIGTERM, stop)
-    sys.unraisablehook = resend
+    # Ctrl-C keeps its meaning; only Python's own handler is replaced (an ignored SIGINT stays so).
+    own_interrupt = signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    if own_interrupt:
+        signal.signal(signal.SIGINT, interrupt)
+    sys.unraisablehook = resender.hook
     try:
         yield
     finally:
-        sys.unraisablehook = previous_hook
+        resender.done.set()
+        sys.unraisablehook = resender.previous_hook
         signal.signal(signal.SIGTERM, previous)
+        if own_interrupt:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -412,6 +412,32 @@ def test_python_dash_m_runs_the_cli_in_process(monkeypatch, capsys):
     assert capsys.readouterr().out.strip() == f"qpsteer {qpsteer.__version__}"
 
 
+def test_a_signal_handled_inside_the_hook_stays_pending_and_is_sent_again() -> None:
+    """The race a loaded machine hit: the re-sent signal's handler ran inside the unraisable hook.
+
+    There a raise is ignored too, so the handler leaves the signal pending, and the sender sends it
+    again until a handler raises it outside the hook.
+    """
+    import signal
+    import types
+
+    from qpsteer.cli import _Resender, _Terminated
+
+    seen: list[object] = []
+    resender = _Resender(seen.append)
+    resender.in_hook = True
+    resender.raise_for(signal.SIGTERM, _Terminated)  # inside the hook: no raise, still pending
+    assert resender.pending == signal.SIGTERM
+    resender.in_hook = False
+    with pytest.raises(_Terminated):
+        resender.raise_for(signal.SIGTERM, _Terminated)
+    assert resender.pending is None  # raised where it propagates: nothing more to send
+    other = types.SimpleNamespace(exc_value=ValueError("a finalizer's own error"))
+    resender.hook(other)
+    assert seen == [other] and resender.thread is None  # any other unraisable: the previous hook
+    resender.done.set()
+
+
 def test_a_signal_swallowed_by_a_finalizer_still_stops_the_command() -> None:
     """SIGTERM or Ctrl-C landing in a __del__ (a ParquetWriter's, seen in CI) is raised again outside it."""
     import os
