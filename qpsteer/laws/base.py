@@ -26,7 +26,7 @@ import numpy as np
 
 from qpsteer._validate import FloatArray, check_request, positive_number
 from qpsteer.errors import ParameterError
-from qpsteer.laws.protocol import NullMotion, Step
+from qpsteer.laws.protocol import STEP_DEFAULTS, NullMotion, Step
 from qpsteer.model.array import CMGArray
 from qpsteer.model.kinematics import ArrayState
 
@@ -114,7 +114,8 @@ def finish_step(
         ]
     # One allocation for all four vectors; each field is its own non-overlapping slice.
     flat = np.array(total + particular + null + error)
-    step = {
+    return Step._of({
+        **STEP_DEFAULTS,
         "theta_dot": flat[:n],
         "particular": flat[n : 2 * n],
         "null": flat[2 * n : 3 * n],
@@ -123,13 +124,6 @@ def finish_step(
         "torque_error": flat[3 * n :],
         "singular": singular,
         "lam": lam,
-        "fallback": False,
-        "status": "closed-form",
-        "iterations": 0,
-        "solve_time": 0.0,
-        "bound_active": False,
         "extras": {},
-    }
-    if fields:
-        step.update(fields)
-    return Step._of(step)
+        **fields,
+    })  # fmt: skip

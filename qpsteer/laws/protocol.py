@@ -19,7 +19,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass, field, fields
+from dataclasses import MISSING, dataclass, field, fields
 from typing import Any, ClassVar
 
 import numpy as np
@@ -87,21 +87,14 @@ class Step:
     @classmethod
     def _fast(cls, **values: Any) -> Step:
         """Build a Step without the frozen dataclass' per-field ``__setattr__`` (hot path)."""
-        d = {**_STEP_DEFAULTS, "extras": {}, **values}
+        d = {**STEP_DEFAULTS, "extras": {}, **values}
         obj = object.__new__(cls)
         object.__setattr__(obj, "__dict__", d)
         return obj
 
 
-_STEP_DEFAULTS: dict[str, Any] = {
-    "singular": False,
-    "lam": 0.0,
-    "fallback": False,
-    "status": "closed-form",
-    "iterations": 0,
-    "solve_time": 0.0,
-    "bound_active": False,
-}
+#: The defaults of :class:`Step`'s fields, read from the dataclass (``extras`` gets a new dict each).
+STEP_DEFAULTS: dict[str, Any] = {f.name: f.default for f in fields(Step) if f.default is not MISSING}
 
 
 def check_step(step: Any, n: int, law: str) -> Step:
