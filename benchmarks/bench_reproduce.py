@@ -46,7 +46,7 @@ def tables(repeat: int = 3) -> list[str]:
         times["baseline"].append(time.perf_counter() - t0)
         for workers, key in ((1, "one"), (cores, "all")):
             out = tempfile.mkdtemp(prefix="bench_reproduce_")
-            campaign.draw_figures = lambda jobs, w=workers: real(jobs, workers=w)  # type: ignore[misc]
+            campaign.draw_figures = lambda jobs, w=workers, **kw: real(jobs, workers=w, **kw)  # type: ignore[misc]
             try:
                 t0 = time.perf_counter()
                 campaign.run_campaign(plan, out)

@@ -6,8 +6,8 @@ Usage: ``python benchmarks/bench_sweep.py [--directions K] [--law NAME] [--t-end
 from zero gimbal angles, the wall time and cases per second of each execution (no output
 directory, so no Parquet or figures; the goal of issue 11: 10,000 x 3 s of sr+null in under 30 s
 on the 2-core machine), then the one-process rate at each of ``--batch-sizes`` (cases per
-``simulate_batch`` call). ``--paper-2000`` also times ``problems/sweeps/paper_2000.toml`` (10,000
-cases, five laws) with its files.
+``simulate_batch`` call). ``--paper-2000 [--repeat R]`` also times ``problems/sweeps/paper_2000.toml``
+(10,000 cases, five laws) with its files against its cases alone (:func:`outputs_table`).
 """
 
 from __future__ import annotations
@@ -15,8 +15,11 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import statistics
 import tempfile
 import time
+
+import numpy as np
 
 import qpsteer
 import qpsteer.sweep
@@ -78,6 +81,41 @@ def tables(
     return lines
 
 
+def outputs_table(spec: str = "paper_2000", repeat: int = 3, workers: int = 2) -> list[str]:
+    """A shipped sweep with its files against its cases alone (issue 29's target: 1.5x), markdown.
+
+    Each of ``repeat`` runs writes into a new folder: the cases (``SweepRun.compute_time``, the
+    chunks' writing included), then the table, summaries, figures and report. ``repeat=0`` measures
+    nothing and prints the rows with ``-`` (what ``docs/_numbers.py --check`` compares).
+    """
+    cases: list[float] = []
+    whole: list[float] = []
+    n_cases = qpsteer.sweep.load_spec(spec).n_cases
+    for _ in range(repeat):
+        with tempfile.TemporaryDirectory() as out:
+            result = qpsteer.sweep.run_sweep(spec, out=out, workers=workers, progress=False)
+        cases.append(result.compute_time)
+        whole.append(result.elapsed)
+    tm = "(this machine)"
+    lines = [
+        f"| `{spec}` ({n_cases:,} cases, {workers} workers) | median s {tm} | p99 s {tm} | / cases {tm} |",
+        "|---|---:|---:|---:|",
+    ]
+    base = statistics.median(cases) if repeat else float("nan")
+    rows = (
+        ("the cases alone (baseline)", cases),
+        ("the whole sweep: table, summaries, figures, report", whole),
+    )
+    for label, values in rows:
+        if not values:
+            lines.append(f"| {label} | - | - | - |")
+            continue
+        med = statistics.median(values)
+        p99 = float(np.percentile(values, 99))
+        lines.append(f"| {label} | {med:.2f} | {p99:.2f} | {med / base:.1f} |")
+    return lines
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--directions", type=int, default=10_000)
@@ -86,19 +124,16 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--batch-size", type=int, default=None)
     parser.add_argument("--batch-sizes", default="500,2000,5000", help="one-process runs per batch size")
-    parser.add_argument("--paper-2000", action="store_true")
+    parser.add_argument("--paper-2000", action="store_true", help="also paper_2000 with its files")
+    parser.add_argument("--repeat", type=int, default=3, help="runs of --paper-2000 (default: 3)")
     args = parser.parse_args()
     machine = platform.processor() or platform.machine()
     print(f"{machine}, {os.cpu_count()} cores, Python {platform.python_version()}\n")
     sizes = tuple(int(x) for x in args.batch_sizes.split(",") if x.strip())
     print("\n".join(tables(args.directions, args.law, args.t_end, args.workers, args.batch_size, sizes)))
     if args.paper_2000:
-        with tempfile.TemporaryDirectory() as out:
-            t0 = time.perf_counter()
-            result = qpsteer.sweep.run_sweep("paper_2000", out=out, workers=args.workers, progress=False)
-            wall = time.perf_counter() - t0
-        what = "five laws, with the table, summaries and figures"
-        print(f"\npaper_2000 ({result.computed} cases, {what}): {wall:.1f} s")
+        print()
+        print("\n".join(outputs_table("paper_2000", args.repeat, args.workers)))
 
 
 if __name__ == "__main__":

@@ -107,6 +107,9 @@ Fact generators (:data:`FACTS`):
     main job against its own computation, start-up against ``import numpy, scipy.linalg``, a sweep's
     report against its PNG figures (every number a timing: the check measures nothing and compares
     the rows, :data:`CHECK_ARGS`).
+``sweep-outputs-bench SPEC REPEAT``
+    ``benchmarks/bench_sweep.py``'s ``--paper-2000`` table: the whole sweep (table, summaries,
+    figures, report) against its cases alone (timings only: the check compares the rows).
 ``mpc-bench MANEUVERS HORIZONS``
     ``benchmarks/bench_mpc.py``'s tables without the slew: each maneuver under the IKP, ``qp-mpc``
     and the local laws (results, and step times "this machine"), and ``qp-mpc`` against its horizon.
@@ -487,6 +490,12 @@ def sweep_bench(directions: str = "10000", batch_sizes: str = "500,2000,5000") -
     return lines
 
 
+def sweep_outputs_bench(spec: str = "paper_2000", repeat: str = "3") -> list[str]:
+    """``benchmarks/bench_sweep.py``'s ``--paper-2000`` table: a sweep with its files against its cases."""
+    lines: list[str] = _script(ROOT / "benchmarks" / "bench_sweep.py").outputs_table(spec, int(repeat))
+    return lines
+
+
 def atlas_bench(directions: str = "20000", repeat: str = "5") -> list[str]:
     """``benchmarks/bench_atlas.py``'s tables: the atlas's time per array, and writing its files."""
     lines: list[str] = _script(ROOT / "benchmarks" / "bench_atlas.py").tables(int(directions), int(repeat))
@@ -655,6 +664,7 @@ GENERATORS: dict[str, Callable[..., list[str]]] = {
     "batch-bench": batch_bench,
     "simulate-batch-bench": simulate_batch_bench,
     "sweep-bench": sweep_bench,
+    "sweep-outputs-bench": sweep_outputs_bench,
     "atlas-bench": atlas_bench,
     "worst-step-bench": worst_step_bench,
     "notebook": notebook,
@@ -686,6 +696,7 @@ CHECK_ARGS: dict[str, Callable[[list[str]], list[str]]] = {
     "worst-step-bench": lambda args: ["100", "1"],
     "atlas-bench": _fewer_repeats(1),
     "reproduce-bench": _fewer_repeats(0, "0"),
+    "sweep-outputs-bench": _fewer_repeats(1, "0"),
     "import-bench": _fewer_repeats(0, "0"),
     "report-bench": _fewer_repeats(1, "0"),
     "qp-bench": _fewer_repeats(1),

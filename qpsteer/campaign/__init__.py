@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import re
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -347,17 +347,21 @@ def _draw(job: tuple[str, Any, str, int]) -> str:
     return ""
 
 
-def draw_figures(jobs: Sequence[tuple[str, Any, str, int]], workers: int | None = None) -> list[str]:
+def draw_figures(
+    jobs: Sequence[tuple[str, Any, str, int]],
+    workers: int | None = None,
+    meanwhile: Callable[[], object] | None = None,
+) -> list[str]:
     """Draw the figures of ``jobs`` (see :func:`_draw`), in parallel where it pays; one error text each.
 
     With ``workers`` (default: the number of cores) above 1 and enough figures per worker, the
     figures are drawn by that many processes (:func:`qpsteer.plots.parallel.map_figures`):
-    matplotlib's layout and rendering are most of ``reproduce``'s time, and each figure is
-    independent.
+    matplotlib's rendering is most of ``reproduce``'s time, and each figure is independent.
+    ``meanwhile`` is called here as they are drawn (the report).
     """
     from qpsteer.plots.parallel import map_figures
 
-    return map_figures(_draw, jobs, workers)
+    return map_figures(_draw, jobs, workers, meanwhile)
 
 
 def save_run(
@@ -480,8 +484,10 @@ def run_campaign(
     if jobs and stream is not None:
         stream.write(f"drawing {len(jobs)} figures ...\n")
         stream.flush()
+    arrays = {n: m.array for n, m in maneuvers.items()}
+    html = (lambda: _write_report(folder, runs, arrays)) if report else None
     overviews: list[str] = []
-    for target, error in zip(drawn, draw_figures(jobs), strict=True):
+    for target, error in zip(drawn, draw_figures(jobs, meanwhile=html), strict=True):
         if isinstance(target, RunResult):
             if error:
                 target.error = error
@@ -497,8 +503,6 @@ def run_campaign(
         if man.array.locked
     ]
     write_summary(folder, [r.row() for r in runs], method, notes, overviews)
-    if report:
-        _write_report(folder, runs, {n: m.array for n, m in maneuvers.items()})
     return CampaignResult(runs, notes, overviews, time.perf_counter() - t_start, folder)
 
 

@@ -20,6 +20,7 @@ is dimensionless for unit rotor momentum ``h0 = 1 N m s``).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -31,6 +32,7 @@ from matplotlib.figure import Figure
 from qpsteer._validate import FloatArray
 from qpsteer.errors import ParameterError
 from qpsteer.model.array import cmg_numbers, locked_note
+from qpsteer.plots._layout import Margins, fixed_grid, foot_at_bottom, grid_kw, thin_log_ticks, title_at_top
 from qpsteer.qp.limits import DEFAULT_RATE_LIMIT
 from qpsteer.sim.simulator import Trajectory
 
@@ -80,6 +82,15 @@ def trajectory_title(traj: Trajectory) -> str:
 def _limit_line(ax: Axes, rate_limit: float) -> None:
     ax.axhline(rate_limit, color=_LIMIT_COLOR, ls="--", lw=1.2, label=f"{rate_limit:g} rad/s limit")
 
+
+#: The margins of :func:`plot_trajectory`'s panels, inches (see :mod:`qpsteer.plots._layout`).
+_RUN_MARGINS = Margins(left=0.85, right=0.25, top=0.75, bottom=0.75, wgap=0.95, hgap=0.45)
+#: The margins of :func:`plot_comparison`'s panels, inches, before its legend's rows.
+_COMPARISON_MARGINS = Margins(left=0.85, right=0.25, top=0.75, bottom=0.7, wgap=0.95, hgap=0.45)
+
+#: Columns of :func:`plot_comparison`'s legend (more laws take more rows), and a row's height, inches.
+_LEGEND_COLUMNS = 4
+_LEGEND_ROW = 0.22
 
 #: Line dashes of consecutive laws in an overlay (solid, dashed, dotted, dash-dot).
 _DASHES: tuple[Any, ...] = ("-", (0, (6, 2)), (0, (1.5, 1.5)), (0, (8, 2, 2, 2)))
@@ -189,10 +200,10 @@ def plot_trajectory(
     """
     _check(traj, rate_limit)
     if fig is None:
-        fig = Figure(figsize=(11.0, 11.5), layout="constrained")
+        fig = Figure(figsize=(11.0, 11.5))
     else:
         fig.clear()
-    grid = fig.add_gridspec(4, 2, height_ratios=[1.0, 1.0, 1.0, 0.55])
+    grid = fixed_grid(fig, 4, 2, _RUN_MARGINS, height_ratios=[1.0, 1.0, 1.0, 0.55])
     ax_m = fig.add_subplot(grid[0, 0])
     ax_rate = fig.add_subplot(grid[0, 1], sharex=ax_m)
     ax_h = fig.add_subplot(grid[1, 0], sharex=ax_m)
@@ -282,6 +293,7 @@ def plot_trajectory(
         ax.grid(True, alpha=0.3)
         ax.tick_params(labelsize=8)
         ax.yaxis.label.set_fontsize(9)
+        thin_log_ticks(ax)
     for ax in (ax_ndir, ax_tdir):
         ax.set_xlabel("time t (s)")
     for ax in axes[:6]:
@@ -296,8 +308,8 @@ def plot_trajectory(
         foot += f"; fallbacks: {traj.fallbacks} samples"
     if traj.message:
         foot += f"  —  {traj.message}"
-    fig.suptitle(heading, fontsize=13, fontweight="bold")
-    fig.supxlabel(foot, fontsize=8, color="0.3")
+    title_at_top(fig, heading)
+    foot_at_bottom(fig, foot)
     return fig
 
 
@@ -333,8 +345,12 @@ def plot_comparison(
         raise ParameterError("plot_comparison() needs at least one Trajectory")
     for tr in runs:
         _check(tr, rate_limit)
-    fig = Figure(figsize=(12.0, 8.5), layout="constrained")
-    axs = fig.subplots(2, 2, sharex=True)
+    fig = Figure(figsize=(12.0, 8.5))
+    ncol = min(len(runs), _LEGEND_COLUMNS)
+    legend_rows = -(-len(runs) // ncol)
+    bottom = _COMPARISON_MARGINS.bottom + _LEGEND_ROW * (legend_rows + 1)  # + 1: the legend's title
+    margins = dataclasses.replace(_COMPARISON_MARGINS, bottom=bottom)
+    axs = fig.subplots(2, 2, sharex=True, gridspec_kw=grid_kw(fig, 2, 2, margins))
     ax_m, ax_rate, ax_err, ax_h = axs[0, 0], axs[0, 1], axs[1, 0], axs[1, 1]
     colors = [f"C{i % 10}" for i in range(len(runs))]
     peak = 0.0
@@ -375,18 +391,20 @@ def plot_comparison(
     for ax in axs.flat:
         ax.grid(True, alpha=0.3)
         ax.tick_params(labelsize=8)
+        thin_log_ticks(ax)
     for ax in (ax_err, ax_h):
         ax.set_xlabel("time t (s)")
     fig.legend(
         *ax_m.get_legend_handles_labels(),
-        loc="outside lower center",
-        ncol=n_runs if n_runs <= 7 else 4,
+        loc="lower center",
+        bbox_to_anchor=(0.5, 0.05 / fig.get_size_inches()[1]),
+        ncol=ncol,
         fontsize=9,
         title="law (status)",
     )
     maneuvers = sorted({tr.maneuver for tr in runs if tr.maneuver})
     default = f"{', '.join(maneuvers) or 'custom request'} — law comparison"
-    fig.suptitle(title if title is not None else default, fontsize=13, fontweight="bold")
+    title_at_top(fig, title if title is not None else default)
     return fig
 
 

@@ -22,16 +22,33 @@ FIGURES_PER_WORKER = 2
 R = TypeVar("R")
 
 
-def map_figures(fn: Callable[[Any], R], jobs: Sequence[Any], workers: int | None = None) -> list[R]:
+def map_figures(
+    fn: Callable[[Any], R],
+    jobs: Sequence[Any],
+    workers: int | None = None,
+    meanwhile: Callable[[], object] | None = None,
+) -> list[R]:
     """``[fn(job) for job in jobs]``, by ``workers`` processes (default: the cores) when it pays.
 
     ``fn`` must be a module-level function (it is sent to the workers by name) that catches its own
     errors and returns what went wrong, as :func:`qpsteer.campaign.draw_figures` does.
+    ``meanwhile`` is called here while the workers draw (after the figures when there are none):
+    other output of the same run, such as a report.
     """
     n = max(1, workers if workers is not None else (os.cpu_count() or 1))
     if n == 1 or len(jobs) < FIGURES_PER_WORKER * n:
-        return [fn(job) for job in jobs]
+        results = [fn(job) for job in jobs]
+        if meanwhile is not None:
+            meanwhile()
+        return results
+    # what every worker needs, imported once here (forked workers inherit it)
+    import matplotlib.backends.backend_agg  # noqa: F401
+    import PIL.PngImagePlugin  # noqa: F401
+
     methods = multiprocessing.get_all_start_methods()
     context = multiprocessing.get_context("fork" if "fork" in methods else None)
     with ProcessPoolExecutor(max_workers=min(n, len(jobs)), mp_context=context) as pool:
-        return list(pool.map(fn, jobs))
+        futures = [pool.submit(fn, job) for job in jobs]
+        if meanwhile is not None:
+            meanwhile()
+        return [f.result() for f in futures]

@@ -12,6 +12,7 @@ each metric per group. Both build :class:`matplotlib.figure.Figure` objects dire
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +23,9 @@ from matplotlib.figure import Figure
 
 from qpsteer._validate import FloatArray
 from qpsteer.campaign import safe_name
+from qpsteer.errors import UnknownNameError, did_you_mean
 from qpsteer.model.array import describe_array, failure_note
+from qpsteer.plots._layout import Margins, fixed_grid, title_at_top
 from qpsteer.report import format_number
 from qpsteer.sweep.cases import PAPER_DIRECTIONS
 from qpsteer.sweep.spec import SweepSpec
@@ -45,6 +48,9 @@ _COMPARED = (
     ("time_over_limit", "time over the rate limit, s"),
     ("torque_error_integral", "integrated torque error, N m s"),
 )
+
+#: The margins of a map figure, inches: two lines of title above, the legend of internal stops below.
+_MAP_MARGINS = Margins(left=0.75, right=0.85, top=1.45, bottom=0.95, wgap=0.75, hgap=0.0)
 
 _GRID = (181, 91)  # longitude x latitude cell edges of a map: 2 deg cells
 
@@ -161,7 +167,8 @@ def _mark_internal_stops(ax: Any, spec: SweepSpec, rows: pa.Table) -> None:
         path_effects=[patheffects.withStroke(linewidth=3.0, foreground="black")],
         label=f"internal singular stop (below {100 * SATURATION:.0f} % of the envelope)",
     )  # fmt: skip
-    ax.legend(loc="upper left", fontsize=8, framealpha=0.9)
+    # below the map: its corners hold the elevation labels
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), fontsize=8, framealpha=0.9)
 
 
 def plot_reach_map(spec: SweepSpec, table: pa.Table, group: str) -> Figure:
@@ -171,18 +178,31 @@ def plot_reach_map(spec: SweepSpec, table: pa.Table, group: str) -> Figure:
         spec: The sweep.
         table: Its table (:func:`qpsteer.sweep.run`).
         group: A law group label (the ``group`` column).
+
+    Raises:
+        UnknownNameError: ``table`` has no rows of ``group`` (the message lists its groups).
     """
     mask = pc.equal(table.column("group"), group)
     rows = table.filter(mask)
-    fig = Figure(figsize=(13.0, 4.6), layout="constrained")
-    axes = [fig.add_subplot(1, 2, i + 1, projection="mollweide") for i in range(2)]
+    if rows.num_rows == 0:
+        known = list(dict.fromkeys(table.column("group").to_pylist()))
+        raise UnknownNameError(
+            f"the table has no rows of law group {group!r}{did_you_mean(group, known)}; "
+            f"its groups: {', '.join(known) or 'none'}"
+        )
+    fig = Figure(figsize=(13.0, 5.0))
+    panels = fixed_grid(fig, 1, 3, _MAP_MARGINS, width_ratios=[1.0, 1.0, 0.035])
+    axes = [fig.add_subplot(panels[0, i], projection="mollweide") for i in range(2)]
     mesh = None
     for ax, (column, title) in zip(axes, MAP_METRICS):
         dirs, vals = _mapped(spec, _per_direction(spec, rows, column))
-        lon_e, lat_e, grid = _nearest_grid(dirs, vals)
-        mesh = ax.pcolormesh(
-            lon_e, lat_e, grid, cmap="viridis", vmin=0.0, vmax=1.0, shading="flat", rasterized=True
-        )
+        if len(vals):
+            lon_e, lat_e, grid = _nearest_grid(dirs, vals)
+            mesh = ax.pcolormesh(
+                lon_e, lat_e, grid, cmap="viridis", vmin=0.0, vmax=1.0, shading="flat", rasterized=True
+            )
+        else:  # no direction has a value (every case failed before the metric was defined)
+            ax.text(0.0, 0.0, "no finite values", ha="center", va="center", color="0.3")
         for name, d in PAPER_DIRECTIONS.items():
             lon, lat = _lonlat(np.asarray([d]))
             ax.plot(lon, lat, marker="o", ms=7, mfc="none", mec="red", mew=1.8, ls="none")
@@ -193,8 +213,8 @@ def plot_reach_map(spec: SweepSpec, table: pa.Table, group: str) -> Figure:
         _mark_failed_axes(ax, spec)
         if column == "reach_singular":
             _mark_internal_stops(ax, spec, rows)
-        med, worst = format_number(float(np.median(vals))), format_number(float(np.min(vals)))
-        ax.set_title(f"{title}\nmedian {med}, worst {worst}")
+        med, worst = (format_number(float(f(vals))) if len(vals) else "-" for f in (np.median, np.min))
+        ax.set_title(f"{title}\nmedian {med}, worst {worst}", pad=14)  # clear of the 75 deg label
         ax.set_xticks(np.radians(np.arange(-120, 121, 60)))
         ax.grid(True, alpha=0.4)
         ax.tick_params(labelsize=9)
@@ -207,7 +227,7 @@ def plot_reach_map(spec: SweepSpec, table: pa.Table, group: str) -> Figure:
         ax.set_xlabel("azimuth of the torque direction (deg)")
         ax.set_ylabel("elevation (deg)")
     if mesh is not None:
-        fig.colorbar(mesh, ax=axes, shrink=0.8, label="momentum along the request / envelope")
+        fig.colorbar(mesh, cax=fig.add_subplot(panels[0, 2]), label="momentum along the request / envelope")
     if len(spec.theta0) > 1:
         states = f"median over {len(spec.theta0)} initial states"
     elif not np.any(spec.theta0):
@@ -216,14 +236,14 @@ def plot_reach_map(spec: SweepSpec, table: pa.Table, group: str) -> Figure:
         states = f"from theta0 = {np.round(spec.theta0[0], 3).tolist()} rad"
     mirrored = " and their mirror images" if spec.symmetry is not None else ""
     failure = failure_note(spec.array)
-    fig.suptitle(
+    title_at_top(
+        fig,
         f"{group}: momentum reached along {len(spec.directions)} torque directions{mirrored} ({spec.name}, "
         f"{format_number(spec.torque)} N m for {format_number(spec.t_end)} s, {states})\n"
         f"{describe_array(spec.array)}"
         + (f"; {failure}" if failure else "")
         + f"; rate limit {format_number(spec.rate_limit)} rad/s",
         fontsize=12,
-        fontweight="bold",
     )
     return fig
 
@@ -272,19 +292,27 @@ def plot_law_comparison(spec: SweepSpec, table: pa.Table) -> Figure:
 
 
 def write_figures(
-    root: Path, spec: SweepSpec, table: pa.Table, fmt: str = "png", dpi: int = 100
+    root: Path,
+    spec: SweepSpec,
+    table: pa.Table,
+    fmt: str = "png",
+    dpi: int = 100,
+    meanwhile: Callable[[], object] | None = None,
 ) -> list[Path]:
     """``map_<group>.<fmt>`` per law group and ``compare.<fmt>`` in ``root``; returns the paths.
 
     The figures are drawn by several processes when there are enough of them
-    (:func:`qpsteer.plots.parallel.map_figures`).
+    (:func:`qpsteer.plots.parallel.map_figures`); ``meanwhile`` is called here as they are drawn
+    (the sweep's report, say).
     """
     from qpsteer.plots.parallel import map_figures
 
     groups = list(dict.fromkeys(table.column("group").to_pylist()))
+    # the cell map every map shares, found once here: the worker processes inherit it
+    _nearest_cells(_mapped(spec, np.zeros(len(spec.directions)))[0])
     paths = [root / f"map_{safe_name(g)}.{fmt}" for g in groups] + [root / f"compare.{fmt}"]
     jobs = [(spec, table, g, p, dpi) for g, p in zip([*groups, None], paths, strict=True)]
-    for error in map_figures(_draw_one, jobs):
+    for error in map_figures(_draw_one, jobs, meanwhile=meanwhile):
         if error is not None:
             raise error
     return paths

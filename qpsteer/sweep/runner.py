@@ -127,15 +127,22 @@ def run_sweep(
             result = table.assemble(root, sp, _warn)
             files.append(root / table.TABLE)
             files += table.write_summary(root, sp, result)
+            reports: list[Path] = []
+
+            def write_html() -> None:
+                if report:
+                    from qpsteer.htmlreport import write_report
+                    from qpsteer.htmlreport.sweeps import sweeps_section
+
+                    reports.append(write_report(root, [sweeps_section(sp, result, report_source)]))
+
             if figures:
                 from qpsteer.sweep.figures import write_figures
 
-                files += write_figures(root, sp, result, fmt, dpi)
-            if report:
-                from qpsteer.htmlreport import write_report
-                from qpsteer.htmlreport.sweeps import sweeps_section
-
-                files.append(write_report(root, [sweeps_section(sp, result, report_source)]))
+                files += write_figures(root, sp, result, fmt, dpi, meanwhile=write_html)  # in parallel
+            else:
+                write_html()
+            files += reports
         else:
             result = table.sort_cases(pa.concat_tables(kept, promote_options="default"))
     return SweepRun(result, len(todo), len(done), files, time.perf_counter() - t0, t_compute)

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from legibility import overlaps
 from matplotlib.figure import Figure
 
 import qpsteer
@@ -185,3 +186,52 @@ def test_plot_offline_comparison(sr_traj, mp_traj, tmp_path):
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     with pytest.raises(ParameterError):
         plot_offline_comparison([sr_traj], "x_axis", rate_limit=0.0)
+
+
+# ----------------------------------------------------------------------------------------------
+# Legibility: the fixed layouts fit runs of every kind (tests/legibility.py)
+
+
+def test_the_legibility_check_finds_a_covered_text_a_cut_text_and_a_text_over_a_panel():
+    fig = Figure(figsize=(6.0, 3.0))
+    left, right = fig.subplots(1, 2, gridspec_kw={"wspace": 0.5})
+    left.set_title("a title")
+    assert overlaps(fig) == []
+    fig.text(0.25, 0.93, "covering the title", ha="center")
+    fig.text(0.98, 0.5, "cut by the right edge")
+    left.annotate("over the other panel", (0.5, 0.5), xytext=(1.6, 0.5), textcoords="axes fraction")
+    found = overlaps(fig)
+    assert any(
+        "'covering the title' overlaps 'a title'" in p or "'a title' overlaps 'covering" in p for p in found
+    )
+    assert any("'cut by the right edge' is cut" in p for p in found), found
+    assert any("'over the other panel' lies over the panel" in p for p in found), found
+    right.set_yticks(np.linspace(0.0, 1.0, 60))  # sixty labels in two inches
+    assert any("overlaps" in p and "0." in p for p in overlaps(fig))
+
+
+def _scaled_torque_error(traj: qpsteer.Trajectory, peak: float) -> qpsteer.Trajectory:
+    """``traj`` with its torque error scaled to ``peak`` N m (the panel then has an offset text)."""
+    err = np.asarray(traj.torque_error)
+    return dataclasses.replace(traj, torque_error=err * (peak / float(np.max(np.abs(err)))))
+
+
+@pytest.mark.slow
+def test_run_figures_are_legible(sr_traj, mp_traj):
+    null = _simulate("null", "corner")
+    small_error = _scaled_torque_error(sr_traj, 3e-6)
+    for traj in (sr_traj, mp_traj, null, small_error, _truncate(mp_traj, 1), _simulate("sr+null", "xy_axis")):
+        fig = plot_trajectory(traj)
+        assert fig.get_layout_engine() is None  # the fixed layout: nothing measured per drawing
+        assert overlaps(fig) == [], trajectory_title(traj)
+    long_title = plot_trajectory(sr_traj, title="a title " * 12)
+    assert overlaps(long_title) == []
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("n_runs", [1, 4, 9])
+def test_comparison_figures_are_legible_with_any_number_of_laws(sr_traj, mp_traj, n_runs):
+    runs = [dataclasses.replace(sr_traj if i % 2 else mp_traj, law=f"law number {i}") for i in range(n_runs)]
+    fig = plot_comparison(runs)
+    assert overlaps(fig) == []
+    assert sum(len(lg.get_texts()) for lg in fig.legends) == n_runs

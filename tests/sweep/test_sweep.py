@@ -409,3 +409,46 @@ def test_hemisphere_maps_draw_each_run_at_both_directions() -> None:
     k = len(spec.directions)
     np.testing.assert_allclose(dirs[k:], spec.directions * [-1.0, -1.0, 1.0], atol=1e-15)
     np.testing.assert_array_equal(vals, np.concatenate([values, values]))
+
+
+FAILED_TINY = """
+name = "failed_tiny"
+torque = 10.0
+t_end = 1.0
+dt = 0.02
+rate_limit = 1.5
+[array]
+type = "cone"
+n = 6
+h0 = 10.0
+locked = [5]
+locked_angles = [0.0]
+[directions]
+kind = "fibonacci"
+count = 30
+[initial]
+kind = "zero"
+[laws.sr]
+[laws.gsr]
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("text", [TINY, FAILED_TINY], ids=["pyramid", "failed cone"])
+def test_sweep_figures_are_legible(text: str) -> None:
+    """The maps' fixed layout fits the titles, the legend of internal stops and a failed CMG's marks."""
+    from legibility import overlaps
+
+    from qpsteer.sweep.figures import plot_law_comparison, plot_reach_map
+
+    spec = tiny(text)
+    result = qpsteer.sweep.run(spec, workers=1, progress=False)
+    for group in dict.fromkeys(result.column("group").to_pylist()):
+        fig = plot_reach_map(spec, result, group)
+        assert fig.get_layout_engine() is None
+        assert overlaps(fig) == [], group
+    assert overlaps(plot_law_comparison(spec, result)) == []
+    with pytest.raises(
+        qpsteer.errors.UnknownNameError, match=r"no rows of law group 'sr\+nul'.*did you mean 'sr\+null'"
+    ):
+        plot_reach_map(tiny(), qpsteer.sweep.run(tiny(), workers=1, progress=False), "sr+nul")

@@ -1,0 +1,91 @@
+"""Panel grids with margins in inches: the layout of a figure computed once, not per drawing.
+
+matplotlib's constrained layout measures every tick label of every panel twice before it draws
+them (it was about a third of the time of a run figure). The figures of :mod:`qpsteer.plots` have a
+fixed structure (panels, titles, labels with fixed text; tick labels of at most a few characters),
+so their margins are fixed too, in inches so that they hold at any figure size. The figures'
+tests draw runs of every kind and check that no text leaves the figure, covers another text or lies
+over another panel (``tests/legibility.py``).
+
+Log axes spanning many decades keep their labelled decades but no minor ticks
+(:func:`thin_log_ticks`): dozens of unlabelled marks per panel add nothing a reader uses and each
+tick is an object matplotlib lays out and draws.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+from matplotlib.gridspec import GridSpec
+from matplotlib.ticker import LogLocator, NullLocator
+
+__all__ = ["Margins", "fixed_grid", "foot_at_bottom", "grid_kw", "thin_log_ticks", "title_at_top"]
+
+
+@dataclass(frozen=True)
+class Margins:
+    """Space around and between the panels of a grid, inches.
+
+    Attributes:
+        left: Left of the first column (its tick labels and y label).
+        right: Right of the last column.
+        top: Above the first row (the figure's title and the row's panel titles).
+        bottom: Below the last row (its tick labels, x label and any footnote or legend).
+        wgap: Between columns (the next column's tick labels and y label).
+        hgap: Between rows (the next row's panel titles and this row's x tick labels, if shown).
+    """
+
+    left: float = 0.85
+    right: float = 0.25
+    top: float = 0.75
+    bottom: float = 0.7
+    wgap: float = 0.95
+    hgap: float = 0.45
+
+
+def grid_kw(fig: Figure, nrows: int, ncols: int, margins: Margins) -> dict[str, float]:
+    """The GridSpec positions of ``margins`` (inches) on ``fig``; takes ``fig`` off any layout engine.
+
+    For ``fig.subplots(..., gridspec_kw=grid_kw(...))``; :func:`fixed_grid` for ``add_gridspec``.
+    """
+    fig.set_layout_engine("none")
+    width, height = fig.get_size_inches()
+    panel_w = (width - margins.left - margins.right - (ncols - 1) * margins.wgap) / ncols
+    panel_h = (height - margins.top - margins.bottom - (nrows - 1) * margins.hgap) / nrows
+    return {
+        "left": margins.left / width,
+        "right": 1.0 - margins.right / width,
+        "bottom": margins.bottom / height,
+        "top": 1.0 - margins.top / height,
+        "wspace": margins.wgap / panel_w,
+        "hspace": margins.hgap / panel_h,
+    }
+
+
+def fixed_grid(fig: Figure, nrows: int, ncols: int, margins: Margins, **kwargs: object) -> GridSpec:
+    """A ``nrows`` x ``ncols`` GridSpec of ``fig`` with ``margins`` (inches) and no layout engine.
+
+    ``kwargs`` go to :meth:`matplotlib.figure.Figure.add_gridspec` (``height_ratios``, ...).
+    """
+    return fig.add_gridspec(nrows, ncols, **grid_kw(fig, nrows, ncols, margins), **kwargs)  # type: ignore[arg-type]
+
+
+def title_at_top(fig: Figure, text: str, *, fontsize: float = 13, pad: float = 0.15) -> None:
+    """The figure's bold title, its top ``pad`` inches below the figure's top edge."""
+    height = fig.get_size_inches()[1]
+    fig.suptitle(text, fontsize=fontsize, fontweight="bold", y=1.0 - pad / height, va="top")
+
+
+def foot_at_bottom(fig: Figure, text: str, *, fontsize: float = 8, pad: float = 0.08) -> None:
+    """A grey footnote centred at the bottom, ``pad`` inches above the figure's bottom edge."""
+    height = fig.get_size_inches()[1]
+    fig.supxlabel(text, fontsize=fontsize, color="0.3", y=pad / height, va="bottom")
+
+
+def thin_log_ticks(ax: Axes) -> None:
+    """No minor ticks on ``ax``'s log y axis, and at most about ten labelled decades."""
+    if ax.get_yscale() == "log":
+        ax.yaxis.set_major_locator(LogLocator(base=10.0, numticks=10))
+        ax.yaxis.set_minor_locator(NullLocator())
