@@ -3,8 +3,9 @@
 :func:`overlaps` draws a Figure and lists what a reader would see as a defect: a text (title, axis
 label, tick label, legend, annotation) cut by the figure's edge, two texts on top of each other
 (two tick labels, a tick label under a legend or a title, ...; only the lines of one legend, one
-title or one label may touch), or a text over another panel's plotting area. The figures' tests call it on
-runs of every kind (exact, failed early, rates on a log axis), so a layout that fits one run and
+title or one label may touch), or a text over another panel's plotting area. The tick labels of
+3D panels are not checked (matplotlib places them as it projects the axes). The figures' tests
+call it on runs of every kind (exact, failed early, rates on a log axis), so a layout that fits one run and
 not another fails here rather than in a review.
 """
 
@@ -43,6 +44,9 @@ def texts(fig: Figure) -> list[tuple[str, tuple[object, str], Bbox]]:
         if not ax.get_visible():
             continue
         for name, axis in (("x", ax.xaxis), ("y", ax.yaxis)):
+            if ax.name == "3d":  # a 3D panel places its tick labels as it projects them: not checked
+                add(axis.label, ax, f"{name} label")
+                continue
             for tick in axis._update_ticks():  # the ticks drawn: those in the view
                 for label in (tick.label1, tick.label2):
                     if tick.get_visible():

@@ -27,7 +27,7 @@ def test_the_pages_have_generated_blocks_with_known_generators() -> None:
         "batch-bench", "closed-open", "codegen-bench", "codegen-qp-bench", "ikp-bench", "import-bench",
         "laws", "laws-bench", "mpc", "mpc-bench", "notebook", "offline", "qp-bench", "report-bench",
         "reproduce", "reproduce-bench", "sensitivity", "simulate-batch-bench", "slew", "sweep",
-        "sweep-bench", "valk", "valk-inertia", "worst-step-bench",
+        "sweep-bench", "sweep-outputs-bench", "valk", "valk-inertia", "worst-step-bench",
     ]  # fmt: skip
     assert {"paper.md", "laws.md"} <= set(found["reproduce"])
 
@@ -45,9 +45,8 @@ def test_machine_figures_are_masked_and_results_are_not() -> None:
 
 def test_every_generated_block_matches_what_the_code_prints() -> None:
     """The open-loop blocks (a few seconds of runs); the closed-loop ones below."""
-    diffs = numbers.check(
-        only={"reproduce", "sensitivity", "laws", "reproduce-bench", "import-bench", "report-bench"}
-    )
+    fast = ["reproduce", "sensitivity", "laws", "reproduce-bench", "import-bench", "report-bench"]
+    diffs = numbers.check(only={*fast, "sweep-outputs-bench"})
     assert not diffs, (
         "the docs no longer say what the code prints; run python docs/_numbers.py:\n" + "\n".join(diffs)
     )

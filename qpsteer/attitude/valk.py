@@ -31,7 +31,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -266,6 +266,7 @@ def plot_published(
         ax_r.set_ylabel("gimbal rate θ̇ (rad/s)")
         ax_r.set_xlabel("time (s)")
         ax_r.legend(loc="best", fontsize=7, ncol=3)
+        labelled: list[Any] = []
         for feature in _features(problem, law):
             target = {"s": None, "": ax_d, "rad/s": ax_r, "rad": ax_g}[feature.unit]
             value = "-pi" if feature.unit == "rad" else f"{feature.paper:.3g}"
@@ -292,7 +293,13 @@ def plot_published(
                 if feature.unit == "rad":
                     lo, hi = -hi, -lo  # gimbal 2 turns to -pi in the paper
                 target.axhspan(lo, hi, color="0.6", alpha=0.35)
-                target.text(0.99 * float(t[-1]), hi, label, fontsize=8, ha="right", va="bottom", color="0.2")
+                # bands of one panel may be close (two manipulabilities): labels above and below in turn
+                below = labelled.count(target) % 2 == 1
+                labelled.append(target)
+                target.text(
+                    0.99 * float(t[-1]), lo if below else hi, label, fontsize=8, ha="right",
+                    va="top" if below else "bottom", color="0.2",
+                )  # fmt: skip
         for ax in axes[:, col]:
             ax.grid(alpha=0.3)
             ax.set_xlim(0.0, float(t[-1]))

@@ -299,6 +299,15 @@ def test_published_panels_are_drawn(published_runs):
 
 
 @pytest.mark.slow
+def test_published_panels_are_legible(published_runs):
+    from legibility import overlaps
+
+    for problem_name, laws in PUBLISHED.items():
+        runs = {law: published_runs[problem_name, law][1] for law in laws}
+        assert overlaps(plot_published(problem_name, runs, 10.0)) == [], problem_name
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["valk_fig6", "valk_fig7"])
 def test_figs_6_and_7_fly_and_keep_their_momentum(name):
     problem = load_attitude_problem(name)

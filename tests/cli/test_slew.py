@@ -153,6 +153,19 @@ def test_figures(slew, slew_runs, tmp_path: Path):
         plot_attitude_comparison([])
 
 
+@pytest.mark.slow
+def test_attitude_figures_are_legible(slew, slew_runs):
+    from legibility import overlaps
+
+    import qpsteer.plots
+
+    traj = slew_runs["sr+null"]
+    fig = qpsteer.plots.plot_attitude(traj, slew.rate_limit, h_ref=slew.array.h_ref, t_end=slew.t_end)
+    assert overlaps(fig) == []
+    comp = plot_attitude_comparison(list(slew_runs.values()), 2.0, h_ref=10.0, title="slew_60deg")
+    assert overlaps(comp) == []
+
+
 # -- the command line ----------------------------------------------------------------------------
 
 

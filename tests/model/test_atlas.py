@@ -293,6 +293,16 @@ def test_figures_are_labelled_and_check_their_input(pyr):
 
 
 @pytest.mark.slow
+def test_atlas_figures_are_legible(pyr):
+    from legibility import overlaps
+
+    for array in (pyr, pyr.with_locked([1], [0.4])):
+        s = singular_surfaces(array, n_directions=300)
+        assert overlaps(plot_atlas(s)) == []
+        assert overlaps(plot_atlas_cuts(s)) == []
+
+
+@pytest.mark.slow
 def test_figures_and_files(tmp_path, pyr):
     s = singular_surfaces(pyr, n_directions=300, label="54.73 deg pyramid")
     written = write_atlas(s, tmp_path / "out", dpi=40)

@@ -181,6 +181,7 @@ def test_plot_offline_comparison(sr_traj, mp_traj, tmp_path):
     labels = [ax.get_ylabel() for ax in fig.axes if ax.get_visible()]
     assert "singularity measure m (-)" in labels and sum("(rad)" in lab for lab in labels) == 4
     assert all(ax.get_xlabel() == "time t (s)" for ax in fig.axes if ax.get_visible())
+    assert overlaps(fig) == []
     _render(fig)
     path = write_figure([ikp_like], tmp_path / "offline.png", "x_axis")
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
