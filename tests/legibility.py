@@ -5,8 +5,8 @@ label, tick label, legend, annotation) cut by the figure's edge, two texts on to
 (two tick labels, a tick label under a legend or a title, ...; only the lines of one legend, one
 title or one label may touch), or a text over another panel's plotting area. The tick labels of
 3D panels are not checked (matplotlib places them as it projects the axes). The figures' tests
-call it on runs of every kind (exact, failed early, rates on a log axis), so a layout that fits one run and
-not another fails here rather than in a review.
+call it on runs of every kind (exact, failed early, rates on a log axis), so a layout that fits
+one run and not another fails here rather than in a review.
 """
 
 from __future__ import annotations
