@@ -11,7 +11,9 @@ timed on the same states the same way (mean of R calls per state), and so is the
 (:func:`qpsteer.codegen.load`, what ``simulate`` calls). Prints a markdown table and the goals:
 a closed-form C step at least 20x faster than Python and under 1 us; a QP C step at least 5x
 (:func:`tables`; the ``codegen-bench`` block of docs/codegen.md quotes it, its timing columns
-headed "this machine").
+headed "this machine"). Then the generated ``sr+null`` against the hand-written C of the same
+formulas, ``benchmarks/c/hand_sr_null_pyramid.c`` (:func:`hand_table`, the ``codegen-hand-bench``
+block; issue 29's target 1.3x).
 """
 
 from __future__ import annotations
@@ -56,6 +58,86 @@ def c_times(folder: Path, states: Path, repeat: int) -> tuple[float, float]:
     if m is None:
         raise RuntimeError(f"unexpected bench output: {out.stdout!r}")
     return float(m.group(1)), float(m.group(2))
+
+
+#: The hand-written C of sr+null on the pyramid, the generated law's baseline (:func:`hand_table`).
+HAND = Path(__file__).resolve().parent / "c" / "hand_sr_null_pyramid.c"
+#: Issue 29's target: the generated sr+null at most this multiple of the hand-written C.
+HAND_TARGET = 1.3
+
+
+def _bench(folder: Path, states: Path, repeat: int) -> tuple[float, float, str]:
+    """(median ns, p99 ns, checksum) of one run of ``folder/bench`` on ``states``."""
+    out = subprocess.run(
+        ["./bench", str(states), str(repeat)], cwd=folder, check=True, capture_output=True, text=True
+    ).stdout
+    m = re.search(r"median_ns (\S+) p99_ns (\S+) checksum (\S+)", out)
+    if m is None:
+        raise RuntimeError(f"unexpected bench output: {out!r}")
+    return float(m.group(1)), float(m.group(2)), m.group(3)
+
+
+def hand_table(repeat: int = 2000, rounds: int = 7) -> list[str]:
+    """The generated C ``sr+null`` against :data:`HAND` on x_axis's states, markdown lines.
+
+    Both are built with the generated Makefile's flags (``-O2 -std=c99 -ffp-contract=off -fPIC``) around the
+    same ``bench.c``, and run in turn ``rounds`` times; their checksums must be equal (the same
+    numbers), else the hand C is not the same law and this raises.
+    """
+    man = qpsteer.load_maneuver("x_axis")
+    law = qpsteer.laws.get("sr+null")  # the defaults, which the hand C hard-codes
+    traj = qpsteer.simulate(man.array, law, man)
+    hdots = np.array([man.hdot(float(t)) for t in traj.t])
+    with tempfile.TemporaryDirectory(prefix="bench_codegen_hand_") as tmp:
+        return _hand_runs(Path(tmp), law, man, traj, hdots, repeat, rounds)
+
+
+def _hand_runs(
+    root: Path,
+    law: qpsteer.laws.SteeringLaw,
+    man: qpsteer.Maneuver,
+    traj: qpsteer.Trajectory,
+    hdots: np.ndarray,
+    repeat: int,
+    rounds: int,
+) -> list[str]:
+    """:func:`hand_table` in the folder ``root``."""
+    states = root / "states.bin"
+    np.ascontiguousarray(np.concatenate([traj.theta, hdots], axis=1), dtype="<f8").tofile(states)
+    generated, hand = root / "generated", root / "hand"
+    generate(law, man.array, generated)
+    subprocess.run(["make", "-s", "bench"], cwd=generated, check=True, capture_output=True)
+    hand.mkdir()
+    for name in ("bench.c", "qpsteer_steer.h"):
+        (hand / name).write_bytes((generated / name).read_bytes())
+    flags = ["-O2", "-std=c99", "-ffp-contract=off", "-fPIC"]
+    subprocess.run(
+        ["cc", *flags, "-I.", "-o", "bench", "bench.c", str(HAND), "-lm"],
+        cwd=hand,
+        check=True,
+        capture_output=True,
+    )
+    runs: dict[str, list[tuple[float, float, str]]] = {"generated": [], "hand": []}
+    for _ in range(rounds):
+        for key, folder in (("generated", generated), ("hand", hand)):
+            runs[key].append(_bench(folder, states, repeat))
+    sums = {run[2] for results in runs.values() for run in results}
+    if len(sums) != 1:
+        raise RuntimeError(f"the hand C and the generated C differ: checksums {sorted(sums)}")
+    med = {key: float(np.median([r[0] for r in results])) for key, results in runs.items()}
+    tm = "(this machine)"
+    lines = [
+        f"| C step (`sr+null`, pyramid, {len(traj.t)} x_axis states) | median ns {tm} | p99 ns {tm} "
+        f"| / hand-written {tm} | within {HAND_TARGET}x {tm} |",
+        "|---|---:|---:|---:|---|",
+    ]
+    labels = {"generated": "generated (`qpsteer codegen`)", "hand": "hand-written (`benchmarks/c/`)"}
+    for key, results in runs.items():
+        p99 = float(np.median([r[1] for r in results]))
+        ratio = med[key] / med["hand"]
+        met = "yes" if ratio <= HAND_TARGET else "no"
+        lines.append(f"| {labels[key]} | {med[key]:.0f} | {p99:.0f} | {ratio:.2f} | {met} |")
+    return lines
 
 
 def tables(
@@ -117,6 +199,8 @@ def main() -> None:
     print(f"# generated C vs Python; {platform.python_version()}, {platform.machine()}, "
           f"{platform.processor() or 'cpu'}\n")  # fmt: skip
     print("\n".join(tables(tuple(args.laws.split(",")), args.repeat, args.py_repeat, args.keep)))
+    print()
+    print("\n".join(hand_table(args.repeat)))
 
 
 if __name__ == "__main__":

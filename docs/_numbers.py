@@ -107,6 +107,9 @@ Fact generators (:data:`FACTS`):
     main job against its own computation, start-up against ``import numpy, scipy.linalg``, a sweep's
     report against its PNG figures (every number a timing: the check measures nothing and compares
     the rows, :data:`CHECK_ARGS`).
+``codegen-hand-bench REPEAT ROUNDS``
+    ``benchmarks/bench_codegen.py``'s hand table: the generated ``sr+null`` against the hand-written C
+    of the same formulas (their checksums must agree; timings only otherwise).
 ``sweep-outputs-bench SPEC REPEAT``
     ``benchmarks/bench_sweep.py``'s ``--paper-2000`` table: the whole sweep (table, summaries,
     figures, report) against its cases alone (timings only: the check compares the rows).
@@ -496,6 +499,12 @@ def sweep_outputs_bench(spec: str = "paper_2000", repeat: str = "3") -> list[str
     return lines
 
 
+def codegen_hand_bench(repeat: str = "2000", rounds: str = "7") -> list[str]:
+    """``benchmarks/bench_codegen.py``'s hand table: the generated ``sr+null`` against hand-written C."""
+    lines: list[str] = _script(ROOT / "benchmarks" / "bench_codegen.py").hand_table(int(repeat), int(rounds))
+    return lines
+
+
 def atlas_bench(directions: str = "20000", repeat: str = "5") -> list[str]:
     """``benchmarks/bench_atlas.py``'s tables: the atlas's time per array, and writing its files."""
     lines: list[str] = _script(ROOT / "benchmarks" / "bench_atlas.py").tables(int(directions), int(repeat))
@@ -665,6 +674,7 @@ GENERATORS: dict[str, Callable[..., list[str]]] = {
     "simulate-batch-bench": simulate_batch_bench,
     "sweep-bench": sweep_bench,
     "sweep-outputs-bench": sweep_outputs_bench,
+    "codegen-hand-bench": codegen_hand_bench,
     "atlas-bench": atlas_bench,
     "worst-step-bench": worst_step_bench,
     "notebook": notebook,
@@ -697,6 +707,7 @@ CHECK_ARGS: dict[str, Callable[[list[str]], list[str]]] = {
     "atlas-bench": _fewer_repeats(1),
     "reproduce-bench": _fewer_repeats(0, "0"),
     "sweep-outputs-bench": _fewer_repeats(1, "0"),
+    "codegen-hand-bench": lambda args: ["50", "1"],
     "import-bench": _fewer_repeats(0, "0"),
     "report-bench": _fewer_repeats(1, "0"),
     "qp-bench": _fewer_repeats(1),

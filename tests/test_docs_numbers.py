@@ -24,8 +24,9 @@ def test_the_pages_have_generated_blocks_with_known_generators() -> None:
     # and every benchmark table the pages quote
     assert sorted(found) == [
         "atlas", "atlas-bench", "attitude-bench", "basilisk", "basilisk-bench", "basilisk-native-bench",
-        "batch-bench", "closed-open", "codegen-bench", "codegen-qp-bench", "ikp-bench", "import-bench",
-        "laws", "laws-bench", "mpc", "mpc-bench", "notebook", "offline", "qp-bench", "report-bench",
+        "batch-bench", "closed-open", "codegen-bench", "codegen-hand-bench", "codegen-qp-bench",
+        "ikp-bench", "import-bench", "laws", "laws-bench", "mpc", "mpc-bench", "notebook", "offline",
+        "qp-bench", "report-bench",
         "reproduce", "reproduce-bench", "sensitivity", "simulate-batch-bench", "slew", "sweep",
         "sweep-bench", "sweep-outputs-bench", "valk", "valk-inertia", "worst-step-bench",
     ]  # fmt: skip
@@ -205,7 +206,7 @@ def test_an_unknown_generator_is_named() -> None:
 @pytest.mark.skipif(shutil.which("make") is None or shutil.which("cc") is None, reason="no make or cc")
 def test_the_generated_c_cost_block_matches_what_the_code_prints() -> None:
     """docs/codegen.md's cost tables: every generated folder built, and the QP laws' (about 20 s)."""
-    diffs = numbers.check(only={"codegen-bench", "codegen-qp-bench"})
+    diffs = numbers.check(only={"codegen-bench", "codegen-hand-bench", "codegen-qp-bench"})
     assert not diffs, "run python docs/_numbers.py --only codegen-bench,codegen-qp-bench:\n" + "\n".join(
         diffs
     )

@@ -10,12 +10,12 @@ from __future__ import annotations
 from typing import Any
 
 from qpsteer.codegen import canon_expressions, paper_expressions
-from qpsteer.codegen.expressions import builders
+from qpsteer.codegen.expressions import builders, parts_builders
 from qpsteer.errors import ParameterError
 from qpsteer.laws.protocol import SteeringLaw
 from qpsteer.model.array import CMGArray
 
-__all__ = ["BUILDER_MODULES", "law_function", "registered"]
+__all__ = ["BUILDER_MODULES", "law_function", "law_parts", "registered"]
 
 #: The modules whose builders are registered.
 BUILDER_MODULES = (paper_expressions, canon_expressions)
@@ -38,3 +38,17 @@ def law_function(law: SteeringLaw, array: CMGArray) -> Any:
     raise ParameterError(
         f"no C generator for law {law.name!r} ({type(law).__name__}): it has no closed form here"
     )
+
+
+def law_parts(law: SteeringLaw, array: CMGArray) -> Any:
+    """``(regular, branch)`` of ``law`` on ``array`` for the C, or None.
+
+    See :data:`qpsteer.codegen.expressions.PartsBuilder`.
+
+    :func:`law_function` is the same step joined by a switch; the C takes ``branch`` only where
+    ``regular``'s last output ``needs_branch`` says so.
+    """
+    for applies, builder in parts_builders():
+        if applies(law):
+            return builder(law, array)
+    return None

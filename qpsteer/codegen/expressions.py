@@ -22,7 +22,15 @@ from typing import Any
 from qpsteer.laws.protocol import SteeringLaw
 from qpsteer.model.array import CMGArray
 
-__all__ = ["OUTPUTS", "Builder", "builders", "register_expression"]
+__all__ = [
+    "OUTPUTS",
+    "Builder",
+    "PartsBuilder",
+    "builders",
+    "parts_builders",
+    "register_expression",
+    "register_parts",
+]
 
 #: The outputs of every step function, in order (the names of :class:`qpsteer.laws.Step`).
 OUTPUTS = ("theta_dot", "particular", "null", "m", "k", "torque_error", "singular", "lam")
@@ -48,3 +56,28 @@ def register_expression(applies: Callable[[SteeringLaw], bool]) -> Callable[[Bui
 def builders() -> list[tuple[Callable[[SteeringLaw], bool], Builder]]:
     """The registered builders, ``(applies, builder)``, the latest registration first."""
     return list(_BUILDERS)
+
+
+#: A parts builder: ``(law, array) -> (regular, branch)``, or None where the step has one branch.
+#: ``regular`` is the step of the usual states with one more output, ``needs_branch`` (1.0 where the
+#: step is ``branch``'s instead); ``branch`` has the step's inputs and outputs. The C calls
+#: ``branch`` only where it is needed (the paper laws' SVD near singular states); the builder's
+#: own function is the same two joined by a switch, so both forms are one expression.
+PartsBuilder = Callable[[Any, CMGArray], Any]
+
+_PARTS: list[tuple[Callable[[SteeringLaw], bool], PartsBuilder]] = []
+
+
+def register_parts(applies: Callable[[SteeringLaw], bool]) -> Callable[[PartsBuilder], PartsBuilder]:
+    """Register a parts builder for the laws ``applies(law)`` accepts (decorator)."""
+
+    def decorate(builder: PartsBuilder) -> PartsBuilder:
+        _PARTS.insert(0, (applies, builder))
+        return builder
+
+    return decorate
+
+
+def parts_builders() -> list[tuple[Callable[[SteeringLaw], bool], PartsBuilder]]:
+    """The registered parts builders, ``(applies, builder)``, the latest registration first."""
+    return list(_PARTS)

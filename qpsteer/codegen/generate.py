@@ -182,26 +182,61 @@ def _closed_form(
     """CasADi's C of the law's step function and the interface wrapper; returns the source names."""
     import casadi as ca
 
-    from qpsteer.codegen.builders import law_function
+    from qpsteer.codegen.builders import law_function, law_parts
 
-    f = law_function(law, array)
-    ins = f.mx_in()
-    step = ca.Function(f"{prefix}step", ins, f(*ins), f.name_in(), f.name_out())
+    parts = law_parts(law, array)
     stem = f"{prefix}casadi"
     cg = ca.CodeGenerator(f"{stem}.c", {"with_header": True, "prefix": stem + "_"})
-    cg.add(step)
+    values.update(FALLBACK_RES="", BRANCH="")
+    if parts is None:
+        f = law_function(law, array)
+        steps = [_renamed(ca, f, f"{prefix}step")]
+        # An optional 9th output "fallback" (o-DSR's switch to GSR) reaches info->fallback.
+        if f.n_out() > 8 and f.name_out(8) == "fallback":
+            values["FALLBACK_RES"] = "    res[8] = &fallback;\n"
+    else:  # the regular step, and the other branch called only where the regular one says so
+        steps = [_renamed(ca, parts[0], f"{prefix}step"), _renamed(ca, parts[1], f"{prefix}step_branch")]
+        values["FALLBACK_RES"] = "    res[8] = &needs_branch;\n"
+        values["BRANCH"] = (
+            f"    if (needs_branch != 0.0 && {prefix}step_branch(arg, res, iw, w, 0))\n"
+            f"        return {prefix}bad_input(theta_dot, info);\n"
+        )
+    for step in steps:
+        cg.add(step)
     cg.generate(str(out) + "/")
+    _static_helpers(out / f"{stem}.c")
     values.update(
         STEP=f"{prefix}step",
-        SZ_ARG=str(step.sz_arg()),
-        SZ_RES=str(step.sz_res()),
-        SZ_IW=str(step.sz_iw()),
-        SZ_W=str(step.sz_w()),
-        # An optional 9th output "fallback" (o-DSR's switch to GSR) reaches info->fallback.
-        FALLBACK_RES="    res[8] = &fallback;\n" if f.n_out() > 8 and f.name_out(8) == "fallback" else "",
+        SZ_ARG=str(max(step.sz_arg() for step in steps)),
+        SZ_RES=str(max(step.sz_res() for step in steps)),
+        SZ_IW=str(max(step.sz_iw() for step in steps)),
+        SZ_W=str(max(step.sz_w() for step in steps)),
     )
     _render("steer_closed_form.c", out / f"{prefix}steer.c", values)
     return [f"{stem}.c", f"{prefix}steer.c"]
+
+
+#: A definition of one of CasADi's scalar helpers (``casadi_sq``, ``casadi_fmin``, ...) at the start
+#: of a line of its generated C.
+_HELPER = re.compile(r"^(casadi_real|casadi_int|void) (casadi_[a-z0-9_]+\()", re.MULTILINE)
+
+
+def _static_helpers(source: Path) -> None:
+    """Make CasADi's scalar helpers in ``source`` ``static``, so that the compiler inlines them.
+
+    CasADi defines them as external functions: in a ``-fPIC`` build (the shared library that
+    :func:`qpsteer.codegen.load` opens) the compiler may then not inline them, and a step made
+    some 20 calls to ``casadi_sq``. Static, they are the same arithmetic inlined (the same numbers:
+    ``-ffp-contract=off`` keeps each multiply and add).
+    """
+    text = source.read_text()
+    source.write_text(_HELPER.sub(r"static \1 \2", text))
+
+
+def _renamed(ca: Any, f: Any, name: str) -> Any:
+    """``f`` as a function named ``name`` (an SX function stays one expression)."""
+    ins = f.sx_in() if f.is_a("SXFunction") else f.mx_in()
+    return ca.Function(name, ins, f.call(ins), f.name_in(), f.name_out())
 
 
 def _qp(law: SteeringLaw, array: CMGArray, out: Path, prefix: str) -> list[str]:

@@ -17,13 +17,13 @@ singular state the truncated-SVD rates are finite and ``singular`` is 1, as in P
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import casadi as ca
 
 from qpsteer.codegen.canon_linalg import Rows as SymRows
 from qpsteer.codegen.canon_linalg import cofactor_measure, cramer3, dot
-from qpsteer.codegen.expressions import OUTPUTS, register_expression
+from qpsteer.codegen.expressions import OUTPUTS, register_expression, register_parts
 from qpsteer.errors import ParameterError
 from qpsteer.laws.null import M_FLOOR, NondirectionalNull
 from qpsteer.laws.protocol import SteeringLaw
@@ -213,23 +213,53 @@ def _needs_svd(law: Any, array: CMGArray) -> ca.Function | None:
     return ca.Function("needs_svd", [J], [flag])
 
 
+@register_parts(_paper_law)
+def paper_step_parts(law: Any, array: CMGArray) -> tuple[ca.Function, ca.Function] | None:
+    """The step as its regular branch (with ``needs_branch``) and its SVD branch, or None without one.
+
+    ``regular``, ``(theta, hdot, t) -> (outputs..., needs_branch)``, is one expression: the
+    Jacobian, the flag of :func:`_needs_svd` and Cramer's rule share the cofactor and the measure
+    (``ca.cse`` merges the common subexpressions: the same operations in the same order, so the
+    same numbers). ``branch`` is the step with the SVD branches, from the same inputs.
+    """
+    needs_svd = _needs_svd(law, array)
+    if needs_svd is None:
+        return None
+    theta = ca.SX.sym("theta", array.n)
+    hdot = ca.SX.sym("hdot", 3)
+    t = ca.SX.sym("t")
+    J = kinematics(array).jacobian(theta)
+    ins = ["theta", "hdot", "t"]
+    merged = cast(list[Any], ca.cse([*_body(law, array, False)(J, hdot, t), needs_svd(J)]))
+    regular = ca.Function("regular", [theta, hdot, t], merged, ins, [*OUTPUTS, "needs_branch"])
+    svd_outs: list[Any] = list(_body(law, array, True).call([J, hdot, t]))
+    branch = ca.Function("svd", [theta, hdot, t], svd_outs, ins, list(OUTPUTS))
+    return regular, branch
+
+
 @register_expression(_paper_law)
 def paper_step(law: Any, array: CMGArray) -> ca.Function:
     """The step function of ``mp``, ``sr`` (weighted too), ``null`` or ``sr+null`` on ``array``.
 
+    Near singular states the step is :func:`paper_step_parts`'s SVD branch, joined to the regular
+    one by a switch (the C generated from the parts calls it only there).
+
     Raises:
         ParameterError: A null-motion law on an array of other than 4 CMGs.
     """
-    body = _body(law, array, False)
     theta = ca.MX.sym("theta", array.n)
     hdot = ca.MX.sym("hdot", 3)
     t = ca.MX.sym("t")
-    J = kinematics(array).jacobian(theta)
-    needs_svd = _needs_svd(law, array)
+    parts = paper_step_parts(law, array)
     outs: Any
-    if needs_svd is None:
-        outs = body(J, hdot, t)
+    if parts is None:
+        outs = _body(law, array, False)(kinematics(array).jacobian(theta), hdot, t)
     else:
-        switch = ca.Function.if_else("switch", _body(law, array, True), body)
-        outs = switch(needs_svd(J), J, hdot, t)
+        regular, branch = parts
+        *computed, flag = regular(theta, hdot, t)
+        kept = [ca.MX.sym(f"kept{i}", c.sparsity()) for i, c in enumerate(computed)]
+        args = [theta, hdot, t]
+        keep = ca.Function("keep", [*args, *kept], kept)
+        svd = ca.Function("svd_of", [*args, *kept], branch(*args))
+        outs = ca.Function.if_else("switch", svd, keep)(flag, *args, *computed)
     return ca.Function("step", [theta, hdot, t], outs, ["theta", "hdot", "t"], list(OUTPUTS))

@@ -32,7 +32,7 @@ int @PREFIX@rates(const double theta[@PU@N], const double hdot[3], double t, dou
     casadi_real *res[@PU@SZ_RES + 1];
     casadi_int iw[@PU@SZ_IW + 1];
     casadi_real w[@PU@SZ_W + 1];
-    casadi_real m, k, singular, lam, fallback = 0.0;
+    casadi_real m, k, singular, lam, fallback = 0.0, needs_branch = 0.0;
     int i;
     for (i = 0; i < @PU@N; ++i) {
         if (!isfinite(theta[i])) return @PREFIX@bad_input(theta_dot, info);
@@ -53,7 +53,7 @@ int @PREFIX@rates(const double theta[@PU@N], const double hdot[3], double t, dou
     res[6] = &singular;
     res[7] = &lam;
 @FALLBACK_RES@    if (@STEP@(arg, res, iw, w, 0)) return @PREFIX@bad_input(theta_dot, info);
-    info->m = m;
+@BRANCH@    info->m = m;
     info->k = k;
     info->lam = lam;
     info->singular = singular != 0.0;
