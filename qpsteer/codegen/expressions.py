@@ -40,23 +40,8 @@ OUTPUTS = ("theta_dot", "particular", "null", "m", "k", "torque_error", "singula
 #: ``info->fallback``).
 Builder = Callable[[Any, CMGArray], Any]
 
-_BUILDERS: list[tuple[Callable[[SteeringLaw], bool], Builder]] = []
-
-
-def register_expression(applies: Callable[[SteeringLaw], bool]) -> Callable[[Builder], Builder]:
-    """Register a builder for the laws ``applies(law)`` accepts (decorator; later registrations win)."""
-
-    def decorate(builder: Builder) -> Builder:
-        _BUILDERS.insert(0, (applies, builder))
-        return builder
-
-    return decorate
-
-
-def builders() -> list[tuple[Callable[[SteeringLaw], bool], Builder]]:
-    """The registered builders, ``(applies, builder)``, the latest registration first."""
-    return list(_BUILDERS)
-
+Applies = Callable[[SteeringLaw], bool]
+_BUILDERS: list[tuple[Applies, Builder]] = []
 
 #: A parts builder: ``(law, array) -> (regular, branch)``, or None where the step has one branch.
 #: ``regular`` is the step of the usual states with one more output, ``needs_branch`` (1.0 where the
@@ -65,19 +50,34 @@ def builders() -> list[tuple[Callable[[SteeringLaw], bool], Builder]]:
 #: own function is the same two joined by a switch, so both forms are one expression.
 PartsBuilder = Callable[[Any, CMGArray], Any]
 
-_PARTS: list[tuple[Callable[[SteeringLaw], bool], PartsBuilder]] = []
+_PARTS: list[tuple[Applies, PartsBuilder]] = []
 
 
-def register_parts(applies: Callable[[SteeringLaw], bool]) -> Callable[[PartsBuilder], PartsBuilder]:
-    """Register a parts builder for the laws ``applies(law)`` accepts (decorator)."""
+def _registrar(registry: list[tuple[Applies, Any]], applies: Applies) -> Callable[[Any], Any]:
+    """A decorator that registers its function for the laws ``applies`` accepts, first in ``registry``."""
 
-    def decorate(builder: PartsBuilder) -> PartsBuilder:
-        _PARTS.insert(0, (applies, builder))
+    def decorate(builder: Any) -> Any:
+        registry.insert(0, (applies, builder))
         return builder
 
     return decorate
 
 
-def parts_builders() -> list[tuple[Callable[[SteeringLaw], bool], PartsBuilder]]:
+def register_expression(applies: Applies) -> Callable[[Builder], Builder]:
+    """Register a builder for the laws ``applies(law)`` accepts (decorator; later registrations win)."""
+    return _registrar(_BUILDERS, applies)
+
+
+def builders() -> list[tuple[Applies, Builder]]:
+    """The registered builders, ``(applies, builder)``, the latest registration first."""
+    return list(_BUILDERS)
+
+
+def register_parts(applies: Applies) -> Callable[[PartsBuilder], PartsBuilder]:
+    """Register a parts builder for the laws ``applies(law)`` accepts (decorator)."""
+    return _registrar(_PARTS, applies)
+
+
+def parts_builders() -> list[tuple[Applies, PartsBuilder]]:
     """The registered parts builders, ``(applies, builder)``, the latest registration first."""
     return list(_PARTS)

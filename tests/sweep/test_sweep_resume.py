@@ -78,13 +78,14 @@ class _Sweep:
     (A file, not a pipe: a test must not wait on what a killed run's processes hold open.)
     """
 
-    def __init__(self, spec: Path, out: Path, log: Path) -> None:
-        argv = [sys.executable, "-m", "qpsteer", "sweep", str(spec), "--out", str(out)]
+    def __init__(self, spec: Path, out: Path, log: Path, batch_size: int | None = 6) -> None:
+        """Start the sweep; small batches (the default, 6 cases) write chunks soon and often."""
+        argv = [sys.executable, "-m", "qpsteer", "sweep", str(spec), "--out", str(out), "--workers", "2"]
+        if batch_size is not None:
+            argv += ["--batch-size", str(batch_size)]
         self.log, self.out = log, out
         with log.open("w") as err:
-            self.proc = subprocess.Popen(
-                [*argv, "--batch-size", "6", "--workers", "2"], stdout=subprocess.DEVNULL, stderr=err
-            )
+            self.proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=err)
 
     def wait(self, timeout: float = 600.0) -> tuple[int, str]:
         rc = self.proc.wait(timeout=timeout)  # a hang detector, not a measurement
@@ -154,7 +155,8 @@ def test_a_killed_sweep_reruns_to_every_case_exactly_once(tmp_path, sig) -> None
         assert _processes_writing(out) == [], "orphaned pool workers"
     kept = len(list((out / "chunks").glob("part-*.parquet")))
     assert kept >= 1 and kept < LONG_CASES // 6  # stopped part way through
-    rc, err = _Sweep(spec, out, tmp_path / "rerun.log").wait()
+    # the rerun in the default batches: which cases are done is read from the chunks, not their sizes
+    rc, err = _Sweep(spec, out, tmp_path / "rerun.log", batch_size=None).wait()
     assert rc == 0, err[-2000:]
     resumed = int(err.split(" found in ")[0].rsplit("(", 1)[1])
     assert 6 <= resumed < LONG_CASES and f"{LONG_CASES - resumed} cases computed" in err
