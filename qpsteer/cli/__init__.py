@@ -388,14 +388,15 @@ class _Resender:
     A signal that lands while a finalizer runs (a ParquetWriter's ``__del__``) raises there, where
     Python ignores the exception and hands it to ``sys.unraisablehook``. The hook marks the signal
     pending, and a thread sends it again every :data:`RESEND_DELAY` s until a handler raises it
-    outside the hook (a raise inside the hook would be ignored too, so the handlers leave it
-    pending there). Should it land in another finalizer, the hook marks it again.
+    outside the hook. A raise inside the hook would be ignored too, so a handler whose interrupted
+    frame is the hook's, or called from it, leaves the signal pending (the frames, not a flag the
+    hook sets: a loaded machine ran a handler at the hook's first and last bytecodes, outside such
+    a flag, and the signal was lost). Should it land in another finalizer, the hook marks it again.
     """
 
     def __init__(self, previous_hook: Any) -> None:
         self.previous_hook = previous_hook
         self.pending: int | None = None
-        self.in_hook = False
         self.done = threading.Event()
         self.thread: threading.Thread | None = None
 
@@ -404,14 +405,10 @@ class _Resender:
         if not isinstance(exc, (_Terminated, KeyboardInterrupt)):
             self.previous_hook(unraisable)
             return
-        self.in_hook = True
-        try:
-            self.pending = signal.SIGTERM if isinstance(exc, _Terminated) else signal.SIGINT
-            if self.thread is None:
-                self.thread = threading.Thread(target=self._send, name="qpsteer-resend", daemon=True)
-                self.thread.start()
-        finally:
-            self.in_hook = False
+        self.pending = signal.SIGTERM if isinstance(exc, _Terminated) else signal.SIGINT
+        if self.thread is None:
+            self.thread = threading.Thread(target=self._send, name="qpsteer-resend", daemon=True)
+            self.thread.start()
 
     def _send(self) -> None:
         while not self.done.wait(RESEND_DELAY):
@@ -419,11 +416,14 @@ class _Resender:
             if sig is not None:
                 os.kill(os.getpid(), sig)
 
-    def raise_for(self, signum: int, exc: type[BaseException]) -> None:
-        """The handlers' body: raise ``exc``, unless inside the hook (then it stays pending)."""
-        if self.in_hook:
-            self.pending = signum
-            return
+    def raise_for(self, signum: int, exc: type[BaseException], frame: Any) -> None:
+        """The handlers' body: raise ``exc``, unless ``frame`` is in the hook (then it stays pending)."""
+        hook = _Resender.hook.__code__
+        while frame is not None:
+            if frame.f_code is hook:
+                self.pending = signum
+                return
+            frame = frame.f_back
         self.pending = None
         raise exc()
 
@@ -443,10 +443,10 @@ def _terminate_as_interrupt() -> Iterator[None]:
     resender = _Resender(sys.unraisablehook)
 
     def stop(signum: int, frame: object) -> None:
-        resender.raise_for(signum, _Terminated)
+        resender.raise_for(signum, _Terminated, frame)
 
     def interrupt(signum: int, frame: object) -> None:
-        resender.raise_for(signum, KeyboardInterrupt)
+        resender.raise_for(signum, KeyboardInterrupt, frame)
 
     previous = signal.signal(signal.SIGTERM, stop)
     # Ctrl-C keeps its meaning; only Python's own handler is replaced (an ignored SIGINT stays so).

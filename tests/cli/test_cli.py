@@ -412,11 +412,19 @@ def test_python_dash_m_runs_the_cli_in_process(monkeypatch, capsys):
     assert capsys.readouterr().out.strip() == f"qpsteer {qpsteer.__version__}"
 
 
+def threading_code() -> object:
+    """A code object of a function the hook calls (starting its thread)."""
+    import threading
+
+    return threading.Thread.start.__code__
+
+
 def test_a_signal_handled_inside_the_hook_stays_pending_and_is_sent_again() -> None:
     """The race a loaded machine hit: the re-sent signal's handler ran inside the unraisable hook.
 
     There a raise is ignored too, so the handler leaves the signal pending, and the sender sends it
-    again until a handler raises it outside the hook.
+    again until a handler raises it outside the hook. Inside is told by the interrupted frames:
+    the hook's own (at any of its bytecodes, the first and the last too) or one it called.
     """
     import signal
     import types
@@ -425,12 +433,17 @@ def test_a_signal_handled_inside_the_hook_stays_pending_and_is_sent_again() -> N
 
     seen: list[object] = []
     resender = _Resender(seen.append)
-    resender.in_hook = True
-    resender.raise_for(signal.SIGTERM, _Terminated)  # inside the hook: no raise, still pending
-    assert resender.pending == signal.SIGTERM
-    resender.in_hook = False
+    in_hook = types.SimpleNamespace(f_code=_Resender.hook.__code__, f_back=None)
+    called_from_it = types.SimpleNamespace(f_code=threading_code(), f_back=in_hook)
+    for frame in (in_hook, called_from_it):
+        resender.pending = None
+        resender.raise_for(signal.SIGTERM, _Terminated, frame)  # inside the hook: no raise, still pending
+        assert resender.pending == signal.SIGTERM
+    outside = types.SimpleNamespace(
+        f_code=test_a_signal_handled_inside_the_hook_stays_pending_and_is_sent_again.__code__, f_back=None
+    )
     with pytest.raises(_Terminated):
-        resender.raise_for(signal.SIGTERM, _Terminated)
+        resender.raise_for(signal.SIGTERM, _Terminated, outside)
     assert resender.pending is None  # raised where it propagates: nothing more to send
     other = types.SimpleNamespace(exc_value=ValueError("a finalizer's own error"))
     resender.hook(other)
@@ -456,6 +469,9 @@ def test_a_signal_swallowed_by_a_finalizer_still_stops_the_command() -> None:
 
     import time
 
+    # Python's own Ctrl-C handler, which the command replaces while it runs (an earlier test that
+    # left another one behind would show here, not as a missing KeyboardInterrupt below)
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler, signal.getsignal(signal.SIGINT)
     for sig, exc in ((signal.SIGTERM, _Terminated), (signal.SIGINT, KeyboardInterrupt)):
         with pytest.raises(exc), _terminate_as_interrupt():
             obj = Finalized(sig)
