@@ -469,12 +469,32 @@ def test_a_signal_swallowed_by_a_finalizer_still_stops_the_command() -> None:
 
     import time
 
-    # Python's own Ctrl-C handler, which the command replaces while it runs (an earlier test that
-    # left another one behind would show here, not as a missing KeyboardInterrupt below)
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler, signal.getsignal(signal.SIGINT)
-    for sig, exc in ((signal.SIGTERM, _Terminated), (signal.SIGINT, KeyboardInterrupt)):
-        with pytest.raises(exc), _terminate_as_interrupt():
-            obj = Finalized(sig)
-            del obj  # the finalizer swallows the first raise; the re-sent signal raises below
-            for _ in range(2000):  # a hang detector (10 s), not a measurement: it ends at the signal
-                time.sleep(0.005)
+    # Ctrl-C as in a terminal: Python's own handler, which the command replaces while it runs. A
+    # suite started as a background job of a script inherits Ctrl-C ignored, and the command then
+    # leaves it ignored (test_an_ignored_ctrl_c_stays_ignored).
+    ctrl_c = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        for sig, exc in ((signal.SIGTERM, _Terminated), (signal.SIGINT, KeyboardInterrupt)):
+            with pytest.raises(exc), _terminate_as_interrupt():
+                obj = Finalized(sig)
+                del obj  # the finalizer swallows the first raise; the re-sent signal raises below
+                for _ in range(2000):  # a hang detector (10 s), not a measurement: it ends at the signal
+                    time.sleep(0.005)
+    finally:
+        signal.signal(signal.SIGINT, ctrl_c)
+
+
+def test_an_ignored_ctrl_c_stays_ignored() -> None:
+    """A command started with Ctrl-C ignored (a background job of a script) keeps it ignored."""
+    import signal
+
+    from qpsteer.cli import _terminate_as_interrupt
+
+    ctrl_c = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        with _terminate_as_interrupt():
+            assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+            assert signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL  # SIGTERM is still handled
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, ctrl_c)
