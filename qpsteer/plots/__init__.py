@@ -83,14 +83,11 @@ def _limit_line(ax: Axes, rate_limit: float) -> None:
     ax.axhline(rate_limit, color=_LIMIT_COLOR, ls="--", lw=1.2, label=f"{rate_limit:g} rad/s limit")
 
 
-#: The margins of :func:`plot_trajectory`'s panels, inches (see :mod:`qpsteer.plots._layout`).
-_RUN_MARGINS = Margins(left=0.85, right=0.25, top=0.75, bottom=0.75, wgap=0.95, hgap=0.45)
-#: The margins of :func:`plot_comparison`'s panels, inches, before its legend's rows.
-_COMPARISON_MARGINS = Margins(left=0.85, right=0.25, top=0.75, bottom=0.7, wgap=0.95, hgap=0.45)
-
+#: The panels' margins, inches (:mod:`qpsteer.plots._layout`): a run's figure (its footnote below)
+#: and a comparison's, before its legend's rows.
+_RUN_MARGINS, _COMPARISON_MARGINS = Margins(bottom=0.75), Margins()
 #: Columns of :func:`plot_comparison`'s legend (more laws take more rows), and a row's height, inches.
-_LEGEND_COLUMNS = 4
-_LEGEND_ROW = 0.22
+_LEGEND_COLUMNS, _LEGEND_ROW = 4, 0.22
 
 #: Line dashes of consecutive laws in an overlay (solid, dashed, dotted, dash-dot).
 _DASHES: tuple[Any, ...] = ("-", (0, (6, 2)), (0, (1.5, 1.5)), (0, (8, 2, 2, 2)))
