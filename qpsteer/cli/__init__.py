@@ -389,9 +389,9 @@ class _Resender:
     Python ignores the exception and hands it to ``sys.unraisablehook``. The hook marks the signal
     pending, and a thread sends it again every :data:`RESEND_DELAY` s until a handler raises it
     outside the hook. A raise inside the hook would be ignored too, so a handler whose interrupted
-    frame is the hook's, or called from it, leaves the signal pending (the frames, not a flag the
-    hook sets: a loaded machine ran a handler at the hook's first and last bytecodes, outside such
-    a flag, and the signal was lost). Should it land in another finalizer, the hook marks it again.
+    frame is the hook's, or called from it, leaves the signal pending (told by the frames, not by a
+    flag the hook sets: a handler may run at the hook's first or last bytecodes, outside such a
+    flag). Should it land in another finalizer, the hook marks it again.
     """
 
     def __init__(self, previous_hook: Any) -> None:
