@@ -93,9 +93,11 @@ Fact generators (:data:`FACTS`):
 ``batch-bench SIZES LOOP REPEAT``
     ``benchmarks/bench_batch.py``'s table: each law's ``rates_batch`` at the batch sizes against
     its per-call loop, with the box-active share of the QP laws (timing columns "this machine").
-``simulate-batch-bench SIZES LOOP_RUNS``
-    ``benchmarks/bench_simulate_batch.py``'s table: ``simulate_batch`` over N runs against a loop of
-    ``simulate`` (timed on ``LOOP_RUNS`` of them), and whether every timed run equals its batched run.
+``simulate-batch-bench SIZES LOOP_RUNS [REPEAT]``
+    ``benchmarks/bench_simulate_batch.py``'s tables: ``simulate_batch`` over N runs against a loop of
+    ``simulate`` (timed on ``LOOP_RUNS`` of them), and whether every timed run equals its batched run;
+    then ``simulate_batch`` against a hand-written numpy lockstep loop of the same outputs at the
+    largest N (medians of ``REPEAT``, default 3), and whether the outputs are equal.
 ``sweep-bench DIRECTIONS BATCH_SIZES``
     ``benchmarks/bench_sweep.py``'s tables: a ``sr+null`` sweep in one process, on a 2-worker pool and
     on a 2-worker LocalCluster, then in one process per batch size (timing columns "this machine").
@@ -478,10 +480,12 @@ def batch_bench(sizes: str = "1000,10000,100000", loop: str = "1000", repeat: st
     return lines
 
 
-def simulate_batch_bench(sizes: str = "100,1000,10000", loop_runs: str = "200") -> list[str]:
-    """``benchmarks/bench_simulate_batch.py``'s table: ``simulate_batch`` against a loop of runs."""
+def simulate_batch_bench(
+    sizes: str = "100,1000,10000", loop_runs: str = "200", repeat: str = "3"
+) -> list[str]:  # noqa: E501
+    """``benchmarks/bench_simulate_batch.py``'s tables: ``simulate_batch`` against loops of runs."""
     bench = _script(ROOT / "benchmarks" / "bench_simulate_batch.py")
-    lines: list[str] = bench.tables(tuple(int(n) for n in sizes.split(",")), int(loop_runs))
+    lines: list[str] = bench.tables(tuple(int(n) for n in sizes.split(",")), int(loop_runs), int(repeat))
     return lines
 
 

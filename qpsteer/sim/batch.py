@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from qpsteer._rows import row_abs_max, row_finite
 from qpsteer._validate import FloatArray, as_vector, check_finite, positive_number, real_array, reject_unknown
 from qpsteer.errors import MethodError, ParameterError, QpsteerError, ShapeError, UnknownNameError
 from qpsteer.laws.protocol import SteeringLaw, Step, StepBatch
@@ -117,8 +118,8 @@ class _Requests:
         Raises:
             RequestFailed: The callable raised or returned a value of the wrong shape (every run).
         """
-        if self.constant is not None:
-            return self.constant[idx], {}
+        if self.constant is not None:  # every run's row itself (no copy) while every run is live
+            return (self.constant if len(idx) == len(self.constant) else self.constant[idx]), {}
         if self._fn is not None:
             try:
                 rows = self._value(call_request(self._fn, t), t)[idx]
@@ -293,6 +294,7 @@ class _Lockstep:
         self.array, self.law, self.requests, self.dt, self.max_rate = array, law, requests, dt, max_rate
         self.ends = ends
         self.table, self.which, self.last, self.final = _grids(ends, dt)
+        self.uniform = len(self.table) == 1  # every run on one time grid
         width = self.table.shape[1]
         if keep and n_runs * width > MAX_KEPT_SAMPLES:
             raise ParameterError(
@@ -334,7 +336,7 @@ class _Lockstep:
 
         At ``k = 0`` a failure raises; later the runs whose own evaluation fails end ``"failed"``.
         """
-        theta, n = self.theta[idx], self.array.n
+        theta, n = self.theta[self.rows(idx)], self.array.n
         if self.copies is None:
             try:
                 batch = self.law.rates_batch(self.array, theta, hdot, t)
@@ -364,11 +366,19 @@ class _Lockstep:
                 self.end(idx[j : j + 1], "failed", [f"{self.law.name}: {why}"], exc)
         return ok, StepBatch.from_steps(steps, n, vectorized=False)
 
+    def rows(self, idx: np.ndarray) -> np.ndarray | slice:
+        """``idx`` (increasing run indices) as an index of the per-run arrays: a slice when it is every run.
+
+        A slice reads and writes views; fancy indexing copies (80 us for (10,000, 4)), and most samples
+        have every run live.
+        """
+        return slice(None) if len(idx) == len(self.live) else idx
+
     def sample(self, idx: np.ndarray, t: float, k: int) -> None:
         """Sample ``k`` at time ``t`` (s) of the live runs ``idx``: evaluate, record, stop or step."""
         name = self.law.name
         try:
-            hdot, bad = (self.requests.first[idx], {}) if k == 0 else self.requests.at(t, idx)
+            hdot, bad = (self.requests.first[self.rows(idx)], {}) if k == 0 else self.requests.at(t, idx)
         except RequestFailed as exc:
             self.end(idx, "failed", [f"{name}: {exc.error}"] * len(idx), exc.error)
             return
@@ -379,8 +389,8 @@ class _Lockstep:
             idx, hdot = idx[good], hdot[good]
         ok, batch = self.evaluate(idx, hdot, t, k)
         idx, hdot = _subset(ok, idx, hdot)
-        theta, rates = self.theta[idx], batch.theta_dot
-        peak = np.max(np.abs(rates), axis=1)
+        theta, rates = self.theta[self.rows(idx)], batch.theta_dot
+        peak = row_abs_max(rates)
         finite = np.isfinite(peak)
         if not finite.all():
             rates, peak = np.where(finite[:, None], rates, 0.0), np.where(finite, peak, 0.0)
@@ -391,11 +401,14 @@ class _Lockstep:
             j: blocked(batch[j], self.law, self.max_rate) for j in np.flatnonzero(flagged & finite).tolist()
         }
         stops = np.zeros(len(idx), dtype=bool)
-        stops[[j for j, r in reasons.items() if r is not None]] = True
+        if reasons:
+            stops[[j for j, r in reasons.items() if r is not None]] = True
         # Non-finite rates end a run "failed" (as Trajectory packing does); a first sample keeps zeros.
-        keep = finite if k > 0 else np.ones(len(idx), dtype=bool)
         m, error = np.asarray(batch.m, dtype=float), batch.torque_error
-        self._record(t, k, *_subset(keep, idx, theta, hdot, rates, peak, m, error, stops))
+        if k > 0 and not finite.all():
+            self._record(t, k, *_subset(finite, idx, theta, hdot, rates, peak, m, error, stops))
+        else:
+            self._record(t, k, idx, theta, hdot, rates, peak, m, error, stops)
         if not finite.all():
             bad = idx[~finite]
             self.end(bad, "failed", [f"{name}: non-finite rates at t = {t:.4f} s"] * len(bad))
@@ -403,21 +416,26 @@ class _Lockstep:
             why = [f"{name}: stopped at t = {t:.4f} s: {r}" for r in reasons.values() if r is not None]
             self.end(idx[stops], "singular", why)
         idx, theta, hdot, rates = _subset(finite & ~stops, idx, theta, hdot, rates)
-        done = self.last[idx] == k
+        last = self.last[self.rows(idx)]
+        done = last == k
         if done.any():
             ends = self.t_final[idx[done]].tolist()
             self.end(idx[done], "success", [f"{name}: reached t_end = {e:g} s" for e in ends])
-            idx, theta, hdot, rates = _subset(~done, idx, theta, hdot, rates)
-        width = np.where(k + 1 < self.last[idx], self.dt, self.final[idx])
+            idx, theta, hdot, rates, last = _subset(~done, idx, theta, hdot, rates, last)
+        if self.uniform:  # one time grid: every step is dt but the last, which is the same for all
+            width = np.full(len(idx), self.dt if k + 1 < self.last[0] else self.final[0])
+        else:
+            width = np.where(k + 1 < last, self.dt, self.final[self.rows(idx)])
         new = theta + width[:, None] * rates
-        bad = ~np.isfinite(new).all(axis=1)
-        if bad.any():
+        broken = ~row_finite(new)
+        if broken.any():
             self.end(
-                idx[bad],
+                idx[broken],
                 "failed",
-                [f"{name}: non-finite gimbal angles at t = {t + w:.4f} s" for w in width[bad]],
+                [f"{name}: non-finite gimbal angles at t = {t + w:.4f} s" for w in width[broken]],
             )
-        self.theta[idx] = np.where(bad[:, None], theta, new)
+            new = np.where(broken[:, None], theta, new)
+        self.theta[self.rows(idx)] = new
         self.metrics.advance(idx, width, hdot)
 
     def _record(
@@ -434,9 +452,10 @@ class _Lockstep:
         stops: np.ndarray,
     ) -> None:
         self.metrics.record(idx, t, theta, hdot, peak, m, error, stops)
-        self.final_theta[idx] = theta
-        self.t_final[idx] = t
-        self.n_samples[idx] = k + 1
+        rows = self.rows(idx)
+        self.final_theta[rows] = theta
+        self.t_final[rows] = t
+        self.n_samples[rows] = k + 1
         if self.series is not None:
             for name, value in (("t", t), ("theta", theta), ("theta_dot", rates), ("m", m), ("hdot", hdot),
                                 ("torque_error", error)):  # fmt: skip
@@ -452,8 +471,8 @@ class _Lockstep:
             live = np.flatnonzero(self.live)
             if live.size == 0:
                 break
-            times = table[which[live], k]
-            if times.min() == times.max():
+            times = table[0, k : k + 1] if self.uniform else table[which[live], k]
+            if self.uniform or times.min() == times.max():
                 self.sample(live, float(times[0]), k)
             else:
                 for t in np.unique(times).tolist():

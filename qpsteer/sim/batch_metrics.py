@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from qpsteer._rows import row_abs_max, row_norm
 from qpsteer._validate import FloatArray
 from qpsteer.model.array import CMGArray
 from qpsteer.model.atlas import envelope
@@ -46,7 +47,7 @@ def unit_rows(v: FloatArray) -> tuple[FloatArray, np.ndarray]:
 
     Rows are divided by their largest component first, so no norm overflows; zero rows stay zero.
     """
-    peak = np.max(np.abs(v), axis=1)
+    peak = row_abs_max(v)
     ok = peak > 0.0
     scaled = v / np.where(ok, peak, 1.0)[:, None]
     norm = np.sqrt(np.einsum("ij,ij->i", scaled, scaled))
@@ -90,13 +91,16 @@ class RunningMetrics:
         self._prev_err = np.zeros(n_runs)
         self._prev_rate = np.zeros(n_runs)
         self._requested: FloatArray | None = None
-        self._env = self._cos = self._sin = self._offset = np.zeros(0)
+        self._env = self._amplitude = self._phase = self._offset = np.zeros(0)
         if directions is None:
             self._requested = np.zeros((n_runs, 3))
         else:
-            # h . u = cos(theta) . (R^T u) + sin(theta) . (T^T u) + h_L . u, per run.
+            # h . u = sum_i a_i cos(theta_i) + b_i sin(theta_i) + h_L . u per run, a = R^T u and
+            # b = T^T u: written sum_i rho_i cos(theta_i - phi_i) (rho = |(a, b)|, phi its angle), one
+            # cosine per gimbal instead of a cosine and a sine (the trigonometry was 40 % of a batch).
             u, self._env = self._frames(directions)
-            self._cos, self._sin = u @ array.R, u @ array.T
+            a, b = u @ array.R, u @ array.T
+            self._amplitude, self._phase = np.hypot(a, b), np.arctan2(b, a)
             self._offset = u @ np.asarray(array.locked_momentum)
 
     def _frames(self, vectors: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -115,9 +119,11 @@ class RunningMetrics:
             along = np.einsum("ij,ij->i", self.array.momentum(theta), u)
         else:
             env = self._env[sel]
-            along = np.einsum("ij,ij->i", np.cos(theta), self._cos[sel])
-            along += np.einsum("ij,ij->i", np.sin(theta), self._sin[sel])
-            along += self._offset[sel]
+            wave = np.cos(np.subtract(theta, self._phase[sel]))
+            wave *= self._amplitude[sel]
+            along = self._offset[sel] + wave[:, 0]
+            for i in range(1, wave.shape[1]):
+                along += wave[:, i]
         good = env > 0.0
         return np.where(good, along / np.where(good, env, 1.0), -np.inf)
 
@@ -145,7 +151,7 @@ class RunningMetrics:
             ends_singular: The run ends ``"singular"`` at this sample, bool (K,).
         """
         sel: np.ndarray | slice = slice(None) if len(idx) == len(self.min_m) else idx
-        err = np.linalg.norm(torque_error, axis=1)
+        err = row_norm(torque_error)
         later = self._count[sel] > 0
         width = np.where(later, t - self._prev_t[sel], 0.0)
         self.torque_error_integral[sel] += 0.5 * (err + self._prev_err[sel]) * width

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from qpsteer._rows import row_abs_max, row_norm
 from qpsteer._validate import FloatArray
 from qpsteer.qp.limits import DEFAULT_RATE_LIMIT
 
@@ -107,12 +108,12 @@ class Trajectory:
     @property
     def max_rate(self) -> FloatArray:
         """Largest gimbal rate magnitude at each sample, rad/s, shape (N,)."""
-        return np.max(np.abs(self.theta_dot), axis=1)
+        return row_abs_max(self.theta_dot)
 
     @property
     def max_rate_particular(self) -> FloatArray:
         """Largest magnitude of the torque-producing part, rad/s, shape (N,)."""
-        return np.max(np.abs(self.theta_dot_particular), axis=1)
+        return row_abs_max(self.theta_dot_particular)
 
     def time_above(self, limit: float = 2.0) -> float:
         """Time, s, the largest gimbal rate spends above ``limit`` rad/s (sample-and-hold)."""
@@ -123,7 +124,7 @@ class Trajectory:
 
     def integrated_torque_error(self) -> float:
         """Integral of ``|torque_error|`` over the run, N m s (trapezoidal)."""
-        err = np.linalg.norm(self.torque_error, axis=1)
+        err = row_norm(self.torque_error)
         if self.t.size < 2:
             return 0.0
         return float(np.sum(0.5 * (err[1:] + err[:-1]) * np.diff(self.t)))
@@ -145,7 +146,7 @@ class Trajectory:
             "h_final_y": float(self.h[-1, 1]),
             "h_final_z": float(self.h[-1, 2]),
             "torque_error_integral": self.integrated_torque_error(),
-            "max_torque_error": float(np.max(np.linalg.norm(self.torque_error, axis=1))),
+            "max_torque_error": float(np.max(row_norm(self.torque_error))),
             "fallbacks": self.fallbacks,
             "wall_time": self.wall_time,
             "message": self.message,
