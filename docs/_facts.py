@@ -153,14 +153,19 @@ def slew_fact(problem_name: str, names: str, field: str, fmt: str) -> str:
         rows = [_flown(problem_name, name) for name in wanted]
     except _NotFlown as exc:
         raise SystemExit(f"slew {problem_name} {names}: {exc}") from exc
+    reduce, _, field = field.rpartition(":")
+    if reduce not in ("", "max", "min"):
+        raise SystemExit(f"slew: unknown reduction {reduce!r} in {reduce}:{field}; valid: max:, min:")
     if field not in rows[0]:
         raise SystemExit(f"slew: unknown field {field!r}; valid: {', '.join(rows[0])}")
     values = [row[field] for row in rows]
-    if len(values) == 1:
+    if len(values) == 1 and not reduce:
         return _formatted(values[0], fmt)
     finite = [v for v in values if isinstance(v, float) and math.isfinite(v)]
     if not finite:
         raise SystemExit(f"slew {problem_name} {names} {field}: no finite value to give a range of")
+    if reduce:
+        return _formatted(max(finite) if reduce == "max" else min(finite), fmt)
     low, high = format(min(finite), fmt), format(max(finite), fmt)
     return low if low == high else f"{low}-{high}"
 
@@ -216,5 +221,49 @@ def sweep_fact(spec_name: str, groups: str, stat: str, fmt: str) -> str:
     return low if low == high else f"{low}-{high}"
 
 
+@functools.cache
+def _measures() -> Any:
+    """``tests/measures.py``: the quantities the tests bound and the pages quote."""
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "tests" / "measures.py"
+    spec = importlib.util.spec_from_file_location("qpsteer_docs_measures", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses and functools.cache look the module up
+    spec.loader.exec_module(module)
+    return module
+
+
+def measure_fact(name: str, *args: str) -> str:
+    """One quantity of ``tests/measures.py`` (the ``measure`` fact): ``NAME [ARG ...] FMT``.
+
+    One argument may list values (``null,sr+null``): the fact is then their range, ``low-high``.
+    """
+    import difflib
+
+    if not args:
+        raise SystemExit(f"measure {name}: no format (the last argument)")
+    measures = _measures().MEASURES
+    if name not in measures:
+        near = difflib.get_close_matches(name, measures, n=1)
+        hint = f" (did you mean {near[0]!r}?)" if near else ""
+        raise SystemExit(f"measure: unknown quantity {name!r}{hint}; valid: {', '.join(measures)}")
+    *values, fmt = args
+    lists = [i for i, v in enumerate(values) if "," in v]
+    if len(lists) > 1:
+        raise SystemExit(f"measure {name}: at most one argument may list values, got {values}")
+    if not lists:
+        return _formatted(measures[name](*values), fmt)
+    i = lists[0]  # a range over the listed values, as ``slew`` gives over several laws
+    found = [measures[name](*values[:i], item, *values[i + 1 :]) for item in values[i].split(",")]
+    low, high = format(min(found), fmt), format(max(found), fmt)
+    return low if low == high else f"{low}-{high}"
+
+
 #: Fact generator name -> function of the fact's arguments, returning its text.
-FACTS: dict[str, Callable[..., str]] = {"run": run_fact, "slew": slew_fact, "sweep": sweep_fact}
+FACTS: dict[str, Callable[..., str]] = {
+    "run": run_fact, "slew": slew_fact, "sweep": sweep_fact, "measure": measure_fact,
+}  # fmt: skip

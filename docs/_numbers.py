@@ -83,7 +83,12 @@ Fact generators (:data:`FACTS`):
 ``slew PROBLEM LAW[,LAW...]|* FIELD FORMAT``
     A field of the ``slew_summary.md`` row of the law on the attitude problem, as ``qpsteer slew``
     flies it (:func:`qpsteer.attitude.summary.attitude_summary`); over several laws (``*``: every
-    law that applies) the range ``low-high`` of its finite values.
+    law that applies) the range ``low-high`` of its finite values, or with ``max:FIELD`` /
+    ``min:FIELD`` their largest or smallest.
+``measure NAME [ARG ...] FORMAT``
+    A quantity the tests bound, measured by ``tests/measures.py`` (its ``MEASURES``: momentum
+    drift, the PD's step response, the servo lag, open-loop ends, ...); one argument may list
+    values (``null,sr+null``), the fact is then their range.
 ``sweep SPEC LAW[,LAW...] STAT FORMAT``
     A statistic of a sweep's cases (:func:`qpsteer.sweep.run`, no files) for a law: ``median:C``,
     ``min:C``, ``max:C`` of column C, ``share:C<V`` (per cent of the directions with C < V),
@@ -482,7 +487,7 @@ def batch_bench(sizes: str = "1000,10000,100000", loop: str = "1000", repeat: st
 
 def simulate_batch_bench(
     sizes: str = "100,1000,10000", loop_runs: str = "200", repeat: str = "3"
-) -> list[str]:  # noqa: E501
+) -> list[str]:
     """``benchmarks/bench_simulate_batch.py``'s tables: ``simulate_batch`` against loops of runs."""
     bench = _script(ROOT / "benchmarks" / "bench_simulate_batch.py")
     lines: list[str] = bench.tables(tuple(int(n) for n in sizes.split(",")), int(loop_runs), int(repeat))

@@ -87,7 +87,7 @@ def test_every_batched_benchmark_block_matches_what_the_code_prints() -> None:
 @pytest.mark.slow
 def test_every_closed_loop_block_matches_what_the_code_prints() -> None:
     """The ``slew`` and ``valk`` blocks and the ``slew`` facts: closed-loop runs at full settings."""
-    diffs = numbers.check(only={"slew", "valk", "valk-inertia", "closed-open", "attitude-bench"})
+    diffs = numbers.check(only={"slew", "valk", "valk-inertia", "closed-open", "attitude-bench", "measure"})
     hint = "the docs no longer say what qpsteer slew prints; run python docs/_numbers.py:\n"
     assert not diffs, hint + "\n".join(diffs)
 
@@ -112,8 +112,8 @@ def test_the_facts_in_sentences_are_what_the_runs_give() -> None:
         facts = numbers.facts(text)
         assert text.count("<!-- fact:") == len(facts), f"{page.name}: a fact that does not parse"
         found += facts
-    # slew (closed loop) and sweep facts are checked with their blocks, below
-    assert len(found) >= 120 and {name for name, _, _ in found} == {"run", "slew", "sweep"}
+    # slew (closed loop), measure and sweep facts are checked with their blocks, below
+    assert len(found) >= 160 and {name for name, _, _ in found} == {"run", "slew", "sweep", "measure"}
     assert all(body.strip() for _, _, body in found)
     diffs = numbers.check(only={"run"})
     assert not diffs, (
@@ -185,6 +185,30 @@ def test_sweep_fact_statistics_follow_the_case_table() -> None:
         numbers.sweep_fact("paper_2000", "sr", "mean:max_rate", ".3g")
     with pytest.raises(SystemExit, match="no cases of law 'sr-null'; valid: mp, null"):
         numbers.sweep_fact("paper_2000", "sr-null", "median:max_rate", ".3g")
+
+
+def test_measure_facts_are_the_measures_the_tests_bound() -> None:
+    """The ``measure`` fact formats ``tests/measures.py``'s value; a listed argument gives a range."""
+    import measures
+
+    assert numbers.FACTS["measure"]("pd", "inertia", "7", "3", "wn", ".6g") == format(
+        measures.pd("inertia", "7", "3", "wn"), ".6g"
+    )
+    assert numbers.FACTS["measure"]("pd", "inertia", "7", "3", "wn", ".6g") == format((7 / 2) ** 0.5, ".6g")
+    both = sorted(measures.pd(form, "7", "3", "zeta") for form in ("mrp", "inertia"))
+    got = numbers.FACTS["measure"]("pd", "mrp,inertia", "7", "3", "zeta", ".3g")
+    assert got == f"{both[0]:.3g}-{both[1]:.3g}"
+    with pytest.raises(SystemExit, match=r"unknown quantity 'half_tme' \(did you mean 'half_time'\?\)"):
+        numbers.FACTS["measure"]("half_tme", "mrp", ".3g")
+    with pytest.raises(SystemExit, match="no format"):
+        numbers.FACTS["measure"]("energy_work_residual")
+    with pytest.raises(SystemExit, match="at most one argument may list values"):
+        numbers.FACTS["measure"]("pd", "mrp,inertia", "7,8", "3", "wn", ".3g")
+
+
+def test_slew_fact_reductions() -> None:
+    with pytest.raises(SystemExit, match="unknown reduction 'mean'"):
+        numbers.slew_fact("valk_x_clipped", "mp,sr", "mean:min_m", ".3g")
 
 
 def test_an_unknown_fact_quantity_or_option_is_named() -> None:

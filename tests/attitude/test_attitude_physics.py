@@ -11,12 +11,23 @@ import math
 
 import numpy as np
 import pytest
+from measures import (  # the measurements docs/attitude.md quotes
+    INERTIA,
+    Program,
+    energy_change,
+    energy_work_residual,
+    linear_response,
+    momentum_drift,
+    pd_step_error,
+    pd_step_run,
+    program_run,
+    valk_spacecraft,
+)
 from scipy.integrate import solve_ivp
 
 import qpsteer
 from qpsteer.attitude import (
     EigenaxisSlew,
-    GimbalServo,
     IdealServo,
     MomentReference,
     QuaternionPD,
@@ -25,10 +36,6 @@ from qpsteer.attitude import (
     simulate_attitude,
 )
 from qpsteer.errors import NonFiniteError, ParameterError, ShapeError
-from qpsteer.laws.protocol import SteeringLaw, Step
-
-INERTIA = np.diag([214.0, 201.0, 50.0])  # Valk et al. 2018, Table 2, kg m^2
-BETA_VALK = math.degrees(math.acos(0.6))
 
 
 def rodrigues(axis, angle):
@@ -42,30 +49,6 @@ def omega_matrix(w):
     """The 4 x 4 matrix with q_dot = 1/2 Omega(w) q for scalar-first q and body rates w."""
     w1, w2, w3 = w
     return np.array([[0, -w1, -w2, -w3], [w1, 0, w3, -w2], [w2, -w3, 0, w1], [w3, w2, -w1, 0]])
-
-
-class Program(SteeringLaw):
-    """A prescribed gimbal-rate program theta_dot(t) = a sin(w t + p), ignoring the request."""
-
-    name = "program"
-    timed = True
-
-    def __init__(self, amplitude, frequency, phase):
-        self.a, self.w, self.p = (np.asarray(v, float) for v in (amplitude, frequency, phase))
-
-    def _step(self, array, theta, hdot):
-        return self._step_at(array, theta, hdot, 0.0)
-
-    def _step_at(self, array, theta, hdot, t):
-        rates = self.a * np.sin(self.w * t + self.p)
-        return Step(
-            theta_dot=rates, particular=rates, null=np.zeros_like(rates), m=0.0, k=0.0,
-            torque_error=hdot - array.jacobian(theta) @ rates,
-        )  # fmt: skip
-
-
-def valk_spacecraft():
-    return Spacecraft(INERTIA, qpsteer.pyramid(beta_deg=BETA_VALK, h0=10.0))
 
 
 # ---- quaternions ---------------------------------------------------------------------------------
@@ -155,26 +138,11 @@ def test_spacecraft_request_and_internal_moment_are_inverse():
 # ---- conservation and Euler's equations ----------------------------------------------------------
 
 
-def program_run(servo, t_end, control_dt, dt, method="rk4"):
-    sc = valk_spacecraft()
-    law = Program([0.8, -0.5, 0.6, 0.3], [0.7, 1.1, 0.4, 1.9], [0.0, 1.0, 2.0, 0.5])
-    traj = simulate_attitude(
-        sc, law, MomentReference([0.0, 0.0, 0.0]), t_end, control_dt=control_dt, dt=dt, servo=servo,
-        omega0=[0.02, -0.01, 0.03], theta0=[0.3, -0.2, 0.1, 0.4], method=method,
-    )  # fmt: skip
-    assert traj.status == "success", traj.message
-    return sc, traj
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize(
-    ("servo", "dt"), [(GimbalServo(bandwidth=40.0, rate_limit=2.0), 0.002), (IdealServo(), 0.01)]
-)
+@pytest.mark.parametrize(("servo", "dt"), [("gimbal", 0.002), ("ideal", 0.01)])
 def test_inertial_momentum_conserved_over_100_s(servo, dt):
-    sc, traj = program_run(servo, 100.0, 0.01, dt)
-    H = sc.inertial_momentum(traj.q, traj.omega, traj.theta)
-    drift = np.max(np.linalg.norm(H - H[0], axis=1)) / np.linalg.norm(H[0])
-    assert drift < 1e-9
+    _, traj = program_run(servo, 100.0, 0.01, dt)
+    assert momentum_drift(servo, str(dt)) < 1e-9
     assert np.ptp(np.linalg.norm(traj.h, axis=1)) > 1.0  # the array momentum really moved
     np.testing.assert_allclose(np.linalg.norm(traj.q, axis=1), 1.0, atol=1e-14)
     assert traj.momentum_residual() < 1e-9
@@ -182,18 +150,11 @@ def test_inertial_momentum_conserved_over_100_s(servo, dt):
 
 def test_kinetic_energy_changes_by_the_work_of_the_gimbal_torques():
     # d/dt (1/2 w.J_B w) = w.(-w x H - J(theta) theta_dot) = -w.(J(theta) theta_dot)
-    # An ideal servo holds theta_dot = u_k over [t_k, t_k+1): the power is smooth inside each interval,
-    # so the trapezoid rule per interval (both ends with u_k) integrates it to O(dt^2).
-    sc, traj = program_run(IdealServo(), 10.0, 0.002, 0.001)
-    J = sc.array.jacobian(traj.theta)  # (N, 3, n)
-    u = traj.theta_dot[:-1]
-    left = -np.einsum("ni,nij,nj->n", traj.omega[:-1], J[:-1], u)
-    right = -np.einsum("ni,nij,nj->n", traj.omega[1:], J[1:], u)
-    work = np.concatenate([[0.0], np.cumsum(0.5 * (left + right) * np.diff(traj.t))])
-    energy = 0.5 * np.einsum("ni,ij,nj->n", traj.omega, INERTIA, traj.omega)
-    change = energy - energy[0]
+    _, traj = program_run("ideal", 10.0, 0.002, 0.001)
+    change = energy_change(traj)
     assert np.max(np.abs(change)) > 1e-3  # the energy does change
-    assert np.max(np.abs(change - work)) < 1e-6 * np.max(np.abs(change))
+    assert energy_work_residual() < 1e-6
+    energy = 0.5 * np.einsum("ni,ij,nj->n", traj.omega, INERTIA, traj.omega)
     np.testing.assert_allclose(traj.kinetic_energy(), energy, rtol=1e-14)
 
 
@@ -226,31 +187,26 @@ def test_locked_gimbals_obey_euler_and_conserve_energy():
 # ---- the PD's linear response --------------------------------------------------------------------
 
 
-def linear_response(t, phi0, wn, zeta):
-    """phi(t) of phi'' + 2 zeta wn phi' + wn^2 phi = 0 from (phi0, 0), underdamped."""
-    wd = wn * math.sqrt(1 - zeta**2)
-    return phi0 * np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta * wn / wd * np.sin(wd * t))
-
-
 def test_small_angle_step_matches_linear_second_order():
     # tau = -J_B (kp q_e + kv w) with q_e ~ phi / 2 gives phi'' + kv phi' + kp/2 phi = 0:
     # wn = sqrt(kp / 2), zeta = kv / (2 wn). Sampled at Valk's 100 Hz; the zero-order hold's
     # half-sample delay costs about 0.4 % of phi0 here.
-    kp, kv, phi0 = 7.0, 3.0, 1e-3
-    sc = valk_spacecraft()
-    axis = np.array([1.0, 2.0, -3.0]) / math.sqrt(14.0)
-    q0 = quaternion.from_axis_angle(axis, phi0)
-    traj = simulate_attitude(
-        sc, "mp", QuaternionPD(kp, kv), 6.0, control_dt=0.01, dt=0.001, servo=IdealServo(), q0=q0,
-    )  # fmt: skip
+    traj = pd_step_run()
     assert traj.status == "success"
     np.testing.assert_allclose(traj.torque, traj.torque_cmd, atol=1e-9)  # the ideal array delivers it
-    wn = math.sqrt(kp / 2)
-    expected = np.abs(linear_response(traj.t, phi0, wn, kv / (2 * wn)))
-    assert np.max(np.abs(traj.error_angle - expected)) < 0.01 * phi0
+    assert np.max(traj.error_angle) == pytest.approx(1e-3, rel=1e-6)  # a 1 mrad step
+    assert pd_step_error("sqrt(kp/2)") < 1.0  # per cent of the step
     # the other reading of the gains (wn = sqrt(kp), zeta = kv / (2 sqrt(kp))) is far off
-    wrong = np.abs(linear_response(traj.t, phi0, math.sqrt(kp), kv / (2 * math.sqrt(kp))))
-    assert np.max(np.abs(traj.error_angle - wrong)) > 0.05 * phi0
+    assert pd_step_error("sqrt(kp)") > 5.0
+
+
+def test_linear_response_is_the_second_order_solution():
+    t = np.linspace(0.0, 5.0, 2001)
+    phi = linear_response(t, 1e-3, 1.87, 0.8)
+    assert phi[0] == 1e-3
+    dphi, ddphi = np.gradient(phi, t), np.gradient(np.gradient(phi, t), t)
+    residual = ddphi + 2 * 0.8 * 1.87 * dphi + 1.87**2 * phi
+    assert np.max(np.abs(residual[5:-5])) < 1e-3 * np.max(np.abs(ddphi))
 
 
 def test_pd_torque_known_values():

@@ -12,6 +12,7 @@ import dataclasses
 import math
 from pathlib import Path
 
+import measures  # the measurements docs/attitude.md quotes
 import numpy as np
 import pytest
 
@@ -79,10 +80,14 @@ def test_slew_is_feasible_within_the_momentum_envelope():
     J = np.diag([214.0, 201.0, 50.0])
     peak_h = -J @ e * ctrl.peak_rate
     envelope = p.array.envelope_radius(peak_h)
-    assert np.linalg.norm(peak_h) < 0.5 * envelope
+    assert measures.slew_sizing("slew_60deg", "peak_momentum") == pytest.approx(np.linalg.norm(peak_h))
+    assert measures.slew_sizing("slew_60deg", "envelope") == pytest.approx(envelope)
+    assert measures.slew_sizing("slew_60deg", "share") < 50.0
+    assert measures.slew_sizing("slew_60deg", "peak_moment") == pytest.approx(np.linalg.norm(J @ e) * 0.04)
     # and the bang-coast-bang profile fits the run: a = 0.04, w = 0.08 -> 2 + 13.09 + ... s
     duration = 2.0 * 0.08 / 0.04 + (math.radians(60.0) - 0.08**2 / 0.04) / 0.08
     assert ctrl.duration == pytest.approx(duration)
+    assert measures.slew_sizing("slew_60deg", "duration") == ctrl.duration
     assert duration < p.t_end - 3.0
 
 
@@ -218,8 +223,7 @@ def test_servo_lag_is_visible_in_the_delivered_torque(valk_x_clipped):
     np.testing.assert_allclose(lagged.torque[early, 0], expected, atol=0.01 * 10.0)
     # Delivered lags commanded by about 1 / bandwidth = 25 ms: the area between the two over the
     # command (the time constant of a first-order step response; trapezoid on 10 ms samples: +1.3 %).
-    gap = lagged.torque_cmd[:, 0] - lagged.torque[:, 0]
-    lag = float(np.sum(0.5 * (gap[1:] + gap[:-1]) * np.diff(lagged.t))) / lagged.torque_cmd[0, 0]
-    assert lag == pytest.approx(1.0 / bw, rel=0.06)
+    assert measures.servo_lag_ms("valk_x_clipped") == pytest.approx(1e3 / bw, rel=0.06)
+    assert measures.bandwidth_ms("valk_x_clipped") == pytest.approx(1e3 / bw, rel=1e-15)
     ideal = run_problem(dataclasses.replace(short, servo_type="ideal", servo_params={}), "mp")
     np.testing.assert_allclose(ideal.torque, ideal.torque_cmd, atol=1e-9)

@@ -14,6 +14,7 @@ import dataclasses
 import math
 import warnings
 
+import measures  # the measurements docs/attitude.md quotes
 import numpy as np
 import pytest
 
@@ -196,16 +197,9 @@ _ZETA = 3.0 / (2.0 * math.sqrt(3.5))
 def test_one_degree_offset_settles_as_its_linear_mode(form, half_time, overshoot):
     """Issue 27's half-times (1.36 s for the MRP form, 0.80 s for the quaternion one) and the linear
     modes' overshoot (none: zeta = 1.13; 1.5 %: zeta = 0.80)."""
-    sc = Spacecraft([214.0, 201.0, 500.0], ARRAY)
-    phi = math.radians(1.0)
-    q0 = [math.cos(phi / 2), math.sin(phi / 2), 0.0, 0.0]
-    traj = simulate_attitude(
-        sc, "sr", QuaternionPD(7.0, 3.0, form=form), 8.0, q0=q0, servo=ComputedTorqueServo()
-    )
-    x = 2.0 * np.arctan2(traj.q[:, 1], traj.q[:, 0])
-    t_half = float(traj.t[np.argmax(x <= phi / 2)])
-    assert t_half == pytest.approx(half_time, abs=0.02)
-    assert max(0.0, -float(np.min(x)) / phi) == pytest.approx(overshoot, abs=0.003)
+    assert measures.offset_run(form).status == "success"
+    assert measures.half_time(form) == pytest.approx(half_time, abs=0.02)
+    assert measures.overshoot(form) == pytest.approx(overshoot, abs=0.003)
 
 
 def test_old_names_warn_and_mean_what_they_meant():
