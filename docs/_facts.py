@@ -54,7 +54,8 @@ def _angle_to_request(maneuver: str, traj: Any, final: bool = False) -> Any:
 
 
 #: ``run`` fact quantities beyond :meth:`qpsteer.Trajectory.summary`'s keys: name -> (samples of
-#: the trajectory, reduction). ``t_min_m`` is the time of the window's smallest m.
+#: the trajectory, reduction). ``t_min_m`` is the time of the window's smallest m; ``box_until``
+#: the end of the first stretch of samples whose largest rate is at the 2 rad/s limit (to 0.1 %).
 RUN_QUANTITIES: dict[str, tuple[Callable[[Any], Any], str]] = {
     "min_m": (lambda traj: traj.m, "min"),
     "t_min_m": (lambda traj: traj.m, "argmin"),
@@ -67,6 +68,7 @@ RUN_QUANTITIES: dict[str, tuple[Callable[[Any], Any], str]] = {
     "m": (lambda traj: traj.m, "last"),
     "rate": (lambda traj: traj.max_rate, "last"),
     "h_x": (lambda traj: traj.h[:, 0], "last"),
+    "box_until": (lambda traj: traj.max_rate, "box_until"),
 }
 
 
@@ -113,6 +115,14 @@ def run_fact(maneuver: str, law: str, quantity: str, fmt: str, *options: str) ->
         value = float(angles[inside][int(np.argmin(values))])
     elif reduction == "last":
         value = float(values[-1])
+    elif reduction == "box_until":  # the end of the first stretch at the 2 rad/s limit, to 0.1 %
+        at_box = values >= 2.0 * (1.0 - 1e-3)
+        first = int(np.argmax(at_box))
+        value = (
+            float(traj.t[inside][first + int(np.argmin(at_box[first:]))])
+            if not at_box[first:].all()
+            else float(traj.t[inside][-1])
+        )
     else:
         value = float(getattr(np, reduction)(values))
     return _formatted(value, fmt)
@@ -209,14 +219,33 @@ def _sweep_value(table: Any, group: str, stat: str) -> float:
         return 100.0 * float(np.mean(values < float(level)))
     reductions = {"median": np.median, "min": np.min, "max": np.max}
     if kind not in reductions:
-        raise SystemExit(f"sweep: unknown statistic {stat!r}; valid: median:, min:, max:, share:C<V, at:DIR:")
+        valid = "median:, min:, max:, share:C<V, at:DIR:, ranking:FIELD"
+        raise SystemExit(f"sweep: unknown statistic {stat!r}; valid: {valid}")
     return float(reductions[kind](rows.column(column).to_numpy()[keep]))
+
+
+def _ranking_value(spec_name: str, group: str, key: str) -> float:
+    """A field of a law's row of the sweep's ranking (:func:`qpsteer.sweep.table.ranking_rows`)."""
+    import qpsteer.sweep
+    from qpsteer.sweep.table import ranking_rows
+
+    rows = {row["group"]: row for row in ranking_rows(qpsteer.sweep.load_spec(spec_name), _swept(spec_name))}
+    if group not in rows:
+        raise SystemExit(f"sweep: no cases of law {group!r}; valid: {', '.join(rows)}")
+    if key not in rows[group] or key == "group":
+        valid = ", ".join(k for k in rows[group] if k != "group")
+        raise SystemExit(f"sweep: unknown ranking field {key!r}; valid: {valid}")
+    return float(rows[group][key])
 
 
 def sweep_fact(spec_name: str, groups: str, stat: str, fmt: str) -> str:
     """A statistic of a sweep's cases for a law (the ``sweep`` fact); over several laws, its range."""
     table = _swept(spec_name)
-    values = [_sweep_value(table, group, stat) for group in groups.split(",")]
+    kind, _, key = stat.partition(":")
+    if kind == "ranking":
+        values = [_ranking_value(spec_name, group, key) for group in groups.split(",")]
+    else:
+        values = [_sweep_value(table, group, stat) for group in groups.split(",")]
     low, high = format(min(values), fmt), format(max(values), fmt)
     return low if low == high else f"{low}-{high}"
 
@@ -258,7 +287,9 @@ def measure_fact(name: str, *args: str) -> str:
     if not lists:
         return _formatted(measures[name](*values), fmt)
     i = lists[0]  # a range over the listed values, as ``slew`` gives over several laws
-    found = [measures[name](*values[:i], item, *values[i + 1 :]) for item in values[i].split(",")]
+    key, equals, listed = values[i].rpartition("=")  # KEY=A,B lists KEY=A and KEY=B
+    items = [f"{key}{equals}{item}" for item in listed.split(",")]
+    found = [measures[name](*values[:i], item, *values[i + 1 :]) for item in items]
     low, high = format(min(found), fmt), format(max(found), fmt)
     return low if low == high else f"{low}-{high}"
 

@@ -295,6 +295,51 @@ def null_cap(problem: str, law: str, lam_max: str, field: str) -> float:
     return float(_capped(problem, law, float(lam_max))[field])
 
 
+def _value(text: str) -> Any:
+    """A ``KEY=VALUE`` argument's value: None, an int, a float, or the text."""
+    if text == "None":
+        return None
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
+@functools.cache
+def _mpc_run(maneuver: str, settings: tuple[tuple[str, Any], ...]) -> Any:
+    man = qpsteer.load_maneuver(maneuver)
+    law = qpsteer.laws.get("qp-mpc", **{**man.params_for("qp-mpc"), **dict(settings)})
+    return man, qpsteer.simulate(man.array, law, man, method="sampled")
+
+
+def mpc(maneuver: str, quantity: str, *settings: str) -> float:
+    """``qp-mpc`` on a maneuver, sampled at its dt, with the maneuver's parameters and ``KEY=VALUE`` ones.
+
+    ``quantity``: ``min_m``; ``torque_error`` (the integral of |torque error| over the held steps,
+    N m s, as the ``mpc`` block gives it); ``max_rate_change`` (the largest change of a gimbal's
+    rate from one step to the next, rad/s); ``box_until`` (the end of the first stretch of steps
+    whose largest rate is at the rate limit, to 0.1 %: OSQP's answers sit a little inside it, s).
+    """
+    pairs = tuple((key, _value(value)) for key, _, value in (item.partition("=") for item in settings))
+    man, traj = _mpc_run(maneuver, pairs)
+    held = traj.theta_dot[:-1]
+    if quantity == "min_m":
+        return float(np.min(traj.m))
+    if quantity == "torque_error":
+        return float(np.sum(np.linalg.norm(traj.torque_error[:-1], axis=1)) * man.dt)
+    if quantity == "max_rate_change":
+        return float(np.max(np.abs(np.diff(held, axis=0))))
+    if quantity == "box_until":
+        at_box = np.max(np.abs(held), axis=1) >= man.rate_limit * (1.0 - 1e-3)
+        first = int(np.argmax(at_box))
+        last = first + int(np.argmin(at_box[first:])) if not at_box[first:].all() else len(at_box)
+        return float(traj.t[last])
+    valid = "min_m, torque_error, max_rate_change, box_until"
+    raise ValueError(f"mpc: unknown quantity {quantity!r}; valid: {valid}")
+
+
 #: Measure name -> function of the fact's arguments (strings), returning the number the fact formats.
 MEASURES: dict[str, Callable[..., float]] = {
     "momentum_drift": momentum_drift,
@@ -312,4 +357,5 @@ MEASURES: dict[str, Callable[..., float]] = {
     "body_turn": body_turn,
     "slew_sizing": slew_sizing,
     "null_cap": null_cap,
+    "mpc": mpc,
 }

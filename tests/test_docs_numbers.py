@@ -159,6 +159,11 @@ def test_fact_quantities_follow_the_trajectory() -> None:
     first = float(traj.t[np.flatnonzero(traj.h[:, 0] > 1.0)[0]])
     assert numbers.run_fact("x_axis", "null", "t_h_x>1.0", ".6g") == format(first, ".6g")
     assert numbers.run_fact("x_axis", "null", "status", "s") == traj.status
+    at_box = traj.max_rate >= 2.0 * (1.0 - 1e-3)
+    first = int(np.argmax(at_box))
+    assert at_box.any() and not at_box[first:].all()
+    end = float(traj.t[first + int(np.argmin(at_box[first:]))])
+    assert numbers.run_fact("x_axis", "null", "box_until", ".6g") == format(end, ".6g")
 
 
 def test_sweep_fact_statistics_follow_the_case_table() -> None:
@@ -181,6 +186,15 @@ def test_sweep_fact_statistics_follow_the_case_table() -> None:
             for g in ("mp", "sr")]  # fmt: skip
     expected = f"{min(both):.3g}-{max(both):.3g}"
     assert numbers.sweep_fact("paper_2000", "mp,sr", "median:max_rate", ".3g") == expected
+    from qpsteer.sweep import load_spec
+    from qpsteer.sweep.table import ranking_rows
+
+    row = next(r for r in ranking_rows(load_spec("paper_2000"), table) if r["group"] == "sr")
+    assert numbers.sweep_fact("paper_2000", "sr", "ranking:reach_p5", ".6g") == format(row["reach_p5"], ".6g")
+    stops = numbers.sweep_fact("paper_2000", "sr", "ranking:internal_stops", ".0f")
+    assert stops == str(row["internal_stops"])
+    with pytest.raises(SystemExit, match="unknown ranking field 'reach_p6'; valid: cases, reach_median"):
+        numbers.sweep_fact("paper_2000", "sr", "ranking:reach_p6", ".3g")
     with pytest.raises(SystemExit, match="unknown statistic 'mean:max_rate'"):
         numbers.sweep_fact("paper_2000", "sr", "mean:max_rate", ".3g")
     with pytest.raises(SystemExit, match="no cases of law 'sr-null'; valid: mp, null"):
@@ -202,6 +216,10 @@ def test_measure_facts_are_the_measures_the_tests_bound() -> None:
         numbers.FACTS["measure"]("half_tme", "mrp", ".3g")
     with pytest.raises(SystemExit, match="no format"):
         numbers.FACTS["measure"]("energy_work_residual")
+    settings = sorted(measures.pd("inertia", kp, "3", "wn") for kp in ("7", "8"))
+    assert numbers.FACTS["measure"]("pd", "inertia", "7,8", "3", "wn", ".4g") == "-".join(
+        format(v, ".4g") for v in settings
+    )
     with pytest.raises(SystemExit, match="at most one argument may list values"):
         numbers.FACTS["measure"]("pd", "mrp,inertia", "7,8", "3", "wn", ".3g")
 
