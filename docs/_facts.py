@@ -290,7 +290,7 @@ def measure_fact(name: str, *args: str) -> str:
     key, equals, listed = values[i].rpartition("=")  # KEY=A,B lists KEY=A and KEY=B
     items = [f"{key}{equals}{item}" for item in listed.split(",")]
     found = [measures[name](*values[:i], item, *values[i + 1 :]) for item in items]
-    low, high = format(min(found), fmt), format(max(found), fmt)
+    low, high = _formatted(min(found), fmt), _formatted(max(found), fmt)
     return low if low == high else f"{low}-{high}"
 
 

@@ -33,6 +33,10 @@ Generators (:data:`GENERATORS`):
 ``offline MANEUVER``
     ``optimize_summary.md``'s comparison of the global IKP with the local laws
     (:func:`qpsteer.offline.optimize_maneuver`), without its compute-time column (a machine figure).
+``pointwise MANEUVER``
+    The branch jumps of the pointwise IKP along the maneuver's momentum path
+    (:func:`qpsteer.offline.solve_pointwise_ikp`, ``tests/measures.py``'s run): when, the angle step,
+    the rate it implies and m on either side.
 ``atlas ARRAY [ARRAY ...]``
     The singular-surface atlas's counts for ``--array`` specs (``pyramid``, ``cone:6,beta_deg=60``):
     sign sets, states and states per kind (the timings are the benchmark's).
@@ -337,6 +341,21 @@ def mpc(*maneuvers: str) -> list[str]:
                 f"| {above:.2f} "
                 f"| {shown} |"
             )
+    return lines
+
+
+def pointwise(maneuver: str) -> list[str]:
+    """The pointwise IKP's branch jumps along a maneuver, one row each."""
+    run = _facts._measures().pointwise_run(maneuver)
+    lines = [
+        "| t (s) = h_x (N m s) | angle step (rad) | implied rate (rad/s) | m before -> after |",
+        "|---:|---:|---:|---|",
+    ]
+    for jump in run.jumps:
+        lines.append(
+            f"| {jump['t']:.2f} | {jump['step']:.2g} | {jump['rate']:.3g} "
+            f"| {jump['m_before']:.3f} -> {jump['m_after']:.3f} |"
+        )
     return lines
 
 
@@ -667,6 +686,7 @@ GENERATORS: dict[str, Callable[..., list[str]]] = {
     "laws": law_table,
     "closed-open": closed_open,
     "offline": offline,
+    "pointwise": pointwise,
     "atlas": atlas,
     "sweep": sweep,
     "mpc": mpc,

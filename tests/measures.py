@@ -340,8 +340,84 @@ def mpc(maneuver: str, quantity: str, *settings: str) -> float:
     raise ValueError(f"mpc: unknown quantity {quantity!r}; valid: {valid}")
 
 
-#: Measure name -> function of the fact's arguments (strings), returning the number the fact formats.
-MEASURES: dict[str, Callable[..., float]] = {
+@functools.cache
+def _ikp_run(maneuver: str, settings: tuple[tuple[str, Any], ...]) -> tuple[Any, Any]:
+    """``ikp_for_maneuver`` with ``settings``: (its result, None), or (the best iterate, the error)."""
+    from qpsteer.errors import SolverError
+    from qpsteer.offline import ikp_for_maneuver
+
+    try:
+        return ikp_for_maneuver(qpsteer.load_maneuver(maneuver), **dict(settings)), None
+    except SolverError as exc:
+        return exc.result, exc
+
+
+def ikp(maneuver: str, quantity: str, *settings: str) -> Any:
+    """The offline IKP of a maneuver with ``KEY=VALUE`` settings (``warm_start=zeros``, ``rate_limit=2.4``).
+
+    ``quantity``: ``min_m``, ``iterations``, ``constraint_violation`` (N m s) of the result (of the
+    best iterate when the solve fails), or ``status`` (IPOPT's).
+    """
+    pairs = tuple((key, _value(value)) for key, _, value in (item.partition("=") for item in settings))
+    result, error = _ikp_run(maneuver, pairs)
+    if quantity == "status":
+        return error.status if error is not None else result.status
+    if result is None:
+        raise ValueError(f"ikp {maneuver} {settings}: no iterate to measure ({error})")
+    return float(getattr(result, quantity))
+
+
+@functools.cache
+def pointwise_run(maneuver: str) -> Any:
+    """The pointwise IKP (``solve_pointwise_ikp``) along a maneuver's momentum path, from its theta0."""
+    from qpsteer.offline import momentum_path, solve_pointwise_ikp
+
+    man = qpsteer.load_maneuver(maneuver)
+    _, h, dt = momentum_path(man)
+    return solve_pointwise_ikp(man.array, h, dt, theta0=man.theta0)
+
+
+def pointwise(maneuver: str, quantity: str) -> float:
+    """The pointwise IKP along a maneuver.
+
+    ``quantity``: ``jumps`` (how many), ``first_jump`` (when the first is, s), ``max_residual``
+    (of the n + 3 equations), ``max_step`` (the largest branch jump, rad), ``max_rate`` (its implied
+    rate, rad/s), ``branch_low`` (the smallest m just before a jump: where a branch of maxima ends).
+    """
+    r = pointwise_run(maneuver)
+    values = {
+        "jumps": lambda: float(len(r.jumps)),
+        "first_jump": lambda: float(r.jumps[0]["t"]),
+        "max_residual": lambda: float(np.max(r.residual)),
+        "max_step": lambda: max(j["step"] for j in r.jumps),
+        "max_rate": lambda: max(j["rate"] for j in r.jumps),
+        "branch_low": lambda: min(j["m_before"] for j in r.jumps),
+    }
+    return values[quantity]()
+
+
+@functools.cache
+def _law_run(maneuver: str, law: str) -> Any:
+    """``law`` on a maneuver with its parameters, ``qpsteer.simulate``'s default (continuous) method."""
+    man = qpsteer.load_maneuver(maneuver)
+    return qpsteer.simulate(man.array, qpsteer.laws.get(law, **man.params_for(law)), man)
+
+
+def path_gap(maneuver: str, law: str, other: str) -> float:
+    """The largest gimbal-angle difference between two laws' runs at the sample times both have, rad.
+
+    (A run that stops early ends with a sample at its stop, off the output grid.)
+    """
+    a, b = _law_run(maneuver, law), _law_run(maneuver, other)
+    common, ia, ib = np.intersect1d(a.t, b.t, return_indices=True)
+    if common.size < 2:
+        raise ValueError(f"{law} and {other} on {maneuver} share fewer than two sample times")
+    return float(np.max(np.abs(a.theta[ia] - b.theta[ib])))
+
+
+#: Measure name -> function of the fact's arguments (strings), returning what the fact formats
+#: (a number, or a status).
+MEASURES: dict[str, Callable[..., Any]] = {
     "momentum_drift": momentum_drift,
     "energy_work_residual": energy_work_residual,
     "pd_step_error": pd_step_error,
@@ -358,4 +434,7 @@ MEASURES: dict[str, Callable[..., float]] = {
     "slew_sizing": slew_sizing,
     "null_cap": null_cap,
     "mpc": mpc,
+    "ikp": ikp,
+    "pointwise": pointwise,
+    "path_gap": path_gap,
 }

@@ -26,7 +26,7 @@ def test_the_pages_have_generated_blocks_with_known_generators() -> None:
         "atlas", "atlas-bench", "attitude-bench", "basilisk", "basilisk-bench", "basilisk-native-bench",
         "batch-bench", "closed-open", "codegen-bench", "codegen-hand-bench", "codegen-qp-bench",
         "ikp-bench", "import-bench", "laws", "laws-bench", "mpc", "mpc-bench", "notebook", "offline",
-        "qp-bench", "report-bench",
+        "pointwise", "qp-bench", "report-bench",
         "reproduce", "reproduce-bench", "sensitivity", "simulate-batch-bench", "slew", "sweep",
         "sweep-bench", "sweep-outputs-bench", "valk", "valk-inertia", "worst-step-bench",
     ]  # fmt: skip
@@ -59,6 +59,7 @@ def test_every_offline_atlas_and_sweep_block_matches_what_the_code_prints() -> N
     diffs = numbers.check(
         only={
             "offline",
+            "pointwise",
             "ikp-bench",
             "qp-bench",
             "laws-bench",
@@ -239,7 +240,7 @@ def test_an_unknown_fact_quantity_or_option_is_named() -> None:
 
 
 def test_an_unknown_generator_is_named() -> None:
-    valid = "reproduce, sensitivity, slew, laws, closed-open, offline, atlas, sweep, mpc, valk, valk-inertia"
+    valid = "reproduce, sensitivity, slew, laws, closed-open, offline, pointwise, atlas, sweep, mpc, valk"
     with pytest.raises(SystemExit, match=f"unknown generator 'reproduc'; valid: {valid}"):
         numbers.blocks("<!-- generated: reproduc x_axis=mp -->\n<!-- end generated -->")
 

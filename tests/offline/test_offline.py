@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import measures  # the measurements docs/offline.md quotes
 import numpy as np
 import pytest
 from conftest import ROOT
@@ -192,7 +193,8 @@ def test_pointwise_ikp_follows_the_path_and_reports_branch_jumps(x_axis: qpsteer
     _, h, dt = momentum_path(x_axis)
     r = solve_pointwise_ikp(x_axis.array, h, dt, theta0=x_axis.theta0)
     assert r.success and r.constraint_violation < 1e-8
-    assert np.max(r.residual) < 1e-6  # the n + 3 Lagrange stationarity conditions
+    assert np.max(r.residual) < 1e-9  # the n + 3 Lagrange stationarity conditions (docs/offline.md)
+    assert measures.pointwise("x_axis", "max_residual") == np.max(r.residual)
     assert r.jumps, "the continuation along x_axis changes branch"
     steps = np.max(np.abs(np.diff(r.theta, axis=0)), axis=1)
     for j in r.jumps:
@@ -252,6 +254,8 @@ def test_extended_jacobian_stops_cleanly_at_a_singular_extended_jacobian(x_axis:
             assert np.all(np.isfinite(np.asarray(getattr(traj, name), dtype=float))), name
         last = law.rates(x_axis.array, traj.theta[-1], [1.0, 0.0, 0.0])
         assert last.extras["sigma_min"] < 0.05 and traj.m[-1] < 0.05
+    # the pseudoinverse's path, to round-off (docs/offline.md says "better than 1e-10 rad")
+    assert measures.path_gap("x_axis", "extended-jacobian", "mp") < 1e-10
 
 
 def test_extended_jacobian_needs_four_cmgs() -> None:
