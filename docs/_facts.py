@@ -251,19 +251,24 @@ def sweep_fact(spec_name: str, groups: str, stat: str, fmt: str) -> str:
 
 
 @functools.cache
-def _measures() -> Any:
-    """``tests/measures.py``: the quantities the tests bound and the pages quote."""
+def tests_module(name: str) -> Any:
+    """``tests/NAME.py`` (``measures``, ``codegen_agreement``): what the tests bound, for the pages."""
     import importlib.util
     import sys
     from pathlib import Path
 
-    path = Path(__file__).resolve().parents[1] / "tests" / "measures.py"
-    spec = importlib.util.spec_from_file_location("qpsteer_docs_measures", path)
+    path = Path(__file__).resolve().parents[1] / "tests" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"qpsteer_docs_{name}", path)
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = module  # dataclasses and functools.cache look the module up
     spec.loader.exec_module(module)
     return module
+
+
+def _measures() -> Any:
+    """``tests/measures.py``: the quantities the tests bound and the pages quote."""
+    return tests_module("measures")
 
 
 def measure_fact(name: str, *args: str) -> str:

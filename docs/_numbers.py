@@ -33,6 +33,10 @@ Generators (:data:`GENERATORS`):
 ``offline MANEUVER``
     ``optimize_summary.md``'s comparison of the global IKP with the local laws
     (:func:`qpsteer.offline.optimize_maneuver`), without its compute-time column (a machine figure).
+``codegen-agreement``
+    The canon laws' CasADi step functions (gsr, o-dsr, sda, lg, sr+lg) against the Python laws:
+    the largest relative difference on each state set of ``tests/codegen_agreement.py`` (machine
+    figures: round-off), and whether each is within the tolerance the tests hold.
 ``pointwise MANEUVER``
     The branch jumps of the pointwise IKP along the maneuver's momentum path
     (:func:`qpsteer.offline.solve_pointwise_ikp`, ``tests/measures.py``'s run): when, the angle step,
@@ -342,6 +346,12 @@ def mpc(*maneuvers: str) -> list[str]:
                 f"| {shown} |"
             )
     return lines
+
+
+def codegen_agreement() -> list[str]:
+    """The canon laws' CasADi step functions against the Python laws (``tests/codegen_agreement.py``)."""
+    rows: list[str] = _facts.tests_module("codegen_agreement").agreement_rows()
+    return rows
 
 
 def pointwise(maneuver: str) -> list[str]:
@@ -687,6 +697,7 @@ GENERATORS: dict[str, Callable[..., list[str]]] = {
     "closed-open": closed_open,
     "offline": offline,
     "pointwise": pointwise,
+    "codegen-agreement": codegen_agreement,
     "atlas": atlas,
     "sweep": sweep,
     "mpc": mpc,

@@ -24,9 +24,9 @@ def test_the_pages_have_generated_blocks_with_known_generators() -> None:
     # and every benchmark table the pages quote
     assert sorted(found) == [
         "atlas", "atlas-bench", "attitude-bench", "basilisk", "basilisk-bench", "basilisk-native-bench",
-        "batch-bench", "closed-open", "codegen-bench", "codegen-hand-bench", "codegen-qp-bench",
-        "ikp-bench", "import-bench", "laws", "laws-bench", "mpc", "mpc-bench", "notebook", "offline",
-        "pointwise", "qp-bench", "report-bench",
+        "batch-bench", "closed-open", "codegen-agreement", "codegen-bench", "codegen-hand-bench",
+        "codegen-qp-bench", "ikp-bench", "import-bench", "laws", "laws-bench", "mpc", "mpc-bench",
+        "notebook", "offline", "pointwise", "qp-bench", "report-bench",
         "reproduce", "reproduce-bench", "sensitivity", "simulate-batch-bench", "slew", "sweep",
         "sweep-bench", "sweep-outputs-bench", "valk", "valk-inertia", "worst-step-bench",
     ]  # fmt: skip
@@ -60,6 +60,7 @@ def test_every_offline_atlas_and_sweep_block_matches_what_the_code_prints() -> N
         only={
             "offline",
             "pointwise",
+            "codegen-agreement",
             "ikp-bench",
             "qp-bench",
             "laws-bench",
@@ -240,7 +241,7 @@ def test_an_unknown_fact_quantity_or_option_is_named() -> None:
 
 
 def test_an_unknown_generator_is_named() -> None:
-    valid = "reproduce, sensitivity, slew, laws, closed-open, offline, pointwise, atlas, sweep, mpc, valk"
+    valid = "reproduce, sensitivity, slew, laws, closed-open, offline, pointwise, codegen-agreement, atlas"
     with pytest.raises(SystemExit, match=f"unknown generator 'reproduc'; valid: {valid}"):
         numbers.blocks("<!-- generated: reproduc x_axis=mp -->\n<!-- end generated -->")
 

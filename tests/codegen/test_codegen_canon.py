@@ -14,12 +14,23 @@ sampled simulation) state by state:
 
 from __future__ import annotations
 
-import functools
 import math
 
 import casadi as ca
 import numpy as np
 import pytest
+from codegen_agreement import (  # the comparisons docs/codegen.md's table prints
+    LAWS,
+    SINGULAR_THETA,
+    assert_match,
+    casadi_steps,
+    check_random,
+    maneuver_run,
+    near_singular_reference,
+    pyramid_reference,
+    python_steps,
+    random_states,
+)
 
 import qpsteer
 from qpsteer.codegen import (
@@ -35,106 +46,7 @@ from qpsteer.errors import CompileError, ParameterError, ShapeError
 from qpsteer.laws import GradientNull, OffDiagonalSR, SRInverse, get
 from qpsteer.laws.gsr import dither_matrix, wie_lambda
 
-LAWS = ("gsr", "o-dsr", "sda", "lg", "sr+lg")
 VALK_WEIGHTS = (0.001, 0.1, 0.1, 0.1)
-#: The exactly singular pyramid state: the elliptic singularity the x_axis maneuver runs into.
-SINGULAR_THETA = np.array([-math.pi / 2, 0.0, math.pi / 2, 0.0])
-
-VECTORS = ("theta_dot", "particular", "null", "torque_error")
-SCALARS = ("m", "k", "singular", "lam", "fallback")
-
-
-def python_steps(law, array, theta, hdot, t):
-    """The Python law's outputs at N states, as arrays keyed by CANON_OUTPUTS."""
-    steps = [law.rates(array, theta[i], hdot[i], float(t[i])) for i in range(len(theta))]
-    out = {name: np.array([getattr(s, name) for s in steps], dtype=float) for name in VECTORS}
-    for name in SCALARS:
-        out[name] = np.array([float(getattr(s, name)) for s in steps])
-    return out
-
-
-def casadi_steps(fn, theta, hdot, t):
-    """The step function at N states through ``Function.map`` (one vectorised call)."""
-    values = fn.map(len(theta))(theta.T, hdot.T, np.asarray(t, dtype=float)[None, :])
-    return {name: np.array(v).T.squeeze() if name in SCALARS else np.array(v).T
-            for name, v in zip(fn.name_out(), values)}  # fmt: skip
-
-
-def assert_match(got, want, hdot, h_ref, rtol):
-    """Every output of ``got`` equals ``want`` to ``rtol`` on the scales of the module docstring."""
-    rate_scale = np.maximum(np.abs(want["theta_dot"]).max(axis=1), np.abs(hdot).max(axis=1) / h_ref)
-    scales = {
-        "theta_dot": rate_scale,
-        "particular": rate_scale,
-        "null": rate_scale,
-        "torque_error": np.abs(hdot).max(axis=1) + h_ref * np.abs(want["theta_dot"]).max(axis=1),
-    }
-    for name, scale in scales.items():
-        assert np.all(np.isfinite(got[name])), name
-        err = np.abs(got[name] - want[name]).max(axis=1) / scale
-        assert err.max() <= rtol, f"{name}: relative error {err.max():.3g} at state {int(err.argmax())}"
-    floors = {"m": 1e-12 * h_ref**3, "k": 0.0, "lam": 0.0}
-    for name, floor in floors.items():
-        err = np.abs(got[name] - want[name])
-        bound = rtol * (np.abs(want[name]) + floor)
-        assert np.all(err <= bound), f"{name}: error {err.max():.3g} at state {int((err - bound).argmax())}"
-    for name in ("singular", "fallback"):
-        if name in got:
-            assert np.array_equal(got[name], want[name]), (
-                f"{name} differs at {np.flatnonzero(got[name] != want[name])}"
-            )
-
-
-def random_states(array, count, seed):
-    """``count`` random gimbal states, requests (about h_ref N m) and times in [0, 20) s."""
-    rng = np.random.default_rng(seed)
-    theta = rng.uniform(-math.pi, math.pi, (count, array.n))
-    hdot = rng.normal(size=(count, 3)) * array.h_ref
-    return theta, hdot, rng.uniform(0.0, 20.0, count)
-
-
-def check_random(law, array, count, seed, rtol=1e-12):
-    theta, hdot, t = random_states(array, count, seed)
-    got = casadi_steps(canon_function(law, array), theta, hdot, t)
-    assert_match(got, python_steps(law, array, theta, hdot, t), hdot, array.h_ref, rtol)
-
-
-@functools.cache
-def pyramid_reference(name):
-    """10,000 random pyramid states and the Python law's steps there (shared by the CasADi and C tests)."""
-    pyramid = qpsteer.pyramid()
-    theta, hdot, t = random_states(pyramid, 10_000, seed=11)
-    return theta, hdot, t, python_steps(get(name), pyramid, theta, hdot, t)
-
-
-@functools.cache
-def maneuver_run(maneuver, name):
-    """A sampled run of the Python law on a paper maneuver: (array, law, trajectory, its steps)."""
-    man = qpsteer.load_maneuver(maneuver)
-    law = get(name, **man.params_for(name))
-    traj = qpsteer.simulate(man.array, law, man, method="sampled")
-    steps = {
-        "theta_dot": traj.theta_dot, "particular": traj.theta_dot_particular, "null": traj.theta_dot_null,
-        "torque_error": traj.torque_error, "m": traj.m, "k": traj.k, "lam": traj.lam,
-        "singular": traj.singular.astype(float), "fallback": traj.fallback.astype(float),
-    }  # fmt: skip
-    return man.array, law, traj, steps
-
-
-@functools.cache
-def near_singular_reference(name):
-    """States within 1e-4 rad of the exactly singular pyramid state (and at it), and the Python steps."""
-    pyramid = qpsteer.pyramid()
-    rng = np.random.default_rng(16)
-    count = 1000
-    size = 10.0 ** rng.uniform(-10.0, -4.0, count)
-    step = rng.normal(size=(count, 4))
-    theta = SINGULAR_THETA + step / np.abs(step).max(axis=1, keepdims=True) * size[:, None]
-    theta[0:4] = SINGULAR_THETA
-    hdot = rng.normal(size=(count, 3))
-    hdot[1:4] = np.eye(3)  # x is the singular direction, blocked at the singular state
-    t = rng.uniform(0.0, 20.0, count)
-    return theta, hdot, t, python_steps(get(name), pyramid, theta, hdot, t)
 
 
 @pytest.mark.slow
