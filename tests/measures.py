@@ -415,6 +415,21 @@ def path_gap(maneuver: str, law: str, other: str) -> float:
     return float(np.max(np.abs(a.theta[ia] - b.theta[ib])))
 
 
+@functools.cache
+def _batch_x(law: str) -> Any:
+    """``simulate_batch`` of ``law`` on the unit pyramid under 1 N m along X for 3 s (dt = 0.01 s)."""
+    return qpsteer.simulate_batch(qpsteer.pyramid(), law, [[1.0, 0.0, 0.0]], 3.0)
+
+
+def batch_reach(law: str, quantity: str) -> float:
+    """A batched run along X on the unit pyramid: ``reach_singular``, ``reach_rate`` (fractions of the
+    envelope), ``t_final`` (s), or ``t_rate`` (when the rates first pass 2 rad/s, s: the sampled run)."""
+    if quantity == "t_rate":
+        traj = qpsteer.simulate(qpsteer.pyramid(), law, [1.0, 0.0, 0.0], 3.0, 0.01, method="sampled")
+        return float(traj.t[np.argmax(traj.max_rate > 2.0)])
+    return float(getattr(_batch_x(law), quantity)[0])
+
+
 #: Measure name -> function of the fact's arguments (strings), returning what the fact formats
 #: (a number, or a status).
 MEASURES: dict[str, Callable[..., Any]] = {
@@ -437,4 +452,5 @@ MEASURES: dict[str, Callable[..., Any]] = {
     "ikp": ikp,
     "pointwise": pointwise,
     "path_gap": path_gap,
+    "batch_reach": batch_reach,
 }

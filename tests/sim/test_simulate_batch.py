@@ -4,6 +4,7 @@ import itertools
 import math
 import tracemalloc
 
+import measures  # the measurements docs/batch.md quotes
 import numpy as np
 import pytest
 from conftest import BETA, fuzz_examples
@@ -273,6 +274,8 @@ def test_reach_on_x_for_mp_is_the_elliptic_state(array):
     # Its rates pass 2 rad/s before it gets there (1.05 s, h_x = 1.046).
     assert batch.reach_rate[0] < batch.reach_singular[0]
     assert batch.reach_rate[0] == pytest.approx(1.05 / ENVELOPE_X, abs=0.01 / ENVELOPE_X)
+    assert measures.batch_reach("mp", "t_rate") == pytest.approx(1.05, abs=0.01)
+    assert measures.batch_reach("mp", "reach_singular") == batch.reach_singular[0]  # what batch.md quotes
 
 
 @pytest.mark.parametrize("name", ["mp", "sr", "null", "sr+null", "qp-sr"])
