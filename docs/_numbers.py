@@ -743,6 +743,7 @@ def _basilisk_repeats(args: list[str]) -> list[str]:
 #: check costs a fraction of the benchmark. Writing a page always uses the block's own arguments.
 CHECK_ARGS: dict[str, Callable[[list[str]], list[str]]] = {
     "batch-bench": lambda args: [args[0], "50", "1"],
+    "simulate-batch-bench": _fewer_repeats(2),
     "worst-step-bench": lambda args: ["100", "1"],
     "atlas-bench": _fewer_repeats(1),
     "reproduce-bench": _fewer_repeats(0, "0"),
