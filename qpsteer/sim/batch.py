@@ -422,6 +422,19 @@ class _Lockstep:
             ends = self.t_final[idx[done]].tolist()
             self.end(idx[done], "success", [f"{name}: reached t_end = {e:g} s" for e in ends])
             idx, theta, hdot, rates, last = _subset(~done, idx, theta, hdot, rates, last)
+        self._step_angles(idx, theta, hdot, rates, last, t, k)
+
+    def _step_angles(
+        self,
+        idx: np.ndarray,
+        theta: FloatArray,
+        hdot: FloatArray,
+        rates: FloatArray,
+        last: np.ndarray,
+        t: float,
+        k: int,
+    ) -> None:
+        """Hold ``rates`` over the runs' next step from sample ``k``; non-finite angles end a run."""
         if self.uniform:  # one time grid: every step is dt but the last, which is the same for all
             width = np.full(len(idx), self.dt if k + 1 < self.last[0] else self.final[0])
         else:
@@ -429,6 +442,7 @@ class _Lockstep:
         new = theta + width[:, None] * rates
         broken = ~row_finite(new)
         if broken.any():
+            name = self.law.name
             self.end(
                 idx[broken],
                 "failed",
