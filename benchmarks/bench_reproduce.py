@@ -38,7 +38,7 @@ def tables(repeat: int = 3) -> list[str]:
         "all": "the same, figures drawn by one process per core (what `reproduce` does)",
     }
     times: dict[str, list[float]] = {key: [] for key in names}
-    real = campaign.draw_figures
+    real = campaign.figures.draw_figures
     for _ in range(repeat):
         t0 = time.perf_counter()
         for planned in plan.runs:
@@ -46,13 +46,13 @@ def tables(repeat: int = 3) -> list[str]:
         times["baseline"].append(time.perf_counter() - t0)
         for workers, key in ((1, "one"), (cores, "all")):
             out = tempfile.mkdtemp(prefix="bench_reproduce_")
-            campaign.draw_figures = lambda jobs, w=workers, **kw: real(jobs, workers=w, **kw)  # type: ignore[misc]
+            campaign.figures.draw_figures = lambda jobs, w=workers, **kw: real(jobs, workers=w, **kw)  # type: ignore[misc]
             try:
                 t0 = time.perf_counter()
                 campaign.run_campaign(plan, out)
                 times[key].append(time.perf_counter() - t0)
             finally:
-                campaign.draw_figures = real
+                campaign.figures.draw_figures = real
                 shutil.rmtree(out, ignore_errors=True)
     tm = "(this machine)"
     lines = [f"| step | median s {tm} | p99 s {tm} | / baseline {tm} |", "|---|---:|---:|---:|"]

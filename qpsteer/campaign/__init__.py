@@ -10,23 +10,25 @@ What ``qpsteer reproduce`` and ``qpsteer run`` do, as functions a notebook can c
     [(r.law, r.status, r.figure) for r in result.runs]
 
 :func:`plan_runs` builds the laws (skipping one whose solver is not installed); :func:`execute`
-runs one under a time limit and turns any outcome into a :class:`RunResult`; :func:`save_run`
-draws it; :func:`run_campaign` does that for a whole plan and writes ``summary.csv`` and
-``summary.md`` (:mod:`qpsteer.report`). Every run is scored and drawn against its maneuver's
-:attr:`~qpsteer.Maneuver.rate_limit`. The offline IKP takes part as the pseudo-law :data:`IKP`
-(CasADi is imported only when it runs).
+runs one under a time limit and turns any outcome into a :class:`RunResult`; :func:`save_run` draws
+it; :func:`run_campaign` does that for a whole plan (its figures: :mod:`qpsteer.campaign.figures`)
+and writes ``summary.csv`` and ``summary.md`` (:mod:`qpsteer.report`). Every run is scored and drawn
+against its maneuver's :attr:`~qpsteer.Maneuver.rate_limit`. The offline IKP takes part as the
+pseudo-law :data:`IKP` (CasADi is imported only when it runs).
 """
 
 from __future__ import annotations
 
 import re
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
 from qpsteer import laws
+from qpsteer.campaign import figures
+from qpsteer.campaign.figures import _draw, draw_figures
 from qpsteer.campaign.lawspec import IKP, VARIANTS, check_law_names, split_law_spec
 from qpsteer.campaign.progress import Progress, RunTimeoutError, time_limit
 from qpsteer.errors import ParameterError, QpsteerError, SolverError, SolverUnavailableError, UnknownNameError
@@ -325,45 +327,6 @@ def execute(
     return result
 
 
-def _draw(job: tuple[str, Any, str, int]) -> str:
-    """Draw one figure and save it; ``""``, or why it failed (in a worker process or here).
-
-    ``job``: ``("run", (trajectory, rate limit), path, dpi)`` or
-    ``("overview", (trajectories, rate limit, title), path, dpi)``.
-    """
-    from qpsteer import plots
-
-    kind, payload, path, dpi = job
-    try:
-        if kind == "run":
-            traj, limit = payload
-            fig = plots.plot_trajectory(traj, rate_limit=limit)
-        else:
-            trajs, limit, title = payload
-            fig = plots.plot_comparison(trajs, rate_limit=limit, title=title)
-        fig.savefig(path, dpi=dpi)
-    except Exception as exc:  # a plotting bug must not lose the other runs
-        return f"figure failed: {type(exc).__name__}: {exc}"
-    return ""
-
-
-def draw_figures(
-    jobs: Sequence[tuple[str, Any, str, int]],
-    workers: int | None = None,
-    meanwhile: Callable[[], object] | None = None,
-) -> list[str]:
-    """Draw the figures of ``jobs`` (see :func:`_draw`), in parallel where it pays; one error text each.
-
-    With ``workers`` (default: the number of cores) above 1 and enough figures per worker, the
-    figures are drawn by that many processes (:func:`qpsteer.plots.parallel.map_figures`):
-    matplotlib's rendering is most of ``reproduce``'s time, and each figure is independent.
-    ``meanwhile`` is called here as they are drawn (the report).
-    """
-    from qpsteer.plots.parallel import map_figures
-
-    return map_figures(_draw, jobs, workers, meanwhile)
-
-
 def save_run(
     result: RunResult,
     out: Path,
@@ -467,34 +430,21 @@ def run_campaign(
     ]  # fmt: skip
 
     # every figure at the end, in parallel where it pays (they are most of the command's time)
-    jobs: list[tuple[str, Any, str, int]] = []
-    drawn: list[RunResult | str] = []
-    for r in runs:
-        if r.trajectory is not None:
-            jobs.append(("run", (r.trajectory, r.rate_limit), str(folder / f"{r.stem}.{fmt}"), dpi))
-            drawn.append(r)
     maneuvers = {p.maneuver.name: p.maneuver for p in plan.runs}
-    for name, man in maneuvers.items():
-        trajs = [r.trajectory for r in runs if r.maneuver == name and r.trajectory is not None]
-        if trajs:
-            overview = f"{safe_name(name)}_overview.{fmt}"
-            title = f"{name} — law comparison"
-            jobs.append(("overview", (trajs, man.rate_limit, title), str(folder / overview), dpi))
-            drawn.append(overview)
+    jobs, drawn = figures.figure_jobs(runs, maneuvers, folder, fmt, dpi)
     if jobs and stream is not None:
         stream.write(f"drawing {len(jobs)} figures ...\n")
         stream.flush()
     arrays = {n: m.array for n, m in maneuvers.items()}
     html = (lambda: _write_report(folder, runs, arrays)) if report else None
-    overviews: list[str] = []
-    for target, error in zip(drawn, draw_figures(jobs, meanwhile=html), strict=True):
-        if isinstance(target, RunResult):
-            if error:
-                target.error = error
-            else:
-                target.figure = f"{target.stem}.{fmt}"
-        elif not error:
-            overviews.append(target)
+    overviews = figures.record_figures(drawn, figures.draw_figures(jobs, meanwhile=html), fmt)
+    notes = _plan_notes(plan, maneuvers)
+    write_summary(folder, [r.row() for r in runs], method, notes, overviews)
+    return CampaignResult(runs, notes, overviews, time.perf_counter() - t_start, folder)
+
+
+def _plan_notes(plan: Plan, maneuvers: dict[str, Any]) -> list[str]:
+    """The summary's notes: laws skipped or left out, and locked gimbals."""
     notes = [f"law `{name}` skipped: {why}" for name, why in plan.skipped.items()]
     notes += [f"law `{law}` left out on `{man}`: {why}" for man, law, why in plan.left_out]
     notes += [
@@ -502,8 +452,7 @@ def run_campaign(
         for name, man in maneuvers.items()
         if man.array.locked
     ]
-    write_summary(folder, [r.row() for r in runs], method, notes, overviews)
-    return CampaignResult(runs, notes, overviews, time.perf_counter() - t_start, folder)
+    return notes
 
 
 def _write_report(folder: Path, runs: Sequence[RunResult], arrays: dict[str, Any]) -> None:
