@@ -19,7 +19,6 @@ pseudo-law :data:`IKP` (CasADi is imported only when it runs).
 
 from __future__ import annotations
 
-import re
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -28,7 +27,7 @@ from typing import Any, TextIO
 
 from qpsteer import laws
 from qpsteer.campaign import figures
-from qpsteer.campaign.figures import _draw, draw_figures
+from qpsteer.campaign.figures import _draw, draw_figures, safe_name
 from qpsteer.campaign.lawspec import IKP, VARIANTS, check_law_names, split_law_spec
 from qpsteer.campaign.progress import Progress, RunTimeoutError, time_limit
 from qpsteer.errors import ParameterError, QpsteerError, SolverError, SolverUnavailableError, UnknownNameError
@@ -55,15 +54,6 @@ DEFAULT_TIMEOUT = 120.0
 REPRODUCE_LAWS = (*laws.COMPARISON_LAWS, "null:normalized")
 _IKP_NOTE = "running the offline IKP (CasADi/IPOPT), this takes a while"
 _IKP_NOTE_SINGLE = "running the offline IKP (CasADi/IPOPT)"
-
-
-def safe_name(name: str) -> str:
-    """A law or maneuver name as a file-name part: ``'+'`` becomes ``'_plus_'``, odd characters ``'_'``.
-
-    >>> safe_name("qp-sr+null")
-    'qp-sr_plus_null'
-    """
-    return re.sub(r"[^A-Za-z0-9._-]", "_", name.replace("+", "_plus_"))
 
 
 @dataclass(frozen=True)

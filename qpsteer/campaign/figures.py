@@ -7,6 +7,7 @@ and :func:`record_figures` puts each outcome on its run.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -14,13 +15,16 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from qpsteer.campaign import RunResult
 
-__all__ = ["draw_figures", "figure_jobs", "record_figures"]
+__all__ = ["draw_figures", "figure_jobs", "record_figures", "safe_name"]
 
 
-def _safe_name(name: str) -> str:
-    from qpsteer.campaign import safe_name
+def safe_name(name: str) -> str:
+    """A law or maneuver name as a file-name part: ``'+'`` becomes ``'_plus_'``, odd characters ``'_'``.
 
-    return safe_name(name)
+    >>> safe_name("qp-sr+null")
+    'qp-sr_plus_null'
+    """
+    return re.sub(r"[^A-Za-z0-9._-]", "_", name.replace("+", "_plus_"))
 
 
 def _draw(job: tuple[str, Any, str, int]) -> str:
@@ -75,7 +79,7 @@ def figure_jobs(
     for name, man in maneuvers.items():
         trajs = [r.trajectory for r in runs if r.maneuver == name and r.trajectory is not None]
         if trajs:
-            overview = f"{_safe_name(name)}_overview.{fmt}"
+            overview = f"{safe_name(name)}_overview.{fmt}"
             title = f"{name} — law comparison"
             jobs.append(("overview", (trajs, man.rate_limit, title), str(folder / overview), dpi))
             drawn.append(overview)
