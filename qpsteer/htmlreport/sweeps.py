@@ -97,6 +97,75 @@ def _history(entry: dict[str, Any], limit: float) -> dict[str, Any]:
     return {**history(s["t"], s["theta_dot"], s["h"], s["m"], s["torque_error"], _SAMPLES), "limit": limit}
 
 
+def _ranking_table(spec: SweepSpec, table: pa.Table) -> str:
+    """The ranking of ``summary.md`` as an HTML table."""
+    pct = lambda v: f"{100.0 * v:.0f} %"  # noqa: E731
+    headers = [
+        "rank", "law", "reach: median", "5th pct", "worst", "below half", "internal / saturation stops",
+        f"peak rate (limit {spec.rate_limit:g}) rad/s", "over limit", "torque error median (worst) N m s",
+    ]  # fmt: skip
+    cells = [
+        [
+            r["rank"], r["group"], f"{r['reach_median']:.3f}", f"{r['reach_p5']:.3f}",
+            f"{r['reach_worst']:.3f}", pct(r["below_half"]),
+            f"{r['internal_stops']} / {r['saturation_stops']}", f"{r['peak_rate']:.2f}", pct(r["over_limit"]),
+            f"{r['torque_error_median']:.3g} ({r['torque_error_worst']:.3g})",
+        ]
+        for r in ranking_rows(spec, table)
+    ]  # fmt: skip
+    return table_html(headers, cells, cls="ranking")
+
+
+def _worst_cases(
+    mine: np.ndarray,
+    d_idx: np.ndarray,
+    k: int,
+    ids: np.ndarray,
+    codes: np.ndarray,
+    metrics: dict[str, Any],
+    either: np.ndarray,
+) -> list[dict[str, Any] | None]:
+    """Per direction, the map's row of its worst case over the initial states among the cases ``mine``.
+
+    The worst case is the lowest reach before either stop; a direction with no such case gets None.
+    """
+    idx = np.flatnonzero(mine)
+    order = idx[np.lexsort((either[idx], d_idx[idx]))]
+    first = np.unique(d_idx[order], return_index=True)
+    worst = np.full(k, -1)
+    worst[first[0]] = order[first[1]]
+    found = worst >= 0
+    w = worst[found]
+    columns: dict[str, Any] = {
+        "id": ids[w].tolist(),
+        "stop": [_STOPS[c] for c in codes[w].tolist()],
+        "min_m": rounded(metrics["min_m"][w], 4),
+        "max_rate": rounded(metrics["max_rate"][w], 4),
+        "torque_error": rounded(metrics["torque_error_integral"][w], 4),
+        "either": rounded(either[w], 4),
+    }
+    rows_out = [dict(zip(columns, values)) for values in zip(*columns.values())]
+    cases: list[dict[str, Any] | None] = [None] * k
+    for d, row in zip(np.flatnonzero(found).tolist(), rows_out):
+        cases[d] = row
+    return cases
+
+
+def _marks(spec: SweepSpec) -> list[dict[str, Any]]:
+    """The map's labelled points: the paper's directions, and each failed CMG's gimbal axis (both ends)."""
+    marks = []
+    for name, v in PAPER_DIRECTIONS.items():
+        mx, my = mollweide(np.asarray([v]))
+        marks.append({"name": name, "x": float(mx[0]), "y": float(my[0])})
+    if spec.array.locked and spec.array.parent is not None:
+        for i in spec.array.locked:
+            g = np.asarray(spec.array.parent.gimbal_axes[i], dtype=float)
+            mx, my = mollweide(np.stack([g, -g]))
+            name = f"CMG {i + 1} axis (failed)"
+            marks += [{"name": name, "x": float(a), "y": float(b)} for a, b in zip(mx, my)]
+    return marks
+
+
 def sweeps_section(spec: SweepSpec, table: pa.Table, source: str | Path | None = None) -> Section:
     """The Sweeps section of a sweep's table (``sweep.parquet``, or :func:`qpsteer.sweep.run`'s result).
 
@@ -111,29 +180,14 @@ def sweeps_section(spec: SweepSpec, table: pa.Table, source: str | Path | None =
     note = failure_note(spec.array)
     where = describe_array(spec.array) + (f"; {note}" if note else "")
     spec_arg = str(source) if source else shlex.quote(str(spec.source or spec.name))
-    ranking = ranking_rows(spec, table)
-    pct = lambda v: f"{100.0 * v:.0f} %"  # noqa: E731
-    headers = [
-        "rank", "law", "reach: median", "5th pct", "worst", "below half", "internal / saturation stops",
-        f"peak rate (limit {spec.rate_limit:g}) rad/s", "over limit", "torque error median (worst) N m s",
-    ]  # fmt: skip
-    cells = [
-        [
-            r["rank"], r["group"], f"{r['reach_median']:.3f}", f"{r['reach_p5']:.3f}",
-            f"{r['reach_worst']:.3f}", pct(r["below_half"]),
-            f"{r['internal_stops']} / {r['saturation_stops']}", f"{r['peak_rate']:.2f}", pct(r["over_limit"]),
-            f"{r['torque_error_median']:.3g} ({r['torque_error_worst']:.3g})",
-        ]
-        for r in ranking
-    ]  # fmt: skip
-    rank_table = table_html(headers, cells, cls="ranking")
+    rank_table = _ranking_table(spec, table)
     groups = np.asarray(table.column("group").to_pylist(), dtype=object)
-    ids = np.asarray(table.column("case_id").to_pylist(), dtype=object)
     d_idx = _column(table, "direction_index").astype(int)
     sing = _column(table, "reach_singular").astype(float)
     rate = _column(table, "reach_rate").astype(float)
     either = np.minimum(sing, rate)
     codes = _stop_codes(spec, table)
+    ids = np.asarray(table.column("case_id").to_pylist(), dtype=object)
     metrics = {c: _column(table, c).astype(float) for c in ("min_m", "max_rate", "torque_error_integral")}
     recorded = _recorded_ids(spec, table)
     histories = {
@@ -154,26 +208,7 @@ def sweeps_section(spec: SweepSpec, table: pa.Table, source: str | Path | None =
             name: median_per_direction(d_idx[mine], values[mine], k)
             for name, values in (("either", either), ("sing", sing), ("rate", rate))
         }
-        # each direction's worst case over the initial states: the lowest reach before either stop
-        idx = np.flatnonzero(mine)
-        order = idx[np.lexsort((either[idx], d_idx[idx]))]
-        first = np.unique(d_idx[order], return_index=True)
-        worst = np.full(k, -1)
-        worst[first[0]] = order[first[1]]
-        found = worst >= 0
-        w = worst[found]
-        columns: dict[str, Any] = {
-            "id": ids[w].tolist(),
-            "stop": [_STOPS[c] for c in codes[w].tolist()],
-            "min_m": rounded(metrics["min_m"][w], 4),
-            "max_rate": rounded(metrics["max_rate"][w], 4),
-            "torque_error": rounded(metrics["torque_error_integral"][w], 4),
-            "either": rounded(either[w], 4),
-        }
-        rows_out = [dict(zip(columns, values)) for values in zip(*columns.values())]
-        cases: list[dict[str, Any] | None] = [None] * k
-        for d, row in zip(np.flatnonzero(found).tolist(), rows_out):
-            cases[d] = row
+        cases = _worst_cases(mine, d_idx, k, ids, codes, metrics, either)
         stops = [c["stop"] if c is not None else "" for c in cases]
         maps.append(
             {
@@ -188,16 +223,6 @@ def sweeps_section(spec: SweepSpec, table: pa.Table, source: str | Path | None =
                 "cases": cases,
             }
         )
-    marks = []
-    for name, v in PAPER_DIRECTIONS.items():
-        mx, my = mollweide(np.asarray([v]))
-        marks.append({"name": name, "x": float(mx[0]), "y": float(my[0])})
-    if spec.array.locked and spec.array.parent is not None:
-        for i in spec.array.locked:
-            g = np.asarray(spec.array.parent.gimbal_axes[i], dtype=float)
-            mx, my = mollweide(np.stack([g, -g]))
-            name = f"CMG {i + 1} axis (failed)"
-            marks += [{"name": name, "x": float(a), "y": float(b)} for a, b in zip(mx, my)]
     options = "".join(f'<option value="{i}">{html.escape(m["group"])}</option>' for i, m in enumerate(maps))
     body = (
         f'<p class="array">{html.escape(spec.name)}: {html.escape(where)}; {len(dirs)} directions x '
@@ -215,7 +240,7 @@ def sweeps_section(spec: SweepSpec, table: pa.Table, source: str | Path | None =
     )
     data = {
         "maps": maps,
-        "marks": marks,
+        "marks": _marks(spec),
         "histories": histories,
         "command": f"qpsteer sweep {spec_arg} --case ",
         "limit": spec.rate_limit,
