@@ -430,6 +430,34 @@ def batch_reach(law: str, quantity: str) -> float:
     return float(getattr(_batch_x(law), quantity)[0])
 
 
+def valk_escape(problem: str, law: str, below: str = "9") -> float:
+    """How long ``law``'s moment on Valk's run ``problem`` stays below ``below`` N m between its burst
+    and saturation, s (:func:`qpsteer.attitude.valk.escape_time`)."""
+    from qpsteer.attitude.valk import escape_time
+
+    return escape_time(closed_loop(problem, law), VALK_H0, float(below))
+
+
+@functools.cache
+def tumbling_run(servo: str) -> Any:
+    """A 6 s tumbling run at 1 ms RK4 with every CMG inertia non-zero (``computed`` or ``gimbal`` servo)."""
+    from qpsteer.attitude import CMGInertia
+
+    array = qpsteer.pyramid(beta_deg=BETA_VALK, h0=VALK_H0)
+    sc = Spacecraft([214.0, 201.0, 500.0], array, cmg_inertia=CMGInertia(0.003, 0.004, 0.005, 0.02, 0.01))
+    servo_cls = {"computed": ComputedTorqueServo, "gimbal": GimbalServo}[servo]
+    return simulate_attitude(
+        sc, "sr+null", MomentReference([-6.0, 3.0, 2.0]), 6.0, servo=servo_cls(rate_limit=None),
+        omega0=[0.1, -0.05, 0.2], theta0=[0.3, -0.2, 1.0, 0.5],
+    )  # fmt: skip
+
+
+def tumbling_drift(servo: str = "computed") -> float:
+    """The tumbling run's largest inertial-momentum drift, relative to |H(0)|."""
+    H = tumbling_run(servo).inertial_momentum()
+    return float(np.max(np.linalg.norm(H - H[0], axis=1)) / np.linalg.norm(H[0]))
+
+
 #: Measure name -> function of the fact's arguments (strings), returning what the fact formats
 #: (a number, or a status).
 MEASURES: dict[str, Callable[..., Any]] = {
@@ -453,4 +481,6 @@ MEASURES: dict[str, Callable[..., Any]] = {
     "pointwise": pointwise,
     "path_gap": path_gap,
     "batch_reach": batch_reach,
+    "valk_escape": valk_escape,
+    "tumbling_drift": tumbling_drift,
 }

@@ -43,7 +43,8 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 __all__ = [
-    "PUBLISHED", "Feature", "feature_rows", "manipulability", "measure", "moment_along", "plot_published",
+    "PUBLISHED", "Feature", "escape_time", "feature_rows", "manipulability", "measure", "moment_along",
+    "plot_published",
 ]  # fmt: skip
 
 #: Half the reference moment, N m: the delivered moment falls through it when the array saturates.
@@ -95,16 +96,21 @@ def _burst(traj: AttitudeTrajectory) -> tuple[float, float]:
     return float(traj.t[i]), float(rates[i])
 
 
-def _escape(traj: AttitudeTrajectory, h0: float) -> float:
+def escape_time(traj: AttitudeTrajectory, h0: float, below: float = 9.0) -> float:
     """From losing the reference at the singular state to delivering it again, s.
 
-    How long the moment along the reference stays below 90 % of it (9 N m) between the burst and
-    saturation.
+    How long the moment along the reference stays below ``below`` N m (default 9 N m: 90 % of the
+    figures' 10 N m) between the burst and saturation.
     """
     m = moment_along(traj)
     t = traj.t
-    below = np.nonzero((m < 9.0) & (t > 0.5) & (t < _drop(traj, h0) - 0.5))[0]
-    return float(t[below[-1]] - t[below[0]]) if below.size else 0.0
+    under = np.nonzero((m < below) & (t > 0.5) & (t < _drop(traj, h0) - 0.5))[0]
+    return float(t[under[-1]] - t[under[0]]) if under.size else 0.0
+
+
+def _escape(traj: AttitudeTrajectory, h0: float) -> float:
+    """The published escape feature: :func:`escape_time` below 90 % of the reference."""
+    return escape_time(traj, h0)
 
 
 @dataclass(frozen=True)

@@ -129,15 +129,12 @@ def test_negligible_inertias_give_the_rigid_model():
 
 @pytest.mark.parametrize("servo_cls", [ComputedTorqueServo, GimbalServo])
 def test_six_second_tumbling_run_conserves_the_inertial_momentum(servo_cls):
-    """Issue 27: a 6 s run at 1 ms RK4 drifts by no more than 1e-9 of |H| (measured: about 2e-11)."""
-    sc = Spacecraft([214.0, 201.0, 500.0], ARRAY, cmg_inertia=INERTIA)
-    traj = simulate_attitude(
-        sc, "sr+null", MomentReference([-6.0, 3.0, 2.0]), 6.0, servo=servo_cls(rate_limit=None),
-        omega0=[0.1, -0.05, 0.2], theta0=[0.3, -0.2, 1.0, 0.5],
-    )  # fmt: skip
+    """Issue 27: a 6 s run at 1 ms RK4 drifts by no more than 1e-9 of |H| (docs/valk.md quotes it)."""
+    name = {ComputedTorqueServo: "computed", GimbalServo: "gimbal"}[servo_cls]
+    traj = measures.tumbling_run(name)
     assert traj.status == "success"
+    assert measures.tumbling_drift(name) <= 1e-9
     H = traj.inertial_momentum()
-    assert np.max(np.linalg.norm(H - H[0], axis=1)) <= 1e-9 * np.linalg.norm(H[0])
     # the rigid formula misses the gimbal momentum: it is not conserved
     rigid = rotate(traj.q, traj.omega @ traj.inertia + traj.h)
     assert np.max(np.linalg.norm(rigid - rigid[0], axis=1)) > 1e3 * np.max(np.linalg.norm(H - H[0], axis=1))
