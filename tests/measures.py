@@ -458,6 +458,11 @@ def tumbling_drift(servo: str = "computed") -> float:
     return float(np.max(np.linalg.norm(H - H[0], axis=1)) / np.linalg.norm(H[0]))
 
 
+def dsea_alpha(sigma_m: str) -> float:
+    """DSEA's damping alpha at the smallest singular value ``sigma_m`` of A = J / h_ref (default law)."""
+    return float(qpsteer.laws.get("dsea").alpha(float(sigma_m)))
+
+
 #: Measure name -> function of the fact's arguments (strings), returning what the fact formats
 #: (a number, or a status).
 MEASURES: dict[str, Callable[..., Any]] = {
@@ -483,4 +488,5 @@ MEASURES: dict[str, Callable[..., Any]] = {
     "batch_reach": batch_reach,
     "valk_escape": valk_escape,
     "tumbling_drift": tumbling_drift,
+    "dsea_alpha": dsea_alpha,
 }
