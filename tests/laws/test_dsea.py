@@ -406,4 +406,4 @@ def test_alpha_is_the_published_schedule_and_negligible_away_from_singular_state
     assert law.sigma_min == 0.25 and law.beta == 10.0
     assert measures.dsea_alpha("0") == pytest.approx(0.25**2 * math.exp(10.0 * 0.25**2), rel=1e-15)
     assert measures.dsea_alpha("0.9") == pytest.approx(0.0625 * math.exp(10.0 * (0.0625 - 0.81)), rel=1e-15)
-    assert measures.dsea_alpha("0.9") < 1e-4 * measures.dsea_alpha("0")
+    assert measures.dsea_alpha("0.9") < 1e-3 * measures.dsea_alpha("0")  # exp(-beta 0.81) = 3e-4
