@@ -35,13 +35,45 @@ _MATH_BLOCK = re.compile(r"<p>\.\. math::\s*(.*?)</p>", re.S)
 _XREF_ROLE = re.compile(r":(?:func|class|meth|mod|data|attr|exc|obj):<code>~?(.*?)</code>")
 
 
+#: What pymdownx.arithmatex (generic) makes of ``$x$`` and ``$$x$$``: TeX between \\( \\) or \\[ \\].
+_ARITHMATEX = re.compile(r'<(span|div) class="arithmatex">\\(\(|\[)(.*?)\\(\)|\])</\1>', re.S)
+
+
+#: A TeX command latex2mathml did not know, left in its output as an identifier or operator.
+_UNKNOWN_COMMAND = re.compile(r"<m[ion]>(\\[A-Za-z]+)</m[ion]>")
+
+
+def mathml(tex: str, display: bool, where: str = "") -> str:
+    """TeX (HTML-escaped, as arithmatex leaves it) as MathML, which browsers render without a script.
+
+    Raises:
+        ValueError: TeX that latex2mathml cannot convert, naming the page.
+    """
+    import html as html_lib
+
+    from latex2mathml.converter import convert
+
+    try:
+        out = str(convert(html_lib.unescape(tex).strip(), display="block" if display else "inline"))
+    except Exception as exc:  # latex2mathml raises its own exceptions for malformed TeX
+        raise ValueError(f"{where}: cannot render the math {tex!r} as MathML: {exc}") from exc
+    unknown = _UNKNOWN_COMMAND.search(out)
+    if unknown:  # latex2mathml writes a command it does not know as text
+        raise ValueError(f"{where}: cannot render the math {tex!r} as MathML: unknown {unknown.group(1)}")
+    return out
+
+
 def on_page_content(html: str, page: Any, config: Any, files: Any) -> str:
-    """The docstrings' reStructuredText math as math, and their cross-reference roles as code.
+    """Math as MathML, and the docstrings' cross-reference roles as code.
 
     mkdocstrings renders a docstring's ``:math:`x``` as the text ``:math:`` followed by code, and a
-    ``.. math::`` directive as a paragraph: both become arithmatex spans and blocks (rendered by
-    MathJax, as the pages' ``$...$``); ``:func:`name``` and its kin become ``name`` in code.
+    ``.. math::`` directive as a paragraph: both become math, as the pages' ``$...$`` and
+    ``$$...$$``. All of it is converted to MathML here, at build time (latex2mathml), so the site
+    shows its math offline, with no script from a CDN. ``:func:`name``` and its kin become ``name``
+    in code.
     """
-    html = _MATH_BLOCK.sub(lambda m: f'<div class="arithmatex">\\[{m.group(1).strip()}\\]</div>', html)
-    html = _MATH_ROLE.sub(lambda m: f'<span class="arithmatex">\\({m.group(1)}\\)</span>', html)
+    where = getattr(getattr(page, "file", None), "src_uri", "a page")
+    html = _MATH_BLOCK.sub(lambda m: mathml(m.group(1), True, where), html)
+    html = _MATH_ROLE.sub(lambda m: mathml(m.group(1), False, where), html)
+    html = _ARITHMATEX.sub(lambda m: mathml(m.group(3), m.group(1) == "div", where), html)
     return _XREF_ROLE.sub(r"<code>\1</code>", html)
