@@ -4,5 +4,6 @@
 :mod:`~qpsteer.sim.sampled` (zero-order hold), :mod:`~qpsteer.sim.continuous` (DOP853 with the law
 inside), :mod:`~qpsteer.sim.request` (the torque request and its breaks), :mod:`~qpsteer.sim.trajectory`
 (the record of a run), :mod:`~qpsteer.sim.batch` (:func:`qpsteer.simulate_batch`),
-:mod:`~qpsteer.sim.batch_metrics` and :mod:`~qpsteer.sim.trajectory_batch` (N runs' metrics and record).
+:mod:`~qpsteer.sim.batch_requests` (N runs' requests), :mod:`~qpsteer.sim.batch_metrics` and
+:mod:`~qpsteer.sim.trajectory_batch` (N runs' metrics and record).
 """
