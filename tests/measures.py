@@ -463,6 +463,55 @@ def dsea_alpha(sigma_m: str) -> float:
     return float(qpsteer.laws.get("dsea").alpha(float(sigma_m)))
 
 
+class LateChatter(SteeringLaw):
+    """Rate -1 on gimbal 1 until theta_1 = 0 (t = theta0_1), then bang-bang about it: a sliding mode."""
+
+    name = "late-chatter"
+
+    def _step(self, array: Any, theta: Any, hdot: Any) -> Step:
+        x = np.zeros(array.n)
+        x[0] = -1.0 if theta[0] > 0 else 1.0
+        return Step(x, x, np.zeros(array.n), 1.0, 0.0, np.zeros(3))
+
+
+#: The stall cases of docs/reliability.md: (law, request N m, t_end s, theta0 rad) on the unit pyramid.
+STALL_CASES: dict[str, tuple[Any, list[float], float, list[float]]] = {
+    "random1": ("qp-sr+null", [2.33, 0.52, 0.91], 6.0, [0.0] * 4),
+    "random2": ("qp-sr+null", [1.55, 0.10, 1.96], 6.0, [0.0] * 4),
+    "chatter": (LateChatter, [0.0, 0.0, 0.0], 100.0, [0.3, 0.0, 0.0, 0.0]),
+}
+
+
+@functools.cache
+def stall_run(case: str) -> Any:
+    """A continuous run of :data:`STALL_CASES` ``case`` that stalls (the stall budget ends it)."""
+    law, hdot, t_end, theta0 = STALL_CASES[case]
+    steer = law() if isinstance(law, type) else law
+    return qpsteer.simulate(qpsteer.pyramid(), steer, hdot, t_end, theta0=theta0)
+
+
+def stall(case: str, quantity: str) -> float:
+    """A stall case's ``stalled_at`` (s) or ``thousand_evaluations`` (every law evaluation of the run,
+    in thousands: the count before the stall moves with the integrator's step choices)."""
+    meta = stall_run(case).meta
+    if quantity == "thousand_evaluations":
+        return float(meta["integrator_evaluations"]) / 1000.0
+    return float(meta[quantity])
+
+
+def busiest_interval() -> float:
+    """The most law evaluations inside one output interval over the comparison laws on the three
+    paper maneuvers (continuous method): how far the paper runs are from the stall budget."""
+    most = 0.0
+    for maneuver in ("x_axis", "xy_axis", "corner"):
+        man = qpsteer.load_maneuver(maneuver)
+        for law in qpsteer.laws.comparison_laws(man.array):
+            if getattr(qpsteer.laws.get(law), "stateful", False):
+                continue  # the continuous method refuses stateful laws
+            most = max(most, float(_law_run(maneuver, law).meta["max_interval_evaluations"]))
+    return most
+
+
 #: Measure name -> function of the fact's arguments (strings), returning what the fact formats
 #: (a number, or a status).
 MEASURES: dict[str, Callable[..., Any]] = {
@@ -489,4 +538,6 @@ MEASURES: dict[str, Callable[..., Any]] = {
     "valk_escape": valk_escape,
     "tumbling_drift": tumbling_drift,
     "dsea_alpha": dsea_alpha,
+    "stall": stall,
+    "busiest_interval": busiest_interval,
 }

@@ -121,6 +121,7 @@ class _Continuous:
                     return stopped
         except _Stalled as stall:
             message = f"{name}: integrator stalled near t = {stall.t:.4f} s ({stall.why}: chattering rates?)"
+            counts["stalled_at"] = float(stall.t)
             return run.end("failed", message)
         except RequestFailed as exc:
             return run.end("failed", f"{name}: {exc.error}", exc.error)

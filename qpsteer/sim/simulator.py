@@ -183,7 +183,8 @@ def simulate(
     Returns:
         A :class:`Trajectory`; check ``status`` (it never raises for numerical trouble). For a
         continuous run ``meta`` holds ``integrator_evaluations``, ``integrator_steps`` and
-        ``max_interval_evaluations`` (the most law evaluations inside one output interval).
+        ``max_interval_evaluations`` (the most law evaluations inside one output interval), and a
+        stalled one ``stalled_at`` (s).
 
     Raises:
         ShapeError, InputTypeError, NonFiniteError: Bad ``theta0`` or ``hdot`` (a callable's value

@@ -58,7 +58,8 @@ class Trajectory:
     ``"failed"`` (the integrator or the law failed); ``message`` says what happened and when.
     ``meta`` holds further figures of the run: for the continuous method ``integrator_evaluations``
     (right-hand-side calls of the integrator), ``integrator_steps`` and ``max_interval_evaluations``
-    (the most law evaluations inside one output interval). ``error`` is the exception that ended a
+    (the most law evaluations inside one output interval), and for a stalled run ``stalled_at``
+    (the time, s, of the interval the integrator could not leave). ``error`` is the exception that ended a
     ``"failed"`` run, when one did (a torque-request callable's named error, its own exception as
     ``__cause__``; or the law's own: an ``ArithmeticError``, ``LinAlgError`` or qpsteer error),
     else None. The last sample is at ``t_end`` exactly when ``status`` is ``"success"``, and

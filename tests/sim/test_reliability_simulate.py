@@ -9,11 +9,13 @@ a stall is detected within a bounded number of law evaluations.
 
 import math
 
+import measures  # the runs docs/reliability.md quotes
 import numpy as np
 import pytest
 from conftest import _Broken, fuzz_examples
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from measures import LateChatter
 
 import qpsteer
 from qpsteer import simulate
@@ -28,7 +30,6 @@ from qpsteer.errors import (
     TorqueRequestError,
     UnknownNameError,
 )
-from qpsteer.laws.protocol import Step
 from qpsteer.maneuvers import MAX_SAMPLES, Maneuver, Segment
 from qpsteer.sim.sampled import Run, assemble
 from qpsteer.sim.simulator import STALL_EVALUATIONS
@@ -393,25 +394,18 @@ def test_bad_maneuver_segments_are_named_errors():
 # -- 16.2 and the stall budget --------------------------------------------------------------------
 
 
-class _LateChatter(qpsteer.laws.SteeringLaw):
-    """Rate -1 on gimbal 1 until theta_1 = 0 (t = theta0_1), then bang-bang about it: a sliding mode."""
-
-    name = "late-chatter"
-
-    def _step(self, array, theta, hdot):
-        x = np.zeros(array.n)
-        x[0] = -1.0 if theta[0] > 0 else 1.0
-        return Step(x, x, np.zeros(array.n), 1.0, 0.0, np.zeros(3))
-
-
 def test_stalled_run_keeps_every_sample_it_computed():
-    traj = simulate(ARRAY, _LateChatter(), [0.0, 0.0, 0.0], 1.0, theta0=[0.3, 0, 0, 0])
+    traj = simulate(ARRAY, LateChatter(), [0.0, 0.0, 0.0], 1.0, theta0=[0.3, 0, 0, 0])
     assert traj.status == "failed" and "stalled" in traj.message
     assert 0.28 <= traj.t[-1] < 0.32  # reaches the stall
+    assert (
+        traj.meta["stalled_at"] == pytest.approx(0.3, abs=1e-3)
+        and f"{traj.meta['stalled_at']:.4f}" in traj.message
+    )
     assert traj.t.size >= 29
     np.testing.assert_allclose(traj.theta[:, 0], 0.3 - traj.t, atol=1e-9)
     _finite(traj)
-    sampled = simulate(ARRAY, _LateChatter(), [0.0, 0.0, 0.0], 1.0, theta0=[0.3, 0, 0, 0], method="sampled")
+    sampled = simulate(ARRAY, LateChatter(), [0.0, 0.0, 0.0], 1.0, theta0=[0.3, 0, 0, 0], method="sampled")
     assert sampled.status == "success" and sampled.t[-1] == 1.0
     assert np.abs(sampled.theta[30:, 0]).max() <= 0.01 + 1e-12  # ZOH chatters within one step
 
@@ -420,10 +414,19 @@ def test_stall_is_detected_within_a_bounded_number_of_evaluations():
     # Before: the budget was 500 evaluations per dt over the whole run, spent in the stuck interval:
     # about 5 million law evaluations (minutes) for a 100 s request.
     with hang_guard(60.0):
-        traj = simulate(ARRAY, _LateChatter(), [0.0, 0.0, 0.0], 100.0, theta0=[0.3, 0, 0, 0])
+        traj = simulate(ARRAY, LateChatter(), [0.0, 0.0, 0.0], 100.0, theta0=[0.3, 0, 0, 0])
     assert traj.status == "failed" and "inside one output interval" in traj.message
     assert traj.meta["integrator_evaluations"] <= STALL_EVALUATIONS + 12 * 40 * 31
     assert 0.28 <= traj.t[-1] < 0.32
+
+
+def test_the_documented_stall_cases_stall_within_the_budget():
+    """docs/reliability.md's table: each case ends "failed" at its stall, in a few thousand evaluations."""
+    for case in measures.STALL_CASES:
+        traj = measures.stall_run(case)
+        assert traj.status == "failed" and "stalled" in traj.message, case
+        assert traj.meta["integrator_evaluations"] <= STALL_EVALUATIONS + 12 * 40 * 31, case
+    assert measures.busiest_interval() < STALL_EVALUATIONS / 4  # the paper runs: far below it
 
 
 def test_paper_runs_stay_far_below_the_stall_budget():
