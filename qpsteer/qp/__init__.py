@@ -27,13 +27,8 @@ is created.
 
 from __future__ import annotations
 
-from qpsteer.qp.active_set import (
-    ActiveSetResult,
-    BatchBoxResult,
-    refine_active_set,
-    solve_exact,
-    solve_exact_batch,
-)
+from qpsteer.qp.active_set import ActiveSetResult, refine_active_set, solve_exact
+from qpsteer.qp.active_set_batch import BatchBoxResult, solve_exact_batch
 from qpsteer.qp.backends import OSQP_DEFAULTS, BackendResult, available_solvers, make_backend
 from qpsteer.qp.limits import AccelerationLimit, Bounds, Box, Hold, Limit, RateLimit, intersect
 from qpsteer.qp.problem import K_FLOOR, BoxQP, sr_qp

@@ -16,7 +16,7 @@ import qpsteer
 from qpsteer.errors import InfeasibleError, NonFiniteError, ParameterError, ShapeError
 from qpsteer.laws.qp.batch import BATCH_EXACT
 from qpsteer.qp import BoxQP, solve_exact
-from qpsteer.qp.active_set import solve_exact_batch
+from qpsteer.qp.active_set_batch import solve_exact_batch
 
 RTOL = 1e-12
 

@@ -8,7 +8,7 @@ x_{ref}`, the law's box), and answers it as the per-call law does, vectorised ov
    :class:`~qpsteer.model.kinematics_batch.BatchState`; where they lie in the box they are the optimum:
    ``status`` is the law's ``BOX_INACTIVE``, ``iterations`` 0, as per call.
 2. **Box active.** The other rows' QPs are solved exactly together by
-   :func:`qpsteer.qp.active_set.solve_exact_batch` (the bounds the closed form violates are the
+   :func:`qpsteer.qp.active_set_batch.solve_exact_batch` (the bounds the closed form violates are the
    first working set): ``status`` is :data:`BATCH_EXACT`, ``iterations`` the active-set
    iterations of the row, ``solve_time`` the batched solve's wall time divided by the number of
    rows it solved, ``fallback`` False (the exact solve does not fail on these positive-definite
@@ -45,7 +45,7 @@ from qpsteer.laws.batch_extras import set_rows
 from qpsteer.laws.protocol import NullMotion, Step, StepBatch
 from qpsteer.laws.schedules import sr_gain_batch
 from qpsteer.model.kinematics_batch import BatchState
-from qpsteer.qp.active_set import solve_exact_columns
+from qpsteer.qp.active_set_batch import solve_exact_columns
 from qpsteer.qp.problem import K_FLOOR, sr_terms
 from qpsteer.qp.tolerances import MODERATE_REQUEST
 
