@@ -3,7 +3,7 @@
 A plugin of :mod:`qpsteer.cli` (``register(subparsers)``). With ``--problem`` (a maneuver problem
 file or an attitude problem file, the flight case) the law takes the file's parameters
 (``[laws.NAME]``, its rate limit) and the array and start state are the file's; ``--array SPEC``
-(the one array syntax of every command, :data:`qpsteer.maneuvers.ARRAY_SPEC_HELP`) sets or
+(the one array syntax of every command, :data:`qpsteer.model.spec.ARRAY_SPEC_HELP`) sets or
 replaces the array. ``--failures single`` writes the nominal law and one variant per single CMG
 failure with a run-time dispatcher (:func:`qpsteer.codegen.failover.generate_failover`).
 ``--build`` also compiles the folder's shared library. ``--basilisk`` writes the law as a Basilisk
