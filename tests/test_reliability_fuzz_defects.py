@@ -11,6 +11,7 @@ exactly the spec's cases. The fuzz drivers run small here and 20 times larger un
 from __future__ import annotations
 
 import dataclasses
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -206,15 +207,19 @@ def test_a_chunk_with_cases_outside_the_spec_is_recomputed(tmp_path: Path) -> No
 
 
 def _fuzz_requests(rng: np.random.Generator, count: int) -> list[np.ndarray]:
+    """``count`` finite requests from 1e-3 N m to the float maximum (|entry| <= 1.7e308 < 1.797e308:
+    a normal deviate times 1e308 could overflow to inf, which is not a request)."""
     scales = 10.0 ** rng.uniform(-3, 308, count)
-    return [rng.standard_normal(3) * s for s in scales]
+    requests = [rng.uniform(-1.7, 1.7, 3) * s for s in scales]
+    assert all(np.isfinite(r).all() for r in requests)
+    return requests
 
 
 @pytest.mark.parametrize("name", laws.available())
 def test_fuzz_every_law_returns_finite_rates_or_a_named_error(name: str) -> None:
     """Random states and requests up to the float maximum: finite rates, or MagnitudeError."""
     count = fuzz_examples(25)
-    rng = np.random.default_rng(abs(hash(name)) % 2**32)
+    rng = np.random.default_rng(zlib.crc32(name.encode()))  # the same states in every process
     law = laws.get(name)
     for hdot in _fuzz_requests(rng, count):
         theta = rng.uniform(-np.pi, np.pi, 4)
