@@ -33,6 +33,8 @@ INERTIA = np.diag([214.0, 201.0, 50.0])  # Valk et al. 2018, Table 2, kg m^2
 BETA_VALK = math.degrees(math.acos(0.6))
 VALK_H0 = 10.0  # N m s, Valk et al. Table 2
 ELLIPTIC_HX = 2.0 * 0.6 * VALK_H0  # 12 N m s: the elliptic singular state along X (2 cos(beta) h0)
+#: Gimbal and wheel inertias with every term non-zero (Valk's gimbal is massless), kg m^2.
+CMG_INERTIA = (0.003, 0.004, 0.005, 0.02, 0.01)
 
 
 def valk_spacecraft() -> Spacecraft:
@@ -444,7 +446,7 @@ def tumbling_run(servo: str) -> Any:
     from qpsteer.attitude import CMGInertia
 
     array = qpsteer.pyramid(beta_deg=BETA_VALK, h0=VALK_H0)
-    sc = Spacecraft([214.0, 201.0, 500.0], array, cmg_inertia=CMGInertia(0.003, 0.004, 0.005, 0.02, 0.01))
+    sc = Spacecraft([214.0, 201.0, 500.0], array, cmg_inertia=CMGInertia(*CMG_INERTIA))
     servo_cls = {"computed": ComputedTorqueServo, "gimbal": GimbalServo}[servo]
     return simulate_attitude(
         sc, "sr+null", MomentReference([-6.0, 3.0, 2.0]), 6.0, servo=servo_cls(rate_limit=None),

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from measures import valk_spacecraft  # Valk's body on their pyramid
 
 import qpsteer
 from qpsteer.attitude import (
@@ -15,7 +16,6 @@ from qpsteer.attitude import (
     IdealServo,
     MomentReference,
     QuaternionPD,
-    Spacecraft,
     quaternion,
     simulate_attitude,
 )
@@ -30,12 +30,7 @@ from qpsteer.errors import (
 )
 from qpsteer.laws.protocol import SteeringLaw, Step
 
-BETA_VALK = math.degrees(math.acos(0.6))
 ZERO = MomentReference([0.0, 0.0, 0.0])
-
-
-def valk_spacecraft():
-    return Spacecraft([214.0, 201.0, 50.0], qpsteer.pyramid(beta_deg=BETA_VALK, h0=10.0))
 
 
 class Constant(SteeringLaw):

@@ -35,9 +35,9 @@ from qpsteer.attitude.quaternion import rotate
 from qpsteer.attitude.valk import PUBLISHED, feature_rows, manipulability, measure, plot_published
 from qpsteer.errors import ParameterError, ProblemFileError, ShapeError, UnknownNameError
 
-BETA_VALK = math.degrees(math.acos(0.6))
+BETA_VALK = measures.BETA_VALK
 ARRAY = qpsteer.pyramid(beta_deg=BETA_VALK, h0=10.0)
-INERTIA = CMGInertia(0.003, 0.004, 0.005, 0.02, 0.01)  # every term non-zero (Valk's gimbal is massless)
+INERTIA = CMGInertia(*measures.CMG_INERTIA)  # every term non-zero (Valk's gimbal is massless)
 
 
 def _assembly_momenta(sc: Spacecraft, theta, omega, theta_dot) -> np.ndarray:
