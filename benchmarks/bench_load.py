@@ -69,44 +69,79 @@ def run(solver: str, budget: float | None, states: list[tuple[np.ndarray, np.nda
     }  # fmt: skip
 
 
-def main() -> None:
+def _measured(solver: str, budget: float | None, busy: int, states: list, max_busy: float) -> dict:
+    """:func:`run` with ``busy`` CPU-bound processes beside it (started and stopped here)."""
+    procs = [multiprocessing.Process(target=_busy, args=(max_busy,)) for _ in range(busy)]
+    for p in procs:
+        p.start()
+    time.sleep(0.2 if busy else 0.0)  # the busy processes are running
+    try:
+        return run(solver, budget, states)
+    finally:
+        for p in procs:
+            p.terminate()
+            p.join()
+
+
+def tables(
+    steps_count: int = 3000,
+    busy: tuple[int, ...] = (0, 1, 2, 4),
+    budget: float = FLIGHT_STEP_BUDGET,
+    solvers: list[str] | None = None,
+    max_busy: float = 600.0,
+) -> list[str]:
+    """The benchmark's table as markdown lines: one row per budget and backend, a cell per load.
+
+    Every measured column is headed "this machine" (fallbacks under a time limit depend on the
+    load by design); ``steps_count=0`` measures nothing and prints the rows with ``-`` (what
+    ``docs/_numbers.py --check`` compares: the rows, not the measurements).
+    """
+    names = solvers if solvers else available_solvers()
+    names = [s for s in names if s not in UNSAFE_FOR_FLIGHT]
+    states = steps(steps_count) if steps_count else []
+    loads = " / ".join(str(b) for b in busy)
+    tm = "(this machine)"
+    lines = [
+        f"| step_budget | backend | fallbacks at {loads} busy {tm} | over budget {tm} | "
+        f"median us {tm} | p99 us {tm} | max us {tm} | in box {tm} |",
+        "|---|---|---:|---:|---:|---:|---:|---|",
+    ]
+    for limit in (budget, None):
+        label = "None" if limit is None else f"{limit * 1e3:g} ms"
+        for solver in names:
+            if not states:
+                lines.append(f"| {label} | {solver} | - | - | - | - | - | - |")
+                continue
+            rows = [_measured(solver, limit, load, states, max_busy) for load in busy]
+
+            def cells(key: str, fmt: str = "{}", rows: list[dict] = rows) -> str:
+                return " / ".join(fmt.format(r[key]) for r in rows)
+
+            over = "-" if limit is None else cells("over")
+            inside = "yes" if all(r["inside"] for r in rows) else "NO"
+            lines.append(
+                f"| {label} | {solver} | {cells('fallbacks')} | {over} | {cells('median', '{:.0f}')} | "
+                f"{cells('p99', '{:.0f}')} | {cells('max', '{:.0f}')} | {inside} |"
+            )
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Measure and print the table."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=3000)
     parser.add_argument("--busy", default="0,1,2,4", help="busy processes beside the law, comma-separated")
     parser.add_argument("--budget", type=float, default=FLIGHT_STEP_BUDGET)
     parser.add_argument("--solvers", default="", help="comma-separated (default: every installed one)")
     parser.add_argument("--max-busy", type=float, default=600.0, help="s a busy process may spin at most")
-    args = parser.parse_args()
-    solvers = [s for s in (args.solvers.split(",") if args.solvers else available_solvers())]
-    solvers = [s for s in solvers if s not in UNSAFE_FOR_FLIGHT]
-    loads = [int(b) for b in args.busy.split(",")]
-    states = steps(args.steps)
-    cpus = multiprocessing.cpu_count()
-    print(f"{args.steps} box-active steps of qp-sr+null (rate limit 1 rad/s), {cpus} CPUs\n")
-    for budget in (args.budget, None):
-        label = "None (no time limit)" if budget is None else f"{budget * 1e3:g} ms"
-        print(f"step_budget = {label}\n")
-        print("| backend | busy processes | fallbacks | over budget | median us | p99 us | max us | in box |")
-        print("|---|---:|---:|---:|---:|---:|---:|---|")
-        for solver in solvers:
-            for busy in loads:
-                procs = [multiprocessing.Process(target=_busy, args=(args.max_busy,)) for _ in range(busy)]
-                for p in procs:
-                    p.start()
-                time.sleep(0.2 if busy else 0.0)  # the busy processes are running
-                try:
-                    r = run(solver, budget, states)
-                finally:
-                    for p in procs:
-                        p.terminate()
-                        p.join()
-                print(
-                    f"| {solver} | {busy} | {r['fallbacks']} | {r['over']} | {r['median']:.0f} | "
-                    f"{r['p99']:.0f} | {r['max']:.0f} | {'yes' if r['inside'] else 'NO'} |",
-                    flush=True,
-                )
-        print()
+    args = parser.parse_args(argv)
+    solvers = args.solvers.split(",") if args.solvers else None
+    loads = tuple(int(b) for b in args.busy.split(","))
+    print(f"{multiprocessing.cpu_count()} CPUs\n")
+    for line in tables(args.steps, loads, args.budget, solvers, args.max_busy):
+        print(line, flush=True)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -122,6 +122,10 @@ Fact generators (:data:`FACTS`):
     main job against its own computation, start-up against ``import numpy, scipy.linalg``, a sweep's
     report against its PNG figures (every number a timing: the check measures nothing and compares
     the rows, :data:`CHECK_ARGS`).
+``load-bench STEPS BUSY``
+    ``benchmarks/bench_load.py``'s table: ``qp-sr+null``'s fallbacks and step times on every flight
+    backend with BUSY (comma-separated counts) CPU-bound processes beside it, with the flight
+    budget and without one (every measured column "this machine": the check compares the rows).
 ``codegen-hand-bench REPEAT ROUNDS``
     ``benchmarks/bench_codegen.py``'s hand table: the generated ``sr+null`` against the hand-written C
     of the same formulas (their checksums must agree; timings only otherwise).
@@ -626,6 +630,13 @@ def reproduce_bench(repeat: str = "3") -> list[str]:
     return lines
 
 
+def load_bench(steps: str = "3000", busy: str = "0,1,2,4") -> list[str]:
+    """``benchmarks/bench_load.py``'s table: a QP law's fallbacks and step times beside busy processes."""
+    bench = _script(ROOT / "benchmarks" / "bench_load.py")
+    lines: list[str] = bench.tables(int(steps), tuple(int(b) for b in busy.split(",")))
+    return lines
+
+
 def import_bench(repeat: str = "15") -> list[str]:
     """``benchmarks/bench_import.py``'s table: start-up against ``import numpy, scipy.linalg``."""
     lines: list[str] = _script(ROOT / "benchmarks" / "bench_import.py").tables(int(repeat))
@@ -720,6 +731,7 @@ GENERATORS: dict[str, Callable[..., list[str]]] = {
     "notebook": notebook,
     "reproduce-bench": reproduce_bench,
     "import-bench": import_bench,
+    "load-bench": load_bench,
     "report-bench": report_bench,
     "mpc-bench": mpc_bench,
     "basilisk-bench": basilisk_bench,
@@ -750,6 +762,7 @@ CHECK_ARGS: dict[str, Callable[[list[str]], list[str]]] = {
     "sweep-outputs-bench": _fewer_repeats(1, "0"),
     "codegen-hand-bench": lambda args: ["50", "1"],
     "import-bench": _fewer_repeats(0, "0"),
+    "load-bench": _fewer_repeats(0, "0"),
     "report-bench": _fewer_repeats(1, "0"),
     "qp-bench": _fewer_repeats(1),
     "basilisk-bench": _basilisk_repeats,

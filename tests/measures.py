@@ -514,6 +514,37 @@ def busiest_interval() -> float:
     return most
 
 
+def batch_peak_mb(law: str = "sr+null", runs: str = "10000") -> float:
+    """tracemalloc's peak, MB, of ``simulate_batch`` over ``runs`` runs of 3 s (301 samples) of
+    ``law`` on the pyramid, without ``keep_steps``: requests of 1 N m along a fixed set of directions."""
+    import tracemalloc
+
+    n = int(runs)
+    rng = np.random.default_rng(7)
+    hdots = rng.normal(size=(n, 3))
+    hdots /= np.linalg.norm(hdots, axis=1, keepdims=True)
+    array = qpsteer.pyramid()
+    tracemalloc.start()
+    try:
+        batch = qpsteer.simulate_batch(array, law, hdots, 3.0)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    if int(batch.n_samples.min()) != 301:
+        raise AssertionError("a run ended early: the peak would not be that of full runs")
+    return peak / 1e6
+
+
+def pow_differs(low: str = "0.001", high: str = "1.2", count: str = "100001") -> float:
+    """Per cent of ``count`` measures evenly spaced in [low, high] where libm's ``pow(m, 6)`` and
+    the three products of :func:`qpsteer.laws.schedules.sixth_power` differ (by an ulp or so)."""
+    from qpsteer.laws.schedules import sixth_power
+
+    m = np.linspace(float(low), float(high), int(count))
+    differ = sum(math.pow(x, 6.0) != sixth_power(x) for x in m.tolist())
+    return 100.0 * differ / m.size
+
+
 #: Measure name -> function of the fact's arguments (strings), returning what the fact formats
 #: (a number, or a status).
 MEASURES: dict[str, Callable[..., Any]] = {
@@ -542,4 +573,6 @@ MEASURES: dict[str, Callable[..., Any]] = {
     "dsea_alpha": dsea_alpha,
     "stall": stall,
     "busiest_interval": busiest_interval,
+    "pow_differs": pow_differs,
+    "batch_peak_mb": batch_peak_mb,
 }

@@ -25,8 +25,8 @@ def test_the_pages_have_generated_blocks_with_known_generators() -> None:
     assert sorted(found) == [
         "atlas", "atlas-bench", "attitude-bench", "basilisk", "basilisk-bench", "basilisk-native-bench",
         "batch-bench", "closed-open", "codegen-agreement", "codegen-bench", "codegen-hand-bench",
-        "codegen-qp-bench", "ikp-bench", "import-bench", "laws", "laws-bench", "mpc", "mpc-bench",
-        "notebook", "offline", "pointwise", "qp-bench", "report-bench",
+        "codegen-qp-bench", "ikp-bench", "import-bench", "laws", "laws-bench", "load-bench", "mpc",
+        "mpc-bench", "notebook", "offline", "pointwise", "qp-bench", "report-bench",
         "reproduce", "reproduce-bench", "sensitivity", "simulate-batch-bench", "slew", "sweep",
         "sweep-bench", "sweep-outputs-bench", "valk", "valk-inertia", "worst-step-bench",
     ]  # fmt: skip
@@ -46,7 +46,15 @@ def test_machine_figures_are_masked_and_results_are_not() -> None:
 
 def test_every_generated_block_matches_what_the_code_prints() -> None:
     """The open-loop blocks (a few seconds of runs); the closed-loop ones below."""
-    fast = ["reproduce", "sensitivity", "laws", "reproduce-bench", "import-bench", "report-bench"]
+    fast = [
+        "reproduce",
+        "sensitivity",
+        "laws",
+        "reproduce-bench",
+        "import-bench",
+        "report-bench",
+        "load-bench",
+    ]
     diffs = numbers.check(only={*fast, "sweep-outputs-bench"})
     assert not diffs, (
         "the docs no longer say what the code prints; run python docs/_numbers.py:\n" + "\n".join(diffs)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import casadi as ca
+import measures  # the share docs/paper.md quotes
 import numpy as np
 import pytest
 
@@ -61,6 +62,14 @@ def test_null_gain_is_eq_5() -> None:
     assert null_gain(0.5, 3.0, low) == 3.0
     assert null_gain(2.0, 3.0, low) == 3.0
     assert null_gain(0.0, 3.0, low) == 3.0
+
+
+def test_pow_and_the_products_differ_often_which_is_why_the_law_uses_one_of_them() -> None:
+    """docs/paper.md quotes the share: pow and the products round differently on many m, so a law
+    whose forms mixed them would not be bitwise equal to itself (and a run's last bits would move)."""
+    share = measures.pow_differs()
+    assert 10.0 < share < 90.0
+    assert measures.pow_differs("1.0", "1.0", "1") == 0.0  # 1^6 is exact both ways
 
 
 def test_the_casadi_forms_are_the_numpy_forms() -> None:

@@ -2,7 +2,6 @@
 
 import itertools
 import math
-import tracemalloc
 
 import measures  # the measurements docs/batch.md quotes
 import numpy as np
@@ -356,17 +355,11 @@ def test_table(array, tmp_path):
     assert batch.success.all()
 
 
-def test_memory_bounded_without_steps(array):
-    n_runs, steps = 1000, 301
-    hdots = np.tile(DIRECTIONS, (n_runs // len(DIRECTIONS), 1))  # N = 1000
-    tracemalloc.start()
-    try:
-        batch = simulate_batch(array, "sr", hdots, 3.0)
-        _, peak = tracemalloc.get_traced_memory()
-    finally:
-        tracemalloc.stop()
-    assert batch.n_samples.min() == steps
-    assert peak < n_runs * steps * array.n * 8 / 4  # far below one (N, steps, n) float array
+def test_memory_bounded_without_steps():
+    """docs/batch.md and docs/sweeps.md quote this peak: far below one (N, 301, 4) float array."""
+    n_runs, steps, n = 1000, 301, 4
+    peak_mb = measures.batch_peak_mb("sr+null", str(n_runs))  # raises if a run ended early
+    assert 0.0 < peak_mb < n_runs * steps * n * 8 / 4 / 1e6
 
 
 # ---------------------------------------------------------------- 3. bad input
