@@ -3,7 +3,7 @@
 Usage: ``python benchmarks/bench_reproduce.py [--repeat 3]``. In one process, R times interleaved:
 the 22 runs of ``qpsteer reproduce`` (and the IKP) computed without output (the baseline), and the
 whole campaign with its figures, summaries and report into a temporary folder, with the figures
-drawn by one process and by one per core (:func:`qpsteer.campaign.draw_figures`). Prints markdown:
+drawn by one process and by one per core (``run_campaign(workers=...)``). Prints markdown:
 the median and p99 of each (s) and the ratio to the baseline.
 """
 
@@ -34,11 +34,10 @@ def tables(repeat: int = 3) -> list[str]:
     cores = os.cpu_count() or 1
     names = {
         "baseline": f"`qpsteer reproduce`'s {len(plan.runs)} runs alone (baseline)",
-        "one": "the whole campaign, its figures drawn by one process",
-        "all": "the same, figures drawn by one process per core (what `reproduce` does)",
+        "one": "the whole campaign, its figures drawn by one process after the runs",
+        "all": "the same, figures drawn by one process per core as the runs finish (what `reproduce` does)",
     }
     times: dict[str, list[float]] = {key: [] for key in names}
-    real = campaign.figures.draw_figures
     for _ in range(repeat):
         t0 = time.perf_counter()
         for planned in plan.runs:
@@ -46,13 +45,11 @@ def tables(repeat: int = 3) -> list[str]:
         times["baseline"].append(time.perf_counter() - t0)
         for workers, key in ((1, "one"), (cores, "all")):
             out = tempfile.mkdtemp(prefix="bench_reproduce_")
-            campaign.figures.draw_figures = lambda jobs, w=workers, **kw: real(jobs, workers=w, **kw)  # type: ignore[misc]
             try:
                 t0 = time.perf_counter()
-                campaign.run_campaign(plan, out)
+                campaign.run_campaign(plan, out, workers=workers)
                 times[key].append(time.perf_counter() - t0)
             finally:
-                campaign.figures.draw_figures = real
                 shutil.rmtree(out, ignore_errors=True)
     tm = "(this machine)"
     lines = [f"| step | median s {tm} | p99 s {tm} | / baseline {tm} |", "|---|---:|---:|---:|"]

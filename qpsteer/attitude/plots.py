@@ -27,6 +27,7 @@ from qpsteer.attitude.summary import SETTLE_DEG, check_runs, settling_time
 from qpsteer.attitude.trajectory import AttitudeTrajectory
 from qpsteer.errors import ParameterError
 from qpsteer.model.array import cmg_numbers, locked_note
+from qpsteer.plots._layout import lift_titles_over_offsets, panel_title
 from qpsteer.qp.limits import DEFAULT_RATE_LIMIT
 
 __all__ = ["attitude_title", "plot_attitude", "plot_attitude_comparison"]
@@ -130,8 +131,8 @@ def plot_attitude(
     )  # fmt: skip
     what = "error" if traj.meta.get("has_reference", True) else "change from q0"
     ax_e.set_ylabel(f"attitude {what} (deg)")
-    ax_e.set_title(
-        f"Attitude {what} (peak {np.max(traj.error_angle_deg):.3g} deg; {settle_txt})", fontsize=10
+    panel_title(
+        ax_e, f"Attitude {what} (peak {np.max(traj.error_angle_deg):.3g} deg; {settle_txt})", fontsize=10
     )
     ax_e.set_ylim(bottom=0.0)
     ax_e.legend(loc="best", fontsize=8)
@@ -139,7 +140,7 @@ def plot_attitude(
     for j, axis in enumerate("xyz"):
         ax_w.plot(t, traj.omega_deg[:, j], color=_COLORS[j], lw=1.5, label=f"ω_{axis}", **style)
     ax_w.set_ylabel("body rate (deg/s)")
-    ax_w.set_title("Body rates (body frame)", fontsize=10)
+    panel_title(ax_w, "Body rates (body frame)", fontsize=10)
     ax_w.legend(loc="best", fontsize=8)
 
     for j, axis in enumerate("xyz"):
@@ -147,7 +148,7 @@ def plot_attitude(
         ax_tau.plot(t, traj.torque_cmd[:, j], color=_COLORS[j], lw=1.0, ls="--", label=f"τ_{axis} commanded")
     gap = np.linalg.norm(traj.torque_cmd - traj.torque, axis=1)
     ax_tau.set_ylabel("internal moment τ (N m)")
-    ax_tau.set_title(f"Commanded vs delivered moment (max ‖Δτ‖ = {np.max(gap):.3g} N m)", fontsize=10)
+    panel_title(ax_tau, f"Commanded vs delivered moment (max ‖Δτ‖ = {np.max(gap):.3g} N m)", fontsize=10)
     ax_tau.legend(loc="best", fontsize=7, ncol=2)
 
     for i, k in enumerate(cmg_numbers(traj.meta, traj.theta_dot.shape[1])):
@@ -159,7 +160,7 @@ def plot_attitude(
     lim = max(1.25 * rate_limit, 1.1 * min(peak_cmd, 10.0 * rate_limit))
     ax_g.set_ylim(-lim, lim)
     ax_g.set_ylabel("gimbal rate (rad/s)")
-    ax_g.set_title(f"Gimbal rates, dotted: command (peak {peak_cmd:.3g} rad/s)", fontsize=10)
+    panel_title(ax_g, f"Gimbal rates, dotted: command (peak {peak_cmd:.3g} rad/s)", fontsize=10)
     ax_g.legend(loc="upper right", fontsize=7, ncol=3)
 
     m = traj.m / float(h_ref) ** 3
@@ -176,12 +177,12 @@ def plot_attitude(
     )  # fmt: skip
     ax_m.set_ylim(bottom=0.0, top=max(1.18 * float(np.max(m)), 1e-6))
     ax_m.set_ylabel("m / h_ref³ (-)")
-    ax_m.set_title("Singularity measure m = √det(J Jᵀ), normalised", fontsize=10)
+    panel_title(ax_m, "Singularity measure m = √det(J Jᵀ), normalised", fontsize=10)
 
     for j, axis in enumerate("xyz"):
         ax_h.plot(t, traj.h[:, j], color=_COLORS[j], lw=1.5, label=f"h_{axis}", **style)
     ax_h.set_ylabel("array momentum h (N m s)")
-    ax_h.set_title("Array momentum (body frame)", fontsize=10)
+    panel_title(ax_h, "Array momentum (body frame)", fontsize=10)
     ax_h.legend(loc="best", fontsize=8)
 
     _finish(axes, t_stop, bottom=[ax_m, ax_h])
@@ -192,6 +193,7 @@ def plot_attitude(
     controller = traj.controller.split("(", 1)[0]
     foot = f"controller: {controller}; servo: {traj.meta.get('servo', '')}  —  {traj.message}"
     fig.supxlabel(foot if len(foot) <= 170 else foot[:167] + "...", fontsize=7, color="0.3")
+    lift_titles_over_offsets(fig)
     return fig
 
 
@@ -250,16 +252,17 @@ def plot_attitude_comparison(
         ax_r.set_yscale("log")
     what = "error" if any(tr.meta.get("has_reference", True) for tr in trajs) else "change from q0"
     ax_e.set_ylabel(f"attitude {what} (deg)")
-    ax_e.set_title(f"Attitude {what} angle", fontsize=10)
+    panel_title(ax_e, f"Attitude {what} angle", fontsize=10)
     ax_r.set_ylabel("max |θ̇_cmd| (rad/s)")
-    ax_r.set_title("Largest commanded gimbal rate", fontsize=10)
+    panel_title(ax_r, "Largest commanded gimbal rate", fontsize=10)
     ax_tau.set_ylabel("‖τ_cmd - τ‖ (N m)")
-    ax_tau.set_title("Moment error: commanded vs delivered", fontsize=10)
+    panel_title(ax_tau, "Moment error: commanded vs delivered", fontsize=10)
     ax_m.set_ylabel("m / h_ref³ (-)")
-    ax_m.set_title("Singularity measure, normalised", fontsize=10)
+    panel_title(ax_m, "Singularity measure, normalised", fontsize=10)
     t_stop = max([float(t_end) if t_end is not None else 0.0, *(float(tr.t[-1]) for tr in trajs)])
     _finish(axes, t_stop, bottom=[ax_tau, ax_m])
     fig.legend(loc="outside lower center", ncol=min(len(trajs), 5), fontsize=8)
     fig.suptitle(f"{title or 'attitude problem'}: {len(trajs)} steering laws in closed loop", fontsize=13,
                  fontweight="bold")  # fmt: skip
+    lift_titles_over_offsets(fig)
     return fig

@@ -238,6 +238,8 @@ def plot_published(
     """
     from matplotlib.figure import Figure  # matplotlib on first use
 
+    from qpsteer.plots._layout import lift_titles_over_offsets, panel_title
+
     names = list(trajs)
     for law in names:
         _features(problem, law)
@@ -254,12 +256,12 @@ def plot_published(
             ax_m.plot(t, -tr.torque[:, j], color=colors[j], lw=1.6, ls=style, label=f"M_{axis}")
             ax_m.axhline(reference[j], color=colors[j], lw=0.9, ls=":")
         ax_m.set_ylabel("array moment M (N m)")
-        ax_m.set_title(f"{law}: moment delivered (dotted: reference)", fontsize=10)
+        panel_title(ax_m, f"{law}: moment delivered (dotted: reference)", fontsize=10)
         ax_m.legend(loc="best", fontsize=8, ncol=3)
         ax_d.plot(t, manipulability(tr, h0), color="k", lw=1.4)
         ax_d.set_ylim(-0.02, 1.02)
         ax_d.set_ylabel("δ_man (-)")
-        ax_d.set_title("manipulability δ_man = (3/4)^1.5 √det(A Aᵀ)", fontsize=10)
+        panel_title(ax_d, "manipulability δ_man = (3/4)^1.5 √det(A Aᵀ)", fontsize=10)
         for i in range(tr.theta.shape[1]):
             ax_g.plot(t, tr.theta[:, i], color=colors[i], lw=1.4, label=f"θ_{i + 1}")
             ax_r.plot(t, tr.theta_dot[:, i], color=colors[i], lw=1.4, label=f"θ̇_{i + 1}")
@@ -315,4 +317,5 @@ def plot_published(
         fontsize=12,
         fontweight="bold",
     )
+    lift_titles_over_offsets(fig)
     return fig

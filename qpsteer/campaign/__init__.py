@@ -385,6 +385,7 @@ def run_campaign(
     timeout: float = DEFAULT_TIMEOUT,
     stream: TextIO | None = None,
     report: bool = True,
+    workers: int | None = None,
 ) -> CampaignResult:
     """Run a plan: one figure per run, one overview per maneuver, ``summary.csv`` and ``summary.md``.
 
@@ -399,6 +400,8 @@ def run_campaign(
         stream: Where the progress lines go (None: nowhere).
         report: Also write ``report.html`` (:mod:`qpsteer.htmlreport`): the runs' table and time
             histories, interactive, offline.
+        workers: Processes that draw the figures (default: the cores; 1 draws them here, after the
+            runs). With more than one, each run's figure is drawn while the next runs compute.
 
     Raises:
         UnknownNameError: An unknown ``method``.
@@ -411,23 +414,31 @@ def run_campaign(
     if data_dir is not None:
         data_dir.mkdir(exist_ok=True)
     progress = Progress(len(plan.runs), stream)
-    runs = [
-        _run_and_save(
-            planned, folder, progress, _IKP_NOTE, method, timeout, fmt=fmt, dpi=dpi, data_dir=data_dir,
-            draw=False,
-        )
-        for planned in plan.runs
-    ]  # fmt: skip
-
-    # every figure at the end, in parallel where it pays (they are most of the command's time)
     maneuvers = {p.maneuver.name: p.maneuver for p in plan.runs}
-    jobs, drawn = figures.figure_jobs(runs, maneuvers, folder, fmt, dpi)
-    if jobs and stream is not None:
-        stream.write(f"drawing {len(jobs)} figures ...\n")
-        stream.flush()
-    arrays = {n: m.array for n, m in maneuvers.items()}
-    html = (lambda: _write_report(folder, runs, arrays)) if report else None
-    overviews = figures.record_figures(drawn, figures.draw_figures(jobs, meanwhile=html), fmt)
+    runs: list[RunResult] = []
+    drawn: list[RunResult | str] = []
+    # each run's figure is drawn (in parallel where it pays) while the next runs are computed:
+    # the figures are most of the command's time
+    with figures.figure_stream(len(plan.runs) + len(maneuvers), workers) as drawing:
+        for planned in plan.runs:
+            result = _run_and_save(
+                planned, folder, progress, _IKP_NOTE, method, timeout, fmt=fmt, dpi=dpi, data_dir=data_dir,
+                draw=False,
+            )  # fmt: skip
+            runs.append(result)
+            job = figures.run_job(result, folder, fmt, dpi)
+            if job is not None:
+                drawing.submit(job)
+                drawn.append(result)
+        for job, overview in figures.overview_jobs(runs, maneuvers, folder, fmt, dpi):
+            drawing.submit(job)
+            drawn.append(overview)
+        if drawn and stream is not None:
+            stream.write(f"drawing {len(drawn)} figures ...\n")
+            stream.flush()
+        arrays = {n: m.array for n, m in maneuvers.items()}
+        html = (lambda: _write_report(folder, runs, arrays)) if report else None
+        overviews = figures.record_figures(drawn, drawing.results(meanwhile=html), fmt)
     notes = _plan_notes(plan, maneuvers)
     write_summary(folder, [r.row() for r in runs], method, notes, overviews)
     return CampaignResult(runs, notes, overviews, time.perf_counter() - t_start, folder)

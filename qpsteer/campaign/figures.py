@@ -1,7 +1,8 @@
 """The figures of a campaign: one per run, one overview per maneuver, drawn in parallel where it pays.
 
 :func:`draw_figures` draws a list of jobs (:func:`_draw` each: a run's figure or a maneuver's
-overview) by :func:`qpsteer.plots.parallel.map_figures`; :func:`figure_jobs` lists a campaign's,
+overview) by :func:`qpsteer.plots.parallel.map_figures`; :func:`figure_jobs` lists a campaign's
+(:func:`run_job` and :func:`overview_jobs`), :func:`figure_stream` draws them as the runs finish,
 and :func:`record_figures` puts each outcome on its run.
 """
 
@@ -14,8 +15,17 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from qpsteer.campaign import RunResult
+    from qpsteer.plots.parallel import FigureStream
 
-__all__ = ["draw_figures", "figure_jobs", "record_figures", "safe_name"]
+__all__ = [
+    "draw_figures",
+    "figure_jobs",
+    "figure_stream",
+    "overview_jobs",
+    "record_figures",
+    "run_job",
+    "safe_name",
+]
 
 
 def safe_name(name: str) -> str:
@@ -27,7 +37,7 @@ def safe_name(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9._-]", "_", name.replace("+", "_plus_"))
 
 
-def _draw(job: tuple[str, Any, str, int]) -> str:
+def _draw(job: Job) -> str:
     """Draw one figure and save it; ``""``, or why it failed (in a worker process or here).
 
     ``job``: ``("run", (trajectory, rate limit), path, dpi)`` or
@@ -50,7 +60,7 @@ def _draw(job: tuple[str, Any, str, int]) -> str:
 
 
 def draw_figures(
-    jobs: Sequence[tuple[str, Any, str, int]],
+    jobs: Sequence[Job],
     workers: int | None = None,
     meanwhile: Callable[[], object] | None = None,
 ) -> list[str]:
@@ -66,24 +76,55 @@ def draw_figures(
     return map_figures(_draw, jobs, workers, meanwhile)
 
 
-def figure_jobs(
+Job = tuple[str, Any, str, int]
+
+
+def run_job(result: RunResult, folder: Path, fmt: str, dpi: int) -> Job | None:
+    """The job of one run's figure ``<stem>.<fmt>`` (None for a run without a trajectory)."""
+    if result.trajectory is None:
+        return None
+    return ("run", (result.trajectory, result.rate_limit), str(folder / f"{result.stem}.{fmt}"), dpi)
+
+
+def overview_jobs(
     runs: Sequence[RunResult], maneuvers: dict[str, Any], folder: Path, fmt: str, dpi: int
-) -> tuple[list[tuple[str, Any, str, int]], list[RunResult | str]]:
-    """A campaign's figures (one per run with a trajectory, one overview per maneuver), and what each is."""
-    jobs: list[tuple[str, Any, str, int]] = []
-    drawn: list[RunResult | str] = []
-    for r in runs:
-        if r.trajectory is not None:
-            jobs.append(("run", (r.trajectory, r.rate_limit), str(folder / f"{r.stem}.{fmt}"), dpi))
-            drawn.append(r)
+) -> list[tuple[Job, str]]:
+    """The overview of each maneuver with a trajectory: its job and its file name."""
+    jobs: list[tuple[Job, str]] = []
     for name, man in maneuvers.items():
         trajs = [r.trajectory for r in runs if r.maneuver == name and r.trajectory is not None]
         if trajs:
             overview = f"{safe_name(name)}_overview.{fmt}"
             title = f"{name} — law comparison"
-            jobs.append(("overview", (trajs, man.rate_limit, title), str(folder / overview), dpi))
-            drawn.append(overview)
+            jobs.append((("overview", (trajs, man.rate_limit, title), str(folder / overview), dpi), overview))
+    return jobs
+
+
+def figure_jobs(
+    runs: Sequence[RunResult], maneuvers: dict[str, Any], folder: Path, fmt: str, dpi: int
+) -> tuple[list[Job], list[RunResult | str]]:
+    """A campaign's figures (one per run with a trajectory, one overview per maneuver), and what each is."""
+    jobs: list[Job] = []
+    drawn: list[RunResult | str] = []
+    for r in runs:
+        job = run_job(r, folder, fmt, dpi)
+        if job is not None:
+            jobs.append(job)
+            drawn.append(r)
+    for job, overview in overview_jobs(runs, maneuvers, folder, fmt, dpi):
+        jobs.append(job)
+        drawn.append(overview)
     return jobs, drawn
+
+
+def figure_stream(expected: int, workers: int | None = None) -> FigureStream:
+    """A :class:`qpsteer.plots.parallel.FigureStream` of :func:`_draw`: figures drawn as runs finish.
+
+    ``expected``: about how many figures there will be (it decides whether workers pay).
+    """
+    from qpsteer.plots.parallel import FigureStream
+
+    return FigureStream(_draw, expected, workers)
 
 
 def record_figures(drawn: Sequence[RunResult | str], errors: Sequence[str], fmt: str) -> list[str]:

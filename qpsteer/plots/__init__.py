@@ -32,7 +32,16 @@ from matplotlib.figure import Figure
 from qpsteer._validate import FloatArray
 from qpsteer.errors import ParameterError
 from qpsteer.model.array import cmg_numbers, locked_note
-from qpsteer.plots._layout import Margins, fixed_grid, foot_at_bottom, grid_kw, thin_log_ticks, title_at_top
+from qpsteer.plots._layout import (
+    Margins,
+    fixed_grid,
+    foot_at_bottom,
+    grid_kw,
+    lift_titles_over_offsets,
+    panel_title,
+    thin_log_ticks,
+    title_at_top,
+)
 from qpsteer.qp.limits import DEFAULT_RATE_LIMIT
 from qpsteer.sim.simulator import Trajectory
 
@@ -230,7 +239,7 @@ def plot_trajectory(
     )
     ax_m.set_ylim(bottom=0.0, top=max(1.18 * float(np.max(traj.m)), 1e-6))
     ax_m.set_ylabel("singularity measure m (-)")
-    ax_m.set_title("Singularity measure m = √det(J Jᵀ)", fontsize=10)
+    panel_title(ax_m, "Singularity measure m = √det(J Jᵀ)", fontsize=10)
 
     # 2. Maximum absolute gimbal rate.
     total = traj.max_rate
@@ -241,7 +250,8 @@ def plot_trajectory(
     _rate_scale(ax_rate, float(max(np.max(total), np.max(part))), rate_limit)
     above = traj.time_above(rate_limit)
     ax_rate.set_ylabel("max |θ̇| (rad/s)")
-    ax_rate.set_title(
+    panel_title(
+        ax_rate,
         f"Max absolute gimbal rate (peak {np.max(total):.3g} rad/s, {above:.2f} s > {rate_limit:g} rad/s)",
         fontsize=10,
     )
@@ -251,7 +261,7 @@ def plot_trajectory(
     for j, axis in enumerate("xyz"):
         ax_h.plot(t, traj.h[:, j], color=_COMPONENT_COLORS[j], lw=1.5, label=f"h_{axis}", **style)
     ax_h.set_ylabel("momentum h (N m s)")
-    ax_h.set_title("Array momentum components", fontsize=10)
+    panel_title(ax_h, "Array momentum components", fontsize=10)
     ax_h.legend(loc="best", fontsize=8)
 
     # 4. Torque error.
@@ -263,7 +273,7 @@ def plot_trajectory(
     ax_err.set_ylabel("torque error ΔT (N m)")
     integral = traj.integrated_torque_error()
     integral_txt = f"{integral:.3g}" if integral > 1e-9 else "0"
-    ax_err.set_title(f"Torque error ΔT = ḣ_des {_MINUS} J θ̇ (∫‖ΔT‖dt = {integral_txt} N m s)", fontsize=10)
+    panel_title(ax_err, f"Torque error ΔT = ḣ_des {_MINUS} J θ̇ (∫‖ΔT‖dt = {integral_txt} N m s)", fontsize=10)
     ax_err.legend(loc="upper left", fontsize=8)
     err_peak = float(np.max(np.abs(traj.torque_error)))
     if err_peak < _EXACT_TORQUE:  # an exact law: keep round-off from filling the panel
@@ -276,10 +286,10 @@ def plot_trajectory(
     # 5./6. Projections onto grad m.
     _plot_magnitude(ax_nmag, t, traj.null_projection, "tab:purple", "|∇m·n|")
     ax_nmag.set_ylabel("MAG |∇m · n| (1/rad)")
-    ax_nmag.set_title("Null projection ∇m · n (n: cofactor null vector)", fontsize=10)
+    panel_title(ax_nmag, "Null projection ∇m · n (n: cofactor null vector)", fontsize=10)
     _plot_magnitude(ax_tmag, t, traj.torque_projection, "tab:brown", "|∇m·θ̇ₚ|")
     ax_tmag.set_ylabel("MAG |∇m · θ̇ₚ| (1/s)")
-    ax_tmag.set_title("Torque projection ∇m · θ̇ₚ", fontsize=10)
+    panel_title(ax_tmag, "Torque projection ∇m · θ̇ₚ", fontsize=10)
     _plot_direction(ax_ndir, t, traj.null_projection, "tab:purple")
     ax_ndir.set_ylabel("DIR sign(∇m · n)")
     _plot_direction(ax_tdir, t, traj.torque_projection, "tab:brown")
@@ -307,6 +317,7 @@ def plot_trajectory(
         foot += f"  —  {traj.message}"
     title_at_top(fig, heading)
     foot_at_bottom(fig, foot)
+    lift_titles_over_offsets(fig)
     return fig
 
 
@@ -376,13 +387,13 @@ def plot_comparison(
     ax_rate.legend(loc="upper left", fontsize=8)
     ax_m.set_ylim(bottom=0.0)
     ax_m.set_ylabel("singularity measure m (-)")
-    ax_m.set_title("Singularity measure m = √det(J Jᵀ)", fontsize=10)
+    panel_title(ax_m, "Singularity measure m = √det(J Jᵀ)", fontsize=10)
     ax_rate.set_ylabel("max |θ̇| (rad/s)")
-    ax_rate.set_title("Maximum absolute gimbal rate ‖θ̇‖∞", fontsize=10)
+    panel_title(ax_rate, "Maximum absolute gimbal rate ‖θ̇‖∞", fontsize=10)
     ax_err.set_ylabel("torque error ‖ΔT‖ (N m)")
-    ax_err.set_title(f"Torque error norm ‖ḣ_des {_MINUS} J θ̇‖", fontsize=10)
+    panel_title(ax_err, f"Torque error norm ‖ḣ_des {_MINUS} J θ̇‖", fontsize=10)
     ax_h.set_ylabel("momentum h (N m s)")
-    ax_h.set_title("Momentum: h_x solid, h_y dashed, h_z dotted", fontsize=10)
+    panel_title(ax_h, "Momentum: h_x solid, h_y dashed, h_z dotted", fontsize=10)
     t_stop = max(max(float(tr.t_end), float(tr.t[-1])) for tr in runs)
     ax_m.set_xlim(0.0, t_stop if t_stop > 0 else 1.0)
     for ax in axs.flat:
@@ -402,6 +413,7 @@ def plot_comparison(
     maneuvers = sorted({tr.maneuver for tr in runs if tr.maneuver})
     default = f"{', '.join(maneuvers) or 'custom request'} — law comparison"
     title_at_top(fig, title if title is not None else default)
+    lift_titles_over_offsets(fig)
     return fig
 
 

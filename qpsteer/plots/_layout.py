@@ -19,9 +19,18 @@ from dataclasses import dataclass
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.gridspec import GridSpec
-from matplotlib.ticker import LogLocator, NullLocator
+from matplotlib.ticker import LogLocator, NullLocator, ScalarFormatter
 
-__all__ = ["Margins", "fixed_grid", "foot_at_bottom", "grid_kw", "thin_log_ticks", "title_at_top"]
+__all__ = [
+    "Margins",
+    "fixed_grid",
+    "foot_at_bottom",
+    "grid_kw",
+    "lift_titles_over_offsets",
+    "panel_title",
+    "thin_log_ticks",
+    "title_at_top",
+]
 
 
 @dataclass(frozen=True)
@@ -70,6 +79,41 @@ def fixed_grid(fig: Figure, nrows: int, ncols: int, margins: Margins, **kwargs: 
     ``kwargs`` go to :meth:`matplotlib.figure.Figure.add_gridspec` (``height_ratios``, ...).
     """
     return fig.add_gridspec(nrows, ncols, **grid_kw(fig, nrows, ncols, margins), **kwargs)  # type: ignore[arg-type]
+
+
+def panel_title(ax: Axes, text: str, **kwargs: object) -> None:
+    """``ax``'s title, just above the panel, where matplotlib would put it, without its search.
+
+    matplotlib places a title automatically unless told where: before every drawing it measures
+    the panel's x-axis decorations and y-axis offset text to lift the title clear of any on top,
+    which lays out every tick label an extra time (about a tenth of a run figure's time). No
+    qpsteer panel has decorations on top, so the title goes at the panel's top (``y=1``), the
+    place the search finds; the figures' tests check that no text covers another
+    (``tests/legibility.py``). ``kwargs`` go to :meth:`matplotlib.axes.Axes.set_title`.
+
+    A panel whose y axis gets an offset text (a power of ten written over its top left corner)
+    needs its title lifted over it: call :func:`lift_titles_over_offsets` once the figure's data
+    and limits are in.
+    """
+    ax.set_title(text, y=1.0, **kwargs)  # type: ignore[arg-type]
+
+
+def lift_titles_over_offsets(fig: Figure) -> None:
+    """Lift the title of every panel of ``fig`` whose y axis will show an offset text above it.
+
+    What matplotlib's own placement does at every drawing, done once: the y axis's tick formatter
+    is asked for its offset at the final limits, and a panel that has one gets its title raised by
+    one and a half lines of that text.
+    """
+    for ax in fig.axes:
+        formatter = ax.yaxis.get_major_formatter()
+        if not ax.get_title() or not isinstance(formatter, ScalarFormatter):
+            continue
+        formatter.set_locs(list(ax.yaxis.get_majorticklocs()))
+        if formatter.get_offset():
+            height_pt = ax.get_position().height * fig.get_size_inches()[1] * 72.0
+            size = float(ax.yaxis.get_offset_text().get_fontsize())
+            ax.title.set_y(1.0 + 1.5 * size / height_pt)
 
 
 def title_at_top(fig: Figure, text: str, *, fontsize: float = 13, pad: float = 0.15) -> None:

@@ -31,6 +31,7 @@ from matplotlib.figure import Figure
 from qpsteer.errors import ParameterError
 from qpsteer.model.array import CMGArray, describe_array, failure_note
 from qpsteer.model.atlas import KINDS, SingularSurfaces, singular_surfaces
+from qpsteer.plots._layout import lift_titles_over_offsets, panel_title
 
 __all__ = ["DEFAULT_VIEWS", "KIND_COLORS", "plot_atlas", "plot_atlas_cuts", "run_atlas", "write_atlas"]
 
@@ -201,7 +202,7 @@ def plot_atlas(
             else:
                 label(_AXES[k])
         ax.set_box_aspect((1.0, 1.0, 1.0))
-        ax.set_title(name, fontsize=10)
+        panel_title(ax, name, fontsize=10)
         if j == 0:
             ax.legend(
                 handles=_legend(counts, locked is not None),
@@ -210,6 +211,7 @@ def plot_atlas(
                 title="kind (states)",
             )
     fig.suptitle(title or _title(s, "Singular surfaces"), fontsize=12, fontweight="bold")
+    lift_titles_over_offsets(fig)
     return fig
 
 
@@ -263,11 +265,12 @@ def plot_atlas_cuts(
         ax.set_aspect("equal")
         ax.set_xlabel(_AXES[a])
         ax.set_ylabel(_AXES[b])
-        ax.set_title(f"{name}: |{_AXES[c].split(' ')[0]}| < {tol:.3g} N m s", fontsize=10)
+        panel_title(ax, f"{name}: |{_AXES[c].split(' ')[0]}| < {tol:.3g} N m s", fontsize=10)
         ax.grid(True, lw=0.4, alpha=0.5)
         if ax.get_legend_handles_labels()[0]:
             ax.legend(loc="upper right", fontsize=8, markerscale=5, title="kind (states in slab)")
     fig.suptitle(title or _title(s, "Cuts through the singular surfaces"), fontsize=12, fontweight="bold")
+    lift_titles_over_offsets(fig)
     return fig
 
 

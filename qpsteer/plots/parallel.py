@@ -2,8 +2,9 @@
 
 :func:`map_figures` calls a drawing function on every job, in worker processes when there are
 enough jobs to pay for starting them (forked where the platform can, so they start at once and
-inherit what the caller set up), else here. Each figure is independent, so the result is the same
-either way; the order of the results is the order of the jobs.
+inherit what the caller set up), else here. :class:`FigureStream` takes the jobs one at a time, so
+that the first figures are drawn while the caller computes the rest. Each figure is independent,
+so the result is the same either way; the order of the results is the order of the jobs.
 """
 
 from __future__ import annotations
@@ -14,12 +15,78 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any, TypeVar
 
-__all__ = ["FIGURES_PER_WORKER", "map_figures"]
+__all__ = ["FIGURES_PER_WORKER", "FigureStream", "map_figures"]
 
 #: Figures are drawn in worker processes when there are at least this many per worker.
 FIGURES_PER_WORKER = 2
 
 R = TypeVar("R")
+
+
+class FigureStream:
+    """Figures drawn while the caller goes on: :meth:`submit` each job, then :meth:`results`.
+
+    The results come in the order the jobs were submitted.
+    With ``workers`` (default: the cores) above 1 and at least :data:`FIGURES_PER_WORKER` of the
+    ``expected`` jobs per worker, the jobs go to a pool of worker processes at once, so the first
+    figures are drawn while the caller computes the next runs; else they are drawn here, by
+    :meth:`results`. ``fn`` must be a module-level function that catches its own errors and returns
+    what went wrong (:func:`qpsteer.campaign.draw_figures`). Use it as a context manager (or call
+    :meth:`close`), so the pool is shut down if the caller fails.
+    """
+
+    def __init__(self, fn: Callable[[Any], R], expected: int, workers: int | None = None) -> None:
+        n = max(1, workers if workers is not None else (os.cpu_count() or 1))
+        self._fn = fn
+        self._items: list[Any] = []
+        self._pool: ProcessPoolExecutor | None = None
+        if n > 1 and expected >= FIGURES_PER_WORKER * n:
+            # what every worker needs, imported once here (forked workers inherit it)
+            import matplotlib.backends.backend_agg  # noqa: F401
+            import PIL.PngImagePlugin  # noqa: F401
+
+            methods = multiprocessing.get_all_start_methods()
+            context = multiprocessing.get_context("fork" if "fork" in methods else None)
+            self._pool = ProcessPoolExecutor(max_workers=min(n, expected), mp_context=context)
+
+    @property
+    def parallel(self) -> bool:
+        """Whether the jobs go to worker processes."""
+        return self._pool is not None
+
+    def submit(self, job: Any) -> None:
+        """Queue one job (a worker starts on it at once when there is a pool)."""
+        self._items.append(self._pool.submit(self._fn, job) if self._pool is not None else job)
+
+    def results(self, meanwhile: Callable[[], object] | None = None) -> list[Any]:
+        """Every job's result, in order, and the pool shut down.
+
+        ``meanwhile`` is called here while the workers draw (after the figures when they are drawn
+        here).
+        """
+        try:
+            if self._pool is None:
+                out = [self._fn(job) for job in self._items]
+                if meanwhile is not None:
+                    meanwhile()
+                return out
+            if meanwhile is not None:
+                meanwhile()
+            return [future.result() for future in self._items]
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        """Shut the pool down (jobs not started are cancelled)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+    def __enter__(self) -> FigureStream:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 def map_figures(
@@ -33,22 +100,9 @@ def map_figures(
     ``fn`` must be a module-level function (it is sent to the workers by name) that catches its own
     errors and returns what went wrong, as :func:`qpsteer.campaign.draw_figures` does.
     ``meanwhile`` is called here while the workers draw (after the figures when there are none):
-    other output of the same run, such as a report.
+    other output of the same run, such as a report. :class:`FigureStream` with every job at once.
     """
-    n = max(1, workers if workers is not None else (os.cpu_count() or 1))
-    if n == 1 or len(jobs) < FIGURES_PER_WORKER * n:
-        results = [fn(job) for job in jobs]
-        if meanwhile is not None:
-            meanwhile()
-        return results
-    # what every worker needs, imported once here (forked workers inherit it)
-    import matplotlib.backends.backend_agg  # noqa: F401
-    import PIL.PngImagePlugin  # noqa: F401
-
-    methods = multiprocessing.get_all_start_methods()
-    context = multiprocessing.get_context("fork" if "fork" in methods else None)
-    with ProcessPoolExecutor(max_workers=min(n, len(jobs)), mp_context=context) as pool:
-        futures = [pool.submit(fn, job) for job in jobs]
-        if meanwhile is not None:
-            meanwhile()
-        return [f.result() for f in futures]
+    with FigureStream(fn, len(jobs), workers) as stream:
+        for job in jobs:
+            stream.submit(job)
+        return stream.results(meanwhile)

@@ -25,7 +25,7 @@ from qpsteer._validate import FloatArray
 from qpsteer.campaign import safe_name
 from qpsteer.errors import UnknownNameError, did_you_mean
 from qpsteer.model.array import describe_array, failure_note
-from qpsteer.plots._layout import Margins, fixed_grid, title_at_top
+from qpsteer.plots._layout import Margins, fixed_grid, lift_titles_over_offsets, panel_title, title_at_top
 from qpsteer.report import format_number
 from qpsteer.sweep.cases import PAPER_DIRECTIONS
 from qpsteer.sweep.spec import SweepSpec
@@ -214,7 +214,7 @@ def plot_reach_map(spec: SweepSpec, table: pa.Table, group: str) -> Figure:
         if column == "reach_singular":
             _mark_internal_stops(ax, spec, rows)
         med, worst = (format_number(float(f(vals))) if len(vals) else "-" for f in (np.median, np.min))
-        ax.set_title(f"{title}\nmedian {med}, worst {worst}", pad=14)  # clear of the 75 deg label
+        panel_title(ax, f"{title}\nmedian {med}, worst {worst}", pad=14)  # clear of the 75 deg label
         ax.set_xticks(np.radians(np.arange(-120, 121, 60)))
         ax.grid(True, alpha=0.4)
         ax.tick_params(labelsize=9)
@@ -245,6 +245,7 @@ def plot_reach_map(spec: SweepSpec, table: pa.Table, group: str) -> Figure:
         + f"; rate limit {format_number(spec.rate_limit)} rad/s",
         fontsize=12,
     )
+    lift_titles_over_offsets(fig)
     return fig
 
 
@@ -280,7 +281,7 @@ def plot_law_comparison(spec: SweepSpec, table: pa.Table) -> Figure:
                 label=f"limit {format_number(spec.rate_limit)} rad/s",
             )
             ax.legend(fontsize=9)
-        ax.set_title(label, fontsize=11)
+        panel_title(ax, label, fontsize=11)
         ax.grid(True, axis="y", alpha=0.3)
     fig.suptitle(
         f"Sweep {spec.name}: {spec.n_cases} cases, {len(spec.directions)} directions x "
@@ -288,6 +289,7 @@ def plot_law_comparison(spec: SweepSpec, table: pa.Table) -> Figure:
         fontsize=12,
         fontweight="bold",
     )
+    lift_titles_over_offsets(fig)
     return fig
 
 

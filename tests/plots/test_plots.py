@@ -236,3 +236,29 @@ def test_comparison_figures_are_legible_with_any_number_of_laws(sr_traj, mp_traj
     fig = plot_comparison(runs)
     assert overlaps(fig) == []
     assert sum(len(lg.get_texts()) for lg in fig.legends) == n_runs
+
+
+def test_a_figure_stream_keeps_the_order_and_uses_workers_only_when_they_pay() -> None:
+    """Jobs submitted one at a time come back in order, drawn by workers or here alike."""
+    from qpsteer.plots.parallel import FIGURES_PER_WORKER, FigureStream
+
+    jobs = [float(i * i) for i in range(2 * FIGURES_PER_WORKER)]
+    for workers, parallel in ((2, True), (1, False)):
+        called: list[str] = []
+        with FigureStream(math.sqrt, len(jobs), workers) as stream:
+            assert stream.parallel is parallel
+            for job in jobs:
+                stream.submit(job)
+            got = stream.results(meanwhile=lambda: called.append("report"))
+        assert got == [float(i) for i in range(len(jobs))] and called == ["report"]
+    with FigureStream(math.sqrt, FIGURES_PER_WORKER * 2 - 1, 2) as stream:
+        assert not stream.parallel  # too few figures to pay for starting two workers
+
+
+def test_a_figure_stream_shuts_its_workers_down_when_the_caller_fails() -> None:
+    from qpsteer.plots.parallel import FigureStream
+
+    with pytest.raises(RuntimeError, match="a run failed"), FigureStream(math.sqrt, 8, 2) as stream:
+        stream.submit(4.0)
+        raise RuntimeError("a run failed")
+    assert not stream.parallel  # closed: no pool left
