@@ -311,13 +311,14 @@ def sweep(spec_name: str) -> list[str]:
     """The per-law table of a sweep's ``summary.md``, round-off written as ``< 1e-6``."""
     import tempfile
 
-    from qpsteer.sweep import run_sweep
+    from qpsteer.sweep import load_spec, table
 
+    # the case table the sweep facts use (one run of the sweep per check), summarised as run_sweep does
     with tempfile.TemporaryDirectory() as tmp:
-        run_sweep(spec_name, out=tmp, progress=False, figures=False, report=False)
+        table.write_summary(Path(tmp), load_spec(spec_name), _swept(spec_name))
         text = (Path(tmp) / "summary.md").read_text(encoding="utf-8")
-    table = text.split("## Every metric", 1)[1].splitlines()
-    rows = [line for line in table if line.startswith("|")]
+    metrics = text.split("## Every metric", 1)[1].splitlines()
+    rows = [line for line in metrics if line.startswith("|")]
 
     def cell(match: re.Match[str]) -> str:
         return "< 1e-6" if 0.0 < abs(float(match.group(0))) < _ROUND_OFF else match.group(0)

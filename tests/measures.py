@@ -514,6 +514,7 @@ def busiest_interval() -> float:
     return most
 
 
+@functools.cache
 def batch_peak_mb(law: str = "sr+null", runs: str = "10000") -> float:
     """tracemalloc's peak, MB, of ``simulate_batch`` over ``runs`` runs of 3 s (301 samples) of
     ``law`` on the pyramid, without ``keep_steps``: requests of 1 N m along a fixed set of directions."""
@@ -535,6 +536,7 @@ def batch_peak_mb(law: str = "sr+null", runs: str = "10000") -> float:
     return peak / 1e6
 
 
+@functools.cache
 def pow_differs(low: str = "0.001", high: str = "1.2", count: str = "100001") -> float:
     """Per cent of ``count`` measures evenly spaced in [low, high] where libm's ``pow(m, 6)`` and
     the three products of :func:`qpsteer.laws.schedules.sixth_power` differ (by an ulp or so)."""
