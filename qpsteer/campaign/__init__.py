@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from qpsteer import laws
-from qpsteer.campaign import figures
+from qpsteer.campaign import figures as _figures
 from qpsteer.campaign.figures import _draw, draw_figures, safe_name
 from qpsteer.campaign.lawspec import IKP, VARIANTS, check_law_names, split_law_spec
 from qpsteer.campaign.progress import Progress, RunTimeoutError, time_limit
@@ -386,6 +386,7 @@ def run_campaign(
     stream: TextIO | None = None,
     report: bool = True,
     workers: int | None = None,
+    figures: bool = True,
 ) -> CampaignResult:
     """Run a plan: one figure per run, one overview per maneuver, ``summary.csv`` and ``summary.md``.
 
@@ -402,6 +403,8 @@ def run_campaign(
             histories, interactive, offline.
         workers: Processes that draw the figures (default: the cores; 1 draws them here, after the
             runs). With more than one, each run's figure is drawn while the next runs compute.
+        figures: Draw the figures (False: the summaries, data and report only; each run's
+            ``figure`` stays None and the summary lists no overview).
 
     Raises:
         UnknownNameError: An unknown ``method``.
@@ -419,18 +422,20 @@ def run_campaign(
     drawn: list[RunResult | str] = []
     # each run's figure is drawn (in parallel where it pays) while the next runs are computed:
     # the figures are most of the command's time
-    with figures.figure_stream(len(plan.runs) + len(maneuvers), workers) as drawing:
+    draw = figures
+    expected = len(plan.runs) + len(maneuvers) if draw else 0
+    with _figures.figure_stream(expected, workers) as drawing:
         for planned in plan.runs:
             result = _run_and_save(
                 planned, folder, progress, _IKP_NOTE, method, timeout, fmt=fmt, dpi=dpi, data_dir=data_dir,
                 draw=False,
             )  # fmt: skip
             runs.append(result)
-            job = figures.run_job(result, folder, fmt, dpi)
+            job = _figures.run_job(result, folder, fmt, dpi) if draw else None
             if job is not None:
                 drawing.submit(job)
                 drawn.append(result)
-        for job, overview in figures.overview_jobs(runs, maneuvers, folder, fmt, dpi):
+        for job, overview in _figures.overview_jobs(runs, maneuvers, folder, fmt, dpi) if draw else []:
             drawing.submit(job)
             drawn.append(overview)
         if drawn and stream is not None:
@@ -438,7 +443,7 @@ def run_campaign(
             stream.flush()
         arrays = {n: m.array for n, m in maneuvers.items()}
         html = (lambda: _write_report(folder, runs, arrays)) if report else None
-        overviews = figures.record_figures(drawn, drawing.results(meanwhile=html), fmt)
+        overviews = _figures.record_figures(drawn, drawing.results(meanwhile=html), fmt)
     notes = _plan_notes(plan, maneuvers)
     write_summary(folder, [r.row() for r in runs], method, notes, overviews)
     return CampaignResult(runs, notes, overviews, time.perf_counter() - t_start, folder)
@@ -481,6 +486,7 @@ def run_single(
     timeout: float = DEFAULT_TIMEOUT,
     stream: TextIO | None = None,
     report: bool = True,
+    figures: bool = True,
 ) -> RunResult:
     """One run (``qpsteer run``): its figure, its trajectory as CSV, ``summary.csv``, ``summary.md``.
 
@@ -492,7 +498,7 @@ def run_single(
     progress = Progress(1, stream)
     result = _run_and_save(
         planned, folder, progress, _IKP_NOTE_SINGLE, method, timeout,
-        fmt=fmt, dpi=dpi, data_dir=data_dir, trajectory_csv=True,
+        fmt=fmt, dpi=dpi, data_dir=data_dir, trajectory_csv=True, draw=figures,
     )  # fmt: skip
     man = planned.maneuver
     notes = [f"maneuver `{man.name}`: {locked_note(locked_meta(man.array))}"] if man.array.locked else []

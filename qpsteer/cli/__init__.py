@@ -116,7 +116,8 @@ Each run is scored and drawn against its problem file's rate_limit (default 2 ra
 
 #: The exit statuses and outputs of each command's ``--help`` (its own, not ``reproduce``'s).
 _RUNS_OUTPUT = """
-output files in --out: <maneuver>_<law>.<fmt> (one per run; '+' in a law name spelt '_plus_'),
+output files in --out: <maneuver>_<law>.<fmt> (one per run; '+' in a law name spelt '_plus_';
+--no-figures leaves the figures out),
 {extra}summary.csv, summary.md, data/*.npz (--save-data), report.html with plotly.min.js (the
 interactive report: a table of the runs and their time histories; --no-report leaves it out).
 Each run is scored and drawn against its problem file's rate_limit (default 2 rad/s).
@@ -151,7 +152,7 @@ def _builtin_problems() -> str:
 def _output_options(args: argparse.Namespace) -> dict[str, Any]:
     return {
         "fmt": args.format, "dpi": args.dpi, "save_data": args.save_data, "timeout": args.timeout,
-        "report": args.report,
+        "report": args.report, "figures": args.figures,
     }  # fmt: skip
 
 
@@ -245,7 +246,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def _add_output(p: argparse.ArgumentParser, default: str) -> None:
-    add_figure_options(p, default)
+    add_figure_options(p, default, figures=True)
     p.add_argument("--save-data", action="store_true", help="also write the trajectories as .npz")
     p.add_argument(
         "--timeout",

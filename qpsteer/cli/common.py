@@ -81,13 +81,16 @@ def add_format(p: argparse.ArgumentParser) -> None:
     p.add_argument("--format", default="png", choices=FORMATS, help="figure format (default: png)")
 
 
-def add_figure_options(p: argparse.ArgumentParser, out: str, report: bool = True) -> None:
+def add_figure_options(
+    p: argparse.ArgumentParser, out: str, report: bool = True, figures: bool = False
+) -> None:
     """Add the options of every command that draws: ``--out DIR``, ``--format``, ``--dpi``, ``--no-report``.
 
     Args:
         p: The subcommand's parser.
         out: The default output directory.
         report: Add ``--no-report`` (the command writes ``report.html``).
+        figures: Add ``--no-figures`` (the command's figures are optional: its results are tables).
     """
     p.add_argument(
         "--out", type=out_option, default=out, metavar="DIR", help=f"output directory (default: {out})"
@@ -105,6 +108,14 @@ def add_figure_options(p: argparse.ArgumentParser, out: str, report: bool = True
             dest="report",
             action="store_false",
             help="do not write report.html (the interactive page of the results; plotly.min.js beside it)",
+        )
+    if figures:
+        p.add_argument(
+            "--no-figures",
+            dest="figures",
+            action="store_false",
+            help="do not draw the figures (the summaries, the data and the report are still written): "
+            "matplotlib's drawing is most of the command's time",
         )
 
 

@@ -91,8 +91,8 @@ def cmd_case(spec: Any, args: argparse.Namespace) -> int:
     )  # fmt: skip
     traj.law, traj.maneuver = group.label, f"{spec.name} case {row['case_id']}"
     stem = "case_" + "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in str(row["case_id"]))
-    fig = plot_trajectory(traj, rate_limit=spec.rate_limit)
-    fig.savefig(out / f"{stem}.{args.format}", dpi=args.dpi)
+    if args.figures:
+        plot_trajectory(traj, rate_limit=spec.rate_limit).savefig(out / f"{stem}.{args.format}", dpi=args.dpi)
     traj.to_csv(out / f"{stem}.csv")
     if args.report:
         write_report(out, [runs_section([(traj, spec.rate_limit)])])
@@ -122,7 +122,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     result = run_sweep(
         spec, scheduler, out, workers=args.workers, batch_size=args.batch_size,
         progress=progress_stream(args) is not None,
-        fmt=args.format, dpi=args.dpi, report=args.report, report_source=_source(args),
+        fmt=args.format, dpi=args.dpi, report=args.report, report_source=_source(args), figures=args.figures,
     )  # fmt: skip
     failed = sum(s == "failed" for s in result.table.column("status").to_pylist())
     if result.computed == 0:
@@ -155,7 +155,7 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("spec", metavar="SPEC", help="sweep spec .toml file or shipped spec name")
     add_array_option(p, "the spec's array")
-    add_figure_options(p, "results/sweep")
+    add_figure_options(p, "results/sweep", figures=True)
     p.add_argument(
         "--scheduler",
         default=None,

@@ -92,6 +92,11 @@ def test_sweep_takes_the_array_spec(tmp_path: Path, capsys) -> None:
     assert "law 'sr+null' does not apply to the array; left out" in capsys.readouterr().err
     md = (out / "summary.md").read_text()
     assert "| 1 | mp |" in md and "CMG 6 locked" in md
+    assert (out / "map_mp.png").is_file()
+    bare = tmp_path / "bare"
+    argv = ["sweep", str(spec), "--workers", "1", "--out", str(bare), "--no-figures", "--no-report"]
+    assert cli.main(argv) == EXIT_OK
+    assert not list(bare.glob("*.png")) and (bare / "summary.md").is_file()
 
 
 @pytest.mark.slow

@@ -392,6 +392,30 @@ def test_compare_runs_any_set_of_laws_on_one_problem(tmp_path, capsys):
     assert "unknown steering law 'nosuch'" in capsys.readouterr().err
 
 
+def test_no_figures_writes_the_summaries_data_and_report_without_a_figure(tmp_path, capsys):
+    """compare and run with --no-figures: the same summary rows, no image file, no figure named."""
+    out = tmp_path / "cmp"
+    argv = ["compare", "xy_axis", "--laws", "mp,sr", "--out", str(out), "--no-figures", "--save-data"]
+    assert cli.main(argv) == cli.EXIT_OK
+    rows = _rows(out / "summary.csv")
+    assert [r["law"] for r in rows] == ["mp", "sr"] and [r["figure"] for r in rows] == ["", ""]
+    assert not list(out.glob("*.png"))
+    for name in ("summary.md", "report.html", "data/xy_axis_mp.npz", "data/xy_axis_sr.npz"):
+        assert (out / name).stat().st_size > 0, name
+    assert "overview" not in (out / "summary.md").read_text(encoding="utf-8")
+    one = tmp_path / "one"
+    assert cli.main(["run", "x_axis", "--law", "sr", "--out", str(one), "--no-figures"]) == cli.EXIT_OK
+    assert not list(one.glob("*.png")) and (one / "x_axis_sr.csv").stat().st_size > 0
+    assert _rows(one / "summary.csv")[0]["status"] == "success"
+    assert "--no-figures" in _help(capsys, "reproduce") and "--no-figures" in _help(capsys, "sweep")
+
+
+def _help(capsys, command: str) -> str:
+    capsys.readouterr()
+    assert cli.main([command, "--help"]) == cli.EXIT_OK
+    return capsys.readouterr().out
+
+
 def test_compare_default_leaves_out_stateful_laws_under_the_continuous_method(register_law, monkeypatch):
     stateful = qpsteer.laws.get("qp-sr", accel_limit=10.0, dt=0.01)
     assert stateful.stateful

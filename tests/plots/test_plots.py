@@ -249,7 +249,7 @@ def test_a_figure_stream_keeps_the_order_and_uses_workers_only_when_they_pay() -
             assert stream.parallel is parallel
             for job in jobs:
                 stream.submit(job)
-            got = stream.results(meanwhile=lambda: called.append("report"))
+            got = stream.results(meanwhile=lambda called=called: called.append("report"))
         assert got == [float(i) for i in range(len(jobs))] and called == ["report"]
     with FigureStream(math.sqrt, FIGURES_PER_WORKER * 2 - 1, 2) as stream:
         assert not stream.parallel  # too few figures to pay for starting two workers
