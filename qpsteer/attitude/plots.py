@@ -27,7 +27,7 @@ from qpsteer.attitude.summary import SETTLE_DEG, check_runs, settling_time
 from qpsteer.attitude.trajectory import AttitudeTrajectory
 from qpsteer.errors import ParameterError
 from qpsteer.model.array import cmg_numbers, locked_note
-from qpsteer.plots._layout import lift_titles_over_offsets, panel_title
+from qpsteer.plots._layout import lift_titles_over_offsets, panel_title, plot_components
 from qpsteer.qp.limits import DEFAULT_RATE_LIMIT
 
 __all__ = ["attitude_title", "plot_attitude", "plot_attitude_comparison"]
@@ -137,15 +137,13 @@ def plot_attitude(
     ax_e.set_ylim(bottom=0.0)
     ax_e.legend(loc="best", fontsize=8)
 
-    for j, axis in enumerate("xyz"):
-        ax_w.plot(t, traj.omega_deg[:, j], color=_COLORS[j], lw=1.5, label=f"ω_{axis}", **style)
+    plot_components(ax_w, t, traj.omega_deg, "ω_{axis}", lw=1.5, **style)
     ax_w.set_ylabel("body rate (deg/s)")
     panel_title(ax_w, "Body rates (body frame)", fontsize=10)
     ax_w.legend(loc="best", fontsize=8)
 
-    for j, axis in enumerate("xyz"):
-        ax_tau.plot(t, traj.torque[:, j], color=_COLORS[j], lw=1.5, label=f"τ_{axis} delivered", **style)
-        ax_tau.plot(t, traj.torque_cmd[:, j], color=_COLORS[j], lw=1.0, ls="--", label=f"τ_{axis} commanded")
+    plot_components(ax_tau, t, traj.torque, "τ_{axis} delivered", lw=1.5, **style)
+    plot_components(ax_tau, t, traj.torque_cmd, "τ_{axis} commanded", lw=1.0, ls="--")
     gap = np.linalg.norm(traj.torque_cmd - traj.torque, axis=1)
     ax_tau.set_ylabel("internal moment τ (N m)")
     panel_title(ax_tau, f"Commanded vs delivered moment (max ‖Δτ‖ = {np.max(gap):.3g} N m)", fontsize=10)
@@ -179,8 +177,7 @@ def plot_attitude(
     ax_m.set_ylabel("m / h_ref³ (-)")
     panel_title(ax_m, "Singularity measure m = √det(J Jᵀ), normalised", fontsize=10)
 
-    for j, axis in enumerate("xyz"):
-        ax_h.plot(t, traj.h[:, j], color=_COLORS[j], lw=1.5, label=f"h_{axis}", **style)
+    plot_components(ax_h, t, traj.h, "h_{axis}", lw=1.5, **style)
     ax_h.set_ylabel("array momentum h (N m s)")
     panel_title(ax_h, "Array momentum (body frame)", fontsize=10)
     ax_h.legend(loc="best", fontsize=8)

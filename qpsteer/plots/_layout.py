@@ -15,6 +15,7 @@ tick is an object matplotlib lays out and draws.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
@@ -22,12 +23,14 @@ from matplotlib.gridspec import GridSpec
 from matplotlib.ticker import LogLocator, NullLocator, ScalarFormatter
 
 __all__ = [
+    "COMPONENT_COLORS",
     "Margins",
     "fixed_grid",
     "foot_at_bottom",
     "grid_kw",
     "lift_titles_over_offsets",
     "panel_title",
+    "plot_components",
     "thin_log_ticks",
     "title_at_top",
 ]
@@ -126,6 +129,19 @@ def foot_at_bottom(fig: Figure, text: str, *, fontsize: float = 8, pad: float = 
     """A grey footnote centred at the bottom, ``pad`` inches above the figure's bottom edge."""
     height = fig.get_size_inches()[1]
     fig.supxlabel(text, fontsize=fontsize, color="0.3", y=pad / height, va="bottom")
+
+
+#: The colours of a vector's x, y and z components, in every figure.
+COMPONENT_COLORS = ("tab:blue", "tab:orange", "tab:green")
+
+
+def plot_components(ax: Axes, t: Any, values: Any, label: str, **style: Any) -> None:
+    """The x, y and z columns of ``values`` against ``t`` in :data:`COMPONENT_COLORS`.
+
+    ``label`` is a format with ``{axis}`` (``"h_{axis}"``); ``style`` goes to ``ax.plot``.
+    """
+    for j, axis in enumerate("xyz"):
+        ax.plot(t, values[:, j], color=COMPONENT_COLORS[j], label=label.format(axis=axis), **style)
 
 
 def thin_log_ticks(ax: Axes) -> None:

@@ -22,6 +22,7 @@ from qpsteer.plots._layout import (
     foot_at_bottom,
     lift_titles_over_offsets,
     panel_title,
+    plot_components,
     thin_log_ticks,
     title_at_top,
 )
@@ -30,7 +31,6 @@ from qpsteer.sim.simulator import Trajectory
 
 __all__ = ["plot_trajectory", "trajectory_title"]
 
-_COMPONENT_COLORS = ("tab:blue", "tab:orange", "tab:green")
 _LIMIT_COLOR = "tab:red"
 _MINUS = "\N{MINUS SIGN}"
 _END_COLOR = "0.35"
@@ -228,17 +228,13 @@ def plot_trajectory(
     ax_rate.legend(loc="best", fontsize=8)
 
     # 3. Momentum.
-    for j, axis in enumerate("xyz"):
-        ax_h.plot(t, traj.h[:, j], color=_COMPONENT_COLORS[j], lw=1.5, label=f"h_{axis}", **style)
+    plot_components(ax_h, t, traj.h, "h_{axis}", lw=1.5, **style)
     ax_h.set_ylabel("momentum h (N m s)")
     panel_title(ax_h, "Array momentum components", fontsize=10)
     ax_h.legend(loc="best", fontsize=8)
 
     # 4. Torque error.
-    for j, axis in enumerate("xyz"):
-        ax_err.plot(
-            t, traj.torque_error[:, j], color=_COMPONENT_COLORS[j], lw=1.5, label=f"ΔT_{axis}", **style
-        )
+    plot_components(ax_err, t, traj.torque_error, "ΔT_{axis}", lw=1.5, **style)
     ax_err.axhline(0.0, color="0.6", lw=0.8)
     ax_err.set_ylabel("torque error ΔT (N m)")
     integral = traj.integrated_torque_error()

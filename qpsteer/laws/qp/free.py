@@ -17,10 +17,11 @@ null motion see the whole array (a gimbal held still on purpose, not failed).
 from __future__ import annotations
 
 from qpsteer._validate import FloatArray
+from qpsteer.laws.protocol import Step
 from qpsteer.model.array import CMGArray
 from qpsteer.model.kinematics import ArrayState
 
-__all__ = ["FreeGimbals"]
+__all__ = ["FreeGimbals", "with_measure"]
 
 
 class FreeGimbals:
@@ -68,3 +69,8 @@ class FreeGimbals:
     def __getstate__(self) -> dict[str, object]:
         """Only the indices: the cached free array is rebuilt on the first step after unpickling."""
         return {"locked": self.locked, "_array": None, "_sub": None, "_free": ()}
+
+
+def with_measure(step: Step, m: float) -> Step:
+    """``step`` with the singularity measure ``m`` (the free gimbals' under ``locked=``)."""
+    return Step._fast(**{**step.__dict__, "m": m})

@@ -15,19 +15,18 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from qpsteer._validate import FloatArray, as_vector, check_indices, positive_weights
-from qpsteer.errors import ParameterError, ShapeError, UnknownKeywordError
+from qpsteer.errors import ParameterError, ShapeError
 from qpsteer.laws.base import check_null, check_positive, finish_step
 from qpsteer.laws.gradient import GradientNull
 from qpsteer.laws.protocol import BatchedNull, NullMotion, SteeringLaw, Step, StepBatch
 from qpsteer.laws.qp.batch import BatchBox, qp_step_batch
-from qpsteer.laws.qp.free import FreeGimbals
-from qpsteer.laws.qp.solve import DEFAULT_STEP_BUDGET, BackendSolving
+from qpsteer.laws.qp.free import FreeGimbals, with_measure
+from qpsteer.laws.qp.solve import DEFAULT_STEP_BUDGET, BackendSolving, make_law_backend
 from qpsteer.laws.schedules import sr_gain
 from qpsteer.laws.sr import check_sr_schedule, weighted_solve
 from qpsteer.model.array import CMGArray
 from qpsteer.model.kinematics import ArrayState
 from qpsteer.qp.active_set import box_scale
-from qpsteer.qp.backends import Backend, make_backend
 from qpsteer.qp.limits import (
     DEFAULT_RATE_LIMIT,
     AccelerationLimit,
@@ -172,7 +171,7 @@ class QPSteering(BackendSolving, SteeringLaw):
         self._free_gimbals = FreeGimbals(self.locked) if self.locked else None
         self.solver = solver
         self.step_budget = None if step_budget is None else check_positive(step_budget, "step_budget")
-        self._backend = _backend(solver, solver_settings, self.step_budget)
+        self._backend = make_law_backend(solver, solver_settings, self.step_budget)
         self.solver_settings = dict(solver_settings)
         if refine is not None and not isinstance(refine, (bool, np.bool_)):
             raise ParameterError(f"refine must be True, False or None, got {refine!r}")
@@ -386,7 +385,7 @@ class QPSteering(BackendSolving, SteeringLaw):
             bound_active=inside <= self._active_tol, extras={"refine_iterations": 0},
         )  # fmt: skip
         self._prev = x
-        return step if free is None else _with_m(step, sched.m)
+        return step if free is None else with_measure(step, sched.m)
 
     def _scaled(self, su: _StepSetup) -> ScaledQP:
         """The step's QP, normalised for the backends (:func:`~qpsteer.qp.scaling.scale_qp`)."""
@@ -435,7 +434,7 @@ class QPSteering(BackendSolving, SteeringLaw):
             extras=extras,
         )  # fmt: skip
         self._prev = xl
-        return step if free is None else _with_m(step, sched.m)
+        return step if free is None else with_measure(step, sched.m)
 
     def _zeros(self, n: int) -> list[float]:
         if len(self._zero) != n:
@@ -489,21 +488,6 @@ def _as_bounds(bounds: tuple[ArrayLike, ArrayLike] | None) -> Bounds | None:
     except (TypeError, ValueError):
         raise ParameterError(f"bounds must be a pair (lower, upper), got {bounds!r}") from None
     return Bounds(lo, hi)
-
-
-def _backend(solver: str, settings: dict[str, Any], budget: float | None) -> Backend:
-    """The law's backend; an unknown setting's error also lists the law's own keywords."""
-    try:
-        return make_backend(solver, settings, budget=budget)
-    except UnknownKeywordError as exc:
-        raise UnknownKeywordError(
-            f"{exc}; law parameters: dt, bounds, locked, hold, refine, step_budget, gimbal_weights"
-        ) from None
-
-
-def _with_m(step: Step, m: float) -> Step:
-    """``step`` with the singularity measure ``m`` (the free gimbals' under ``locked=``)."""
-    return Step._fast(**{**step.__dict__, "m": m})
 
 
 #: ``Step.status`` of a step whose box is a single point (every gimbal fixed; no solver call).

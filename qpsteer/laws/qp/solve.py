@@ -19,8 +19,9 @@ from typing import Any
 import numpy as np
 
 from qpsteer._validate import FloatArray
+from qpsteer.errors import UnknownKeywordError
 from qpsteer.qp.active_set import refine_unit_box
-from qpsteer.qp.backends import Backend, BackendResult
+from qpsteer.qp.backends import Backend, BackendResult, make_backend
 from qpsteer.qp.scaling import ScaledQP, to_scaled
 from qpsteer.qp.tolerances import BOX_SLACK
 from qpsteer.qp.verify import as_solution, kkt_ok
@@ -30,6 +31,7 @@ __all__ = [
     "FLIGHT_STEP_BUDGET",
     "STEP_BUDGET_ENV",
     "BackendSolving",
+    "make_law_backend",
     "step_budget_from_environment",
 ]
 
@@ -187,3 +189,13 @@ class BackendSolving:
         if self._unit.shape[0] != f:
             self._unit, self._minus = np.ones(f), -np.ones(f)
         return self._unit
+
+
+def make_law_backend(solver: str, settings: dict[str, Any], budget: float | None) -> Backend:
+    """The QP law's backend; an unknown setting's error also lists the law's own keywords."""
+    try:
+        return make_backend(solver, settings, budget=budget)
+    except UnknownKeywordError as exc:
+        raise UnknownKeywordError(
+            f"{exc}; law parameters: dt, bounds, locked, hold, refine, step_budget, gimbal_weights"
+        ) from None
