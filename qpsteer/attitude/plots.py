@@ -27,7 +27,7 @@ from qpsteer.attitude.summary import SETTLE_DEG, check_runs, settling_time
 from qpsteer.attitude.trajectory import AttitudeTrajectory
 from qpsteer.errors import ParameterError
 from qpsteer.model.array import cmg_numbers, locked_note
-from qpsteer.plots._layout import lift_titles_over_offsets, panel_title, plot_components
+from qpsteer.plots._layout import lift_titles_over_offsets, panel_title, plot_components, thin_log_ticks
 from qpsteer.qp.limits import DEFAULT_RATE_LIMIT
 
 __all__ = ["attitude_title", "plot_attitude", "plot_attitude_comparison"]
@@ -247,6 +247,7 @@ def plot_attitude_comparison(
     _limit_lines(ax_r, rate_limit, both=False)
     if peak > 10.0 * rate_limit:
         ax_r.set_yscale("log")
+        thin_log_ticks(ax_r)
     what = "error" if any(tr.meta.get("has_reference", True) for tr in trajs) else "change from q0"
     ax_e.set_ylabel(f"attitude {what} (deg)")
     panel_title(ax_e, f"Attitude {what} angle", fontsize=10)

@@ -9,6 +9,7 @@ and :func:`record_figures` puts each outcome on its run.
 from __future__ import annotations
 
 import re
+import threading
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -37,6 +38,10 @@ def safe_name(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9._-]", "_", name.replace("+", "_plus_"))
 
 
+#: Per thread (and so per worker process): the last run figure, whose panels the next one reuses.
+_reused = threading.local()
+
+
 def _draw(job: Job) -> str:
     """Draw one figure and save it; ``""``, or why it failed (in a worker process or here).
 
@@ -49,7 +54,10 @@ def _draw(job: Job) -> str:
     try:
         if kind == "run":
             traj, limit = payload
-            fig = plots.plot_trajectory(traj, rate_limit=limit)
+            # one run figure per thread, its panels reused (plot_trajectory gives the same pixels)
+            fig = _reused.figure = plots.plot_trajectory(
+                traj, rate_limit=limit, fig=getattr(_reused, "figure", None)
+            )
         else:
             trajs, limit, title = payload
             fig = plots.plot_comparison(trajs, rate_limit=limit, title=title)

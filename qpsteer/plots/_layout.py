@@ -14,17 +14,19 @@ tick is an object matplotlib lays out and draws.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.gridspec import GridSpec
-from matplotlib.ticker import LogLocator, NullLocator, ScalarFormatter
+from matplotlib.ticker import FuncFormatter, LogLocator, NullLocator, ScalarFormatter
 
 __all__ = [
     "COMPONENT_COLORS",
     "Margins",
+    "decade_label",
     "fixed_grid",
     "foot_at_bottom",
     "grid_kw",
@@ -144,8 +146,33 @@ def plot_components(ax: Axes, t: Any, values: Any, label: str, **style: Any) -> 
         ax.plot(t, values[:, j], color=COMPONENT_COLORS[j], label=label.format(axis=axis), **style)
 
 
+#: Superscript digits and minus: a decade's label as plain text.
+_SUPERSCRIPT = str.maketrans(
+    "-0123456789", "\u207b\u2070\u00b9\u00b2\u00b3\u2074\u2075\u2076\u2077\u2078\u2079"
+)
+
+
+def decade_label(value: float, _pos: object = None) -> str:
+    r"""A log axis's tick label as plain text: ``10⁻³`` for 1e-3 (``""`` between decades).
+
+    matplotlib's own labels are mathtext (``$\mathdefault{10^{-3}}$``), which it parses with
+    pyparsing for each new label: about a fifth of drawing a run figure with two log panels. The
+    superscript characters of the figures' font give the same reading, laid out as ordinary text.
+
+    >>> decade_label(1e-3), decade_label(1.0), decade_label(100.0), decade_label(3e-3)
+    ('10⁻³', '10⁰', '10²', '')
+    """
+    if not (value > 0.0 and math.isfinite(value)):
+        return ""
+    exponent = round(math.log10(value))
+    if not math.isclose(value, 10.0**exponent, rel_tol=1e-9):
+        return ""
+    return "10" + str(exponent).translate(_SUPERSCRIPT)
+
+
 def thin_log_ticks(ax: Axes) -> None:
-    """No minor ticks on ``ax``'s log y axis, and at most about ten labelled decades."""
+    """No minor ticks on ``ax``'s log y axis, at most about ten labelled decades, as plain text."""
     if ax.get_yscale() == "log":
         ax.yaxis.set_major_locator(LogLocator(base=10.0, numticks=10))
         ax.yaxis.set_minor_locator(NullLocator())
+        ax.yaxis.set_major_formatter(FuncFormatter(decade_label))

@@ -9,6 +9,7 @@ so the result is the same either way; the order of the results is the order of t
 
 from __future__ import annotations
 
+import gc
 import multiprocessing
 import os
 from collections.abc import Callable, Sequence
@@ -21,6 +22,17 @@ __all__ = ["FIGURES_PER_WORKER", "FigureStream", "map_figures"]
 FIGURES_PER_WORKER = 2
 
 R = TypeVar("R")
+
+
+def _worker_start() -> None:
+    """A figure worker's start: what it inherited is kept out of the garbage collector's scans.
+
+    Drawing allocates many short-lived objects, so the collector runs often; without this, each
+    full collection would walk every object the worker inherited from the caller as well
+    (``gc.freeze``; it also spares their pages the copy a forked process makes when it writes
+    their reference counts). Measured: a few per cent of the drawing time.
+    """
+    gc.freeze()
 
 
 class FigureStream:
@@ -47,7 +59,9 @@ class FigureStream:
 
             methods = multiprocessing.get_all_start_methods()
             context = multiprocessing.get_context("fork" if "fork" in methods else None)
-            self._pool = ProcessPoolExecutor(max_workers=min(n, expected), mp_context=context)
+            self._pool = ProcessPoolExecutor(
+                max_workers=min(n, expected), mp_context=context, initializer=_worker_start
+            )
 
     @property
     def parallel(self) -> bool:

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
+from matplotlib.ticker import AutoLocator, NullLocator, ScalarFormatter
 
 from qpsteer._validate import FloatArray
 from qpsteer.errors import ParameterError
@@ -137,6 +138,58 @@ def _plot_direction(ax: Axes, t: FloatArray, values: FloatArray, color: str) -> 
     ax.set_yticklabels([f"{_MINUS}1", "0", "+1"])
 
 
+#: The attribute of a Figure that :func:`plot_trajectory` drew: its eight panels, to be reused.
+_PANELS = "_qpsteer_run_panels"
+
+
+def _run_panels(fig: Figure | None) -> tuple[Figure, list[Axes]]:
+    """The figure and the eight panels of a run's figure: new, or emptied in place for the next run.
+
+    A figure :func:`plot_trajectory` drew before keeps its panels, their axes and their ticks
+    (building them is about a third of drawing a figure); everything a run puts on them is removed
+    and every setting it makes is set back, so the next figure is the one a new Figure would give,
+    pixel for pixel (a test draws runs of every kind both ways). Any other figure is cleared.
+    """
+    if fig is not None and getattr(fig, _PANELS, None) is not None:
+        axes: list[Axes] = getattr(fig, _PANELS)
+        for ax in axes:
+            _empty(ax)
+        return fig, axes
+    if fig is None:
+        fig = Figure(figsize=(11.0, 11.5))
+    else:
+        fig.clear()
+    grid = fixed_grid(fig, 4, 2, _RUN_MARGINS, height_ratios=[1.0, 1.0, 1.0, 0.55])
+    first = fig.add_subplot(grid[0, 0])
+    axes = [first] + [fig.add_subplot(grid[i // 2, i % 2], sharex=first) for i in range(1, 8)]
+    for ax in axes:  # what every run figure has (applied to every tick: once per figure)
+        ax.grid(True, alpha=0.3)
+        ax.tick_params(labelsize=8)
+        ax.yaxis.label.set_fontsize(9)
+    for ax in axes[:6]:
+        ax.tick_params(labelbottom=False)
+    setattr(fig, _PANELS, axes)
+    return fig, axes
+
+
+def _empty(ax: Axes) -> None:
+    """``ax`` without what a run drew and with the settings :func:`plot_trajectory` changes reset."""
+    for artist in (*ax.lines, *ax.collections, *ax.patches, *ax.texts, *ax.images):
+        artist.remove()
+    if ax.legend_ is not None:
+        ax.legend_.remove()
+    ax.set_yscale("linear")
+    ax.yaxis.set_major_locator(AutoLocator())
+    ax.yaxis.set_minor_locator(NullLocator())
+    ax.yaxis.set_major_formatter(ScalarFormatter())
+    ax.set_title("")
+    ax.set_xlabel("")
+    ax.set_ylabel("")
+    ax.relim()
+    ax.set_autoscalex_on(True)
+    ax.set_autoscaley_on(True)
+
+
 def plot_trajectory(
     traj: Trajectory,
     rate_limit: float = DEFAULT_RATE_LIMIT,
@@ -166,7 +219,9 @@ def plot_trajectory(
         rate_limit: Hardware gimbal rate limit, rad/s, drawn as a dashed line (pass the run's
             ``Maneuver.rate_limit``; default 2 rad/s).
         title: Figure title; default ``"<law> — <maneuver>: <status>"`` (:func:`trajectory_title`).
-        fig: Draw into this Figure (it is cleared); default a new 11 x 11.5 in Figure.
+        fig: Draw into this Figure; default a new 11 x 11.5 in Figure. A figure this function drew
+            before keeps its panels (emptied: the picture is the one a new Figure gives, about a
+            third faster to draw); any other is cleared.
 
     Returns:
         The Figure (save it with ``fig.savefig(path, dpi=100)``).
@@ -175,20 +230,8 @@ def plot_trajectory(
         ParameterError: ``traj`` is not a Trajectory, or ``rate_limit`` is not a positive number.
     """
     _check(traj, rate_limit)
-    if fig is None:
-        fig = Figure(figsize=(11.0, 11.5))
-    else:
-        fig.clear()
-    grid = fixed_grid(fig, 4, 2, _RUN_MARGINS, height_ratios=[1.0, 1.0, 1.0, 0.55])
-    ax_m = fig.add_subplot(grid[0, 0])
-    ax_rate = fig.add_subplot(grid[0, 1], sharex=ax_m)
-    ax_h = fig.add_subplot(grid[1, 0], sharex=ax_m)
-    ax_err = fig.add_subplot(grid[1, 1], sharex=ax_m)
-    ax_nmag = fig.add_subplot(grid[2, 0], sharex=ax_m)
-    ax_tmag = fig.add_subplot(grid[2, 1], sharex=ax_m)
-    ax_ndir = fig.add_subplot(grid[3, 0], sharex=ax_m)
-    ax_tdir = fig.add_subplot(grid[3, 1], sharex=ax_m)
-    axes = [ax_m, ax_rate, ax_h, ax_err, ax_nmag, ax_tmag, ax_ndir, ax_tdir]
+    fig, axes = _run_panels(fig)
+    ax_m, ax_rate, ax_h, ax_err, ax_nmag, ax_tmag, ax_ndir, ax_tdir = axes
 
     t = np.asarray(traj.t, dtype=float)
     style = _style_line(t.size)
@@ -263,14 +306,9 @@ def plot_trajectory(
 
     ax_m.set_xlim(0.0, t_stop if t_stop > 0 else 1.0)
     for ax in axes:
-        ax.grid(True, alpha=0.3)
-        ax.tick_params(labelsize=8)
-        ax.yaxis.label.set_fontsize(9)
         thin_log_ticks(ax)
     for ax in (ax_ndir, ax_tdir):
         ax.set_xlabel("time t (s)")
-    for ax in axes[:6]:
-        ax.tick_params(labelbottom=False)
     _mark_end(axes, traj, annotate=ax_m)
 
     heading = title if title is not None else trajectory_title(traj)

@@ -25,7 +25,14 @@ from qpsteer._validate import FloatArray
 from qpsteer.campaign import safe_name
 from qpsteer.errors import UnknownNameError, did_you_mean
 from qpsteer.model.array import describe_array, failure_note
-from qpsteer.plots._layout import Margins, fixed_grid, lift_titles_over_offsets, panel_title, title_at_top
+from qpsteer.plots._layout import (
+    Margins,
+    fixed_grid,
+    lift_titles_over_offsets,
+    panel_title,
+    thin_log_ticks,
+    title_at_top,
+)
 from qpsteer.report import format_number
 from qpsteer.sweep.cases import PAPER_DIRECTIONS
 from qpsteer.sweep.spec import SweepSpec
@@ -273,6 +280,7 @@ def plot_law_comparison(spec: SweepSpec, table: pa.Table) -> Figure:
         ax.tick_params(axis="y", labelsize=9)
         if column == "max_rate":
             ax.set_yscale("log")
+            thin_log_ticks(ax)
             ax.axhline(
                 spec.rate_limit,
                 color="tab:red",

@@ -66,7 +66,7 @@ def test_save_run_draws_the_maneuver_limit(tmp_path, short, monkeypatch):
     monkeypatch.setattr(
         plots,
         "plot_trajectory",
-        lambda traj, rate_limit=2.0: seen.append(rate_limit) or real(traj, rate_limit),
+        lambda traj, rate_limit=2.0, **kw: seen.append(rate_limit) or real(traj, rate_limit, **kw),
     )
     result = campaign.execute(campaign.PlannedRun(short, "sr+null", qpsteer.laws.get("sr+null")))
     campaign.save_run(result, tmp_path, dpi=30, data_dir=tmp_path, trajectory_csv=True)

@@ -229,6 +229,34 @@ def test_run_figures_are_legible(sr_traj, mp_traj):
     assert overlaps(long_title) == []
 
 
+def _png(fig: Figure) -> bytes:
+    out = io.BytesIO()
+    fig.savefig(out, dpi=30)
+    return out.getvalue()
+
+
+def test_a_reused_run_figure_is_pixel_for_pixel_a_new_one(sr_traj, mp_traj):
+    """plot_trajectory(fig=a figure it drew) keeps the panels and their ticks, and nothing else: each
+    run drawn into it, after runs of other kinds (a log rate axis, an offset text, an early end, a
+    panel with nothing to show), gives the PNG bytes of a new Figure."""
+    runs = [
+        sr_traj,
+        mp_traj,
+        _scaled_torque_error(sr_traj, 3e-6),
+        _truncate(mp_traj, 1),
+        _simulate("null", "xy_axis"),
+    ]
+    fresh = [_png(plot_trajectory(traj)) for traj in runs]
+    fig = plot_trajectory(runs[-1])
+    for i in [0, 1, 2, 3, 4, 3, 2, 1, 0]:
+        panels = fig.axes
+        assert plot_trajectory(runs[i], fig=fig) is fig and fig.axes == panels  # reused, not rebuilt
+        assert _png(fig) == fresh[i], trajectory_title(runs[i])
+    other = Figure()
+    other.subplots(1, 3)
+    assert len(plot_trajectory(sr_traj, fig=other).axes) == 8  # any other figure is cleared
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("n_runs", [1, 4, 9])
 def test_comparison_figures_are_legible_with_any_number_of_laws(sr_traj, mp_traj, n_runs):
