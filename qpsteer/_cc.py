@@ -14,6 +14,7 @@ import shutil
 import subprocess
 import tempfile
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from qpsteer.errors import CompileError
@@ -46,13 +47,20 @@ def find_compiler() -> str:
     raise CompileError("no C compiler found: set CC or install cc, gcc or clang")
 
 
+#: Up to this many sources are compiled in one compiler run (more: in parallel, then linked).
+_ONE_RUN = 2
+
+
 def compile_shared(
     cc: str, sources: Sequence[Path], lib: Path, include: Sequence[Path] = (), timeout: float = BUILD_TIMEOUT
 ) -> Path:
     """Compile ``sources`` with :data:`CFLAGS` into the shared library ``lib``, written atomically.
 
     The library is written to a temporary file next to ``lib`` and renamed over it, so a concurrent
-    build of the same sources (another thread or process) never sees half a file.
+    build of the same sources (another thread or process) never sees half a file. Many sources (a
+    failover folder has two per variant) are compiled to objects, one compiler process each and
+    as many at once as there are cores, then linked; one or two (a law's folder, the native
+    kernels) in one compiler run.
 
     Raises:
         CompileError: The compiler could not run, timed out or failed (its output is in the message).
@@ -61,17 +69,36 @@ def compile_shared(
     fd, tmp = tempfile.mkstemp(suffix=".so", dir=lib.parent)
     os.close(fd)
     includes = [arg for folder in include for arg in ("-I", str(folder))]
-    cmd = [cc, *CFLAGS, *SHARED_FLAGS, *includes, *(str(s) for s in sources), "-o", tmp, "-lm"]
+    try:
+        if len(sources) <= _ONE_RUN:
+            _run(
+                [cc, *CFLAGS, *SHARED_FLAGS, *includes, *(str(s) for s in sources), "-o", tmp, "-lm"], timeout
+            )
+        else:
+            with tempfile.TemporaryDirectory(dir=lib.parent) as objects:
+                outs = [str(Path(objects) / f"{i}_{Path(src).stem}.o") for i, src in enumerate(sources)]
+                compiles = [
+                    [cc, *CFLAGS, "-fPIC", *includes, "-c", str(src), "-o", out]
+                    for src, out in zip(sources, outs, strict=True)
+                ]
+                with ThreadPoolExecutor(max_workers=min(len(compiles), os.cpu_count() or 1)) as pool:
+                    list(pool.map(lambda cmd: _run(cmd, timeout), compiles))
+                _run([cc, *CFLAGS, *SHARED_FLAGS, *outs, "-o", tmp, "-lm"], timeout)
+    except CompileError:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    os.replace(tmp, lib)
+    return lib
+
+
+def _run(cmd: list[str], timeout: float) -> None:
+    """One compiler run; :class:`~qpsteer.errors.CompileError` with its output if it fails."""
     try:
         done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, check=False)
     except (OSError, subprocess.TimeoutExpired) as exc:
-        Path(tmp).unlink(missing_ok=True)
         raise CompileError(f"could not run {shlex.join(cmd)}: {exc}") from exc
     if done.returncode != 0:
-        Path(tmp).unlink(missing_ok=True)
         raise CompileError(f"{shlex.join(cmd)} failed (exit {done.returncode}):\n{done.stderr.strip()}")
-    os.replace(tmp, lib)
-    return lib
 
 
 #: The manifest beside a built library: ``<library>.sha256``, JSON with the SHA-256 of the

@@ -132,3 +132,34 @@ def test_a_build_that_fails_warns_and_falls_back(monkeypatch: pytest.MonkeyPatch
     law = qpsteer.laws.get("sr")
     out = law.rates_batch(qpsteer.pyramid(), np.zeros((3, 4)), [1.0, 0.0, 0.0])
     assert np.isfinite(out.theta_dot).all()
+
+
+def _sources(folder: Path, bodies: list[str]) -> list[Path]:
+    paths = []
+    for i, body in enumerate(bodies):
+        path = folder / f"part{i}.c"
+        path.write_text(body, encoding="utf-8")
+        paths.append(path)
+    return paths
+
+
+def test_many_sources_are_compiled_in_parallel_and_linked_into_one_library(tmp_path: Path) -> None:
+    """Three sources (more than one compiler run takes): objects, then one library with all of them."""
+    import ctypes
+
+    parts = [f"double qp_part{i}(double x) {{ return x * {i + 2}.0; }}\n" for i in range(3)]
+    lib = compile_shared(find_compiler(), _sources(tmp_path, parts), tmp_path / "build" / "libparts.so")
+    loaded = ctypes.CDLL(str(lib))
+    for i in range(3):
+        fn = getattr(loaded, f"qp_part{i}")
+        fn.restype, fn.argtypes = ctypes.c_double, [ctypes.c_double]
+        assert fn(1.5) == 1.5 * (i + 2)
+    assert sorted(p.name for p in (tmp_path / "build").iterdir()) == ["libparts.so"]  # no objects left
+
+
+def test_one_broken_source_of_many_is_a_compile_error_naming_it_and_leaves_nothing(tmp_path: Path) -> None:
+    parts = ["double a(double x) { return x; }\n", "double b(double x) { return x +; }\n", "int c;\n"]
+    build = tmp_path / "build"
+    with pytest.raises(CompileError, match=r"part1\.c"):
+        compile_shared(find_compiler(), _sources(tmp_path, parts), build / "libparts.so")
+    assert list(build.iterdir()) == []  # neither the library, its temporary file nor the objects
