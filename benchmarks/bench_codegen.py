@@ -19,12 +19,15 @@ block; issue 29's target 1.3x).
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import re
 import subprocess
 import tempfile
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -48,9 +51,25 @@ def python_times(law: qpsteer.laws.SteeringLaw, array, thetas, hdots, repeat: in
     return np.array(out)
 
 
-def c_times(folder: Path, states: Path, repeat: int) -> tuple[float, float]:
-    """(median, p99) nanoseconds per C step, from the folder's ``bench``."""
+def _generate(name: str, man: qpsteer.Maneuver, root: Path) -> tuple[Any, Path, str | None]:
+    """``name``'s law and its folder for ``man`` under ``root``: ``(law, folder, None)`` or the error."""
+    law = qpsteer.laws.get(name, **man.params_for(name))
+    folder = root / name.replace("+", "_")
+    try:
+        generate(law, man.array, folder, theta0=man.theta0)
+    except QpsteerError as exc:
+        return law, folder, str(exc)
+    return law, folder, None
+
+
+def _build(folder: Path) -> Any:
+    """Build ``folder``'s ``bench`` and load its library (the loaded law)."""
     subprocess.run(["make", "-s", "bench"], cwd=folder, check=True, capture_output=True)
+    return load(folder)
+
+
+def c_times(folder: Path, states: Path, repeat: int) -> tuple[float, float]:
+    """(median, p99) nanoseconds per C step, from the folder's ``bench`` (built by :func:`_build`)."""
     out = subprocess.run(
         ["./bench", str(states), str(repeat)], cwd=folder, check=True, capture_output=True, text=True
     )
@@ -160,17 +179,17 @@ def tables(
         "|---|---:|---:|---:|---:|---:|---:|",
     ]
     results = {}
-    for name in laws:
-        law = qpsteer.laws.get(name, **man.params_for(name))
-        folder = root / name.replace("+", "_")
-        try:
-            generate(law, array, folder, theta0=man.theta0)
-        except QpsteerError as exc:
-            lines.append(f"| {name} | not generated: {exc} | | | | | |")
+    # every folder generated, then built as many at once as there are cores, then timed in turn
+    made = [_generate(name, man, root) for name in laws]
+    with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+        loaded = list(pool.map(lambda m: None if m[2] is not None else _build(m[1]), made))
+    for name, (law, folder, error), compiled in zip(laws, made, loaded, strict=True):
+        if error is not None:
+            lines.append(f"| {name} | not generated: {error} | | | | | |")
             continue
         c_med, c_p99 = c_times(folder, states, repeat)
         py = python_times(law, array, thetas, hdots, py_repeat)
-        via = python_times(load(folder), array, thetas, hdots, py_repeat)
+        via = python_times(compiled, array, thetas, hdots, py_repeat)
         ratio = np.median(py) * 1e3 / c_med
         results[name] = (c_med, ratio, registered(law))
         lines.append(
