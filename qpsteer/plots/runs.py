@@ -138,7 +138,8 @@ def _plot_direction(ax: Axes, t: FloatArray, values: FloatArray, color: str) -> 
     ax.set_yticklabels([f"{_MINUS}1", "0", "+1"])
 
 
-#: The attribute of a Figure that :func:`plot_trajectory` drew: its eight panels, to be reused.
+#: The attribute of a Figure that :func:`plot_trajectory` drew: its eight panels, and the figure's
+#: artists as it left them (a figure changed since is cleared, not reused).
 _PANELS = "_qpsteer_run_panels"
 
 
@@ -148,10 +149,12 @@ def _run_panels(fig: Figure | None) -> tuple[Figure, list[Axes]]:
     A figure :func:`plot_trajectory` drew before keeps its panels, their axes and their ticks
     (building them is about a third of drawing a figure); everything a run puts on them is removed
     and every setting it makes is set back, so the next figure is the one a new Figure would give,
-    pixel for pixel (a test draws runs of every kind both ways). Any other figure is cleared.
+    pixel for pixel (a test draws runs of every kind both ways). Any other figure, or one that
+    has had artists added or removed since, is cleared.
     """
-    if fig is not None and getattr(fig, _PANELS, None) is not None:
-        axes: list[Axes] = getattr(fig, _PANELS)
+    drawn = getattr(fig, _PANELS, None)
+    if fig is not None and drawn is not None and drawn[1] == fig.get_children():
+        axes: list[Axes] = drawn[0]
         for ax in axes:
             _empty(ax)
         return fig, axes
@@ -168,7 +171,6 @@ def _run_panels(fig: Figure | None) -> tuple[Figure, list[Axes]]:
         ax.yaxis.label.set_fontsize(9)
     for ax in axes[:6]:
         ax.tick_params(labelbottom=False)
-    setattr(fig, _PANELS, axes)
     return fig, axes
 
 
@@ -322,4 +324,5 @@ def plot_trajectory(
     title_at_top(fig, heading)
     foot_at_bottom(fig, foot)
     lift_titles_over_offsets(fig)
+    setattr(fig, _PANELS, (axes, fig.get_children()))  # what a later call may reuse, as drawn
     return fig

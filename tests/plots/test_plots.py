@@ -255,6 +255,8 @@ def test_a_reused_run_figure_is_pixel_for_pixel_a_new_one(sr_traj, mp_traj):
     other = Figure()
     other.subplots(1, 3)
     assert len(plot_trajectory(sr_traj, fig=other).axes) == 8  # any other figure is cleared
+    fig.text(0.5, 0.5, "a note of the user's")  # changed since it was drawn: cleared, not reused
+    assert plot_trajectory(runs[0], fig=fig).axes != panels and _png(fig) == fresh[0]
 
 
 @pytest.mark.slow
