@@ -298,7 +298,7 @@ def run_campaign(
         workers: Processes that draw the figures (default: the cores; 1 draws them here, after the
             runs). With more than one, each run's figure is drawn while the next runs compute.
         figures: Draw the figures (False: the summaries, data and report only; each run's
-            ``figure`` stays None and the summary lists no overview).
+            ``figure`` stays ``""`` and the summary lists no overview).
 
     Raises:
         UnknownNameError: An unknown ``method``.

@@ -1,9 +1,9 @@
 """The figures of a campaign: one per run, one overview per maneuver, drawn in parallel where it pays.
 
 :func:`draw_figures` draws a list of jobs (:func:`_draw` each: a run's figure or a maneuver's
-overview) by :func:`qpsteer.plots.parallel.map_figures`; :func:`figure_jobs` lists a campaign's
-(:func:`run_job` and :func:`overview_jobs`), :func:`figure_stream` draws them as the runs finish,
-and :func:`record_figures` puts each outcome on its run.
+overview) by :func:`qpsteer.plots.parallel.map_figures`. A campaign's jobs are :func:`run_job`'s
+and :func:`overview_jobs`'s, :func:`figure_stream` draws them as the runs finish, and
+:func:`record_figures` puts each outcome on its run.
 """
 
 from __future__ import annotations
@@ -20,7 +20,6 @@ if TYPE_CHECKING:
 
 __all__ = [
     "draw_figures",
-    "figure_jobs",
     "figure_stream",
     "overview_jobs",
     "record_figures",
@@ -106,23 +105,6 @@ def overview_jobs(
             title = f"{name} — law comparison"
             jobs.append((("overview", (trajs, man.rate_limit, title), str(folder / overview), dpi), overview))
     return jobs
-
-
-def figure_jobs(
-    runs: Sequence[RunResult], maneuvers: dict[str, Any], folder: Path, fmt: str, dpi: int
-) -> tuple[list[Job], list[RunResult | str]]:
-    """A campaign's figures (one per run with a trajectory, one overview per maneuver), and what each is."""
-    jobs: list[Job] = []
-    drawn: list[RunResult | str] = []
-    for r in runs:
-        job = run_job(r, folder, fmt, dpi)
-        if job is not None:
-            jobs.append(job)
-            drawn.append(r)
-    for job, overview in overview_jobs(runs, maneuvers, folder, fmt, dpi):
-        jobs.append(job)
-        drawn.append(overview)
-    return jobs, drawn
 
 
 def figure_stream(expected: int, workers: int | None = None) -> FigureStream:

@@ -7,9 +7,11 @@ so their margins are fixed too, in inches so that they hold at any figure size. 
 tests draw runs of every kind and check that no text leaves the figure, covers another text or lies
 over another panel (``tests/legibility.py``).
 
-Log axes spanning many decades keep their labelled decades but no minor ticks
-(:func:`thin_log_ticks`): dozens of unlabelled marks per panel add nothing a reader uses and each
-tick is an object matplotlib lays out and draws.
+Panel titles are placed once too (:func:`panel_title`, :func:`lift_titles_over_offsets`). Log axes
+spanning many decades keep their labelled decades, as plain text (:func:`decade_label`), but no
+minor ticks (:func:`thin_log_ticks`): dozens of unlabelled marks per panel add nothing a reader
+uses and each tick is an object matplotlib lays out and draws. :func:`plot_components` draws a
+vector's x, y and z in the colours every figure uses.
 """
 
 from __future__ import annotations

@@ -229,6 +229,23 @@ def test_run_figures_are_legible(sr_traj, mp_traj):
     assert overlaps(long_title) == []
 
 
+def test_log_axes_are_labelled_by_decade_as_plain_text(mp_traj):
+    from qpsteer.plots._layout import decade_label
+
+    assert [decade_label(v) for v in (1e-12, 1e-3, 1.0, 10.0, 1e300)] == [
+        "10⁻¹²",
+        "10⁻³",
+        "10⁰",
+        "10¹",
+        "10³⁰⁰",
+    ]
+    assert [decade_label(v) for v in (3e-3, 0.0, -1.0, math.nan, math.inf)] == [""] * 5  # not a decade
+    fig = plot_trajectory(mp_traj)  # its rate panel is logarithmic (mp's peak is 50 times the limit)
+    fig.canvas.draw()
+    labels = [t.get_text() for t in fig.axes[1].get_yticklabels() if t.get_text()]
+    assert labels and all(text.startswith("10") and "$" not in text for text in labels)
+
+
 def _png(fig: Figure) -> bytes:
     out = io.BytesIO()
     fig.savefig(out, dpi=30)
