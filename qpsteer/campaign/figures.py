@@ -48,6 +48,7 @@ def _draw(job: Job) -> str:
     ``("overview", (trajectories, rate limit, title), path, dpi)``.
     """
     from qpsteer import plots
+    from qpsteer.plots._layout import save_figure
 
     kind, payload, path, dpi = job
     try:
@@ -60,7 +61,7 @@ def _draw(job: Job) -> str:
         else:
             trajs, limit, title = payload
             fig = plots.plot_comparison(trajs, rate_limit=limit, title=title)
-        fig.savefig(path, dpi=dpi)
+        save_figure(fig, path, dpi)
     except Exception as exc:  # a plotting bug must not lose the other runs
         return f"figure failed: {type(exc).__name__}: {exc}"
     return ""

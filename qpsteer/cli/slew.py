@@ -171,10 +171,11 @@ def _published(
     if not runs:
         return []
     from qpsteer.attitude.valk import plot_published
+    from qpsteer.plots._layout import save_figure
 
     h0 = float(problem.array.h_ref)
     figure = out / f"{problem.name}_published.{args.format}"
-    plot_published(problem.name, runs, h0, problem.rate_limit).savefig(figure, dpi=args.dpi)
+    save_figure(plot_published(problem.name, runs, h0, problem.rate_limit), figure, args.dpi)
     notes = []
     for law, traj in runs.items():
         found = measure(problem.name, law, traj, h0)
@@ -233,9 +234,10 @@ def cmd_slew(args: argparse.Namespace) -> int:
         stem = f"{problem.name}_{safe_name(name)}"
         figure = f"{stem}.{args.format}"
         from qpsteer.attitude.plots import plot_attitude  # matplotlib on first use, not for --help
+        from qpsteer.plots._layout import save_figure
 
         fig = plot_attitude(traj, limit, h_ref=h_ref, t_end=problem.t_end, problem=problem.name)
-        fig.savefig(out / figure, dpi=args.dpi)
+        save_figure(fig, out / figure, args.dpi)
         if args.law is not None:
             traj.to_csv(out / f"{stem}.csv")
         if args.save_data:
@@ -256,10 +258,10 @@ def cmd_slew(args: argparse.Namespace) -> int:
     if len(trajs) > 1:
         comparison = out / f"{problem.name}_comparison.{args.format}"
         from qpsteer.attitude.plots import plot_attitude_comparison
+        from qpsteer.plots._layout import save_figure
 
-        plot_attitude_comparison(trajs, limit, h_ref=h_ref, t_end=problem.t_end, title=problem.name).savefig(
-            comparison, dpi=args.dpi
-        )
+        fig = plot_attitude_comparison(trajs, limit, h_ref=h_ref, t_end=problem.t_end, title=problem.name)
+        save_figure(fig, comparison, args.dpi)
         notes.append(f"comparison figure: [{comparison.name}]({comparison.name})")
     notes += _published(problem, trajs, out, args)
     rows, notes, earlier = merge_summaries(out, problem.name, rows, notes)

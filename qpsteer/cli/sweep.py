@@ -73,6 +73,7 @@ def cmd_case(spec: Any, args: argparse.Namespace) -> int:
     from qpsteer.htmlreport import write_report
     from qpsteer.htmlreport.runs import runs_section
     from qpsteer.plots import plot_trajectory
+    from qpsteer.plots._layout import save_figure
     from qpsteer.sim.simulator import simulate
     from qpsteer.sweep.engine import case_histories, case_numbers
 
@@ -92,7 +93,8 @@ def cmd_case(spec: Any, args: argparse.Namespace) -> int:
     traj.law, traj.maneuver = group.label, f"{spec.name} case {row['case_id']}"
     stem = "case_" + "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in str(row["case_id"]))
     if args.figures:
-        plot_trajectory(traj, rate_limit=spec.rate_limit).savefig(out / f"{stem}.{args.format}", dpi=args.dpi)
+        fig = plot_trajectory(traj, rate_limit=spec.rate_limit)
+        save_figure(fig, out / f"{stem}.{args.format}", args.dpi)
     traj.to_csv(out / f"{stem}.csv")
     if args.report:
         write_report(out, [runs_section([(traj, spec.rate_limit)])])

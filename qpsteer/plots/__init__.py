@@ -26,6 +26,7 @@ from typing import Any
 
 from matplotlib.figure import Figure
 
+from qpsteer.plots._layout import save_figure
 from qpsteer.plots.comparison import plot_comparison, plot_offline_comparison
 from qpsteer.plots.runs import plot_trajectory, trajectory_title
 from qpsteer.qp.limits import DEFAULT_RATE_LIMIT
@@ -60,9 +61,7 @@ def write_figure(
     Returns:
         ``path`` as a :class:`~pathlib.Path`.
     """
-    p = Path(path)
-    plot_offline_comparison(trajs, title, rate_limit).savefig(p, dpi=dpi)
-    return p
+    return save_figure(plot_offline_comparison(trajs, title, rate_limit), path, dpi)
 
 
 def plot_attitude(traj: Any, rate_limit: float = DEFAULT_RATE_LIMIT, **kwargs: Any) -> Figure:

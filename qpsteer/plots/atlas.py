@@ -31,7 +31,7 @@ from matplotlib.figure import Figure
 from qpsteer.errors import ParameterError
 from qpsteer.model.array import CMGArray, describe_array, failure_note
 from qpsteer.model.atlas import KINDS, SingularSurfaces, singular_surfaces
-from qpsteer.plots._layout import lift_titles_over_offsets, panel_title
+from qpsteer.plots._layout import lift_titles_over_offsets, panel_title, save_figure
 
 __all__ = ["DEFAULT_VIEWS", "KIND_COLORS", "plot_atlas", "plot_atlas_cuts", "run_atlas", "write_atlas"]
 
@@ -316,7 +316,7 @@ def write_atlas(
     written = []
     for name, fig in (("atlas_3d", plot_atlas(s, theta0=theta0)), ("atlas_cuts", plot_atlas_cuts(s))):
         path = out / f"{name}.{fmt}"
-        fig.savefig(path, dpi=res)
+        save_figure(fig, path, res)
         written.append(path)
     npz = out / "atlas.npz"
     np.savez_compressed(npz, allow_pickle=False, **s.as_dict())

@@ -30,6 +30,7 @@ from qpsteer.plots._layout import (
     fixed_grid,
     lift_titles_over_offsets,
     panel_title,
+    save_figure,
     thin_log_ticks,
     title_at_top,
 )
@@ -333,7 +334,7 @@ def _draw_one(job: tuple[SweepSpec, pa.Table, str | None, Path, int]) -> BaseExc
     spec, table, group, path, dpi = job
     try:
         fig = plot_law_comparison(spec, table) if group is None else plot_reach_map(spec, table, group)
-        fig.savefig(path, dpi=dpi)
+        save_figure(fig, path, dpi)
     except Exception as exc:  # raised by the caller, not lost in a worker
         return exc
     return None

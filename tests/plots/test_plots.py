@@ -309,3 +309,30 @@ def test_a_figure_stream_shuts_its_workers_down_when_the_caller_fails() -> None:
         stream.submit(4.0)
         raise RuntimeError("a run failed")
     assert not stream.parallel  # closed: no pool left
+
+
+def _idat_level(png: bytes) -> int:
+    """The FLEVEL bits of a PNG's zlib stream (0: fastest, 2: zlib's default, 3: best)."""
+    at = png.index(b"IDAT") + 4
+    return png[at + 1] >> 6
+
+
+def test_save_figure_writes_png_fast_with_the_same_pixels_and_other_formats_as_matplotlib(
+    sr_traj: qpsteer.Trajectory, tmp_path
+) -> None:
+    from PIL import Image
+
+    from qpsteer.plots._layout import PNG_COMPRESS_LEVEL, save_figure
+
+    assert PNG_COMPRESS_LEVEL == 1
+    fig = plot_trajectory(sr_traj)
+    path = save_figure(fig, tmp_path / "run.png", 40)
+    assert path == tmp_path / "run.png"
+    default = tmp_path / "default.png"
+    fig.savefig(default, dpi=40)
+    fast, slow = path.read_bytes(), default.read_bytes()
+    assert _idat_level(fast) == 0 and _idat_level(slow) == 2  # zlib level 1 against Pillow's 6
+    with Image.open(path) as a, Image.open(default) as b:
+        assert a.size == b.size and a.tobytes() == b.tobytes()  # lossless: the same pixels
+    svg = save_figure(fig, tmp_path / "run.svg", 40)  # no Pillow settings for a vector format
+    assert svg.read_text().lstrip().startswith("<?xml")
