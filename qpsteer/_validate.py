@@ -184,6 +184,15 @@ def positive_number(value: Any, name: str, unit: str = "", allow_zero: bool = Fa
     return v
 
 
+def float_list(value: Any) -> list[Any]:
+    """An array's elements as Python floats (``tolist``), a sequence's as ``float``: for scalar arithmetic.
+
+    Python floats are IEEE doubles, as numpy's float64 scalars are, and their arithmetic gives the
+    same bits; it is several times cheaper than numpy's on a few elements (one control step).
+    """
+    return value.tolist() if isinstance(value, np.ndarray) else [float(v) for v in value]
+
+
 def check_finite(arr: FloatArray, name: str) -> None:
     """Raise :class:`NonFiniteError` when ``arr`` has a NaN or an infinity."""
     if not np.all(np.isfinite(arr)):

@@ -23,12 +23,12 @@ from typing import Any
 
 import numpy as np
 
-from qpsteer._validate import FloatArray, as_vector, real_array, real_number
-from qpsteer.attitude.quaternion import IDENTITY, as_quaternion, conjugate, error, rotate
+from qpsteer._validate import FloatArray, as_vector, float_list, real_array, real_number
+from qpsteer.attitude.quaternion import IDENTITY, as_quaternion, error_list, rotate_list
 from qpsteer.attitude.spacecraft import Spacecraft
 from qpsteer.errors import NonFiniteError, ParameterError, ShapeError, UnknownNameError
 
-__all__ = ["Controller", "MomentReference", "QuaternionPD", "pd_form", "pd_gain", "pd_torque"]
+__all__ = ["Controller", "MomentReference", "QuaternionPD", "pd_form", "pd_gain", "pd_moment", "pd_torque"]
 
 #: The PD forms: ``"inertia"`` (the gains times J_B on the quaternion error), ``"mrp"`` (Valk et
 #: al.'s: times J_B on the MRP error), ``"wie"`` (Wie's: N m gains on the quaternion error).
@@ -124,12 +124,52 @@ def pd_torque(
     ``-J_B (kp q_e_vec + kv omega_e)``; ``form="mrp"``: ``-J_B (kp sigma_e + kv omega_e)`` with the
     error MRP ``sigma_e = q_e_vec / (1 + q_e0)`` (``q_e0 >= 0``: the shadow set, ``|sigma_e| <= 1``);
     ``form="wie"``: ``-kp q_e_vec - kv omega_e``.
+
+    Scalar arithmetic on floats (one state per control step): :func:`pd_moment` on the arrays' lists.
     """
-    qe = error(q, q_ref)
-    omega_e = omega - rotate(conjugate(qe), omega_ref)
-    e = qe[1:] / (1.0 + qe[0]) if form == "mrp" else qe[1:]
-    u = -(kp @ e + kv @ omega_e)
-    return u if form == "wie" else inertia @ u
+    return np.array(
+        pd_moment(
+            float_list(kp), float_list(kv), form, float_list(q), float_list(omega), float_list(q_ref),
+            float_list(omega_ref), float_list(inertia),
+        )
+    )  # fmt: skip
+
+
+def pd_moment(
+    kp: list[list[float]],
+    kv: list[list[float]],
+    form: str,
+    q: list[float],
+    omega: list[float],
+    q_ref: list[float],
+    omega_ref: list[float],
+    inertia: list[list[float]],
+) -> list[float]:
+    """:func:`pd_torque` on lists of floats (3 x 3 gains and inertia as rows): the moment as a list.
+
+    The operations of :func:`~qpsteer.attitude.quaternion.error` and
+    :func:`~qpsteer.attitude.quaternion.rotate`, in their order; the matrix products row by row.
+    """
+    e0, e1, e2, e3 = error_list(q, q_ref)
+    w1, w2, w3 = omega
+    r1, r2, r3 = rotate_list((e0, -e1, -e2, -e3), omega_ref)
+    o1, o2, o3 = w1 - r1, w2 - r2, w3 - r3
+    if form == "mrp":
+        d = 1.0 + e0
+        e1, e2, e3 = e1 / d, e2 / d, e3 / d
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = kp
+    (b00, b01, b02), (b10, b11, b12), (b20, b21, b22) = kv
+    u1 = -((a00 * e1 + a01 * e2 + a02 * e3) + (b00 * o1 + b01 * o2 + b02 * o3))
+    u2 = -((a10 * e1 + a11 * e2 + a12 * e3) + (b10 * o1 + b11 * o2 + b12 * o3))
+    u3 = -((a20 * e1 + a21 * e2 + a22 * e3) + (b20 * o1 + b21 * o2 + b22 * o3))
+    if form == "wie":
+        return [u1, u2, u3]
+    (j00, j01, j02), (j10, j11, j12), (j20, j21, j22) = inertia
+    return [
+        j00 * u1 + j01 * u2 + j02 * u3,
+        j10 * u1 + j11 * u2 + j12 * u3,
+        j20 * u1 + j21 * u2 + j22 * u3,
+    ]
 
 
 class QuaternionPD(Controller):
@@ -199,7 +239,12 @@ class QuaternionPD(Controller):
         self, t: float, q: FloatArray, omega: FloatArray, h: FloatArray, spacecraft: Spacecraft
     ) -> FloatArray:
         """The form's moment (class docstring) plus ``bias``, scaled to ``max_moment``, N m (3,)."""
-        tau = pd_torque(self.kp, self.kv, self.form, q, omega, self.q_ref, np.zeros(3), spacecraft.inertia)
+        tau = np.array(
+            pd_moment(
+                self.kp.tolist(), self.kv.tolist(), self.form, float_list(q), float_list(omega),
+                self.q_ref.tolist(), [0.0, 0.0, 0.0], spacecraft.inertia.tolist(),
+            )
+        )  # fmt: skip
         if self.bias is not None:
             tau = tau + self.bias
         if self.max_moment is not None:

@@ -23,18 +23,17 @@ from typing import Any
 
 import numpy as np
 
-from qpsteer._validate import FloatArray, as_vector, positive_number, real_number, unit_vector
-from qpsteer.attitude.controllers import Controller, pd_form, pd_gain, pd_torque
+from qpsteer._validate import FloatArray, as_vector, float_list, positive_number, real_number, unit_vector
+from qpsteer.attitude.controllers import Controller, pd_form, pd_gain, pd_moment
 from qpsteer.attitude.quaternion import (
     IDENTITY,
     as_quaternion,
-    axis_angle,
-    conjugate,
-    error,
-    multiply,
-    rotate,
+    axis_angle_list,
+    error_list,
+    multiply_list,
+    rotate_list,
 )
-from qpsteer.attitude.spacecraft import Spacecraft, cross
+from qpsteer.attitude.spacecraft import Spacecraft, cross, cross_list
 from qpsteer.errors import NonFiniteError, ParameterError
 
 __all__ = ["EigenaxisSlew"]
@@ -102,7 +101,7 @@ class EigenaxisSlew(Controller):
             self._t_coast = (self.angle - w * w / a) / w
         self._peak = a * self._t_accel
         self._axis_norm = math.sqrt(float(self.axis @ self.axis))  # from_axis_angle's, computed once
-        self._last: tuple[float, FloatArray] | None = None  # (t, q_ref): torque and reference share it
+        self._last: tuple[float, list[float]] | None = None  # (t, q_ref): torque and reference share it
 
     @property
     def duration(self) -> float:
@@ -132,17 +131,18 @@ class EigenaxisSlew(Controller):
 
     def reference(self, t: float) -> FloatArray:
         """``q_ref(t) = q_start (x) (cos(phi/2), axis sin(phi/2))`` (4,)."""
-        return self._reference(t, self.profile(t)[0]).copy()
+        return np.array(self._reference(t, self.profile(t)[0]))
 
-    def _reference(self, t: float, phi: float) -> FloatArray:
-        """:meth:`reference` at ``t`` (angle ``phi``), the last one kept.
+    def _reference(self, t: float, phi: float) -> list[float]:
+        """:meth:`reference` at ``t`` (angle ``phi``) as a list, the last one kept.
 
         The loop asks at one instant for the torque, then for the reference: one computation.
         """
         last = self._last  # one tuple: read and written whole
         if last is not None and last[0] == t:
             return last[1]
-        q_ref = multiply(self.q_start, axis_angle(self.axis, self._axis_norm, phi))
+        turn = axis_angle_list(self.axis.tolist(), self._axis_norm, phi)
+        q_ref = multiply_list(self.q_start.tolist(), turn)
         self._last = (t, q_ref)
         return q_ref
 
@@ -156,12 +156,21 @@ class EigenaxisSlew(Controller):
         """The PD on the errors against the reference, plus the feed-forward when asked, N m (3,)."""
         phi, rate, accel = self.profile(t)
         q_ref = self._reference(t, phi)
-        J = spacecraft.inertia
-        tau = pd_torque(self.kp, self.kv, self.form, q, omega, q_ref, self.axis * rate, J)
+        axis = self.axis.tolist()
+        J = spacecraft.inertia.tolist()
+        qs, ws = float_list(q), float_list(omega)
+        tau = pd_moment(
+            self.kp.tolist(), self.kv.tolist(), self.form, qs, ws, q_ref, [a * rate for a in axis], J
+        )
         if self.feedforward:
-            alpha = rotate(conjugate(error(q, q_ref)), self.axis * accel)
-            tau = tau + J @ alpha + cross(omega, J @ omega)
-        return tau
+            e0, e1, e2, e3 = error_list(qs, q_ref)
+            alpha = rotate_list((e0, -e1, -e2, -e3), [a * accel for a in axis])
+            jw = [r[0] * ws[0] + r[1] * ws[1] + r[2] * ws[2] for r in J]
+            gyro = cross_list(ws, jw)
+            tau = [
+                u + (r[0] * alpha[0] + r[1] * alpha[1] + r[2] * alpha[2]) + g for u, r, g in zip(tau, J, gyro)
+            ]
+        return np.array(tau)
 
     def hdot_preview(self, t: float, spacecraft: Spacecraft) -> FloatArray:
         """The profile's request at ``t``: ``-J_B alpha_ref + omega_ref x J_B omega_ref``, N m (3,).

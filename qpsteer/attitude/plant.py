@@ -96,12 +96,15 @@ class Plant:
             np.ascontiguousarray(a, dtype=float)
             for a in (self._rotor, self._torque, self._offset, self._J, self._Jinv)
         )
-        self._servo_args = (
-            first_order,
-            bandwidth,
-            int(limit is not None),
-            0.0 if limit is None else float(limit),
-        )
+        # The kernel's state and command buffers, and every pointer, taken once: ``ndarray.ctypes``
+        # costs about 1 us per access, more than the rest of a call's Python (one plant, one run).
+        self._y = np.zeros(7 + 2 * self.n)
+        self._u = np.zeros(self.n)
+        self._native_args = (
+            self.n, *(a.ctypes.data for a in self._arrays), first_order, bandwidth, int(limit is not None),
+            0.0 if limit is None else float(limit), self._u.ctypes.data,
+        )  # fmt: skip
+        self._y_pointer = self._y.ctypes.data
         self.native = True
         self.rk4 = self._rk4_native  # type: ignore[method-assign]
 
@@ -289,18 +292,15 @@ class Plant:
 
     def _rk4_native(self, t: float, x: FloatArray, command: FloatArray, dt: float, steps: int) -> FloatArray:
         """:meth:`rk4` in C (``qpsteer/native/plant.c``): the same steps, the same bits."""
-        y = np.array(x, dtype=float)  # a contiguous copy, written in place
-        u = np.ascontiguousarray(command, dtype=float)
-        rotor, torque, offset, J, Jinv = self._arrays
-        failed = self._kernel.rk4(
-            self.n, rotor.ctypes.data, torque.ctypes.data, offset.ctypes.data, J.ctypes.data,
-            Jinv.ctypes.data, *self._servo_args, u.ctypes.data, float(dt), int(steps), y.ctypes.data,
-        )  # fmt: skip
+        y = self._y
+        y[:] = x
+        self._u[:] = command
+        failed = self._kernel.rk4(*self._native_args, float(dt), int(steps), self._y_pointer)
         if failed:
             norm = math.sqrt(y[0] * y[0] + y[1] * y[1] + y[2] * y[2] + y[3] * y[3])
             ti = t + (failed - 1) * dt
             raise NonFiniteError(f"the attitude quaternion has norm {norm!r} at t = {ti + dt:.6g} s")
-        return y
+        return y.copy()
 
     def adaptive(
         self, t0: float, t1: float, x: FloatArray, command: FloatArray, method: str, rtol: float, atol: float

@@ -23,16 +23,18 @@ norm raises :class:`~qpsteer.errors.NonFiniteError` there.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-from qpsteer._validate import FloatArray, as_vector
+from qpsteer._validate import FloatArray, as_vector, float_list
 from qpsteer.errors import NonFiniteError, ParameterError
 
 __all__ = [
-    "IDENTITY", "as_quaternion", "axis_angle", "conjugate", "derivative", "error", "error_angle",
-    "from_axis_angle", "multiply", "normalize", "rotate", "to_matrix",
+    "IDENTITY", "as_quaternion", "axis_angle", "axis_angle_list", "conjugate", "derivative", "error",
+    "error_angle", "error_list", "from_axis_angle", "multiply", "multiply_list", "normalize", "rotate",
+    "rotate_list", "to_matrix",
 ]  # fmt: skip
 
 #: The identity rotation, scalar first.
@@ -59,16 +61,19 @@ def as_quaternion(value: Any, name: str = "q") -> FloatArray:
 
 def multiply(p: FloatArray, q: FloatArray) -> FloatArray:
     """Hamilton product ``p (x) q`` of two quaternions (4,), scalar first."""
+    return np.array(multiply_list(float_list(p), float_list(q)))
+
+
+def multiply_list(p: Sequence[float], q: Sequence[float]) -> list[float]:
+    """:func:`multiply` on two sequences of four floats, as a list (the scalar arithmetic of one step)."""
     p0, p1, p2, p3 = p
     q0, q1, q2, q3 = q
-    return np.array(
-        [
-            p0 * q0 - p1 * q1 - p2 * q2 - p3 * q3,
-            p0 * q1 + p1 * q0 + p2 * q3 - p3 * q2,
-            p0 * q2 - p1 * q3 + p2 * q0 + p3 * q1,
-            p0 * q3 + p1 * q2 - p2 * q1 + p3 * q0,
-        ]
-    )
+    return [
+        p0 * q0 - p1 * q1 - p2 * q2 - p3 * q3,
+        p0 * q1 + p1 * q0 + p2 * q3 - p3 * q2,
+        p0 * q2 - p1 * q3 + p2 * q0 + p3 * q1,
+        p0 * q3 + p1 * q2 - p2 * q1 + p3 * q0,
+    ]
 
 
 def conjugate(q: FloatArray) -> FloatArray:
@@ -122,13 +127,7 @@ def rotate(q: FloatArray, v: FloatArray) -> FloatArray:
     q = np.asarray(q, dtype=float)
     v = np.asarray(v, dtype=float)
     if q.shape == (4,) and v.shape == (3,):  # one vector (every control step): scalar arithmetic
-        w, x, y, z = q.tolist()
-        a, b, c = v.tolist()
-        # the same operations as np.cross below, in the same order: the same bits
-        t0, t1, t2 = 2.0 * (y * c - z * b), 2.0 * (z * a - x * c), 2.0 * (x * b - y * a)
-        return np.array(
-            [a + w * t0 + (y * t2 - z * t1), b + w * t1 + (z * t0 - x * t2), c + w * t2 + (x * t1 - y * t0)]
-        )
+        return np.array(rotate_list(q.tolist(), v.tolist()))
     w = q[..., :1]
     u = q[..., 1:]
     t = 2.0 * np.cross(u, v)
@@ -146,8 +145,25 @@ def error(q: FloatArray, q_ref: FloatArray) -> FloatArray:
         The body's attitude relative to the reference frame, the shortest of the two equivalent
         rotations; for a small error its vector part is half the rotation vector (rad).
     """
-    qe = multiply(conjugate(q_ref), q)
-    return -qe if qe[0] < 0.0 else qe
+    return np.array(error_list(float_list(q), float_list(q_ref)))
+
+
+def error_list(q: Sequence[float], q_ref: Sequence[float]) -> list[float]:
+    """:func:`error` on two sequences of four floats, as a list."""
+    r0, r1, r2, r3 = q_ref
+    qe = multiply_list((r0, -r1, -r2, -r3), q)
+    return [-v for v in qe] if qe[0] < 0.0 else qe
+
+
+def rotate_list(q: Sequence[float], v: Sequence[float]) -> list[float]:
+    """:func:`rotate` of one vector: ``q`` four floats, ``v`` three; the result as a list.
+
+    The operations of the batched form's two cross products, in their order: the same bits.
+    """
+    w, x, y, z = q
+    a, b, c = v
+    t0, t1, t2 = 2.0 * (y * c - z * b), 2.0 * (z * a - x * c), 2.0 * (x * b - y * a)
+    return [a + w * t0 + (y * t2 - z * t1), b + w * t1 + (z * t0 - x * t2), c + w * t2 + (x * t1 - y * t0)]
 
 
 def error_angle(q: FloatArray, q_ref: FloatArray) -> FloatArray | float:
@@ -179,5 +195,12 @@ def axis_angle(axis: FloatArray, norm: float, angle: float) -> FloatArray:
 
     For a caller that turns about one axis many times (:class:`~qpsteer.attitude.EigenaxisSlew`).
     """
+    return np.array(axis_angle_list(axis.tolist(), norm, angle))
+
+
+def axis_angle_list(axis: Sequence[float], norm: float, angle: float) -> list[float]:
+    """:func:`axis_angle` of an axis given as three floats, as a list."""
     half = 0.5 * float(angle)
-    return np.concatenate([[math.cos(half)], math.sin(half) * axis / norm])
+    s = math.sin(half)
+    a1, a2, a3 = axis
+    return [math.cos(half), s * a1 / norm, s * a2 / norm, s * a3 / norm]

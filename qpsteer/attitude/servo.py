@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from qpsteer._validate import FloatArray, real_number
+from qpsteer._validate import FloatArray, float_list, real_number
 from qpsteer.errors import ParameterError
 from qpsteer.qp.limits import DEFAULT_RATE_LIMIT
 
@@ -59,7 +59,9 @@ class Servo:
         """The command clipped to ``[-rate_limit, rate_limit]`` (rad/s, (n,)); unchanged without a limit."""
         if self.rate_limit is None:
             return np.array(command, dtype=float)
-        return np.clip(command, -self.rate_limit, self.rate_limit)
+        high = self.rate_limit
+        low = -high
+        return np.array([min(max(v, low), high) for v in float_list(command)])  # np.clip's values, NaN kept
 
     def acceleration(self, command: list[float], theta_dot: list[float]) -> list[float]:
         """Gimbal accelerations (rad/s^2, n floats) for the held, clipped ``command`` and rates ``theta_dot``.

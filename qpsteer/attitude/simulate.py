@@ -298,7 +298,7 @@ def simulate_attitude(
                     x = plant.rk4(t, x, command, dt, substeps)
                 else:
                     x = plant.adaptive(t, t + control_dt, x, command, method, rtol, atol)
-                if not math.isfinite(float(np.sum(x))):
+                if not math.isfinite(sum(x.tolist())):  # a NaN or inf anywhere (or a sum past 1e308)
                     raise NonFiniteError("the state became non-finite")
             except LAW_FAILURES as exc:
                 status, error = "failed", exc

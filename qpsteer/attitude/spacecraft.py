@@ -55,24 +55,30 @@ assembly is fixed to the hub: count its inertia in :math:`J_B`.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from qpsteer._validate import FloatArray, real_array
+from qpsteer._validate import FloatArray, float_list, real_array
 from qpsteer.attitude.quaternion import rotate
 from qpsteer.errors import InputTypeError, NonFiniteError, ParameterError, ShapeError
 from qpsteer.model.array import CMGArray, check_array
 
-__all__ = ["CMGInertia", "Spacecraft", "cross"]
+__all__ = ["CMGInertia", "Spacecraft", "cross", "cross_list"]
 
 
 def cross(a: FloatArray, b: FloatArray) -> FloatArray:
-    """``a x b`` for two (3,) vectors (cheaper than ``np.cross`` on one pair)."""
+    """``a x b`` for two (3,) vectors (cheaper than ``np.cross`` on one pair; the same bits)."""
+    return np.array(cross_list(float_list(a), float_list(b)))
+
+
+def cross_list(a: Sequence[float], b: Sequence[float]) -> list[float]:
+    """:func:`cross` on two sequences of three floats, as a list."""
     a1, a2, a3 = a
     b1, b2, b3 = b
-    return np.array([a2 * b3 - a3 * b2, a3 * b1 - a1 * b3, a1 * b2 - a2 * b1])
+    return [a2 * b3 - a3 * b2, a3 * b1 - a1 * b3, a1 * b2 - a2 * b1]
 
 
 _INERTIA_FIELDS = ("gimbal_spin", "gimbal_transverse", "gimbal_axis", "wheel_spin", "wheel_transverse")
@@ -231,11 +237,13 @@ class Spacecraft:
             omega: Body rate, rad/s, (3,).
             h: Array momentum, body frame, N m s, (3,).
         """
-        return -torque - cross(omega, h)
+        c1, c2, c3 = cross_list(float_list(omega), float_list(h))
+        t1, t2, t3 = float_list(torque)
+        return np.array([-t1 - c1, -t2 - c2, -t3 - c3])
 
     def internal_moment(self, omega: FloatArray, h: FloatArray, hdot: FloatArray) -> FloatArray:
         """The internal moment the array puts on the body, ``-hdot - omega x h``, N m (3,)."""
-        return -hdot - cross(omega, h)
+        return self.request(hdot, omega, h)  # the same formula with hdot for the torque
 
     def angular_acceleration(
         self, omega: FloatArray, h: FloatArray, hdot: FloatArray, external: FloatArray

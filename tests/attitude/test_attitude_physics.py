@@ -220,6 +220,74 @@ def test_pd_torque_known_values():
     np.testing.assert_allclose(wie, -(50.0 * qe_vec + 80.0 * w), atol=1e-13)
 
 
+def _left(p: np.ndarray) -> np.ndarray:
+    """The 4 x 4 matrix of ``q -> p (x) q`` (Hamilton, scalar first): an independent product."""
+    p0, p1, p2, p3 = p
+    return np.array([[p0, -p1, -p2, -p3], [p1, p0, -p3, p2], [p2, p3, p0, -p1], [p3, -p2, p1, p0]])
+
+
+def _pd_reference(kp, kv, form, q, omega, q_ref, omega_ref, inertia):  # type: ignore[no-untyped-def]
+    """The PD's moment from matrices: q_e = L(q_ref*) q, omega_e = omega - R(q_e)^T omega_ref."""
+    qe = _left(q_ref * np.array([1.0, -1.0, -1.0, -1.0])) @ q
+    qe = -qe if qe[0] < 0 else qe
+    omega_e = omega - quaternion.to_matrix(qe).T @ omega_ref
+    e = qe[1:] / (1.0 + qe[0]) if form == "mrp" else qe[1:]
+    u = -(kp @ e + kv @ omega_e)
+    return u if form == "wie" else inertia @ u
+
+
+@pytest.mark.parametrize("form", ["inertia", "mrp", "wie"])
+def test_pd_moment_with_full_gains_is_the_matrix_formula(form) -> None:
+    """The scalar PD (every control step) against its matrix form: full gains, a full inertia, a
+    moving reference, errors beyond 90 degrees (the sign of q_e flipped)."""
+    from qpsteer.attitude.controllers import pd_moment, pd_torque
+
+    rng = np.random.default_rng(5)
+    flipped = 0
+    for _ in range(200):
+        a, b, c = (rng.normal(size=(3, 3)) for _ in range(3))
+        kp, kv, inertia = a @ a.T + np.eye(3), b @ b.T + np.eye(3), 100.0 * (c @ c.T + np.eye(3))
+        q, q_ref = (v / np.linalg.norm(v) for v in rng.normal(size=(2, 4)))
+        omega, omega_ref = rng.normal(0.0, 0.1, (2, 3))
+        want = _pd_reference(kp, kv, form, q, omega, q_ref, omega_ref, inertia)
+        got = pd_torque(kp, kv, form, q, omega, q_ref, omega_ref, inertia)
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * np.max(np.abs(want)))
+        lists = pd_moment(kp.tolist(), kv.tolist(), form, q.tolist(), omega.tolist(), q_ref.tolist(),
+                          omega_ref.tolist(), inertia.tolist())  # fmt: skip
+        assert lists == got.tolist()
+        flipped += float(q_ref @ q) < 0.0
+    assert 50 < flipped < 150
+
+
+def test_the_quaternion_lists_are_the_arrays_bits() -> None:
+    rng = np.random.default_rng(8)
+    for _ in range(100):
+        p, q = (v / np.linalg.norm(v) for v in rng.normal(size=(2, 4)))
+        v = rng.normal(size=3)
+        np.testing.assert_allclose(quaternion.multiply_list(p.tolist(), q.tolist()), _left(p) @ q, atol=1e-15)
+        assert quaternion.multiply(p, q).tolist() == quaternion.multiply_list(p.tolist(), q.tolist())
+        assert quaternion.error(q, p).tolist() == quaternion.error_list(q.tolist(), p.tolist())
+        assert quaternion.rotate(q, v).tolist() == quaternion.rotate_list(q.tolist(), v.tolist())
+        np.testing.assert_allclose(quaternion.rotate(q, v), quaternion.to_matrix(q) @ v, atol=1e-14)
+        np.testing.assert_array_equal(qpsteer.attitude.spacecraft.cross(q[1:], v), np.cross(q[1:], v))
+    axis = np.array([1.0, -2.0, 0.5])
+    norm = float(np.linalg.norm(axis))
+    want = np.r_[math.cos(0.35), math.sin(0.35) * axis / norm]
+    np.testing.assert_array_equal(quaternion.axis_angle(axis, norm, 0.7), want)
+
+
+def test_the_rate_limit_clips_as_np_clip() -> None:
+    """The servo's clip (scalar, every step): np.clip's values, NaN and -0.0 included."""
+    from qpsteer.attitude import GimbalServo
+
+    servo = GimbalServo()
+    command = np.array([-5.0, -2.0, -0.0, 0.0, 1.999, 2.0, 7.0, np.nan])
+    got = servo.saturate(command)
+    want = np.clip(command, -servo.rate_limit, servo.rate_limit)
+    np.testing.assert_array_equal(got, want)
+    assert np.array_equal(np.signbit(got), np.signbit(want))
+
+
 def test_eigenaxis_profile_known_values():
     slew = EigenaxisSlew([1, 1, 1], math.radians(60), rate_limit=0.05, accel_limit=0.01)
     # ramps of 0.05 / 0.01 = 5 s, coast (pi/3 - 0.25) / 0.05 s

@@ -59,6 +59,19 @@ def test_the_kernel_s_steps_are_python_s_bits(array, servo) -> None:
         assert not np.shares_memory(got, x)
 
 
+def test_each_step_s_result_is_its_own_array() -> None:
+    """The kernel writes into one buffer per plant: what a call returned is not overwritten by the next."""
+    plant = Plant(Spacecraft(J_B, ARRAYS["pyramid"]), GimbalServo(), None)
+    assert plant.native
+    x = np.r_[1.0, np.zeros(6), 0.1, -0.2, 0.3, 0.0, np.zeros(4)]
+    first = plant.rk4(0.0, x, np.full(4, 0.5), 0.001, 10)
+    kept = first.copy()
+    second = plant.rk4(0.01, first, np.full(4, -1.5), 0.001, 10)
+    np.testing.assert_array_equal(first, kept)
+    assert not np.shares_memory(first, second)
+    assert not np.array_equal(first, second)
+
+
 def test_whole_closed_loop_runs_are_python_s_bits(monkeypatch) -> None:
     problem = load_attitude_problem("slew_60deg")
     short = replace(problem, t_end=2.0)
