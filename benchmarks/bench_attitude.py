@@ -9,7 +9,10 @@ Runs every registered law (or ``--laws``) on the shipped attitude problems at th
    CPU second, and whether the plant ran the compiled kernel (``Plant.native``);
 2. per law on the first problem: the closed loop's CPU time against the open-loop simulation of the
    same law (``qpsteer.simulate``, sampled at the control interval, the same number of law steps,
-   the problem's array and start), measured in the same run: issue 29's target is closed / open <= 4.
+   the problem's array and start), measured in the same run: issue 29's target is closed / open <= 4;
+3. ``simulate_attitude_batch`` of 32 eigenaxis slews like the last problem's (random axes, 10 to 90
+   degrees) against ``simulate_attitude`` slew by slew: the outcomes, the largest difference of the
+   attitudes and gimbal angles, and both CPU times.
 
     .venv/bin/python benchmarks/bench_attitude.py
     .venv/bin/python benchmarks/bench_attitude.py --problems slew_60deg --laws mp,sr+null,qp-sr --repeat 3
@@ -19,12 +22,14 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections import Counter
 from collections.abc import Sequence
 
 import numpy as np
 
 import qpsteer
 from qpsteer import laws
+from qpsteer.attitude import EigenaxisSlew, simulate_attitude, simulate_attitude_batch
 from qpsteer.attitude.plant import Plant
 from qpsteer.attitude.problem import load_attitude_problem, run_problem
 from qpsteer.cli.slew import plan_slew
@@ -59,8 +64,10 @@ def tables(
     names: Sequence[str] | None = None,
     repeat: int = 1,
     ratio_laws: Sequence[str] = ("mp", "sr", "sr+null", "qp-sr+null"),
+    batch_laws: Sequence[str] = ("mp", "sr+null"),
+    slews: int = 32,
 ) -> list[str]:
-    """Both tables' lines (a blank line between them)."""
+    """The three tables' lines (a blank line between them)."""
     lines = [
         f"| problem | law | status | simulated s | CPU s {TM} | simulated s / CPU s {TM} | compiled plant |",
         "|---|---|---|---:|---:|---:|---|",
@@ -90,6 +97,55 @@ def tables(
         _, c = _best_cpu(_closed, repeat, problem, name)
         _, o = _best_cpu(_open, repeat, problem, name)
         lines.append(f"| {name} | {c:.3f} | {o:.3f} | {c / o:.1f} | <= 4 |")
+    return [*lines, "", *batch_table(problem, batch_laws, slews)]
+
+
+def _slews(problem, count: int) -> list[EigenaxisSlew]:  # type: ignore[no-untyped-def]
+    """``count`` eigenaxis slews like the problem's, about random axes by 10 to 90 degrees (seeded)."""
+    rng = np.random.default_rng(2029)
+    c = problem.controller()
+    return [
+        EigenaxisSlew(rng.normal(size=3), np.radians(rng.uniform(10.0, 90.0)), c.rate_limit, c.accel_limit)
+        for _ in range(count)
+    ]
+
+
+def batch_table(problem, names: Sequence[str], count: int) -> list[str]:  # type: ignore[no-untyped-def]
+    """``simulate_attitude_batch`` of ``count`` slews against ``simulate_attitude`` slew by slew."""
+    lines = [
+        f"| law ({count} slews like {problem.name}) | outcomes | q, theta within 1e-6 "
+        f"| largest difference in q, theta {TM} | one by one CPU s {TM} | batch CPU s {TM} "
+        f"| one by one / batch {TM} |",
+        "|---|---|---|---:|---:|---:|---:|",
+    ]
+    kw = {
+        "control_dt": problem.control_dt, "dt": problem.dt, "q0": problem.q0, "omega0": problem.omega0,
+        "theta0": problem.theta0,
+    }  # fmt: skip
+    for name in names:
+        controllers = _slews(problem, count)
+        start = time.process_time()
+        one = [
+            simulate_attitude(problem.spacecraft, name, c, problem.t_end, servo=problem.servo(), **kw)
+            for c in controllers
+        ]
+        single = time.process_time() - start
+        start = time.process_time()
+        many = simulate_attitude_batch(
+            problem.spacecraft, name, controllers, problem.t_end, servo=problem.servo(), **kw
+        )
+        batched = time.process_time() - start
+        same = all((a.status, len(a.t)) == (b.status, len(b.t)) for a, b in zip(one, many, strict=True))
+        diff = max(
+            max(float(np.max(np.abs(a.q - b.q))), float(np.max(np.abs(a.theta - b.theta))))
+            for a, b in zip(one, many, strict=True)
+        )
+        counts = Counter(t.status for t in many)
+        outcome = ", ".join(f"{v} {k}" for k, v in sorted(counts.items())) + ("" if same else " (differ)")
+        lines.append(
+            f"| {name} | {outcome} | {'yes' if diff <= 1e-6 else 'no'} | {diff:.1e} | {single:.2f} "
+            f"| {batched:.2f} | {single / batched:.1f} |"
+        )
     return lines
 
 

@@ -297,10 +297,42 @@ class Plant:
         self._u[:] = command
         failed = self._kernel.rk4(*self._native_args, float(dt), int(steps), self._y_pointer)
         if failed:
-            norm = math.sqrt(y[0] * y[0] + y[1] * y[1] + y[2] * y[2] + y[3] * y[3])
-            ti = t + (failed - 1) * dt
-            raise NonFiniteError(f"the attitude quaternion has norm {norm!r} at t = {ti + dt:.6g} s")
+            raise self._quaternion_failure(y, t, failed, dt)
         return y.copy()
+
+    def rk4_rows(
+        self, t: float, x: FloatArray, command: FloatArray, dt: float, steps: int
+    ) -> tuple[FloatArray, list[NonFiniteError | None]]:
+        """:meth:`rk4` on each row of ``x`` (N, 7 + 2n) under its row of ``command`` (N, n).
+
+        Returns the new states (N, 7 + 2n; a failed row holds where its quaternion failed) and, per
+        row, None or the NonFiniteError :meth:`rk4` raises on that row. The compiled kernel steps
+        every row in one call (``qpsteer_plant_rk4_rows``); otherwise, row by row in Python.
+        """
+        y = np.array(x, dtype=float, order="C")
+        errors: list[NonFiniteError | None] = [None] * len(y)
+        if not self.native:
+            for r in range(len(y)):
+                try:
+                    y[r] = self.rk4(t, y[r], command[r], dt, steps)
+                except NonFiniteError as exc:
+                    errors[r] = exc
+            return y, errors
+        u = np.ascontiguousarray(command, dtype=float)
+        failed = np.zeros(len(y), dtype=np.intc)
+        count, first = len(y), self._native_args[:-1]  # rk4's arguments without its u buffer
+        self._kernel.rk4_rows(
+            count, *first, u.ctypes.data, float(dt), int(steps), y.ctypes.data, failed.ctypes.data
+        )
+        for r in np.flatnonzero(failed).tolist():
+            errors[r] = self._quaternion_failure(y[r], t, int(failed[r]), dt)
+        return y, errors
+
+    @staticmethod
+    def _quaternion_failure(y: FloatArray, t: float, failed: int, dt: float) -> NonFiniteError:
+        norm = math.sqrt(y[0] * y[0] + y[1] * y[1] + y[2] * y[2] + y[3] * y[3])
+        ti = t + (failed - 1) * dt
+        return NonFiniteError(f"the attitude quaternion has norm {norm!r} at t = {ti + dt:.6g} s")
 
     def adaptive(
         self, t0: float, t1: float, x: FloatArray, command: FloatArray, method: str, rtol: float, atol: float

@@ -56,11 +56,13 @@ class Servo:
         self.rate_limit = _limit(rate_limit, "rate_limit", "rad/s")
 
     def saturate(self, command: FloatArray) -> FloatArray:
-        """The command clipped to ``[-rate_limit, rate_limit]`` (rad/s, (n,)); unchanged without a limit."""
+        """The command clipped to ``[-rate_limit, rate_limit]``, rad/s, (n,) or (N, n); no limit: a copy."""
         if self.rate_limit is None:
             return np.array(command, dtype=float)
         high = self.rate_limit
         low = -high
+        if np.ndim(command) == 2:  # rows of commands (simulate_attitude_batch)
+            return np.clip(command, low, high)
         return np.array([min(max(v, low), high) for v in float_list(command)])  # np.clip's values, NaN kept
 
     def acceleration(self, command: list[float], theta_dot: list[float]) -> list[float]:

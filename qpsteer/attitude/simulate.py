@@ -117,7 +117,7 @@ class _Record:
     """The samples of one run, appended per control step."""
 
     def __init__(self) -> None:
-        self.rows: dict[str, list[Any]] = {
+        self.rows: dict[str, Any] = {  # lists (simulate_attitude appends) or arrays (the batch)
             name: []
             for name in (
                 "t", "q", "q_ref", "omega", "torque_cmd", "torque", "theta", "theta_dot_cmd", "theta_dot",

@@ -74,11 +74,16 @@ def cross(a: FloatArray, b: FloatArray) -> FloatArray:
     return np.array(cross_list(float_list(a), float_list(b)))
 
 
-def cross_list(a: Sequence[float], b: Sequence[float]) -> list[float]:
-    """:func:`cross` on two sequences of three floats, as a list."""
+def cross_list(a: Sequence[Any], b: Sequence[Any]) -> list[Any]:
+    """:func:`cross` on two sequences of three floats, as a list (or of three columns of N rows)."""
     a1, a2, a3 = a
     b1, b2, b3 = b
     return [a2 * b3 - a3 * b2, a3 * b1 - a1 * b3, a1 * b2 - a2 * b1]
+
+
+def _components(v: Any) -> Any:
+    """The three components of a (3,) vector as floats, or of rows (N, 3) as three columns."""
+    return v.T if isinstance(v, np.ndarray) and v.ndim == 2 else float_list(v)
 
 
 _INERTIA_FIELDS = ("gimbal_spin", "gimbal_transverse", "gimbal_axis", "wheel_spin", "wheel_transverse")
@@ -236,10 +241,14 @@ class Spacecraft:
             torque: The internal moment wanted on the body, N m, (3,).
             omega: Body rate, rad/s, (3,).
             h: Array momentum, body frame, N m s, (3,).
+
+        Rows of each ((N, 3), :func:`~qpsteer.attitude.batch.simulate_attitude_batch`) give rows: the
+        same operations on columns, the same bits per row.
         """
-        c1, c2, c3 = cross_list(float_list(omega), float_list(h))
-        t1, t2, t3 = float_list(torque)
-        return np.array([-t1 - c1, -t2 - c2, -t3 - c3])
+        t1, t2, t3 = _components(torque)
+        c1, c2, c3 = cross_list(_components(omega), _components(h))
+        out = [-t1 - c1, -t2 - c2, -t3 - c3]
+        return np.stack(out, axis=-1) if np.ndim(torque) == 2 else np.array(out)
 
     def internal_moment(self, omega: FloatArray, h: FloatArray, hdot: FloatArray) -> FloatArray:
         """The internal moment the array puts on the body, ``-hdot - omega x h``, N m (3,)."""

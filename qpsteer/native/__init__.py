@@ -361,7 +361,7 @@ def _kernel(key: str, error_key: str, load: Callable[[], Any], fallback: str) ->
 
 
 #: The ABI version of ``plant.c`` (``qpsteer_plant_version()`` must return it).
-PLANT_VERSION = 1
+PLANT_VERSION = 2
 #: The rigid plant's RK4 (:meth:`qpsteer.attitude.plant.Plant.rk4`) in C.
 PLANT_SOURCE = Path(__file__).with_name("plant.c")
 #: The functions of libm that ``plant.c`` may call: those Python's ``math.cos``, ``math.sin`` and
@@ -388,6 +388,12 @@ class PlantKernel:
         fn.argtypes = [_I, _P, _P, _P, _P, _P, _I, _D, _I, _D, _P, _D, _I, _P]
         fn.restype = _I
         self.rk4 = fn
+        rows = lib.qpsteer_plant_rk4_rows
+        rows.argtypes = [_I, _I, _P, _P, _P, _P, _P, _I, _D, _I, _D, _P, _D, _I, _P, _P]
+        rows.restype = None
+        #: ``qpsteer_plant_rk4_rows``: the same steps on many states (count first, then rk4's arguments
+        #: with u and y as rows, and an int per row for its return value).
+        self.rk4_rows = rows
         self._lib = lib
 
 

@@ -10,7 +10,7 @@
  */
 #include <math.h>
 
-#define QPSTEER_PLANT_VERSION 1
+#define QPSTEER_PLANT_VERSION 2
 #define QPSTEER_PLANT_MAXN 36
 
 /* Python's math.cos and math.sin call libm's cos and sin. Called through these pointers, so that the
@@ -124,4 +124,15 @@ int qpsteer_plant_rk4(int n, const double *rotor, const double *torque, const do
         for (j = 0; j < 4; ++j) y[j] = y[j] / norm;
     }
     return 0;
+}
+
+/* qpsteer_plant_rk4 on `count` states at once (qpsteer.attitude.batch): y (count, 7 + 2n) and u
+ * (count, n), row-major; each row of y in place, failed[r] its qpsteer_plant_rk4's return value. */
+void qpsteer_plant_rk4_rows(int count, int n, const double *rotor, const double *torque, const double *offset,
+                            const double *J, const double *Jinv, int first_order, double bandwidth, int limited,
+                            double accel_limit, const double *u, double dt, int steps, double *y, int *failed) {
+    int r;
+    for (r = 0; r < count; ++r)
+        failed[r] = qpsteer_plant_rk4(n, rotor, torque, offset, J, Jinv, first_order, bandwidth, limited,
+                                      accel_limit, u + (long)r * n, dt, steps, y + (long)r * (7 + 2 * n));
 }
