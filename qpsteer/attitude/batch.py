@@ -281,17 +281,7 @@ class _Lockstep:
                 x = self.x[live]
                 q, omega, theta, theta_dot = x[:, :4], x[:, 4:7], x[:, 7 : 7 + n], x[:, 7 + n :].copy()
                 h, J = array.momentum(theta), array.jacobian(theta)
-                tau = np.zeros((len(live), 3))
-                good = np.ones(len(live), dtype=bool)
-                for j, i in enumerate(live.tolist()):
-                    try:
-                        moment = self.controllers[i].torque(t, q[j], omega[j], h[j], sc)
-                        tau[j] = as_vector(moment, 3, "controller torque", " N m")
-                    except LAW_FAILURES as exc:
-                        if k == 0:
-                            raise
-                        good[j] = False
-                        self._stop(i, "failed", f"failed at t = {t:.4f} s: {type(exc).__name__}: {exc}", exc)
+                tau, good = self._moments(live, t, q, omega, h, k)
                 if not good.all():
                     live, x, q, omega, theta, theta_dot, h, J, tau = _keep(
                         good, live, x, q, omega, theta, theta_dot, h, J, tau
@@ -325,6 +315,38 @@ class _Lockstep:
                     progress(min((k + 1) * self.control_dt, t_end), t_end)
         if progress is not None:
             progress(t_end, t_end)
+
+    def _moments(
+        self, live: np.ndarray, t: float, q: FloatArray, omega: FloatArray, h: FloatArray, k: int
+    ) -> tuple[FloatArray, np.ndarray]:
+        """The live controllers' moments (N, 3), and which gave one (the others' runs end "failed").
+
+        Controllers of one class: their class's ``torques`` (vectorised for the slews and PDs).
+        Mixed classes, or a ``torques`` that raises or gives a non-finite row: one by one, which
+        names the runs that failed.
+        """
+        controllers = [self.controllers[i] for i in live.tolist()]
+        kind = type(controllers[0])
+        good = np.ones(len(live), dtype=bool)
+        if all(type(c) is kind for c in controllers):
+            try:
+                tau = np.asarray(kind.torques(controllers, t, q, omega, h, self.sc), dtype=float)
+                if tau.shape == (len(live), 3) and np.isfinite(tau).all():
+                    return tau, good
+            except LAW_FAILURES:
+                pass
+        tau = np.zeros((len(live), 3))
+        for j, c in enumerate(controllers):
+            try:
+                moment = c.torque(t, q[j], omega[j], h[j], self.sc)
+                tau[j] = as_vector(moment, 3, "controller torque", " N m")
+            except LAW_FAILURES as exc:
+                if k == 0:
+                    raise
+                good[j] = False
+                message = f"failed at t = {t:.4f} s: {type(exc).__name__}: {exc}"
+                self._stop(int(live[j]), "failed", message, exc)
+        return tau, good
 
     def _blocked(self, live: np.ndarray, batch: StepBatch, t: float) -> np.ndarray:
         """Which live runs stop here (as simulate_attitude's ``blocked``); their statuses set."""

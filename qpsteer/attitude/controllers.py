@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import warnings
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -47,6 +48,27 @@ class Controller(ABC):
     ) -> FloatArray:
         """The internal moment wanted on the body, N m, body frame, (3,)."""
 
+    @classmethod
+    def torques(
+        cls,
+        controllers: Sequence[Controller],
+        t: float,
+        q: FloatArray,
+        omega: FloatArray,
+        h: FloatArray,
+        spacecraft: Spacecraft,
+    ) -> FloatArray:
+        """The moments of many controllers of this class at one instant, N m, (N, 3).
+
+        Row i is ``controllers[i].torque(t, q[i], omega[i], h[i], spacecraft)`` (q (N, 4), omega
+        and h (N, 3)), to the bit. This default calls each; a class with a vectorised form overrides
+        it (:func:`~qpsteer.attitude.simulate_attitude_batch` calls it once per control instant).
+        """
+        return np.array(
+            [as_vector(c.torque(t, q[i], omega[i], h[i], spacecraft), 3, "controller torque", " N m")
+             for i, c in enumerate(controllers)]
+        ).reshape(len(controllers), 3)  # fmt: skip
+
     def reference(self, t: float) -> FloatArray | None:
         """The reference attitude (4,), scalar first, reference frame to inertial; or None."""
         return None
@@ -70,6 +92,11 @@ class Controller(ABC):
     def __repr__(self) -> str:
         args = ", ".join(f"{k}={v!r}" for k, v in self.params().items())
         return f"{type(self).__name__}({args})"
+
+
+def _columns(gains: Sequence[FloatArray]) -> FloatArray:
+    """N (3, 3) matrices as (3, 3, N): element (i, j) of each as one column (pd_moment's rows of columns)."""
+    return np.moveaxis(np.array(gains), 0, -1)
 
 
 def pd_gain(value: Any, name: str) -> FloatArray:
@@ -136,19 +163,21 @@ def pd_torque(
 
 
 def pd_moment(
-    kp: list[list[float]],
-    kv: list[list[float]],
+    kp: Any,
+    kv: Any,
     form: str,
-    q: list[float],
-    omega: list[float],
-    q_ref: list[float],
-    omega_ref: list[float],
-    inertia: list[list[float]],
-) -> list[float]:
+    q: Any,
+    omega: Any,
+    q_ref: Any,
+    omega_ref: Any,
+    inertia: Any,
+) -> list[Any]:
     """:func:`pd_torque` on lists of floats (3 x 3 gains and inertia as rows): the moment as a list.
 
     The operations of :func:`~qpsteer.attitude.quaternion.error` and
     :func:`~qpsteer.attitude.quaternion.rotate`, in their order; the matrix products row by row.
+    Every float may be a column of N rows instead (the gains (3, 3, N), the vectors (size, N)):
+    N moments' columns, each row the floats' bits (:meth:`Controller.torques`).
     """
     e0, e1, e2, e3 = error_list(q, q_ref)
     w1, w2, w3 = omega
@@ -245,12 +274,41 @@ class QuaternionPD(Controller):
                 self.q_ref.tolist(), [0.0, 0.0, 0.0], spacecraft.inertia.tolist(),
             )
         )  # fmt: skip
+        return self._finish(tau)
+
+    def _finish(self, tau: FloatArray) -> FloatArray:
+        """``tau`` plus the bias, scaled to ``max_moment``."""
         if self.bias is not None:
             tau = tau + self.bias
         if self.max_moment is not None:
             size = float(np.linalg.norm(tau))
             if size > self.max_moment:
                 tau = tau * (self.max_moment / size)
+        return tau
+
+    @classmethod
+    def torques(
+        cls,
+        controllers: Sequence[Controller],
+        t: float,
+        q: FloatArray,
+        omega: FloatArray,
+        h: FloatArray,
+        spacecraft: Spacecraft,
+    ) -> FloatArray:
+        """:meth:`Controller.torques`, the PDs of one form evaluated on columns (bias and limit per row)."""
+        pds = [c for c in controllers if type(c) is QuaternionPD]
+        if len(pds) < len(controllers) or len({c.form for c in pds}) > 1:
+            return super().torques(controllers, t, q, omega, h, spacecraft)
+        tau = np.stack(
+            pd_moment(
+                _columns([c.kp for c in pds]), _columns([c.kv for c in pds]), pds[0].form, q.T, omega.T,
+                np.array([c.q_ref for c in pds]).T, [0.0, 0.0, 0.0], spacecraft.inertia.tolist(),
+            ),
+            axis=1,
+        )  # fmt: skip
+        if any(c.bias is not None or c.max_moment is not None for c in pds):
+            return np.array([c._finish(row) for c, row in zip(pds, tau, strict=True)])
         return tau
 
     def natural_frequency(self, inertia: Any = None) -> FloatArray:

@@ -19,6 +19,7 @@ already contains the array's gyroscopic term, see :mod:`qpsteer.attitude.spacecr
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -155,22 +156,47 @@ class EigenaxisSlew(Controller):
     ) -> FloatArray:
         """The PD on the errors against the reference, plus the feed-forward when asked, N m (3,)."""
         phi, rate, accel = self.profile(t)
-        q_ref = self._reference(t, phi)
         axis = self.axis.tolist()
-        J = spacecraft.inertia.tolist()
-        qs, ws = float_list(q), float_list(omega)
-        tau = pd_moment(
-            self.kp.tolist(), self.kv.tolist(), self.form, qs, ws, q_ref, [a * rate for a in axis], J
-        )
-        if self.feedforward:
-            e0, e1, e2, e3 = error_list(qs, q_ref)
-            alpha = rotate_list((e0, -e1, -e2, -e3), [a * accel for a in axis])
-            jw = [r[0] * ws[0] + r[1] * ws[1] + r[2] * ws[2] for r in J]
-            gyro = cross_list(ws, jw)
-            tau = [
-                u + (r[0] * alpha[0] + r[1] * alpha[1] + r[2] * alpha[2]) + g for u, r, g in zip(tau, J, gyro)
-            ]
+        tau = _slew_moment(
+            self.kp.tolist(), self.kv.tolist(), self.form, self.feedforward, float_list(q), float_list(omega),
+            self._reference(t, phi), [a * rate for a in axis], [a * accel for a in axis],
+            spacecraft.inertia.tolist(),
+        )  # fmt: skip
         return np.array(tau)
+
+    @classmethod
+    def torques(
+        cls,
+        controllers: Sequence[Controller],
+        t: float,
+        q: FloatArray,
+        omega: FloatArray,
+        h: FloatArray,
+        spacecraft: Spacecraft,
+    ) -> FloatArray:
+        """:meth:`Controller.torques` on columns, for slews of one form and feed-forward setting.
+
+        The profiles and references per slew (floats), then one PD over the N rows: each row is the
+        slew's :meth:`torque`, bit for bit (numpy's elementwise operations are IEEE's, as Python's).
+        """
+        slews = [c for c in controllers if type(c) is EigenaxisSlew]
+        if len(slews) < len(controllers) or len({(c.form, c.feedforward) for c in slews}) > 1:
+            return super().torques(controllers, t, q, omega, h, spacecraft)
+        refs, rates, accels = [], [], []
+        for c in slews:
+            phi, rate, accel = c.profile(t)
+            refs.append(c._reference(t, phi))
+            rates.append(rate)
+            accels.append(accel)
+        axes = np.array([c.axis for c in slews])
+        kp, kv = (np.moveaxis(np.array([getattr(c, g) for c in slews]), 0, -1) for g in ("kp", "kv"))
+        omega_ref = (axes * np.array(rates)[:, None]).T
+        alpha_ref = (axes * np.array(accels)[:, None]).T
+        tau = _slew_moment(
+            kp, kv, slews[0].form, slews[0].feedforward, q.T, omega.T, np.array(refs).T, omega_ref, alpha_ref,
+            spacecraft.inertia.tolist(),
+        )  # fmt: skip
+        return np.stack(tau, axis=1)
 
     def hdot_preview(self, t: float, spacecraft: Spacecraft) -> FloatArray:
         """The profile's request at ``t``: ``-J_B alpha_ref + omega_ref x J_B omega_ref``, N m (3,).
@@ -191,3 +217,32 @@ class EigenaxisSlew(Controller):
             "q_start": self.q_start.tolist(), "t_start": self.t_start, "feedforward": self.feedforward,
             "form": self.form,
         }  # fmt: skip
+
+
+def _slew_moment(
+    kp: Any,
+    kv: Any,
+    form: str,
+    feedforward: bool,
+    q: Any,
+    omega: Any,
+    q_ref: Any,
+    omega_ref: Any,
+    alpha_ref: Any,
+    inertia: list[list[float]],
+) -> list[Any]:
+    """The slew's moment on floats or columns (:func:`~qpsteer.attitude.controllers.pd_moment`'s forms).
+
+    The PD, plus with ``feedforward`` ``J_B C(q_e)^T alpha_ref + omega x J_B omega``.
+    """
+    tau = pd_moment(kp, kv, form, q, omega, q_ref, omega_ref, inertia)
+    if not feedforward:
+        return tau
+    e0, e1, e2, e3 = error_list(q, q_ref)
+    alpha = rotate_list((e0, -e1, -e2, -e3), alpha_ref)
+    w1, w2, w3 = omega
+    jw = [r[0] * w1 + r[1] * w2 + r[2] * w3 for r in inertia]
+    gyro = cross_list(omega, jw)
+    return [
+        u + (r[0] * alpha[0] + r[1] * alpha[1] + r[2] * alpha[2]) + g for u, r, g in zip(tau, inertia, gyro)
+    ]

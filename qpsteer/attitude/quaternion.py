@@ -64,8 +64,11 @@ def multiply(p: FloatArray, q: FloatArray) -> FloatArray:
     return np.array(multiply_list(float_list(p), float_list(q)))
 
 
-def multiply_list(p: Sequence[float], q: Sequence[float]) -> list[float]:
-    """:func:`multiply` on two sequences of four floats, as a list (the scalar arithmetic of one step)."""
+def multiply_list(p: Sequence[Any], q: Sequence[Any]) -> list[Any]:
+    """:func:`multiply` on two sequences of four floats, as a list (the scalar arithmetic of one step).
+
+    Four columns of N rows each give the N products' columns: the same operations, the same bits.
+    """
     p0, p1, p2, p3 = p
     q0, q1, q2, q3 = q
     return [
@@ -148,17 +151,21 @@ def error(q: FloatArray, q_ref: FloatArray) -> FloatArray:
     return np.array(error_list(float_list(q), float_list(q_ref)))
 
 
-def error_list(q: Sequence[float], q_ref: Sequence[float]) -> list[float]:
-    """:func:`error` on two sequences of four floats, as a list."""
+def error_list(q: Sequence[Any], q_ref: Sequence[Any]) -> list[Any]:
+    """:func:`error` on two sequences of four floats, as a list (or of four columns of N rows)."""
     r0, r1, r2, r3 = q_ref
     qe = multiply_list((r0, -r1, -r2, -r3), q)
-    return [-v for v in qe] if qe[0] < 0.0 else qe
+    sign = (
+        np.where(qe[0] < 0.0, -1.0, 1.0) if isinstance(qe[0], np.ndarray) else (-1.0 if qe[0] < 0.0 else 1.0)
+    )
+    return [v * sign for v in qe]  # times -1.0 or 1.0: exactly -v or v
 
 
-def rotate_list(q: Sequence[float], v: Sequence[float]) -> list[float]:
+def rotate_list(q: Sequence[Any], v: Sequence[Any]) -> list[Any]:
     """:func:`rotate` of one vector: ``q`` four floats, ``v`` three; the result as a list.
 
     The operations of the batched form's two cross products, in their order: the same bits.
+    Columns of N rows work as the floats do.
     """
     w, x, y, z = q
     a, b, c = v

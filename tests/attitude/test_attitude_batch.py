@@ -192,3 +192,55 @@ def test_the_python_plant_steps_rows_as_the_kernel() -> None:
         np.testing.assert_array_equal(a[r], Plant.rk4(python, 0.2, x[r], command[r], 0.001, 10))
     assert [e is None for e in errors_a] == [True, True, True, False, True]
     assert str(errors_a[3]) == str(errors_b[3]) and "t = 0.201 s" in str(errors_a[3])
+
+
+def _states(count: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    q = rng.normal(size=(count, 4))
+    return (
+        q / np.linalg.norm(q, axis=1)[:, None],
+        rng.normal(0, 0.05, (count, 3)),
+        rng.normal(0, 2, (count, 3)),
+    )
+
+
+@pytest.mark.parametrize("form", ["inertia", "mrp", "wie"])
+@pytest.mark.parametrize("feedforward", [False, True])
+def test_the_slews_moments_on_columns_are_each_slew_s_bits(form, feedforward) -> None:
+    """EigenaxisSlew.torques: one PD over the rows, each row the slew's torque() to the bit, with full
+    gains, errors past 90 degrees (the sign flip) and instants in every part of the profile."""
+    rng = np.random.default_rng(9)
+    count = 40
+    gains = []
+    for _ in range(2):
+        a = rng.normal(size=(count, 3, 3))
+        gains.append(a @ np.swapaxes(a, 1, 2) + np.eye(3))
+    controllers = [
+        EigenaxisSlew(rng.normal(size=3), rng.uniform(-2, 2), 0.05, 0.01, kp=gains[0][i], kv=gains[1][i],
+                      q_start=quaternion.from_axis_angle(rng.normal(size=3), 1.0), t_start=rng.uniform(0, 3),
+                      feedforward=feedforward, form=form)
+        for i in range(count)
+    ]  # fmt: skip
+    q, omega, h = _states(count, 2)
+    for t in (0.0, 2.0, 7.5, 30.0, 90.0):
+        rows = EigenaxisSlew.torques(controllers, t, q, omega, h, SC)
+        one = np.array([c.torque(t, q[i], omega[i], h[i], SC) for i, c in enumerate(controllers)])
+        np.testing.assert_array_equal(rows, one)
+    assert np.any(np.einsum("ij,ij->i", q, np.array([c.reference(30.0) for c in controllers])) < 0)
+
+
+def test_the_pds_moments_on_columns_and_the_default_loop() -> None:
+    q, omega, h = _states(12, 3)
+    rng = np.random.default_rng(4)
+    pds = [QuaternionPD(rng.uniform(1, 9), rng.uniform(1, 5), q_ref=quaternion.from_axis_angle([1, 2, 3], i))
+           for i in range(12)]  # fmt: skip
+    limited = [*pds[:6], QuaternionPD(bias=[0.1, 0, 0], max_moment=0.5), *pds[7:]]
+    mixed = [*pds[:6], MomentReference([1, 2, 3]), *pds[7:]]
+    for group in (pds, limited, mixed):
+        rows = type(group[0]).torques(group, 0.5, q, omega, h, SC)
+        one = np.array([c.torque(0.5, q[i], omega[i], h[i], SC) for i, c in enumerate(group)])
+        np.testing.assert_array_equal(rows, one)
+    assert np.linalg.norm(type(limited[0]).torques(limited, 0.5, q, omega, h, SC)[6]) <= 0.5 + 1e-15
+    two = [MomentReference([1, 0, 0]), MomentReference([0, 2, 0], t_end=0.1)]
+    moments = MomentReference.torques(two, 0.5, q[:2], omega[:2], h[:2], SC)
+    np.testing.assert_array_equal(moments, [[1, 0, 0], [0, 0, 0]])
