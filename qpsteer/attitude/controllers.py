@@ -29,7 +29,10 @@ from qpsteer.attitude.quaternion import IDENTITY, as_quaternion, error_list, rot
 from qpsteer.attitude.spacecraft import Spacecraft
 from qpsteer.errors import NonFiniteError, ParameterError, ShapeError, UnknownNameError
 
-__all__ = ["Controller", "MomentReference", "QuaternionPD", "pd_form", "pd_gain", "pd_moment", "pd_torque"]
+__all__ = [
+    "Controller", "MomentReference", "QuaternionPD", "gain_columns", "pd_form", "pd_gain", "pd_moment",
+    "pd_torque",
+]  # fmt: skip
 
 #: The PD forms: ``"inertia"`` (the gains times J_B on the quaternion error), ``"mrp"`` (Valk et
 #: al.'s: times J_B on the MRP error), ``"wie"`` (Wie's: N m gains on the quaternion error).
@@ -94,7 +97,7 @@ class Controller(ABC):
         return f"{type(self).__name__}({args})"
 
 
-def _columns(gains: Sequence[FloatArray]) -> FloatArray:
+def gain_columns(gains: Sequence[FloatArray]) -> FloatArray:
     """N (3, 3) matrices as (3, 3, N): element (i, j) of each as one column (pd_moment's rows of columns)."""
     return np.moveaxis(np.array(gains), 0, -1)
 
@@ -300,10 +303,11 @@ class QuaternionPD(Controller):
         pds = [c for c in controllers if type(c) is QuaternionPD]
         if len(pds) < len(controllers) or len({c.form for c in pds}) > 1:
             return super().torques(controllers, t, q, omega, h, spacecraft)
+        kp, kv = gain_columns([c.kp for c in pds]), gain_columns([c.kv for c in pds])
         tau = np.stack(
             pd_moment(
-                _columns([c.kp for c in pds]), _columns([c.kv for c in pds]), pds[0].form, q.T, omega.T,
-                np.array([c.q_ref for c in pds]).T, [0.0, 0.0, 0.0], spacecraft.inertia.tolist(),
+                kp, kv, pds[0].form, q.T, omega.T, np.array([c.q_ref for c in pds]).T, [0.0, 0.0, 0.0],
+                spacecraft.inertia.tolist(),
             ),
             axis=1,
         )  # fmt: skip

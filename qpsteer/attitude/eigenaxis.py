@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from qpsteer._validate import FloatArray, as_vector, float_list, positive_number, real_number, unit_vector
-from qpsteer.attitude.controllers import Controller, pd_form, pd_gain, pd_moment
+from qpsteer.attitude.controllers import Controller, gain_columns, pd_form, pd_gain, pd_moment
 from qpsteer.attitude.quaternion import (
     IDENTITY,
     as_quaternion,
@@ -189,7 +189,7 @@ class EigenaxisSlew(Controller):
             rates.append(rate)
             accels.append(accel)
         axes = np.array([c.axis for c in slews])
-        kp, kv = (np.moveaxis(np.array([getattr(c, g) for c in slews]), 0, -1) for g in ("kp", "kv"))
+        kp, kv = gain_columns([c.kp for c in slews]), gain_columns([c.kv for c in slews])
         omega_ref = (axes * np.array(rates)[:, None]).T
         alpha_ref = (axes * np.array(accels)[:, None]).T
         tau = _slew_moment(
