@@ -8,11 +8,12 @@ and :func:`overview_jobs`'s, :func:`figure_stream` draws them as the runs finish
 
 from __future__ import annotations
 
-import re
 import threading
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
+
+from qpsteer._names import safe_name
 
 if TYPE_CHECKING:
     from qpsteer.campaign import RunResult
@@ -26,15 +27,6 @@ __all__ = [
     "run_job",
     "safe_name",
 ]
-
-
-def safe_name(name: str) -> str:
-    """A law or maneuver name as a file-name part: ``'+'`` becomes ``'_plus_'``, odd characters ``'_'``.
-
-    >>> safe_name("qp-sr+null")
-    'qp-sr_plus_null'
-    """
-    return re.sub(r"[^A-Za-z0-9._-]", "_", name.replace("+", "_plus_"))
 
 
 #: Per thread (and so per worker process): the last run figure, whose panels the next one reuses.

@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from qpsteer import laws
-from qpsteer.campaign.figures import safe_name
+from qpsteer._names import safe_name
 from qpsteer.maneuvers import Maneuver
 from qpsteer.report import summary_row
 from qpsteer.sim.simulator import Trajectory

@@ -16,7 +16,7 @@ __all__ = ["sections_of", "sweep_spec_of"]
 
 
 def _runs(folder: Path) -> Section | None:
-    from qpsteer.campaign import safe_name
+    from qpsteer._names import safe_name
     from qpsteer.htmlreport.runs import runs_section
     from qpsteer.sim.simulator import Trajectory
 

@@ -21,8 +21,8 @@ import pyarrow as pa
 import pyarrow.compute as pc
 from matplotlib.figure import Figure
 
+from qpsteer._names import safe_name
 from qpsteer._validate import FloatArray
-from qpsteer.campaign import safe_name
 from qpsteer.errors import UnknownNameError, did_you_mean
 from qpsteer.model.array import describe_array, failure_note
 from qpsteer.plots._layout import (
