@@ -11,11 +11,14 @@ one run and not another fails here rather than in a review.
 
 from __future__ import annotations
 
+import matplotlib
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.legend import Legend
 from matplotlib.text import Text
 from matplotlib.transforms import Bbox
+
+from qpsteer.plots._layout import PNG_TEXT_HINTING
 
 #: Pixels two boxes may share before they count as overlapping (anti-aliasing, rounding).
 SLACK = 1.0
@@ -25,8 +28,13 @@ def texts(fig: Figure) -> list[tuple[str, tuple[object, str], Bbox]]:
     """Every visible, non-empty text of ``fig`` after a draw: (text, (owner, role), extent in pixels).
 
     The owner is the panel (Axes), legend or figure; the role what the text is there (``"x ticks"``,
-    ``"title"``, ...).
+    ``"title"``, ...). Drawn and measured with the text hinting of the PNG files qpsteer writes.
     """
+    with matplotlib.rc_context({"text.hinting": PNG_TEXT_HINTING}):
+        return _texts(fig)
+
+
+def _texts(fig: Figure) -> list[tuple[str, tuple[object, str], Bbox]]:
     canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
     canvas.draw()
     renderer = canvas.get_renderer()

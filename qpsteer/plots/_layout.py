@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import matplotlib
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.gridspec import GridSpec
@@ -29,6 +30,8 @@ from matplotlib.ticker import FuncFormatter, LogLocator, NullLocator, ScalarForm
 
 __all__ = [
     "COMPONENT_COLORS",
+    "PNG_COMPRESS_LEVEL",
+    "PNG_TEXT_HINTING",
     "Margins",
     "decade_label",
     "fixed_grid",
@@ -49,14 +52,25 @@ __all__ = [
 PNG_COMPRESS_LEVEL = 1
 
 
+#: The FreeType hinting of the text in the PNG files qpsteer writes (matplotlib's ``text.hinting``):
+#: none. Hinting snaps each glyph's outline to the pixel grid; matplotlib 3.11 hints every glyph
+#: of every text it shapes, which costs about a sixth of drawing a run figure
+#: (``benchmarks/bench_reproduce.py --hinting``). Unhinted DejaVu Sans at 100 dpi is as legible
+#: (the letters keep their shapes, their stems are not snapped to whole pixels); the figures'
+#: legibility checks hold (``tests/legibility.py``).
+PNG_TEXT_HINTING = "no_hinting"
+
+
 def save_figure(fig: Figure, path: str | Path, dpi: float) -> Path:
     """Write ``fig`` to ``path`` (its format from the suffix) at ``dpi``; returns the path.
 
-    A ``.png`` is written at :data:`PNG_COMPRESS_LEVEL`; other formats as matplotlib writes them.
+    A ``.png`` is written at :data:`PNG_COMPRESS_LEVEL` with its text hinted as
+    :data:`PNG_TEXT_HINTING` says; other formats as matplotlib writes them.
     """
     p = Path(path)
     if p.suffix.lower() == ".png":
-        fig.savefig(p, dpi=dpi, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
+        with matplotlib.rc_context({"text.hinting": PNG_TEXT_HINTING}):
+            fig.savefig(p, dpi=dpi, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
     else:
         fig.savefig(p, dpi=dpi)
     return p

@@ -4,6 +4,7 @@ import dataclasses
 import io
 import math
 
+import matplotlib
 import numpy as np
 import pytest
 from legibility import overlaps
@@ -322,17 +323,23 @@ def test_save_figure_writes_png_fast_with_the_same_pixels_and_other_formats_as_m
 ) -> None:
     from PIL import Image
 
-    from qpsteer.plots._layout import PNG_COMPRESS_LEVEL, save_figure
+    from qpsteer.plots._layout import PNG_COMPRESS_LEVEL, PNG_TEXT_HINTING, save_figure
 
-    assert PNG_COMPRESS_LEVEL == 1
+    assert PNG_COMPRESS_LEVEL == 1 and PNG_TEXT_HINTING == "no_hinting"
     fig = plot_trajectory(sr_traj)
+    before = matplotlib.rcParams["text.hinting"]
     path = save_figure(fig, tmp_path / "run.png", 40)
     assert path == tmp_path / "run.png"
-    default = tmp_path / "default.png"
-    fig.savefig(default, dpi=40)
+    assert matplotlib.rcParams["text.hinting"] == before  # the setting is the file's, not global
+    default, hinted = tmp_path / "default.png", tmp_path / "hinted.png"
+    with matplotlib.rc_context({"text.hinting": "no_hinting"}):
+        fig.savefig(default, dpi=40)
+    fig.savefig(hinted, dpi=40)  # matplotlib's default hinting, outside the context
     fast, slow = path.read_bytes(), default.read_bytes()
     assert _idat_level(fast) == 0 and _idat_level(slow) == 2  # zlib level 1 against Pillow's 6
-    with Image.open(path) as a, Image.open(default) as b:
+    with Image.open(path) as a, Image.open(default) as b, Image.open(hinted) as c:
         assert a.size == b.size and a.tobytes() == b.tobytes()  # lossless: the same pixels
+        if before not in ("no_hinting", "none"):  # hinted text: other pixels, the same size
+            assert a.size == c.size and a.tobytes() != c.tobytes()
     svg = save_figure(fig, tmp_path / "run.svg", 40)  # no Pillow settings for a vector format
     assert svg.read_text().lstrip().startswith("<?xml")
