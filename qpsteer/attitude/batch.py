@@ -147,8 +147,12 @@ def simulate_attitude_batch(
     if progress is not None and not callable(progress):
         raise ParameterError(f"progress must be callable as progress(t, t_end) or None, got {progress!r}")
     n, count = spacecraft.array.n, len(runs)
-    q = _rows(q0, count, 4, "q0", "", IDENTITY)
-    q = np.array([as_quaternion(r, f"q0[{i}]") for i, r in enumerate(q)])
+    if np.ndim(q0) == 2:  # one attitude per run, each named by its row
+        q = np.array(
+            [as_quaternion(r, f"q0[{i}]") for i, r in enumerate(_rows(q0, count, 4, "q0", "", IDENTITY))]
+        )
+    else:
+        q = np.tile(as_quaternion(q0, "q0"), (count, 1))
     zeros = np.zeros(n)
     omega = _rows(omega0, count, 3, "omega0", " rad/s", np.zeros(3))
     theta = _rows(theta0, count, n, "theta0", " rad", zeros)

@@ -14,6 +14,7 @@ import math
 import numpy as np
 import pytest
 
+import qpsteer
 from qpsteer import pyramid
 from qpsteer.attitude import (
     EigenaxisSlew,
@@ -244,3 +245,29 @@ def test_the_pds_moments_on_columns_and_the_default_loop() -> None:
     two = [MomentReference([1, 0, 0]), MomentReference([0, 2, 0], t_end=0.1)]
     moments = MomentReference.torques(two, 0.5, q[:2], omega[:2], h[:2], SC)
     np.testing.assert_array_equal(moments, [[1, 0, 0], [0, 0, 0]])
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"dt": 0.02},  # dt > control_dt
+        {"t_end": 1.005},  # not a multiple of control_dt
+        {"law": "sr-null"},  # unknown law: the name suggested
+        {"method": "rk5"},
+        {"q0": [2.0, 0.0, 0.0, 0.0]},
+        {"theta0": [0.0, 0.0, np.inf, 0.0]},
+        {"max_rate": -1.0},
+        {"servo": "gimbal"},
+    ],
+    ids=lambda kw: next(iter(kw)),
+)
+def test_bad_arguments_raise_as_simulate_attitude_s(kw) -> None:
+    """The batch checks its arguments as simulate_attitude does: the same error, the same message."""
+    args = {"law": "sr", "t_end": 1.0, **kw}
+    law, t_end = args.pop("law"), args.pop("t_end")
+    with pytest.raises(Exception) as one:
+        simulate_attitude(SC, law, ZERO_MOMENT, t_end, **args)
+    with pytest.raises(type(one.value)) as many:
+        simulate_attitude_batch(SC, law, [ZERO_MOMENT, ZERO_MOMENT], t_end, **args)
+    assert str(many.value) == str(one.value)
+    assert isinstance(one.value, qpsteer.errors.QpsteerError)
