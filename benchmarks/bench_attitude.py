@@ -10,7 +10,7 @@ Runs every registered law (or ``--laws``) on the shipped attitude problems at th
 2. per law on the first problem: the closed loop's CPU time against the open-loop simulation of the
    same law (``qpsteer.simulate``, sampled at the control interval, the same number of law steps,
    the problem's array and start), measured in the same run: issue 29's target is closed / open <= 4;
-3. ``simulate_attitude_batch`` of 32 eigenaxis slews like the last problem's (random axes, 10 to 90
+3. ``simulate_attitude_batch`` of 16 eigenaxis slews like the last problem's (random axes, 10 to 90
    degrees) against ``simulate_attitude`` slew by slew: the outcomes, the largest difference of the
    attitudes and gimbal angles, and both CPU times.
 
@@ -65,7 +65,7 @@ def tables(
     repeat: int = 1,
     ratio_laws: Sequence[str] = ("mp", "sr", "sr+null", "qp-sr+null"),
     batch_laws: Sequence[str] = ("mp", "sr+null"),
-    slews: int = 32,
+    slews: int = 16,
 ) -> list[str]:
     """The three tables' lines (a blank line between them)."""
     lines = [
