@@ -48,6 +48,7 @@ def test_laws_check_says_what_it_checked(capsys) -> None:
     assert last.startswith(f"checked {len(laws.available())} laws: each built with its default parameters;")
 
 
+@pytest.mark.slow  # an end-to-end atlas run of the CLI
 def test_atlas_shows_progress(tmp_path, capsys) -> None:
     assert cli.main(["atlas", "--directions", "3000", "--format", "svg", "--out", str(tmp_path)]) == 0
     err = capsys.readouterr().err

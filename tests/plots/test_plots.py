@@ -253,6 +253,7 @@ def _png(fig: Figure) -> bytes:
     return out.getvalue()
 
 
+@pytest.mark.slow  # figure files (PNG bytes of many redrawn figures)
 def test_a_reused_run_figure_is_pixel_for_pixel_a_new_one(sr_traj, mp_traj):
     """plot_trajectory(fig=a figure it drew) keeps the panels and their ticks, and nothing else: each
     run drawn into it, after runs of other kinds (a log rate axis, an offset text, an early end, a
