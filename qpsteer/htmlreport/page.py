@@ -69,14 +69,45 @@ def plotly_js_path() -> Path:
     return path
 
 
+def _round_one(v: float, digits: int) -> float | None:
+    """``v`` to ``digits`` significant digits as its decimal string says (None if not finite)."""
+    return float(f"{v:.{digits}g}") if math.isfinite(v) else None
+
+
 def rounded(values: Any, digits: int = 5) -> Any:
-    """``values`` (a number or array) as JSON-ready lists with ``digits`` significant digits; NaN -> None."""
+    """``values`` (a number or array) as JSON-ready lists with ``digits`` significant digits; NaN -> None.
+
+    Each number is ``float(f"{v:.{digits}g}")``, the double nearest to ``v`` written with ``digits``
+    digits (so the page's JSON is short). Arrays are rounded in numpy: ``v`` scaled by a power of
+    ten to ``digits`` integer digits, rounded to an integer and scaled back, each step exact or one
+    correctly rounded operation; the few numbers where that could differ from the decimal string
+    (within rounding error of a half, an exponent at a power of ten, beyond ``1e22``) are
+    formatted one by one.
+    """
     arr = np.asarray(values, dtype=float)
     if arr.ndim == 0:
-        v = float(arr)
-        return float(f"{v:.{digits}g}") if math.isfinite(v) else None
-    flat = [float(f"{v:.{digits}g}") if math.isfinite(v) else None for v in arr.ravel().tolist()]
-    return np.asarray(flat, dtype=object).reshape(arr.shape).tolist()
+        return _round_one(float(arr), digits)
+    flat = arr.ravel()
+    finite = np.isfinite(flat)
+    out = np.where(finite, flat, 0.0)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        exponent = np.floor(np.log10(np.abs(out)))
+        shift = np.where(out == 0.0, 0.0, digits - 1 - exponent)  # decimals kept
+        ok = finite & (np.abs(shift) <= 22)
+        shift = np.where(ok, shift, 0.0)
+        power = 10.0 ** np.abs(shift)  # exact for |shift| <= 22
+        scaled = np.where(shift >= 0, out * power, out / power)  # one rounding
+        k = np.rint(scaled)
+        near_half = np.abs(np.abs(scaled - k) - 0.5) <= 10.0**digits * 1e-15
+        size = np.abs(k)
+        ok &= ~near_half & ((size < 10.0**digits) & (size >= 10.0 ** (digits - 1)) | (out == 0.0))
+        result = np.where(shift >= 0, k / power, k * power)  # one correctly rounded operation
+    listed: list[Any] = result.tolist()
+    for i in np.flatnonzero(~ok).tolist():
+        listed[i] = _round_one(float(flat[i]), digits)
+    if arr.ndim == 1:
+        return listed
+    return np.asarray(listed, dtype=object).reshape(arr.shape).tolist()
 
 
 def table_html(

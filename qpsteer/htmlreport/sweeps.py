@@ -13,7 +13,6 @@ are marked.
 from __future__ import annotations
 
 import html
-import math
 import shlex
 from pathlib import Path
 from typing import Any
@@ -24,6 +23,7 @@ import pyarrow as pa
 from qpsteer.htmlreport.page import Section, rounded, table_html
 from qpsteer.htmlreport.runs import history
 from qpsteer.model.array import describe_array, failure_note
+from qpsteer.plots.mollweide import mollweide
 from qpsteer.sweep.cases import PAPER_DIRECTIONS
 from qpsteer.sweep.figures import median_per_direction
 from qpsteer.sweep.spec import SweepSpec
@@ -36,24 +36,6 @@ RECORDED = 6
 #: Samples kept of a recorded history (evenly strided).
 _SAMPLES = 300
 _STOPS = ("full run", "rate limit first", "singular (internal)", "singular (saturation)")
-
-
-def mollweide(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Mollweide map coordinates (x in [-2 sqrt 2, 2 sqrt 2], y in [-sqrt 2, sqrt 2]) of unit vectors."""
-    lon = np.arctan2(d[:, 1], d[:, 0])
-    lat = np.arcsin(np.clip(d[:, 2], -1.0, 1.0))
-    theta = lat.copy()
-    target = math.pi * np.sin(lat)
-    for _ in range(50):  # Newton on 2 theta + sin 2 theta = pi sin lat
-        f = 2 * theta + np.sin(2 * theta) - target
-        fp = 2 + 2 * np.cos(2 * theta)
-        step = np.where(fp > 1e-12, f / np.maximum(fp, 1e-12), 0.0)
-        theta -= step
-        if np.max(np.abs(step)) < 1e-12:
-            break
-    x = 2 * math.sqrt(2) / math.pi * lon * np.cos(theta)
-    y = math.sqrt(2) * np.sin(theta)
-    return x, y
 
 
 def _column(table: pa.Table, name: str) -> np.ndarray:

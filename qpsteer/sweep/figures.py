@@ -13,6 +13,7 @@ each metric per group. Both build :class:`matplotlib.figure.Figure` objects dire
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +35,7 @@ from qpsteer.plots._layout import (
     thin_log_ticks,
     title_at_top,
 )
+from qpsteer.plots.mollweide import X_MAX, Y_MAX, inverse_mollweide, mollweide, mollweide_lonlat
 from qpsteer.report import format_number
 from qpsteer.sweep.cases import PAPER_DIRECTIONS
 from qpsteer.sweep.spec import SweepSpec
@@ -90,10 +92,6 @@ def median_per_direction(d_idx: np.ndarray, values: np.ndarray, k: int) -> Float
     return out
 
 
-def _lonlat(d: FloatArray) -> tuple[FloatArray, FloatArray]:
-    return np.arctan2(d[:, 1], d[:, 0]), np.arcsin(np.clip(d[:, 2], -1.0, 1.0))
-
-
 _NEAREST: dict[bytes, np.ndarray] = {}
 
 
@@ -140,6 +138,86 @@ def _mapped(spec: SweepSpec, values: FloatArray) -> tuple[FloatArray, FloatArray
     return dirs, vals
 
 
+_IMAGE = (720, 360)  # pixels of a map's image, longitude x latitude (the ellipse's 2:1)
+#: The graticule: meridians (every 60 deg, to 75 deg of latitude) and parallels (every 15 deg).
+_MERIDIANS = np.radians(np.arange(-120, 121, 60))
+_PARALLELS = np.radians(np.arange(-75, 76, 15))
+_MERIDIAN_END = np.radians(75.0)
+
+
+def _pixel_cells() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per pixel of a map image: its (latitude, longitude) cell of the grid, and whether it is on the map."""
+    found = _NEAREST.get(b"pixels")
+    if found is None:
+        w, h = _IMAGE
+        x = (np.arange(w) + 0.5) / w * 2 * X_MAX - X_MAX
+        y = (np.arange(h) + 0.5) / h * 2 * Y_MAX - Y_MAX
+        lon, lat, inside = inverse_mollweide(*np.meshgrid(x, y))
+        lon, lat = np.where(inside, lon, 0.0), np.where(inside, lat, 0.0)
+        j = np.clip(((lon + np.pi) / (2 * np.pi) * (_GRID[0] - 1)).astype(int), 0, _GRID[0] - 2)
+        i = np.clip(((lat + np.pi / 2) / np.pi * (_GRID[1] - 1)).astype(int), 0, _GRID[1] - 2)
+        found = np.stack([i, j, inside])
+        _NEAREST[b"pixels"] = found
+    return found[0], found[1], found[2].astype(bool)
+
+
+def _map_image(dirs: FloatArray, values: FloatArray) -> np.ndarray:
+    """A map image (origin bottom left): per pixel its cell's nearest direction's value (NaN off the map)."""
+    _, _, grid = _nearest_grid(dirs, values)
+    i, j, inside = _pixel_cells()
+    return np.where(inside, grid[i, j], np.nan)
+
+
+def _degrees(angle: float) -> str:
+    return f"{np.degrees(angle):.0f}\N{DEGREE SIGN}".replace("-", "\N{MINUS SIGN}")
+
+
+def _map_panel(ax: Any) -> None:
+    """An empty map: the ellipse, the graticule and its labels, and the axis titles (no axis machinery).
+
+    The panel is a plain Axes in map coordinates (:mod:`qpsteer.plots.mollweide`) with its aspect
+    fixed: matplotlib's Mollweide projection transforms every grid line and tick label at every
+    drawing (half a map figure's time); here the lines are one collection computed once.
+    """
+    from matplotlib import patheffects
+    from matplotlib.collections import LineCollection
+
+    ax.set_xlim(-X_MAX, X_MAX)
+    ax.set_ylim(-Y_MAX, Y_MAX)
+    ax.set_aspect("equal", adjustable="box", anchor="C")
+    ax.set_autoscale_on(False)
+    ax.set_xticks([])
+    ax.set_yticks([])
+    for spine in ax.spines.values():
+        spine.set_visible(False)
+    ax.patch.set_visible(False)
+    lat = np.linspace(-_MERIDIAN_END, _MERIDIAN_END, 61)
+    lon = np.linspace(-np.pi, np.pi, 121)
+    lines = [np.column_stack(mollweide_lonlat(np.full_like(lat, m), lat)) for m in _MERIDIANS]
+    lines += [np.column_stack(mollweide_lonlat(lon, np.full_like(lon, p))) for p in _PARALLELS]
+    ax.add_collection(LineCollection(lines, colors="#b0b0b0", linewidths=0.8, alpha=0.4, zorder=2.5))
+    t = np.linspace(0.0, 2 * np.pi, 361)
+    ax.plot(X_MAX * np.cos(t), Y_MAX * np.sin(t), color="black", lw=0.8, zorder=2.6)
+    stroke = [patheffects.withStroke(linewidth=2.5, foreground="black")]
+    for m in _MERIDIANS:  # on the colour field: white with a black outline reads on any colour
+        x, _ = mollweide_lonlat(np.asarray(m), np.asarray(0.0))
+        ax.annotate(
+            _degrees(m), (float(x), 0.0), xytext=(0, 3), textcoords="offset points", ha="center",
+            va="bottom", fontsize=9, color="white", path_effects=stroke, zorder=3,
+        )  # fmt: skip
+    for p in _PARALLELS:  # left of the ellipse
+        x, y = mollweide_lonlat(np.asarray(-np.pi), np.asarray(p))
+        ax.annotate(
+            _degrees(p), (float(x), float(y)), xytext=(-6, 0), textcoords="offset points", ha="right",
+            va="center", fontsize=9, annotation_clip=False,
+        )  # fmt: skip
+    ax.set_xlabel("azimuth of the torque direction (deg)", labelpad=4)
+    ax.annotate(
+        "elevation (deg)", (0.0, 0.5), xycoords="axes fraction", xytext=(-36, 0),
+        textcoords="offset points", rotation=90, ha="right", va="center", fontsize=10,
+    )  # fmt: skip
+
+
 def _mark_failed_axes(ax: Any, spec: SweepSpec) -> None:
     """Each failed CMG's gimbal axis (both ends) as a labelled star (the CMG's torque is normal to it)."""
     array = spec.array
@@ -147,11 +225,11 @@ def _mark_failed_axes(ax: Any, spec: SweepSpec) -> None:
         return
     for i in array.locked:
         g = np.asarray(array.parent.gimbal_axes[i], dtype=float)
-        lon, lat = _lonlat(np.stack([g, -g]))
-        ax.plot(lon, lat, marker="*", ms=14, mfc="white", mec="black", mew=1.2, ls="none")
+        x, y = mollweide(np.stack([g, -g]))
+        ax.plot(x, y, marker="*", ms=14, mfc="white", mec="black", mew=1.2, ls="none", zorder=4)
         ax.annotate(
-            f"CMG {i + 1} axis (failed)", (lon[0], lat[0]), xytext=(6, 6), textcoords="offset points",
-            color="black", fontsize=8, fontweight="bold",
+            f"CMG {i + 1} axis (failed)", (x[0], y[0]), xytext=(6, 6), textcoords="offset points",
+            color="black", fontsize=8, fontweight="bold", zorder=4,
             bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.8},
         )  # fmt: skip
 
@@ -167,16 +245,15 @@ def _mark_internal_stops(ax: Any, spec: SweepSpec, rows: pa.Table) -> None:
     if not np.any(internal):
         return
     d_idx = np.unique(rows.column("direction_index").to_numpy()[internal])
-    lon, lat = _lonlat(spec.directions[d_idx])
-    from matplotlib import patheffects
-
-    ax.plot(
-        lon, lat, marker="x", ms=6, color="white", mew=1.4, ls="none",
-        path_effects=[patheffects.withStroke(linewidth=3.0, foreground="black")],
-        label=f"internal singular stop (below {100 * SATURATION:.0f} % of the envelope)",
-    )  # fmt: skip
+    x, y = mollweide(spec.directions[d_idx])
+    # white crosses outlined in black (a black cross under each): read on any colour
+    under = ax.plot(x, y, marker="x", ms=6, color="black", mew=3.0, ls="none", zorder=3.5)
+    over = ax.plot(x, y, marker="x", ms=6, color="white", mew=1.4, ls="none", zorder=3.6)
     # below the map: its corners hold the elevation labels
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), fontsize=8, framealpha=0.9)
+    ax.legend(
+        [(under[0], over[0])], [f"internal singular stop (below {100 * SATURATION:.0f} % of the envelope)"],
+        loc="upper center", bbox_to_anchor=(0.5, -0.1), fontsize=8, framealpha=0.9,
+    )  # fmt: skip
 
 
 def plot_reach_map(spec: SweepSpec, table: pa.Table, group: str) -> Figure:
@@ -200,42 +277,32 @@ def plot_reach_map(spec: SweepSpec, table: pa.Table, group: str) -> Figure:
         )
     fig = Figure(figsize=(13.0, 5.0))
     panels = fixed_grid(fig, 1, 3, _MAP_MARGINS, width_ratios=[1.0, 1.0, 0.035])
-    axes = [fig.add_subplot(panels[0, i], projection="mollweide") for i in range(2)]
-    mesh = None
+    axes = [fig.add_subplot(panels[0, i]) for i in range(2)]
+    image = None
     for ax, (column, title) in zip(axes, MAP_METRICS):
+        _map_panel(ax)
         dirs, vals = _mapped(spec, _per_direction(spec, rows, column))
         if len(vals):
-            lon_e, lat_e, grid = _nearest_grid(dirs, vals)
-            mesh = ax.pcolormesh(
-                lon_e, lat_e, grid, cmap="viridis", vmin=0.0, vmax=1.0, shading="flat", rasterized=True
-            )
+            image = ax.imshow(
+                _map_image(dirs, vals), cmap="viridis", vmin=0.0, vmax=1.0, origin="lower",
+                extent=(-X_MAX, X_MAX, -Y_MAX, Y_MAX), interpolation="nearest", zorder=1,
+            )  # fmt: skip
         else:  # no direction has a value (every case failed before the metric was defined)
             ax.text(0.0, 0.0, "no finite values", ha="center", va="center", color="0.3")
         for name, d in PAPER_DIRECTIONS.items():
-            lon, lat = _lonlat(np.asarray([d]))
-            ax.plot(lon, lat, marker="o", ms=7, mfc="none", mec="red", mew=1.8, ls="none")
+            x, y = mollweide(np.asarray([d]))
+            ax.plot(x, y, marker="o", ms=7, mfc="none", mec="red", mew=1.8, ls="none", zorder=4)
             ax.annotate(
-                name, (lon[0], lat[0]), xytext=(5, -13), textcoords="offset points", color="red",
-                fontweight="bold",
+                name, (x[0], y[0]), xytext=(5, -13), textcoords="offset points", color="red",
+                fontweight="bold", zorder=4,
             )  # fmt: skip
         _mark_failed_axes(ax, spec)
         if column == "reach_singular":
             _mark_internal_stops(ax, spec, rows)
         med, worst = (format_number(float(f(vals))) if len(vals) else "-" for f in (np.median, np.min))
         panel_title(ax, f"{title}\nmedian {med}, worst {worst}", pad=14)  # clear of the 75 deg label
-        ax.set_xticks(np.radians(np.arange(-120, 121, 60)))
-        ax.grid(True, alpha=0.4)
-        ax.tick_params(labelsize=9)
-        # the longitude labels sit on the colour field: white with a black outline reads on any colour
-        from matplotlib import patheffects
-
-        for tick in ax.get_xticklabels():
-            tick.set_color("white")
-            tick.set_path_effects([patheffects.withStroke(linewidth=2.5, foreground="black")])
-        ax.set_xlabel("azimuth of the torque direction (deg)")
-        ax.set_ylabel("elevation (deg)")
-    if mesh is not None:
-        fig.colorbar(mesh, cax=fig.add_subplot(panels[0, 2]), label="momentum along the request / envelope")
+    if image is not None:
+        fig.colorbar(image, cax=fig.add_subplot(panels[0, 2]), label="momentum along the request / envelope")
     if len(spec.theta0) > 1:
         states = f"median over {len(spec.theta0)} initial states"
     elif not np.any(spec.theta0):
@@ -257,30 +324,89 @@ def plot_reach_map(spec: SweepSpec, table: pa.Table, group: str) -> Figure:
     return fig
 
 
+#: The margins of the comparison, inches; the bottom one and the row gap grow with the group labels.
+_COMPARE_MARGINS = Margins(left=0.7, right=0.25, top=0.75, bottom=0.35, wgap=0.75, hgap=0.55)
+
+
+def _draw_boxes(ax: Any, data: list[FloatArray]) -> None:
+    """Box plots of ``data`` at x = 1, 2, ...: matplotlib's statistics, each part one collection.
+
+    The statistics are :func:`matplotlib.cbook.boxplot_stats` (quartiles, whiskers at 1.5 IQR,
+    fliers beyond), drawn as :meth:`~matplotlib.axes.Axes.boxplot` draws them by default, but as
+    four line collections and one marker line per panel instead of seven lines per box (the
+    comparison's boxes were a third of its drawing). NaN values are left out; an empty group has no
+    box.
+    """
+    from matplotlib import cbook
+    from matplotlib.collections import LineCollection
+
+    boxes: list[list[tuple[float, float]]] = []
+    medians: list[list[tuple[float, float]]] = []
+    whiskers: list[list[tuple[float, float]]] = []
+    fliers_x: list[FloatArray] = []
+    fliers_y: list[FloatArray] = []
+    # matplotlib's default widths: the box clip(0.15 (n - 1), 0.15, 0.5), the caps half of it
+    half = 0.5 * float(np.clip(0.15 * (len(data) - 1), 0.15, 0.5))
+    cap = 0.5 * half
+    for x, values in enumerate(data, start=1):
+        values = values[np.isfinite(values)]
+        if len(values) == 0:
+            continue
+        s = cbook.boxplot_stats(values)[0]
+        q1, q3 = float(s["q1"]), float(s["q3"])
+        boxes.append([(x - half, q1), (x + half, q1), (x + half, q3), (x - half, q3), (x - half, q1)])
+        medians.append([(x - half, float(s["med"])), (x + half, float(s["med"]))])
+        for end, edge in ((float(s["whislo"]), q1), (float(s["whishi"]), q3)):
+            whiskers.append([(x, edge), (x, end)])
+            whiskers.append([(x - cap, end), (x + cap, end)])
+        fliers_y.append(np.asarray(s["fliers"], dtype=float))
+        fliers_x.append(np.full(len(fliers_y[-1]), float(x)))
+    ax.add_collection(LineCollection(boxes + whiskers, colors="black", linewidths=1.0), autolim=True)
+    ax.add_collection(LineCollection(medians, colors="C1", linewidths=1.0), autolim=True)
+    if fliers_y:
+        ax.plot(
+            np.concatenate(fliers_x), np.concatenate(fliers_y), ls="none", marker="o", ms=2,
+            mfc="none", mec="black", mew=1.0,
+        )  # fmt: skip
+    ax.set_xlim(0.5, len(data) + 0.5)
+    ax.autoscale_view(scalex=False)
+
+
 def plot_law_comparison(spec: SweepSpec, table: pa.Table) -> Figure:
-    """Box plots of each metric per law group (the distribution over directions and states)."""
+    """Box plots of each metric per law group (the distribution over directions and states).
+
+    The layout is fixed (no per-drawing layout search): the space below each row is measured once
+    from the group labels, which are rotated when there are more than four.
+    """
     labels = list(dict.fromkeys(table.column("group").to_pylist()))
     groups = np.asarray(table.column("group").to_pylist(), dtype=object)
     present = [(c, lab) for c, lab in _COMPARED if c in table.column_names]
     # two columns at a review page's width (12 in at 100 dpi: 1200 px), fonts that read at 100 %
     cols = 2
     rows_n = max(1, -(-len(present) // cols))
-    fig = Figure(figsize=(12.0, 3.3 * rows_n + 0.6), layout="constrained")
+    fig = Figure(figsize=(12.0, 3.3 * rows_n + 0.6))
+    rotate = len(labels) > 4
+    below = _label_depth(fig, labels, rotate)
+    margins = replace(
+        _COMPARE_MARGINS, bottom=_COMPARE_MARGINS.bottom + below, hgap=_COMPARE_MARGINS.hgap + below
+    )
+    panels = fixed_grid(fig, rows_n, cols, margins)
     for i, (column, label) in enumerate(present):
-        ax = fig.add_subplot(rows_n, cols, i + 1)
+        ax = fig.add_subplot(panels[i // cols, i % cols])
         values = table.column(column).to_numpy().astype(float)
-        data = [values[groups == g] for g in labels]
-        ax.boxplot(data, showfliers=True, flierprops={"markersize": 2})
+        if column == "max_rate":
+            ax.set_yscale("log")
+        _draw_boxes(ax, [values[groups == g] for g in labels])
         ax.set_xticks(
             range(1, len(labels) + 1),
             labels,
-            rotation=30 if len(labels) > 4 else 0,
-            ha="right" if len(labels) > 4 else "center",
+            rotation=30 if rotate else 0,
+            ha="right" if rotate else "center",
+            rotation_mode="anchor" if rotate else "default",
             fontsize=10,
         )
         ax.tick_params(axis="y", labelsize=9)
         if column == "max_rate":
-            ax.set_yscale("log")
             thin_log_ticks(ax)
             ax.axhline(
                 spec.rate_limit,
@@ -292,14 +418,28 @@ def plot_law_comparison(spec: SweepSpec, table: pa.Table) -> Figure:
             ax.legend(fontsize=9)
         panel_title(ax, label, fontsize=11)
         ax.grid(True, axis="y", alpha=0.3)
-    fig.suptitle(
+    title_at_top(
+        fig,
         f"Sweep {spec.name}: {spec.n_cases} cases, {len(spec.directions)} directions x "
         f"{len(spec.theta0)} initial states per law",
         fontsize=12,
-        fontweight="bold",
     )
     lift_titles_over_offsets(fig)
     return fig
+
+
+def _label_depth(fig: Figure, labels: list[str], rotate: bool) -> float:
+    """The depth below a panel, inches, of its group labels (10 pt; rotated by 30 deg if ``rotate``)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.text import Text
+
+    renderer = FigureCanvasAgg(fig).get_renderer()
+    depth = 0.0
+    for label in labels:
+        text = Text(0, 0, label, fontsize=10, rotation=30 if rotate else 0)
+        text.set_figure(fig)
+        depth = max(depth, float(text.get_window_extent(renderer).height))
+    return depth / fig.dpi
 
 
 def write_figures(
@@ -319,14 +459,16 @@ def write_figures(
     from qpsteer.plots.parallel import map_figures
 
     groups = list(dict.fromkeys(table.column("group").to_pylist()))
-    # the cell map every map shares, found once here: the worker processes inherit it
+    # the cell and pixel maps every map shares, found once here: the worker processes inherit them
     _nearest_cells(_mapped(spec, np.zeros(len(spec.directions)))[0])
-    paths = [root / f"map_{safe_name(g)}.{fmt}" for g in groups] + [root / f"compare.{fmt}"]
-    jobs = [(spec, table, g, p, dpi) for g, p in zip([*groups, None], paths, strict=True)]
+    _pixel_cells()
+    paths = [root / f"compare.{fmt}"] + [root / f"map_{safe_name(g)}.{fmt}" for g in groups]
+    # the comparison, the longest to draw, first: it does not end the run on one worker alone
+    jobs = [(spec, table, g, p, dpi) for g, p in zip([None, *groups], paths, strict=True)]
     for error in map_figures(_draw_one, jobs, meanwhile=meanwhile):
         if error is not None:
             raise error
-    return paths
+    return paths[1:] + paths[:1]
 
 
 def _draw_one(job: tuple[SweepSpec, pa.Table, str | None, Path, int]) -> BaseException | None:

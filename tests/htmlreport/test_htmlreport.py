@@ -50,6 +50,27 @@ def test_rounded_keeps_digits_and_writes_nan_as_null() -> None:
     assert rounded(float("nan")) is None
 
 
+@pytest.mark.parametrize("digits", [3, 4, 5, 9])
+def test_rounded_arrays_are_the_decimal_strings_numbers(digits: int) -> None:
+    """The numpy rounding gives float(f"{v:.{digits}g}") for every number, halves and powers of ten too."""
+    rng = np.random.default_rng(digits)
+    vals = np.concatenate(
+        [
+            rng.standard_normal(20000) * 10.0 ** rng.integers(-30, 30, 20000),
+            rng.integers(-(10**6), 10**6, 20000) / 10.0 ** rng.integers(0, 8, 20000),  # many halves
+            10.0 ** np.arange(-25, 25),
+            -(10.0 ** np.arange(-25, 25)),
+            [0.0, -0.0, np.nan, np.inf, -np.inf, 1.23455, 0.000125, 2.5, 12345.5, 99999.5, 1e300, 5e-324],
+        ]
+    )
+    expected = [float(f"{v:.{digits}g}") if math.isfinite(v) else None for v in vals.tolist()]
+    got = rounded(vals, digits)
+    assert [None if x is None else (x, math.copysign(1.0, x)) for x in got] == [
+        None if x is None else (x, math.copysign(1.0, x)) for x in expected
+    ]
+    assert rounded(vals.reshape(2, -1), digits) == [got[: len(got) // 2], got[len(got) // 2 :]]
+
+
 def test_runs_section_holds_every_run_and_its_summary(report_runs, tmp_path: Path) -> None:
     section = runs_section(report_runs)
     page = write_report(tmp_path, [section])
@@ -193,3 +214,20 @@ def test_sweep_case_reruns_one_case(tmp_path: Path, capsys) -> None:
     }
     assert cli.main(["sweep", "paper_small", "--case", "sr+nul/s000/d00003", "--out", str(out)]) == 2
     assert "did you mean 'sr+null'" in capsys.readouterr().err
+
+
+def test_inverse_mollweide_undoes_the_map() -> None:
+    from qpsteer.plots.mollweide import X_MAX, Y_MAX, inverse_mollweide
+
+    rng = np.random.default_rng(1)
+    u = rng.standard_normal((5000, 3))
+    u /= np.linalg.norm(u, axis=1)[:, None]
+    lon, lat, inside = inverse_mollweide(*mollweide(u))
+    assert inside.all()
+    back = np.column_stack([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)])
+    np.testing.assert_allclose(back, u, atol=1e-9)
+    lon, lat, inside = inverse_mollweide(
+        np.array([0.0, X_MAX, 0.9 * X_MAX]), np.array([1.01 * Y_MAX, 0.0, 0.7])
+    )
+    assert inside.tolist() == [False, True, False] and np.isnan(lon[[0, 2]]).all()
+    assert lon[1] == pytest.approx(math.pi) and lat[1] == 0.0

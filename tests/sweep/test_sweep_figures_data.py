@@ -38,3 +38,55 @@ def test_the_cell_map_is_computed_once_and_equals_the_nearest_direction() -> Non
     for i, j in [(0, 0), (45, 90), (89, 179), (30, 17)]:
         cell = np.array([np.cos(lat[i]) * np.cos(lon[j]), np.cos(lat[i]) * np.sin(lon[j]), np.sin(lat[i])])
         assert grid[i, j] == float(np.argmax(dirs @ cell))
+
+
+def test_the_map_image_shows_each_pixels_nearest_direction() -> None:
+    from qpsteer.plots.mollweide import X_MAX, Y_MAX, inverse_mollweide
+
+    dirs = fibonacci_directions(300)
+    values = np.arange(300.0)
+    image = figures._map_image(dirs, values)
+    h, w = image.shape
+    assert (w, h) == figures._IMAGE
+    lon_e = np.linspace(-np.pi, np.pi, figures._GRID[0])
+    lat_e = np.linspace(-np.pi / 2, np.pi / 2, figures._GRID[1])
+    rng = np.random.default_rng(5)
+    on_map = 0
+    for r, c in zip(rng.integers(0, h, 400), rng.integers(0, w, 400)):
+        x = (c + 0.5) / w * 2 * X_MAX - X_MAX
+        y = (r + 0.5) / h * 2 * Y_MAX - Y_MAX
+        lon, lat, inside = inverse_mollweide(np.array(x), np.array(y))
+        if not inside:
+            assert np.isnan(image[r, c])
+            continue
+        on_map += 1
+        j = np.searchsorted(lon_e, lon, side="right") - 1
+        i = np.searchsorted(lat_e, lat, side="right") - 1
+        lo, la = 0.5 * (lon_e[j] + lon_e[j + 1]), 0.5 * (lat_e[i] + lat_e[i + 1])  # the cell's centre
+        cell = np.array([np.cos(la) * np.cos(lo), np.cos(la) * np.sin(lo), np.sin(la)])
+        assert image[r, c] == float(np.argmax(dirs @ cell)), (r, c)
+    assert 250 < on_map < 370  # the ellipse is pi / 4 of the image
+
+
+def test_the_comparison_draws_matplotlibs_box_plots() -> None:
+    """Each box, median, whisker, cap and flier where ``Axes.boxplot`` draws them, NaN left out."""
+    from matplotlib.figure import Figure
+
+    rng = np.random.default_rng(2)
+    data = [rng.standard_normal(300) ** 3, rng.uniform(0, 1, 50), np.array([np.nan, 1.0, 2.0, 3.0, 40.0])]
+    ours = Figure().add_subplot()
+    figures._draw_boxes(ours, data)
+    theirs = Figure().add_subplot().boxplot([d[np.isfinite(d)] for d in data])
+    lines, medians = (c.get_segments() for c in ours.collections)
+    assert len(medians) == 3 and len(lines) == 3 + 3 * 4
+    boxes = lines[:3]
+    for k in range(3):
+        np.testing.assert_array_equal(boxes[k], theirs["boxes"][k].get_xydata())
+        np.testing.assert_array_equal(medians[k], theirs["medians"][k].get_xydata())
+        for part in ("whiskers", "caps"):
+            for line in theirs[part][2 * k : 2 * k + 2]:
+                assert any(np.array_equal(s, line.get_xydata()) for s in lines[3:]), (part, k)
+    fliers = ours.lines[0].get_xydata()
+    expected = np.concatenate([f.get_xydata() for f in theirs["fliers"]])
+    np.testing.assert_array_equal(fliers, expected)
+    assert len(expected) > 5  # the cubed normals have outliers
