@@ -793,11 +793,16 @@ def facts(text: str) -> list[tuple[str, list[str], str]]:
     return found
 
 
+#: What each block printed when it was checked, by generator and arguments: a block checked again
+#: in the same process (the same code) is not run again.
+_CHECKED: dict[tuple[str, ...], str] = {}
+
+
 def regenerate(text: str, only: set[str] | None = None, checking: bool = False) -> str:
     """The page with every generated block rewritten from its run (``only``: these generators').
 
     ``checking``: with the cheaper arguments of :data:`CHECK_ARGS` (for a comparison of the
-    unmasked columns only).
+    unmasked columns only), each block run once per process (:data:`_CHECKED`).
     """
 
     def fill(match: re.Match[str]) -> str:
@@ -806,7 +811,13 @@ def regenerate(text: str, only: set[str] | None = None, checking: bool = False) 
             return match.group(0)
         if checking and name in CHECK_ARGS:
             args = CHECK_ARGS[name](args)
-        body = "\n".join(GENERATORS[name](*args)) + "\n"
+        key = (name, *args)
+        if checking and key in _CHECKED:
+            body = _CHECKED[key]
+        else:
+            body = "\n".join(GENERATORS[name](*args)) + "\n"
+        if checking:
+            _CHECKED[key] = body
         return match.group(1) + body + match.group(4)
 
     def fill_fact(match: re.Match[str]) -> str:

@@ -108,8 +108,11 @@ def test_a_changed_number_is_found(tmp_path: Path) -> None:
     row = next(line for line in text.splitlines() if line.startswith("| x_axis | null | success |"))
     wrong = row.replace("| 2.93 |", "| 2.94 |")
     assert wrong != row
+    # the generated block that holds the row, alone on a page (the rest of paper.md is checked above)
+    start = text.rindex("<!-- generated:", 0, text.index(row))
+    end = text.index("<!-- end generated -->", start) + len("<!-- end generated -->")
     page = tmp_path / "paper.md"
-    page.write_text(text.replace(row, wrong), encoding="utf-8")
+    page.write_text(text[start:end].replace(row, wrong) + "\n", encoding="utf-8")
     diff = numbers.check([page])
     assert f"-{wrong}" in diff and f"+{row}" in diff
 

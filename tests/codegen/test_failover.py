@@ -42,7 +42,8 @@ def _python(name: str, params: dict, array: qpsteer.CMGArray, failed: int, theta
 @pytest.mark.parametrize(
     ("name", "params", "array"),
     [
-        ("qp-sr", {"rate_limit": 1.5}, qpsteer.cone(6, h0=10.0)),
+        # seven C builds each: slow (test_a_failure_no_variant_covers_returns_unsupported builds one fast)
+        pytest.param("qp-sr", {"rate_limit": 1.5}, qpsteer.cone(6, h0=10.0), marks=pytest.mark.slow),
         pytest.param("sr", {}, qpsteer.pyramid(), marks=pytest.mark.slow),
         pytest.param("sr+lg", {}, qpsteer.cone(5), marks=pytest.mark.slow),
     ],
