@@ -24,6 +24,7 @@ from typing import Any
 
 import matplotlib
 from matplotlib.axes import Axes
+from matplotlib.axis import Axis
 from matplotlib.figure import Figure
 from matplotlib.gridspec import GridSpec
 from matplotlib.ticker import FuncFormatter, LogLocator, NullLocator, ScalarFormatter
@@ -139,6 +140,18 @@ def panel_title(ax: Axes, text: str, **kwargs: object) -> None:
     and limits are in.
     """
     ax.set_title(text, y=1.0, **kwargs)  # type: ignore[arg-type]
+
+
+def no_label_search(axis: Axis) -> None:
+    """Give ``axis``, whose label stays empty, a fixed label place: its drawings skip the search.
+
+    matplotlib places an axis label at every drawing by measuring the axis's tick labels once more
+    (locating and formatting its ticks a second time), even when the label is empty. For an axis
+    that never shows a label (an upper panel of a column that shares its time axis, a map with no
+    y axis) that is wasted: a fixed place (:meth:`~matplotlib.axis.Axis.set_label_coords`) turns
+    it off. The pixels are the same (a test compares them).
+    """
+    axis.set_label_coords(0.5, 0.5)
 
 
 def lift_titles_over_offsets(fig: Figure) -> None:

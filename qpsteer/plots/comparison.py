@@ -18,6 +18,7 @@ from qpsteer.plots._layout import (
     Margins,
     grid_kw,
     lift_titles_over_offsets,
+    no_label_search,
     panel_title,
     thin_log_ticks,
     title_at_top,
@@ -125,6 +126,8 @@ def plot_comparison(
         thin_log_ticks(ax)
     for ax in (ax_err, ax_h):
         ax.set_xlabel("time t (s)")
+    for ax in (ax_m, ax_rate):  # the time axis is labelled on the bottom row only
+        no_label_search(ax.xaxis)
     fig.legend(
         *ax_m.get_legend_handles_labels(),
         loc="lower center",

@@ -22,6 +22,7 @@ from qpsteer.plots._layout import (
     fixed_grid,
     foot_at_bottom,
     lift_titles_over_offsets,
+    no_label_search,
     panel_title,
     plot_components,
     thin_log_ticks,
@@ -171,6 +172,7 @@ def _run_panels(fig: Figure | None) -> tuple[Figure, list[Axes]]:
         ax.yaxis.label.set_fontsize(9)
     for ax in axes[:6]:
         ax.tick_params(labelbottom=False)
+        no_label_search(ax.xaxis)  # the time axis is labelled on the bottom row only
     return fig, axes
 
 

@@ -30,6 +30,7 @@ from qpsteer.plots._layout import (
     Margins,
     fixed_grid,
     lift_titles_over_offsets,
+    no_label_search,
     panel_title,
     save_figure,
     thin_log_ticks,
@@ -188,6 +189,7 @@ def _map_panel(ax: Any) -> None:
     ax.set_autoscale_on(False)
     ax.set_xticks([])
     ax.set_yticks([])
+    no_label_search(ax.yaxis)  # the elevation label is an annotation beside the ellipse
     for spine in ax.spines.values():
         spine.set_visible(False)
     ax.patch.set_visible(False)

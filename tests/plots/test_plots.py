@@ -344,3 +344,22 @@ def test_save_figure_writes_png_fast_with_the_same_pixels_and_other_formats_as_m
             assert a.size == c.size and a.tobytes() != c.tobytes()
     svg = save_figure(fig, tmp_path / "run.svg", 40)  # no Pillow settings for a vector format
     assert svg.read_text().lstrip().startswith("<?xml")
+
+
+def test_no_label_search_leaves_the_pixels_as_matplotlibs_placement(
+    sr_traj: qpsteer.Trajectory, tmp_path
+) -> None:
+    """The upper panels' x axes skip the label search (no label to place): the same figure."""
+    from PIL import Image
+
+    from qpsteer.plots._layout import save_figure
+
+    ours = plot_trajectory(sr_traj)
+    searched = plot_trajectory(sr_traj)
+    fixed = [ax.xaxis for ax in searched.axes if not ax.xaxis._autolabelpos]
+    assert len(fixed) == 6 and all(not axis.label.get_text() for axis in fixed)
+    for axis in fixed:
+        axis._autolabelpos = True  # matplotlib's own placement back (a private switch, test only)
+    a, b = save_figure(ours, tmp_path / "a.png", 50), save_figure(searched, tmp_path / "b.png", 50)
+    with Image.open(a) as x, Image.open(b) as y:
+        assert x.size == y.size and x.tobytes() == y.tobytes()
