@@ -14,6 +14,7 @@ import argparse
 import platform
 import tempfile
 import time
+from typing import Any
 
 import numpy as np
 
@@ -49,23 +50,31 @@ def tables(
         f"| array | sign sets | states | median s {tm} | p99 s {tm} |",
         "|---|---:|---:|---:|---:|",
     ]
+    computed: dict[str, Any] = {}
     for spec in arrays:
         arr, where = load_array(spec)
         t, _, size = atlas_times(arr, n_directions, repeat)
+        computed[spec] = t
         lines.append(
             f"| `{where}` | {2**arr.n} | {size:,} | {np.median(t):.3f} | {np.percentile(t, 99):.3f} |"
         )
     if files:
         s = singular_surfaces(qpsteer.pyramid(), n_directions, label="54.73 deg pyramid")
-        with tempfile.TemporaryDirectory() as out:
-            t0 = time.perf_counter()
-            written = write_atlas(s, out)
-            wall = time.perf_counter() - t0
+        walls, written = [], []
+        for _ in range(max(1, repeat)):
+            with tempfile.TemporaryDirectory() as out:
+                t0 = time.perf_counter()
+                written = write_atlas(s, out)
+                walls.append(time.perf_counter() - t0)
+        base = float(np.median(computed["pyramid"])) if "pyramid" in computed else float("nan")
         lines += [
             "",
-            f"| `write_atlas` of the pyramid's atlas | files | wall s {tm} |",
-            "|---|---:|---:|",
-            f"| two figures at dpi 100, `atlas.npz`, `report.html` | {len(written)} | {wall:.2f} |",
+            f"| `write_atlas` of the pyramid's atlas | files | median s {tm} | p99 s {tm} "
+            f"| / computing the atlas {tm} |",
+            "|---|---:|---:|---:|---:|",
+            f"| two figures at dpi 100 (one process each), `atlas.npz` and `report.html` meanwhile "
+            f"| {len(written)} | {np.median(walls):.2f} | {np.percentile(walls, 99):.2f} "
+            f"| {np.median(walls) / base:.1f} |",
         ]
     return lines
 

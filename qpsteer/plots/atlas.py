@@ -313,20 +313,55 @@ def write_atlas(
     res = _positive_int(dpi, "dpi")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    written = []
-    for name, fig in (("atlas_3d", plot_atlas(s, theta0=theta0)), ("atlas_cuts", plot_atlas_cuts(s))):
-        path = out / f"{name}.{fmt}"
-        save_figure(fig, path, res)
-        written.append(path)
-    npz = out / "atlas.npz"
-    np.savez_compressed(npz, allow_pickle=False, **s.as_dict())
-    written.append(npz)
-    if report:
-        from qpsteer.htmlreport import write_report
-        from qpsteer.htmlreport.atlas import atlas_section
+    from qpsteer.plots.parallel import map_figures
 
-        written.append(write_report(out, [atlas_section(s, theta0)]))
-    return written
+    figures = [out / f"atlas_3d.{fmt}", out / f"atlas_cuts.{fmt}"]
+    npz = out / "atlas.npz"
+    files: list[Path] = []
+
+    def meanwhile() -> None:  # here, while the figures are drawn
+        _save_npz(npz, s.as_dict())
+        files.append(npz)
+        if report:
+            from qpsteer.htmlreport import write_report
+            from qpsteer.htmlreport.atlas import atlas_section
+
+            files.append(write_report(out, [atlas_section(s, theta0)]))
+
+    jobs = [(s, kind, path, res, theta0) for kind, path in zip(("3d", "cuts"), figures, strict=True)]
+    # each figure takes much longer to draw than a process to start: one worker per figure
+    for error in map_figures(_draw_one, jobs, meanwhile=meanwhile, per_worker=1):
+        if error is not None:
+            raise error
+    return [*figures, *files]
+
+
+def _draw_one(job: tuple[SingularSurfaces, str, Path, int, Any]) -> BaseException | None:
+    """Draw one figure of :func:`write_atlas` (``"3d"`` or ``"cuts"``); the error, or None."""
+    s, kind, path, dpi, theta0 = job
+    try:
+        fig = plot_atlas(s, theta0=theta0) if kind == "3d" else plot_atlas_cuts(s)
+        save_figure(fig, path, dpi)
+    except Exception as exc:  # raised by the caller, not lost in a worker
+        return exc
+    return None
+
+
+def _save_npz(path: str | Path, arrays: dict[str, Any]) -> Path:
+    """``arrays`` in ``numpy.savez_compressed``'s format (a zip of ``.npy`` files) at zlib level 1.
+
+    Read with ``numpy.load(path)`` (no pickle needed). numpy compresses at zlib's default level, 6;
+    an atlas's arrays are mostly float64 that compress little, and level 1 writes them faster for a
+    slightly larger file (``benchmarks/bench_atlas.py`` times ``write_atlas``).
+    """
+    import zipfile
+
+    p = Path(path)
+    with zipfile.ZipFile(p, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=1, allowZip64=True) as zf:
+        for name, value in arrays.items():
+            with zf.open(f"{name}.npy", "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.asanyarray(value), allow_pickle=False)
+    return p
 
 
 def run_atlas(

@@ -39,20 +39,27 @@ class FigureStream:
     """Figures drawn while the caller goes on: :meth:`submit` each job, then :meth:`results`.
 
     The results come in the order the jobs were submitted.
-    With ``workers`` (default: the cores) above 1 and at least :data:`FIGURES_PER_WORKER` of the
-    ``expected`` jobs per worker, the jobs go to a pool of worker processes at once, so the first
+    With ``workers`` (default: the cores) above 1 and at least ``per_worker`` (default
+    :data:`FIGURES_PER_WORKER`; 1 for figures that each take much longer than a process start) of
+    the ``expected`` jobs per worker, the jobs go to a pool of worker processes at once, so the first
     figures are drawn while the caller computes the next runs; else they are drawn here, by
     :meth:`results`. ``fn`` must be a module-level function that catches its own errors and returns
     what went wrong (:func:`qpsteer.campaign.draw_figures`). Use it as a context manager (or call
     :meth:`close`), so the pool is shut down if the caller fails.
     """
 
-    def __init__(self, fn: Callable[[Any], R], expected: int, workers: int | None = None) -> None:
+    def __init__(
+        self,
+        fn: Callable[[Any], R],
+        expected: int,
+        workers: int | None = None,
+        per_worker: int = FIGURES_PER_WORKER,
+    ) -> None:
         n = max(1, workers if workers is not None else (os.cpu_count() or 1))
         self._fn = fn
         self._items: list[Any] = []
         self._pool: ProcessPoolExecutor | None = None
-        if n > 1 and expected >= FIGURES_PER_WORKER * n:
+        if n > 1 and expected >= per_worker * n:
             # what every worker needs, imported once here (forked workers inherit it)
             import matplotlib.backends.backend_agg  # noqa: F401
             import PIL.PngImagePlugin  # noqa: F401
@@ -108,15 +115,17 @@ def map_figures(
     jobs: Sequence[Any],
     workers: int | None = None,
     meanwhile: Callable[[], object] | None = None,
+    per_worker: int = FIGURES_PER_WORKER,
 ) -> list[R]:
     """``[fn(job) for job in jobs]``, by ``workers`` processes (default: the cores) when it pays.
 
     ``fn`` must be a module-level function (it is sent to the workers by name) that catches its own
     errors and returns what went wrong, as :func:`qpsteer.campaign.draw_figures` does.
     ``meanwhile`` is called here while the workers draw (after the figures when there are none):
-    other output of the same run, such as a report. :class:`FigureStream` with every job at once.
+    other output of the same run, such as a report. ``per_worker``: as :class:`FigureStream` has it.
+    :class:`FigureStream` with every job at once.
     """
-    with FigureStream(fn, len(jobs), workers) as stream:
+    with FigureStream(fn, len(jobs), workers, per_worker) as stream:
         for job in jobs:
             stream.submit(job)
         return stream.results(meanwhile)

@@ -324,3 +324,23 @@ def test_figures_and_files(tmp_path, pyr):
         write_atlas(s, tmp_path, dpi=0)
     out = run_atlas(six_cmg_array(), tmp_path / "six", n_directions=100, dpi=30)
     assert (tmp_path / "six" / "atlas_3d.png").stat().st_size > 0 and len(out) >= 3
+
+
+def test_the_atlas_file_is_an_npz_numpy_loads_as_written(tmp_path) -> None:
+    from qpsteer.plots.atlas import _save_npz
+
+    arrays = {
+        "points": np.random.default_rng(0).standard_normal((500, 3)),
+        "signs": np.ones((500, 4), dtype=np.int8),
+        "kind": np.array(["elliptic", "hyperbolic"] * 250),
+        "skipped": np.int64(3),
+        "label": np.array("54.73 deg"),
+    }
+    path = _save_npz(tmp_path / "a.npz", arrays)
+    with np.load(path) as data:
+        assert sorted(data.files) == sorted(arrays)
+        for name, value in arrays.items():
+            assert data[name].dtype == np.asarray(value).dtype
+            np.testing.assert_array_equal(data[name], value)
+    with pytest.raises(ValueError, match="allow_pickle"):
+        _save_npz(tmp_path / "b.npz", {"x": np.array([object()])})
