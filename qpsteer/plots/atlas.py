@@ -31,7 +31,14 @@ from matplotlib.figure import Figure
 from qpsteer.errors import ParameterError
 from qpsteer.model.array import CMGArray, describe_array, failure_note
 from qpsteer.model.atlas import KINDS, SingularSurfaces, singular_surfaces
-from qpsteer.plots._layout import lift_titles_over_offsets, panel_title, save_figure
+from qpsteer.plots._layout import (
+    Margins,
+    fixed_grid,
+    lift_titles_over_offsets,
+    panel_title,
+    save_figure,
+    title_at_top,
+)
 
 __all__ = ["DEFAULT_VIEWS", "KIND_COLORS", "plot_atlas", "plot_atlas_cuts", "run_atlas", "write_atlas"]
 
@@ -50,6 +57,11 @@ _FORMATS = ("png", "pdf", "svg")
 
 #: How opaque each kind is drawn: light enough that the structure behind shows through.
 _ALPHA = {"external": 0.2, "elliptic": 0.35, "hyperbolic": 0.5, "degenerate": 0.9}
+
+
+#: The margins of the 3-D views and of the cuts, inches (fixed: no layout search at each drawing).
+_VIEW_MARGINS = Margins(left=0.25, right=0.35, top=0.75, bottom=0.25, wgap=0.45, hgap=0.55)
+_CUT_MARGINS = Margins(left=0.75, right=0.2, top=0.75, bottom=0.6, wgap=0.8, hgap=0.0)
 
 
 def _legend(counts: dict[str, int], locked: bool) -> list[Any]:
@@ -160,14 +172,15 @@ def plot_atlas(
         )
     ncol = 2 if len(views) > 1 else 1
     nrow = (len(views) + ncol - 1) // ncol
-    fig = Figure(figsize=(6.0 * ncol, 5.4 * nrow + 0.6), layout="constrained")
+    fig = Figure(figsize=(6.0 * ncol, 5.4 * nrow + 0.6))
+    panels = fixed_grid(fig, nrow, ncol, _VIEW_MARGINS)
     reach = float(np.max(np.abs(s.points))) if len(s) else 1.0
     counts = s.counts()
     array = s.array
     start = array.momentum(np.zeros(array.n) if theta0 is None else np.asarray(theta0, dtype=float))
     locked = np.asarray(array.locked_momentum, dtype=float) if array.locked else None
     for j, (elev, azim, name) in enumerate(views):
-        ax: Any = fig.add_subplot(nrow, ncol, j + 1, projection="3d")
+        ax: Any = fig.add_subplot(panels[j // ncol, j % ncol], projection="3d")
         for kind in KINDS:
             if counts[kind] == 0:
                 continue
@@ -210,7 +223,7 @@ def plot_atlas(
                 fontsize=8,
                 title="kind (states)",
             )
-    fig.suptitle(title or _title(s, "Singular surfaces"), fontsize=12, fontweight="bold")
+    title_at_top(fig, title or _title(s, "Singular surfaces"), fontsize=12)
     lift_titles_over_offsets(fig)
     return fig
 
@@ -242,11 +255,12 @@ def plot_atlas_cuts(
         tol = 0.005 * total
     if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not np.isfinite(tol) or tol <= 0:
         raise ParameterError(f"tol must be a finite number > 0 N m s, got {tol!r}")
-    fig = Figure(figsize=(16.0, 5.8), layout="constrained")
+    fig = Figure(figsize=(16.0, 5.8))
+    panels = fixed_grid(fig, 1, 3, _CUT_MARGINS)
     reach = 1.05 * (float(np.max(np.abs(s.points))) if len(s) else 1.0)
     planes = ((0, 1, 2, "XY plane"), (0, 2, 1, "XZ plane"), (1, 2, 0, "YZ plane"))
     for j, (a, b, c, name) in enumerate(planes):
-        ax = fig.add_subplot(1, 3, j + 1)
+        ax = fig.add_subplot(panels[0, j])
         slab = np.abs(s.points[:, c]) < tol
         for kind in KINDS:
             sel = slab & (s.kind == kind)
@@ -269,7 +283,7 @@ def plot_atlas_cuts(
         ax.grid(True, lw=0.4, alpha=0.5)
         if ax.get_legend_handles_labels()[0]:
             ax.legend(loc="upper right", fontsize=8, markerscale=5, title="kind (states in slab)")
-    fig.suptitle(title or _title(s, "Cuts through the singular surfaces"), fontsize=12, fontweight="bold")
+    title_at_top(fig, title or _title(s, "Cuts through the singular surfaces"), fontsize=12)
     lift_titles_over_offsets(fig)
     return fig
 
