@@ -36,9 +36,9 @@ from qpsteer.plots._layout import (
     thin_log_ticks,
     title_at_top,
 )
-from qpsteer.plots.mollweide import X_MAX, Y_MAX, inverse_mollweide, mollweide, mollweide_lonlat
 from qpsteer.report import format_number
 from qpsteer.sweep.cases import PAPER_DIRECTIONS
+from qpsteer.sweep.mollweide import X_MAX, Y_MAX, inverse_mollweide, mollweide, mollweide_lonlat
 from qpsteer.sweep.spec import SweepSpec
 from qpsteer.sweep.table import SATURATION
 
@@ -176,7 +176,7 @@ def _degrees(angle: float) -> str:
 def _map_panel(ax: Any) -> None:
     """An empty map: the ellipse, the graticule and its labels, and the axis titles (no axis machinery).
 
-    The panel is a plain Axes in map coordinates (:mod:`qpsteer.plots.mollweide`) with its aspect
+    The panel is a plain Axes in map coordinates (:mod:`qpsteer.sweep.mollweide`) with its aspect
     fixed: matplotlib's Mollweide projection transforms every grid line and tick label at every
     drawing (half a map figure's time); here the lines are one collection computed once.
     """

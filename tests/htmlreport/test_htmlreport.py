@@ -217,7 +217,7 @@ def test_sweep_case_reruns_one_case(tmp_path: Path, capsys) -> None:
 
 
 def test_inverse_mollweide_undoes_the_map() -> None:
-    from qpsteer.plots.mollweide import X_MAX, Y_MAX, inverse_mollweide
+    from qpsteer.sweep.mollweide import X_MAX, Y_MAX, inverse_mollweide
 
     rng = np.random.default_rng(1)
     u = rng.standard_normal((5000, 3))

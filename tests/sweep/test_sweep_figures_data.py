@@ -41,7 +41,7 @@ def test_the_cell_map_is_computed_once_and_equals_the_nearest_direction() -> Non
 
 
 def test_the_map_image_shows_each_pixels_nearest_direction() -> None:
-    from qpsteer.plots.mollweide import X_MAX, Y_MAX, inverse_mollweide
+    from qpsteer.sweep.mollweide import X_MAX, Y_MAX, inverse_mollweide
 
     dirs = fibonacci_directions(300)
     values = np.arange(300.0)
