@@ -4,7 +4,8 @@ Usage: ``python benchmarks/bench_reproduce.py [--repeat 3]``. In one process, R 
 the 22 runs of ``qpsteer reproduce`` (and the IKP) computed without output (the baseline), and the
 whole campaign with its figures, summaries and report into a temporary folder, with the figures
 drawn by one process and by one per core (``run_campaign(workers=...)``). Prints markdown:
-the median and p99 of each (s) and the ratio to the baseline.
+the median and p99 of each (s) and the median over the repetitions of its ratio to the same
+repetition's baseline.
 """
 
 from __future__ import annotations
@@ -53,13 +54,15 @@ def tables(repeat: int = 3) -> list[str]:
                 shutil.rmtree(out, ignore_errors=True)
     tm = "(this machine)"
     lines = [f"| step | median s {tm} | p99 s {tm} | / baseline {tm} |", "|---|---:|---:|---:|"]
-    base = statistics.median(times["baseline"]) if repeat else float("nan")
     for key, values in times.items():
         if not values:
             lines.append(f"| {names[key]} | - | - | - |")
             continue
         med = statistics.median(values)
-        lines.append(f"| {names[key]} | {med:.2f} | {np.percentile(values, 99):.2f} | {med / base:.1f} |")
+        # each repetition against its own baseline (measured just before it), then the median: the
+        # machine's speed drifts over a minute, and a ratio of two medians would carry the drift
+        ratio = statistics.median(v / b for v, b in zip(values, times["baseline"], strict=True))
+        lines.append(f"| {names[key]} | {med:.2f} | {np.percentile(values, 99):.2f} | {ratio:.1f} |")
     return lines
 
 

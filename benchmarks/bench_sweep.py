@@ -85,8 +85,9 @@ def outputs_table(spec: str = "paper_2000", repeat: int = 3, workers: int = 2) -
     """A shipped sweep with its files against its cases alone (issue 29's target: 1.5x), markdown.
 
     Each of ``repeat`` runs writes into a new folder: the cases (``SweepRun.compute_time``, the
-    chunks' writing included), then the table, summaries, figures and report. ``repeat=0`` measures
-    nothing and prints the rows with ``-`` (what ``docs/_numbers.py --check`` compares).
+    chunks' writing included), then the table, summaries, figures and report. The ratio is each
+    sweep's against its own cases, the median over the runs. ``repeat=0`` measures nothing and
+    prints the rows with ``-`` (what ``docs/_numbers.py --check`` compares).
     """
     cases: list[float] = []
     whole: list[float] = []
@@ -101,7 +102,6 @@ def outputs_table(spec: str = "paper_2000", repeat: int = 3, workers: int = 2) -
         f"| `{spec}` ({n_cases:,} cases, {workers} workers) | median s {tm} | p99 s {tm} | / cases {tm} |",
         "|---|---:|---:|---:|",
     ]
-    base = statistics.median(cases) if repeat else float("nan")
     rows = (
         ("the cases alone (baseline)", cases),
         ("the whole sweep: table, summaries, figures, report", whole),
@@ -112,7 +112,9 @@ def outputs_table(spec: str = "paper_2000", repeat: int = 3, workers: int = 2) -
             continue
         med = statistics.median(values)
         p99 = float(np.percentile(values, 99))
-        lines.append(f"| {label} | {med:.2f} | {p99:.2f} | {med / base:.1f} |")
+        # each sweep against its own cases, then the median (the machine's speed drifts between runs)
+        ratio = statistics.median(v / c for v, c in zip(values, cases, strict=True))
+        lines.append(f"| {label} | {med:.2f} | {p99:.2f} | {ratio:.1f} |")
     return lines
 
 
