@@ -43,7 +43,8 @@ class FigureStream:
     :data:`FIGURES_PER_WORKER`; 1 for figures that each take much longer than a process start) of
     the ``expected`` jobs per worker, the jobs go to a pool of worker processes at once, so the first
     figures are drawn while the caller computes the next runs; else they are drawn here, by
-    :meth:`results`. ``fn`` must be a module-level function that catches its own errors and returns
+    :meth:`results` (and always in a daemonic process, which may not start others). ``fn`` must be
+    a module-level function that catches its own errors and returns
     what went wrong (:func:`qpsteer.campaign.draw_figures`). Use it as a context manager (or call
     :meth:`close`), so the pool is shut down if the caller fails.
     """
@@ -59,7 +60,8 @@ class FigureStream:
         self._fn = fn
         self._items: list[Any] = []
         self._pool: ProcessPoolExecutor | None = None
-        if n > 1 and expected >= per_worker * n:
+        # a daemonic process (a multiprocessing pool's worker, say) may not start processes: here
+        if n > 1 and expected >= per_worker * n and not multiprocessing.current_process().daemon:
             # what every worker needs, imported once here (forked workers inherit it)
             import matplotlib.backends.backend_agg  # noqa: F401
             import PIL.PngImagePlugin  # noqa: F401

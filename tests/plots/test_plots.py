@@ -302,6 +302,27 @@ def test_a_figure_stream_keeps_the_order_and_uses_workers_only_when_they_pay() -
         assert got == [float(i) for i in range(len(jobs))] and called == ["report"]
     with FigureStream(math.sqrt, FIGURES_PER_WORKER * 2 - 1, 2) as stream:
         assert not stream.parallel  # too few figures to pay for starting two workers
+    with FigureStream(math.sqrt, 2, 2, per_worker=1) as stream:
+        assert stream.parallel  # figures that each pay for a worker (the atlas's two)
+
+
+def _stream_in_a_daemon(jobs: list[float]) -> tuple[bool, list[float]]:
+    from qpsteer.plots.parallel import FigureStream, map_figures
+
+    with FigureStream(math.sqrt, len(jobs), 2, per_worker=1) as stream:
+        parallel = stream.parallel
+    return parallel, map_figures(math.sqrt, jobs, 2, per_worker=1)
+
+
+def test_a_figure_stream_in_a_daemonic_process_draws_there() -> None:
+    """A pool's worker may not start processes: the figures are drawn in it, not refused."""
+    import multiprocessing
+
+    methods = multiprocessing.get_all_start_methods()
+    context = multiprocessing.get_context("fork" if "fork" in methods else None)
+    with context.Pool(1) as pool:  # its worker is daemonic
+        parallel, got = pool.apply(_stream_in_a_daemon, ([1.0, 4.0, 9.0],))
+    assert parallel is False and got == [1.0, 2.0, 3.0]
 
 
 def test_a_figure_stream_shuts_its_workers_down_when_the_caller_fails() -> None:
