@@ -12,6 +12,7 @@ each metric per group. Both build :class:`matplotlib.figure.Figure` objects dire
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
@@ -146,20 +147,20 @@ _PARALLELS = np.radians(np.arange(-75, 76, 15))
 _MERIDIAN_END = np.radians(75.0)
 
 
+@functools.cache
 def _pixel_cells() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per pixel of a map image: its (latitude, longitude) cell of the grid, and whether it is on the map."""
-    found = _NEAREST.get(b"pixels")
-    if found is None:
-        w, h = _IMAGE
-        x = (np.arange(w) + 0.5) / w * 2 * X_MAX - X_MAX
-        y = (np.arange(h) + 0.5) / h * 2 * Y_MAX - Y_MAX
-        lon, lat, inside = inverse_mollweide(*np.meshgrid(x, y))
-        lon, lat = np.where(inside, lon, 0.0), np.where(inside, lat, 0.0)
-        j = np.clip(((lon + np.pi) / (2 * np.pi) * (_GRID[0] - 1)).astype(int), 0, _GRID[0] - 2)
-        i = np.clip(((lat + np.pi / 2) / np.pi * (_GRID[1] - 1)).astype(int), 0, _GRID[1] - 2)
-        found = np.stack([i, j, inside])
-        _NEAREST[b"pixels"] = found
-    return found[0], found[1], found[2].astype(bool)
+    """Per pixel of a map image: its (latitude, longitude) cell of the grid, and whether it is on the map.
+
+    The same for every map: computed once per process (the figure workers inherit it).
+    """
+    w, h = _IMAGE
+    x = (np.arange(w) + 0.5) / w * 2 * X_MAX - X_MAX
+    y = (np.arange(h) + 0.5) / h * 2 * Y_MAX - Y_MAX
+    lon, lat, inside = inverse_mollweide(*np.meshgrid(x, y))
+    lon, lat = np.where(inside, lon, 0.0), np.where(inside, lat, 0.0)
+    j = np.clip(((lon + np.pi) / (2 * np.pi) * (_GRID[0] - 1)).astype(int), 0, _GRID[0] - 2)
+    i = np.clip(((lat + np.pi / 2) / np.pi * (_GRID[1] - 1)).astype(int), 0, _GRID[1] - 2)
+    return i, j, inside
 
 
 def _map_image(dirs: FloatArray, values: FloatArray) -> np.ndarray:
