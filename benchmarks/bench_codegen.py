@@ -19,6 +19,7 @@ block; issue 29's target 1.3x).
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import platform
 import re
@@ -162,7 +163,11 @@ def _hand_runs(
 def tables(
     laws: tuple[str, ...] = LAWS, repeat: int = 2000, py_repeat: int = 20, keep: str | None = None
 ) -> list[str]:
-    """The cost table and the goals table (columns headed "this machine" are timings)."""
+    """The cost table and the goals table (columns headed "this machine" are timings).
+
+    ``repeat=0`` generates every folder but builds and times nothing: the timing columns read ``-``
+    (what ``docs/_numbers.py --check`` compares: the laws, which generate, and their goals).
+    """
     man = qpsteer.load_maneuver("x_axis")
     array = man.array
     traj = qpsteer.simulate(array, qpsteer.laws.get("sr+null", **man.params_for("sr+null")), man)
@@ -181,11 +186,18 @@ def tables(
     results = {}
     # every folder generated, then built as many at once as there are cores, then timed in turn
     made = [_generate(name, man, root) for name in laws]
-    with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
-        loaded = list(pool.map(lambda m: None if m[2] is not None else _build(m[1]), made))
+    if repeat == 0:
+        loaded: list[Any] = [None] * len(made)
+    else:
+        with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+            loaded = list(pool.map(lambda m: None if m[2] is not None else _build(m[1]), made))
     for name, (law, folder, error), compiled in zip(laws, made, loaded, strict=True):
         if error is not None:
             lines.append(f"| {name} | not generated: {error} | | | | | |")
+            continue
+        if repeat == 0:
+            results[name] = (math.nan, math.nan, registered(law))
+            lines.append(f"| {name} | - | - | - | - | - | - |")
             continue
         c_med, c_p99 = c_times(folder, states, repeat)
         py = python_times(law, array, thetas, hdots, py_repeat)
@@ -199,10 +211,11 @@ def tables(
     lines += ["", f"| law | goal | met {tm} |", "|---|---|---|"]
     for name, (c_med, ratio, closed) in results.items():
         if closed:
-            ok = ratio >= 20 and c_med < 1000
-            lines.append(f"| {name} | >= 20x faster than Python, under 1 us | {'yes' if ok else 'no'} |")
+            ok = "-" if repeat == 0 else "yes" if ratio >= 20 and c_med < 1000 else "no"
+            lines.append(f"| {name} | >= 20x faster than Python, under 1 us | {ok} |")
         else:
-            lines.append(f"| {name} | >= 5x faster than Python | {'yes' if ratio >= 5 else 'no'} |")
+            ok = "-" if repeat == 0 else "yes" if ratio >= 5 else "no"
+            lines.append(f"| {name} | >= 5x faster than Python | {ok} |")
     return lines
 
 

@@ -56,26 +56,36 @@ def tables(
     workers: int = 2,
     batch_size: int | None = None,
     batch_sizes: tuple[int, ...] = (500, 2000, 5000),
+    measure: bool = True,
 ) -> list[str]:
-    """The benchmark's two tables as markdown lines (columns headed "this machine" are timings)."""
+    """The benchmark's two tables as markdown lines (columns headed "this machine" are timings).
+
+    ``measure=False`` runs nothing and prints the rows with ``-`` (every column but the first is a
+    timing: what ``docs/_numbers.py --check`` compares).
+    """
     spec = loads_spec(SPEC.format(t_end=t_end, k=directions, law=law), "bench.toml")
-    runs = [
-        timed("one process (`workers=1`)", spec, workers=1, batch_size=batch_size),
-        timed(f"process pool, {workers} workers", spec, workers=workers, batch_size=batch_size),
-        timed(
+    labels = [
+        ("one process (`workers=1`)", {"workers": 1}),
+        (f"process pool, {workers} workers", {"workers": workers}),
+        (
             f"Dask LocalCluster, {workers} workers (its start included)",
-            spec,
-            scheduler="local",
-            workers=workers,
-            batch_size=batch_size,
+            {"scheduler": "local", "workers": workers},
         ),
     ]
     tm = "(this machine)"
     what = f"`{law}`, {spec.n_cases:,} directions x {t_end:g} s"
     lines = [f"| execution ({what}) | wall s {tm} | cases/s {tm} |", "|---|---:|---:|"]
-    lines += [f"| {label} | {wall:.1f} | {rate:.0f} |" for label, wall, rate in runs]
+    for label, kwargs in labels:
+        if not measure:
+            lines.append(f"| {label} | - | - |")
+            continue
+        _, wall, rate = timed(label, spec, batch_size=batch_size, **kwargs)  # type: ignore[arg-type]
+        lines.append(f"| {label} | {wall:.1f} | {rate:.0f} |")
     lines += ["", f"| batch size (one process) | wall s {tm} | cases/s {tm} |", "|---:|---:|---:|"]
     for size in batch_sizes:
+        if not measure:
+            lines.append(f"| {size} | - | - |")
+            continue
         _, wall, rate = timed("", spec, workers=1, batch_size=size)
         lines.append(f"| {size} | {wall:.1f} | {rate:.0f} |")
     return lines

@@ -252,12 +252,21 @@ def sweep_fact(spec_name: str, groups: str, stat: str, fmt: str) -> str:
 
 @functools.cache
 def tests_module(name: str) -> Any:
-    """``tests/NAME.py`` (``measures``, ``codegen_agreement``): what the tests bound, for the pages."""
+    """``tests/NAME.py`` (``measures``, ``codegen_agreement``): what the tests bound, for the pages.
+
+    Loaded once per process. Under pytest it is the module the tests import (``import measures``),
+    so a run a test has made (their runs are cached per process) is the run a fact quotes, not
+    made again.
+    """
     import importlib.util
     import sys
     from pathlib import Path
 
     path = Path(__file__).resolve().parents[1] / "tests" / f"{name}.py"
+    for loaded in (sys.modules.get(name), sys.modules.get(f"qpsteer_docs_{name}")):
+        where = getattr(loaded, "__file__", None)
+        if where is not None and Path(where).resolve() == path:
+            return loaded
     spec = importlib.util.spec_from_file_location(f"qpsteer_docs_{name}", path)
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)

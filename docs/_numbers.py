@@ -61,7 +61,8 @@ Generators (:data:`GENERATORS`):
     compares every other column and masks those, which hold the last run's timings.
 ``codegen-bench``
     ``benchmarks/bench_codegen.py``'s tables: the generated C step of each law against its Python
-    step, and the goals (timing columns headed "this machine"; builds every folder, about 12 s).
+    step, and the goals (timing columns headed "this machine"; builds every folder, about 12 s;
+    ``--check`` generates them without building or timing any, ``codegen-bench 0``).
 ``codegen-qp-bench [REPEAT] [RANDOM]``
     ``benchmarks/bench_codegen_qp.py``'s tables: the generated C QP step (cold and warm-started
     active set) against the Python law and OSQP's own generated solver, on the x_axis and corner
@@ -113,7 +114,8 @@ Fact generators (:data:`FACTS`):
     largest N (medians of ``REPEAT``, default 3), and whether the outputs are equal.
 ``sweep-bench DIRECTIONS BATCH_SIZES``
     ``benchmarks/bench_sweep.py``'s tables: a ``sr+null`` sweep in one process, on a 2-worker pool and
-    on a 2-worker LocalCluster, then in one process per batch size (timing columns "this machine").
+    on a 2-worker LocalCluster, then in one process per batch size (timing columns "this machine";
+    every column but the first is one, so ``--check`` runs none: ``sweep-bench K SIZES no``).
 ``atlas-bench DIRECTIONS REPEAT``
     ``benchmarks/bench_atlas.py``'s tables: ``singular_surfaces`` per array, and ``write_atlas``
     (timing columns "this machine").
@@ -488,9 +490,12 @@ def ikp_bench(*args: str) -> list[str]:
     return lines
 
 
-def codegen_bench() -> list[str]:
-    """``benchmarks/bench_codegen.py``'s tables: each generated C law's step against Python's, the goals."""
-    lines: list[str] = _script(ROOT / "benchmarks" / "bench_codegen.py").tables()
+def codegen_bench(repeat: str = "2000") -> list[str]:
+    """``benchmarks/bench_codegen.py``'s tables: each generated C law's step against Python's, the goals.
+
+    ``repeat``: C calls per state (0: nothing built or timed, the check's cheaper arguments).
+    """
+    lines: list[str] = _script(ROOT / "benchmarks" / "bench_codegen.py").tables(repeat=int(repeat))
     return lines
 
 
@@ -528,11 +533,16 @@ def simulate_batch_bench(
     return lines
 
 
-def sweep_bench(directions: str = "10000", batch_sizes: str = "500,2000,5000") -> list[str]:
-    """``benchmarks/bench_sweep.py``'s tables: sweep cases per second per execution and batch size."""
+def sweep_bench(
+    directions: str = "10000", batch_sizes: str = "500,2000,5000", measure: str = "yes"
+) -> list[str]:
+    """``benchmarks/bench_sweep.py``'s tables: sweep cases per second per execution and batch size.
+
+    ``measure``: ``no`` runs nothing (every column but the first is a timing; the check's arguments).
+    """
     bench = _script(ROOT / "benchmarks" / "bench_sweep.py")
     sizes = tuple(int(n) for n in batch_sizes.split(","))
-    lines: list[str] = bench.tables(int(directions), workers=2, batch_sizes=sizes)
+    lines: list[str] = bench.tables(int(directions), workers=2, batch_sizes=sizes, measure=measure != "no")
     return lines
 
 
@@ -766,6 +776,8 @@ CHECK_ARGS: dict[str, Callable[[list[str]], list[str]]] = {
     "load-bench": _fewer_repeats(0, "0"),
     "report-bench": _fewer_repeats(1, "0"),
     "qp-bench": _fewer_repeats(1),
+    "codegen-bench": lambda args: ["0"],
+    "sweep-bench": lambda args: [*args[:2], "no"],
     "basilisk-bench": _basilisk_repeats,
     "basilisk-native-bench": _basilisk_repeats,
 }
