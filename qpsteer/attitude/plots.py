@@ -17,6 +17,7 @@ N m s; the singularity measure is drawn normalised, ``m / h_ref^3`` (that of the
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -27,12 +28,32 @@ from qpsteer.attitude.summary import SETTLE_DEG, check_runs, settling_time
 from qpsteer.attitude.trajectory import AttitudeTrajectory
 from qpsteer.errors import ParameterError
 from qpsteer.model.array import cmg_numbers, locked_note
-from qpsteer.plots._layout import lift_titles_over_offsets, panel_title, plot_components, thin_log_ticks
+from qpsteer.plots._layout import (
+    Margins,
+    fixed_grid,
+    foot_at_bottom,
+    lift_titles_over_offsets,
+    no_label_search,
+    overlay_style,
+    panel_title,
+    plot_components,
+    thin_log_ticks,
+    title_at_top,
+)
 from qpsteer.qp.limits import DEFAULT_RATE_LIMIT
 
 __all__ = ["attitude_title", "plot_attitude", "plot_attitude_comparison"]
 
 _COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
+
+#: The panels' margins, inches (:mod:`qpsteer.plots._layout`: computed once, not per drawing), of
+#: :func:`plot_attitude` (its footnote below the time axis) and :func:`plot_attitude_comparison`
+#: (before its legend's rows); a title of two lines (a failed CMG's note) adds :data:`_TITLE_LINE`.
+_RUN_MARGINS = Margins(bottom=0.75)
+_COMPARISON_MARGINS = Margins(bottom=0.55)
+_TITLE_LINE = 0.25
+#: Columns of the comparison's legend (more laws take more rows), and a row's height, inches.
+_LEGEND_COLUMNS, _LEGEND_ROW = 4, 0.22
 _LIMIT_COLOR = "tab:red"
 _END_COLOR = "0.35"
 
@@ -74,8 +95,15 @@ def _finish(axes: Sequence[Axes], t_stop: float, bottom: Sequence[Axes]) -> None
         ax.yaxis.label.set_fontsize(9)
         if ax not in bottom:
             ax.tick_params(labelbottom=False)
+            no_label_search(ax.xaxis)  # the time axis is labelled on the bottom row only
     for ax in bottom:
         ax.set_xlabel("time t (s)")
+
+
+def _margins(base: Margins, title: str, bottom: float | None = None) -> Margins:
+    """``base`` with room for every line of ``title`` and, if given, a ``bottom`` margin."""
+    extra = _TITLE_LINE * title.count("\n")
+    return replace(base, top=base.top + extra, bottom=base.bottom if bottom is None else bottom)
 
 
 def plot_attitude(
@@ -113,8 +141,9 @@ def plot_attitude(
         ParameterError: ``rate_limit`` or ``h_ref`` is not a finite number > 0.
     """
     check_runs([traj], rate_limit, h_ref)
-    fig = Figure(figsize=(11.0, 10.0), layout="constrained")
-    grid = fig.add_gridspec(3, 2)
+    heading = title if title is not None else attitude_title(traj, problem)
+    fig = Figure(figsize=(11.0, 10.0))
+    grid = fixed_grid(fig, 3, 2, _margins(_RUN_MARGINS, heading))
     ax_e = fig.add_subplot(grid[0, 0])
     ax_w, ax_tau, ax_g, ax_m, ax_h = (
         fig.add_subplot(grid[i, j], sharex=ax_e) for i, j in ((0, 1), (1, 0), (1, 1), (2, 0), (2, 1))
@@ -184,12 +213,10 @@ def plot_attitude(
 
     _finish(axes, t_stop, bottom=[ax_m, ax_h])
     _mark_end(axes, traj)
-    fig.suptitle(
-        title if title is not None else attitude_title(traj, problem), fontsize=13, fontweight="bold"
-    )
+    title_at_top(fig, heading)
     controller = traj.controller.split("(", 1)[0]
     foot = f"controller: {controller}; servo: {traj.meta.get('servo', '')}  —  {traj.message}"
-    fig.supxlabel(foot if len(foot) <= 170 else foot[:167] + "...", fontsize=7, color="0.3")
+    foot_at_bottom(fig, foot if len(foot) <= 170 else foot[:167] + "...", fontsize=7)
     lift_titles_over_offsets(fig)
     return fig
 
@@ -222,15 +249,20 @@ def plot_attitude_comparison(
     if not trajs:
         raise ParameterError("plot_attitude_comparison needs at least one trajectory")
     check_runs(trajs, rate_limit, h_ref)
-    fig = Figure(figsize=(12.0, 8.0), layout="constrained")
-    grid = fig.add_gridspec(2, 2)
+    heading = f"{title or 'attitude problem'}: {len(trajs)} steering laws in closed loop"
+    fig = Figure(figsize=(12.0, 8.0))
+    ncol = min(len(trajs), _LEGEND_COLUMNS)
+    legend_rows = -(-len(trajs) // ncol)
+    bottom = _COMPARISON_MARGINS.bottom + _LEGEND_ROW * legend_rows + 0.1
+    grid = fixed_grid(fig, 2, 2, _margins(_COMPARISON_MARGINS, heading, bottom))
     ax_e = fig.add_subplot(grid[0, 0])
     ax_r, ax_tau, ax_m = (fig.add_subplot(grid[i, j], sharex=ax_e) for i, j in ((0, 1), (1, 0), (1, 1)))
     axes = [ax_e, ax_r, ax_tau, ax_m]
     peak = 0.0
     for n, traj in enumerate(trajs):
         color = f"C{n % 10}"
-        width = max(3.0 - 0.2 * n, 0.8)
+        # earlier laws wider, each of four its own dash: a law that retraces another stays visible
+        style = overlay_style(n, len(trajs))
         rate = np.max(np.abs(traj.theta_dot_cmd), axis=1)
         peak = max(peak, float(np.max(rate)))
         series = (
@@ -241,7 +273,7 @@ def plot_attitude_comparison(
         )
         label = f"{traj.law}: {traj.status}" + ("" if traj.success else f" at {traj.t[-1]:.3g} s")
         for ax, values in series:
-            ax.plot(traj.t, values, color=color, lw=width, label=label if ax is ax_e else None)
+            ax.plot(traj.t, values, color=color, **style, label=label if ax is ax_e else None)
             if not traj.success:
                 ax.plot(traj.t[-1], values[-1], "x", color=color, ms=8, mew=2)
     _limit_lines(ax_r, rate_limit, both=False)
@@ -259,8 +291,14 @@ def plot_attitude_comparison(
     panel_title(ax_m, "Singularity measure, normalised", fontsize=10)
     t_stop = max([float(t_end) if t_end is not None else 0.0, *(float(tr.t[-1]) for tr in trajs)])
     _finish(axes, t_stop, bottom=[ax_tau, ax_m])
-    fig.legend(loc="outside lower center", ncol=min(len(trajs), 5), fontsize=8)
-    fig.suptitle(f"{title or 'attitude problem'}: {len(trajs)} steering laws in closed loop", fontsize=13,
-                 fontweight="bold")  # fmt: skip
+    ax_r.legend(loc="best", fontsize=8)
+    fig.legend(
+        *ax_e.get_legend_handles_labels(),
+        loc="lower center",
+        bbox_to_anchor=(0.5, 0.05 / fig.get_size_inches()[1]),
+        ncol=ncol,
+        fontsize=8,
+    )
+    title_at_top(fig, heading)
     lift_titles_over_offsets(fig)
     return fig

@@ -33,12 +33,15 @@ __all__ = [
     "COMPONENT_COLORS",
     "PNG_COMPRESS_LEVEL",
     "PNG_TEXT_HINTING",
+    "OVERLAY_DASHES",
     "Margins",
     "decade_label",
     "fixed_grid",
     "foot_at_bottom",
     "grid_kw",
     "lift_titles_over_offsets",
+    "no_label_search",
+    "overlay_style",
     "panel_title",
     "plot_components",
     "save_figure",
@@ -182,6 +185,24 @@ def foot_at_bottom(fig: Figure, text: str, *, fontsize: float = 8, pad: float = 
     """A grey footnote centred at the bottom, ``pad`` inches above the figure's bottom edge."""
     height = fig.get_size_inches()[1]
     fig.supxlabel(text, fontsize=fontsize, color="0.3", y=pad / height, va="bottom")
+
+
+#: Line dashes of consecutive runs overlaid in one panel (solid, dashed, dotted, dash-dot).
+OVERLAY_DASHES: tuple[Any, ...] = ("-", (0, (6, 2)), (0, (1.5, 1.5)), (0, (8, 2, 2, 2)))
+
+
+def overlay_style(i: int, n_runs: int) -> dict[str, Any]:
+    """The line width and dash of run ``i`` of ``n_runs`` drawn over each other in one panel.
+
+    Earlier runs are wider (3 points down to 1.2) and each of four consecutive runs has the next of
+    :data:`OVERLAY_DASHES`, so a run that retraces another (``qp-sr`` and ``sr`` far from the rate
+    limit) shows as a thin broken line over a wide one instead of hiding it.
+
+    >>> overlay_style(0, 3), overlay_style(2, 3)["lw"]
+    ({'lw': 3.0, 'ls': '-'}, 1.2)
+    """
+    width = 1.2 + 1.8 * (n_runs - 1 - i) / max(n_runs - 1, 1)
+    return {"lw": width, "ls": OVERLAY_DASHES[i % len(OVERLAY_DASHES)]}
 
 
 #: The colours of a vector's x, y and z components, in every figure.

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
-from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -19,6 +18,7 @@ from qpsteer.plots._layout import (
     grid_kw,
     lift_titles_over_offsets,
     no_label_search,
+    overlay_style,
     panel_title,
     thin_log_ticks,
     title_at_top,
@@ -40,9 +40,6 @@ __all__ = ["plot_comparison", "plot_offline_comparison"]
 _COMPARISON_MARGINS = Margins()
 #: Columns of :func:`plot_comparison`'s legend (more laws take more rows), and a row's height, inches.
 _LEGEND_COLUMNS, _LEGEND_ROW = 4, 0.22
-
-#: Line dashes of consecutive laws in an overlay (solid, dashed, dotted, dash-dot).
-_DASHES: tuple[Any, ...] = ("-", (0, (6, 2)), (0, (1.5, 1.5)), (0, (8, 2, 2, 2)))
 
 
 def plot_comparison(
@@ -89,11 +86,11 @@ def plot_comparison(
     n_runs = len(runs)
     for i, (tr, color) in enumerate(zip(runs, colors, strict=True)):
         t = np.asarray(tr.t, dtype=float)
-        # Earlier runs drawn wider, so a law that retraces another (qp-sr and sr) stays visible.
-        lw = 1.2 + 1.8 * (n_runs - 1 - i) / max(n_runs - 1, 1)
-        style = {"lw": lw, **_style_line(t.size)}
-        # and each of four consecutive laws has its own dash: a thin dashed line over a wide solid one
-        dashed = {**style, "ls": _DASHES[i % len(_DASHES)]}
+        # earlier runs wider, each of four consecutive laws its own dash: a law that retraces
+        # another (qp-sr and sr) shows as a thin broken line over a wide one
+        overlay = overlay_style(i, n_runs)
+        style = {"lw": overlay["lw"], **_style_line(t.size)}
+        dashed = {**style, "ls": overlay["ls"]}
         ended = tr.status != "success"
         label = f"{_law_label(tr)} ({tr.status}" + (f" at {t[-1]:.3g} s)" if ended else ")")
         ax_m.plot(t, tr.m, color=color, label=label, **dashed)

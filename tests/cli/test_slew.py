@@ -143,7 +143,9 @@ def test_figures(slew, slew_runs, tmp_path: Path):
     assert len(limits) == 2  # the +-2 rad/s limit is drawn
     comp = plot_attitude_comparison(list(slew_runs.values()), 2.0, h_ref=10.0, title="slew_60deg")
     legend = [t.get_text() for t in comp.legends[0].get_texts()]
-    assert legend == ["sr+null: success", "qp-sr: success", "2 rad/s limit"]
+    assert legend == ["sr+null: success", "qp-sr: success"]
+    rate_ax = next(ax for ax in comp.axes if ax.get_ylabel() == "max |θ̇_cmd| (rad/s)")
+    assert [t.get_text() for t in rate_ax.get_legend().get_texts()] == ["2 rad/s limit"]
     assert "2 steering laws" in comp._suptitle.get_text()
     comp.savefig(tmp_path / "two.png", dpi=10)
     assert (tmp_path / "two.png").stat().st_size > 0
@@ -153,17 +155,48 @@ def test_figures(slew, slew_runs, tmp_path: Path):
         plot_attitude_comparison([])
 
 
+@pytest.fixture(scope="module")
+def early_and_failed():
+    """A run that ends singular early (valk_x_clipped under mp), one on a cone with a failed CMG (sr+lg)."""
+    valk = dataclasses.replace(load_attitude_problem("valk_x_clipped"), dt=0.01)
+    cone = load_attitude_problem("slew_cone6_failed")
+    cone = dataclasses.replace(cone, dt=0.01, t_end=2.0)
+    return (valk, run_problem(valk, "mp")), (cone, run_problem(cone, "sr+lg"))
+
+
 @pytest.mark.slow
-def test_attitude_figures_are_legible(slew, slew_runs):
+def test_attitude_figures_are_legible(slew, slew_runs, early_and_failed):
+    """The fixed layouts fit every kind of run: no text cut, covered or over another panel."""
     from legibility import overlaps
 
     import qpsteer.plots
 
-    traj = slew_runs["sr+null"]
-    fig = qpsteer.plots.plot_attitude(traj, slew.rate_limit, h_ref=slew.array.h_ref, t_end=slew.t_end)
-    assert overlaps(fig) == []
-    comp = plot_attitude_comparison(list(slew_runs.values()), 2.0, h_ref=10.0, title="slew_60deg")
-    assert overlaps(comp) == []
+    (valk, singular), (cone, failed) = early_and_failed
+    assert singular.status == "singular" and "\n" in qpsteer.attitude.plots.attitude_title(failed)
+    cases = [(slew, slew_runs["sr+null"]), (slew, slew_runs["qp-sr"]), (valk, singular), (cone, failed)]
+    for problem, traj in cases:
+        fig = qpsteer.plots.plot_attitude(
+            traj, problem.rate_limit, h_ref=problem.array.h_ref, t_end=problem.t_end
+        )
+        assert fig.get_layout_engine() is None  # the fixed layout: nothing measured per drawing
+        assert overlaps(fig) == [], traj.law
+    runs = [slew_runs["sr+null"], slew_runs["qp-sr"], singular]
+    for n_runs in (1, 3, 5, 9):
+        laws = [dataclasses.replace(runs[i % 3], law=f"law number {i}") for i in range(n_runs)]
+        comp = plot_attitude_comparison(laws, 2.0, h_ref=10.0, title="slew_60deg")
+        assert comp.get_layout_engine() is None
+        assert overlaps(comp) == [], n_runs
+        assert len(comp.legends[0].get_texts()) == n_runs
+
+
+def test_a_law_that_retraces_another_stays_visible(slew_runs):
+    """In the comparison each law is narrower than the one before and has its own dash (issue 26)."""
+    same = [dataclasses.replace(slew_runs["sr+null"], law=name) for name in ("a", "b", "c")]
+    comp = plot_attitude_comparison(same, 2.0, h_ref=10.0)
+    lines = [ln for ln in comp.axes[0].get_lines() if not ln.get_label().startswith("_")]
+    widths = [ln.get_linewidth() for ln in lines]
+    assert widths == sorted(widths, reverse=True) and widths[0] > widths[-1]
+    assert len({str(ln._unscaled_dash_pattern) for ln in lines}) == 3  # solid, dashed, dotted
 
 
 # -- the command line ----------------------------------------------------------------------------
