@@ -238,13 +238,23 @@ def plot_published(
     """
     from matplotlib.figure import Figure  # matplotlib on first use
 
-    from qpsteer.plots._layout import lift_titles_over_offsets, panel_title
+    from qpsteer.plots._layout import (
+        Margins,
+        grid_kw,
+        lift_titles_over_offsets,
+        no_label_search,
+        panel_title,
+        title_at_top,
+    )
 
     names = list(trajs)
     for law in names:
         _features(problem, law)
-    fig = Figure(figsize=(max(9.0, 5.2 * len(names) + 0.6), 10.0), layout="constrained")
-    axes = fig.subplots(4, len(names), sharex=True, squeeze=False)
+    fig = Figure(figsize=(max(9.0, 5.2 * len(names) + 0.6), 10.0))
+    # a fixed layout (qpsteer.plots._layout): the title's two lines above, the time axis below
+    margins = Margins(top=1.0, bottom=0.6, hgap=0.45)
+    grid = grid_kw(fig, 4, len(names), margins)
+    axes = fig.subplots(4, len(names), sharex=True, squeeze=False, gridspec_kw=grid)
     colors = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
     for col, law in enumerate(names):
         tr = trajs[law]
@@ -311,11 +321,13 @@ def plot_published(
         for ax in axes[:, col]:
             ax.grid(alpha=0.3)
             ax.set_xlim(0.0, float(t[-1]))
-    fig.suptitle(
+        for ax in axes[:-1, col]:  # the time axis is labelled on the bottom row only
+            no_label_search(ax.xaxis)
+    title_at_top(
+        fig,
         f"{problem}: Valk, Berry and Vallery (JGCD 2018) as their code flies it, by qpsteer\n"
         "grey bands: the features of the published figure, with the accuracy of their reading",
         fontsize=12,
-        fontweight="bold",
     )
     lift_titles_over_offsets(fig)
     return fig

@@ -142,6 +142,8 @@ def plot_comparison(
 
 #: Rates above this multiple of the limit are clipped in :func:`plot_offline_comparison`.
 _OFFLINE_RATE_CLIP = 5.0
+#: Its panels' margins, inches: every panel has its own time axis label and title.
+_OFFLINE_MARGINS = Margins(left=0.8, right=0.25, top=0.8, bottom=0.6, wgap=0.95, hgap=0.95)
 
 
 def plot_offline_comparison(
@@ -175,8 +177,11 @@ def plot_offline_comparison(
         _check(tr, rate_limit)
     n = runs[0].theta.shape[1] if runs else 0
     rows = max(2, -(-(2 + n) // 3))
-    fig = Figure(figsize=(13, 4 * rows), layout="constrained")
-    axes = fig.subplots(rows, 3, squeeze=False)
+    failure = locked_note(runs[0].meta) if runs else ""
+    heading = f"Maneuver {title}: global IKP (black) vs local laws" + (f"\n{failure}" if failure else "")
+    fig = Figure(figsize=(13, 4 * rows))
+    margins = dataclasses.replace(_OFFLINE_MARGINS, top=_OFFLINE_MARGINS.top + 0.25 * heading.count("\n"))
+    axes = fig.subplots(rows, 3, squeeze=False, gridspec_kw=grid_kw(fig, rows, 3, margins))
     ax_m, ax_r = axes[0, 0], axes[0, 1]
     ang_axes = list(axes.flat)[2:]
     numbers = cmg_numbers(runs[0].meta, n) if runs else []
@@ -188,25 +193,20 @@ def plot_offline_comparison(
         for j in range(min(n, len(ang_axes))):
             ang_axes[j].plot(tr.t, tr.theta[:, j], color=line.get_color(), lw=style["lw"])
     _limit_line(ax_r, rate_limit)
-    ax_m.set(xlabel="time t (s)", ylabel="singularity measure m (-)", title="Singularity measure m")
-    ax_r.set(
-        xlabel="time t (s)",
-        ylabel="max |θ̇| (rad/s)",
-        title=f"Largest gimbal rate (clipped at {clip:g} rad/s)",
-    )
+    ax_m.set(xlabel="time t (s)", ylabel="singularity measure m (-)")
+    panel_title(ax_m, "Singularity measure m")
+    ax_r.set(xlabel="time t (s)", ylabel="max |θ̇| (rad/s)")
+    panel_title(ax_r, f"Largest gimbal rate (clipped at {clip:g} rad/s)")
     for j, ax in enumerate(ang_axes[:n]):
         k = numbers[j]
-        ax.set(xlabel="time t (s)", ylabel=f"θ_{k} (rad)", title=f"CMG {k} gimbal angle")
+        ax.set(xlabel="time t (s)", ylabel=f"θ_{k} (rad)")
+        panel_title(ax, f"CMG {k} gimbal angle")
     for ax in ang_axes[n:]:
         ax.set_visible(False)
     for ax in axes.flat:
         ax.grid(True, alpha=0.3)
     ax_m.legend(fontsize=7)
     ax_r.legend(fontsize=7)
-    failure = locked_note(runs[0].meta) if runs else ""
-    fig.suptitle(
-        f"Maneuver {title}: global IKP (black) vs local laws" + (f"\n{failure}" if failure else ""),
-        fontsize=13,
-        fontweight="bold",
-    )
+    title_at_top(fig, heading)
+    lift_titles_over_offsets(fig)
     return fig

@@ -7,6 +7,7 @@ import math
 import matplotlib
 import numpy as np
 import pytest
+from conftest import ROOT
 from legibility import overlaps
 from matplotlib.figure import Figure
 
@@ -182,8 +183,15 @@ def test_plot_offline_comparison(sr_traj, mp_traj, tmp_path):
     labels = [ax.get_ylabel() for ax in fig.axes if ax.get_visible()]
     assert "singularity measure m (-)" in labels and sum("(rad)" in lab for lab in labels) == 4
     assert all(ax.get_xlabel() == "time t (s)" for ax in fig.axes if ax.get_visible())
-    assert overlaps(fig) == []
+    assert overlaps(fig) == [] and fig.get_layout_engine() is None  # a fixed layout
     _render(fig)
+    # a failed array: five steered gimbals (three rows of panels) and a title of two lines
+    cone = qpsteer.load_maneuver(str(ROOT / "problems" / "cone6_failed.toml"))
+    law = qpsteer.laws.get("sr+lg", **cone.params_for("sr+lg"))
+    run = qpsteer.simulate(cone.array, law, cone, t_end=0.5)
+    failed = plot_offline_comparison([dataclasses.replace(run, law="ikp"), run], "cone6_failed")
+    assert "CMG 6 locked" in failed._suptitle.get_text() and sum(ax.get_visible() for ax in failed.axes) == 7
+    assert overlaps(failed) == []
     path = write_figure([ikp_like], tmp_path / "offline.png", "x_axis")
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     with pytest.raises(ParameterError):
