@@ -3,7 +3,8 @@
 :func:`overlaps` draws a Figure and lists what a reader would see as a defect: a text (title, axis
 label, tick label, legend, annotation) cut by the figure's edge, two texts on top of each other
 (two tick labels, a tick label under a legend or a title, ...; only the lines of one legend, one
-title or one label may touch), or a text over another panel's plotting area. The tick labels of
+title or one label may touch), a text under a legend's frame, or a text over another panel's
+plotting area. The tick labels of
 3D panels are not checked (matplotlib places them as it projects the axes). The figures' tests
 call it on runs of every kind (exact, failed early, rates on a log axis), so a layout that fits
 one run and not another fails here rather than in a review.
@@ -98,6 +99,11 @@ def overlaps(fig: Figure) -> list[str]:
             apart = owner_a is not owner_b or role_a != role_b or role_a.endswith("ticks")
             if apart and _shared(box_a, box_b):
                 problems.append(f"{text_a!r} overlaps {text_b!r}")
+    frames = [lg for lg in [*(ax.get_legend() for ax in fig.axes if ax.get_visible()), *fig.legends] if lg]
+    for text, (owner, _), box in found:
+        for legend in frames:
+            if owner is not legend and _shared(box, legend.get_window_extent()):
+                problems.append(f"{text!r} is under a legend")
     panels = [ax for ax in fig.axes if ax.get_visible()]
     for text, (owner, _), box in found:
         for ax in panels:

@@ -283,7 +283,6 @@ def plot_published(
         ax_r.axhline(-rate_limit, color="tab:red", ls="--", lw=1.0)
         ax_r.set_ylabel("gimbal rate θ̇ (rad/s)")
         ax_r.set_xlabel("time (s)")
-        ax_r.legend(loc="best", fontsize=7, ncol=3)
         labelled: list[Any] = []
         for feature in _features(problem, law):
             target = {"s": None, "": ax_d, "rad/s": ax_r, "rad": ax_g}[feature.unit]
@@ -318,11 +317,15 @@ def plot_published(
                     0.99 * float(t[-1]), lo if below else hi, label, fontsize=8, ha="right",
                     va="top" if below else "bottom", color="0.2",
                 )  # fmt: skip
+        # headroom over the rates, their published band and its label: the legend's place
+        low, high = ax_r.get_ylim()
+        ax_r.set_ylim(low, high + 0.35 * (high - low))
         for ax in axes[:, col]:
             ax.grid(alpha=0.3)
             ax.set_xlim(0.0, float(t[-1]))
         for ax in axes[:-1, col]:  # the time axis is labelled on the bottom row only
             no_label_search(ax.xaxis)
+        ax_r.legend(loc="upper left", fontsize=7, ncol=3)
     title_at_top(
         fig,
         f"{problem}: Valk, Berry and Vallery (JGCD 2018) as their code flies it, by qpsteer\n"

@@ -202,7 +202,7 @@ def test_plot_offline_comparison(sr_traj, mp_traj, tmp_path):
 # Legibility: the fixed layouts fit runs of every kind (tests/legibility.py)
 
 
-def test_the_legibility_check_finds_a_covered_text_a_cut_text_and_a_text_over_a_panel():
+def test_the_legibility_check_finds_a_covered_text_a_cut_text_and_a_text_over_a_panel_or_legend():
     fig = Figure(figsize=(6.0, 3.0))
     left, right = fig.subplots(1, 2, gridspec_kw={"wspace": 0.5})
     left.set_title("a title")
@@ -216,6 +216,10 @@ def test_the_legibility_check_finds_a_covered_text_a_cut_text_and_a_text_over_a_
     )
     assert any("'cut by the right edge' is cut" in p for p in found), found
     assert any("'over the other panel' lies over the panel" in p for p in found), found
+    right.plot([0.0, 1.0], [0.0, 1.0], label="a line")
+    right.legend(loc="upper left")
+    right.text(0.02, 0.98, "hidden", transform=right.transAxes, va="top", fontsize=6)
+    assert any("'hidden' is under a legend" in p for p in overlaps(fig)), overlaps(fig)
     right.set_yticks(np.linspace(0.0, 1.0, 60))  # sixty labels in two inches
     assert any("overlaps" in p and "0." in p for p in overlaps(fig))
 
