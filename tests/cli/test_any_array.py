@@ -128,7 +128,7 @@ def test_slew_on_the_failed_cone_and_a_second_slew_merges(tmp_path: Path, capsys
 
     from qpsteer.attitude import plots as attitude_plots
 
-    def tiny(*args, **kwargs):  # the figures have their own tests; matplotlib's layout takes seconds
+    def tiny(*args, **kwargs):  # the figures have their own tests; drawing them costs time
         return Figure(figsize=(1, 1))
 
     monkeypatch.setattr(attitude_plots, "plot_attitude", tiny)

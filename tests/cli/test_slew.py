@@ -210,7 +210,7 @@ def slew_cli(monkeypatch):
 
 @pytest.fixture
 def cheap_figures(monkeypatch):
-    """Stand-ins for the two figures (matplotlib's layout takes seconds a figure on the CI machine):
+    """Stand-ins for the two figures (drawing them takes most of a short run's time):
     for the tests of which laws run and what the summary says; the figures have their own tests."""
     from matplotlib.figure import Figure
 
