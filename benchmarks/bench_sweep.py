@@ -91,39 +91,49 @@ def tables(
     return lines
 
 
+#: The outputs :func:`outputs_table` times besides the cases: (row label, ``run_sweep`` keywords).
+OUTPUTS: tuple[tuple[str, dict[str, bool]], ...] = (
+    ("the whole sweep: table, summaries, figures, report", {}),
+    ("without the figures (`--no-figures`): table, summaries, report", {"figures": False}),
+    ("without the report (`--no-report`): table, summaries, figures", {"report": False}),
+    ("table and summaries alone (`--no-figures --no-report`)", {"figures": False, "report": False}),
+)
+
+
 def outputs_table(spec: str = "paper_2000", repeat: int = 3, workers: int = 2) -> list[str]:
     """A shipped sweep with its files against its cases alone (issue 29's target: 1.5x), markdown.
 
-    Each of ``repeat`` runs writes into a new folder: the cases (``SweepRun.compute_time``, the
-    chunks' writing included), then the table, summaries, figures and report. The ratio is each
-    sweep's against its own cases, the median over the runs. ``repeat=0`` measures nothing and
-    prints the rows with ``-`` (what ``docs/_numbers.py --check`` compares).
+    Each of ``repeat`` rounds runs the sweep once per row of :data:`OUTPUTS` (the whole sweep, and
+    without the figures, the report or both), each into a new folder: the cases
+    (``SweepRun.compute_time``, the chunks' writing included), then the files. A row's ratio is each
+    sweep's against its own cases, the median over the rounds; the baseline row is the whole
+    sweep's cases. ``repeat=0`` measures nothing and prints the rows with ``-`` (what
+    ``docs/_numbers.py --check`` compares).
     """
-    cases: list[float] = []
-    whole: list[float] = []
+    cases: list[list[float]] = [[] for _ in OUTPUTS]
+    whole: list[list[float]] = [[] for _ in OUTPUTS]
     n_cases = qpsteer.sweep.load_spec(spec).n_cases
     for _ in range(repeat):
-        with tempfile.TemporaryDirectory() as out:
-            result = qpsteer.sweep.run_sweep(spec, out=out, workers=workers, progress=False)
-        cases.append(result.compute_time)
-        whole.append(result.elapsed)
+        for i, (_, kwargs) in enumerate(OUTPUTS):
+            with tempfile.TemporaryDirectory() as out:
+                result = qpsteer.sweep.run_sweep(spec, out=out, workers=workers, progress=False, **kwargs)
+            cases[i].append(result.compute_time)
+            whole[i].append(result.elapsed)
     tm = "(this machine)"
     lines = [
         f"| `{spec}` ({n_cases:,} cases, {workers} workers) | median s {tm} | p99 s {tm} | / cases {tm} |",
         "|---|---:|---:|---:|",
     ]
-    rows = (
-        ("the cases alone (baseline)", cases),
-        ("the whole sweep: table, summaries, figures, report", whole),
-    )
-    for label, values in rows:
+    rows = [("the cases alone (baseline)", cases[0], cases[0])]
+    rows += [(label, whole[i], cases[i]) for i, (label, _) in enumerate(OUTPUTS)]
+    for label, values, own in rows:
         if not values:
             lines.append(f"| {label} | - | - | - |")
             continue
         med = statistics.median(values)
         p99 = float(np.percentile(values, 99))
         # each sweep against its own cases, then the median (the machine's speed drifts between runs)
-        ratio = statistics.median(v / c for v, c in zip(values, cases, strict=True))
+        ratio = statistics.median(v / c for v, c in zip(values, own, strict=True))
         lines.append(f"| {label} | {med:.2f} | {p99:.2f} | {ratio:.1f} |")
     return lines
 
