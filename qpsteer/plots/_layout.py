@@ -191,17 +191,17 @@ def foot_at_bottom(fig: Figure, text: str, *, fontsize: float = 8, pad: float = 
 OVERLAY_DASHES: tuple[Any, ...] = ("-", (0, (6, 2)), (0, (1.5, 1.5)), (0, (8, 2, 2, 2)))
 
 
-def overlay_style(i: int, n_runs: int) -> dict[str, Any]:
+def overlay_style(i: int, n_runs: int, widest: float = 3.0, narrowest: float = 1.2) -> dict[str, Any]:
     """The line width and dash of run ``i`` of ``n_runs`` drawn over each other in one panel.
 
-    Earlier runs are wider (3 points down to 1.2) and each of four consecutive runs has the next of
-    :data:`OVERLAY_DASHES`, so a run that retraces another (``qp-sr`` and ``sr`` far from the rate
-    limit) shows as a thin broken line over a wide one instead of hiding it.
+    Earlier runs are wider (``widest`` points down to ``narrowest``) and each of four consecutive
+    runs has the next of :data:`OVERLAY_DASHES`, so a run that retraces another (``qp-sr`` and
+    ``sr`` far from the rate limit) shows as a thin broken line over a wide one instead of hiding it.
 
     >>> overlay_style(0, 3), overlay_style(2, 3)["lw"]
     ({'lw': 3.0, 'ls': '-'}, 1.2)
     """
-    width = 1.2 + 1.8 * (n_runs - 1 - i) / max(n_runs - 1, 1)
+    width = narrowest + (widest - narrowest) * (n_runs - 1 - i) / max(n_runs - 1, 1)
     return {"lw": width, "ls": OVERLAY_DASHES[i % len(OVERLAY_DASHES)]}
 
 

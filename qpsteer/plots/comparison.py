@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -157,8 +158,10 @@ def plot_offline_comparison(
     times the limit (the pointwise IKP's branch jumps reach hundreds of rad/s), with the rate limit
     dashed; one panel per gimbal angle, rad, every gimbal the laws steer, titled by its physical CMG
     number (a failed CMG's gimbals are not steered: CMGs 1-5 of 6 with CMG 6 failed). The global
-    IKP (law ``"ikp"``) is drawn thick and black, every other run thin in its own colour; the
-    legend gives each run's status.
+    IKP (law ``"ikp"``) is drawn thick and black over the others; every other run in its own colour,
+    each narrower than the one before and with the next of four dashes, so a law that retraces
+    another (``qp-sr`` and ``sr``, or the extended Jacobian and ``mp``) stays visible. The legend
+    gives each run's status.
 
     Args:
         trajs: The runs, IKP first (an empty sequence gives empty panels).
@@ -186,12 +189,18 @@ def plot_offline_comparison(
     ang_axes = list(axes.flat)[2:]
     numbers = cmg_numbers(runs[0].meta, n) if runs else []
     clip = _OFFLINE_RATE_CLIP * rate_limit
+    n_local = sum(tr.law != "ikp" for tr in runs)
+    local = 0
     for tr in runs:
-        style = {"lw": 2.2, "color": "k"} if tr.law == "ikp" else {"lw": 1.1}
-        (line,) = ax_m.plot(tr.t, tr.m, label=f"{_law_label(tr)} ({tr.status})", **style)
-        ax_r.plot(tr.t, np.clip(tr.max_rate, 0, clip), color=line.get_color(), lw=style["lw"])
+        if tr.law == "ikp":  # the optimum: thick, black, over the laws
+            style: dict[str, Any] = {"lw": 2.2, "color": "k", "zorder": 3}
+        else:  # narrower and the next dash each, so a law that retraces another stays visible
+            style = {**overlay_style(local, n_local, widest=2.4, narrowest=0.9), "color": f"C{local % 10}"}
+            local += 1
+        ax_m.plot(tr.t, tr.m, label=f"{_law_label(tr)} ({tr.status})", **style)
+        ax_r.plot(tr.t, np.clip(tr.max_rate, 0, clip), **style)
         for j in range(min(n, len(ang_axes))):
-            ang_axes[j].plot(tr.t, tr.theta[:, j], color=line.get_color(), lw=style["lw"])
+            ang_axes[j].plot(tr.t, tr.theta[:, j], **style)
     _limit_line(ax_r, rate_limit)
     ax_m.set(xlabel="time t (s)", ylabel="singularity measure m (-)")
     panel_title(ax_m, "Singularity measure m")

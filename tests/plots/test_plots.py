@@ -185,6 +185,11 @@ def test_plot_offline_comparison(sr_traj, mp_traj, tmp_path):
     assert all(ax.get_xlabel() == "time t (s)" for ax in fig.axes if ax.get_visible())
     assert overlaps(fig) == [] and fig.get_layout_engine() is None  # a fixed layout
     _render(fig)
+    # a law that retraces another (qp-sr and sr) is narrower and dashed over it; the IKP is on top
+    same = [ikp_like, sr_traj, dataclasses.replace(sr_traj, law="qp-sr")]
+    ikp, first, second = plot_offline_comparison(same, "x_axis").axes[0].get_lines()[:3]
+    assert ikp.get_zorder() > first.get_zorder() and first.get_linewidth() > second.get_linewidth()
+    assert str(first._unscaled_dash_pattern) != str(second._unscaled_dash_pattern)
     # a failed array: five steered gimbals (three rows of panels) and a title of two lines
     cone = qpsteer.load_maneuver(str(ROOT / "problems" / "cone6_failed.toml"))
     law = qpsteer.laws.get("sr+lg", **cone.params_for("sr+lg"))
