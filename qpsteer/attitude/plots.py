@@ -37,6 +37,7 @@ from qpsteer.plots._layout import (
     overlay_style,
     panel_title,
     plot_components,
+    room_for_title,
     thin_log_ticks,
     title_at_top,
 )
@@ -45,17 +46,16 @@ from qpsteer.qp.limits import DEFAULT_RATE_LIMIT
 __all__ = ["attitude_title", "plot_attitude", "plot_attitude_comparison"]
 
 _COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
+_LIMIT_COLOR = "tab:red"
+_END_COLOR = "0.35"
 
 #: The panels' margins, inches (:mod:`qpsteer.plots._layout`: computed once, not per drawing), of
 #: :func:`plot_attitude` (its footnote below the time axis) and :func:`plot_attitude_comparison`
-#: (before its legend's rows); a title of two lines (a failed CMG's note) adds :data:`_TITLE_LINE`.
+#: (before its legend's rows); a two-line title gets more room (``room_for_title``).
 _RUN_MARGINS = Margins(bottom=0.75)
 _COMPARISON_MARGINS = Margins(bottom=0.55)
-_TITLE_LINE = 0.25
 #: Columns of the comparison's legend (more laws take more rows), and a row's height, inches.
 _LEGEND_COLUMNS, _LEGEND_ROW = 4, 0.22
-_LIMIT_COLOR = "tab:red"
-_END_COLOR = "0.35"
 
 
 def attitude_title(traj: AttitudeTrajectory, problem: str = "") -> str:
@@ -100,12 +100,6 @@ def _finish(axes: Sequence[Axes], t_stop: float, bottom: Sequence[Axes]) -> None
         ax.set_xlabel("time t (s)")
 
 
-def _margins(base: Margins, title: str, bottom: float | None = None) -> Margins:
-    """``base`` with room for every line of ``title`` and, if given, a ``bottom`` margin."""
-    extra = _TITLE_LINE * title.count("\n")
-    return replace(base, top=base.top + extra, bottom=base.bottom if bottom is None else bottom)
-
-
 def plot_attitude(
     traj: AttitudeTrajectory,
     rate_limit: float = DEFAULT_RATE_LIMIT,
@@ -143,7 +137,7 @@ def plot_attitude(
     check_runs([traj], rate_limit, h_ref)
     heading = title if title is not None else attitude_title(traj, problem)
     fig = Figure(figsize=(11.0, 10.0))
-    grid = fixed_grid(fig, 3, 2, _margins(_RUN_MARGINS, heading))
+    grid = fixed_grid(fig, 3, 2, room_for_title(_RUN_MARGINS, heading))
     ax_e = fig.add_subplot(grid[0, 0])
     ax_w, ax_tau, ax_g, ax_m, ax_h = (
         fig.add_subplot(grid[i, j], sharex=ax_e) for i, j in ((0, 1), (1, 0), (1, 1), (2, 0), (2, 1))
@@ -254,7 +248,7 @@ def plot_attitude_comparison(
     ncol = min(len(trajs), _LEGEND_COLUMNS)
     legend_rows = -(-len(trajs) // ncol)
     bottom = _COMPARISON_MARGINS.bottom + _LEGEND_ROW * legend_rows + 0.1
-    grid = fixed_grid(fig, 2, 2, _margins(_COMPARISON_MARGINS, heading, bottom))
+    grid = fixed_grid(fig, 2, 2, room_for_title(replace(_COMPARISON_MARGINS, bottom=bottom), heading))
     ax_e = fig.add_subplot(grid[0, 0])
     ax_r, ax_tau, ax_m = (fig.add_subplot(grid[i, j], sharex=ax_e) for i, j in ((0, 1), (1, 0), (1, 1)))
     axes = [ax_e, ax_r, ax_tau, ax_m]

@@ -244,6 +244,7 @@ def plot_published(
         lift_titles_over_offsets,
         no_label_search,
         panel_title,
+        room_for_title,
         title_at_top,
     )
 
@@ -251,8 +252,12 @@ def plot_published(
     for law in names:
         _features(problem, law)
     fig = Figure(figsize=(max(9.0, 5.2 * len(names) + 0.6), 10.0))
+    heading = (
+        f"{problem}: Valk, Berry and Vallery (JGCD 2018) as their code flies it, by qpsteer\n"
+        "grey bands: the features of the published figure, with the accuracy of their reading"
+    )
     # a fixed layout (qpsteer.plots._layout): the title's two lines above, the time axis below
-    margins = Margins(top=1.0, bottom=0.6, hgap=0.45)
+    margins = room_for_title(Margins(bottom=0.6, hgap=0.45), heading)
     grid = grid_kw(fig, 4, len(names), margins)
     axes = fig.subplots(4, len(names), sharex=True, squeeze=False, gridspec_kw=grid)
     colors = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
@@ -326,11 +331,6 @@ def plot_published(
         for ax in axes[:-1, col]:  # the time axis is labelled on the bottom row only
             no_label_search(ax.xaxis)
         ax_r.legend(loc="upper left", fontsize=7, ncol=3)
-    title_at_top(
-        fig,
-        f"{problem}: Valk, Berry and Vallery (JGCD 2018) as their code flies it, by qpsteer\n"
-        "grey bands: the features of the published figure, with the accuracy of their reading",
-        fontsize=12,
-    )
+    title_at_top(fig, heading, fontsize=12)
     lift_titles_over_offsets(fig)
     return fig

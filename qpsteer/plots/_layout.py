@@ -17,6 +17,7 @@ qpsteer command does.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,6 +34,7 @@ __all__ = [
     "COMPONENT_COLORS",
     "PNG_COMPRESS_LEVEL",
     "PNG_TEXT_HINTING",
+    "TITLE_LINE",
     "OVERLAY_DASHES",
     "Margins",
     "decade_label",
@@ -44,6 +46,7 @@ __all__ = [
     "overlay_style",
     "panel_title",
     "plot_components",
+    "room_for_title",
     "save_figure",
     "thin_log_ticks",
     "title_at_top",
@@ -99,6 +102,15 @@ class Margins:
     bottom: float = 0.7
     wgap: float = 0.95
     hgap: float = 0.45
+
+
+#: Inches a figure title's every line after the first adds above the panels (a failed CMG's note).
+TITLE_LINE = 0.25
+
+
+def room_for_title(margins: Margins, title: str) -> Margins:
+    """``margins`` with :data:`TITLE_LINE` more at the top for each line of ``title`` after the first."""
+    return dataclasses.replace(margins, top=margins.top + TITLE_LINE * title.count("\n"))
 
 
 def grid_kw(fig: Figure, nrows: int, ncols: int, margins: Margins) -> dict[str, float]:

@@ -21,6 +21,7 @@ from qpsteer.plots._layout import (
     no_label_search,
     overlay_style,
     panel_title,
+    room_for_title,
     thin_log_ticks,
     title_at_top,
 )
@@ -183,7 +184,7 @@ def plot_offline_comparison(
     failure = locked_note(runs[0].meta) if runs else ""
     heading = f"Maneuver {title}: global IKP (black) vs local laws" + (f"\n{failure}" if failure else "")
     fig = Figure(figsize=(13, 4 * rows))
-    margins = dataclasses.replace(_OFFLINE_MARGINS, top=_OFFLINE_MARGINS.top + 0.25 * heading.count("\n"))
+    margins = room_for_title(_OFFLINE_MARGINS, heading)
     axes = fig.subplots(rows, 3, squeeze=False, gridspec_kw=grid_kw(fig, rows, 3, margins))
     ax_m, ax_r = axes[0, 0], axes[0, 1]
     ang_axes = list(axes.flat)[2:]
