@@ -23,6 +23,7 @@ import numpy as np
 
 import qpsteer
 import qpsteer.sweep
+from qpsteer.sweep.figures import clear_map_caches
 from qpsteer.sweep.spec import loads_spec
 
 SPEC = """
@@ -104,7 +105,8 @@ def outputs_table(spec: str = "paper_2000", repeat: int = 3, workers: int = 2) -
     """A shipped sweep with its files against its cases alone (issue 29's target: 1.5x), markdown.
 
     Each of ``repeat`` rounds runs the sweep once per row of :data:`OUTPUTS` (the whole sweep, and
-    without the figures, the report or both), each into a new folder: the cases
+    without the figures, the report or both), each into a new folder and with the figures' map
+    cells found anew (:func:`~qpsteer.sweep.figures.clear_map_caches`, as in a new process): the cases
     (``SweepRun.compute_time``, the chunks' writing included), then the files. A row's ratio is each
     sweep's against its own cases, the median over the rounds; the baseline row is the whole
     sweep's cases. ``repeat=0`` measures nothing and prints the rows with ``-`` (what
@@ -115,6 +117,7 @@ def outputs_table(spec: str = "paper_2000", repeat: int = 3, workers: int = 2) -
     n_cases = qpsteer.sweep.load_spec(spec).n_cases
     for _ in range(repeat):
         for i, (_, kwargs) in enumerate(OUTPUTS):
+            clear_map_caches()  # each sweep finds its map cells, as a new `qpsteer sweep` does
             with tempfile.TemporaryDirectory() as out:
                 result = qpsteer.sweep.run_sweep(spec, out=out, workers=workers, progress=False, **kwargs)
             cases[i].append(result.compute_time)

@@ -13,6 +13,7 @@ each metric per group. Both build :class:`matplotlib.figure.Figure` objects dire
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
@@ -97,11 +98,22 @@ def median_per_direction(d_idx: np.ndarray, values: np.ndarray, k: int) -> Float
 _NEAREST: dict[bytes, np.ndarray] = {}
 
 
+def clear_map_caches() -> None:
+    """Forget the cell and pixel maps the maps of this process share (:func:`write_figures` finds them).
+
+    The next sweep's figures find them again, as in a new process: ``benchmarks/bench_sweep.py``
+    calls this before each sweep, so that every sweep it times pays what a ``qpsteer sweep`` pays.
+    """
+    _NEAREST.clear()
+    _pixel_cells.cache_clear()
+
+
 def _nearest_cells(dirs: FloatArray) -> np.ndarray:
     """For each map cell, the index of the nearest of ``dirs``: one search per set of directions.
 
     Every map of a sweep (each law group, each metric) uses the same directions: the cell map is
-    computed once and kept (the last few sets).
+    computed once and kept (the last few sets). The search is :func:`nearest_on_grid`'s, a band of
+    latitudes per row of cells, not a product of every cell with every direction.
     """
     key = np.ascontiguousarray(dirs).tobytes()
     found = _NEAREST.get(key)
@@ -109,18 +121,47 @@ def _nearest_cells(dirs: FloatArray) -> np.ndarray:
         return found
     lon_e = np.linspace(-np.pi, np.pi, _GRID[0])
     lat_e = np.linspace(-np.pi / 2, np.pi / 2, _GRID[1])
-    lon_c = 0.5 * (lon_e[1:] + lon_e[:-1])
-    lat_c = 0.5 * (lat_e[1:] + lat_e[:-1])
-    lon, lat = np.meshgrid(lon_c, lat_c)
-    cells = np.stack([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)], axis=-1)
-    flat = cells.reshape(-1, 3)
-    nearest = np.empty(len(flat), dtype=int)
-    for start in range(0, len(flat), 4096):
-        nearest[start : start + 4096] = np.argmax(flat[start : start + 4096] @ dirs.T, axis=1)
+    nearest = nearest_on_grid(0.5 * (lon_e[1:] + lon_e[:-1]), 0.5 * (lat_e[1:] + lat_e[:-1]), dirs)
     if len(_NEAREST) >= 4:
         _NEAREST.pop(next(iter(_NEAREST)))
-    _NEAREST[key] = nearest.reshape(lon.shape)
-    return _NEAREST[key]
+    _NEAREST[key] = nearest
+    return nearest
+
+
+def nearest_on_grid(lon: FloatArray, lat: FloatArray, dirs: FloatArray) -> np.ndarray:
+    """Per point of the grid ``lat x lon`` (radians), the index of the nearest unit vector of ``dirs``.
+
+    Shape ``(len(lat), len(lon))``: per point ``p = (cos lat cos lon, cos lat sin lon, sin lat)``,
+    ``argmax(dirs @ p)`` (the largest dot product, the lowest index among equal ones). Row by row
+    of equal latitude: a direction more than ``w`` away in latitude is more than ``w`` away on the
+    sphere, so the row's answers are among the directions of the latitude band ``|lat_d - lat| <= w``
+    once every point of the row has one within ``w``; the band starts at about two spacings of
+    ``dirs`` and doubles until that holds. At 16,200 map cells and 4,000 directions it computes a
+    twentieth of the products of the dense search.
+    """
+    lon = np.asarray(lon, dtype=float)
+    dirs = np.asarray(dirs, dtype=float)
+    k = len(dirs)
+    lat_d = np.arcsin(np.clip(dirs[:, 2], -1.0, 1.0))
+    cos_lon, sin_lon = np.cos(lon), np.sin(lon)
+    start = 2.0 * math.sqrt(4.0 * math.pi / max(k, 1))  # about two spacings of k even directions
+    out = np.empty((len(lat), len(lon)), dtype=np.intp)
+    cols = np.arange(len(lon))
+    lat = np.asarray(lat, dtype=float)
+    for i, (la, c, s) in enumerate(zip(lat.tolist(), np.cos(lat), np.sin(lat), strict=True)):
+        row = np.stack([c * cos_lon, c * sin_lon, np.full(len(lon), s)], axis=-1)
+        w = start
+        while True:
+            band = np.flatnonzero(np.abs(lat_d - la) <= w) if w < math.pi else np.arange(k)
+            if band.size:
+                dots = row @ dirs[band].T
+                j = np.argmax(dots, axis=1)
+                worst = math.acos(min(max(float(dots[cols, j].min()), -1.0), 1.0))
+                if band.size == k or worst + 1e-6 < w:  # nothing outside the band is nearer
+                    out[i] = band[j]
+                    break
+            w *= 2.0
+    return out
 
 
 def _nearest_grid(dirs: FloatArray, values: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:

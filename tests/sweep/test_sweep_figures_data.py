@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pyarrow as pa
+import pytest
 
 from qpsteer.sweep import figures
 from qpsteer.sweep.cases import fibonacci_directions
@@ -32,12 +33,46 @@ def test_the_cell_map_is_computed_once_and_equals_the_nearest_direction() -> Non
     figures._NEAREST.clear()
     first = figures._nearest_cells(dirs)
     assert figures._nearest_cells(dirs.copy()) is first  # the same directions: the cached map
+    pixels = figures._pixel_cells()
+    figures.clear_map_caches()  # as in a new process: both found again, to the same values
+    again = figures._nearest_cells(dirs)
+    assert again is not first and np.array_equal(again, first)
+    assert figures._pixel_cells() is not pixels and np.array_equal(figures._pixel_cells()[0], pixels[0])
     lon_e, lat_e, grid = figures._nearest_grid(dirs, np.arange(200.0))
     lon = 0.5 * (lon_e[1:] + lon_e[:-1])
     lat = 0.5 * (lat_e[1:] + lat_e[:-1])
     for i, j in [(0, 0), (45, 90), (89, 179), (30, 17)]:
         cell = np.array([np.cos(lat[i]) * np.cos(lon[j]), np.cos(lat[i]) * np.sin(lon[j]), np.sin(lat[i])])
         assert grid[i, j] == float(np.argmax(dirs @ cell))
+
+
+@pytest.mark.parametrize("kind", ["fibonacci", "random", "clustered", "half", "duplicates", "one"])
+def test_the_banded_search_is_the_dense_argmax_on_every_cell(kind: str) -> None:
+    """``nearest_on_grid`` against ``argmax(dirs @ p)`` at every point: ties to the lowest index."""
+    rng = np.random.default_rng(11)
+    if kind == "fibonacci":
+        dirs = fibonacci_directions(700)
+    elif kind == "random":
+        dirs = rng.standard_normal((300, 3))
+    elif kind == "clustered":  # all near one pole: the band must widen to reach the far cells
+        dirs = np.column_stack([0.05 * rng.standard_normal((40, 2)), np.ones(40)])
+    elif kind == "half":  # one half of the sphere and a direction at 60 deg on the other: the band
+        # of an empty half's equator holds only far directions until it widens to the lone one
+        fib = fibonacci_directions(600)
+        dirs = np.vstack([fib[fib[:, 1] > 0.0], [[0.0, -0.5, np.sqrt(0.75)]]])
+    elif kind == "duplicates":  # repeated directions (a mirror plane's own): the first index wins
+        dirs = np.vstack([np.eye(3), -np.eye(3), np.eye(3), [[0.0, 0.0, 1.0]]])
+    else:
+        dirs = np.array([[0.0, 1.0, 0.0]])
+    dirs = dirs / np.linalg.norm(dirs, axis=1, keepdims=True)
+    lon = np.linspace(-np.pi, np.pi, 73)[:-1] + np.pi / 72
+    lat = np.linspace(-np.pi / 2, np.pi / 2, 37)[:-1] + np.pi / 72
+    got = figures.nearest_on_grid(lon, lat, dirs)
+    lo, la = np.meshgrid(lon, lat)
+    points = np.stack([np.cos(la) * np.cos(lo), np.cos(la) * np.sin(lo), np.sin(la)], axis=-1)
+    dense = np.argmax(points.reshape(-1, 3) @ dirs.T, axis=1).reshape(got.shape)
+    assert got.shape == (36, 72)
+    assert np.array_equal(got, dense)
 
 
 def test_the_map_image_shows_each_pixels_nearest_direction() -> None:
