@@ -44,6 +44,7 @@ def test_machine_figures_are_masked_and_results_are_not() -> None:
     assert "| 50 | * | 30 |" in numbers.masked(page)
 
 
+@pytest.mark.slow  # regenerates the docs' every block or fact: the full suite's
 def test_every_generated_block_matches_what_the_code_prints() -> None:
     """The open-loop blocks (a few seconds of runs); the closed-loop ones below."""
     fast = [
@@ -117,6 +118,7 @@ def test_a_changed_number_is_found(tmp_path: Path) -> None:
     assert f"-{wrong}" in diff and f"+{row}" in diff
 
 
+@pytest.mark.slow  # regenerates the docs' every block or fact: the full suite's
 def test_the_facts_in_sentences_are_what_the_runs_give() -> None:
     """Numbers inside sentences (``<!-- fact: run ... -->``): the open-loop runs they quote."""
     found = []
@@ -179,6 +181,7 @@ def test_fact_quantities_follow_the_trajectory() -> None:
     assert numbers.run_fact("x_axis", "null", "box_until", ".6g") == format(end, ".6g")
 
 
+@pytest.mark.slow  # regenerates the docs' every block or fact: the full suite's
 def test_sweep_fact_statistics_follow_the_case_table() -> None:
     """``share``, bands, ``at:`` and reductions of the ``sweep`` fact, against the table itself."""
     import numpy as np

@@ -270,8 +270,15 @@ def test_c_paper_maneuvers(compiled, maneuver, name):
     assert_match(got, want, traj.hdot, array.h_ref, 1e-12)
 
 
+#: The laws whose C build takes a second or more run near the singularity in the full suite only
+#: (gsr's and sda's builds stay in the quick loop: sda's also flies the loop below).
+_SLOW_BUILDS = ("o-dsr", "lg", "sr+lg")
+
+
 @needs_cc
-@pytest.mark.parametrize("name", LAWS)
+@pytest.mark.parametrize(
+    "name", [pytest.param(n, marks=pytest.mark.slow) if n in _SLOW_BUILDS else n for n in LAWS]
+)
 def test_c_near_exact_singularity(compiled, name):
     theta, hdot, t, want = near_singular_reference(name)
     got = python_steps(compiled(name), qpsteer.pyramid(), theta, hdot, t)

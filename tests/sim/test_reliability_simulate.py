@@ -420,6 +420,7 @@ def test_stall_is_detected_within_a_bounded_number_of_evaluations():
     assert 0.28 <= traj.t[-1] < 0.32
 
 
+@pytest.mark.slow  # every case of docs/reliability.md's table, run to its stall
 def test_the_documented_stall_cases_stall_within_the_budget():
     """docs/reliability.md's table: each case ends "failed" at its stall, in a few thousand evaluations."""
     for case in measures.STALL_CASES:

@@ -26,7 +26,13 @@ def test_registered_with_the_gradient_preference() -> None:
     assert "qp-sr+lg" in laws.DESCRIPTIONS
 
 
-@pytest.mark.parametrize("name", list(ARRAYS))
+#: The two arrays whose check takes seconds (six and eight gimbals' exact QPs) run in the full suite.
+_SLOW_ARRAYS = ("cone6", "roof3")
+
+
+@pytest.mark.parametrize(
+    "name", [pytest.param(n, marks=pytest.mark.slow) if n in _SLOW_ARRAYS else n for n in ARRAYS]
+)
 def test_rates_are_the_exact_qp_within_the_box(name: str) -> None:
     array = ARRAYS[name]
     law = laws.get("qp-sr+lg", rate_limit=1.5)
