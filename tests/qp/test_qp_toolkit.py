@@ -78,6 +78,22 @@ def test_import_qpsteer_qp_imports_no_solver():
     assert out.stdout.strip() == ""
 
 
+@pytest.mark.parametrize("solver", ["osqp", "daqp", "quadprog"])
+def test_a_direct_backend_steps_without_importing_qpsolvers(solver):
+    """A law on a direct backend builds and solves a box-active step; qpsolvers (0.3 s) stays out."""
+    code = (
+        "import sys, qpsteer, numpy as np\n"
+        f"law = qpsteer.laws.get('qp-sr+null', solver={solver!r})\n"
+        "step = law.rates(qpsteer.pyramid(), np.zeros(4), np.array([3.0, 0.0, 0.0]))\n"
+        "assert step.status.startswith(('solved', 'optimal')) and not step.fallback, step.status\n"
+        f"assert {solver!r} in sys.modules\n"
+        "print('qpsolvers' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "False"
+
+
 # -- BoxQP and sr_qp ------------------------------------------------------------------------------------
 
 

@@ -18,7 +18,8 @@ default (``"osqp"``) is not among them, and no default anywhere uses one of them
 The direct backends are registered when their package is installed (:func:`importlib.util.find_spec`,
 which does not import it); the qpsolvers names are read from :data:`qpsolvers.available_solvers`
 when a table is asked for. No solver package is imported by importing this package: a backend
-imports its solver when it is created.
+imports its solver when it is created, and :func:`make_backend` of a direct name (the default
+``"osqp"``, ``"daqp"``, ``"quadprog"``) does not import qpsolvers at all.
 """
 
 from __future__ import annotations
@@ -129,6 +130,9 @@ def make_backend(
         UnknownKeywordError: A setting the solver does not take (the message lists them).
         ParameterError: A setting value out of its valid range (a negative tolerance, ``max_iter=0``).
     """
+    direct = DIRECT.get(solver) if isinstance(solver, str) else None
+    if direct is not None:  # the table's entry for a direct name, without importing qpsolvers (0.3 s)
+        return direct(settings or {}, budget=budget)
     table = solver_table()
     installed = ", ".join(table)
     if not isinstance(solver, str):
