@@ -264,6 +264,17 @@ def _pool_worker(parent: int) -> None:
     _exit_with_parent(parent)
 
 
+def first_conversion() -> None:
+    """Convert one numpy array with pyarrow in this process, before it forks a pool of workers.
+
+    pyarrow imports pandas, when pandas is installed, the first time it converts a numpy array
+    (about 0.3 s). Without this, each pool worker imported it on its first batch (the cores' time
+    while the cases run) and this process once more when it assembled the table; a forked worker
+    inherits it. Without pandas this costs microseconds.
+    """
+    pa.array(np.zeros(1))
+
+
 def _local(batches: Sequence[Batch], workers: int) -> Iterator[pa.Table]:
     if not batches:  # everything was already done: no pool to start
         return
@@ -271,6 +282,7 @@ def _local(batches: Sequence[Batch], workers: int) -> Iterator[pa.Table]:
         for b in batches:
             yield run_batch(b)
         return
+    first_conversion()  # once here, not once per worker
     with ProcessPoolExecutor(
         max_workers=min(workers, len(batches)), initializer=_pool_worker, initargs=(os.getpid(),)
     ) as pool:

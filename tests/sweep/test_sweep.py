@@ -452,3 +452,43 @@ def test_sweep_figures_are_legible(text: str) -> None:
         qpsteer.errors.UnknownNameError, match=r"no rows of law group 'sr\+nul'.*did you mean 'sr\+null'"
     ):
         plot_reach_map(tiny(), qpsteer.sweep.run(tiny(), workers=1, progress=False), "sr+nul")
+
+
+_WORKERS_SEE = """
+import os, sys, tempfile
+import qpsteer.sweep
+from qpsteer.sweep import engine, spec
+
+before = engine.run_batch
+
+def run_batch(batch):  # in a pool worker: what it had imported when its first batch came
+    print(f"{os.getpid()} {'pandas' in sys.modules}", file=sys.stderr, flush=True)
+    return before(batch)
+
+engine.run_batch = run_batch
+with tempfile.TemporaryDirectory() as out:
+    qpsteer.sweep.run_sweep(spec.loads_spec(sys.argv[1]), out=out, workers=2, batch_size=6,
+                            progress=False, figures=False, report=False)
+print("main", "pandas" in sys.modules)
+"""
+
+
+def test_pool_workers_inherit_pyarrows_first_conversion() -> None:
+    """pyarrow imports pandas at its first numpy conversion: once before the pool, not once per worker."""
+    import importlib.util
+    import subprocess
+    import sys
+
+    if importlib.util.find_spec("pandas") is None:
+        pytest.skip("pandas is not installed: pyarrow's first conversion imports nothing")
+    probe = "import sys, pyarrow as pa, numpy as np; pa.array(np.zeros(1)); print('pandas' in sys.modules)"
+    premise = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    assert premise.stdout.strip() == "True"  # what engine.first_conversion does the work for
+    run = subprocess.run(
+        [sys.executable, "-c", _WORKERS_SEE, TINY], capture_output=True, text=True, check=False, timeout=300
+    )
+    assert run.returncode == 0, run.stderr
+    seen = [line.split() for line in run.stderr.splitlines() if line.split()[:1] != ["main"]]
+    assert len(seen) == 4  # 24 cases in batches of 6, over the pool's workers
+    assert all(flag == "True" for _, flag in seen)  # imported before each worker's first batch
+    assert run.stdout.strip() == "main True"

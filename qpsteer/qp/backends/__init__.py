@@ -130,7 +130,7 @@ def make_backend(
         UnknownKeywordError: A setting the solver does not take (the message lists them).
         ParameterError: A setting value out of its valid range (a negative tolerance, ``max_iter=0``).
     """
-    direct = DIRECT.get(solver) if isinstance(solver, str) else None
+    direct: Factory | None = DIRECT.get(solver) if isinstance(solver, str) else None
     if direct is not None:  # the table's entry for a direct name, without importing qpsolvers (0.3 s)
         return direct(settings or {}, budget=budget)
     table = solver_table()
