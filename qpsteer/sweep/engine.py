@@ -267,10 +267,10 @@ def _pool_worker(parent: int) -> None:
 def first_conversion() -> None:
     """Convert one numpy array with pyarrow in this process, before it forks a pool of workers.
 
-    pyarrow imports pandas, when pandas is installed, the first time it converts a numpy array
-    (about 0.3 s). Without this, each pool worker imported it on its first batch (the cores' time
+    pyarrow imports pandas, when pandas is installed, the first time it converts a numpy array (a
+    large import). Without this, each pool worker imported it on its first batch (the cores' time
     while the cases run) and this process once more when it assembled the table; a forked worker
-    inherits it. Without pandas this costs microseconds.
+    inherits it. Without pandas it imports nothing.
     """
     pa.array(np.zeros(1))
 

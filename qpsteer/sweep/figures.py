@@ -136,8 +136,8 @@ def nearest_on_grid(lon: FloatArray, lat: FloatArray, dirs: FloatArray) -> np.nd
     of equal latitude: a direction more than ``w`` away in latitude is more than ``w`` away on the
     sphere, so the row's answers are among the directions of the latitude band ``|lat_d - lat| <= w``
     once every point of the row has one within ``w``; the band starts at about two spacings of
-    ``dirs`` and doubles until that holds. At 16,200 map cells and 4,000 directions it computes a
-    twentieth of the products of the dense search.
+    ``dirs`` and doubles until that holds: for evenly spread directions, a small fraction of the
+    products of the dense search.
     """
     lon = np.asarray(lon, dtype=float)
     dirs = np.asarray(dirs, dtype=float)

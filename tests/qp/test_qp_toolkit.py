@@ -80,7 +80,7 @@ def test_import_qpsteer_qp_imports_no_solver():
 
 @pytest.mark.parametrize("solver", ["osqp", "daqp", "quadprog"])
 def test_a_direct_backend_steps_without_importing_qpsolvers(solver):
-    """A law on a direct backend builds and solves a box-active step; qpsolvers (0.3 s) stays out."""
+    """A law on a direct backend builds and solves a box-active step; qpsolvers stays out (a large import)."""
     code = (
         "import sys, qpsteer, numpy as np\n"
         f"law = qpsteer.laws.get('qp-sr+null', solver={solver!r})\n"

@@ -131,7 +131,7 @@ def make_backend(
         ParameterError: A setting value out of its valid range (a negative tolerance, ``max_iter=0``).
     """
     direct: Factory | None = DIRECT.get(solver) if isinstance(solver, str) else None
-    if direct is not None:  # the table's entry for a direct name, without importing qpsolvers (0.3 s)
+    if direct is not None:  # the table's entry for a direct name, without importing qpsolvers
         return direct(settings or {}, budget=budget)
     table = solver_table()
     installed = ", ".join(table)
