@@ -26,7 +26,7 @@ from matplotlib.figure import Figure
 
 from qpsteer._names import safe_name
 from qpsteer._validate import FloatArray
-from qpsteer.errors import UnknownNameError, did_you_mean
+from qpsteer.errors import ShapeError, UnknownNameError, did_you_mean
 from qpsteer.model.array import describe_array, failure_note
 from qpsteer.plots._layout import (
     Margins,
@@ -142,6 +142,8 @@ def nearest_on_grid(lon: FloatArray, lat: FloatArray, dirs: FloatArray) -> np.nd
     lon = np.asarray(lon, dtype=float)
     dirs = np.asarray(dirs, dtype=float)
     k = len(dirs)
+    if dirs.ndim != 2 or dirs.shape[1] != 3 or k == 0:
+        raise ShapeError(f"dirs must be unit vectors of shape (K, 3) with K >= 1, got shape {dirs.shape}")
     lat_d = np.arcsin(np.clip(dirs[:, 2], -1.0, 1.0))
     cos_lon, sin_lon = np.cos(lon), np.sin(lon)
     start = 2.0 * math.sqrt(4.0 * math.pi / max(k, 1))  # about two spacings of k even directions

@@ -125,3 +125,11 @@ def test_the_comparison_draws_matplotlibs_box_plots() -> None:
     expected = np.concatenate([f.get_xydata() for f in theirs["fliers"]])
     np.testing.assert_array_equal(fliers, expected)
     assert len(expected) > 5  # the cubed normals have outliers
+
+
+@pytest.mark.parametrize("dirs", [np.zeros((0, 3)), np.zeros((4, 2)), np.zeros(3)])
+def test_the_banded_search_refuses_no_directions_or_other_shapes(dirs: np.ndarray) -> None:
+    from qpsteer.errors import ShapeError
+
+    with pytest.raises(ShapeError, match=r"shape \(K, 3\) with K >= 1"):
+        figures.nearest_on_grid(np.zeros(3), np.zeros(2), dirs)
