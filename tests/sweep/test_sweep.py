@@ -462,7 +462,8 @@ from qpsteer.sweep import engine, spec
 before = engine.run_batch
 
 def run_batch(batch):  # in a pool worker: what it had imported when its first batch came
-    print(f"{os.getpid()} {'pandas' in sys.modules}", file=sys.stderr, flush=True)
+    # one write of a whole line: the workers' lines do not interleave (a pipe keeps short writes whole)
+    os.write(2, f"batch-start {os.getpid()} {'pandas' in sys.modules}\\n".encode())
     return before(batch)
 
 engine.run_batch = run_batch
@@ -488,7 +489,7 @@ def test_pool_workers_inherit_pyarrows_first_conversion() -> None:
         [sys.executable, "-c", _WORKERS_SEE, TINY], capture_output=True, text=True, check=False, timeout=300
     )
     assert run.returncode == 0, run.stderr
-    seen = [line.split() for line in run.stderr.splitlines() if line.split()[:1] != ["main"]]
-    assert len(seen) == 4  # 24 cases in batches of 6, over the pool's workers
+    seen = [line.split()[1:] for line in run.stderr.splitlines() if line.startswith("batch-start ")]
+    assert len(seen) == 4, run.stderr  # 24 cases in batches of 6, over the pool's workers
     assert all(flag == "True" for _, flag in seen)  # imported before each worker's first batch
     assert run.stdout.strip() == "main True"
