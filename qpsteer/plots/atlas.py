@@ -342,17 +342,21 @@ def write_atlas(
 
             files.append(write_report(out, [atlas_section(s, theta0)]))
 
-    jobs = [(s, kind, path, res, theta0) for kind, path in zip(("3d", "cuts"), figures, strict=True)]
-    # each figure takes much longer to draw than a process to start: one worker per figure
-    for error in map_figures(_draw_one, jobs, meanwhile=meanwhile, per_worker=1):
+    jobs = [(kind, path, res, theta0) for kind, path in zip(("3d", "cuts"), figures, strict=True)]
+    # each figure takes much longer to draw than a process to start: one worker per figure; the
+    # surfaces given to the workers once (shared), not pickled into each job
+    for error in map_figures(_draw_one, jobs, meanwhile=meanwhile, per_worker=1, shared=s):
         if error is not None:
             raise error
     return [*figures, *files]
 
 
-def _draw_one(job: tuple[SingularSurfaces, str, Path, int, Any]) -> BaseException | None:
-    """Draw one figure of :func:`write_atlas` (``"3d"`` or ``"cuts"``); the error, or None."""
-    s, kind, path, dpi, theta0 = job
+def _draw_one(job: tuple[str, Path, int, Any]) -> BaseException | None:
+    """Draw one figure of :func:`write_atlas` (``"3d"`` or ``"cuts"``) of the shared atlas, or its error."""
+    from qpsteer.plots.parallel import shared
+
+    kind, path, dpi, theta0 = job
+    s = shared()
     try:
         fig = plot_atlas(s, theta0=theta0) if kind == "3d" else plot_atlas_cuts(s)
         save_figure(fig, path, dpi)

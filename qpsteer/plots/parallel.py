@@ -5,6 +5,11 @@ enough jobs to pay for starting them (forked where the platform can, so they sta
 inherit what the caller set up), else here. :class:`FigureStream` takes the jobs one at a time, so
 that the first figures are drawn while the caller computes the rest. Each figure is independent,
 so the result is the same either way; the order of the results is the order of the jobs.
+
+Data that every job reads (a sweep's table, an atlas's surfaces) is passed once as ``shared`` and
+read in the job by :func:`shared`: a forked worker inherits it, instead of each job carrying its own
+pickled copy through the pool's pipe (an atlas's 320,000 states took longer to send than a figure
+to start).
 """
 
 from __future__ import annotations
@@ -16,7 +21,7 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any, TypeVar
 
-__all__ = ["FIGURES_PER_WORKER", "FigureStream", "map_figures"]
+__all__ = ["FIGURES_PER_WORKER", "FigureStream", "map_figures", "shared"]
 
 #: Figures are drawn in worker processes when there are at least this many per worker.
 FIGURES_PER_WORKER = 2
@@ -24,14 +29,29 @@ FIGURES_PER_WORKER = 2
 R = TypeVar("R")
 
 
-def _worker_start() -> None:
-    """A figure worker's start: what it inherited is kept out of the garbage collector's scans.
+#: The ``shared`` value of the jobs this process draws (:func:`shared`).
+_SHARED: Any = None
+
+
+def shared() -> Any:
+    """The ``shared`` value of the :func:`map_figures` or :class:`FigureStream` whose job is running.
+
+    In a worker, the value it was started with (inherited where it was forked, sent once where it
+    was spawned); here, while :meth:`FigureStream.results` draws the jobs itself. None otherwise.
+    """
+    return _SHARED
+
+
+def _worker_start(value: Any = None) -> None:
+    """A figure worker's start: its ``shared`` value, and what it inherited kept out of the collector's scans.
 
     Drawing allocates many short-lived objects, so the collector runs often; without this, each
     full collection would walk every object the worker inherited from the caller as well
     (``gc.freeze``; it also spares their pages the copy a forked process makes when it writes
     their reference counts). Measured: a few per cent of the drawing time.
     """
+    global _SHARED
+    _SHARED = value
     gc.freeze()
 
 
@@ -46,7 +66,8 @@ class FigureStream:
     :meth:`results` (and always in a daemonic process, which may not start others). ``fn`` must be
     a module-level function that catches its own errors and returns
     what went wrong (:func:`qpsteer.campaign.draw_figures`). Use it as a context manager (or call
-    :meth:`close`), so the pool is shut down if the caller fails.
+    :meth:`close`), so the pool is shut down if the caller fails. ``shared``: what every job reads,
+    given to the workers once (:func:`shared`), not with each job.
     """
 
     def __init__(
@@ -55,9 +76,11 @@ class FigureStream:
         expected: int,
         workers: int | None = None,
         per_worker: int = FIGURES_PER_WORKER,
+        shared: Any = None,
     ) -> None:
         n = max(1, workers if workers is not None else (os.cpu_count() or 1))
         self._fn = fn
+        self._shared = shared
         self._items: list[Any] = []
         self._pool: ProcessPoolExecutor | None = None
         # a daemonic process (a multiprocessing pool's worker, say) may not start processes: here
@@ -69,8 +92,9 @@ class FigureStream:
             methods = multiprocessing.get_all_start_methods()
             context = multiprocessing.get_context("fork" if "fork" in methods else None)
             self._pool = ProcessPoolExecutor(
-                max_workers=min(n, expected), mp_context=context, initializer=_worker_start
-            )
+                max_workers=min(n, expected), mp_context=context, initializer=_worker_start,
+                initargs=(shared,),
+            )  # fmt: skip
 
     @property
     def parallel(self) -> bool:
@@ -87,9 +111,14 @@ class FigureStream:
         ``meanwhile`` is called here while the workers draw (after the figures when they are drawn
         here).
         """
+        global _SHARED
         try:
             if self._pool is None:
-                out = [self._fn(job) for job in self._items]
+                before, _SHARED = _SHARED, self._shared
+                try:
+                    out = [self._fn(job) for job in self._items]
+                finally:
+                    _SHARED = before
                 if meanwhile is not None:
                     meanwhile()
                 return out
@@ -118,6 +147,7 @@ def map_figures(
     workers: int | None = None,
     meanwhile: Callable[[], object] | None = None,
     per_worker: int = FIGURES_PER_WORKER,
+    shared: Any = None,
 ) -> list[R]:
     """``[fn(job) for job in jobs]``, by ``workers`` processes (default: the cores) when it pays.
 
@@ -125,9 +155,10 @@ def map_figures(
     errors and returns what went wrong, as :func:`qpsteer.campaign.draw_figures` does.
     ``meanwhile`` is called here while the workers draw (after the figures when there are none):
     other output of the same run, such as a report. ``per_worker``: as :class:`FigureStream` has it.
+    ``shared``: what every job reads, :func:`shared` in the job (given to each worker once).
     :class:`FigureStream` with every job at once.
     """
-    with FigureStream(fn, len(jobs), workers, per_worker) as stream:
+    with FigureStream(fn, len(jobs), workers, per_worker, shared) as stream:
         for job in jobs:
             stream.submit(job)
         return stream.results(meanwhile)

@@ -510,16 +510,20 @@ def write_figures(
     _pixel_cells()
     paths = [root / f"compare.{fmt}"] + [root / f"map_{safe_name(g)}.{fmt}" for g in groups]
     # the comparison, the longest to draw, first: it does not end the run on one worker alone
-    jobs = [(spec, table, g, p, dpi) for g, p in zip([None, *groups], paths, strict=True)]
-    for error in map_figures(_draw_one, jobs, meanwhile=meanwhile):
+    jobs = [(g, p, dpi) for g, p in zip([None, *groups], paths, strict=True)]
+    # the spec and the table given to the workers once (shared), not pickled into each job
+    for error in map_figures(_draw_one, jobs, meanwhile=meanwhile, shared=(spec, table)):
         if error is not None:
             raise error
     return paths[1:] + paths[:1]
 
 
-def _draw_one(job: tuple[SweepSpec, pa.Table, str | None, Path, int]) -> BaseException | None:
+def _draw_one(job: tuple[str | None, Path, int]) -> BaseException | None:
     """Draw one figure of :func:`write_figures` (a group's map, or the comparison for None)."""
-    spec, table, group, path, dpi = job
+    from qpsteer.plots.parallel import shared
+
+    group, path, dpi = job
+    spec, table = shared()
     try:
         fig = plot_law_comparison(spec, table) if group is None else plot_reach_map(spec, table, group)
         save_figure(fig, path, dpi)

@@ -3,6 +3,7 @@
 import dataclasses
 import io
 import math
+from typing import Any
 
 import matplotlib
 import numpy as np
@@ -340,6 +341,38 @@ def test_a_figure_stream_in_a_daemonic_process_draws_there() -> None:
     with context.Pool(1) as pool:  # its worker is daemonic
         parallel, got = pool.apply(_stream_in_a_daemon, ([1.0, 4.0, 9.0],))
     assert parallel is False and got == [1.0, 2.0, 3.0]
+
+
+class _NotToBePickled:
+    """Shared data that fails if it is pickled: a forked worker must inherit it, not receive it."""
+
+    def __init__(self, values: dict[str, float]) -> None:
+        self.values = values
+
+    def __reduce__(self) -> Any:
+        raise TypeError("the shared value was pickled")
+
+
+def _read_shared(key: str) -> float:
+    from qpsteer.plots.parallel import shared
+
+    return shared().values[key]
+
+
+def test_shared_data_reaches_every_job_once_not_with_each_job() -> None:
+    """``map_figures(shared=...)``: each job reads it by ``shared()``, in workers and here alike."""
+    import multiprocessing
+
+    from qpsteer.plots.parallel import map_figures, shared
+
+    data = _NotToBePickled({"a": 1.0, "b": 2.0, "c": 3.0})
+    jobs = ["c", "a", "b", "a"]
+    assert map_figures(_read_shared, jobs, workers=1, shared=data) == [3.0, 1.0, 2.0, 1.0]  # here
+    assert shared() is None  # restored after the jobs drawn here
+    if "fork" not in multiprocessing.get_all_start_methods():
+        pytest.skip("workers are spawned here: the shared value is sent to each worker once, pickled")
+    # forked workers: the value is inherited (pickling it would raise), each job reads it
+    assert map_figures(_read_shared, jobs, workers=2, per_worker=1, shared=data) == [3.0, 1.0, 2.0, 1.0]
 
 
 def test_a_figure_stream_shuts_its_workers_down_when_the_caller_fails() -> None:
