@@ -466,8 +466,8 @@ def plot_law_comparison(spec: SweepSpec, table: pa.Table) -> Figure:
         ax.grid(True, axis="y", alpha=0.3)
     title_at_top(
         fig,
-        f"Sweep {spec.name}: {spec.n_cases} cases, {len(spec.directions)} directions x "
-        f"{len(spec.theta0)} initial states per law",
+        f"Sweep {spec.name}: {spec.n_cases:,} cases, {len(spec.directions):,} directions x "
+        f"{len(spec.theta0)} initial state{'s' if len(spec.theta0) != 1 else ''} per law",
         fontsize=12,
     )
     lift_titles_over_offsets(fig)

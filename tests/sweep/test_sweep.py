@@ -493,3 +493,12 @@ def test_pool_workers_inherit_pyarrows_first_conversion() -> None:
     assert len(seen) == 4, run.stderr  # 24 cases in batches of 6, over the pool's workers
     assert all(flag == "True" for _, flag in seen)  # imported before each worker's first batch
     assert run.stdout.strip() == "main True"
+
+
+def test_the_comparisons_title_counts_its_cases_directions_and_states() -> None:
+    from qpsteer.sweep.figures import plot_law_comparison
+
+    spec = tiny()
+    result = qpsteer.sweep.run(spec, workers=1, progress=False)
+    title = plot_law_comparison(spec, result).texts[0].get_text()
+    assert title == "Sweep tiny: 24 cases, 12 directions x 1 initial state per law"
