@@ -23,7 +23,7 @@ import numpy as np
 
 import qpsteer
 import qpsteer.sweep
-from qpsteer.sweep.figures import clear_map_caches
+from qpsteer.sweep.mapcells import clear_map_caches
 from qpsteer.sweep.spec import loads_spec
 
 SPEC = """
@@ -106,7 +106,7 @@ def outputs_table(spec: str = "paper_2000", repeat: int = 3, workers: int = 2) -
 
     Each of ``repeat`` rounds runs the sweep once per row of :data:`OUTPUTS` (the whole sweep, and
     without the figures, the report or both), each into a new folder and with the figures' map
-    cells found anew (:func:`~qpsteer.sweep.figures.clear_map_caches`, as in a new process): the cases
+    cells found anew (:func:`~qpsteer.sweep.mapcells.clear_map_caches`, as in a new process): the cases
     (``SweepRun.compute_time``, the chunks' writing included), then the files. A row's ratio is each
     sweep's against its own cases, the median over the rounds; the baseline row is the whole
     sweep's cases. ``repeat=0`` measures nothing and prints the rows with ``-`` (what

@@ -24,7 +24,7 @@ from qpsteer.htmlreport.page import Section, rounded, table_html
 from qpsteer.htmlreport.runs import history
 from qpsteer.model.array import describe_array, failure_note
 from qpsteer.sweep.cases import PAPER_DIRECTIONS
-from qpsteer.sweep.figures import median_per_direction
+from qpsteer.sweep.mapcells import median_per_direction
 from qpsteer.sweep.mollweide import mollweide
 from qpsteer.sweep.spec import SweepSpec
 from qpsteer.sweep.table import SATURATION, ranking_rows

@@ -12,7 +12,8 @@ tabulates the metrics of each case::
 Modules: :mod:`~qpsteer.sweep.spec` (the TOML spec, :class:`SweepSpec`), :mod:`~qpsteer.sweep.cases`
 (directions, initial states, the array's symmetry, case ids), :mod:`~qpsteer.sweep.engine` (batches;
 a process pool or Dask), :mod:`~qpsteer.sweep.table` (Parquet chunks, resumption, summaries),
-:mod:`~qpsteer.sweep.figures` (maps and comparisons), :mod:`~qpsteer.sweep.runner` (:func:`run`),
+:mod:`~qpsteer.sweep.figures` (maps and comparisons), :mod:`~qpsteer.sweep.mapcells` (a map's
+cells and pixels: each cell's nearest direction), :mod:`~qpsteer.sweep.runner` (:func:`run`),
 :mod:`~qpsteer.cli.sweep` (``qpsteer sweep``).
 """
 

@@ -6,7 +6,7 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
-from qpsteer.sweep import figures
+from qpsteer.sweep import figures, mapcells
 from qpsteer.sweep.cases import fibonacci_directions
 
 
@@ -30,15 +30,15 @@ def test_per_direction_is_numpys_median_of_each_direction() -> None:
 
 def test_the_cell_map_is_computed_once_and_equals_the_nearest_direction() -> None:
     dirs = fibonacci_directions(200)
-    figures._NEAREST.clear()
-    first = figures._nearest_cells(dirs)
-    assert figures._nearest_cells(dirs.copy()) is first  # the same directions: the cached map
-    pixels = figures._pixel_cells()
-    figures.clear_map_caches()  # as in a new process: both found again, to the same values
-    again = figures._nearest_cells(dirs)
+    mapcells._NEAREST.clear()
+    first = mapcells.nearest_cells(dirs)
+    assert mapcells.nearest_cells(dirs.copy()) is first  # the same directions: the cached map
+    pixels = mapcells.pixel_cells()
+    mapcells.clear_map_caches()  # as in a new process: both found again, to the same values
+    again = mapcells.nearest_cells(dirs)
     assert again is not first and np.array_equal(again, first)
-    assert figures._pixel_cells() is not pixels and np.array_equal(figures._pixel_cells()[0], pixels[0])
-    lon_e, lat_e, grid = figures._nearest_grid(dirs, np.arange(200.0))
+    assert mapcells.pixel_cells() is not pixels and np.array_equal(mapcells.pixel_cells()[0], pixels[0])
+    lon_e, lat_e, grid = mapcells.nearest_grid(dirs, np.arange(200.0))
     lon = 0.5 * (lon_e[1:] + lon_e[:-1])
     lat = 0.5 * (lat_e[1:] + lat_e[:-1])
     for i, j in [(0, 0), (45, 90), (89, 179), (30, 17)]:
@@ -67,7 +67,7 @@ def test_the_banded_search_is_the_dense_argmax_on_every_cell(kind: str) -> None:
     dirs = dirs / np.linalg.norm(dirs, axis=1, keepdims=True)
     lon = np.linspace(-np.pi, np.pi, 73)[:-1] + np.pi / 72
     lat = np.linspace(-np.pi / 2, np.pi / 2, 37)[:-1] + np.pi / 72
-    got = figures.nearest_on_grid(lon, lat, dirs)
+    got = mapcells.nearest_on_grid(lon, lat, dirs)
     lo, la = np.meshgrid(lon, lat)
     points = np.stack([np.cos(la) * np.cos(lo), np.cos(la) * np.sin(lo), np.sin(la)], axis=-1)
     dense = np.argmax(points.reshape(-1, 3) @ dirs.T, axis=1).reshape(got.shape)
@@ -80,11 +80,11 @@ def test_the_map_image_shows_each_pixels_nearest_direction() -> None:
 
     dirs = fibonacci_directions(300)
     values = np.arange(300.0)
-    image = figures._map_image(dirs, values)
+    image = mapcells.map_image(dirs, values)
     h, w = image.shape
-    assert (w, h) == figures._IMAGE
-    lon_e = np.linspace(-np.pi, np.pi, figures._GRID[0])
-    lat_e = np.linspace(-np.pi / 2, np.pi / 2, figures._GRID[1])
+    assert (w, h) == mapcells.IMAGE
+    lon_e = np.linspace(-np.pi, np.pi, mapcells.GRID[0])
+    lat_e = np.linspace(-np.pi / 2, np.pi / 2, mapcells.GRID[1])
     rng = np.random.default_rng(5)
     on_map = 0
     for r, c in zip(rng.integers(0, h, 400), rng.integers(0, w, 400)):
@@ -132,4 +132,4 @@ def test_the_banded_search_refuses_no_directions_or_other_shapes(dirs: np.ndarra
     from qpsteer.errors import ShapeError
 
     with pytest.raises(ShapeError, match=r"shape \(K, 3\) with K >= 1"):
-        figures.nearest_on_grid(np.zeros(3), np.zeros(2), dirs)
+        mapcells.nearest_on_grid(np.zeros(3), np.zeros(2), dirs)
