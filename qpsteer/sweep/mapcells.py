@@ -51,10 +51,11 @@ _NEAREST: dict[bytes, np.ndarray] = {}
 
 
 def clear_map_caches() -> None:
-    """Forget the cell and pixel maps the maps of this process share (:func:`write_figures` finds them).
+    """Forget the cell and pixel maps this process's maps share.
 
-    The next sweep's figures find them again, as in a new process: ``benchmarks/bench_sweep.py``
-    calls this before each sweep, so that every sweep it times pays what a ``qpsteer sweep`` pays.
+    :func:`~qpsteer.sweep.figures.write_figures` finds them before its workers start. The next
+    sweep's figures find them again, as in a new process: ``benchmarks/bench_sweep.py`` calls this
+    before each sweep, so that every sweep it times pays what a ``qpsteer sweep`` pays.
     """
     _NEAREST.clear()
     pixel_cells.cache_clear()
@@ -98,7 +99,7 @@ def nearest_on_grid(lon: FloatArray, lat: FloatArray, dirs: FloatArray) -> np.nd
         raise ShapeError(f"dirs must be unit vectors of shape (K, 3) with K >= 1, got shape {dirs.shape}")
     lat_d = np.arcsin(np.clip(dirs[:, 2], -1.0, 1.0))
     cos_lon, sin_lon = np.cos(lon), np.sin(lon)
-    start = 2.0 * math.sqrt(4.0 * math.pi / max(k, 1))  # about two spacings of k even directions
+    start = 2.0 * math.sqrt(4.0 * math.pi / k)  # about two spacings of k even directions
     out = np.empty((len(lat), len(lon)), dtype=np.intp)
     cols = np.arange(len(lon))
     lat = np.asarray(lat, dtype=float)
