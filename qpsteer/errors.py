@@ -135,7 +135,10 @@ class InfeasibleProblemError(SolverError, InfeasibleError):
 
 
 class InputTypeError(ShapeError, TypeError):
-    """An argument of the wrong type: strings, bools, complex, dates or objects, or not a CMGArray."""
+    """An argument of the wrong type: strings, bools, complex, dates or objects, or not a CMGArray.
+
+    Also a figure job that cannot be pickled for a worker process (:mod:`qpsteer.plots.parallel`).
+    """
 
 
 class MagnitudeError(QpsteerError, ValueError):
@@ -143,7 +146,11 @@ class MagnitudeError(QpsteerError, ValueError):
 
 
 class SignatureError(QpsteerError, TypeError):
-    """A callable argument cannot be called as documented (a torque request that does not take ``t``)."""
+    """A callable argument cannot be called as documented (a torque request that does not take ``t``).
+
+    Also a figure function that cannot be sent to a worker process (:mod:`qpsteer.plots.parallel`:
+    a lambda, or a function defined inside another).
+    """
 
 
 class TorqueRequestError(QpsteerError, RuntimeError):

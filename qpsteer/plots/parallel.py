@@ -10,6 +10,11 @@ Data that every job reads (a sweep's table, an atlas's surfaces) is passed once 
 read in the job by :func:`shared`: a forked worker inherits it, instead of each job carrying its own
 pickled copy through the pool's pipe (an atlas's 320,000 states took longer to send than a figure
 to start).
+
+In a pool, :meth:`FigureStream.submit` pickles each job (with ``fn``) itself and the pool carries
+the bytes: a job that cannot be pickled is refused there, with an :class:`~qpsteer.errors.InputTypeError`,
+before the pool sees it (CPython's pool, given a work item its feeder thread cannot pickle, can
+hang in its shutdown).
 """
 
 from __future__ import annotations
@@ -17,9 +22,12 @@ from __future__ import annotations
 import gc
 import multiprocessing
 import os
+import pickle
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any, TypeVar
+
+from qpsteer.errors import InputTypeError, SignatureError
 
 __all__ = ["FIGURES_PER_WORKER", "FigureStream", "map_figures", "shared"]
 
@@ -40,6 +48,24 @@ def shared() -> Any:
     was spawned); here, while :meth:`FigureStream.results` draws the jobs itself. None otherwise.
     """
     return _SHARED
+
+
+def _call(blob: bytes) -> Any:
+    """A worker's call of one job: ``fn(job)`` of the pickled ``(fn, job)`` (:meth:`FigureStream.submit`)."""
+    fn, job = pickle.loads(blob)
+    return fn(job)
+
+
+def _sendable(fn: Callable[..., Any]) -> None:
+    """Refuse an ``fn`` a worker process could not be sent (a lambda, a function defined in another)."""
+    try:
+        pickle.dumps(fn, pickle.HIGHEST_PROTOCOL)
+    except Exception as exc:
+        name = getattr(fn, "__qualname__", repr(fn))
+        raise SignatureError(
+            f"the figure function {name} cannot be sent to a worker process ({type(exc).__name__}: "
+            f"{exc}); it must be a function defined at the top level of a module"
+        ) from None
 
 
 def _worker_start(value: Any = None) -> None:
@@ -68,6 +94,11 @@ class FigureStream:
     what went wrong (:func:`qpsteer.campaign.draw_figures`). Use it as a context manager (or call
     :meth:`close`), so the pool is shut down if the caller fails. ``shared``: what every job reads,
     given to the workers once (:func:`shared`), not with each job.
+
+    Raises:
+        SignatureError: ``fn`` cannot be pickled (on any number of workers, so that a script that
+            runs on one core runs on many).
+        InputTypeError: From :meth:`submit`, in a pool: a job that cannot be pickled.
     """
 
     def __init__(
@@ -79,6 +110,7 @@ class FigureStream:
         shared: Any = None,
     ) -> None:
         n = max(1, workers if workers is not None else (os.cpu_count() or 1))
+        _sendable(fn)
         self._fn = fn
         self._shared = shared
         self._items: list[Any] = []
@@ -102,8 +134,23 @@ class FigureStream:
         return self._pool is not None
 
     def submit(self, job: Any) -> None:
-        """Queue one job (a worker starts on it at once when there is a pool)."""
-        self._items.append(self._pool.submit(self._fn, job) if self._pool is not None else job)
+        """Queue one job (a worker starts on it at once when there is a pool).
+
+        Raises:
+            InputTypeError: There is a pool, and ``job`` cannot be pickled (nothing is queued).
+        """
+        if self._pool is None:
+            self._items.append(job)
+            return
+        try:
+            blob = pickle.dumps((self._fn, job), pickle.HIGHEST_PROTOCOL)
+        except Exception as exc:
+            raise InputTypeError(
+                f"figure job {len(self._items)} cannot be sent to a worker process "
+                f"({type(exc).__name__}: {exc}); a job must be picklable (numbers, strings, paths, "
+                "arrays, tuples of them, instances of module-level classes)"
+            ) from None
+        self._items.append(self._pool.submit(_call, blob))
 
     def results(self, meanwhile: Callable[[], object] | None = None) -> list[Any]:
         """Every job's result, in order, and the pool shut down.
@@ -157,6 +204,10 @@ def map_figures(
     other output of the same run, such as a report. ``per_worker``: as :class:`FigureStream` has it.
     ``shared``: what every job reads, :func:`shared` in the job (given to each worker once).
     :class:`FigureStream` with every job at once.
+
+    Raises:
+        SignatureError: ``fn`` cannot be pickled.
+        InputTypeError: A job cannot be pickled, when the jobs go to worker processes.
     """
     with FigureStream(fn, len(jobs), workers, per_worker, shared) as stream:
         for job in jobs:

@@ -324,6 +324,56 @@ def test_a_figure_stream_keeps_the_order_and_uses_workers_only_when_they_pay() -
         assert stream.parallel  # figures that each pay for a worker (the atlas's two)
 
 
+#: A script that hands a figure pool what it cannot send: a function defined inside another, and
+#: a job holding a lock, after good jobs. Each is refused with its error; the script then ends.
+_UNSENDABLE = """
+import math, threading
+from qpsteer.errors import InputTypeError, SignatureError
+from qpsteer.plots.parallel import FigureStream, map_figures
+
+def main():
+    def local(job):
+        return job
+    for workers in (1, 2):
+        try:
+            map_figures(local, [1.0, 2.0, 3.0, 4.0], workers, per_worker=1)
+        except SignatureError as exc:
+            print("fn refused:", workers, "top level of a module" in str(exc), flush=True)
+    with FigureStream(math.sqrt, 4, 2, per_worker=1) as stream:
+        assert stream.parallel
+        stream.submit(4.0)
+        try:
+            stream.submit((9.0, threading.Lock()))
+        except InputTypeError as exc:
+            print("job refused:", "figure job 1" in str(exc), isinstance(exc, TypeError), flush=True)
+        stream.submit(16.0)
+        print("results:", stream.results(), flush=True)
+
+main()
+"""
+
+
+def test_a_figure_pool_refuses_what_it_cannot_send_and_ends() -> None:
+    """An unpicklable function or job is refused before the pool sees it (CPython's pool, handed
+    one, could hang in its shutdown: the script runs in its own process, with a limit)."""
+    import subprocess
+    import sys
+
+    try:
+        out = subprocess.run(
+            [sys.executable, "-c", _UNSENDABLE], cwd=ROOT, capture_output=True, text=True, timeout=300
+        )
+    except subprocess.TimeoutExpired as exc:
+        pytest.fail(f"a figure pool handed an unpicklable job did not end in 300 s: {exc.stdout!r}")
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.splitlines() == [
+        "fn refused: 1 True",
+        "fn refused: 2 True",
+        "job refused: True True",
+        "results: [2.0, 4.0]",
+    ]
+
+
 def _stream_in_a_daemon(jobs: list[float]) -> tuple[bool, list[float]]:
     from qpsteer.plots.parallel import FigureStream, map_figures
 
