@@ -139,11 +139,12 @@ function setupAtlas() {
 }
 
 // ---- Sweeps -----------------------------------------------------------------------------
-function mapTrace(m, k, n) {
+function mapTrace(s, m, k, n) {
+  // s: the section (the points' places and directions, shared by the maps); m: one law's map
   const axis = k + 1;
-  return {type: "scattergl", mode: "markers", x: m.x, y: m.y, name: m.group,
+  return {type: "scattergl", mode: "markers", x: s.x, y: s.y, name: m.group,
     xaxis: "x" + axis, yaxis: "y" + axis,
-    customdata: m.x.map((_, i) => [m.dir[0][i], m.dir[1][i], m.dir[2][i], m.either[i], m.sing[i], m.rate[i]]),
+    customdata: s.x.map((_, i) => [s.dir[0][i], s.dir[1][i], s.dir[2][i], m.either[i], m.sing[i], m.rate[i]]),
     text: m.stop,
     hovertemplate: "direction (%{customdata[0]:.3f}, %{customdata[1]:.3f}, %{customdata[2]:.3f})" +
       "<br>reach before either stop %{customdata[3]:.3f}<br>before singular %{customdata[4]:.3f}" +
@@ -173,7 +174,7 @@ function drawMaps() {
             font: {size: 15}}};
   chosen.forEach((g, k) => {
     const m = s.maps[g], axis = k + 1, c = k % cols, r = Math.floor(k / cols);
-    traces.push(outline(axis), mapTrace(m, k, chosen.length));
+    traces.push(outline(axis), mapTrace(s, m, k, chosen.length));
     const marks = s.marks;
     traces.push({x: marks.map(p => p.x), y: marks.map(p => p.y), mode: "markers+text", text: marks.map(p => p.name),
       textposition: "top right", textfont: {color: "#000", size: 12},
@@ -193,22 +194,27 @@ function drawMaps() {
       const p = ev.points.find(q => q.data.type === "scattergl");
       if (!p) return;
       const g = chosen[Math.floor(p.curveNumber / 3)];
-      showCase(s.maps[g], p.pointIndex % s.maps[g].cases.length);
+      showCase(s.maps[g], p.pointIndex % s.directions);
     });
   });
 }
 
 function showCase(m, d) {
-  const s = DATA.sweeps, c = m.cases[d];
+  // m.cases: a column per field, an entry per direction (null where it has no case)
+  const s = DATA.sweeps, cases = m.cases;
   const box = document.getElementById("sweep-case");
   box.hidden = false;
   const plot = document.getElementById("sweep-case-plot");
-  if (!c) { document.getElementById("sweep-case-title").textContent = `${m.group}: no case`; return; }
+  if (cases.id[d] == null) {
+    document.getElementById("sweep-case-title").textContent = `${m.group}: no case`;
+    return;
+  }
+  const c = Object.fromEntries(Object.keys(cases).map(name => [name, cases[name][d]]));
   document.getElementById("sweep-case-title").textContent = `case ${c.id}`;
   const info = document.getElementById("sweep-case-info");
   info.innerHTML = "";
   const p = document.createElement("p");
-  p.textContent = `direction (${m.dir[0][d]}, ${m.dir[1][d]}, ${m.dir[2][d]}); reach before either stop ` +
+  p.textContent = `direction (${s.dir[0][d]}, ${s.dir[1][d]}, ${s.dir[2][d]}); reach before either stop ` +
     `${c.either}; stop: ${c.stop}; min m ${c.min_m}; max rate ${c.max_rate} rad/s ` +
     `(limit ${s.limit}); integrated torque error ${c.torque_error} N m s.`;
   info.appendChild(p);

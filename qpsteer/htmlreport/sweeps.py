@@ -106,10 +106,13 @@ def _worst_cases(
     codes: np.ndarray,
     metrics: dict[str, Any],
     either: np.ndarray,
-) -> list[dict[str, Any] | None]:
-    """Per direction, the map's row of its worst case over the initial states among the cases ``mine``.
+) -> dict[str, list[Any]]:
+    """Per direction, the map's worst case over the initial states among the cases ``mine``, by column.
 
-    The worst case is the lowest reach before either stop; a direction with no such case gets None.
+    The worst case is the lowest reach before either stop. Each column (``id``, ``stop``, ``min_m``,
+    ``max_rate``, ``torque_error``, ``either``) has ``k`` entries, None where a direction has no such
+    case: a column per field, not a record per direction, so the page does not repeat the field
+    names ``k`` times.
     """
     idx = np.flatnonzero(mine)
     order = idx[np.lexsort((either[idx], d_idx[idx]))]
@@ -118,7 +121,7 @@ def _worst_cases(
     worst[first[0]] = order[first[1]]
     found = worst >= 0
     w = worst[found]
-    columns: dict[str, Any] = {
+    columns: dict[str, list[Any]] = {
         "id": ids[w].tolist(),
         "stop": [_STOPS[c] for c in codes[w].tolist()],
         "min_m": rounded(metrics["min_m"][w], 4),
@@ -126,11 +129,16 @@ def _worst_cases(
         "torque_error": rounded(metrics["torque_error_integral"][w], 4),
         "either": rounded(either[w], 4),
     }
-    rows_out = [dict(zip(columns, values)) for values in zip(*columns.values())]
-    cases: list[dict[str, Any] | None] = [None] * k
-    for d, row in zip(np.flatnonzero(found).tolist(), rows_out):
-        cases[d] = row
-    return cases
+    if bool(found.all()):
+        return columns
+    at = np.flatnonzero(found).tolist()
+    out: dict[str, list[Any]] = {}
+    for name, values in columns.items():
+        full: list[Any] = [None] * k
+        for d, v in zip(at, values):
+            full[d] = v
+        out[name] = full
+    return out
 
 
 def _marks(spec: SweepSpec) -> list[dict[str, Any]]:
@@ -191,13 +199,10 @@ def sweeps_section(spec: SweepSpec, table: pa.Table, source: str | Path | None =
             for name, values in (("either", either), ("sing", sing), ("rate", rate))
         }
         cases = _worst_cases(mine, d_idx, k, ids, codes, metrics, either)
-        stops = [c["stop"] if c is not None else "" for c in cases]
+        stops = [c if c is not None else "" for c in cases["stop"]]
         maps.append(
             {
                 "group": label,
-                "x": xs,
-                "y": ys,
-                "dir": dir_t,
                 "either": rounded(np.tile(med["either"], reps), 4),
                 "sing": rounded(np.tile(med["sing"], reps), 4),
                 "rate": rounded(np.tile(med["rate"], reps), 4),
@@ -221,6 +226,11 @@ def sweeps_section(spec: SweepSpec, table: pa.Table, source: str | Path | None =
         '<div id="sweep-case-info"></div><div class="plot" id="sweep-case-plot"></div></div>'
     )
     data = {
+        # the points' places and directions, the same for every law: once, not once per map
+        "x": xs,
+        "y": ys,
+        "dir": dir_t,
+        "directions": k,
         "maps": maps,
         "marks": _marks(spec),
         "histories": histories,

@@ -148,16 +148,24 @@ def test_sweeps_section_ranks_maps_and_records_the_worst_cases(small_sweep) -> N
     assert [m["group"] for m in data["maps"]] == ["sr", "qp-sr"]
     reach = np.minimum(table.column("reach_singular").to_numpy(), table.column("reach_rate").to_numpy())
     groups = np.asarray(table.column("group").to_pylist())
+    k = len(spec.directions)
+    assert len(data["x"]) == len(data["y"]) == k == data["directions"]  # once for every map
+    assert [len(v) for v in data["dir"]] == [k] * 3
+    all_ids = np.asarray(table.column("case_id").to_pylist())
     for m in data["maps"]:
-        assert len(m["x"]) == len(spec.directions) == len(m["cases"])
+        assert {"x", "y", "dir"}.isdisjoint(m)
+        cases = m["cases"]  # a column per field, an entry per direction
+        assert set(cases) == {"id", "stop", "min_m", "max_rate", "torque_error", "either"}
+        assert all(len(v) == k for v in cases.values())
         mine = groups == m["group"]
         worst = np.argsort(reach[mine], kind="stable")[:RECORDED]
-        ids = np.asarray(table.column("case_id").to_pylist())[mine][worst]
-        assert set(ids) <= set(data["histories"])  # the worst cases are recorded
+        assert set(all_ids[mine][worst]) <= set(data["histories"])  # the worst cases are recorded
         # each point's case is its direction's worst over the initial states
-        for d, case in enumerate(m["cases"]):
+        for d in range(k):
             at = np.flatnonzero(mine & (table.column("direction_index").to_numpy() == d))
-            assert case["either"] == pytest.approx(reach[at].min(), rel=1e-3, abs=1e-4)
+            assert cases["either"][d] == pytest.approx(reach[at].min(), rel=1e-3, abs=1e-4)
+            assert cases["id"][d] == all_ids[at[np.argmin(reach[at])]]
+            assert m["stop"][d] == cases["stop"][d]
     assert "CMG 4 axis (failed)" in [mark["name"] for mark in data["marks"]]
     assert data["command"].startswith("qpsteer sweep ") and data["command"].endswith(" --case ")
     assert "ranking" in section.body and _finite(data)

@@ -140,9 +140,9 @@ def _click_point(page: Page, group: int, direction: int) -> None:
     xy = page.page.evaluate(
         """([g, d]) => {
             const gd = document.getElementById('sweep-map'), L = gd._fullLayout;
-            const m = DATA.sweeps.maps[g], box = gd.getBoundingClientRect();
-            return [box.left + L.xaxis._offset + L.xaxis.l2p(m.x[d]),
-                    box.top + L.yaxis._offset + L.yaxis.l2p(m.y[d])];
+            const s = DATA.sweeps, box = gd.getBoundingClientRect();
+            return [box.left + L.xaxis._offset + L.xaxis.l2p(s.x[d]),
+                    box.top + L.yaxis._offset + L.yaxis.l2p(s.y[d])];
         }""",
         [group, direction],
     )
@@ -157,14 +157,14 @@ def test_sweep_page_click_shows_the_case(browser: Any, small_sweep: Any, tmp_pat
     page = Page(browser, write_report(tmp_path, [section]))
     assert page.plots() == 1
     assert page.page.locator("table.ranking tbody tr").count() == 2
-    maps = section.data["maps"]
-    recorded = next(d for d, c in enumerate(maps[0]["cases"]) if c["id"] in section.data["histories"])
-    missing = next(d for d, c in enumerate(maps[0]["cases"]) if c["id"] not in section.data["histories"])
+    ids = section.data["maps"][0]["cases"]["id"]
+    recorded = next(d for d, c in enumerate(ids) if c in section.data["histories"])
+    missing = next(d for d, c in enumerate(ids) if c not in section.data["histories"])
     page.page.locator("#sweep-map").scroll_into_view_if_needed()
 
     _click_point(page, 0, recorded)
     page.page.wait_for_selector("#sweep-case-plot.js-plotly-plot", state="attached")
-    assert page.page.locator("#sweep-case-title").inner_text() == f"case {maps[0]['cases'][recorded]['id']}"
+    assert page.page.locator("#sweep-case-title").inner_text() == f"case {ids[recorded]}"
     assert [n for n in page.traces("sweep-case-plot") if n.startswith("gimbal")] == [
         "gimbal 1",
         "gimbal 2",
@@ -174,10 +174,10 @@ def test_sweep_page_click_shows_the_case(browser: Any, small_sweep: Any, tmp_pat
 
     page.page.locator("#sweep-map").scroll_into_view_if_needed()
     _click_point(page, 0, missing)
-    title = f"case {maps[0]['cases'][missing]['id']}"
+    title = f"case {ids[missing]}"
     page.page.wait_for_function(f"document.getElementById('sweep-case-title').textContent === '{title}'")
     command = page.page.locator("#sweep-case-info code.command").inner_text()
-    assert command == section.data["command"] + maps[0]["cases"][missing]["id"]
+    assert command == section.data["command"] + ids[missing]
     # the other law, all laws side by side
     page.page.locator("#map-all").check()
     page.page.wait_for_function("document.getElementById('sweep-map').data.length === 6")
