@@ -5,7 +5,9 @@ Usage: ``python benchmarks/bench_atlas.py [--directions N] [--repeat R] [--no-fi
 - median and p99 seconds of ``singular_surfaces(array, N)`` over ``R`` repeats (after one warm-up
   call) for the 54.73 deg pyramid (16 sign sets) and a six-CMG cone at 60 deg (64 sign sets), with
   the number of states (the counts of each kind are ``docs/_numbers.py``'s ``atlas`` block);
-- the time of ``write_atlas`` (two figures, ``atlas.npz`` and ``report.html``) for the pyramid's atlas, once.
+- the time of ``write_atlas`` (two figures, ``atlas.npz`` and ``report.html``) for the pyramid's
+  atlas, ``R`` times, each after computing that atlas: the ratio is the median of each round's
+  against its own computation.
 """
 
 from __future__ import annotations
@@ -14,7 +16,6 @@ import argparse
 import platform
 import tempfile
 import time
-from typing import Any
 
 import numpy as np
 
@@ -50,23 +51,25 @@ def tables(
         f"| array | sign sets | states | median s {tm} | p99 s {tm} |",
         "|---|---:|---:|---:|---:|",
     ]
-    computed: dict[str, Any] = {}
     for spec in arrays:
         arr, where = load_array(spec)
         t, _, size = atlas_times(arr, n_directions, repeat)
-        computed[spec] = t
         lines.append(
             f"| `{where}` | {2**arr.n} | {size:,} | {np.median(t):.3f} | {np.percentile(t, 99):.3f} |"
         )
     if files:
-        s = singular_surfaces(qpsteer.pyramid(), n_directions, label="54.73 deg pyramid")
-        walls, written = [], []
+        walls, ratios, written = [], [], []
         for _ in range(max(1, repeat)):
+            # each round: the atlas computed, then its files written; the ratio is the round's own
+            # (the machine's speed drifts between rounds, and the computation varies 2x call to call)
+            t0 = time.perf_counter()
+            s = singular_surfaces(qpsteer.pyramid(), n_directions, label="54.73 deg pyramid")
+            base = time.perf_counter() - t0
             with tempfile.TemporaryDirectory() as out:
                 t0 = time.perf_counter()
                 written = write_atlas(s, out)
                 walls.append(time.perf_counter() - t0)
-        base = float(np.median(computed["pyramid"])) if "pyramid" in computed else float("nan")
+            ratios.append(walls[-1] / base)
         lines += [
             "",
             f"| `write_atlas` of the pyramid's atlas | files | median s {tm} | p99 s {tm} "
@@ -74,7 +77,7 @@ def tables(
             "|---|---:|---:|---:|---:|",
             f"| two figures at dpi 100 (one process each), `atlas.npz` and `report.html` meanwhile "
             f"| {len(written)} | {np.median(walls):.2f} | {np.percentile(walls, 99):.2f} "
-            f"| {np.median(walls) / base:.1f} |",
+            f"| {np.median(ratios):.1f} |",
         ]
     return lines
 
