@@ -171,6 +171,20 @@ def test_sweeps_section_ranks_maps_and_records_the_worst_cases(small_sweep) -> N
     assert "ranking" in section.body and _finite(data)
 
 
+def test_a_direction_without_cases_has_none_in_every_column(small_sweep) -> None:
+    """A table that lacks a law's cases along one direction: that direction's entries are None."""
+    import pyarrow.compute as pc
+
+    spec, table, _ = small_sweep
+    gone = pc.and_(pc.equal(table.column("group"), "sr"), pc.equal(table.column("direction_index"), 1))
+    data = sweeps_section(spec, table.filter(pc.invert(gone))).data
+    sr, qp = data["maps"]
+    assert all(column[1] is None for column in sr["cases"].values()) and sr["stop"][1] == ""
+    assert sr["either"][1] is None  # the map's median: no value there either
+    assert all(column[0] is not None for column in sr["cases"].values())  # the others keep theirs
+    assert all(v is not None for column in qp["cases"].values() for v in column)
+
+
 def test_the_commands_write_the_report(tmp_path: Path, capsys) -> None:
     assert cli.main(["run", "x_axis", "--law", "sr", "--out", str(tmp_path / "run"), "-q"]) == 0
     data = page_data(tmp_path / "run" / PAGE)
