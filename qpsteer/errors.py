@@ -137,7 +137,8 @@ class InfeasibleProblemError(SolverError, InfeasibleError):
 class InputTypeError(ShapeError, TypeError):
     """An argument of the wrong type: strings, bools, complex, dates or objects, or not a CMGArray.
 
-    Also a figure job that cannot be pickled for a worker process (:mod:`qpsteer.plots.parallel`).
+    Also a figure job that cannot be pickled for a worker process (:mod:`qpsteer.plots.parallel`),
+    and a sweep law group's parameter that is no JSON value (:class:`qpsteer.sweep.cases.LawGroup`).
     """
 
 

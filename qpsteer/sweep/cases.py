@@ -28,6 +28,7 @@ import numpy as np
 
 from qpsteer import laws
 from qpsteer._validate import FloatArray
+from qpsteer.errors import InputTypeError
 from qpsteer.model.array import CMGArray
 from qpsteer.model.atlas import fibonacci_sphere
 
@@ -83,6 +84,31 @@ class LawGroup:
     name: str
     params: dict[str, Any] = field(default_factory=dict)
 
+    def __post_init__(self) -> None:
+        """Check the parameters: JSON values, as a spec file writes them.
+
+        Numpy scalars and arrays become Python numbers and lists. The parameters are written to the
+        table's ``params`` column and the group's label as JSON, and sent to the worker processes
+        pickled: a value that is neither would fail there, in another process.
+
+        Raises:
+            InputTypeError: ``name`` is not a string, ``params`` not a dict with string keys, or a
+                parameter is not a number, bool, string, None, or a list or table of them.
+        """
+        if not isinstance(self.name, str):
+            raise InputTypeError(f"a law group's name must be a law name (a string), got {self.name!r}")
+        if not isinstance(self.params, dict):
+            raise InputTypeError(
+                f"law group {self.name!r}: params must be a dict of parameter names and values, "
+                f"got {type(self.params).__name__}"
+            )
+        plain = {}
+        for key, value in self.params.items():
+            if not isinstance(key, str):
+                raise InputTypeError(f"law group {self.name!r}: parameter names must be strings, got {key!r}")
+            plain[key] = _json_value(value, f"law group {self.name!r}: parameter {key!r}")
+        object.__setattr__(self, "params", plain)
+
     @property
     def label(self) -> str:
         """The group's name in tables: ``name`` or ``name(key=value,...)`` for the spec's parameters."""
@@ -94,6 +120,24 @@ class LawGroup:
         if "rate_limit" in laws.parameters(self.name) and "rate_limit" not in params:
             params["rate_limit"] = rate_limit
         return laws.get(self.name, **params)
+
+
+def _json_value(value: Any, where: str) -> Any:
+    """``value`` as a JSON value (numpy scalars and arrays as Python numbers and lists), or raise."""
+    if value is None or type(value) in (bool, int, float, str):
+        return value
+    if isinstance(value, (np.bool_, np.integer, np.floating)):
+        return value.item()
+    if isinstance(value, np.ndarray) and value.dtype.kind in "biuf":
+        return value.tolist()
+    if type(value) in (list, tuple):
+        return [_json_value(v, where) for v in value]
+    if type(value) is dict and all(isinstance(k, str) for k in value):
+        return {k: _json_value(v, f"{where}[{k!r}]") for k, v in value.items()}
+    raise InputTypeError(
+        f"{where} is {type(value).__name__} {value!r}; a law group's parameters are JSON values, as a "
+        "spec file writes them: numbers, bools, strings, None, and lists or tables of them"
+    )
 
 
 def group_label(name: str, params: dict[str, Any]) -> str:

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -15,11 +17,11 @@ import qpsteer.cli
 import qpsteer.sweep
 from qpsteer import laws
 from qpsteer.cli import sweep as sweep_cli
-from qpsteer.errors import ProblemFileError, SweepMismatchError
+from qpsteer.errors import InputTypeError, ProblemFileError, SweepMismatchError
 from qpsteer.sim.batch import simulate_batch
 from qpsteer.sim.trajectory_batch import TrajectoryBatch
 from qpsteer.sweep import engine, table
-from qpsteer.sweep.cases import array_symmetry, case_id, hemisphere_directions
+from qpsteer.sweep.cases import LawGroup, array_symmetry, case_id, hemisphere_directions
 from qpsteer.sweep.spec import load_spec, loads_spec
 
 SPECS = ROOT / "problems" / "sweeps"
@@ -126,6 +128,43 @@ def test_missing_spec_file_is_a_problem_file_error(tmp_path: Path) -> None:
         load_spec(tmp_path / "no_such.toml")
     with pytest.raises(ProblemFileError, match=r"shipped specs: .*paper_small"):
         load_spec("paper_smal")
+
+
+class _Unpicklable(float):
+    """A number JSON writes but pickle refuses (it could not reach a worker process)."""
+
+    def __reduce__(self) -> object:
+        raise TypeError("cannot pickle _Unpicklable")
+
+
+@pytest.mark.parametrize(
+    "value",
+    [lambda: 0.05, threading.Lock(), _Unpicklable(0.05), {1: 0.05}, complex(0.05, 0.0)],
+    ids=["function", "lock", "float-subclass", "int-keyed-table", "complex"],
+)
+def test_a_law_group_built_in_code_refuses_a_parameter_a_spec_file_could_not_hold(value: object) -> None:
+    # Before the check, a sweep of such a group failed in a worker (pickling) or in the table's
+    # JSON column, with each worker count failing differently; the float subclass ran on one worker.
+    with pytest.raises(InputTypeError, match=r"law group 'sr': parameter 'k0' is .*JSON values") as exc:
+        LawGroup("sr", {"k0": value})
+    assert isinstance(exc.value, TypeError)
+    with pytest.raises(InputTypeError, match="parameter names must be strings"):
+        LawGroup("sr", {0: 0.05})  # type: ignore[dict-item]
+    with pytest.raises(InputTypeError, match="a dict of parameter names"):
+        LawGroup("sr", [("k0", 0.05)])  # type: ignore[arg-type]
+
+
+def test_a_law_group_takes_numpy_numbers_as_the_numbers_a_spec_file_writes() -> None:
+    group = LawGroup("sr", {"k0": np.float64(0.05), "k_max": np.float32(0.5), "x": np.arange(2)})
+    assert group.params == {"k0": 0.05, "k_max": 0.5, "x": [0, 1]}
+    assert [type(v) for v in group.params.values()] == [float, float, list]
+    assert type(group.params["x"][0]) is int
+    assert group.label == "sr(k0=0.05,k_max=0.5,x=[0,1])"
+    spec = tiny()
+    code = dataclasses.replace(spec, groups=(LawGroup("sr", {"k0": np.float64(0.05)}),))
+    ran = qpsteer.sweep.run(code, workers=2, progress=False)  # pickled to two workers
+    assert set(ran.column("group").to_pylist()) == {"sr(k0=0.05)"}
+    assert ran.num_rows == len(spec.theta0) * len(spec.directions)
 
 
 # ----------------------------------------------------------------------------------------------
