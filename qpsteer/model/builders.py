@@ -38,7 +38,6 @@ import math
 import numbers
 from collections.abc import Callable
 
-import numpy as np
 from numpy.typing import ArrayLike
 
 from qpsteer._validate import real_number
@@ -161,5 +160,11 @@ def box(h0: ArrayLike = 1.0) -> CMGArray:
 
 
 def custom(gimbal_axes: ArrayLike, rotor_axes: ArrayLike, h0: ArrayLike = 1.0) -> CMGArray:
-    """Any array from its axes: ``CMGArray(gimbal_axes, rotor_axes, h0)`` (see :class:`~qpsteer.CMGArray`)."""
-    return CMGArray(gimbal_axes, rotor_axes, h0, label=f"custom {len(np.asarray(gimbal_axes))}-CMG array")
+    """Any array from its axes: ``CMGArray(gimbal_axes, rotor_axes, h0)`` (see :class:`~qpsteer.CMGArray`).
+
+    Raises:
+        ShapeError, InputTypeError, NonFiniteError, MagnitudeError: As :class:`~qpsteer.CMGArray`.
+    """
+    array = CMGArray(gimbal_axes, rotor_axes, h0)  # checked before it is named by its size
+    array.label = f"custom {array.n}-CMG array"
+    return array

@@ -153,6 +153,16 @@ def test_custom_is_cmgarray():
     assert isinstance(arr, qpsteer.CMGArray)
     np.testing.assert_array_equal(arr.h0, [1, 2, 3, 4])
     np.testing.assert_array_equal(arr.R, p.R * [1, 2, 3, 4])
+    assert arr.label == "custom 4-CMG array"
+
+
+@pytest.mark.parametrize("axes", [None, 1.0, "x", {"a": 1}, complex(1, 1)], ids=repr)
+def test_custom_refuses_axes_that_are_no_array_as_cmgarray_does(axes: object) -> None:
+    # (it used to take len() of the axes first: a TypeError from numpy, not qpsteer's)
+    with pytest.raises(ShapeError, match="gimbal_axes") as exc:
+        qpsteer.custom(axes, axes)  # type: ignore[arg-type]
+    with pytest.raises(type(exc.value)):
+        qpsteer.CMGArray(axes, axes)  # type: ignore[arg-type]
 
 
 @pytest.mark.parametrize(
