@@ -78,19 +78,26 @@ from typing import Any
 
 import numpy as np
 
-from qpsteer._validate import FloatArray, check_request
+from qpsteer._validate import HDOT_MAX_RATIO, FloatArray, check_request
 from qpsteer.errors import ParameterError
 from qpsteer.laws.base import check_positive, finish_step
 from qpsteer.laws.protocol import SteeringLaw, Step, StepBatch
 from qpsteer.model.array import CMGArray
 from qpsteer.model.kinematics import SINGULAR_RCOND, ArrayState
 
-__all__ = ["DSEA", "MAX_SEARCH_GIMBALS"]
+__all__ = ["DSEA", "MAX_SEARCH_GIMBALS", "PERTURBATION_LOG10_MAX", "TAUREF_MIN_FLOOR"]
 
 #: Algorithm 1 searches all 2^(k-1) sign combinations of up to this many unsaturated gimbals.
 MAX_SEARCH_GIMBALS = 12
 #: Largest accepted exponent ``beta * sigma**2`` of the schedules (exp(700) ~ 1e304 is finite).
 _EXP_MAX = 700.0
+#: Largest accepted ``sigma_min``, ``sigma_acc``: their squares stay finite.
+_SIGMA_MAX = 1e150
+#: Smallest accepted ``tauref_min``, 1/s: the cube of a request at it stays a normal number.
+TAUREF_MIN_FLOOR = 1e-12
+#: The perturbation's gain at the largest accepted request, ``d0 (HDOT_MAX_RATIO / tauref_max)^ktau``,
+#: may reach ``10**PERTURBATION_LOG10_MAX`` rad/s (its squares in Algorithm 2's cost stay finite).
+PERTURBATION_LOG10_MAX = 150.0
 
 
 @lru_cache(maxsize=MAX_SEARCH_GIMBALS)
@@ -163,8 +170,11 @@ class DSEA(SteeringLaw):
 
     Raises:
         ParameterError: A parameter that is not a finite number, ``d0`` or ``ktau`` or ``beta``
-            below 0, another one not > 0, or ``beta * max(sigma_min, sigma_acc)**2 > 700`` (the
-            schedules would overflow).
+            below 0, another one not > 0, ``beta * max(sigma_min, sigma_acc)**2 > 700`` (the
+            schedules would overflow), ``tauref_min`` below :data:`TAUREF_MIN_FLOOR` or above
+            ``tauref_max``, or ``d0 (1e12 / tauref_max)**ktau`` above
+            ``10**PERTURBATION_LOG10_MAX`` rad/s (the perturbation at the largest accepted request;
+            the power alone may not pass its square, even with ``d0 = 0``).
 
     A request beyond ``max_i |hdot_i| <= 1e12 * max(h0)`` N m raises
     :class:`~qpsteer.errors.MagnitudeError`, as for the other closed-form laws.
@@ -194,11 +204,38 @@ class DSEA(SteeringLaw):
         self.sigma_min = check_positive(sigma_min, "sigma_min")
         self.sigma_acc = check_positive(sigma_acc, "sigma_acc")
         self.beta = check_positive(beta, "beta", allow_zero=True)
-        if self.beta * max(self.sigma_min, self.sigma_acc) ** 2 > _EXP_MAX:
+        sigma = max(self.sigma_min, self.sigma_acc)
+        # alpha and kappa are sigma**2 exp(beta (sigma**2 - s**2)): finite while their logarithm is
+        if sigma > _SIGMA_MAX or self.beta * sigma * sigma + max(0.0, 2.0 * math.log(sigma)) > _EXP_MAX:
             raise ParameterError(
-                f"beta * max(sigma_min, sigma_acc)**2 must be <= {_EXP_MAX:g} (the schedules overflow), "
-                f"got beta={beta!r}, sigma_min={sigma_min!r}, sigma_acc={sigma_acc!r}"
+                f"beta * max(sigma_min, sigma_acc)**2 (plus 2 ln of the larger one, if above 1) must be "
+                f"<= {_EXP_MAX:g} (the schedules overflow), got beta={beta!r}, sigma_min={sigma_min!r}, "
+                f"sigma_acc={sigma_acc!r}"
             )
+        if self.tauref_min < TAUREF_MIN_FLOOR:
+            raise ParameterError(
+                f"tauref_min must be >= {TAUREF_MIN_FLOOR:g} 1/s (a request below it counts as zero; the "
+                f"cube of a smaller one underflows), got {tauref_min!r}"
+            )
+        if self.tauref_min > self.tauref_max:
+            raise ParameterError(
+                "tauref_min (the request counted as zero) must be <= tauref_max (the largest reference "
+                f"request), got tauref_min={tauref_min!r}, tauref_max={tauref_max!r}"
+            )
+        power = self.ktau * max(0.0, math.log10(HDOT_MAX_RATIO / self.tauref_max))
+        if power > 2.0 * PERTURBATION_LOG10_MAX:  # the power itself, even with d0 = 0
+            raise ParameterError(
+                f"({HDOT_MAX_RATIO:g} / tauref_max)**ktau must be <= 1e{2 * PERTURBATION_LOG10_MAX:g} (the "
+                "request-size factor at the largest request a law accepts would overflow), got "
+                f"tauref_max={tauref_max!r}, ktau={ktau!r}"
+            )
+        if self.d0 > 0.0:
+            if math.log10(self.d0) + power > PERTURBATION_LOG10_MAX:
+                raise ParameterError(
+                    f"d0 * ({HDOT_MAX_RATIO:g} / tauref_max)**ktau must be <= 1e{PERTURBATION_LOG10_MAX:g} "
+                    "rad/s (the perturbation at the largest request a law accepts would overflow), got "
+                    f"d0={d0!r}, tauref_max={tauref_max!r}, ktau={ktau!r}"
+                )
         self.name = "dsea"
         self._signs: tuple[float, ...] | None = None
         self._previous: tuple[float, ...] | None = None

@@ -389,6 +389,34 @@ def test_bad_parameters_raise(name, value):
         DSEA(**{name: value})
 
 
+@pytest.mark.parametrize(
+    ("params", "match"),
+    [
+        ({"sigma_min": 1e308}, "schedules overflow"),  # was an OverflowError from sigma**2
+        ({"sigma_acc": 1e200, "beta": 0.0}, "schedules overflow"),  # sigma**2 alone overflows
+        ({"sigma_acc": 30.0, "beta": 0.0}, None),  # ln(900) is far from 700: accepted
+        ({"tauref_min": 1e-13}, "tauref_min must be >= 1e-12"),  # its cube underflows
+        ({"tauref_max": 1e-5}, "tauref_min .* must be <= tauref_max"),  # default tauref_min 1e-4
+        ({"tauref_max": 1e-320}, "tauref_min .* must be <= tauref_max"),  # was NaN rates
+        ({"d0": 1e308}, r"d0 \* \(1e\+12 / tauref_max\)\*\*ktau"),  # was NaN rates, then OverflowError
+        ({"ktau": 1e308}, "request-size factor"),  # was an OverflowError
+        ({"ktau": 12.4}, None),  # 3 * (1e12)**12.4 = 3e148: accepted
+        ({"ktau": 12.6}, "perturbation at the largest request"),
+        ({"d0": 0.0, "ktau": 20.0}, None),  # (1e12)**20 = 1e240 is finite, and d0 = 0 zeroes it
+        ({"d0": 0.0, "ktau": 1e308}, "request-size factor"),  # the power itself overflows
+    ],
+)
+def test_parameters_whose_formulas_would_overflow_raise(params, match):
+    array = qpsteer.pyramid()
+    if match is not None:
+        with pytest.raises(ParameterError, match=match):
+            DSEA(**params)
+        return
+    law = DSEA(**params)
+    for theta, hdot in [(np.zeros(4), [0.3, 0.2, 0.1]), (np.array([0.5, -1.0, 2.0, 0.1]), [1e12, 0.0, 0.0])]:
+        assert np.all(np.isfinite(law.rates(array, theta, hdot).theta_dot))
+
+
 def test_huge_request_raises_magnitude_error():
     with pytest.raises(MagnitudeError):
         DSEA().rates(qpsteer.pyramid(), np.zeros(4), [1e13, 0.0, 0.0])
