@@ -161,7 +161,8 @@ class PredictiveQP(SteeringLaw):
         self.solver = solver
         self.step_budget = None if step_budget is None else check_positive(step_budget, "step_budget")
         self.solver_settings = dict(solver_settings)
-        settings = {**MPC_OSQP_SETTINGS, **solver_settings} if solver == "osqp" else solver_settings
+        osqp = isinstance(solver, str) and solver == "osqp"  # (an array would compare elementwise)
+        settings = {**MPC_OSQP_SETTINGS, **solver_settings} if osqp else solver_settings
         self._backend: Backend = make_backend(solver, settings, budget=self.step_budget)
         self._preview: Preview | None = None
         self.reset()

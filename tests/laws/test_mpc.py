@@ -18,7 +18,7 @@ import pytest
 import qpsteer
 from qpsteer import laws
 from qpsteer.attitude.problem import load_attitude_problem, run_problem
-from qpsteer.errors import InputTypeError, MethodError, ParameterError
+from qpsteer.errors import InputTypeError, MethodError, ParameterError, UnknownNameError
 from qpsteer.laws.mpc import PredictiveQP
 from qpsteer.model.singularity import measure_gradient
 
@@ -156,6 +156,9 @@ def test_the_preview_is_used_and_restored():
         ({"iterations": True}, InputTypeError),
         ({"rate_limit": -1.0}, ParameterError),
         ({"singularity_weight": -1.0}, ParameterError),
+        ({"solver": np.zeros((2, 2))}, UnknownNameError),  # was numpy's "truth value ... ambiguous"
+        ({"solver": ["osqp"]}, UnknownNameError),
+        ({"solver": "oqsp"}, UnknownNameError),
     ],
 )
 def test_bad_parameters_are_named(kwargs, error):

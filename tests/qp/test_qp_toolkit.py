@@ -274,6 +274,8 @@ def test_solver_table():
 def test_backend_names_and_settings_errors(monkeypatch):
     with pytest.raises(UnknownNameError, match="installed: osqp"):
         make_backend("no-such-solver")
+    with pytest.raises(UnknownNameError, match=r"unknown QP solver 'oqsp' \(did you mean 'osqp'\?\)"):
+        make_backend("oqsp")
     with pytest.raises(UnknownNameError):
         make_backend(3)  # type: ignore[arg-type]
     with pytest.raises(UnknownKeywordError, match=r"max_iters.*valid:.*max_iter"):

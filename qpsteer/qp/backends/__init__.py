@@ -29,7 +29,7 @@ from collections.abc import Callable, Mapping
 from importlib.util import find_spec
 from typing import Any
 
-from qpsteer.errors import SolverUnavailableError, UnknownNameError
+from qpsteer.errors import SolverUnavailableError, UnknownNameError, did_you_mean
 from qpsteer.qp.backends.base import Backend, BackendResult, check_settings
 from qpsteer.qp.backends.daqp import DAQPBackend
 from qpsteer.qp.backends.osqp import OSQP_DEFAULTS, OSQPBackend
@@ -145,5 +145,6 @@ def make_backend(
                 f"QP solver {solver!r} is not installed (pip install 'qpsteer[{backend}]' or "
                 f"'qpsolvers[{backend}]'); installed: {installed}"
             )
-        raise UnknownNameError(f"unknown QP solver {solver!r}; installed: {installed}")
+        hint = did_you_mean(solver, table)
+        raise UnknownNameError(f"unknown QP solver {solver!r}{hint}; installed: {installed}")
     return factory(settings or {}, budget=budget)
