@@ -44,6 +44,9 @@ H0_MAX = 1e12
 #: A closed-form law's torque request may reach ``HDOT_MAX_RATIO * max(h0)`` N m (per component): the
 #: whole momentum envelope a trillion times per second.
 HDOT_MAX_RATIO = 1e12
+#: The largest gain of a law whose products grow with it (o-DSR's ``lam0``, the extended Jacobian's
+#: ``correction``, 1/s): beyond it they could overflow to inf and NaN rates (a ``ParameterError``).
+GAIN_MAX = 1e12
 
 _REAL_KINDS = "fiu"
 _FLOAT64 = np.dtype(np.float64)

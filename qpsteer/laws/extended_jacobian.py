@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from qpsteer._validate import FloatArray, check_request
+from qpsteer._validate import GAIN_MAX, FloatArray, check_request
 from qpsteer.errors import ParameterError
 from qpsteer.laws.protocol import SteeringLaw, Step
 from qpsteer.model.array import CMGArray
@@ -49,7 +49,8 @@ class ExtendedJacobian(SteeringLaw):
     Args:
         rcond: The extended Jacobian counts as singular when its smallest singular value is below
             ``rcond`` times its largest.
-        correction: Constraint-stabilisation gain :math:`\kappa`, 1/s (0: the paper's eq. (4)).
+        correction: Constraint-stabilisation gain :math:`\kappa`, 1/s (0: the paper's eq. (4)), at
+            most :data:`~qpsteer._validate.GAIN_MAX` (1e12; a ``ParameterError`` beyond).
 
     Each :class:`~qpsteer.laws.Step` has ``null`` = the solution's component along the null space
     of J (the part the constraint chose), ``particular`` = the rest (so
@@ -66,6 +67,11 @@ class ExtendedJacobian(SteeringLaw):
         for name, value in (("rcond", rcond), ("correction", correction)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ParameterError(f"{name} must be a finite number >= 0, got {value!r}")
+        if correction > GAIN_MAX:
+            raise ParameterError(
+                f"correction must be <= {GAIN_MAX:g} 1/s (the constraint term overflows beyond), "
+                f"got {correction!r}"
+            )
         self.rcond = float(rcond)
         self.correction = float(correction)
         self.name = "extended-jacobian"

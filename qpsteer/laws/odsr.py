@@ -33,8 +33,8 @@ from typing import Any
 
 import numpy as np
 
-from qpsteer._validate import FloatArray, check_request
-from qpsteer.errors import ShapeError
+from qpsteer._validate import GAIN_MAX, FloatArray, check_request
+from qpsteer.errors import ParameterError, ShapeError
 from qpsteer.laws.base import finish_step
 from qpsteer.laws.batch import check_request_batch, chunked, finish_batch
 from qpsteer.laws.gsr import check_dither, dither_matrix, epsilon_rows, wie_lambda
@@ -54,7 +54,8 @@ class OffDiagonalSR(SteeringLaw):
     """Wie's o-DSR inverse, ``W J^T (J W J^T + lambda E)^-1 hdot`` (normalised), with a dither.
 
     Args:
-        lam0: As for :class:`~qpsteer.laws.gsr.GeneralizedSR` (the damping scale).
+        lam0: As for :class:`~qpsteer.laws.gsr.GeneralizedSR` (the damping scale), at most 1e12
+            (:data:`~qpsteer._validate.GAIN_MAX`; W holds it off its diagonal).
         mu: As for GeneralizedSR (how fast the damping falls with m).
         eps0: As for GeneralizedSR (the dither's amplitude).
         omega: As for GeneralizedSR (the dither's frequency, rad/s).
@@ -80,6 +81,8 @@ class OffDiagonalSR(SteeringLaw):
         weights: Sequence[float] | None = None,
     ) -> None:
         self.lam0, self.mu, self.eps0, self.omega, self.phases = check_dither(lam0, mu, eps0, omega, phases)
+        if self.lam0 > GAIN_MAX:  # W has lam0 off its diagonal: J W J^T would overflow
+            raise ParameterError(f"lam0 must be <= {GAIN_MAX:g} (J W J^T overflows beyond), got {lam0!r}")
         self.weights = check_weights(weights)
         self.name = "o-dsr"
 

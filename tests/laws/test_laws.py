@@ -47,6 +47,22 @@ def test_bad_sr_parameters(kwargs):
         SRInverse(**kwargs)
 
 
+@pytest.mark.parametrize(
+    ("name", "key", "largest"), [("o-dsr", "lam0", 1e12), ("extended-jacobian", "correction", 1e12)]
+)
+def test_a_gain_whose_products_would_overflow_is_refused_and_the_largest_accepted_stays_finite(
+    pyr, name, key, largest
+):
+    # 1e308 gave numpy's LinAlgError (o-dsr: J W J^T overflowed) or NaN rates (the extended Jacobian)
+    with pytest.raises(ParameterError, match=rf"{key} must be <= 1e\+12"):
+        laws.get(name, **{key: 1e308})
+    with pytest.raises(ParameterError, match=key):
+        laws.get(name, **{key: 2e12})
+    law = laws.get(name, **{key: largest})
+    for theta, hdot in [(np.zeros(4), [0.3, 0.2, 0.1]), (np.array([0.5, -1.0, 2.0, 0.1]), [1.0, 0.0, 0.0])]:
+        assert np.all(np.isfinite(law.rates(pyr, theta, np.array(hdot)).theta_dot))
+
+
 def test_bad_null_parameters():
     with pytest.raises(ParameterError):
         NondirectionalNull(lam_max=0.0)
