@@ -19,6 +19,7 @@ from qpsteer.cli.common import (
 from qpsteer.errors import ParameterError, QpsteerError
 from qpsteer.maneuvers import load_array, load_maneuver
 from qpsteer.model.array import describe_array, failure_note
+from qpsteer.model.atlas import MAX_STATES
 
 EPILOG = (
     "exit status:\n  0  the atlas was written\n"
@@ -55,6 +56,12 @@ def cmd_atlas(args: argparse.Namespace) -> int:
         )
     target = args.array if args.array is not None else args.target
     array, _ = (qpsteer.pyramid(), "") if target is None else load_array(target)
+    states = args.directions * 2**array.n
+    if states > MAX_STATES:  # before the output folder, the log line and the bar
+        raise ParameterError(
+            f"--directions {args.directions} x {2**array.n} sign sets = {states} singular states exceeds "
+            f"MAX_STATES = {MAX_STATES}: use at most {MAX_STATES // 2**array.n} directions"
+        )
     theta0 = _start_state(target, array)
     failure = failure_note(array)
     label = describe_array(array) + (f"; {failure}" if failure else "")

@@ -86,6 +86,7 @@ __all__ = [
     "DEGENERATE_TOL",
     "DIRECTION_TOL",
     "KINDS",
+    "MAX_LATTICE",
     "MAX_STATES",
     "Envelope",
     "SingularSurfaces",
@@ -103,6 +104,8 @@ DIRECTION_TOL = 1e-9
 DEGENERATE_TOL = 1e-9
 #: Most singular states (directions x sign sets) one call computes (memory: ~ (6n + 10) floats each).
 MAX_STATES = 4_000_000
+#: The most points :func:`fibonacci_sphere` makes (their array alone takes 2.4 GB).
+MAX_LATTICE = 100_000_000
 #: Directions handled per block (bounds the temporary arrays).
 _BLOCK_STATES = 131_072
 
@@ -210,9 +213,11 @@ def fibonacci_sphere(n: int) -> FloatArray:
     angle); the poles themselves are never included.
 
     Raises:
-        ParameterError: ``n`` is not an integer >= 1 (bools and floats refused).
+        ParameterError: ``n`` is not an integer in 1..:data:`MAX_LATTICE` (bools and floats refused).
     """
     k = _count(n, "n")
+    if k > MAX_LATTICE:  # (numpy's MemoryError, or minutes of swapping, otherwise)
+        raise ParameterError(f"n must be <= MAX_LATTICE = {MAX_LATTICE:,} points (2.4 GB), got {k:,}")
     i = np.arange(k, dtype=float)
     z = 1.0 - (2.0 * i + 1.0) / k
     r = np.sqrt(np.maximum(1.0 - z * z, 0.0))
@@ -264,13 +269,16 @@ def singular_surfaces(
     """
     arr = check_array(array)
     n = arr.n
-    u_all = fibonacci_sphere(n_directions) if directions is None else _directions(directions)
     eps = sign_sets(n) if signs is None else _signs(signs, n)
-    if u_all.shape[0] * eps.shape[0] > MAX_STATES:
+    # the count checked before the lattice is built (99,999,999,999 directions: 2.4 TB)
+    given = None if directions is None else _directions(directions)
+    count = _count(n_directions, "n_directions") if given is None else given.shape[0]
+    if count * eps.shape[0] > MAX_STATES:
         raise ParameterError(
-            f"{u_all.shape[0]} directions x {eps.shape[0]} sign sets = {u_all.shape[0] * eps.shape[0]} "
+            f"{count} directions x {eps.shape[0]} sign sets = {count * eps.shape[0]} "
             f"singular states exceeds MAX_STATES = {MAX_STATES}: use fewer directions or pass signs="
         )
+    u_all = fibonacci_sphere(count) if given is None else given
     G = np.asarray(arr.gimbal_axes)
     cross = np.linalg.norm(np.cross(u_all[:, None, :], G[None, :, :]), axis=2)
     keep = np.min(cross, axis=1) >= DIRECTION_TOL

@@ -366,6 +366,10 @@ def test_atlas_writes_figures_and_data(tmp_path, capsys):
     assert cli.main(["atlas", "xy_axis", "--directions", "100", "--format", "svg", "--out", str(out)]) == 0
     assert (out / "atlas_3d.svg").stat().st_size > 0
     assert cli.main(["atlas", "--directions", "0", "--out", str(out)]) == cli.EXIT_USAGE
+    capsys.readouterr()
+    huge = tmp_path / "huge"  # refused before its folder is made (it was numpy's MemoryError)
+    assert cli.main(["atlas", "--directions", "99999999999", "--out", str(huge)]) == cli.EXIT_USAGE
+    assert "use at most 250000 directions" in capsys.readouterr().err and not huge.exists()
     assert cli.main(["atlas", "nosuch", "--out", str(out)]) == cli.EXIT_USAGE
     assert "'nosuch' is neither an array spec" in capsys.readouterr().err
     # An array spec, or a file holding only an [array] table, names the array (one syntax for every command).

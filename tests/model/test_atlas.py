@@ -271,8 +271,15 @@ def test_bad_inputs(pyr):
         singular_surfaces(pyr, directions=[[1.0, 0, 0]], signs=[[1, 1, 1]])
     with pytest.raises(ParameterError, match="MAX_STATES"):
         singular_surfaces(pyr, n_directions=MAX_STATES // 16 + 1)
+    # checked before the lattice is built: this count was numpy's MemoryError (2.4 TB)
+    with pytest.raises(ParameterError, match=r"99999999999 directions x 16 sign sets .* MAX_STATES"):
+        singular_surfaces(pyr, n_directions=99_999_999_999)
+    with pytest.raises(ParameterError, match="n_directions must be an integer >= 1"):
+        singular_surfaces(pyr, n_directions=0)
     with pytest.raises(ParameterError):
         fibonacci_sphere(0)
+    with pytest.raises(ParameterError, match="MAX_LATTICE = 100,000,000"):
+        fibonacci_sphere(99_999_999_999)
 
 
 def test_figures_are_labelled_and_check_their_input(pyr):
