@@ -37,8 +37,8 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike
 
-from qpsteer._validate import FloatArray
-from qpsteer.errors import InfeasibleError, ParameterError
+from qpsteer._validate import FloatArray, real_array
+from qpsteer.errors import InfeasibleError, NonFiniteError, ParameterError, ShapeError
 from qpsteer.qp.problem import BoxQP
 from qpsteer.qp.tolerances import NEAR_BOUND, PRIMAL_RTOL, SYMMETRY_RTOL, multiplier_tolerance
 
@@ -235,11 +235,6 @@ def _most_violated(
     return j
 
 
-def _floats(v: Any) -> Any:
-    """``v`` as (nested) lists of floats: lists pass through, arrays are converted."""
-    return v if type(v) is list else np.asarray(v, dtype=float).tolist()
-
-
 def box_scale(lb: list[float], ub: list[float]) -> float:
     """The largest finite ``|bound|`` (0 when none is finite): the scale of the box's tolerances."""
     return max([abs(v) for v in lb + ub if math.isfinite(v)], default=0.0)
@@ -281,13 +276,36 @@ def refine_active_set(
     Returns:
         An :class:`ActiveSetResult`. A P that is not positive definite on the free variables ends
         the method with ``converged = False``.
+
+    Raises:
+        ShapeError, InputTypeError, NonFiniteError: As :class:`~qpsteer.qp.BoxQP` for ``P``, ``q``,
+            ``lb``, ``ub``; ``x0`` not n finite real numbers, ``active`` not n entries of -1, 0, 1.
+        ParameterError: ``max_iter`` not an integer >= 1.
     """
-    ql, lbl, ubl, x0l = _floats(q), _floats(lb), _floats(ub), _floats(x0)
-    cap = 4 * len(ql) + 10 if max_iter is None else max_iter
+    qp = BoxQP(P, q, lb, ub)  # type: ignore[arg-type]  # converted and checked there
+    n = qp.n
+    guess = real_array(x0, "x0", f"shape ({n},)")
+    if guess.shape != (n,) or not np.all(np.isfinite(guess)):
+        raise (ShapeError if guess.shape != (n,) else NonFiniteError)(
+            f"x0 must be {n} finite numbers (the guess), got {guess.tolist()}"
+        )
+    hint = None
+    if active is not None:
+        act = real_array(active, "active", f"shape ({n},)")
+        if act.shape != (n,) or not np.all(np.isin(act, (-1.0, 0.0, 1.0))):
+            raise (ShapeError if act.shape != (n,) else ParameterError)(
+                f"active must be {n} entries of -1 (lower bound), 0 (none) or 1 (upper), got {act.tolist()}"
+            )
+        hint = act.tolist()
+    if max_iter is not None and (
+        isinstance(max_iter, (bool, np.bool_)) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1
+    ):
+        raise ParameterError(f"max_iter must be an integer >= 1, got {max_iter!r}")
+    ql, lbl, ubl, x0l = qp.q.tolist(), qp.lb.tolist(), qp.ub.tolist(), guess.tolist()
+    cap = 4 * n + 10 if max_iter is None else int(max_iter)
     sc = box_scale(lbl, ubl) if scale is None else scale
-    hint = None if active is None else _floats(active)
-    x, act, it, ok = _refine(_floats(P), ql, lbl, ubl, x0l, cap, sc, hint)
-    return ActiveSetResult(np.array(x, dtype=float), np.array(act), it, ok)
+    x, working, it, ok = _refine(qp.P.tolist(), ql, lbl, ubl, x0l, cap, sc, hint)
+    return ActiveSetResult(np.array(x, dtype=float), np.array(working), it, ok)
 
 
 def refine_unit_box(

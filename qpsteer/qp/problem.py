@@ -60,7 +60,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from qpsteer._validate import FloatArray
+from qpsteer._validate import FloatArray, real_array
 from qpsteer.errors import NonFiniteError, ParameterError, ShapeError
 from qpsteer.model.kinematics import ArrayState
 from qpsteer.qp.scaling import ScaledQP, uniform_factors, uniform_qp
@@ -94,8 +94,12 @@ class BoxQP:
         lb: Lower bounds, shape (n,) (``-inf`` for none; ``lb == ub`` fixes a variable).
         ub: Upper bounds, shape (n,).
 
+    Each is taken as a float array (lists and numpy arrays alike).
+
     Raises:
         ShapeError: The shapes do not agree.
+        InputTypeError: An entry is not a real number (a string, a bool, None, complex).
+        NonFiniteError: ``P`` or ``q`` has NaN or inf, or a bound is NaN (``-inf``/``inf`` mean none).
     """
 
     P: FloatArray
@@ -104,12 +108,25 @@ class BoxQP:
     ub: FloatArray
 
     def __post_init__(self) -> None:
-        n = self.q.shape[0] if self.q.ndim == 1 else -1
-        if n < 0 or self.P.shape != (n, n) or self.lb.shape != (n,) or self.ub.shape != (n,):
+        arrays = {
+            name: real_array(getattr(self, name), name, "shape (n, n)" if name == "P" else "shape (n,)")
+            for name in ("P", "q", "lb", "ub")
+        }
+        for name, arr in arrays.items():
+            object.__setattr__(self, name, arr)
+        P, q, lb, ub = arrays.values()
+        n = q.shape[0] if q.ndim == 1 else -1
+        if n < 0 or P.shape != (n, n) or lb.shape != (n,) or ub.shape != (n,):
             raise ShapeError(
-                f"BoxQP needs P (n, n), q, lb, ub (n,); got P {self.P.shape}, q {self.q.shape}, "
-                f"lb {self.lb.shape}, ub {self.ub.shape}"
+                f"BoxQP needs P (n, n), q, lb, ub (n,); got P {P.shape}, q {q.shape}, "
+                f"lb {lb.shape}, ub {ub.shape}"
             )
+        for name, arr in (("P", P), ("q", q)):
+            if not np.all(np.isfinite(arr)):
+                raise NonFiniteError(f"BoxQP: {name} must be finite (no NaN or inf), got {arr.tolist()}")
+        for name, arr in (("lb", lb), ("ub", ub)):
+            if np.any(np.isnan(arr)):
+                raise NonFiniteError(f"BoxQP: {name} has NaN, got {arr.tolist()}; -inf / inf mean no bound")
 
     @classmethod
     def _trusted(cls, P: FloatArray, q: FloatArray, lb: FloatArray, ub: FloatArray) -> BoxQP:

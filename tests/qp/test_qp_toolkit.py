@@ -13,6 +13,7 @@ import qpsolvers
 import qpsteer
 from qpsteer.errors import (
     InfeasibleError,
+    InputTypeError,
     NonFiniteError,
     ParameterError,
     ShapeError,
@@ -231,6 +232,50 @@ def test_solve_exact_inputs():
     np.testing.assert_allclose(
         solve_exact(big), refine_active_set(big.P, big.q, big.lb, big.ub, np.zeros(10), max_iter=1000).x
     )
+
+
+def test_a_box_qp_takes_lists_and_refuses_nan_before_any_solve():
+    qp = BoxQP([[2.0, 0.0], [0.0, 2.0]], [1.0, -1.0], [-1.0, -1.0], [1.0, 1.0])  # was an AttributeError
+    assert qp.P.dtype == float and qp.n == 2
+    np.testing.assert_allclose(solve_exact(qp), [-0.5, 0.5], rtol=1e-15)  # (LU round-off)
+    np.testing.assert_allclose(
+        refine_active_set([[2.0, 0.0], [0.0, 2.0]], [1.0, -1.0], [-1.0, -1.0], [1.0, 1.0], [0.0, 0.0]).x,
+        [-0.5, 0.5],
+        rtol=1e-15,
+    )
+    eye, ones = np.eye(2), np.ones(2)
+    # A NaN in q gave the answer [-1, -1]; a NaN bound an InfeasibleError ("no feasible point")
+    with pytest.raises(NonFiniteError, match="q must be finite"):
+        BoxQP(eye, [np.nan, 1.0], -ones, ones)
+    with pytest.raises(NonFiniteError, match=r"lb has NaN.*-inf / inf mean no bound"):
+        BoxQP(eye, ones, [np.nan, 0.0], ones)
+    with pytest.raises(NonFiniteError, match="P must be finite"):
+        BoxQP([[np.inf, 0.0], [0.0, 1.0]], ones, -ones, ones)
+    with pytest.raises(InputTypeError, match="q must be real numbers"):
+        BoxQP(eye, ["a", "b"], -ones, ones)
+    unbounded_below = BoxQP(eye, ones, [-np.inf, -np.inf], ones)
+    np.testing.assert_allclose(solve_exact(unbounded_below), [-1.0, -1.0], rtol=1e-15)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "error", "match"),
+    [
+        ({"P": None}, InputTypeError, "P must be real numbers"),  # was "'float' object is not subscriptable"
+        ({"q": []}, ShapeError, "BoxQP needs"),  # was an IndexError
+        ({"lb": "x"}, InputTypeError, "lb must be real numbers"),  # was "could not convert string to float"
+        ({"x0": None}, InputTypeError, "x0 must be real numbers"),
+        ({"x0": [0.0]}, ShapeError, "x0 must be 3 finite numbers"),
+        ({"x0": [0.0, np.nan, 0.0]}, NonFiniteError, "x0 must be 3 finite numbers"),
+        ({"active": [2.0, 0.0, 0.0]}, ParameterError, "active must be 3 entries of -1"),
+        ({"active": [1.0]}, ShapeError, "active must be 3 entries"),
+        ({"max_iter": 0}, ParameterError, "max_iter must be an integer >= 1"),
+        ({"max_iter": True}, ParameterError, "max_iter"),
+    ],
+)
+def test_refine_active_set_checks_its_inputs(kwargs, error, match):
+    args = {"P": np.eye(3), "q": np.ones(3), "lb": -np.ones(3), "ub": np.ones(3), "x0": np.zeros(3), **kwargs}
+    with pytest.raises(error, match=match):
+        refine_active_set(**args)
 
 
 def test_refine_reports_a_singular_subproblem():
