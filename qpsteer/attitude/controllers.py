@@ -104,7 +104,8 @@ def gain_columns(gains: Sequence[FloatArray]) -> FloatArray:
 
 def pd_gain(value: Any, name: str) -> FloatArray:
     """A gain as a (3, 3) matrix: a number > 0 (times I) or a (3, 3) positive-definite matrix."""
-    if isinstance(value, (list, tuple, np.ndarray)) and np.ndim(value) > 0:
+    # (np.ndim of a ragged list raises numpy's ValueError: real_array names it a ShapeError)
+    if isinstance(value, (list, tuple)) or (isinstance(value, np.ndarray) and value.ndim > 0):
         g = real_array(value, name, "a number or shape (3, 3)")
         if g.shape != (3, 3):
             raise ShapeError(f"{name} must be a number or a (3, 3) matrix, got shape {g.shape}")

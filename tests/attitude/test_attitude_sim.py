@@ -299,6 +299,8 @@ def test_simulate_attitude_rejects_bad_input(kwargs, error):
         (lambda: QuaternionPD(kp=-1.0), ParameterError),
         (lambda: QuaternionPD(kv=np.diag([1.0, -1.0, 1.0])), ParameterError),
         (lambda: QuaternionPD(kp=np.eye(2)), ShapeError),
+        (lambda: QuaternionPD(kv=[[1.0, 2.0], [3.0]]), ShapeError),  # ragged: was numpy's ValueError
+        (lambda: QuaternionPD(kp=[7.0]), ShapeError),
         (lambda: QuaternionPD(form="lqr"), UnknownNameError),
         (lambda: QuaternionPD(q_ref=[0.0, 0, 0, 0]), ParameterError),
         (lambda: EigenaxisSlew([0, 0, 0], 1.0, 0.1, 0.1), NonFiniteError),
