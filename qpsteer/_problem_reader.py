@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from qpsteer._validate import FloatArray, real_number
+from qpsteer._validate import FloatArray, as_path, real_number
 from qpsteer.errors import InputTypeError, ParameterError, ProblemFileError, UnknownNameError, did_you_mean
 
 if sys.version_info >= (3, 11):
@@ -140,9 +140,7 @@ def read_toml(
         ProblemFileError: The file cannot be read, is not UTF-8 or is not valid TOML.
         InputTypeError: ``path`` is neither a str nor a Path.
     """
-    if not isinstance(path, (str, Path)):
-        raise InputTypeError(f"path must be a str or a Path, got {type(path).__name__}")
-    p = Path(path)
+    p = as_path(path, "path")
     if not p.suffix and not p.exists():
         p = resolve_name(str(path))
     try:

@@ -20,7 +20,9 @@ from __future__ import annotations
 
 import math
 import numbers
+import os
 from collections.abc import Iterable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -124,6 +126,23 @@ def real_array(value: Any, name: str, expected: str) -> FloatArray:
             raise NonFiniteError(f"{name} must be finite, got a number too large for a float") from exc
     what = _KIND_NAMES.get(kind, f"dtype {arr.dtype}")
     raise InputTypeError(f"{name} must be real numbers ({expected}), not {what}: got {_describe(value)}")
+
+
+def as_path(value: Any, name: str) -> Path:
+    """``value`` (a ``str`` or an ``os.PathLike``, not empty) as a :class:`~pathlib.Path`.
+
+    Raises:
+        InputTypeError: Anything else (a number, None, a list: ``Path`` would raise a bare
+            ``TypeError``).
+        ParameterError: An empty or blank string (``Path("")`` is the current directory).
+    """
+    if not isinstance(value, (str, os.PathLike)):
+        raise InputTypeError(
+            f"{name} must be a path (a str or a pathlib.Path), got {type(value).__name__} {value!r}"
+        )
+    if isinstance(value, str) and not value.strip():
+        raise ParameterError(f"{name} must be a non-empty path, got {value!r}")
+    return Path(value)
 
 
 def as_vector(value: Any, size: int, name: str, unit: str = "") -> FloatArray:

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
 
 import qpsteer
+from qpsteer._validate import as_path
 from qpsteer.errors import ParameterError
 from qpsteer.sim.simulator import Trajectory
 
@@ -118,7 +119,7 @@ def output_dir(path: str | Path) -> Path:
     Raises:
         ParameterError: It cannot be created; the message says why.
     """
-    out = Path(path)
+    out = as_path(path, "the output directory")
     if out.exists() and not out.is_dir():
         raise ParameterError(f"output directory {out} is a file; name a directory (it is created if missing)")
     try:
@@ -133,7 +134,7 @@ def write_csv(path: str | Path, columns: Sequence[str], rows: Iterable[Mapping[s
 
     Missing keys are written empty; keys not in ``columns`` are an error (``ValueError``).
     """
-    p = Path(path)
+    p = as_path(path, "path")
     with p.open("w", newline="", encoding="utf-8") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(columns), restval="")
         writer.writeheader()
@@ -295,7 +296,7 @@ def write_summary(
     Returns:
         The paths of ``summary.csv`` and ``summary.md``.
     """
-    folder = Path(out)
+    folder = as_path(out, "out")
     csv_path = write_csv(folder / "summary.csv", SUMMARY_FIELDS, rows)
     md_path = folder / "summary.md"
     md_path.write_text(summary_markdown(rows, method, notes, overviews), encoding="utf-8")
@@ -412,7 +413,7 @@ def write_optimize_summary(
     Returns:
         The paths of ``optimize_summary.csv`` and ``optimize_summary.md``.
     """
-    folder = Path(out)
+    folder = as_path(out, "out")
     csv_path = write_csv(folder / "optimize_summary.csv", OPTIMIZE_FIELDS, rows)
     md_path = folder / "optimize_summary.md"
     md_path.write_text(optimize_markdown(rows, maneuver, rate_limit, notes, ikp), encoding="utf-8")

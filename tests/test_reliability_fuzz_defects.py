@@ -19,16 +19,22 @@ import pytest
 from conftest import TINY_SWEEP, fuzz_examples
 
 import qpsteer
+import qpsteer.codegen
+import qpsteer.report
+import qpsteer.sweep
 from qpsteer import laws
 from qpsteer.errors import (
     InputTypeError,
     MagnitudeError,
     ParameterError,
     ProblemFileError,
+    QpsteerError,
     StepError,
     SweepIncompleteError,
 )
 from qpsteer.laws.protocol import SteeringLaw, check_step
+from qpsteer.model.atlas import singular_surfaces
+from qpsteer.plots.atlas import write_atlas
 from qpsteer.sweep import table
 from qpsteer.sweep.spec import loads_spec
 
@@ -244,3 +250,54 @@ def test_fuzz_odd_array_types_are_refused_with_a_named_error() -> None:
         with pytest.raises((InputTypeError, ValueError)) as info:
             law.rates(PYRAMID, theta, [1.0, 0.0, 0.0])
         assert type(info.value).__module__ == "qpsteer.errors", type(info.value)
+
+
+#: Values each law parameter is fuzzed with: wrong types, non-finite, signs, and magnitudes at the
+#: ends of the float range (1e308 found DSEA's NaN rates and o-DSR's LinAlgError).
+_ODD_PARAMETERS = [None, "x", float("nan"), float("inf"), -1.0, 0.0, 1e308, 1e-320, True, [], complex(1, 1)]
+
+
+@pytest.mark.parametrize("name", laws.available())
+def test_fuzz_every_law_parameter_is_refused_by_name_or_gives_finite_rates(name: str) -> None:
+    """Each parameter set to each odd value: a named error when the law is built, or finite rates."""
+    states = [
+        (np.zeros(4), np.array([0.3, 0.2, 0.1])),
+        (np.array([0.5, -1.0, 2.0, 0.1]), np.array([1.0, 0.0, 0.0])),
+        (np.array([-np.pi / 2, 0.0, np.pi / 2, 0.0]), np.array([2.0, 0.0, 0.0])),
+    ]
+    for key in laws.parameters(name):
+        for value in _ODD_PARAMETERS:
+            try:
+                law = laws.get(name, **{key: value})
+            except QpsteerError:
+                continue
+            for theta, hdot in states:
+                try:
+                    step = law.rates(PYRAMID, theta, hdot)
+                except QpsteerError:
+                    continue
+                check_step(step, 4, f"{name}({key}={value!r})")  # every field finite, the right shapes
+
+
+@pytest.mark.parametrize(
+    "write",
+    [
+        lambda out: qpsteer.simulate(PYRAMID, "sr", [1.0, 0.0, 0.0], t_end=0.02).to_csv(out),
+        lambda out: qpsteer.simulate(PYRAMID, "sr", [1.0, 0.0, 0.0], t_end=0.02).to_npz(out),
+        lambda out: qpsteer.simulate_batch(PYRAMID, "sr", np.ones((2, 3)), t_end=0.02).to_npz(out),
+        lambda out: qpsteer.sweep.run_sweep(loads_spec(TINY_SWEEP, "tiny.toml"), out=out, progress=False),
+        lambda out: qpsteer.codegen.generate(laws.get("sr"), PYRAMID, out),
+        lambda out: write_atlas(singular_surfaces(PYRAMID, 20), out),
+        lambda out: qpsteer.report.output_dir(out),
+    ],
+    ids=["to_csv", "to_npz", "batch.to_npz", "run_sweep", "codegen.generate", "write_atlas", "output_dir"],
+)
+def test_a_path_that_is_no_path_is_a_named_error(write, tmp_path: Path, monkeypatch) -> None:
+    # Path(3) raised a bare TypeError ("expected str, bytes or os.PathLike object, not int")
+    monkeypatch.chdir(tmp_path)  # an empty path would have written here
+    for bad in (3, float("nan"), ["out"]):
+        with pytest.raises(InputTypeError, match=r"must be a path \(a str or a pathlib\.Path\)"):
+            write(bad)
+    with pytest.raises(ParameterError, match="must be a non-empty path"):
+        write("")
+    assert not any(tmp_path.iterdir())

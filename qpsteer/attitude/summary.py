@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from qpsteer._validate import FloatArray
+from qpsteer._validate import FloatArray, as_path
 from qpsteer.attitude.quaternion import error_angle
 from qpsteer.attitude.trajectory import AttitudeTrajectory
 from qpsteer.errors import InputTypeError, ParameterError
@@ -229,7 +229,7 @@ def write_attitude_summary(
 
     ``None`` cells are written empty in the CSV.
     """
-    folder = Path(out)
+    folder = as_path(out, "out")
     clean = [{k: ("" if v is None else v) for k, v in r.items()} for r in rows]
     csv_path = write_csv(folder / "slew_summary.csv", ATTITUDE_FIELDS, clean)
     md_path = folder / "slew_summary.md"

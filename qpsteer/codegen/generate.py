@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from qpsteer._validate import HDOT_MAX_RATIO
+from qpsteer._validate import HDOT_MAX_RATIO, as_path
 from qpsteer.codegen.build import PREFIX
 from qpsteer.errors import CodegenUnavailableError, ParameterError
 from qpsteer.laws.protocol import SteeringLaw
@@ -123,7 +123,7 @@ def generate(
         )
     th0 = np.zeros(array.n) if theta0 is None else as_vector(theta0, array.n, "theta0", " rad")
     hd0 = as_vector(hdot0, 3, "hdot0", " N m")
-    out = Path(out_dir)
+    out = as_path(out_dir, "out_dir")
     stale = [p.name for p in out.glob(f"*{METADATA}") if p.name != f"{prefix}{METADATA}"]
     if stale:
         raise ParameterError(f"{out} already holds another generated law ({stale[0]}): one law per folder")

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from qpsteer._validate import FloatArray, check_request
+from qpsteer._validate import FloatArray, as_path, check_request
 from qpsteer.codegen.build import build_shared, read_metadata
 from qpsteer.codegen.generate import geometry_digest
 from qpsteer.errors import GeometryError, NonFiniteError
@@ -54,7 +54,7 @@ class CompiledLaw(SteeringLaw):
     """
 
     def __init__(self, out_dir: str | Path, compiler: str | None = None) -> None:
-        self.out_dir = Path(out_dir).resolve()
+        self.out_dir = as_path(out_dir, "out_dir").resolve()
         self.meta = read_metadata(self.out_dir)
         self.name = str(self.meta["law"])
         self.n = int(self.meta["n"])  # type: ignore[call-overload]

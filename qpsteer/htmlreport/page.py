@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 import qpsteer
+from qpsteer._validate import as_path
 from qpsteer.errors import OptionalDependencyError
 
 __all__ = ["PAGE", "PLOTLY_JS", "Section", "plotly_js_path", "rounded", "table_html", "write_page"]
@@ -134,7 +135,7 @@ def write_page(out: str | Path, sections: Sequence[Section], title: str, subtitl
     Raises:
         OptionalDependencyError: plotly is not installed.
     """
-    folder = Path(out)
+    folder = as_path(out, "out")
     folder.mkdir(parents=True, exist_ok=True)
     source = plotly_js_path()
     target = folder / PLOTLY_JS

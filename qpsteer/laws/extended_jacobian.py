@@ -48,7 +48,7 @@ class ExtendedJacobian(SteeringLaw):
 
     Args:
         rcond: The extended Jacobian counts as singular when its smallest singular value is below
-            ``rcond`` times its largest.
+            ``rcond`` times its largest; in [0, 1).
         correction: Constraint-stabilisation gain :math:`\kappa`, 1/s (0: the paper's eq. (4)), at
             most :data:`~qpsteer._validate.GAIN_MAX` (1e12; a ``ParameterError`` beyond).
 
@@ -67,6 +67,10 @@ class ExtendedJacobian(SteeringLaw):
         for name, value in (("rcond", rcond), ("correction", correction)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ParameterError(f"{name} must be a finite number >= 0, got {value!r}")
+        if rcond >= 1.0:  # every singular value is below rcond times the largest: zero rates always
+            raise ParameterError(
+                f"rcond must be < 1 (a fraction of the largest singular value), got {rcond!r}"
+            )
         if correction > GAIN_MAX:
             raise ParameterError(
                 f"correction must be <= {GAIN_MAX:g} 1/s (the constraint term overflows beyond), "

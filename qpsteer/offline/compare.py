@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from qpsteer import laws as registry
-from qpsteer._validate import real_number
+from qpsteer._validate import as_path, real_number
 from qpsteer.errors import ParameterError, SolverError, SolverUnavailableError, UnknownNameError
 from qpsteer.maneuvers import Maneuver
 from qpsteer.offline.ikp import check_maneuver, ikp_for_maneuver, momentum_path
@@ -48,8 +48,7 @@ def _checked(
     )
     if limit <= 0:
         raise ParameterError(f"rate_limit must be a finite number > 0 rad/s, got {rate_limit!r}")
-    if not isinstance(out_dir, (str, Path)) or not str(out_dir).strip():
-        raise ParameterError(f"out_dir must be a non-empty path, got {out_dir!r}")
+    as_path(out_dir, "out_dir")
     if laws is not None and (isinstance(laws, str) or not all(isinstance(x, str) for x in laws)):
         raise ParameterError(f"laws must be a sequence of registered law names, got {laws!r}")
     names = registry.comparison_laws(maneuver.array) if laws is None else list(laws)
@@ -109,7 +108,7 @@ def optimize_maneuver(
         The table rows (dicts with the keys of :data:`TABLE_COLUMNS`), IKP first.
 
     Raises:
-        InputTypeError: ``maneuver`` is not a Maneuver.
+        InputTypeError: ``maneuver`` is not a Maneuver, or ``out_dir`` not a path (a str or a Path).
         ParameterError: ``out_dir`` is empty, ``rate_limit`` is not a finite number > 0, or
             ``laws`` is not a sequence of names.
         UnknownNameError: A name in ``laws`` is not registered (checked before any solve).

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
+from qpsteer._validate import as_path
 from qpsteer.errors import ParameterError
 from qpsteer.model.array import CMGArray, describe_array, failure_note
 from qpsteer.model.atlas import KINDS, SingularSurfaces, singular_surfaces
@@ -325,7 +326,7 @@ def write_atlas(
     if fmt not in _FORMATS:
         raise ParameterError(f"fmt must be one of {', '.join(_FORMATS)}, got {fmt!r}")
     res = _positive_int(dpi, "dpi")
-    out = Path(out_dir)
+    out = as_path(out_dir, "out_dir")
     out.mkdir(parents=True, exist_ok=True)
     from qpsteer.plots.parallel import map_figures
 

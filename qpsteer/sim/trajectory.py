@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from qpsteer._rows import row_abs_max, row_norm
-from qpsteer._validate import FloatArray
+from qpsteer._validate import FloatArray, as_path
 from qpsteer.qp.limits import DEFAULT_RATE_LIMIT
 
 __all__ = ["BoolArray", "Trajectory", "pandas_module", "write_npz", "write_series_csv"]
@@ -232,7 +232,7 @@ def write_series_csv(path: str | Path, comment: str, columns: Mapping[str, NDArr
     Returns:
         The path written.
     """
-    p = Path(path)
+    p = as_path(path, "path")
     with p.open("w", newline="", encoding="utf-8") as fh:
         fh.write(f"# {comment}\n")
         w = csv.writer(fh)
@@ -244,7 +244,7 @@ def write_series_csv(path: str | Path, comment: str, columns: Mapping[str, NDArr
 
 def write_npz(path: str | Path, data: Mapping[str, Any]) -> Path:
     """Write ``data`` (name -> array, number or string) to a compressed ``.npz``; returns the path."""
-    p = Path(path)
+    p = as_path(path, "path")
     arrays: dict[str, Any] = {name: np.asarray(value) for name, value in data.items()}
     np.savez_compressed(p, **arrays)
     return p

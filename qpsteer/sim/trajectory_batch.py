@@ -13,7 +13,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from qpsteer._validate import FloatArray
+from qpsteer._validate import FloatArray, as_path
 from qpsteer.errors import ParameterError
 
 __all__ = ["TrajectoryBatch"]
@@ -161,7 +161,7 @@ class TrajectoryBatch:
         Returns:
             The path.
         """
-        p = Path(path)
+        p = as_path(path, "path")
         data: dict[str, Any] = {}
         for name, col in self.columns().items():
             data[name] = col.astype(str) if col.dtype == object else col

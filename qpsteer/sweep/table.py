@@ -33,6 +33,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from qpsteer._validate import as_path
 from qpsteer.errors import SweepIncompleteError, SweepLockedError, SweepMismatchError
 from qpsteer.model.array import describe_array, failure_note
 from qpsteer.report import format_number, write_csv
@@ -197,7 +198,7 @@ def writer_lock(out: str | Path) -> Iterator[Path]:
     Raises:
         SweepLockedError: Another sweep holds it (the message names its process); nothing was written.
     """
-    root = Path(out)
+    root = as_path(out, "out")
     root.mkdir(parents=True, exist_ok=True)
     key = str(root.resolve())
     with _HELD_LOCK:  # a record lock is per process: this process's own writers are kept here
@@ -230,7 +231,7 @@ def open_out(out: str | Path, spec: SweepSpec) -> Path:
     Raises:
         SweepMismatchError: ``out`` holds another spec's results (another fingerprint).
     """
-    root = Path(out)
+    root = as_path(out, "out")
     (root / _CHUNKS).mkdir(parents=True, exist_ok=True)
     manifest = root / MANIFEST
     mine = {"name": spec.name, "fingerprint": spec.fingerprint(), "cases": spec.n_cases}

@@ -63,6 +63,17 @@ def test_a_gain_whose_products_would_overflow_is_refused_and_the_largest_accepte
         assert np.all(np.isfinite(law.rates(pyr, theta, np.array(hdot)).theta_dot))
 
 
+def test_an_extended_jacobian_rcond_of_1_or_more_is_refused(pyr):
+    # every singular value is below rcond times the largest: it returned zero rates on every state
+    for rcond in (1.0, 1e12, 1e308):
+        with pytest.raises(ParameterError, match=r"rcond must be < 1"):
+            laws.get("extended-jacobian", rcond=rcond)
+    step = laws.get("extended-jacobian", rcond=0.5).rates(
+        pyr, np.array([0.5, -1.0, 2.0, 0.1]), np.array([1.0, 0, 0])
+    )
+    assert np.all(np.isfinite(step.theta_dot))
+
+
 def test_bad_null_parameters():
     with pytest.raises(ParameterError):
         NondirectionalNull(lam_max=0.0)
