@@ -211,7 +211,8 @@ def test_locked_array_in_a_problem_file(tmp_path):
         ('type = "cone"', "'array.n'"),
         ('type = "cone"\nn = 6.0', "'array.n'"),
         ('type = "cone"\nn = true', "'array.n'"),
-        ('type = "cone"\nn = 2', "n must be an int >= 3"),
+        ('type = "cone"\nn = 2', "n must be an int in 3..1000"),
+        ('type = "cone"\nn = 9999999999999999999999', "n must be an int in 3..1000"),  # was a MemoryError
         ('type = "cone"\nn = 6\npairs = 2', "'array.pairs'"),
         ('type = "roof"\npairs = 4', "pairs must be an int 2 or 3"),
         ('type = "roof"\nn = 4', "'array.n'"),

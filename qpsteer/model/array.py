@@ -39,6 +39,7 @@ from qpsteer.errors import GeometryError, InputTypeError, LockedGimbalError, Non
 from qpsteer.model.kinematics import ArrayState
 
 __all__ = [
+    "MAX_CMGS",
     "CMGArray",
     "check_array",
     "cmg_numbers",
@@ -50,6 +51,9 @@ __all__ = [
 ]
 
 _AXIS_TOL = 1e-9
+#: The most CMGs an array may have (flight arrays have 4 to 12; a law's n x n matrices and the atlas's
+#: 2^n sign sets make far larger ones a memory error, not a study).
+MAX_CMGS = 1000
 
 
 class CMGArray:
@@ -84,8 +88,8 @@ class CMGArray:
         self.label = label
         g = np.array(real_array(gimbal_axes, "gimbal_axes", "shape (n, 3)"))
         r = np.array(real_array(rotor_axes, "rotor_axes", "shape (n, 3)"))
-        if g.ndim != 2 or g.shape[1] != 3 or g.shape[0] < 3:
-            raise ShapeError(f"gimbal_axes must have shape (n, 3) with n >= 3, got {g.shape}")
+        if g.ndim != 2 or g.shape[1] != 3 or not 3 <= g.shape[0] <= MAX_CMGS:
+            raise ShapeError(f"gimbal_axes must have shape (n, 3) with 3 <= n <= {MAX_CMGS}, got {g.shape}")
         if r.shape != g.shape:
             raise ShapeError(f"rotor_axes must have shape {g.shape} like gimbal_axes, got {r.shape}")
         n = g.shape[0]

@@ -42,7 +42,7 @@ from numpy.typing import ArrayLike
 
 from qpsteer._validate import real_number
 from qpsteer.errors import GeometryError
-from qpsteer.model.array import CMGArray, pyramid
+from qpsteer.model.array import MAX_CMGS, CMGArray, pyramid
 
 __all__ = ["box", "cone", "custom", "pyramid", "roof"]
 
@@ -91,15 +91,16 @@ def cone(n: int, beta_deg: float = 54.73, h0: ArrayLike = 1.0) -> CMGArray:
     pyramid. At zero angles :math:`m = (n\cos^2\beta/2)\sqrt{n}\sin\beta` (N^3 m^3 s^3 for unit h0).
 
     Args:
-        n: Number of CMGs, an int >= 3.
+        n: Number of CMGs, an int in 3..1000.
         beta_deg: Skew angle, degrees, in (0, 90] (at 90 the gimbal axes are horizontal).
         h0: Rotor momentum, N m s: a scalar or one per CMG, shape (n,).
 
     Raises:
-        GeometryError: ``n`` is not an int >= 3, or ``beta_deg`` is not a real number in (0, 90].
+        GeometryError: ``n`` is not an int in 3..:data:`~qpsteer.model.array.MAX_CMGS` (1000), or
+            ``beta_deg`` is not a real number in (0, 90].
         ShapeError, MagnitudeError: ``h0`` as for :class:`~qpsteer.CMGArray`.
     """
-    count = _count(n, "n", ">= 3", lambda k: k >= 3)
+    count = _count(n, "n", f"in 3..{MAX_CMGS}", lambda k: 3 <= k <= MAX_CMGS)
     sb, cb = _skew(beta_deg, upper_inclusive=True)
     gimbal, rotor = zip(*(_axes(sb, cb, i / count) for i in range(count)))
     beta = math.degrees(math.atan2(sb, cb))

@@ -168,7 +168,9 @@ def test_custom_refuses_axes_that_are_no_array_as_cmgarray_does(axes: object) ->
 @pytest.mark.parametrize(
     ("build", "error", "match"),
     [
-        (lambda: qpsteer.cone(2), GeometryError, "n must be an int >= 3"),
+        (lambda: qpsteer.cone(2), GeometryError, "n must be an int in 3..1000"),
+        (lambda: qpsteer.cone(10**22), GeometryError, "n must be an int in 3..1000"),  # was a MemoryError
+        (lambda: qpsteer.CMGArray(np.ones((1001, 3)), np.ones((1001, 3))), ShapeError, "3 <= n <= 1000"),
         (lambda: qpsteer.cone(4.0), GeometryError, "n must be an int"),
         (lambda: qpsteer.cone(True), GeometryError, "n must be an int"),
         (lambda: qpsteer.cone(6, 0.0), GeometryError, "beta_deg"),
