@@ -173,8 +173,8 @@ class DSEA(SteeringLaw):
             below 0, another one not > 0, ``beta * max(sigma_min, sigma_acc)**2 > 700`` (the
             schedules would overflow), ``tauref_min`` below :data:`TAUREF_MIN_FLOOR` or above
             ``tauref_max``, or ``d0 (1e12 / tauref_max)**ktau`` above
-            ``10**PERTURBATION_LOG10_MAX`` rad/s (the perturbation at the largest accepted request;
-            the power alone may not pass its square, even with ``d0 = 0``).
+            ``10**PERTURBATION_LOG10_MAX`` rad/s (the perturbation at the largest accepted request),
+            or the factor ``(1e12 / tauref_max)**ktau`` alone above ``1e300`` (even with ``d0 = 0``).
 
     A request beyond ``max_i |hdot_i| <= 1e12 * max(h0)`` N m raises
     :class:`~qpsteer.errors.MagnitudeError`, as for the other closed-form laws.
