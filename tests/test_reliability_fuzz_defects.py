@@ -257,6 +257,7 @@ def test_fuzz_odd_array_types_are_refused_with_a_named_error() -> None:
 _ODD_PARAMETERS = [None, "x", float("nan"), float("inf"), -1.0, 0.0, 1e308, 1e-320, True, [], complex(1, 1)]
 
 
+@pytest.mark.filterwarnings("error::RuntimeWarning")  # no overflow inside the law either
 @pytest.mark.parametrize("name", laws.available())
 def test_fuzz_every_law_parameter_is_refused_by_name_or_gives_finite_rates(name: str) -> None:
     """Each parameter set to each odd value: a named error when the law is built, or finite rates."""

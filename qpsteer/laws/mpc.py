@@ -61,7 +61,7 @@ from typing import Any
 
 import numpy as np
 
-from qpsteer._validate import FloatArray, as_vector, check_request
+from qpsteer._validate import GAIN_MAX, FloatArray, as_vector, check_request
 from qpsteer.errors import InputTypeError, ParameterError
 from qpsteer.laws.base import check_positive
 from qpsteer.laws.protocol import SteeringLaw, Step
@@ -115,7 +115,8 @@ class PredictiveQP(SteeringLaw):
         **solver_settings: The solver's own settings (over :data:`MPC_OSQP_SETTINGS` for OSQP).
 
     Raises:
-        ParameterError: A parameter out of range (the message says which and what is valid).
+        ParameterError: A parameter out of range (the message says which and what is valid); the
+            horizon, ``m_ref`` and the weights at most :data:`~qpsteer._validate.GAIN_MAX` (1e12).
         UnknownNameError, SolverUnavailableError, UnknownKeywordError: As for
             :func:`qpsteer.qp.backends.make_backend`.
     """
@@ -156,6 +157,10 @@ class PredictiveQP(SteeringLaw):
         self.trust_weight = check_positive(trust_weight, "trust_weight")
         self.rate_weight = check_positive(rate_weight, "rate_weight", allow_zero=True)
         self.smoothing_weight = check_positive(smoothing_weight, "smoothing_weight", allow_zero=True)
+        for key in ("horizon", "m_ref", "singularity_weight", "momentum_weight", "torque_weight",
+                    "trust_weight", "smoothing_weight"):  # fmt: skip
+            if getattr(self, key) > GAIN_MAX:  # (the QP's terms overflow to inf, OSQP calls it non-convex)
+                raise ParameterError(f"{key} must be <= {GAIN_MAX:g}, got {getattr(self, key)!r}")
         self.iterations = _count(iterations, "iterations", 1, 20)
         self.dt = check_positive(dt, "dt")
         self.solver = solver

@@ -156,6 +156,8 @@ def test_the_preview_is_used_and_restored():
         ({"iterations": True}, InputTypeError),
         ({"rate_limit": -1.0}, ParameterError),
         ({"singularity_weight": -1.0}, ParameterError),
+        ({"smoothing_weight": 1e308}, ParameterError),  # numpy overflowed, then the step fell back
+        ({"horizon": 1e100}, ParameterError),  # OSQP: "problem non convex", the step fell back
         ({"solver": np.zeros((2, 2))}, UnknownNameError),  # was numpy's "truth value ... ambiguous"
         ({"solver": ["osqp"]}, UnknownNameError),
         ({"solver": "oqsp"}, UnknownNameError),
