@@ -49,6 +49,10 @@ def test_a_spec_is_the_array_table_on_one_line(spec: str, expected: qpsteer.CMGA
         ("cone:6,locked", "expected KEY=VALUE"),
         ("cone:6,locked=9", "locked"),
         ("", "expected an array spec"),
+        ("pyramid,locked=0,locked=1", "key 'locked' given twice"),  # the last one used to win
+        ("pyramid,h0=1,h0=2", "key 'h0' given twice"),
+        ("cone:6,n=8", "key 'n' given twice"),
+        ("box,type=cone", "key 'type' given twice"),
     ],
 )
 def test_a_bad_spec_says_what_is_valid(spec: str, says: str) -> None:

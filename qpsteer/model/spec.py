@@ -137,6 +137,8 @@ def parse_array_spec(text: str, source: str = "--array") -> CMGArray:
         key, eq, value = (x.strip() for x in pair.partition("="))
         if not eq or not key:
             raise ProblemFileError(f"{source}: expected KEY=VALUE after the type, got {pair!r}")
+        if key in data:  # (a TOML table refuses a key given twice too; the last one used to win)
+            raise ProblemFileError(f"{source}: key {key!r} given twice in {text!r}: give it once")
         data[key] = _spec_value(source, key, value)
     if "locked" in data and "locked_angles" not in data:
         data["locked_angles"] = [0.0] * len(data["locked"])
