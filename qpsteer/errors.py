@@ -22,6 +22,7 @@ __all__ = [
     "MethodError",
     "NonFiniteError",
     "OptionalDependencyError",
+    "OutputLockedError",
     "ParameterError",
     "ProblemFileError",
     "QpsteerError",
@@ -162,7 +163,11 @@ class SweepMismatchError(QpsteerError, ValueError):
     """A sweep's output directory holds the results of a different sweep spec (not resumed, not mixed)."""
 
 
-class SweepLockedError(QpsteerError, RuntimeError):
+class OutputLockedError(QpsteerError, RuntimeError):
+    """Another writer holds the output directory's lock: a second one is refused (:mod:`qpsteer._outlock`)."""
+
+
+class SweepLockedError(OutputLockedError):
     """Another sweep is writing to the same output directory (a second writer is refused)."""
 
 

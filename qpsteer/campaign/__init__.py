@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from qpsteer import laws
+from qpsteer._outlock import writer_lock
 from qpsteer.campaign import figures as _figures
 from qpsteer.campaign.figures import _draw, draw_figures, safe_name
 from qpsteer.campaign.lawspec import IKP, VARIANTS, check_law_names, split_law_spec
@@ -303,44 +304,46 @@ def run_campaign(
     Raises:
         UnknownNameError: An unknown ``method``.
         ParameterError: ``out`` cannot be created.
+        OutputLockedError: Another writer holds ``out`` (:mod:`qpsteer._outlock`); nothing was written.
     """
     _check_method(method)
     folder = output_dir(out)
     t_start = time.perf_counter()
-    data_dir = folder / "data" if save_data else None
-    if data_dir is not None:
-        data_dir.mkdir(exist_ok=True)
-    progress = Progress(len(plan.runs), stream)
-    maneuvers = {p.maneuver.name: p.maneuver for p in plan.runs}
-    runs: list[RunResult] = []
-    drawn: list[RunResult | str] = []
-    # each run's figure is drawn (in parallel where it pays) while the next runs are computed:
-    # the figures are most of the command's time
-    draw = figures
-    expected = len(plan.runs) + len(maneuvers) if draw else 0
-    with _figures.figure_stream(expected, workers) as drawing:
-        for planned in plan.runs:
-            result = _run_and_save(
-                planned, folder, progress, _IKP_NOTE, method, timeout, fmt=fmt, dpi=dpi, data_dir=data_dir,
-                draw=False,
-            )  # fmt: skip
-            runs.append(result)
-            job = _figures.run_job(result, folder, fmt, dpi) if draw else None
-            if job is not None:
+    with writer_lock(folder):
+        data_dir = folder / "data" if save_data else None
+        if data_dir is not None:
+            data_dir.mkdir(exist_ok=True)
+        progress = Progress(len(plan.runs), stream)
+        maneuvers = {p.maneuver.name: p.maneuver for p in plan.runs}
+        runs: list[RunResult] = []
+        drawn: list[RunResult | str] = []
+        # each run's figure is drawn (in parallel where it pays) while the next runs are computed:
+        # the figures are most of the command's time
+        draw = figures
+        expected = len(plan.runs) + len(maneuvers) if draw else 0
+        with _figures.figure_stream(expected, workers) as drawing:
+            for planned in plan.runs:
+                result = _run_and_save(
+                    planned, folder, progress, _IKP_NOTE, method, timeout, fmt=fmt, dpi=dpi,
+                    data_dir=data_dir, draw=False,
+                )  # fmt: skip
+                runs.append(result)
+                job = _figures.run_job(result, folder, fmt, dpi) if draw else None
+                if job is not None:
+                    drawing.submit(job)
+                    drawn.append(result)
+            for job, overview in _figures.overview_jobs(runs, maneuvers, folder, fmt, dpi) if draw else []:
                 drawing.submit(job)
-                drawn.append(result)
-        for job, overview in _figures.overview_jobs(runs, maneuvers, folder, fmt, dpi) if draw else []:
-            drawing.submit(job)
-            drawn.append(overview)
-        if drawn and stream is not None:
-            stream.write(f"drawing {len(drawn)} figures ...\n")
-            stream.flush()
-        arrays = {n: m.array for n, m in maneuvers.items()}
-        html = (lambda: _write_report(folder, runs, arrays)) if report else None
-        overviews = _figures.record_figures(drawn, drawing.results(meanwhile=html), fmt)
-    notes = _plan_notes(plan, maneuvers)
-    write_summary(folder, [r.row() for r in runs], method, notes, overviews)
-    return CampaignResult(runs, notes, overviews, time.perf_counter() - t_start, folder)
+                drawn.append(overview)
+            if drawn and stream is not None:
+                stream.write(f"drawing {len(drawn)} figures ...\n")
+                stream.flush()
+            arrays = {n: m.array for n, m in maneuvers.items()}
+            html = (lambda: _write_report(folder, runs, arrays)) if report else None
+            overviews = _figures.record_figures(drawn, drawing.results(meanwhile=html), fmt)
+        notes = _plan_notes(plan, maneuvers)
+        write_summary(folder, [r.row() for r in runs], method, notes, overviews)
+        return CampaignResult(runs, notes, overviews, time.perf_counter() - t_start, folder)
 
 
 def _plan_notes(plan: Plan, maneuvers: dict[str, Any]) -> list[str]:
@@ -385,18 +388,24 @@ def run_single(
     """One run (``qpsteer run``): its figure, its trajectory as CSV, ``summary.csv``, ``summary.md``.
 
     Arguments as for :func:`run_campaign`; ``save_data`` writes ``<stem>.npz`` next to the CSV.
+
+    Raises:
+        UnknownNameError: An unknown ``method``.
+        ParameterError: ``out`` cannot be created.
+        OutputLockedError: Another writer holds ``out`` (:mod:`qpsteer._outlock`); nothing was written.
     """
     _check_method(method)
     folder = output_dir(out)
-    data_dir = folder if save_data else None
-    progress = Progress(1, stream)
-    result = _run_and_save(
-        planned, folder, progress, _IKP_NOTE_SINGLE, method, timeout,
-        fmt=fmt, dpi=dpi, data_dir=data_dir, trajectory_csv=True, draw=figures,
-    )  # fmt: skip
-    man = planned.maneuver
-    notes = [f"maneuver `{man.name}`: {locked_note(locked_meta(man.array))}"] if man.array.locked else []
-    write_summary(folder, [result.row()], method, notes)
-    if report:
-        _write_report(folder, [result], {man.name: man.array})
-    return result
+    with writer_lock(folder):
+        data_dir = folder if save_data else None
+        progress = Progress(1, stream)
+        result = _run_and_save(
+            planned, folder, progress, _IKP_NOTE_SINGLE, method, timeout,
+            fmt=fmt, dpi=dpi, data_dir=data_dir, trajectory_csv=True, draw=figures,
+        )  # fmt: skip
+        man = planned.maneuver
+        notes = [f"maneuver `{man.name}`: {locked_note(locked_meta(man.array))}"] if man.array.locked else []
+        write_summary(folder, [result.row()], method, notes)
+        if report:
+            _write_report(folder, [result], {man.name: man.array})
+        return result

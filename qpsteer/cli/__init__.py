@@ -70,6 +70,7 @@ from qpsteer.cli.common import (
     add_array_option,
     add_figure_options,
     add_verbosity,
+    command_locks,
     configure_logging,
     log,
     maneuvers_on_array,
@@ -104,7 +105,8 @@ exit status:
      or it exceeded --timeout.
   2  bad input: unknown law, maneuver or method, malformed problem file, bad option
      (--dpi outside 10..600, --timeout not a finite number >= 0, an empty --out), an output
-     directory that cannot be written, a law that rejects the problem's first state, or a
+     directory that cannot be written or that another command is writing (it holds
+     OUT/qpsteer.lock while it runs), a law that rejects the problem's first state, or a
      selection with no runs. Checked before any run starts.
   3  'run' only: the run ended early with status "singular".
 
@@ -358,7 +360,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return EXIT_USAGE
     try:
-        with _terminate_as_interrupt():
+        with _terminate_as_interrupt(), command_locks():
             return func(args)
     except QpsteerError as exc:
         log.error(f"error: {exc}")

@@ -13,9 +13,12 @@ import logging
 import math
 import sys
 import tempfile
+from collections.abc import Iterator
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import Any
 
+from qpsteer._outlock import writer_lock
 from qpsteer.errors import ParameterError
 from qpsteer.report import output_dir
 
@@ -26,8 +29,8 @@ log = logging.getLogger("qpsteer.cli")
 __all__ = [
     "BAD_INPUT_EPILOG", "DPI_RANGE", "EXIT_FAILED", "EXIT_OK", "EXIT_SINGULAR", "EXIT_USAGE", "FORMATS",
     "QpsteerParser", "add_array_option", "add_figure_options", "add_format", "add_verbosity",
-    "array_option", "configure_logging", "dpi_option", "log", "maneuvers_on_array", "out_option",
-    "progress_stream", "split_list", "timeout_option", "writable_dir",
+    "array_option", "command_locks", "configure_logging", "dpi_option", "log", "maneuvers_on_array",
+    "out_option", "progress_stream", "split_list", "timeout_option", "writable_dir",
 ]  # fmt: skip
 
 #: Figure formats of every command that draws.
@@ -179,11 +182,36 @@ def out_option(text: str) -> str:
     return text
 
 
-def writable_dir(path: str) -> Path:
-    """``path`` created if needed and checked writable (a file is created and removed there).
+#: The writer locks of the running command (:func:`command_locks`), innermost last.
+_COMMANDS: list[ExitStack] = []
+
+
+@contextmanager
+def command_locks() -> Iterator[None]:
+    """Hold, until the block ends, the writer lock of every folder :func:`writable_dir` checks in it.
+
+    :func:`qpsteer.cli.main` runs each command inside it, so that a command holds its ``--out``
+    (``OUT/qpsteer.lock``, :mod:`qpsteer._outlock`) from its checks to its last file, however it
+    ends, and a second command into the same folder meanwhile is refused (exit 2).
+    """
+    with ExitStack() as stack:
+        _COMMANDS.append(stack)
+        try:
+            yield
+        finally:
+            _COMMANDS.pop()
+
+
+def writable_dir(path: str, what: str = "command") -> Path:
+    """``path`` created if needed, checked writable (a file is created and removed there), and locked.
+
+    Inside :func:`command_locks` (every command run by :func:`qpsteer.cli.main`) the folder's writer
+    lock is taken and held until the command ends; ``what`` (``"sweep"``) is what a command refused
+    meanwhile is told writes the folder.
 
     Raises:
         ParameterError: It cannot be created or written; the message says why.
+        OutputLockedError: Another command is writing to it (the message names its process).
     """
     out = output_dir(path)
     try:
@@ -191,14 +219,17 @@ def writable_dir(path: str) -> Path:
             pass
     except OSError as exc:
         raise ParameterError(f"cannot write to output directory {out}: {exc.strerror or exc}") from exc
+    if _COMMANDS:
+        _COMMANDS[-1].enter_context(writer_lock(out, what=what))
     return out
 
 
 #: The exit-status-2 paragraph every command's epilog shares.
 BAD_INPUT_EPILOG = (
     "  2  bad input, before any run: unknown law, maneuver or method, malformed problem file or array\n"
-    "     spec, bad option, an output directory that cannot be written, a law named that does not apply,\n"
-    "     or a selection with no runs.\n"
+    "     spec, bad option, an output directory that cannot be written or that another command is\n"
+    "     writing (it holds OUT/qpsteer.lock), a law named that does not apply, or a selection with no\n"
+    "     runs.\n"
 )
 
 

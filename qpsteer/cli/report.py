@@ -27,7 +27,10 @@ def cmd_report(args: argparse.Namespace) -> int:
     from qpsteer.htmlreport import report_folder
 
     folder = Path(args.folder)
-    out = writable_dir(args.out) if args.out is not None else folder
+    if args.out is not None:
+        out = writable_dir(args.out)
+    else:  # the page goes into the results folder: held, as any writer's (a missing one: report_folder says)
+        out = writable_dir(args.folder) if folder.is_dir() else folder
     page = report_folder(folder, out, spec=args.spec, array=array_option(args))
     sys.stdout.write(f"{page}\n")
     log.info(f"wrote {page} (open it in a browser; {page.parent / 'plotly.min.js'} beside it)")

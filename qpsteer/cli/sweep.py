@@ -40,9 +40,10 @@ exit status:
 output: DIR/sweep.parquet (one row per case), DIR/summary.csv and DIR/summary.md (median and
 worst per law), DIR/map_<law>.<fmt> per law group, DIR/compare.<fmt>, DIR/chunks/ (one Parquet
 file per finished batch: a rerun into DIR computes only the missing cases, and with none missing
-rewrites the table, summaries and figures), DIR/sweep.json, DIR/sweep.lock (held while a sweep
-writes DIR: a second one is refused), DIR/report.html with plotly.min.js (the ranking, a reach map
-per law, a click on a direction shows its worst case; --no-report leaves it out).
+rewrites the table, summaries and figures), DIR/sweep.json, DIR/sweep.lock and DIR/qpsteer.lock
+(held while a sweep writes DIR: a second sweep or any other command is refused), DIR/report.html
+with plotly.min.js (the ranking, a reach map per law, a click on a direction shows its worst case;
+--no-report leaves it out).
 --case ID: DIR/case_<ID>.<fmt>, .csv and report.html of that one case.
 
 on a cluster: start 'dask scheduler' on one machine and 'dask worker tcp://HOST:8786' on each
@@ -79,7 +80,7 @@ def cmd_case(spec: Any, args: argparse.Namespace) -> int:
 
     (entry,) = case_histories(spec, [args.case])
     row = entry["row"]
-    out = writable_dir(args.out)
+    out = writable_dir(args.out, "sweep")
     number = int(case_numbers(spec, [args.case])[0])
     k, s = len(spec.directions), len(spec.theta0)
     group = spec.groups[number // (k * s)]
@@ -114,7 +115,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         return cmd_case(spec, args)
     for group, why in spec.left_out:
         log.info(f"note: law {group.label!r} does not apply to the array; left out: {why}")
-    out = writable_dir(args.out)
+    out = writable_dir(args.out, "sweep")
     scheduler: Any = args.scheduler
     where = "locally" if scheduler is None else f"on Dask ({scheduler})"
     log.info(

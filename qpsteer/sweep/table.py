@@ -22,8 +22,6 @@ from __future__ import annotations
 
 import json
 import os
-import sys
-import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -33,6 +31,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from qpsteer._outlock import writer_lock as _writer_lock
 from qpsteer._validate import as_path
 from qpsteer.errors import SweepIncompleteError, SweepLockedError, SweepMismatchError
 from qpsteer.model.array import describe_array, failure_note
@@ -163,34 +162,11 @@ def ranking_lines(spec: SweepSpec, rows: list[dict[str, Any]]) -> list[str]:
     return lines
 
 
-_HELD: set[str] = set()
-_HELD_LOCK = threading.Lock()
-
-
-def _try_lock(fd: int) -> bool:
-    """Take the exclusive lock of the open file ``fd`` without waiting; False if another holds it."""
-    if sys.platform == "win32":  # pragma: no cover - not tested on Windows
-        import msvcrt
-
-        try:
-            msvcrt.locking(fd, msvcrt.LK_NBLCK, 1)
-        except OSError:
-            return False
-        return True
-    import fcntl
-
-    try:
-        # A POSIX record lock: held by this process only (not by the process pool's forked
-        # workers), released by the system when the process ends (also on SIGKILL).
-        fcntl.lockf(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        return False
-    return True
-
-
 @contextmanager
 def writer_lock(out: str | Path) -> Iterator[Path]:
-    """Hold the writer lock of the output directory ``out`` (created if needed) for the block.
+    """Hold the writer lock ``out/sweep.lock`` of the output directory ``out`` (created if needed).
+
+    :func:`qpsteer._outlock.writer_lock` with the sweep's lock file and error.
 
     Yields:
         ``out`` as a Path.
@@ -198,31 +174,10 @@ def writer_lock(out: str | Path) -> Iterator[Path]:
     Raises:
         SweepLockedError: Another sweep holds it (the message names its process); nothing was written.
     """
-    root = as_path(out, "out")
-    root.mkdir(parents=True, exist_ok=True)
-    key = str(root.resolve())
-    with _HELD_LOCK:  # a record lock is per process: this process's own writers are kept here
-        mine = key in _HELD
-        _HELD.add(key)
-    if mine:
-        raise SweepLockedError(f"{root} is being written by another sweep of this process: use another out")
-    try:
-        fd = os.open(root / LOCK, os.O_RDWR | os.O_CREAT, 0o644)
-        try:
-            if not _try_lock(fd):
-                holder = os.read(fd, 64).decode(errors="replace").strip() or "?"
-                raise SweepLockedError(
-                    f"{root} is being written by another sweep (process {holder}): wait for it to end, "
-                    f"or use another --out"
-                )
-            os.ftruncate(fd, 0)
-            os.write(fd, f"{os.getpid()}\n".encode())
-            yield root
-        finally:
-            os.close(fd)  # releases the lock
-    finally:
-        with _HELD_LOCK:
-            _HELD.discard(key)
+    with _writer_lock(
+        out, name=LOCK, what="sweep", error=SweepLockedError, reentrant=False, remove=False
+    ) as root:
+        yield root
 
 
 def open_out(out: str | Path, spec: SweepSpec) -> Path:

@@ -203,7 +203,7 @@ def test_a_killed_writer_leaves_no_lock_behind(tmp_path) -> None:
     holder.kill()
     holder.wait(timeout=60)
     with table.writer_lock(tmp_path) as root:
-        assert (root / table.LOCK).read_text().strip() == str(os.getpid())
+        assert (root / table.LOCK).read_text().split() == [str(os.getpid()), "sweep"]
 
 
 def test_two_writers_in_one_process_are_refused_too(tmp_path) -> None:
