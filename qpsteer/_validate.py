@@ -206,6 +206,34 @@ def positive_number(value: Any, name: str, unit: str = "", allow_zero: bool = Fa
     return v
 
 
+#: The smallest relative tolerance of the adaptive integrators: scipy's own floor (100 machine
+#: epsilons), below which ``solve_ivp`` would raise it with a warning.
+RTOL_MIN = 100.0 * float(np.finfo(float).eps)
+#: The smallest absolute tolerance of the adaptive integrators. The error norm divides by it and
+#: squares the quotients: below about 1e-150 that overflowed in numpy and the run failed.
+ATOL_MIN = 1e-100
+
+
+def integrator_tolerances(rtol: Any, atol: Any, unit: str = "") -> tuple[float, float]:
+    """``rtol`` and ``atol`` of an adaptive integrator: finite, ``>= RTOL_MIN`` and ``>= ATOL_MIN``.
+
+    Raises:
+        ParameterError: Not a finite positive number, or below its floor (the message gives it).
+    """
+    r = positive_number(rtol, "rtol", "relative")
+    a = positive_number(atol, "atol", unit)
+    if r < RTOL_MIN:
+        raise ParameterError(
+            f"rtol must be at least {RTOL_MIN:.3g} (100 machine epsilons, scipy's floor), got {rtol!r}"
+        )
+    if a < ATOL_MIN:
+        shown = f" {unit.strip()}" if unit.strip() else ""
+        raise ParameterError(
+            f"atol must be at least {ATOL_MIN:g}{shown} (the error norm overflows below), got {atol!r}"
+        )
+    return r, a
+
+
 def float_list(value: Any) -> list[Any]:
     """An array's elements as Python floats (``tolist``), a sequence's as ``float``: for scalar arithmetic.
 

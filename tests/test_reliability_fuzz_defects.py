@@ -11,6 +11,8 @@ exactly the spec's cases. The fuzz drivers run small here and 20 times larger un
 from __future__ import annotations
 
 import dataclasses
+import math
+import warnings
 import zlib
 from pathlib import Path
 
@@ -302,3 +304,214 @@ def test_a_path_that_is_no_path_is_a_named_error(write, tmp_path: Path, monkeypa
     with pytest.raises(ParameterError, match="must be a non-empty path"):
         write("")
     assert not any(tmp_path.iterdir())
+
+
+# ---- integrator tolerances --------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("atol", [1e-320, 1e-200, 1e-101])
+def test_an_absolute_tolerance_below_the_floor_is_refused(atol: float) -> None:
+    # Before: the run ended "failed" ("Required step size is less than spacing") with numpy's
+    # overflow warnings from scipy's error norm, which divides by atol and squares the quotients.
+    from qpsteer._validate import ATOL_MIN
+
+    with pytest.raises(ParameterError, match=f"atol must be at least {ATOL_MIN:g} rad"):
+        qpsteer.simulate(PYRAMID, "sr", [0.5, 0.0, 0.0], 0.2, atol=atol)
+    from measures import valk_spacecraft
+
+    from qpsteer.attitude import MomentReference, simulate_attitude
+
+    with pytest.raises(ParameterError, match="atol must be at least"):
+        simulate_attitude(
+            valk_spacecraft(), "sr", MomentReference([-1.0, 0.0, 0.0]), 0.1, method="RK45", atol=atol
+        )
+
+
+@pytest.mark.parametrize("rtol", [1e-320, 1e-16, 2.2e-14])
+def test_a_relative_tolerance_below_scipys_floor_is_refused(rtol: float) -> None:
+    # Before: scipy raised it to 100 eps with a UserWarning from inside solve_ivp.
+    with pytest.raises(ParameterError, match=r"rtol must be at least 2\.22e-14"):
+        qpsteer.simulate(PYRAMID, "sr", [0.5, 0.0, 0.0], 0.2, rtol=rtol)
+
+
+def test_the_tolerance_floors_themselves_run_cleanly() -> None:
+    from qpsteer._validate import ATOL_MIN, RTOL_MIN
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        traj = qpsteer.simulate(PYRAMID, "sr", [0.5, 0.0, 0.0], 0.2, rtol=RTOL_MIN, atol=ATOL_MIN)
+    assert traj.success and np.all(np.isfinite(traj.theta))
+
+
+#: Odd values for a numeric keyword: zero, negative, denormal, huge, non-finite, bool, string, None,
+#: a numpy float32, an int beyond 2**64, a list, a tiny positive.
+_ODD_NUMBERS = [0, -1, 1e-320, 1e308, math.nan, math.inf, -math.inf, True, "1", None, np.float32(0.5), 2**70,
+                [1.0], 1e-9]  # fmt: skip
+
+
+def _finite_or_named(call, *args, **kwargs) -> None:
+    try:
+        out = call(*args, **kwargs)
+    except QpsteerError:
+        return
+    for name in ("theta", "theta_dot", "h", "final_theta", "final_h"):
+        value = getattr(out, name, None)
+        if value is not None:
+            assert np.all(np.isfinite(value)), name
+
+
+@pytest.mark.parametrize(
+    "target", ["simulate sampled", "simulate continuous", "simulate_batch"], ids=lambda t: t.replace(" ", "-")
+)
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+@pytest.mark.filterwarnings("error::UserWarning")
+def test_fuzz_the_simulators_numeric_keywords(target: str) -> None:
+    # The driver that found the tolerance floors above: each keyword set to each odd value gives a
+    # named error or finite samples, without a warning from numpy or scipy.
+    keywords = {
+        "simulate sampled": ["t_end", "dt", "max_rate"],
+        "simulate continuous": ["t_end", "dt", "max_rate", "rtol", "atol"],
+        "simulate_batch": ["t_end", "dt", "rate_limit", "m_threshold", "max_rate"],
+    }[target]
+    for key in keywords:
+        for value in _ODD_NUMBERS:
+            kw = {"t_end": 0.2, "dt": 0.01, key: value}
+            if target == "simulate_batch":
+                hdots = np.array([[0.5, 0.0, 0.0], [0.0, 0.3, 0.0]])
+                _finite_or_named(qpsteer.simulate_batch, PYRAMID, "sr", hdots, **kw)
+            else:
+                method = target.split()[1]
+                _finite_or_named(qpsteer.simulate, PYRAMID, "sr", [0.5, 0.0, 0.0], method=method, **kw)
+
+
+# ---- the attitude loop ------------------------------------------------------------------------
+
+
+def _valk():
+    from measures import valk_spacecraft
+
+    return valk_spacecraft()
+
+
+@pytest.mark.parametrize("inertia", [[1e308] * 3, np.diag([1e13, 1.0, 1.0]), [1e-320] * 3, [1.0, 1.0, 1e-10]])
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+def test_a_body_inertia_outside_its_range_is_refused(inertia) -> None:
+    # Before: 1e308 overflowed in numpy (J + J^T); 1e-320 passed, with an infinite inverse.
+    from qpsteer.attitude import Spacecraft
+
+    with pytest.raises(ParameterError, match=r"principal moments must lie in \[1e-09, 1e\+12\] kg m\^2"):
+        Spacecraft(inertia, PYRAMID)
+
+
+@pytest.mark.parametrize(
+    "field", ["gimbal_spin", "gimbal_transverse", "gimbal_axis", "wheel_spin", "wheel_transverse"]
+)
+def test_a_cmg_inertia_above_the_range_is_refused(field: str) -> None:
+    # Before: 1e308 gave a trajectory of inf and NaN torques, "success".
+    from qpsteer.attitude import CMGInertia
+
+    with pytest.raises(ParameterError, match=f"{field} must be at most 1e\\+12 kg m\\^2"):
+        CMGInertia(**{field: 1e308})
+    CMGInertia(**{field: 1e12})  # the bound itself is valid
+
+
+@pytest.mark.parametrize("method", ["rk4", "RK45"])
+def test_a_gimbal_that_overflows_within_a_step_ends_the_run_failed(method: str) -> None:
+    # A gimbal inertia of 1e-320 kg m^2 under the torque-loop servo: its acceleration overflows
+    # within the first step. Before: math.cos raised a bare "math domain error" out of simulate_attitude.
+    from qpsteer.attitude import CMGInertia, MomentReference, Spacecraft, simulate_attitude
+
+    sc = _valk()
+    body = Spacecraft(sc.inertia, sc.array, CMGInertia(wheel_transverse=1e-320))
+    traj = simulate_attitude(body, "sr", MomentReference([-1.0, 0.0, 0.0]), 0.05, method=method)
+    assert traj.status == "failed" and "the plant's state became non-finite within the step" in traj.message
+    assert np.all(np.isfinite(traj.theta)) and np.all(np.isfinite(traj.torque))
+
+
+def test_an_external_moments_own_value_error_is_not_renamed() -> None:
+    from qpsteer.attitude import MomentReference, simulate_attitude
+
+    def moment(t: float):
+        if t > 0.02:
+            raise ValueError("the user's own error")
+        return [0.0, 0.0, 0.0]
+
+    try:
+        traj = simulate_attitude(
+            _valk(), "sr", MomentReference([-1.0, 0.0, 0.0]), 0.05, external_moment=moment
+        )
+    except QpsteerError as exc:  # as a named error, with the user's exception as its cause
+        assert "the user's own error" in str(exc) or "the user's own error" in str(exc.__cause__)
+    except ValueError as exc:
+        assert str(exc) == "the user's own error"
+    else:
+        assert "non-finite" not in traj.message
+
+
+#: Each keyword of simulate_attitude and each constructor argument of its parts, set to each odd value.
+_ATTITUDE_KEYWORDS = [
+    "t_end",
+    "control_dt",
+    "dt",
+    "max_rate",
+    "q0",
+    "omega0",
+    "theta0",
+    "theta_dot0",
+    "method",
+]
+_ODD_VALUES = [*_ODD_NUMBERS, [math.nan] * 3, [1e308] * 3, [[1.0, 2.0], [3.0]]]
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+def test_fuzz_the_attitude_loops_inputs() -> None:
+    from qpsteer.attitude import (
+        CMGInertia,
+        ComputedTorqueServo,
+        GimbalServo,
+        MomentReference,
+        QuaternionPD,
+        Spacecraft,
+        simulate_attitude,
+    )
+
+    sc = _valk()
+    base = {"t_end": 0.05, "control_dt": 0.01, "dt": 0.001}
+    checked = 0
+
+    def run(body=sc, controller=None, **kw):
+        nonlocal checked
+        checked += 1
+        try:
+            out = simulate_attitude(
+                body, "sr", controller or MomentReference([-1.0, 0.0, 0.0]), **{**base, **kw}
+            )
+        except QpsteerError:
+            return
+        for name in ("q", "omega", "theta", "theta_dot", "h", "torque", "error_angle"):
+            assert np.all(np.isfinite(getattr(out, name))), name
+
+    for key in _ATTITUDE_KEYWORDS:
+        for value in _ODD_VALUES:
+            run(**{key: value})
+    parts = {
+        QuaternionPD: ["kp", "kv", "q_ref", "max_moment", "bias"],
+        GimbalServo: ["bandwidth", "rate_limit", "accel_limit"],
+        ComputedTorqueServo: ["bandwidth", "rate_limit", "accel_limit"],
+        CMGInertia: ["gimbal_spin", "gimbal_transverse", "gimbal_axis", "wheel_spin", "wheel_transverse"],
+    }
+    for cls, keys in parts.items():
+        for key in keys:
+            for value in _ODD_VALUES:
+                try:
+                    part = cls(**{key: value})
+                    body = Spacecraft(sc.inertia, sc.array, part) if cls is CMGInertia else sc
+                except QpsteerError:
+                    continue
+                if cls is QuaternionPD:
+                    run(controller=part)
+                elif cls is CMGInertia:
+                    run(body=body, servo=ComputedTorqueServo())
+                else:
+                    run(servo=part)
+    assert checked > 200

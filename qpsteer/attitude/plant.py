@@ -277,17 +277,25 @@ class Plant:
         y = x.tolist()
         half = 0.5 * dt
         sixth = dt / 6.0
-        for i in range(steps):
-            ti = t + i * dt
-            k1 = f(ti, y, u)
-            k2 = f(ti + half, [a + half * b for a, b in zip(y, k1)], u)
-            k3 = f(ti + half, [a + half * b for a, b in zip(y, k2)], u)
-            k4 = f(ti + dt, [a + dt * b for a, b in zip(y, k3)], u)
-            y = [a + sixth * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(y, k1, k2, k3, k4)]
-            norm = math.sqrt(y[0] * y[0] + y[1] * y[1] + y[2] * y[2] + y[3] * y[3])
-            if not (math.isfinite(norm) and norm > 1e-12):
-                raise NonFiniteError(f"the attitude quaternion has norm {norm!r} at t = {ti + dt:.6g} s")
-            y[:4] = [v / norm for v in y[:4]]
+        z, ti = y, t  # the stage's state and time (for the message of a stage that overflowed)
+        try:
+            for i in range(steps):
+                ti = t + i * dt
+                z = y
+                k1 = f(ti, z, u)
+                z = [a + half * b for a, b in zip(y, k1)]
+                k2 = f(ti + half, z, u)
+                z = [a + half * b for a, b in zip(y, k2)]
+                k3 = f(ti + half, z, u)
+                z = [a + dt * b for a, b in zip(y, k3)]
+                k4 = f(ti + dt, z, u)
+                y = [a + sixth * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(y, k1, k2, k3, k4)]
+                norm = math.sqrt(y[0] * y[0] + y[1] * y[1] + y[2] * y[2] + y[3] * y[3])
+                if not (math.isfinite(norm) and norm > 1e-12):
+                    raise NonFiniteError(f"the attitude quaternion has norm {norm!r} at t = {ti + dt:.6g} s")
+                y[:4] = [v / norm for v in y[:4]]
+        except ValueError as exc:  # math.cos of an infinite gimbal angle: "math domain error"
+            raise _overflowed(z, ti, exc) from exc
         return np.array(y)
 
     def _rk4_native(self, t: float, x: FloatArray, command: FloatArray, dt: float, steps: int) -> FloatArray:
@@ -345,7 +353,11 @@ class Plant:
         u = command.tolist()
 
         def fun(t: float, y: FloatArray) -> FloatArray:
-            return np.array(self.rhs(t, y.tolist(), u))
+            z = y.tolist()
+            try:
+                return np.array(self.rhs(t, z, u))
+            except ValueError as exc:  # math.cos of an infinite gimbal angle
+                raise _overflowed(z, t, exc) from exc
 
         from scipy.integrate import solve_ivp  # on first use (scipy.integrate is slow to import)
 
@@ -357,3 +369,18 @@ class Plant:
         out = np.array(sol.y[:, -1])
         out[:4] = normalize(out[:4])
         return out
+
+
+def _overflowed(z: list[float], t: float, exc: ValueError) -> Exception:
+    """The error of a plant evaluation that raised ``exc`` at the state ``z``, time ``t`` (s).
+
+    A :class:`~qpsteer.errors.NonFiniteError` (the run ends ``"failed"``) when ``z`` holds an
+    infinity (a gimbal angle or rate that overflowed within a step: a step too long for the servo
+    and the inertias); else ``exc`` itself (an external moment's own error, say).
+    """
+    if math.isfinite(sum(z)):
+        return exc
+    return NonFiniteError(
+        f"the plant's state became non-finite within the step at t = {t:.6g} s (a gimbal angle or rate "
+        "overflowed: a shorter dt, or check the inertias and the servo)"
+    )

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from qpsteer._validate import FloatArray, as_vector, positive_number
+from qpsteer._validate import FloatArray, as_vector, integrator_tolerances, positive_number
 from qpsteer.attitude.controllers import Controller
 from qpsteer.attitude.plant import ADAPTIVE_METHODS, ExternalMoment, Plant
 from qpsteer.attitude.quaternion import IDENTITY, as_quaternion, error_angle
@@ -219,9 +219,10 @@ def simulate_attitude(
         InputTypeError: ``spacecraft`` is not a Spacecraft, ``law`` not a law or a name,
             ``controller`` not a Controller, ``servo`` not a servo.
         ParameterError: ``t_end``, ``control_dt``, ``dt``, ``rtol``, ``atol`` or ``max_rate`` not a
-            finite number > 0; ``dt > control_dt``; ``control_dt`` not a multiple of ``dt`` (rk4) or
-            ``t_end`` not a multiple of ``control_dt``; more than ``MAX_STEPS`` steps; ``q0``
-            not a unit quaternion.
+            finite number > 0; ``rtol`` below 2.2e-14 or ``atol`` below 1e-100
+            (:func:`~qpsteer._validate.integrator_tolerances`); ``dt > control_dt``; ``control_dt``
+            not a multiple of ``dt`` (rk4) or ``t_end`` not a multiple of ``control_dt``; more than
+            ``MAX_STEPS`` steps; ``q0`` not a unit quaternion.
         ShapeError, NonFiniteError: A malformed or non-finite ``q0``, ``omega0``, ``theta0``,
             ``theta_dot0`` or ``external_moment`` (a callable's value at t = 0).
         SignatureError: ``external_moment`` is a callable that cannot be called as ``f(t)``.
@@ -231,7 +232,7 @@ def simulate_attitude(
     """
     law, servo, grid = _checked(spacecraft, law, controller, servo, method, t_end, control_dt, dt)
     t_end, control_dt, dt, substeps, samples = grid
-    rtol, atol = positive_number(rtol, "rtol", ""), positive_number(atol, "atol", "")
+    rtol, atol = integrator_tolerances(rtol, atol)
     max_rate = positive_number(max_rate, "max_rate", "rad/s")
     array = spacecraft.array
     n = array.n

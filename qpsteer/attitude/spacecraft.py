@@ -66,7 +66,7 @@ from qpsteer.attitude.quaternion import rotate
 from qpsteer.errors import InputTypeError, NonFiniteError, ParameterError, ShapeError
 from qpsteer.model.array import CMGArray, check_array
 
-__all__ = ["CMGInertia", "Spacecraft", "cross", "cross_list"]
+__all__ = ["INERTIA_RANGE", "CMGInertia", "Spacecraft", "cross", "cross_list"]
 
 
 def cross(a: FloatArray, b: FloatArray) -> FloatArray:
@@ -84,6 +84,17 @@ def cross_list(a: Sequence[Any], b: Sequence[Any]) -> list[Any]:
 def _components(v: Any) -> Any:
     """The three components of a (3,) vector as floats, or of rows (N, 3) as three columns."""
     return v.T if isinstance(v, np.ndarray) and v.ndim == 2 else float_list(v)
+
+
+#: The principal moments a body's inertia may have, kg m^2 (:class:`Spacecraft`; the upper bound
+#: also caps each :class:`CMGInertia` value): outside it the equations of motion overflow or lose
+#: every digit (1e308 overflowed in numpy; 1e-320 had an infinite inverse).
+INERTIA_RANGE = (1e-9, 1e12)
+
+
+def _out_of_range(moments: list[float]) -> str:
+    low, high = INERTIA_RANGE
+    return f"inertia's principal moments must lie in [{low:g}, {high:g}] kg m^2, got {moments}"
 
 
 _INERTIA_FIELDS = ("gimbal_spin", "gimbal_transverse", "gimbal_axis", "wheel_spin", "wheel_transverse")
@@ -105,7 +116,8 @@ class CMGInertia:
         wheel_transverse: The wheel about a transverse axis (t_i or g_i; the wheel is symmetric), >= 0.
 
     Raises:
-        ParameterError: A value is negative or not finite, or ``wheel_spin`` is not > 0.
+        ParameterError: A value is negative, not finite or above 1e12 kg m^2 (:data:`INERTIA_RANGE`),
+            or ``wheel_spin`` is not > 0.
         InputTypeError: A value is not a real number or a sequence of them.
     """
 
@@ -121,6 +133,10 @@ class CMGInertia:
             if value.ndim > 1 or not np.all(np.isfinite(value)) or np.any(value < 0.0):
                 raise ParameterError(
                     f"{name} must be a finite number >= 0 kg m^2 or one per CMG, got {getattr(self, name)!r}"
+                )
+            if np.any(value > INERTIA_RANGE[1]):
+                raise ParameterError(
+                    f"{name} must be at most {INERTIA_RANGE[1]:g} kg m^2, got {getattr(self, name)!r}"
                 )
             if name == "wheel_spin" and np.any(value <= 0.0):
                 raise ParameterError(
@@ -178,7 +194,8 @@ class Spacecraft:
         InputTypeError: ``inertia`` is not real numbers, or ``array`` is not a CMGArray.
         ShapeError: ``inertia`` is not (3, 3) or (3,).
         NonFiniteError: ``inertia`` has NaN or inf.
-        ParameterError: ``inertia`` is not symmetric (to 1e-9 relative) or not positive definite.
+        ParameterError: ``inertia`` is not symmetric (to 1e-9 relative) or not positive definite, or
+            a principal moment lies outside :data:`INERTIA_RANGE` (1e-9 to 1e12 kg m^2).
         ShapeError: A per-CMG ``cmg_inertia`` value does not have one entry per CMG.
     """
 
@@ -191,6 +208,8 @@ class Spacecraft:
         if not np.all(np.isfinite(J)):
             raise NonFiniteError("inertia must be finite (no NaN or inf)")
         scale = float(np.max(np.abs(J)))
+        if scale > INERTIA_RANGE[1]:  # before J + J^T, which would overflow
+            raise ParameterError(_out_of_range(np.abs(J).max(axis=1).tolist()))
         if scale == 0.0 or float(np.max(np.abs(J - J.T))) > 1e-9 * scale:
             raise ParameterError(f"inertia must be a symmetric (3, 3) matrix in kg m^2, got {J.tolist()}")
         J = 0.5 * (J + J.T)
@@ -199,6 +218,8 @@ class Spacecraft:
             raise ParameterError(
                 f"inertia must be positive definite; its eigenvalues are {eig.tolist()} kg m^2"
             )
+        if eig[0] < INERTIA_RANGE[0] or eig[-1] > INERTIA_RANGE[1]:
+            raise ParameterError(_out_of_range(eig.tolist()))
         self._inertia = J
         self._inverse = np.linalg.inv(J)
         self._inertia.setflags(write=False)

@@ -53,7 +53,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from qpsteer import laws as _laws
-from qpsteer._validate import FloatArray, as_vector, positive_number, reject_unknown
+from qpsteer._validate import FloatArray, as_vector, integrator_tolerances, positive_number, reject_unknown
 from qpsteer.errors import MethodError, ParameterError, ShapeError, UnknownNameError
 from qpsteer.laws.protocol import SteeringLaw, check_step, previewing
 from qpsteer.maneuvers import MAX_SAMPLES, Maneuver, check_grid
@@ -194,7 +194,9 @@ def simulate(
         MagnitudeError: A maneuver segment's request beyond the physical range, or the law's
             check of the request at ``t = 0``.
         ParameterError: ``t_end``, ``dt``, ``max_rate``, ``rtol`` or ``atol`` not a finite number
-            > 0 (bools are refused, numpy scalars accepted), ``dt > t_end``, more than
+            > 0 (bools are refused, numpy scalars accepted), ``rtol`` below
+            :data:`~qpsteer._validate.RTOL_MIN` (2.2e-14), ``atol`` below
+            :data:`~qpsteer._validate.ATOL_MIN` (1e-100 rad), ``dt > t_end``, more than
             :data:`~qpsteer.maneuvers.MAX_SAMPLES` samples, a bad ``array``, ``law`` or
             ``progress``.
         UnknownNameError: Unknown ``method`` or law name.
@@ -220,8 +222,7 @@ def simulate(
         raise ParameterError("t_end is required unless hdot is a Maneuver")
     t_end, dt = check_grid(t_end, 0.01 if dt is None else dt)
     max_rate = positive_number(max_rate, "max_rate", "rad/s")
-    rtol = positive_number(rtol, "rtol", "relative")
-    atol = positive_number(atol, "atol", "rad")
+    rtol, atol = integrator_tolerances(rtol, atol, "rad")
     if progress is not None and not callable(progress):
         raise ParameterError(f"progress must be callable as progress(t, t_end) or None, got {progress!r}")
     th0 = np.zeros(array.n) if theta0 is None else as_vector(theta0, array.n, "theta0", " rad")
