@@ -8,6 +8,8 @@ sequence of (theta, hdot) in order, after a reset, R times; the rows are interle
 repetition so background load hits them alike. Law rows time ``law.rates(...)`` (input checks,
 kinematics, the closed-form check, QP set-up, solve, refinement, Step); backend rows time
 ``backend.solve(P, q, lb, ub)`` alone (``qpsteer.qp.backends``) on the QP of the box-active steps.
+The "native frame" rows are ``qpsteer.codegen.NativeQPSteering``, the same law (the same rates,
+bit for bit) with its step around the solver compiled; it is compiled before any step is timed.
 
 Prints a markdown table of median and p99 microseconds per step, over all steps and split by
 whether the box is active (the closed-form ``sr+null`` rates exceed 2 rad/s) or inactive (they stay
@@ -32,6 +34,7 @@ from typing import Any
 import numpy as np
 
 import qpsteer
+from qpsteer.codegen.frame import NativeQPSteering
 from qpsteer.laws import NondirectionalNull, SRInverse
 from qpsteer.laws.qp import BOX_INACTIVE, QPSteering
 from qpsteer.qp import available_solvers, make_backend, solve_exact
@@ -39,6 +42,8 @@ from qpsteer.qp import available_solvers, make_backend, solve_exact
 warnings.filterwarnings("ignore")
 
 CLOSED = "closed-form SR + null (`sr+null`)"
+#: The rows of the QP law with its step around the solver compiled (qpsteer.codegen.frame).
+NATIVE = "qp-sr+null native frame (`NativeQPSteering`)"
 
 
 def machine() -> str:
@@ -66,6 +71,9 @@ TARGETS = (
     ("box inactive", "qp-sr+null, solver='osqp'", 1, 1.5),
     ("box active", "qp-sr+null, solver='osqp'", 2, 3.0),
     ("box active", "qp-sr+null, solver='daqp'", 2, 2.0),
+    ("box inactive", f"{NATIVE}, solver='osqp'", 1, 1.5),
+    ("box active", f"{NATIVE}, solver='osqp'", 2, 3.0),
+    ("box active", f"{NATIVE}, solver='daqp'", 2, 2.0),
 )
 
 
@@ -82,6 +90,12 @@ def _rows() -> dict[str, dict[str, Any]]:
         "kind": "law",
         "law": QPSteering(null=NondirectionalNull(), refine=False),
     }
+    for name in ("osqp", "daqp"):
+        if name in available_solvers():
+            law = NativeQPSteering(null=NondirectionalNull(), solver=name)
+            why = law.prepare(qpsteer.pyramid())  # compiled (or loaded) before any step is timed
+            label = f"{NATIVE}, solver={name!r}" + ("" if why is None else " (in Python: no compiler)")
+            rows[label] = {"kind": "law", "law": law}
     for name in available_solvers():
         rows[f"backend only: {name}"] = {"kind": "backend", "backend": make_backend(name)}
     for row in rows.values():

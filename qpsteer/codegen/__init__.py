@@ -5,12 +5,26 @@
 compiles them with the system C compiler and returns a :class:`~qpsteer.laws.SteeringLaw` that
 calls the C. Importing this package imports neither CasADi nor a compiler; :func:`generate` imports
 CasADi.
+
+:class:`~qpsteer.codegen.frame.NativeQPSteering` is the QP law with the generated C doing the work
+around its solver, step by step inside Python: the same rates as
+:class:`~qpsteer.laws.QPSteering`, bit for bit, at two to three times the closed form's cost per
+box-active step instead of four to seven.
 """
 
 from __future__ import annotations
 
 from qpsteer.codegen.build import build_shared, find_compiler
+from qpsteer.codegen.frame import NativeQPSteering
 from qpsteer.codegen.generate import Generated, generate
 from qpsteer.codegen.load import CompiledLaw, load
 
-__all__ = ["CompiledLaw", "Generated", "build_shared", "find_compiler", "generate", "load"]
+__all__ = [
+    "CompiledLaw",
+    "Generated",
+    "NativeQPSteering",
+    "build_shared",
+    "find_compiler",
+    "generate",
+    "load",
+]

@@ -60,30 +60,63 @@ static void fallback(const qp_ws *w, const double b[3], double t, double k, cons
     for (i = 0; i < QP_N; ++i) x[i] = qp_clamp(s * x[i], -QP_D, QP_D);
 }
 
+void qp_torque_error(const qp_ws *w, const double hdot[3], const double x[QP_N], double out[3]) {
+    int i, j;
+    for (i = 0; i < 3; ++i) {
+        double acc = w->rows[i][0] * x[0];
+        for (j = 1; j < QP_N; ++j) acc += w->rows[i][j] * x[j];
+        out[i] = hdot[i] - acc;
+    }
+}
+
 static void finish(const qp_ws *w, const double hdot[3], const double *total, const double *part,
                    const double *nul, double theta_dot[QP_N], @PREFIX@info *info) {
-    int i, j;
+    int i;
     for (i = 0; i < QP_N; ++i) {
         theta_dot[i] = total[i];
         info->particular[i] = part[i];
         info->null[i] = nul[i];
     }
-    for (i = 0; i < 3; ++i) {
-        double acc = w->rows[i][0] * total[0];
-        for (j = 1; j < QP_N; ++j) acc += w->rows[i][j] * total[j];
-        info->torque_error[i] = hdot[i] - acc;
-    }
+    qp_torque_error(w, hdot, total, info->torque_error);
 #if QP_WARM_START
     for (i = 0; i < QP_N; ++i) qp_prev[i] = total[i];
     qp_has_prev = 1;
 #endif
 }
 
+double qp_begin(qp_ws *w, qp_step *s, const double theta[QP_N], const double hdot[3]) {
+    int i;
+    qp_kinematics(w, theta);
+    s->k_n = qp_sr_gain(w->m / QP_SCALE3);
+    s->k = s->k_n * QP_H2;
+    s->lam = qp_null_preference(w, s->xr);
+    s->t = qp_split_request(hdot, s->b);
+    s->c = s->k + QP_K_FLOOR * QP_H2;
+    qp_solve_damped(w, s->b, s->c, s->part);
+    if (s->t != 1.0) {
+        for (i = 0; i < QP_N; ++i) s->part[i] = s->t * s->part[i];
+    }
+    for (i = 0; i < QP_N; ++i) s->x[i] = s->part[i] + s->xr[i];
+    return QP_D - qp_fabs_max(s->x, QP_N);
+}
+
+void qp_hint(qp_ws *w, const double x[QP_N]) {
+    int i;
+    for (i = 0; i < QP_N; ++i) w->hint[i] = x[i] > QP_D ? 1.0 : (x[i] < -QP_D ? -1.0 : 0.0);
+}
+
+void qp_unscale(const double y[QP_N], double x[QP_N]) {
+    double ym = qp_fabs_max(y, QP_N);
+    int i;
+    for (i = 0; i < QP_N; ++i) x[i] = ym <= 1.0 ? QP_D * y[i] : QP_D * qp_clamp(y[i], -1.0, 1.0);
+}
+
 int @PREFIX@rates(const double theta[QP_N], const double hdot[3], double t_now, double theta_dot[QP_N],
                   @PREFIX@info *info) {
     qp_ws work, *w = &work;
-    double xr[QP_N], part[QP_N], x[QP_N], nul[QP_N], y0[QP_N], b[3];
-    double k_n, k, c, lam, t, inside;
+    qp_step step, *s = &step;
+    double x[QP_N], part[QP_N], nul[QP_N], y0[QP_N];
+    double inside;
     int i, ok, linear, iterations = 0;
     (void)t_now; /* the QP law does not depend on time */
     memset(info, 0, sizeof *info);
@@ -94,34 +127,23 @@ int @PREFIX@rates(const double theta[QP_N], const double hdot[3], double t_now, 
     for (i = 0; i < 3; ++i) {
         if (!isfinite(hdot[i])) return info->status = -1;
     }
-    qp_kinematics(w, theta);
-    k_n = qp_sr_gain(w->m / QP_SCALE3);
-    k = k_n * QP_H2;
-    lam = qp_null_preference(w, xr);
-    t = qp_split_request(hdot, b);
-    c = k + QP_K_FLOOR * QP_H2;
+    inside = qp_begin(w, s, theta, hdot);
     info->m = w->m;
-    info->k = k_n;
-    info->lam = lam;
-    qp_solve_damped(w, b, c, part);
-    if (t != 1.0) {
-        for (i = 0; i < QP_N; ++i) part[i] = t * part[i];
-    }
-    for (i = 0; i < QP_N; ++i) x[i] = part[i] + xr[i];
-    inside = QP_D - qp_fabs_max(x, QP_N);
+    info->k = s->k_n;
+    info->lam = s->lam;
     if (inside >= 0.0) { /* the closed form is inside the box: it is the QP's optimum */
         info->bound_active = inside <= QP_ACTIVE_TOL;
-        finish(w, hdot, x, part, xr, theta_dot, info);
+        finish(w, hdot, s->x, s->part, s->xr, theta_dot, info);
         return 0;
     }
-    linear = qp_scaled_qp(w, b, t, c, xr);
+    linear = qp_scaled_qp(w, s->b, s->t, s->c, s->xr);
     if (linear) { /* nearly a linear program: from the vertex the linear term points to */
         for (i = 0; i < QP_N; ++i) y0[i] = w->q[i] > 0.0 ? -1.0 : (w->q[i] < 0.0 ? 1.0 : 0.0);
         ok = qp_refine(w, y0, y0, &iterations);
     } else {
+        qp_hint(w, s->x);
         for (i = 0; i < QP_N; ++i) {
-            w->hint[i] = x[i] > QP_D ? 1.0 : (x[i] < -QP_D ? -1.0 : 0.0);
-            y0[i] = x[i] / QP_D;
+            y0[i] = s->x[i] / QP_D;
 #if QP_WARM_START
             if (qp_has_prev) y0[i] = qp_prev[i] / QP_D;
 #endif
@@ -130,10 +152,9 @@ int @PREFIX@rates(const double theta[QP_N], const double hdot[3], double t_now, 
         if (!ok) ok = qp_kkt_ok(w, w->y);
     }
     if (ok) {
-        double ym = qp_fabs_max(w->y, QP_N);
-        for (i = 0; i < QP_N; ++i) x[i] = ym <= 1.0 ? QP_D * w->y[i] : QP_D * qp_clamp(w->y[i], -1.0, 1.0);
+        qp_unscale(w->y, x);
     } else {
-        fallback(w, b, t, k, xr, x);
+        fallback(w, s->b, s->t, s->k, s->xr, x);
         info->fallback = 1;
     }
     info->iterations = iterations;

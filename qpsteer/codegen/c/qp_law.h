@@ -53,6 +53,19 @@ typedef struct {
     double rhs[QP_N];
 } qp_ws;
 
+/* One step's values before its QP (qp_begin; laws.qp.QPSteering._setup and _closed_form). */
+typedef struct {
+    double xr[QP_N];   /* the null preference, rad/s */
+    double part[QP_N]; /* the closed-form SR rates (with k + eps), rad/s */
+    double x[QP_N];    /* part + xr: the QP's optimum when it lies in the box */
+    double b[3];       /* the request hdot / t */
+    double t;          /* its scale (qp_split_request) */
+    double k_n;        /* the SR weight, normalised (Step.k) */
+    double k;          /* k_n h_ref^2 */
+    double c;          /* k + K_FLOOR h_ref^2 */
+    double lam;        /* the null gain */
+} qp_step;
+
 static inline double qp_fabs_max(const double *x, int n) {
     double v = fabs(x[0]);
     int i;
@@ -79,6 +92,10 @@ static inline double qp_clamp(double v, double lo, double hi) {
 #define qp_kkt_ok @PREFIX@qp_kkt_ok
 #define qp_refine @PREFIX@qp_refine
 #define qp_scaled_qp @PREFIX@qp_scaled_qp
+#define qp_begin @PREFIX@qp_begin
+#define qp_hint @PREFIX@qp_hint
+#define qp_unscale @PREFIX@qp_unscale
+#define qp_torque_error @PREFIX@qp_torque_error
 
 void qp_kinematics(qp_ws *w, const double theta[QP_N]);
 void qp_null_part(const qp_ws *w, const double x[QP_N], double out[QP_N]);
@@ -89,5 +106,13 @@ double qp_split_request(const double hdot[3], double b[3]);
 int qp_kkt_ok(const qp_ws *w, const double y[QP_N]);
 int qp_refine(qp_ws *w, const double y0[QP_N], const double *hint, int *iterations);
 int qp_scaled_qp(qp_ws *w, const double b[3], double t, double c, const double xr[QP_N]);
+/* Steps 1-3 (qp.c): returns the margin QP_D - max |x| of the closed form (>= 0: inside the box). */
+double qp_begin(qp_ws *w, qp_step *s, const double theta[QP_N], const double hdot[3]);
+/* w->hint: the bounds the closed-form rates x violate (+1 upper, -1 lower, 0 none). */
+void qp_hint(qp_ws *w, const double x[QP_N]);
+/* The rates x = QP_D y of a normalised answer y (qp.scaling.unscale): y clipped onto [-1, 1]. */
+void qp_unscale(const double y[QP_N], double x[QP_N]);
+/* hdot - J x (laws.base.finish_step's order). */
+void qp_torque_error(const qp_ws *w, const double hdot[3], const double x[QP_N], double out[3]);
 
 #endif
