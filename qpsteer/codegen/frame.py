@@ -44,11 +44,10 @@ import numpy as np
 from qpsteer._cc import build_verified, find_compiler
 from qpsteer.codegen.build import inputs_digest
 from qpsteer.errors import CompileError, ParameterError
-from qpsteer.laws.null import NondirectionalNull
 from qpsteer.laws.protocol import Step
 from qpsteer.laws.qp import BOX_INACTIVE, QPSteering
 from qpsteer.model.array import CMGArray
-from qpsteer.model.kinematics import PINV_SVD_SWITCH, ArrayState
+from qpsteer.model.kinematics import ArrayState
 
 __all__ = ["FRAME_N", "FRAME_PREFIX", "NativeQPSteering"]
 
@@ -142,27 +141,9 @@ class NativeQPSteering(QPSteering):
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
-        unsupported = {
-            "weights": self.weights is not None,
-            "gimbal_weights": self.gimbal_weights is not None,
-            "accel_limit": self.accel_limit is not None,
-            "bounds": self.bounds is not None,
-            "locked": bool(self.locked),
-            "hold": bool(self.hold),
-        }
-        named = [name for name, present in unsupported.items() if present]
-        if named:
-            raise ParameterError(
-                f"NativeQPSteering compiles the law with one rate limit and no other bounds; it sets "
-                f"{', '.join(named)} (use QPSteering)"
-            )
-        if self.null is not None and type(self.null) is not NondirectionalNull:
-            raise ParameterError(
-                f"NativeQPSteering has no null preference (qp-sr) or the nondirectional one (qp-sr+null), "
-                f"got {self.null!r} (use QPSteering)"
-            )
-        if self.m_cr < PINV_SVD_SWITCH:
-            raise ParameterError(f"NativeQPSteering needs m_cr >= {PINV_SVD_SWITCH:g}, got {self.m_cr!r}")
+        from qpsteer.codegen.qp_sources import check_qp_law
+
+        check_qp_law(self)  # the parameters the generated C law has (one rate limit, ...)
         self._frames: dict[int, tuple[CMGArray, _Frame | None, str | None]] = {}
         self._frames_lock = threading.Lock()
 
@@ -196,7 +177,7 @@ class NativeQPSteering(QPSteering):
 
     def _build(self, array: CMGArray) -> tuple[_Frame | None, str | None]:
         from qpsteer import native
-        from qpsteer.codegen.qp_sources import check_qp, rate_width
+        from qpsteer.codegen.qp_sources import check_qp
 
         if not native.ENABLED:
             return None, "the native code is switched off (QPSTEER_NATIVE=0)"
@@ -207,8 +188,6 @@ class NativeQPSteering(QPSteering):
             )
         try:
             check_qp(self, array)
-            if rate_width(self, array.n) <= 0.0:
-                raise ParameterError("the rate limit differs between gimbals")
         except ParameterError as exc:
             return None, f"not covered by the frame: {exc}"
         try:

@@ -31,7 +31,7 @@ backend, does not: the C rates are the Python law's whenever its backend succeed
 gimbal), ``h_ref``, the SR schedule (``k0``, ``k_max``, ``m_cr``), the null preference
 (``lam_max``, ``normalize``) and the rate limit are C constants (exact: written with ``repr``).
 Not generated (a :class:`~qpsteer.errors.ParameterError` says which): torque-error ``weights``,
-``gimbal_weights``, ``accel_limit``, explicit ``bounds``, ``locked`` gimbals, a rate limit that
+``gimbal_weights``, ``accel_limit``, explicit ``bounds``, ``locked`` or ``hold`` gimbals, a rate limit that
 differs between gimbals, ``m_cr`` below :data:`qpsteer.model.kinematics.PINV_SVD_SWITCH`.
 
 **The step's fields.** ``info.iterations`` counts active-set iterations (0 when the box is
@@ -111,12 +111,14 @@ def file_names(prefix: str) -> list[str]:
     return [CORE_NAME.format(prefix=prefix), *(name.format(prefix=prefix) for name in TEMPLATES.values())]
 
 
-def check_qp(law: SteeringLaw, array: CMGArray) -> QPSteering:
-    """Check that ``law`` on ``array`` can be generated; return it as the QPSteering it is.
+def check_qp_law(law: SteeringLaw) -> QPSteering:
+    """The checks of :func:`check_qp` that need no array: the law's type and parameters.
 
     Raises:
-        ParameterError: Not a :class:`~qpsteer.laws.QPSteering`, or a parameter the generated law does
-            not have (the message names it; see the module docstring).
+        ParameterError: Not a :class:`~qpsteer.laws.QPSteering`, a parameter the generated law does
+            not have (``weights``, ``gimbal_weights``, ``accel_limit``, ``bounds``, ``locked``,
+            ``hold``), ``m_cr`` below :data:`~qpsteer.model.kinematics.PINV_SVD_SWITCH`, or a null
+            preference other than the nondirectional one.
     """
     if not isinstance(law, QPSteering):
         raise ParameterError(f"emit_qp generates QPSteering laws, got {type(law).__name__}")
@@ -126,12 +128,34 @@ def check_qp(law: SteeringLaw, array: CMGArray) -> QPSteering:
         "accel_limit": law.accel_limit is not None,
         "bounds": law.bounds is not None,
         "locked": bool(law.locked),
+        "hold": bool(law.hold),
     }
     named = [name for name, present in unsupported.items() if present]
     if named:
         raise ParameterError(
             f"the generated QP law has the rate limit only; {law.name!r} sets {', '.join(named)}"
         )
+    if law.m_cr < PINV_SVD_SWITCH:
+        raise ParameterError(f"the generated QP law needs m_cr >= {PINV_SVD_SWITCH:g}, got {law.m_cr!r}")
+    null = law.null
+    if null is not None and type(null) is not NondirectionalNull:
+        raise ParameterError(
+            f"the generated QP law has no null preference (qp-sr) or the nondirectional one "
+            f"(qp-sr+null), got {null!r}; on an array of other than 4 CMGs generate qp-sr (the box) "
+            "or sr+lg (the gradient null motion, closed form)"
+        )
+    return law
+
+
+def check_qp(law: SteeringLaw, array: CMGArray) -> QPSteering:
+    """Check that ``law`` on ``array`` can be generated; return it as the QPSteering it is.
+
+    Raises:
+        ParameterError: Not a :class:`~qpsteer.laws.QPSteering`, or a parameter the generated law does
+            not have (the message names it; see the module docstring; :func:`check_qp_law`), a rate
+            limit that differs between gimbals, or the null preference on other than 4 CMGs.
+    """
+    law = check_qp_law(law)
     n = array.n
     d = rate_width(law, n)
     if d <= ZERO_WIDTH:
@@ -139,18 +163,8 @@ def check_qp(law: SteeringLaw, array: CMGArray) -> QPSteering:
             f"the generated QP law needs one rate limit (> {ZERO_WIDTH:g} rad/s) for every gimbal, "
             f"got {law.rate_limit.tolist()}"
         )
-    if law.m_cr < PINV_SVD_SWITCH:
-        raise ParameterError(f"the generated QP law needs m_cr >= {PINV_SVD_SWITCH:g}, got {law.m_cr!r}")
-    null = law.null
-    if null is not None:
-        if type(null) is not NondirectionalNull:
-            raise ParameterError(
-                f"the generated QP law has no null preference (qp-sr) or the nondirectional one "
-                f"(qp-sr+null), got {null!r}; on an array of other than 4 CMGs generate qp-sr (the box) "
-                "or sr+lg (the gradient null motion, closed form)"
-            )
-        if n != 4:
-            raise ParameterError(f"the nondirectional null preference needs n = 4 CMGs, the array has {n}")
+    if law.null is not None and n != 4:
+        raise ParameterError(f"the nondirectional null preference needs n = 4 CMGs, the array has {n}")
     return law
 
 

@@ -328,6 +328,7 @@ def test_no_allocator_or_other_library(compiled: Callable[..., CLaw]) -> None:
         {"accel_limit": 10.0},
         {"bounds": ([-1.0] * 4, [1.0] * 4)},
         {"locked": [1]},
+        {"hold": [0]},  # was generated as if every gimbal were free: the C moved the held one
         {"rate_limit": [1.0, 2.0, 2.0, 2.0]},
         {"m_cr": 1e-4},
     ],
