@@ -48,6 +48,7 @@ from qpsteer.laws.protocol import Step
 from qpsteer.laws.qp import BOX_INACTIVE, QPSteering
 from qpsteer.model.array import CMGArray
 from qpsteer.model.kinematics import ArrayState
+from qpsteer.qp.scaling import ScaledQP
 
 __all__ = ["FRAME_N", "FRAME_PREFIX", "NativeQPSteering"]
 
@@ -228,16 +229,15 @@ class NativeQPSteering(QPSteering):
         ubl: list[float],
     ) -> Step:  # fmt: skip
         """:meth:`QPSteering._box_step` on the frame's QP: the backend in Python, the rest in C."""
-        from qpsteer.qp.scaling import ScaledQP
-
         n = array.n
         out = frame.out
         t0 = time.perf_counter()
-        m, k_n, lam = float(out[1]), float(out[2]), float(out[3])
+        m, k_n, lam = out[1:4].tolist()
         xr = out[_X + 2 * n : _X + 3 * n].tolist()
         p0 = _X + 3 * n + 3
-        P = out[p0 : p0 + n * n].reshape(n, n).copy()
-        q = out[p0 + n * n : p0 + n * n + n].copy()
+        P = out[p0 : p0 + n * n].reshape(n, n)  # copies: the backend may keep them past the next step
+        q = out[p0 + n * n : p0 + n * n + n]
+        P, q = P.copy(), q.copy()
         d = self._d0
         sq = ScaledQP(P, q, list(range(n)), [0.0] * n, [d] * n, lbl, ubl, False, [], [], d)
         y, status, iters, ok = self._call_backend(sq)
