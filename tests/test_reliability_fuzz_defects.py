@@ -515,3 +515,120 @@ def test_fuzz_the_attitude_loops_inputs() -> None:
                 else:
                     run(servo=part)
     assert checked > 200
+
+
+# ---- results files read back (qpsteer report, Trajectory.from_npz) ----------------------------
+
+
+@pytest.fixture(scope="module")
+def trajectory_file(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("traj") / "x_axis_sr.npz"
+    qpsteer.simulate(PYRAMID, "sr", [0.5, 0.0, 0.0], 0.3).to_npz(path)
+    return path
+
+
+def _edited(path: Path, out: Path, **changes) -> Path:
+    data = dict(np.load(path, allow_pickle=False))
+    data.update(changes)
+    np.savez(out, **{k: v for k, v in data.items() if v is not None})
+    return out
+
+
+@pytest.mark.parametrize(
+    "damage",
+    ["truncated", "not a zip", "pickled", "no theta", "theta 1-D", "m too short", "t empty", "t of strings"],
+)
+def test_a_damaged_trajectory_file_is_a_named_error(
+    damage: str, trajectory_file: Path, tmp_path: Path
+) -> None:
+    # Before: zipfile's BadZipFile, numpy's pickle ValueError or a KeyError escaped from_npz (and
+    # `qpsteer report`), and a theta of the wrong shape gave a report of garbage.
+    out = tmp_path / "bad.npz"
+    if damage == "truncated":
+        out.write_bytes(trajectory_file.read_bytes()[:300])
+    elif damage == "not a zip":
+        out.write_text("hello")
+    elif damage == "pickled":
+        np.savez(out, **dict(np.load(trajectory_file)), extra=np.array([{"a": 1}], dtype=object))
+    else:
+        n = int(np.load(trajectory_file)["t"].size)
+        changes = {
+            "no theta": {"theta": None},
+            "theta 1-D": {"theta": np.zeros(3)},
+            "m too short": {"m": np.zeros(n - 1)},
+            "t empty": {"t": np.zeros(0)},
+            "t of strings": {"t": np.array(["a"] * n)},
+        }[damage]
+        _edited(trajectory_file, out, **changes)
+    with pytest.raises(ParameterError, match=str(out)):
+        qpsteer.Trajectory.from_npz(out)
+
+
+def test_a_trajectory_file_reads_back_whole(trajectory_file: Path) -> None:
+    traj = qpsteer.Trajectory.from_npz(trajectory_file)
+    assert traj.success and traj.theta.shape == (traj.t.size, 4)
+
+
+def test_fuzz_truncated_and_flipped_trajectory_files(trajectory_file: Path, tmp_path: Path) -> None:
+    # Every cut and every flipped byte gives a Trajectory or a ParameterError, nothing else.
+    data = trajectory_file.read_bytes()
+    rng = np.random.default_rng(5)
+    out = tmp_path / "fuzz.npz"
+    for i in range(fuzz_examples(40)):
+        blob = bytearray(data[: int(rng.integers(0, len(data)))] if i % 2 else data)
+        if i % 2 == 0:
+            for at in rng.integers(0, len(blob), size=3):
+                blob[at] ^= 0xFF
+        out.write_bytes(bytes(blob))
+        try:
+            qpsteer.Trajectory.from_npz(out)
+        except ParameterError:
+            pass
+
+
+@pytest.mark.parametrize("damage", ["truncated", "no kind"])
+def test_a_damaged_atlas_file_is_a_named_error_in_the_report(damage: str, tmp_path: Path, capsys) -> None:
+    from qpsteer import cli
+
+    folder = tmp_path / "atlas"
+    assert (
+        cli.main(["atlas", "--directions", "20", "--out", str(folder), "-q", "--no-report", "--dpi", "20"])
+        == 0
+    )
+    if damage == "truncated":
+        (folder / "atlas.npz").write_bytes((folder / "atlas.npz").read_bytes()[:400])
+    else:
+        np.savez(folder / "atlas.npz", points=np.zeros((3, 3)))
+    assert cli.main(["report", str(folder), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert "atlas.npz" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize(
+    "damage", ["truncated table", "other table", "table missing a column", "bad manifest", "list manifest"]
+)
+def test_a_damaged_sweep_folder_is_a_named_error_in_the_report(damage: str, tmp_path: Path, capsys) -> None:
+    # Before: pyarrow's ArrowInvalid or KeyError, or json's JSONDecodeError, escaped `qpsteer report`.
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from qpsteer import cli
+
+    folder = tmp_path / "sweep"
+    spec = loads_spec(TINY_SWEEP, "tiny.toml", "tiny")
+    qpsteer.sweep.run_sweep(spec, out=folder, workers=1, progress=False, figures=False, report=False)
+    table = folder / "sweep.parquet"
+    if damage == "truncated table":
+        table.write_bytes(table.read_bytes()[:400])
+    elif damage == "other table":
+        pq.write_table(pa.table({"x": [1, 2]}), table)
+    elif damage == "table missing a column":
+        pq.write_table(pq.read_table(table).drop(["group"]), table)
+    else:
+        (folder / "sweep.json").write_text("{bad" if damage == "bad manifest" else "[1, 2]")
+    spec_file = tmp_path / "tiny.toml"
+    spec_file.write_text(TINY_SWEEP)
+    rc = cli.main(["report", str(folder), "-q", "--spec", str(spec_file)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "Traceback" not in err
+    assert ("sweep.parquet" in err) if "table" in damage else ("sweep.json" in err)

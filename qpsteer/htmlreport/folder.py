@@ -7,8 +7,6 @@ import json
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from qpsteer.errors import ParameterError, QpsteerError
 from qpsteer.htmlreport.page import Section
 
@@ -55,7 +53,16 @@ def sweep_spec_of(folder: Path, spec: str | None = None, array: Any = None) -> A
     from qpsteer.sweep.spec import load_spec
     from qpsteer.sweep.table import MANIFEST
 
-    manifest = json.loads((folder / MANIFEST).read_text(encoding="utf-8"))
+    try:
+        manifest = json.loads((folder / MANIFEST).read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:  # UnicodeDecodeError and JSONDecodeError are ValueErrors
+        raise ParameterError(
+            f"{folder / MANIFEST} cannot be read ({exc}): damaged? run the sweep again"
+        ) from None
+    if not isinstance(manifest, dict):
+        raise ParameterError(
+            f"{folder / MANIFEST} is not a sweep's manifest (a JSON object): run the sweep again"
+        )
     name = spec or manifest.get("source") or manifest.get("name")
     if not name:
         raise ParameterError(f"{folder / MANIFEST} names no spec: pass --spec SPEC")
@@ -85,6 +92,7 @@ def sections_of(folder: Path, spec: str | None = None, array: Any = None) -> lis
     """
     from qpsteer.htmlreport.atlas import atlas_section_from_npz
     from qpsteer.htmlreport.sweeps import sweeps_section
+    from qpsteer.sim.trajectory import read_npz
     from qpsteer.sweep.table import MANIFEST, TABLE
 
     if not folder.is_dir():
@@ -94,13 +102,31 @@ def sections_of(folder: Path, spec: str | None = None, array: Any = None) -> lis
     if runs is not None:
         sections.append(runs)
     if (folder / "atlas.npz").is_file():
-        with np.load(folder / "atlas.npz", allow_pickle=False) as data:
-            sections.append(atlas_section_from_npz(data))
+        data = read_npz(folder / "atlas.npz", "an atlas", ("points", "kind", "signs"))
+        sections.append(atlas_section_from_npz(data))
     if (folder / TABLE).is_file() and (folder / MANIFEST).is_file():
         import pyarrow.parquet as pq
 
         loaded = sweep_spec_of(folder, spec, array)
-        sections.append(sweeps_section(loaded, pq.read_table(folder / TABLE)))
+        try:
+            table = pq.read_table(folder / TABLE)
+        except (OSError, ValueError) as exc:  # pyarrow's ArrowInvalid is a ValueError
+            raise ParameterError(
+                f"{folder / TABLE} cannot be read ({type(exc).__name__}: {exc}): run the sweep into "
+                f"{folder} again (its chunks rebuild the table)"
+            ) from None
+        again = f"run the sweep into {folder} again (its chunks rebuild the table)"
+        if table.num_rows != loaded.n_cases:
+            raise ParameterError(
+                f"{folder / TABLE} holds {table.num_rows} rows, sweep {loaded.name!r} has "
+                f"{loaded.n_cases} cases: {again}"
+            )
+        try:
+            sections.append(sweeps_section(loaded, table))
+        except KeyError as exc:  # pyarrow: 'Field "group" does not exist in schema'
+            raise ParameterError(
+                f"{folder / TABLE} is not the table of sweep {loaded.name!r} ({exc}): {again}"
+            ) from None
     if not sections:
         raise ParameterError(
             f"{folder} holds no results to report: it needs summary.csv with data/*.npz (reproduce, "

@@ -7,7 +7,7 @@ has one row per sample; the methods compute the per-run figures of ``summary.csv
 from __future__ import annotations
 
 import csv
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -17,9 +17,10 @@ from numpy.typing import NDArray
 
 from qpsteer._rows import row_abs_max, row_norm
 from qpsteer._validate import FloatArray, as_path
+from qpsteer.errors import ParameterError
 from qpsteer.qp.limits import DEFAULT_RATE_LIMIT
 
-__all__ = ["BoolArray", "Trajectory", "pandas_module", "write_npz", "write_series_csv"]
+__all__ = ["BoolArray", "Trajectory", "pandas_module", "read_npz", "write_npz", "write_series_csv"]
 
 #: The text fields a trajectory file keeps beside its arrays.
 _TEXT = ("status", "message", "law", "maneuver", "method")
@@ -189,24 +190,24 @@ class Trajectory:
         """The Trajectory :meth:`to_npz` wrote (also one written before ``t_end`` was kept).
 
         Raises:
-            ParameterError: The file is not a trajectory's ``.npz`` (an array is missing).
+            ParameterError: The file is missing, cannot be read whole (damaged or truncated), or is
+                not a trajectory's ``.npz`` (an array is missing or of the wrong kind) (:func:`read_npz`).
         """
         import json
 
-        from qpsteer.errors import ParameterError
-
-        with np.load(Path(path), allow_pickle=False) as data:
-            missing = [n for n in (*cls._ARRAYS, "status") if n not in data.files]
-            if missing:
-                raise ParameterError(f"{path} is not a trajectory .npz (no {', '.join(missing)})")
-            values: dict[str, Any] = {n: np.array(data[n]) for n in cls._ARRAYS}
-            values.update({n: str(data[n]) for n in _TEXT if n in data.files})
-            values["t_end"] = float(data["t_end"]) if "t_end" in data.files else float(values["t"][-1])
-            values["wall_time"] = float(data["wall_time"]) if "wall_time" in data.files else 0.0
-            values["meta"] = json.loads(str(data["meta_json"])) if "meta_json" in data.files else {}
-        for flag in ("singular", "fallback"):
-            values[flag] = values[flag].astype(bool)
-        return cls(**values)
+        data = read_npz(path, "a trajectory", (*cls._ARRAYS, "status"))
+        _check_shapes(path, data)
+        try:
+            values: dict[str, Any] = {n: data[n] for n in cls._ARRAYS}
+            values.update({n: str(data[n]) for n in _TEXT if n in data})
+            values["t_end"] = float(data["t_end"]) if "t_end" in data else float(values["t"][-1])
+            values["wall_time"] = float(data["wall_time"]) if "wall_time" in data else 0.0
+            values["meta"] = json.loads(str(data["meta_json"])) if "meta_json" in data else {}
+            for flag in ("singular", "fallback"):
+                values[flag] = values[flag].astype(bool)
+            return cls(**values)
+        except (TypeError, ValueError, IndexError) as exc:  # arrays of the wrong kind or shape, bad JSON
+            raise ParameterError(f"{path} is not a trajectory .npz: {type(exc).__name__}: {exc}") from None
 
     def to_pandas(self) -> Any:
         """The samples as a :class:`pandas.DataFrame` (the :meth:`columns`, indexed by ``t``).
@@ -248,3 +249,59 @@ def write_npz(path: str | Path, data: Mapping[str, Any]) -> Path:
     arrays: dict[str, Any] = {name: np.asarray(value) for name, value in data.items()}
     np.savez_compressed(p, **arrays)
     return p
+
+
+#: The columns of a trajectory file per sample: n (the gimbals) or 3 (a 3-vector); the others are (N,).
+_WIDTHS = {"theta": "n", "theta_dot": "n", "theta_dot_particular": "n", "theta_dot_null": "n", "h": 3,
+           "hdot": 3, "torque_error": 3}  # fmt: skip
+
+
+def _check_shapes(path: str | Path, data: Mapping[str, NDArray[Any]]) -> None:
+    """ParameterError unless every series of a trajectory file has one row per sample of ``t``."""
+    t = data["t"]
+    if t.ndim != 1 or t.size == 0 or t.dtype.kind != "f":
+        raise ParameterError(f"{path} is not a trajectory .npz: t has shape {t.shape}, dtype {t.dtype}")
+    theta = data["theta"]
+    n = theta.shape[1] if theta.ndim == 2 and theta.shape[1] >= 1 else 0
+    for name in ("theta", *Trajectory._ARRAYS):
+        width = _WIDTHS.get(name)
+        want: tuple[int, ...] = (t.size,) if width is None else (t.size, n if width == "n" else 3)
+        value = data[name]
+        if value.shape != want or value.dtype.kind not in "fb" or not n:
+            raise ParameterError(
+                f"{path} is not a trajectory .npz: {name} has shape {value.shape} ({value.dtype}), "
+                f"expected {want if n else '(N, n) with n >= 1 gimbals'}"
+            )
+
+
+def read_npz(path: str | Path, what: str, required: Sequence[str] = ()) -> dict[str, NDArray[Any]]:
+    """Every array of the ``.npz`` file at ``path``, loaded (no pickled objects).
+
+    Args:
+        path: The file.
+        what: What it holds (``"a trajectory"``, ``"an atlas"``), for the message.
+        required: The arrays it must hold.
+
+    Raises:
+        ParameterError: The file is missing, cannot be read whole (not a zip file, truncated, a
+            member that does not decompress, a pickled object array), or lacks a required array;
+            the message names the file.
+    """
+    import zipfile
+    import zlib
+
+    p = as_path(path, "path")
+    try:
+        with np.load(p, allow_pickle=False) as data:
+            arrays = {name: np.array(data[name]) for name in data.files}
+    except FileNotFoundError:
+        raise ParameterError(f"{p}: no such file ({what} .npz)") from None
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as exc:
+        raise ParameterError(
+            f"{p} cannot be read as {what} .npz ({type(exc).__name__}: {exc}): damaged or truncated? "
+            "write it again"
+        ) from None
+    missing = [name for name in required if name not in arrays]
+    if missing:
+        raise ParameterError(f"{p} is not {what} .npz (no {', '.join(missing)})")
+    return arrays
