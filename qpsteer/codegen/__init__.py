@@ -8,8 +8,8 @@ CasADi.
 
 :class:`~qpsteer.codegen.frame.NativeQPSteering` is the QP law with the generated C doing the work
 around its solver, step by step inside Python: the same rates as
-:class:`~qpsteer.laws.QPSteering`, bit for bit, at two to three times the closed form's cost per
-box-active step instead of four to seven.
+:class:`~qpsteer.laws.QPSteering`, bit for bit, at a fraction of its cost per box-active step
+(``benchmarks/bench_qp.py``).
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@ r"""The QP law with its step around the solver compiled: :class:`NativeQPSteerin
 A box-active step of :class:`~qpsteer.laws.QPSteering` is mostly Python around the solver: the
 kinematics, the SR schedule, the null preference, the closed form, the normalised QP, then the KKT
 check or the active-set refinement, the rates' null part and the torque error (``benchmarks/
-bench_qp.py``: 33 us of a DAQP step against DAQP's own 7 us). :class:`NativeQPSteering` runs those
+bench_qp.py``: compare the "backend only" rows with the law's). :class:`NativeQPSteering` runs those
 parts as C, the generated QP law's own functions (:mod:`qpsteer.codegen.qp_sources`, the sources
 a ``qpsteer codegen`` folder holds, plus ``c/qp_frame.c``, which splits the step around an outside
 solver), and keeps the rest of the Python law: the backend (OSQP's persistent workspace, DAQP, any
