@@ -102,6 +102,10 @@ __all__ = [
 #: instead of exhausting memory. A simulated run holds about 2.3 kB per sample at its peak (measured,
 #: sampled method, 4 CMGs), so this bound is about 2.3 GB; split a longer run into pieces.
 MAX_SAMPLES = 1_000_000
+#: Largest number of samples of an offline inverse-kinematics problem (``qpsteer.offline``): its
+#: NLP holds about 30 kB per sample at IPOPT's peak (measured, 2,000 samples of x_axis, 4 CMGs), so
+#: this bound is about 3 GB; 10^9 samples had the process killed for its memory.
+MAX_IKP_SAMPLES = 100_000
 
 
 @dataclass(frozen=True)

@@ -632,3 +632,24 @@ def test_a_damaged_sweep_folder_is_a_named_error_in_the_report(damage: str, tmp_
     err = capsys.readouterr().err
     assert rc == 2 and "Traceback" not in err
     assert ("sweep.parquet" in err) if "table" in damage else ("sweep.json" in err)
+
+
+# ---- the offline problem's size ---------------------------------------------------------------
+
+
+def test_an_offline_problem_beyond_max_ikp_samples_is_refused_before_memory_runs_out(capsys) -> None:
+    # Before: `qpsteer optimize x_axis --samples 1000000000` allocated the momentum path (24 GB)
+    # and the kernel killed the process.
+    from qpsteer import cli
+    from qpsteer.maneuvers import MAX_IKP_SAMPLES
+    from qpsteer.offline.ikp import check_path, momentum_path
+
+    man = qpsteer.builtin_maneuvers()["x_axis"]
+    for n in (MAX_IKP_SAMPLES + 1, 10**9):
+        with pytest.raises(ParameterError, match="MAX_IKP_SAMPLES = 100,000"):
+            momentum_path(man, n)
+    assert momentum_path(man, 3)[1].shape == (3, 3)
+    with pytest.raises(ParameterError, match="at most MAX_IKP_SAMPLES"):
+        check_path(np.zeros((MAX_IKP_SAMPLES + 1, 3)), 0.01)
+    assert cli.main(["optimize", "x_axis", "--samples", "1000000000", "--out", "unused", "-q"]) == 2
+    assert "--samples must be an integer from 2 to 100,000" in capsys.readouterr().err

@@ -21,7 +21,7 @@ from qpsteer.cli.common import (
     writable_dir,
 )
 from qpsteer.errors import ParameterError
-from qpsteer.maneuvers import load_maneuver
+from qpsteer.maneuvers import MAX_IKP_SAMPLES, load_maneuver
 from qpsteer.report import format_number
 
 EPILOG = (
@@ -39,8 +39,10 @@ __all__ = ["EPILOG", "cmd_optimize", "register"]
 def cmd_optimize(args: argparse.Namespace) -> int:
     """``qpsteer optimize``: the offline optimisation of one problem (qpsteer.offline)."""
     (man,) = maneuvers_on_array([load_maneuver(args.problem)], args)
-    if args.samples is not None and args.samples < 2:
-        raise ParameterError(f"--samples must be an integer >= 2, got {args.samples}")
+    if args.samples is not None and not 2 <= args.samples <= MAX_IKP_SAMPLES:
+        raise ParameterError(
+            f"--samples must be an integer from 2 to {MAX_IKP_SAMPLES:,}, got {args.samples}"
+        )
     local = None if args.laws is None else split_list(args.laws, "laws")
     if local is not None:
         check_law_names(local)

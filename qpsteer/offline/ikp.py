@@ -45,7 +45,7 @@ from qpsteer.errors import (
     SolverError,
     UnknownNameError,
 )
-from qpsteer.maneuvers import Maneuver
+from qpsteer.maneuvers import MAX_IKP_SAMPLES, Maneuver
 from qpsteer.model.array import CMGArray, check_array
 from qpsteer.model.symbolic import SymbolicKinematics, kinematics
 from qpsteer.offline.ikp_problem import ikp_opti
@@ -93,12 +93,18 @@ def check_path(h_path: ArrayLike, dt: Any, min_samples: int = 2) -> tuple[FloatA
     Raises:
         InputTypeError: ``h_path`` is not real numbers (strings, bools, complex, objects).
         ShapeError: ``h_path`` is ragged or not (N, 3) with N >= ``min_samples``.
+        ParameterError: ``h_path`` has more than :data:`~qpsteer.maneuvers.MAX_IKP_SAMPLES` samples.
         NonFiniteError: ``h_path`` has NaN or inf.
         ParameterError: ``dt`` is not a finite real number > 0 (a bool or a string included).
     """
     h = real_array(h_path, "h_path", "shape (N, 3) N m s")
     if h.ndim != 2 or h.shape[1] != 3 or h.shape[0] < min_samples:
         raise ShapeError(f"h_path must have shape (N, 3) N m s with N >= {min_samples}, got {h.shape}")
+    if h.shape[0] > MAX_IKP_SAMPLES:
+        raise ParameterError(
+            f"h_path has {h.shape[0]:,} samples; at most MAX_IKP_SAMPLES = {MAX_IKP_SAMPLES:,} (about 30 kB "
+            "each at IPOPT's peak)"
+        )
     if not np.all(np.isfinite(h)):
         raise NonFiniteError("h_path must be finite (no NaN or inf)")
     step = real_number(dt, "dt", unit=" s")
@@ -333,18 +339,28 @@ def momentum_path(maneuver: Maneuver, n_samples: int | None = None) -> tuple[Flo
 
     Raises:
         InputTypeError: ``maneuver`` is not a :class:`~qpsteer.Maneuver`.
-        ParameterError: ``n_samples`` is not an integer >= 2 (a bool included).
+        ParameterError: ``n_samples`` is not an integer from 2 to
+            :data:`~qpsteer.maneuvers.MAX_IKP_SAMPLES` (a bool included), or the maneuver's own grid
+            has more samples than that.
     """
     check_maneuver(maneuver)
     if n_samples is None:
         steps = round(maneuver.t_end / maneuver.dt)
+        if steps + 1 > MAX_IKP_SAMPLES:
+            raise ParameterError(
+                f"{maneuver.name}'s grid has {steps + 1:,} samples, more than MAX_IKP_SAMPLES = "
+                f"{MAX_IKP_SAMPLES:,}: give n_samples"
+            )
     else:
         if (
             isinstance(n_samples, (bool, np.bool_))
             or not isinstance(n_samples, numbers.Integral)
-            or n_samples < 2
+            or not 2 <= n_samples <= MAX_IKP_SAMPLES
         ):
-            raise ParameterError(f"n_samples must be an integer >= 2, got {n_samples!r}")
+            raise ParameterError(
+                f"n_samples must be an integer from 2 to MAX_IKP_SAMPLES = {MAX_IKP_SAMPLES:,}, "
+                f"got {n_samples!r}"
+            )
         steps = int(n_samples) - 1
     dt = maneuver.t_end / steps
     t = sample_times(steps + 1, dt)
