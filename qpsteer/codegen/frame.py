@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from qpsteer._cc import build_verified, find_compiler
+from qpsteer._cc import find_compiler
 from qpsteer.codegen.build import inputs_digest
 from qpsteer.errors import CompileError, ParameterError
 from qpsteer.laws.protocol import Step
@@ -101,10 +101,14 @@ class _Frame:
         return int(self._finish(self._finish_ws, self._finish_y, int(refine), self._out))
 
 
-def _frame_library(law: QPSteering, array: CMGArray) -> Path:
-    """The compiled frame of ``law`` on ``array``, built if not cached (CompileError if it cannot be)."""
+def _load_frame(law: QPSteering, array: CMGArray) -> _Frame:
+    """The compiled frame of ``law`` on ``array``, built into the native cache if not there.
+
+    Raises:
+        CompileError: No compiler, or the build failed (:func:`qpsteer.native.load_library`).
+    """
     from qpsteer.codegen.generate import generate
-    from qpsteer.native import cache_dir
+    from qpsteer.native import load_library
 
     cc = find_compiler()
     with tempfile.TemporaryDirectory(prefix="qpframe-") as tmp:
@@ -116,8 +120,9 @@ def _frame_library(law: QPSteering, array: CMGArray) -> Path:
         sources = [*gen.sources, frame]
         headers = sorted(p.name for p in folder.glob("*.h"))
         inputs = inputs_digest(cc, folder, sources, headers)
-        lib = cache_dir() / "qpframe" / f"libqpframe-{inputs[:16]}.so"
-        return build_verified(cc, [folder / s for s in sources], lib, inputs, include=[folder])
+        name = f"libqpframe-{inputs[:16]}.so"
+        paths = [folder / s for s in sources]
+        return load_library(paths, inputs, name, lambda lib: _Frame(lib, array.n), cc, include=[folder])  # type: ignore[no-any-return]
 
 
 class NativeQPSteering(QPSteering):
@@ -192,8 +197,7 @@ class NativeQPSteering(QPSteering):
         except ParameterError as exc:
             return None, f"not covered by the frame: {exc}"
         try:
-            library = _frame_library(self, array)
-            return _Frame(library, array.n), None
+            return _load_frame(self, array), None
         except (CompileError, OSError) as exc:
             why = f"the frame could not be built: {exc}"
             warnings.warn(

@@ -41,7 +41,7 @@ import sys
 import tempfile
 import threading
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -65,6 +65,7 @@ __all__ = [
     "available",
     "cache_dir",
     "damped_kernel",
+    "load_library",
     "plant_kernel",
     "reset",
     "status",
@@ -293,11 +294,18 @@ def _load() -> DampedKernel:
         OSError: A built library could not be loaded.
     """
     cc = find_compiler()
-    return _load_library(SOURCE, _inputs(cc), _library_name(cc), DampedKernel, cc)
+    return load_library([SOURCE], _inputs(cc), _library_name(cc), DampedKernel, cc)
 
 
-def _load_library(source: Path, inputs: str, name: str, factory: Callable[[Path], Any], cc: str) -> Any:
-    """``factory(library)`` of ``source`` built (verified by ``inputs``) as ``name`` in the cache, else /tmp.
+def load_library(
+    sources: Sequence[Path], inputs: str, name: str, factory: Callable[[Path], Any], cc: str,
+    include: Sequence[Path] = (),
+) -> Any:  # fmt: skip
+    """``factory(library)`` of ``sources`` built (verified by ``inputs``) as ``name`` in the cache, else /tmp.
+
+    The library is built only into a private folder (:func:`_private_folder`) and loaded only when
+    its manifest says it was built from ``inputs`` (the kernels here, and the compiled frame of
+    :class:`qpsteer.codegen.frame.NativeQPSteering`).
 
     Raises:
         CompileError: Every build failed (each folder's reason in the message).
@@ -313,16 +321,17 @@ def _load_library(source: Path, inputs: str, name: str, factory: Callable[[Path]
             _private_folder(folder)
             # only a library whose bytes are those built from these sources is loaded (one cut
             # short by a full disk passes dlopen's checks and dies of SIGBUS when called)
-            build_verified(cc, [source], lib, inputs)
+            build_verified(cc, sources, lib, inputs, include=include)
             try:
                 return factory(lib)
             except (OSError, AttributeError):  # verified but unloadable (a missing symbol): rebuild
                 lib.unlink(missing_ok=True)
-                build_verified(cc, [source], lib, inputs)
+                build_verified(cc, sources, lib, inputs, include=include)
                 return factory(lib)
         except (OSError, AttributeError, CompileError) as exc:
             errors.append(f"{folder}: {exc}")
-    raise CompileError(f"could not build the native kernel {source.name}: " + "; ".join(errors))
+    names = ", ".join(s.name for s in sources)
+    raise CompileError(f"could not build the native kernel {names}: " + "; ".join(errors))
 
 
 def damped_kernel() -> DampedKernel | None:
@@ -412,7 +421,7 @@ def plant_kernel() -> PlantKernel | None:
     def load() -> PlantKernel:
         cc = find_compiler()
         inputs = _plant_inputs(cc)
-        return _load_library(PLANT_SOURCE, inputs, f"libqpsteer_plant-{inputs[:16]}.so", PlantKernel, cc)  # type: ignore[no-any-return]
+        return load_library([PLANT_SOURCE], inputs, f"libqpsteer_plant-{inputs[:16]}.so", PlantKernel, cc)  # type: ignore[no-any-return]
 
     return _kernel("plant", "plant_error", load, "the attitude loop integrates in Python")  # type: ignore[no-any-return]
 

@@ -212,11 +212,11 @@ def test_the_frame_is_compiled_once_and_cached(monkeypatch, tmp_path) -> None:
     monkeypatch.setenv("QPSTEER_CACHE", str(tmp_path))
     first = NativeQPSteering(null=NondirectionalNull())
     assert first.prepare(PYRAMID) is None
-    libraries = list((tmp_path / "native" / "qpframe").glob("libqpframe-*.so"))
+    libraries = list((tmp_path / "native").glob("libqpframe-*.so"))
     assert len(libraries) == 1
     built = libraries[0].stat().st_mtime_ns
     second = NativeQPSteering(null=NondirectionalNull())  # another instance, the same law: the same library
     assert second.prepare(PYRAMID) is None
     assert libraries[0].stat().st_mtime_ns == built
     assert NativeQPSteering(rate_limit=1.0).prepare(PYRAMID) is None  # another law: another library
-    assert len(list((tmp_path / "native" / "qpframe").glob("libqpframe-*.so"))) == 2
+    assert len(list((tmp_path / "native").glob("libqpframe-*.so"))) == 2
