@@ -7,7 +7,8 @@ The step sequence is the x_axis maneuver from zero gimbal angles, simulated once
 sequence of (theta, hdot) in order, after a reset, R times; the rows are interleaved per
 repetition so background load hits them alike. Law rows time ``law.rates(...)`` (input checks,
 kinematics, the closed-form check, QP set-up, solve, refinement, Step); backend rows time
-``backend.solve(P, q, lb, ub)`` alone (``qpsteer.qp.backends``) on the QP of the box-active steps.
+``backend._solve(P, q, lb, ub)`` alone (``qpsteer.qp.backends``: the solver call the law makes, without
+the input checks of the public ``backend.solve``) on the QP of the box-active steps.
 The "native frame" rows are ``qpsteer.codegen.NativeQPSteering``, the same law (the same rates,
 bit for bit) with its step around the solver compiled; it is compiled before any step is timed.
 
@@ -144,7 +145,7 @@ def _time(
                     backend.reset()
                     for p in active_problems:
                         t0 = clock()
-                        backend.solve(p.P, p.q, p.lb, p.ub)
+                        backend._solve(p.P, p.q, p.lb, p.ub)
                         times.append(clock() - t0)
                 else:
                     law = row["law"]

@@ -26,11 +26,14 @@ import qpsteer.report
 import qpsteer.sweep
 from qpsteer import laws
 from qpsteer.errors import (
+    InfeasibleError,
     InputTypeError,
     MagnitudeError,
+    NonFiniteError,
     ParameterError,
     ProblemFileError,
     QpsteerError,
+    ShapeError,
     StepError,
     SweepIncompleteError,
 )
@@ -653,3 +656,50 @@ def test_an_offline_problem_beyond_max_ikp_samples_is_refused_before_memory_runs
         check_path(np.zeros((MAX_IKP_SAMPLES + 1, 3)), 0.01)
     assert cli.main(["optimize", "x_axis", "--samples", "1000000000", "--out", "unused", "-q"]) == 2
     assert "--samples must be an integer from 2 to 100,000" in capsys.readouterr().err
+
+
+# ---- a backend called directly (qpsteer.qp.make_backend(name).solve) ---------------------------
+
+_I4 = np.eye(4)
+#: Problems ``Backend.solve`` must refuse by name before any solver sees them.
+_REFUSED = {
+    "P of the wrong shape": ((np.eye(3), np.ones(4), -np.ones(4), np.ones(4)), ShapeError),
+    "no variables": ((np.zeros((0, 0)), np.zeros(0), np.zeros(0), np.zeros(0)), ShapeError),
+    "NaN in P": ((_I4 * np.nan, np.ones(4), -np.ones(4), np.ones(4)), NonFiniteError),
+    "NaN in q": ((_I4, np.full(4, np.nan), -np.ones(4), np.ones(4)), NonFiniteError),
+    "inf in q": ((_I4, np.full(4, np.inf), -np.ones(4), np.ones(4)), NonFiniteError),
+    "lb > ub": ((_I4, np.ones(4), np.ones(4), -np.ones(4)), InfeasibleError),
+    "strings": (([["a"] * 4] * 4, np.ones(4), -np.ones(4), np.ones(4)), InputTypeError),
+}
+#: Odd problems it must solve or report as failed, with finite rates when it says it solved.
+_ODD = {
+    "lists": (_I4.tolist(), [1.0] * 4, [-1.0] * 4, [1.0] * 4),
+    "ints": (np.eye(4, dtype=int), np.ones(4, dtype=int), -np.ones(4, dtype=int), np.ones(4, dtype=int)),
+    "not symmetric": (np.triu(np.ones((4, 4))) + _I4, np.ones(4), -np.ones(4), np.ones(4)),
+    "indefinite": (-_I4, np.ones(4), -np.ones(4), np.ones(4)),
+    "no bounds": (_I4, np.ones(4), np.full(4, -np.inf), np.full(4, np.inf)),
+    "huge": (_I4 * 1e300, np.ones(4) * 1e300, -np.ones(4), np.ones(4)),
+    "tiny": (_I4 * 1e-300, np.ones(4), -np.ones(4), np.ones(4)),
+    "zero width": (_I4, np.ones(4), np.zeros(4), np.zeros(4)),
+}
+
+
+@pytest.mark.filterwarnings("ignore:OSQP exited with status")  # qpsolvers' warning for "indefinite"
+@pytest.mark.filterwarnings("ignore:Clarabel.rs terminated")
+@pytest.mark.parametrize("solver", qpsteer.qp.available_solvers())
+def test_a_backend_called_directly_checks_its_problem(solver: str) -> None:
+    # Before: PIQP (through qpsolvers) crashed the process with a segmentation fault on a P of
+    # the wrong shape; the others raised IndexError, AttributeError on lists, DAQP's buffer
+    # ValueError on ints, OSQPException, or said "solved" with NaN rates.
+    from qpsteer.qp import make_backend
+
+    for name, (args, error) in _REFUSED.items():
+        with pytest.raises(error):
+            make_backend(solver).solve(*args)
+            pytest.fail(f"{solver} took a problem with {name}")
+    for name, args in _ODD.items():
+        result = make_backend(solver).solve(*args)
+        if result.success:
+            assert np.asarray(result.x).shape == (4,) and np.all(np.isfinite(result.x)), name
+    with pytest.raises(ShapeError, match="x0"):
+        make_backend(solver).solve(_I4, np.ones(4), -np.ones(4), np.ones(4), x0=[0.0, 0.0])

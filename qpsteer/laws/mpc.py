@@ -331,7 +331,7 @@ class PredictiveQP(SteeringLaw):
         for _ in range(self.iterations):
             P, q, predicted = self._qp(array, theta, hdot, plan, targets)
             start = time.perf_counter()
-            result = self._backend.solve(P, q, (lo - plan).reshape(-1), (hi - plan).reshape(-1))
+            result = self._backend._solve(P, q, (lo - plan).reshape(-1), (hi - plan).reshape(-1))
             spent += time.perf_counter() - start
             iterations += result.iterations
             x = result.x

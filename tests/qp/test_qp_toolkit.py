@@ -345,8 +345,10 @@ def test_backend_status_mapping():
     assert not res.success and res.status == "iteration limit"
     res = make_backend("osqp", {"max_iter": 1}).solve(qp.P, qp.q, qp.lb, qp.ub)
     assert not res.success and res.status == "maximum iterations reached"
-    res = make_backend("quadprog").solve(qp.P, qp.q, np.ones(4), np.zeros(4))
+    res = make_backend("quadprog")._solve(qp.P, qp.q, np.ones(4), np.zeros(4))  # the solver's own failure
     assert not res.success and res.x is None and "failed" in res.status
+    with pytest.raises(InfeasibleError, match="lb > ub at index 0"):  # the checked call refuses it first
+        make_backend("quadprog").solve(qp.P, qp.q, np.ones(4), np.zeros(4))
     backend = make_backend("osqp")
     assert (
         backend.settings["eps_abs"] == 1e-8

@@ -99,7 +99,8 @@ class BackendSolving:
         self, P: FloatArray, q: FloatArray, lb: FloatArray, ub: FloatArray, x0: FloatArray | None = None
     ) -> BackendResult:
         """One backend call on the normalised QP (``x0``: a warm start in its variables, or None)."""
-        return self._backend.solve(P, q, lb, ub, x0) if x0 is not None else self._backend.solve(P, q, lb, ub)
+        backend = self._backend  # its unchecked call: the normalised QP is checked by construction
+        return backend._solve(P, q, lb, ub, x0) if x0 is not None else backend._solve(P, q, lb, ub)
 
     def _solve_scaled(
         self, sq: ScaledQP, closed: list[float] | None

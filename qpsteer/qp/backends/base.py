@@ -60,21 +60,74 @@ class Backend(ABC):
     #: The settings in use: the backend defaults updated with the caller's.
     settings: dict[str, Any]
 
-    @abstractmethod
-    def solve(
-        self, P: FloatArray, q: FloatArray, lb: FloatArray, ub: FloatArray, x0: FloatArray | None = None
-    ) -> BackendResult:
-        r"""Solve :math:`\min \tfrac12 x^T P x + q^T x` s.t. :math:`lb \le x \le ub`.
+    def solve(self, P: Any, q: Any, lb: Any, ub: Any, x0: Any = None) -> BackendResult:
+        r"""Solve :math:`\min \tfrac12 x^T P x + q^T x` s.t. :math:`lb \le x \le ub`, inputs checked.
+
+        The inputs are checked as a :class:`~qpsteer.qp.BoxQP`'s (lists or arrays, real, P and q
+        finite, no NaN bound), and also ``n >= 1`` and ``lb <= ub``, before the solver sees them: a
+        solver's C code given a P of the wrong shape may crash the process (PIQP did). An answer
+        that is not n finite numbers is reported as a failure, not as ``success``.
 
         Args:
-            P: Dense symmetric positive-definite Hessian, shape (n, n).
+            P: Symmetric positive-definite Hessian, shape (n, n).
             q: Linear term, shape (n,).
-            lb: Lower bounds, shape (n,).
+            lb: Lower bounds, shape (n,) (``-inf`` for none).
             ub: Upper bounds, shape (n,).
             x0: A warm start (for instance the previous step's rates), shape (n,), or None.
 
         Returns:
             The :class:`BackendResult`; solver failures are reported in it, not raised.
+
+        Raises:
+            ShapeError, InputTypeError, NonFiniteError: As :class:`~qpsteer.qp.BoxQP`; an empty
+                problem or a ``x0`` of another length is a ShapeError.
+            InfeasibleError: ``lb > ub`` for some variable.
+        """
+        import numpy as np
+
+        from qpsteer._validate import as_vector
+        from qpsteer.errors import InfeasibleError, ShapeError
+        from qpsteer.qp.problem import BoxQP
+
+        qp = BoxQP(P, q, lb, ub)
+        n = qp.n
+        if n < 1:
+            raise ShapeError("the QP has no variables (n = 0)")
+        bad = np.flatnonzero(qp.lb > qp.ub)
+        if bad.size:
+            i = int(bad[0])
+            raise InfeasibleError(f"lb > ub at index {i}: {qp.lb[i]!r} > {qp.ub[i]!r}")
+        arrays = [np.ascontiguousarray(a, dtype=float) for a in (qp.P, qp.q, qp.lb, qp.ub)]
+        if x0 is not None:
+            arrays.append(as_vector(x0, n, "x0"))
+        result = self._solve(*arrays)
+        if result.success:
+            x = None if result.x is None else np.asarray(result.x)
+            if x is None or x.shape != (n,) or x.dtype.kind not in "fi" or not np.all(np.isfinite(x)):
+                return BackendResult(
+                    None, f"{result.status} (not {n} finite numbers)", result.iterations, False
+                )
+        return result
+
+    @abstractmethod
+    def _solve(
+        self, P: FloatArray, q: FloatArray, lb: FloatArray, ub: FloatArray, x0: FloatArray | None = None
+    ) -> BackendResult:
+        r"""The solver's call on a checked problem: what :meth:`solve` runs after its checks.
+
+        The QP laws call it directly on their normalised QP, whose shapes and values they guarantee,
+        and check its answer themselves (:mod:`qpsteer.laws.qp.solve`).
+
+        Args:
+            P: Dense symmetric positive-definite Hessian, float, shape (n, n).
+            q: Linear term, shape (n,).
+            lb: Lower bounds, shape (n,).
+            ub: Upper bounds, shape (n,).
+            x0: A warm start, shape (n,), or None.
+
+        Returns:
+            The :class:`BackendResult`; solver failures are reported in it, not raised. Its ``x``
+            is not checked: it may be non-finite or outside the box even when ``success``.
         """
 
     def reset(self) -> None:  # noqa: B027 - stateless backends keep nothing

@@ -75,18 +75,18 @@ class DAQPBackend(Backend):
     def _bind(self) -> None:
         import daqp
 
-        self._solve = daqp.solve
+        self._daqp = daqp.solve
         self._n = -1
         self._A0 = np.zeros((0, 0))
         self._sense = np.zeros(0, dtype=np.intc)
 
-    def solve(
+    def _solve(
         self, P: FloatArray, q: FloatArray, lb: FloatArray, ub: FloatArray, x0: FloatArray | None = None
     ) -> BackendResult:
-        """See :meth:`Backend.solve`; ``x0`` is not used (see the class docstring)."""
+        """See :meth:`Backend._solve`; ``x0`` is not used (see the class docstring)."""
         n = q.shape[0]
         if n != self._n:
             self._A0, self._sense, self._n = np.zeros((0, n)), np.zeros(n, dtype=np.intc), n
-        x, _, flag, info = self._solve(P, q, self._A0, ub, lb, self._sense, **self.settings)
+        x, _, flag, info = self._daqp(P, q, self._A0, ub, lb, self._sense, **self.settings)
         status = DAQP_STATUS[flag] if flag in DAQP_STATUS else f"exitflag {flag}"
         return BackendResult(x, status, int(info.get("iterations", 0)), flag > 0)

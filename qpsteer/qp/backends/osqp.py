@@ -122,10 +122,10 @@ class OSQPBackend(Backend):
         self._ws, self._n = ws, n
         self._core = getattr(ws, _BINDING, None)
 
-    def solve(
+    def _solve(
         self, P: FloatArray, q: FloatArray, lb: FloatArray, ub: FloatArray, x0: FloatArray | None = None
     ) -> BackendResult:
-        """See :meth:`Backend.solve`; ``x0`` is not used (the workspace warm-starts itself)."""
+        """See :meth:`Backend._solve`; ``x0`` is not used (the workspace warm-starts itself)."""
         if self._ws is None or q.shape[0] != self._n:
             self._setup(q.shape[0], lb, ub)
         # OSQP takes +-OSQP_INFTY (1e30) for "no bound", not inf.

@@ -223,16 +223,16 @@ class QpsolversBackend(Backend):
         if self.backend == "highs" and not self.settings.get("verbose", False):
             silence_highs_banner()
 
-    def solve(
+    def _solve(
         self, P: FloatArray, q: FloatArray, lb: FloatArray, ub: FloatArray, x0: FloatArray | None = None
     ) -> BackendResult:
-        """See :meth:`Backend.solve`; qpsolvers' errors are reported as a failed result."""
+        """See :meth:`Backend._solve`; qpsolvers' and the solvers' errors are reported as a failed result."""
         qps = self._qpsolvers
         prob = qps.Problem(self._csc(P) if self._sparse else P, q, lb=lb, ub=ub)
         init = x0 if self.warm else None
         try:
             sol = qps.solve_problem(prob, solver=self.backend, initvals=init, **self.settings)
-        except qps.QPError as exc:
+        except Exception as exc:  # qpsolvers' QPError, and what a solver raises past it (OSQPException)
             return BackendResult(None, f"error: {type(exc).__name__}: {exc}", 0, False)
         status, iters = _solution_info(sol)
         return BackendResult(sol.x if sol.found else None, status, iters, bool(sol.found))

@@ -49,19 +49,19 @@ class QuadprogBackend(Backend):
     def _bind(self) -> None:
         import quadprog
 
-        self._solve = quadprog.solve_qp
+        self._quadprog = quadprog.solve_qp
         self._n = -1
         self._C = np.zeros((0, 0))
 
-    def solve(
+    def _solve(
         self, P: FloatArray, q: FloatArray, lb: FloatArray, ub: FloatArray, x0: FloatArray | None = None
     ) -> BackendResult:
-        """See :meth:`Backend.solve`; ``x0`` is not used (quadprog starts from the unconstrained optimum)."""
+        """See :meth:`Backend._solve`; ``x0`` is not used (quadprog starts from the unconstrained optimum)."""
         n = q.shape[0]
         if n != self._n:
             self._C, self._n = np.hstack((np.eye(n), -np.eye(n))), n
         try:
-            out = self._solve(P, -q, self._C, np.concatenate((lb, -ub)), 0)
+            out = self._quadprog(P, -q, self._C, np.concatenate((lb, -ub)), 0)
         except ValueError as exc:  # "constraints are inconsistent", "matrix G is not positive definite"
             return BackendResult(None, f"failed: {exc}", 0, False)
         return BackendResult(out[0], "solved", int(out[3][0]), True)

@@ -460,13 +460,13 @@ def test_box_inactive_skips_the_solver(solver, monkeypatch):
 
     law = make_qp_sr_null(solver=solver)
     calls = []
-    solve = law._backend.solve
+    solve = law._backend._solve
 
     def counting(*args, **kwargs):
         calls.append(1)
         return solve(*args, **kwargs)
 
-    monkeypatch.setattr(law._backend, "solve", counting)
+    monkeypatch.setattr(law._backend, "_solve", counting)
     theta, small = np.array([0.3, -0.2, 0.5, 0.1]), np.array([0.2, 0.1, 0.0])
     step = law.rates(ARRAY, theta, small)
     assert calls == []
@@ -483,8 +483,8 @@ def test_box_inactive_skips_the_solver(solver, monkeypatch):
 def test_weighted_law_always_solves(monkeypatch):
     law = QPSteering(weights=[1.0, 2.0, 1.0], solver="daqp")
     calls = []
-    solve = law._backend.solve
-    monkeypatch.setattr(law._backend, "solve", lambda *a: calls.append(1) or solve(*a))
+    solve = law._backend._solve
+    monkeypatch.setattr(law._backend, "_solve", lambda *a: calls.append(1) or solve(*a))
     law.rates(ARRAY, np.array([0.3, -0.2, 0.5, 0.1]), [0.2, 0.1, 0.0])
     assert calls == [1]
 

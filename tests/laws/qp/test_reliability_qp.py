@@ -163,7 +163,7 @@ def test_backends_print_nothing_at_the_c_level():
 def test_failed_warm_start_is_retried_cold(solver):
     law = make_qp_sr_null(rate_limit=1.0, solver=solver)
     backend = law._backend
-    solve = backend.solve
+    solve = backend._solve
     calls: list[bool] = []
     cold = {"yes": True}
 
@@ -180,7 +180,7 @@ def test_failed_warm_start_is_retried_cold(solver):
         cold["yes"] = True
         type(backend).reset(backend)
 
-    backend.solve, backend.reset = hurt_by_warm_start, reset  # type: ignore[method-assign]
+    backend._solve, backend.reset = hurt_by_warm_start, reset  # type: ignore[method-assign]
     for th, hd in _states(16, 40):
         step = law.rates(ARRAY, th, 3.0 * hd)
         ref = make_qp_sr_null(rate_limit=1.0, solver=solver).rates(ARRAY, th, 3.0 * hd)
@@ -312,13 +312,13 @@ def test_solve_exact_never_raises_linalg_error(monkeypatch):
 )
 def test_odd_solver_answers_are_reshaped_or_fall_back(answer, usable):
     law = make_qp_sr(rate_limit=1.0, solver="daqp")
-    solve = law._backend.solve
+    solve = law._backend._solve
 
     def odd(P, q, lb, ub, x0=None):
         res = solve(P, q, lb, ub)
         return BackendResult(answer(np.asarray(res.x)), res.status, res.iterations, res.success)
 
-    law._backend.solve = odd  # type: ignore[method-assign]
+    law._backend._solve = odd  # type: ignore[method-assign]
     theta, hdot = np.array([0.1, 0.7, -0.4, 0.2]), np.array([3.0, -1.0, 0.5])
     step = law.rates(ARRAY, theta, hdot)
     assert np.all(np.isfinite(step.theta_dot)) and np.all(np.abs(step.theta_dot) <= 1.0)

@@ -188,7 +188,7 @@ class _FakeClock:
 
 def _warm_start_fails(law: QPSteering) -> list[bool]:
     """Make every warm-started call of the law's backend fail (an iteration limit); cold ones solve."""
-    backend, solve = law._backend, law._backend.solve
+    backend, solve = law._backend, law._backend._solve
     state = {"cold": True}
     calls: list[bool] = []
 
@@ -202,7 +202,7 @@ def _warm_start_fails(law: QPSteering) -> list[bool]:
         state["cold"] = True
         type(backend).reset(backend)
 
-    backend.solve, backend.reset = hurt, reset  # type: ignore[method-assign]
+    backend._solve, backend.reset = hurt, reset  # type: ignore[method-assign]
     return calls
 
 
@@ -311,8 +311,8 @@ def test_absurd_magnitudes_give_finite_in_box_rates_and_torque_error(solver, mag
 def test_zero_width_box_short_circuits_the_backend():
     law = laws.get("qp-sr", bounds=(0.5, 0.5))
     calls = []
-    solve = law._backend.solve
-    law._backend.solve = lambda *a: calls.append(1) or solve(*a)  # type: ignore[method-assign]
+    solve = law._backend._solve
+    law._backend._solve = lambda *a: calls.append(1) or solve(*a)  # type: ignore[method-assign]
     step = law.rates(ARRAY, [0.1, 0.7, -0.4, 0.2], [3.0, -1.0, 0.5])
     assert calls == [] and step.status == ZERO_WIDTH_BOX and not step.fallback
     np.testing.assert_array_equal(step.theta_dot, np.full(4, 0.5))
