@@ -100,7 +100,7 @@ def run_sweep(
     )
     with table.writer_lock(out) if out is not None else nullcontext(None) as root:
         if root is not None:
-            table.open_out(root, sp)
+            table.open_out(root, sp, _warn)
         done = table.done_cases(root, sp, _warn) if root is not None else np.zeros(0, dtype=np.int64)
         todo = np.setdiff1d(np.arange(sp.n_cases, dtype=np.int64), done)
         batches = engine.make_batches(sp, todo, size)

@@ -180,11 +180,16 @@ def writer_lock(out: str | Path) -> Iterator[Path]:
         yield root
 
 
-def open_out(out: str | Path, spec: SweepSpec) -> Path:
+def open_out(out: str | Path, spec: SweepSpec, warn: Callable[[str], None] | None = None) -> Path:
     """Create ``out`` (and its chunk directory) for ``spec``, or check it holds ``spec``'s sweep.
 
+    A ``sweep.json`` that cannot be read (damaged, cut short) is written again when every chunk in
+    ``out`` carries ``spec``'s fingerprint (their own record of the sweep they belong to), and
+    ``warn`` says so: the finished chunks are kept and the sweep resumes.
+
     Raises:
-        SweepMismatchError: ``out`` holds another spec's results (another fingerprint).
+        SweepMismatchError: ``out`` holds another spec's results (another fingerprint), or a
+            damaged ``sweep.json`` beside chunks of another sweep.
     """
     root = as_path(out, "out")
     (root / _CHUNKS).mkdir(parents=True, exist_ok=True)
@@ -196,16 +201,37 @@ def open_out(out: str | Path, spec: SweepSpec) -> Path:
         try:
             theirs = json.loads(manifest.read_text(encoding="utf-8"))
         except (OSError, ValueError):
-            theirs = {}
+            theirs = None
+        if not isinstance(theirs, dict) and _chunks_are(root, spec.fingerprint()):
+            manifest.write_text(json.dumps(mine, indent=2) + "\n", encoding="utf-8")
+            if warn is not None:
+                warn(f"{manifest} could not be read; written again (every chunk in {root} is this sweep's)")
+            return root
         if not isinstance(theirs, dict) or theirs.get("fingerprint") != mine["fingerprint"]:
-            name = theirs.get("name", "?") if isinstance(theirs, dict) else "?"
+            if not isinstance(theirs, dict):
+                raise SweepMismatchError(
+                    f"{manifest} cannot be read (damaged?) and {root / _CHUNKS} holds chunks of another "
+                    f"sweep: use another --out, or delete {root}"
+                )
             raise SweepMismatchError(
-                f"{root} holds the results of another sweep ({name!r}, {manifest}); "
+                f"{root} holds the results of another sweep ({theirs.get('name', '?')!r}, {manifest}); "
                 f"spec {spec.name!r} differs from it: use another --out, or delete {root}"
             )
     else:
         manifest.write_text(json.dumps(mine, indent=2) + "\n", encoding="utf-8")
     return root
+
+
+def _chunks_are(root: Path, fingerprint: str) -> bool:
+    """Whether every chunk in ``root`` that can be read carries ``fingerprint`` (True for none)."""
+    for path in _chunks(root):
+        try:
+            meta = pq.read_schema(path).metadata or {}
+        except (OSError, pa.ArrowException):
+            continue  # unreadable: done_cases removes it and computes its cases again
+        if meta.get(_KEY, b"").decode() != fingerprint:
+            return False
+    return True
 
 
 def _chunks(root: Path) -> list[Path]:

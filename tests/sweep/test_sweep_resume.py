@@ -7,6 +7,7 @@ SIGTERM and SIGKILL part way through; timeouts here only detect a hang, nothing 
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -21,7 +22,7 @@ from conftest import TINY_SWEEP
 import qpsteer.cli
 import qpsteer.sweep
 from qpsteer.cli import sweep as sweep_cli
-from qpsteer.errors import SweepLockedError
+from qpsteer.errors import SweepLockedError, SweepMismatchError
 from qpsteer.sweep import table
 from qpsteer.sweep.spec import loads_spec
 
@@ -269,3 +270,33 @@ def test_overlapping_chunks_count_each_case_once(tmp_path, capsys) -> None:
     again = qpsteer.sweep.run_sweep(spec, out=a, workers=1, progress=False, figures=False)
     assert again.computed == 0 and _cases(a) == list(range(20)) and again.table.num_rows == 20
     assert "4 rows of" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("damage", ["cut short", "not an object", "empty"])
+def test_a_damaged_manifest_beside_this_sweeps_chunks_is_written_again(damage, tmp_path, capsys) -> None:
+    # Before: a sweep.json that could not be read made the folder "another sweep ('?')": the
+    # finished chunks could not be resumed.
+    spec = loads_spec(TINY, "tiny.toml", "tiny")
+    qpsteer.sweep.run_sweep(spec, out=tmp_path, workers=1, progress=False, figures=False, report=False)
+    chunks = sorted((tmp_path / "chunks").glob("part-*.parquet"))
+    assert len(chunks) >= 1
+    chunks[0].unlink()  # one batch still to compute
+    manifest = tmp_path / table.MANIFEST
+    text = manifest.read_text()
+    manifest.write_text({"cut short": text[:20], "not an object": "[1, 2]", "empty": ""}[damage])
+    done = qpsteer.sweep.run_sweep(spec, out=tmp_path, workers=1, progress=False, figures=False, report=False)
+    assert "could not be read; written again" in capsys.readouterr().err
+    assert 0 < done.computed < spec.n_cases  # the other chunks were kept
+    assert _cases(tmp_path) == list(range(spec.n_cases))
+    assert json.loads(manifest.read_text())["fingerprint"] == spec.fingerprint()
+
+
+def test_a_damaged_manifest_beside_another_sweeps_chunks_is_refused(tmp_path) -> None:
+    other = loads_spec(TINY.replace("torque = 1.0", "torque = 0.5"), "other.toml", "other")
+    qpsteer.sweep.run_sweep(other, out=tmp_path, workers=1, progress=False, figures=False, report=False)
+    (tmp_path / table.MANIFEST).write_text("{bad")
+    spec = loads_spec(TINY, "tiny.toml", "tiny")
+    with pytest.raises(
+        SweepMismatchError, match=r"cannot be read \(damaged\?\) and .* holds chunks of another sweep"
+    ):
+        qpsteer.sweep.run_sweep(spec, out=tmp_path, workers=1, progress=False, figures=False, report=False)
