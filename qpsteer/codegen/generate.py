@@ -127,6 +127,14 @@ def generate(
     stale = [p.name for p in out.glob(f"*{METADATA}") if p.name != f"{prefix}{METADATA}"]
     if stale:
         raise ParameterError(f"{out} already holds another generated law ({stale[0]}): one law per folder")
+    from qpsteer.codegen.builders import law_function, registered  # imports CasADi
+
+    closed_form = registered(law)
+    if not closed_form and not is_qp_law(law):
+        law_function(law, array)  # raises the ParameterError naming the law, before out_dir is made
+        raise AssertionError("unreachable")  # pragma: no cover
+    if not closed_form:
+        _qp_sources().check_qp(law, array)  # a parameter the C law lacks: refused before out_dir is made
     out.mkdir(parents=True, exist_ok=True)
     values = {
         "PREFIX": prefix,
@@ -138,15 +146,10 @@ def generate(
         "HDOT0": ", ".join(repr(float(x)) for x in hd0),
         "HDOT_MAX": repr(HDOT_MAX_RATIO * array.h_ref),
     }
-    from qpsteer.codegen.builders import law_function, registered  # imports CasADi
-
-    if registered(law):
+    if closed_form:
         sources = _closed_form(law, array, out, prefix, values)
-    elif is_qp_law(law):
-        sources = _qp(law, array, out, prefix)
     else:
-        law_function(law, array)  # raises the ParameterError naming the law
-        raise AssertionError("unreachable")  # pragma: no cover
+        sources = _qp(law, array, out, prefix)
     headers = sorted({p.name for p in out.glob("*.h")} | {f"{prefix}steer.h"})
     values["SOURCES"] = " ".join(sources)
     values["HEADERS"] = " ".join(headers)
@@ -239,18 +242,25 @@ def _renamed(ca: Any, f: Any, name: str) -> Any:
     return ca.Function(name, ins, f.call(ins), f.name_in(), f.name_out())
 
 
-def _qp(law: SteeringLaw, array: CMGArray, out: Path, prefix: str) -> list[str]:
-    """The QP law's sources, from :func:`qpsteer.codegen.qp_sources.emit_qp`."""
+def _qp_sources() -> Any:
+    """:mod:`qpsteer.codegen.qp_sources`, or CodegenUnavailableError when this install lacks it."""
+    import importlib
+
     try:
-        from qpsteer.codegen.qp_sources import emit_qp
+        qp_sources = importlib.import_module("qpsteer.codegen.qp_sources")
     except ModuleNotFoundError as exc:
         if exc.name != "qpsteer.codegen.qp_sources":
             raise
         raise CodegenUnavailableError(
-            f"the QP law {law.name!r} cannot be generated as C yet (qpsteer.codegen.qp_sources is not "
-            "part of this install); the closed-form laws can"
+            "the QP laws cannot be generated as C yet (qpsteer.codegen.qp_sources is not part of this "
+            "install); the closed-form laws can"
         ) from None
-    paths = emit_qp(law, array, out, prefix)
+    return qp_sources
+
+
+def _qp(law: SteeringLaw, array: CMGArray, out: Path, prefix: str) -> list[str]:
+    """The QP law's sources, from :func:`qpsteer.codegen.qp_sources.emit_qp`."""
+    paths = _qp_sources().emit_qp(law, array, out, prefix)
     return sorted(Path(p).name for p in paths if Path(p).suffix == ".c")
 
 

@@ -130,11 +130,17 @@ def test_jacobi_svd_equals_numpy() -> None:
             np.testing.assert_allclose(A.T @ V.T, W.T, atol=1e-14 * sv[0])
 
 
-def test_registered_laws() -> None:
+def test_registered_laws(tmp_path: Path) -> None:
     assert all(registered(qpsteer.laws.get(name, **params)) for name, params in VARIANTS)
     assert not registered(qpsteer.laws.get("dsea"))
+    out = tmp_path / "unused"
     with pytest.raises(ParameterError, match="no C generator"):
-        generate(qpsteer.laws.get("dsea"), qpsteer.pyramid(), "unused")
+        generate(qpsteer.laws.get("dsea"), qpsteer.pyramid(), out)
+    # Refused before the folder is made (it was made first, and left empty in the working directory).
+    assert not out.exists()
+    with pytest.raises(ParameterError, match="hold"):
+        generate(qpsteer.laws.get("qp-sr", hold=[0]), qpsteer.pyramid(), out)
+    assert not out.exists()
 
 
 def test_generate_writes_the_folder(tmp_path: Path) -> None:
