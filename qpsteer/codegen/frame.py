@@ -237,7 +237,6 @@ class NativeQPSteering(QPSteering):
         out = frame.out
         t0 = time.perf_counter()
         m, k_n, lam = out[1:4].tolist()
-        xr = out[_X + 2 * n : _X + 3 * n].tolist()
         p0 = _X + 3 * n + 3
         P = out[p0 : p0 + n * n].reshape(n, n)  # copies: the backend may keep them past the next step
         q = out[p0 + n * n : p0 + n * n + n]
@@ -254,9 +253,10 @@ class NativeQPSteering(QPSteering):
                     status = f"{status} (refined: KKT check failed)"
                 if not ok:
                     status = f"{status} (not optimal)"
-        if not ok:  # the Python law's fallback
+        if not ok:  # the Python law's fallback; x_ref is still in out (finish writes it only on success)
+            xr = out[_X + 2 * n : _X + 3 * n].tolist()
             return self._framed_fallback(
-                array, theta, hdot, m, k_n, lam, xr, lbl, ubl, status, iters, extras, t0
+                array, theta, hdot, k_n, lam, xr, lbl, ubl, status, iters, extras, t0
             )
         solve_time = time.perf_counter() - t0
         flat = out[_X : _X + 3 * n + 3].copy()
@@ -268,7 +268,7 @@ class NativeQPSteering(QPSteering):
         )  # fmt: skip
 
     def _framed_fallback(
-        self, array: CMGArray, theta: np.ndarray, hdot: np.ndarray, m: float, k_n: float, lam: float,
+        self, array: CMGArray, theta: np.ndarray, hdot: np.ndarray, k_n: float, lam: float,
         xr: list[float], lbl: list[float], ubl: list[float], status: str, iters: int,
         extras: dict[str, Any], t0: float,
     ) -> Step:  # fmt: skip
@@ -301,10 +301,3 @@ class NativeQPSteering(QPSteering):
         super().__setstate__(state)
         self._frames = {}
         self._frames_lock = threading.Lock()
-
-    def __deepcopy__(self, memo: dict[int, Any]) -> NativeQPSteering:
-        import copy
-
-        clone = copy.copy(self)
-        clone.__setstate__(copy.deepcopy(self.__getstate__(), memo))
-        return clone

@@ -21,6 +21,7 @@
  *   [4] bound_active (setup: of the closed form; finish: of the answer)
  *   [5 ..] x (the rates), then the particular part, the null part (setup: x_ref), the torque error (3),
  *   then (setup, a QP) the normalised P (N x N, rows) and q (N).
+ * A finish that returns 0 writes only [0..3]: the rates and x_ref of the setup stay for the fallback.
  */
 #include "@PREFIX@qp.h"
 
